@@ -1,0 +1,97 @@
+//! `bendfield harmonic`: the harmonic vector-field baseline from given stroke angles.
+
+use bendfield::pipeline::{harmonic_baseline, inputs, HarmonicParams, RunRecord};
+use bendfield::solvers::LinearMethod;
+use bendfield::Result;
+use clap::{Args, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SolverChoice {
+    /// Sparse Cholesky (exact; the default).
+    Cholesky,
+    /// Jacobi-preconditioned conjugate gradients (tolerance 1e-8).
+    Pcg,
+}
+
+#[derive(Args, Debug)]
+pub struct HarmonicArgs {
+    /// Object mask PNG (pixels above 50% gray are inside).
+    #[arg(long)]
+    mask: PathBuf,
+    /// Stroke angles: theta.npy (H, W) float32, radians (x right, y up), NaN = no constraint.
+    #[arg(long)]
+    theta: PathBuf,
+    /// Optional sketch PNG drawn under the field in field.png.
+    #[arg(long)]
+    sketch: Option<PathBuf>,
+    /// Weight of E_strokes relative to E_h.
+    #[arg(long, default_value_t = harmonic_baseline::W_STROKES_HARMONIC)]
+    w_strokes: f64,
+    /// Linear solver.
+    #[arg(long, value_enum, default_value = "cholesky")]
+    solver: SolverChoice,
+    /// Output folder: u.npy, field.png, run.json.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn run(a: HarmonicArgs) -> Result<()> {
+    if !(a.w_strokes.is_finite() && a.w_strokes > 0.0) {
+        return Err(bendfield::Error::input(format!(
+            "--w-strokes {}: must be a positive finite number",
+            a.w_strokes
+        )));
+    }
+    bendfield::io::ensure_output_dir(&a.out)?;
+    let mask = inputs::load_mask(&a.mask)?;
+    let theta = inputs::load_theta(&a.theta, &mask)?;
+    let background: Vec<[f32; 3]> = match &a.sketch {
+        Some(p) => {
+            let s = bendfield::io::png::read_rgb(p)?;
+            if (s.width, s.height) != (mask.width, mask.height) {
+                return Err(bendfield::Error::input(format!(
+                    "{}: sketch is {}x{} but the mask {} is {}x{}",
+                    p.display(),
+                    s.width,
+                    s.height,
+                    a.mask.display(),
+                    mask.width,
+                    mask.height
+                )));
+            }
+            s.data
+        }
+        None => mask
+            .inside
+            .iter()
+            .map(|&m| if m { [1.0; 3] } else { [0.8; 3] })
+            .collect(),
+    };
+    let params = HarmonicParams {
+        w_strokes: a.w_strokes,
+        linear: match a.solver {
+            SolverChoice::Cholesky => LinearMethod::Cholesky,
+            SolverChoice::Pcg => LinearMethod::Pcg {
+                tol: 1e-8,
+                max_iters: 20_000,
+            },
+        },
+    };
+    let mut record = RunRecord::new("harmonic");
+    record
+        .inputs
+        .insert("mask".into(), a.mask.display().to_string());
+    record
+        .inputs
+        .insert("theta".into(), a.theta.display().to_string());
+    let record =
+        harmonic_baseline::run_to_folder(&mask, &theta, &background, &params, &a.out, record)?;
+    println!(
+        "harmonic baseline: {} pixels, {} constrained; wrote u.npy, field.png, run.json to {}",
+        record.masked_pixels,
+        record.constrained_pixels,
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,55 @@
+//! Subcommands. Each parses its arguments, validates every input before computing, and
+//! writes outputs atomically.
+
+mod demo;
+mod harmonic;
+mod synth;
+
+use bendfield::Result;
+use clap::{Parser, Subcommand};
+
+/// Regularized curvature fields from rough concept sketches (BendFields, TOG 2015).
+///
+/// From a bitmap sketch and an object mask, bendfield estimates a dense cross field that
+/// extrapolates the drawn curvature strokes. Outputs are NumPy .npy float32 arrays (x right,
+/// y up, NaN outside the mask), PNG pictures and a JSON run record.
+#[derive(Parser, Debug)]
+#[command(name = "bendfield", version, about, long_about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run the pipeline on a built-in synthetic scene and print where the outputs are.
+    Demo(demo::DemoArgs),
+    /// Write a synthetic ground-truth scene (sketch, mask, hints, exact normals and directions).
+    Synth(synth::SynthArgs),
+    /// Harmonic vector-field baseline: minimize E_h + w E_strokes from given stroke angles.
+    Harmonic(harmonic::HarmonicArgs),
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    // faer's sparse Cholesky is no faster with two threads on this class of machine
+    // (STACK.md); factor sequentially and keep rayon's pool for assembly and PCG.
+    faer::set_global_parallelism(faer::Par::Seq);
+    match cli.command {
+        Command::Demo(a) => demo::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Harmonic(a) => harmonic::run(a),
+    }
+}
+
+/// Parses "WxH".
+pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size {s:?}: expected WxH, e.g. 400x400"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("size {s:?}: {v:?} is not a number"))
+    };
+    Ok((parse(w)?, parse(h)?))
+}

@@ -1,0 +1,9 @@
+//! The domain: which pixels are unknowns and how they neighbour each other. Knows no term.
+
+pub mod lattice;
+pub mod mask;
+pub mod pixel_graph;
+
+pub use lattice::Lattice;
+pub use mask::Mask;
+pub use pixel_graph::{EdgeDir, NodeId, PixelGraph, Transition, NONE};

@@ -1,0 +1,54 @@
+//! One error type for the library. Every message names the file or the stage at fault, so the
+//! binary can print it on one line and exit non-zero instead of panicking.
+
+use std::path::{Path, PathBuf};
+
+/// Errors reported by bendfield. `Display` is a single line meant for the user.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// An input file exists but its content is unusable (corrupt PNG, wrong array shape...).
+    #[error("{}: {msg}", path.display())]
+    BadFile { path: PathBuf, msg: String },
+    /// Inputs that are fine one by one but do not fit together, or a bad parameter.
+    #[error("{0}")]
+    Input(String),
+    /// The run would not fit in memory; refused before any work starts.
+    #[error("{0}")]
+    TooLarge(String),
+    /// A solver failed; names the stage and what went wrong.
+    #[error("stage {stage}: {msg}")]
+    Solver { stage: String, msg: String },
+}
+
+impl Error {
+    pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.as_ref().to_path_buf(),
+            source,
+        }
+    }
+    pub fn bad_file(path: impl AsRef<Path>, msg: impl Into<String>) -> Self {
+        Error::BadFile {
+            path: path.as_ref().to_path_buf(),
+            msg: msg.into(),
+        }
+    }
+    pub fn input(msg: impl Into<String>) -> Self {
+        Error::Input(msg.into())
+    }
+    pub fn solver(stage: impl Into<String>, msg: impl Into<String>) -> Self {
+        Error::Solver {
+            stage: stage.into(),
+            msg: msg.into(),
+        }
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

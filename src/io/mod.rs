@@ -1,0 +1,9 @@
+//! File formats: PNG in and out, `.npy` float32 arrays, JSON records. Every writer goes
+//! through [`atomic`], so a failed run never leaves a half-written output file.
+
+pub mod atomic;
+pub mod json;
+pub mod npy;
+pub mod png;
+
+pub use atomic::{ensure_output_dir, write_atomic};

@@ -1,0 +1,80 @@
+//! NumPy `.npy` arrays: float32, C order, read by numpy as is. NaN marks "no value"
+//! (outside the mask, or no constraint at that pixel).
+
+use crate::error::{Error, Result};
+use npyz::WriterBuilder;
+use std::path::Path;
+
+/// A dense float array read from a `.npy` file, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyArray {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// Writes a float32 C-order array atomically. `data.len()` must equal the product of `shape`.
+pub fn write_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
+    let expected: usize = shape.iter().product();
+    if expected != data.len() {
+        return Err(Error::input(format!(
+            "{}: internal error, {} values for shape {:?}",
+            path.display(),
+            data.len(),
+            shape
+        )));
+    }
+    let shape_u64: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+    super::write_atomic(path, |w| {
+        let mut writer = npyz::WriteOptions::<f32>::new()
+            .default_dtype()
+            .shape(&shape_u64)
+            .writer(w)
+            .begin_nd()?;
+        writer.extend(data.iter().copied())?;
+        writer.finish()
+    })
+}
+
+/// Reads a float32 or float64 `.npy` array (any byte order, C order). Other dtypes and
+/// Fortran-ordered arrays are refused with a message naming the file.
+pub fn read_f32(path: &Path) -> Result<NpyArray> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let npy = npyz::NpyFile::new(&bytes[..])
+        .map_err(|e| Error::bad_file(path, format!("not a .npy array ({e})")))?;
+    if npy.order() != npyz::Order::C {
+        return Err(Error::bad_file(
+            path,
+            "Fortran-ordered array; save it in C order",
+        ));
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let dtype = npy.dtype();
+    let descr = match &dtype {
+        npyz::DType::Plain(t) => t.to_string(),
+        other => {
+            return Err(Error::bad_file(
+                path,
+                format!("unsupported dtype {other:?}, expected float32"),
+            ))
+        }
+    };
+    let data: Vec<f32> = if descr.ends_with("f4") {
+        npy.into_vec::<f32>()
+            .map_err(|e| Error::bad_file(path, format!("corrupt data ({e})")))?
+    } else if descr.ends_with("f8") {
+        npy.into_vec::<f64>()
+            .map_err(|e| Error::bad_file(path, format!("corrupt data ({e})")))?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect()
+    } else {
+        return Err(Error::bad_file(
+            path,
+            format!("dtype {descr} is not a float array (expected float32)"),
+        ));
+    };
+    if data.len() != shape.iter().product::<usize>() {
+        return Err(Error::bad_file(path, "truncated array data"));
+    }
+    Ok(NpyArray { shape, data })
+}

@@ -1,0 +1,28 @@
+//! # bendfield
+//!
+//! Regularized curvature fields from rough concept sketches, after *BendFields* (Iarussi,
+//! Bommes, Bousseau, ACM TOG 2015), built as an optimization-modeling DSL: every energy of
+//! the paper is a [`term::Term`] over a [`domain::PixelGraph`], combined in a
+//! [`model::Model`], assembled by [`assembler::Assembler`] and minimized by the solvers in
+//! [`solvers`], which know nothing about images or files.
+
+pub mod domain;
+pub mod error;
+pub mod io;
+pub mod synth;
+
+pub use error::{Error, Result};
+pub mod assembler;
+pub mod field;
+pub mod memory;
+pub mod model;
+pub mod pipeline;
+pub mod progress;
+pub mod reduce;
+pub mod render;
+pub mod solvers;
+pub mod sparse;
+pub mod stencil;
+pub mod term;
+pub mod terms;
+pub mod variables;

@@ -1,0 +1,138 @@
+//! Loading and validating inputs: each problem is reported with the file it came from.
+
+use crate::domain::{Mask, PixelGraph};
+use crate::error::{Error, Result};
+use crate::io;
+use crate::terms::vector_strokes::StrokeConstraint;
+use std::path::Path;
+
+/// Reads a mask PNG and refuses an empty one.
+pub fn load_mask(path: &Path) -> Result<Mask> {
+    let mask = io::png::read_mask(path)?;
+    if mask.count() == 0 {
+        return Err(Error::bad_file(
+            path,
+            "mask is empty (no pixel above 50% gray)",
+        ));
+    }
+    Ok(mask)
+}
+
+/// Reads `theta.npy` (H, W): stroke angles in radians at constrained pixels, NaN elsewhere.
+/// Refuses a wrong shape or dtype, infinities, and a file without any angle inside the mask.
+pub fn load_theta(path: &Path, mask: &Mask) -> Result<Vec<f64>> {
+    let arr = io::npy::read_f32(path)?;
+    if arr.shape != [mask.height, mask.width] {
+        return Err(Error::bad_file(
+            path,
+            format!(
+                "shape {:?}, expected [{}, {}] (the mask's height, width)",
+                arr.shape, mask.height, mask.width
+            ),
+        ));
+    }
+    if let Some(k) = arr.data.iter().position(|v| v.is_infinite()) {
+        return Err(Error::bad_file(
+            path,
+            format!(
+                "infinite angle at pixel [{}, {}]; use NaN for no constraint",
+                k % mask.width,
+                k / mask.width
+            ),
+        ));
+    }
+    let inside = arr
+        .data
+        .iter()
+        .zip(&mask.inside)
+        .filter(|(v, &m)| m && v.is_finite())
+        .count();
+    if inside == 0 {
+        return Err(Error::bad_file(path, "no finite angle inside the mask"));
+    }
+    Ok(arr.data.iter().map(|&v| v as f64).collect())
+}
+
+/// Stroke constraints (weight 1) at the nodes where `theta` is finite.
+pub fn constraints_from_theta(graph: &PixelGraph, theta: &[f64]) -> Vec<StrokeConstraint> {
+    graph
+        .pixels()
+        .iter()
+        .enumerate()
+        .filter_map(|(n, px)| {
+            let t = theta[px[1] as usize * graph.width + px[0] as usize];
+            t.is_finite().then_some(StrokeConstraint {
+                node: n as u32,
+                theta: t,
+                weight: 1.0,
+            })
+        })
+        .collect()
+}
+
+/// A mask patch (connected component) that has no stroke constraint.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct UnconstrainedPatch {
+    pub pixels: usize,
+    /// Its first pixel in row-major order, [col, row].
+    pub first_pixel: [u32; 2],
+}
+
+impl std::fmt::Display for UnconstrainedPatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "mask patch of {} pixels starting at pixel [{}, {}] has no stroke constraint; left out (NaN in the outputs)",
+            self.pixels, self.first_pixel[0], self.first_pixel[1]
+        )
+    }
+}
+
+/// The patches of `graph` without any constrained node. Their unknowns would be
+/// undetermined, so the pipeline leaves them out (documented fallback) and reports each;
+/// when no patch at all is constrained it is an error.
+pub fn unconstrained_patches(
+    graph: &PixelGraph,
+    constrained: &[u32],
+) -> Result<Vec<UnconstrainedPatch>> {
+    let mut has = vec![false; graph.n_components()];
+    for &n in constrained {
+        has[graph.components()[n as usize] as usize] = true;
+    }
+    let mut first = vec![u32::MAX; graph.n_components()];
+    for (node, &c) in graph.components().iter().enumerate() {
+        if first[c as usize] == u32::MAX {
+            first[c as usize] = node as u32;
+        }
+    }
+    let patches: Vec<UnconstrainedPatch> = (0..graph.n_components())
+        .filter(|&c| !has[c])
+        .map(|c| UnconstrainedPatch {
+            pixels: graph.component_sizes()[c],
+            first_pixel: graph.pixel(first[c]),
+        })
+        .collect();
+    if patches.len() == graph.n_components() {
+        return Err(Error::input(format!(
+            "no stroke constraint inside the mask ({} pixels in {} patches); nothing to extrapolate",
+            graph.n_nodes(),
+            graph.n_components()
+        )));
+    }
+    Ok(patches)
+}
+
+/// Pixel flags (row-major) of the nodes in patches without constraints.
+pub fn pixels_of_unconstrained(graph: &PixelGraph, constrained: &[u32]) -> Vec<bool> {
+    let mut has = vec![false; graph.n_components()];
+    for &n in constrained {
+        has[graph.components()[n as usize] as usize] = true;
+    }
+    let mut out = vec![false; graph.width * graph.height];
+    for (node, px) in graph.pixels().iter().enumerate() {
+        if !has[graph.components()[node] as usize] {
+            out[px[1] as usize * graph.width + px[0] as usize] = true;
+        }
+    }
+    out
+}

@@ -1,0 +1,46 @@
+//! The run record (`run.json`): inputs, parameters, per-stage energies and timings, version.
+
+use crate::model::TermEnergy;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// What one stage did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageRecord {
+    pub name: String,
+    pub solver: String,
+    pub unknowns: usize,
+    pub energy_before: Vec<TermEnergy>,
+    pub energy_after: Vec<TermEnergy>,
+    pub iterations: u64,
+    /// Wall-clock seconds by phase (pattern, fill, factor, solve, total).
+    pub seconds: BTreeMap<String, f64>,
+}
+
+/// Everything needed to know how an output was produced.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RunRecord {
+    pub crate_version: String,
+    pub command: String,
+    pub inputs: BTreeMap<String, String>,
+    pub parameters: BTreeMap<String, serde_json::Value>,
+    pub image_size: [usize; 2],
+    pub masked_pixels: usize,
+    pub constrained_pixels: usize,
+    pub stages: Vec<StageRecord>,
+    pub outputs: Vec<String>,
+    /// Problems that did not stop the run (e.g. patches left out for lack of constraints).
+    pub warnings: Vec<String>,
+    pub threads: usize,
+}
+
+impl RunRecord {
+    pub fn new(command: &str) -> Self {
+        RunRecord {
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            command: command.to_string(),
+            threads: rayon::current_num_threads(),
+            ..Default::default()
+        }
+    }
+}

@@ -1,0 +1,3 @@
+//! Pictures of fields for people: glyphs over the sketch.
+
+pub mod glyphs;

@@ -1,0 +1,219 @@
+//! Gauss-Newton / Levenberg-Marquardt on the residuals of any [`Model`], as an argmin
+//! [`Solver`] run by argmin's [`Executor`]. Logging is an observer ([`EnergyLog`]), not
+//! code inside the loop.
+//!
+//! Each iteration solves (J^T W J + lambda diag(J^T W J)) dx = -J^T W r with the model's
+//! [`LinearSolver`], whose symbolic factorization is reused across iterations.
+
+use super::{EnergyLog, LinearMethod, LinearSolver};
+use crate::assembler::Assembler;
+use crate::error::{Error, Result};
+use crate::model::Model;
+use argmin::core::{
+    observers::ObserverMode, Executor, IterState, Problem, Solver, State, TerminationReason,
+    TerminationStatus, KV,
+};
+use serde::Serialize;
+
+/// The argmin state of these loops: the full variable vector and the energy.
+pub type ModelState = IterState<Vec<f64>, (), (), (), (), f64>;
+
+/// What argmin optimizes: a model with its assembler and linear solver.
+pub struct ModelProblem {
+    pub model: Model,
+    pub assembler: Assembler,
+    pub linear: LinearSolver,
+}
+
+impl ModelProblem {
+    /// Builds the assembler (the sparsity pattern) for the model's current free variables.
+    pub fn new(model: Model, method: LinearMethod) -> Self {
+        let assembler = Assembler::new(&model);
+        ModelProblem {
+            model,
+            assembler,
+            linear: LinearSolver::new(method),
+        }
+    }
+}
+
+/// Settings of the loop. `levenberg_marquardt = false` gives plain Gauss-Newton (every step
+/// accepted), which is exact in one step on linear models.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct GaussNewton {
+    pub levenberg_marquardt: bool,
+    /// Initial damping, relative to the diagonal of J^T W J.
+    pub lambda: f64,
+    /// Damping is divided by this after an accepted step and multiplied after a rejected one.
+    pub lambda_factor: f64,
+    /// Converged when the energy decreases by less than `rel_tol * energy`.
+    pub rel_tol: f64,
+    #[serde(skip)]
+    converged: bool,
+}
+
+impl Default for GaussNewton {
+    fn default() -> Self {
+        GaussNewton {
+            levenberg_marquardt: true,
+            lambda: 1e-4,
+            lambda_factor: 10.0,
+            rel_tol: 1e-10,
+            converged: false,
+        }
+    }
+}
+
+impl GaussNewton {
+    pub fn gauss_newton() -> Self {
+        GaussNewton {
+            levenberg_marquardt: false,
+            lambda: 0.0,
+            ..Default::default()
+        }
+    }
+}
+
+fn energy_kv(model: &Model, x: &[f64], lambda: f64) -> (f64, KV) {
+    let energies = model.energies_at(x);
+    let total: f64 = energies.iter().map(|e| e.energy).sum();
+    let mut kv = KV::new();
+    kv.insert("energy", total.into());
+    kv.insert("lambda", lambda.into());
+    for e in &energies {
+        kv.insert(format!("term.{}", e.name), e.energy.into());
+    }
+    (total, kv)
+}
+
+fn problem_mut(problem: &mut Problem<ModelProblem>) -> Result<&mut ModelProblem> {
+    problem
+        .problem
+        .as_mut()
+        .ok_or_else(|| Error::solver("gauss-newton", "problem missing"))
+}
+
+impl Solver<ModelProblem, ModelState> for GaussNewton {
+    fn name(&self) -> &str {
+        if self.levenberg_marquardt {
+            "levenberg-marquardt"
+        } else {
+            "gauss-newton"
+        }
+    }
+
+    fn init(
+        &mut self,
+        problem: &mut Problem<ModelProblem>,
+        mut state: ModelState,
+    ) -> std::result::Result<(ModelState, Option<KV>), argmin::core::Error> {
+        let p = problem_mut(problem)?;
+        let x = state
+            .take_param()
+            .unwrap_or_else(|| p.model.vars.values.clone());
+        let (e, kv) = energy_kv(&p.model, &x, self.lambda);
+        self.converged = false;
+        Ok((state.param(x).cost(e), Some(kv)))
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Problem<ModelProblem>,
+        mut state: ModelState,
+    ) -> std::result::Result<(ModelState, Option<KV>), argmin::core::Error> {
+        let p = problem_mut(problem)?;
+        let x = state
+            .take_param()
+            .ok_or_else(|| Error::solver(self.name(), "no parameters"))?;
+        let e_old = state.get_cost();
+        p.assembler.assemble(&p.model, &x);
+        let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
+        let mut matrix = p.assembler.matrix().to_vec();
+        if self.levenberg_marquardt && self.lambda > 0.0 {
+            for &d in &p.assembler.pattern().diag {
+                matrix[d] += self.lambda * matrix[d].abs().max(1e-12);
+            }
+        }
+        let (dx, _) = p.linear.solve(p.assembler.pattern(), &matrix, &rhs)?;
+        let mut x_new = x.clone();
+        p.assembler.add_step(&mut x_new, &dx);
+        let e_new = p.model.energy_at(&x_new);
+        let accept = !self.levenberg_marquardt || e_new <= e_old;
+        let (x_next, e_next) = if accept { (x_new, e_new) } else { (x, e_old) };
+        if self.levenberg_marquardt {
+            self.lambda = if accept {
+                self.lambda / self.lambda_factor
+            } else {
+                self.lambda * self.lambda_factor
+            };
+        }
+        if accept && (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
+            self.converged = true;
+        }
+        if !accept && self.lambda > 1e12 {
+            self.converged = true; // no descent direction left at machine precision
+        }
+        let (_, kv) = energy_kv(&p.model, &x_next, self.lambda);
+        Ok((state.param(x_next).cost(e_next), Some(kv)))
+    }
+
+    fn terminate(&mut self, _state: &ModelState) -> TerminationStatus {
+        if self.converged {
+            TerminationStatus::Terminated(TerminationReason::SolverConverged)
+        } else {
+            TerminationStatus::NotTerminated
+        }
+    }
+}
+
+/// Outcome of a nonlinear run.
+#[derive(Debug, Clone, Serialize)]
+pub struct GaussNewtonReport {
+    pub solver: String,
+    pub iterations: u64,
+    pub energy: f64,
+    pub termination: String,
+    pub symbolic_factorizations: usize,
+}
+
+/// Runs `solver` on `problem` for at most `max_iters` iterations with `log` observing every
+/// iteration, and writes the result back into the model's variables.
+pub fn minimize(
+    problem: ModelProblem,
+    solver: GaussNewton,
+    max_iters: u64,
+    log: Option<EnergyLog>,
+) -> Result<(ModelProblem, GaussNewtonReport)> {
+    let name = solver.name().to_string();
+    let x0 = problem.model.vars.values.clone();
+    let mut exec = Executor::new(problem, solver).configure(|s| s.param(x0).max_iters(max_iters));
+    if let Some(log) = log {
+        exec = exec.add_observer(log, ObserverMode::Always);
+    }
+    let result = exec
+        .run()
+        .map_err(|e| Error::solver(name.as_str(), e.to_string()))?;
+    let state = result.state();
+    let iterations = state.get_iter();
+    let energy = state.get_cost();
+    let termination = state
+        .get_termination_reason()
+        .map(|r| r.text().to_string())
+        .unwrap_or_else(|| "running".into());
+    let x = state.get_param().cloned();
+    let mut problem = result
+        .problem
+        .problem
+        .ok_or_else(|| Error::solver(name.as_str(), "problem lost by the executor"))?;
+    if let Some(x) = x {
+        problem.model.vars.values = x;
+    }
+    let report = GaussNewtonReport {
+        solver: name,
+        iterations,
+        energy,
+        termination,
+        symbolic_factorizations: problem.linear.cholesky.symbolic_factorizations,
+    };
+    Ok((problem, report))
+}

@@ -1,0 +1,11 @@
+//! Built-in terms. Each file holds one energy of the paper, named after it, with its
+//! residual, its hand-written Jacobian where the term is hot, and the equation it
+//! discretizes.
+
+pub mod harmonic;
+pub mod squared_norm;
+pub mod vector_strokes;
+
+pub use harmonic::Harmonic;
+pub use squared_norm::SquaredNorm;
+pub use vector_strokes::VectorStrokes;

@@ -1,0 +1,74 @@
+//! Squared norm of a block, sum_i |x_i|^2: the paper's E_beta (Eq. 5, on the beta block)
+//! and the foreshortening regularizer eps_f (u_z^2 + v_z^2) of Eq. 4.
+
+use crate::term::Scalar;
+use crate::term::{Residual, Term};
+use crate::variables::Block;
+
+/// One element per variable of the block, residual x.
+#[derive(Debug, Clone)]
+pub struct SquaredNorm {
+    name: String,
+    block: Block,
+}
+
+impl SquaredNorm {
+    pub fn new(name: &str, block: Block) -> Self {
+        SquaredNorm {
+            name: name.to_string(),
+            block,
+        }
+    }
+}
+
+impl Residual for SquaredNorm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn n_elements(&self) -> usize {
+        self.block.dim * self.block.n_nodes
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        out[0] = (self.block.offset + e) as u32;
+    }
+    fn eval<D: Scalar>(&self, _e: usize, x: &[D], r: &mut [D]) {
+        r[0] = x[0];
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+impl Term for SquaredNorm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn n_elements(&self) -> usize {
+        Residual::n_elements(self)
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        Residual::variables(self, e, out)
+    }
+    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
+        r[0] = x[0];
+    }
+    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        r[0] = x[0];
+        jac[0] = 1.0;
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}

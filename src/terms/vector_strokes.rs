@@ -1,0 +1,96 @@
+//! Stroke constraints in vector form (Eq. 6): E_strokes = sum_{i in S_c} w_i |u_i - (cos theta_i, sin theta_i)|^2.
+
+use crate::term::Scalar;
+use crate::term::{Residual, Term};
+use crate::variables::Block;
+
+/// One constrained pixel: its node, stroke angle theta (rad, x right, y up) and weight w_i.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StrokeConstraint {
+    pub node: u32,
+    pub theta: f64,
+    pub weight: f64,
+}
+
+/// Pulls a 2-vector block toward the stroke directions; one element per (constraint,
+/// component), residual sqrt(w_i) (u_i[c] - d_i[c]).
+#[derive(Debug, Clone)]
+pub struct VectorStrokes {
+    block: Block,
+    targets: Vec<[f64; 2]>,
+    sqrt_w: Vec<f64>,
+    nodes: Vec<u32>,
+}
+
+impl VectorStrokes {
+    /// # Panics
+    /// If the block is not 2-dimensional (a programming error).
+    pub fn new(block: Block, constraints: &[StrokeConstraint]) -> Self {
+        assert_eq!(block.dim, 2, "vector strokes act on a 2D block");
+        VectorStrokes {
+            block,
+            targets: constraints
+                .iter()
+                .map(|c| [c.theta.cos(), c.theta.sin()])
+                .collect(),
+            sqrt_w: constraints
+                .iter()
+                .map(|c| c.weight.max(0.0).sqrt())
+                .collect(),
+            nodes: constraints.iter().map(|c| c.node).collect(),
+        }
+    }
+}
+
+impl Residual for VectorStrokes {
+    fn name(&self) -> &str {
+        "strokes"
+    }
+    fn n_elements(&self) -> usize {
+        2 * self.nodes.len()
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        out[0] = self.block.index(self.nodes[e / 2], e % 2);
+    }
+    fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
+        let (k, c) = (e / 2, e % 2);
+        r[0] = (x[0] - self.targets[k][c]) * self.sqrt_w[k];
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+impl Term for VectorStrokes {
+    fn name(&self) -> &str {
+        Residual::name(self)
+    }
+    fn n_elements(&self) -> usize {
+        Residual::n_elements(self)
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        Residual::variables(self, e, out)
+    }
+    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
+        self.eval(e, x, r)
+    }
+    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        self.eval(e, x, r);
+        jac[0] = self.sqrt_w[e / 2];
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}

@@ -1,0 +1,420 @@
+//! The command line on bad input: one-line error naming the file and the problem, non-zero
+//! exit, no panic, no partial output. And the happy paths of `synth`, `harmonic`, `demo`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bendfield"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bendfield-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs and expects failure: returns stderr, checks one line, no panic, exit code 1.
+fn fails(args: &[&str]) -> String {
+    let out = bin().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "expected failure: {args:?}");
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "one error line expected: {err}");
+    err
+}
+
+fn no_outputs(dir: &Path) {
+    for f in ["u.npy", "field.png", "run.json"] {
+        assert!(
+            !dir.join(f).exists(),
+            "partial output {f} left in {}",
+            dir.display()
+        );
+    }
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            assert!(
+                !e.file_name().to_string_lossy().contains(".tmp-"),
+                "temporary file left behind"
+            );
+        }
+    }
+}
+
+/// A small scene written by `synth`: (dir with mask.png, sketch.png, gt/theta.npy).
+fn scene(name: &str) -> PathBuf {
+    let d = tmp(name);
+    let out = bin()
+        .args(["synth", "--kind", "wave", "--size", "64x48", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    d
+}
+
+fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) {
+    bendfield::io::npy::write_f32(path, shape, data).unwrap();
+}
+
+#[test]
+fn harmonic_runs_on_a_synthetic_scene() {
+    let s = scene("ok");
+    let out = s.join("out");
+    let o = bin()
+        .args(["harmonic", "--mask"])
+        .arg(s.join("mask.png"))
+        .arg("--theta")
+        .arg(s.join("gt/theta.npy"))
+        .arg("--sketch")
+        .arg(s.join("sketch.png"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let u = bendfield::io::npy::read_f32(&out.join("u.npy")).unwrap();
+    assert_eq!(u.shape, vec![48, 64, 2]);
+    let mask = bendfield::io::png::read_mask(&s.join("mask.png")).unwrap();
+    for (k, &m) in mask.inside.iter().enumerate() {
+        assert_eq!(u.data[2 * k].is_nan(), !m, "NaN exactly outside the mask");
+    }
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(record["crate_version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(record["stages"][0]["name"], "harmonic");
+    assert!(record["stages"][0]["seconds"]["total"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn corrupt_png_is_named() {
+    let d = tmp("corrupt");
+    std::fs::write(d.join("mask.png"), b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
+    write_npy_f32(&d.join("theta.npy"), &[2, 2], &[0.0; 4]);
+    let out = d.join("out");
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        d.join("mask.png").to_str().unwrap(),
+        "--theta",
+        d.join("theta.npy").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("mask.png") && err.contains("PNG"), "{err}");
+    no_outputs(&out);
+}
+
+#[test]
+fn missing_file_is_named() {
+    let d = tmp("missing");
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        d.join("nope.png").to_str().unwrap(),
+        "--theta",
+        "x.npy",
+        "--out",
+        d.join("o").to_str().unwrap(),
+    ]);
+    assert!(err.contains("nope.png"), "{err}");
+}
+
+#[test]
+fn empty_mask_is_refused() {
+    let d = tmp("empty");
+    bendfield::io::png::write_luma8(&d.join("mask.png"), 8, 8, &[0; 64]).unwrap();
+    write_npy_f32(&d.join("theta.npy"), &[8, 8], &[0.0; 64]);
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        d.join("mask.png").to_str().unwrap(),
+        "--theta",
+        d.join("theta.npy").to_str().unwrap(),
+        "--out",
+        d.join("o").to_str().unwrap(),
+    ]);
+    assert!(err.contains("mask.png") && err.contains("empty"), "{err}");
+    no_outputs(&d.join("o"));
+}
+
+#[test]
+fn theta_of_wrong_shape_dtype_or_with_infinities_is_refused() {
+    let s = scene("theta");
+    let mask = s.join("mask.png");
+    let run = |theta: &Path| {
+        fails(&[
+            "harmonic",
+            "--mask",
+            mask.to_str().unwrap(),
+            "--theta",
+            theta.to_str().unwrap(),
+            "--out",
+            s.join("o").to_str().unwrap(),
+        ])
+    };
+    write_npy_f32(&s.join("shape.npy"), &[48, 63], &vec![0.0; 48 * 63]);
+    let e = run(&s.join("shape.npy"));
+    assert!(e.contains("shape.npy") && e.contains("shape"), "{e}");
+    let mut inf = vec![f32::NAN; 48 * 64];
+    inf[100] = f32::INFINITY;
+    inf[200] = 0.5;
+    write_npy_f32(&s.join("inf.npy"), &[48, 64], &inf);
+    let e = run(&s.join("inf.npy"));
+    assert!(e.contains("inf.npy") && e.contains("infinite"), "{e}");
+    // An integer array.
+    let path = s.join("int.npy");
+    let mut bytes = Vec::new();
+    {
+        use npyz::WriterBuilder;
+        let mut w = npyz::WriteOptions::<i32>::new()
+            .default_dtype()
+            .shape(&[48, 64])
+            .writer(&mut bytes)
+            .begin_nd()
+            .unwrap();
+        w.extend(std::iter::repeat(1).take(48 * 64)).unwrap();
+        w.finish().unwrap();
+    }
+    std::fs::write(&path, bytes).unwrap();
+    let e = run(&path);
+    assert!(e.contains("int.npy") && e.contains("dtype"), "{e}");
+    std::fs::write(s.join("garbage.npy"), b"not numpy").unwrap();
+    let e = run(&s.join("garbage.npy"));
+    assert!(e.contains("garbage.npy"), "{e}");
+    no_outputs(&s.join("o"));
+}
+
+#[test]
+fn sketch_and_mask_of_different_sizes_are_refused() {
+    let s = scene("sizes");
+    bendfield::io::png::write_rgb8(&s.join("small.png"), 10, 10, &[255; 300]).unwrap();
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--theta",
+        s.join("gt/theta.npy").to_str().unwrap(),
+        "--sketch",
+        s.join("small.png").to_str().unwrap(),
+        "--out",
+        s.join("o").to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("small.png") && err.contains("10x10") && err.contains("64x48"),
+        "{err}"
+    );
+    no_outputs(&s.join("o"));
+}
+
+#[test]
+fn unwritable_output_folder_is_refused_before_computing() {
+    let s = scene("unwritable");
+    std::fs::write(s.join("a_file"), b"x").unwrap();
+    let out = s.join("a_file").join("sub");
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--theta",
+        s.join("gt/theta.npy").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("a_file"), "{err}");
+}
+
+/// CRC-32 (IEEE) for hand-made PNG chunks.
+fn crc32(data: &[u8]) -> u32 {
+    let mut c = 0xffff_ffffu32;
+    for &b in data {
+        c ^= b as u32;
+        for _ in 0..8 {
+            c = if c & 1 != 0 {
+                0xedb8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+        }
+    }
+    !c
+}
+
+fn chunk(kind: &[u8], data: &[u8]) -> Vec<u8> {
+    let mut v = (data.len() as u32).to_be_bytes().to_vec();
+    let mut body = kind.to_vec();
+    body.extend_from_slice(data);
+    v.extend_from_slice(&body);
+    v.extend_from_slice(&crc32(&body).to_be_bytes());
+    v
+}
+
+#[test]
+fn huge_image_is_refused_up_front_with_an_estimate() {
+    let d = tmp("huge");
+    // A PNG header announcing 200000 x 200000 pixels: refused from the header alone.
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut ihdr = 200_000u32.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&200_000u32.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+    png.extend(chunk(b"IHDR", &ihdr));
+    png.extend(chunk(
+        b"IDAT",
+        &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+    ));
+    png.extend(chunk(b"IEND", &[]));
+    std::fs::write(d.join("mask.png"), &png).unwrap();
+    write_npy_f32(&d.join("theta.npy"), &[2, 2], &[0.0; 4]);
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        d.join("mask.png").to_str().unwrap(),
+        "--theta",
+        d.join("theta.npy").to_str().unwrap(),
+        "--out",
+        d.join("o").to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("mask.png") && err.contains("GiB") && err.contains("200000x200000"),
+        "{err}"
+    );
+    no_outputs(&d.join("o"));
+}
+
+#[test]
+fn run_too_large_for_memory_is_refused_with_the_estimate() {
+    let s = scene("memory");
+    let out = bin()
+        .env("BENDFIELD_MAX_MEMORY", "2000000")
+        .args([
+            "harmonic",
+            "--mask",
+            s.join("mask.png").to_str().unwrap(),
+            "--theta",
+            s.join("gt/theta.npy").to_str().unwrap(),
+            "--out",
+            s.join("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        err.contains("harmonic stage") && err.contains("GiB"),
+        "{err}"
+    );
+    no_outputs(&s.join("o"));
+}
+
+#[test]
+fn theta_without_constraints_in_the_mask_is_refused() {
+    let s = scene("noconstraint");
+    write_npy_f32(&s.join("nan.npy"), &[48, 64], &vec![f32::NAN; 48 * 64]);
+    let err = fails(&[
+        "harmonic",
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--theta",
+        s.join("nan.npy").to_str().unwrap(),
+        "--out",
+        s.join("o").to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("nan.npy") && err.contains("no finite angle"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unconstrained_patch_is_reported_with_size_and_location() {
+    let d = tmp("patch");
+    // Two patches: a 6x6 square with constraints, a 3x2 island without.
+    let (w, h) = (12, 8);
+    let mut mask = vec![0u8; w * h];
+    let mut theta = vec![f32::NAN; w * h];
+    for r in 1..7 {
+        for c in 1..7 {
+            mask[r * w + c] = 255;
+            if r == 3 {
+                theta[r * w + c] = 0.2;
+            }
+        }
+    }
+    for r in 2..4 {
+        for c in 8..11 {
+            mask[r * w + c] = 255;
+        }
+    }
+    bendfield::io::png::write_luma8(&d.join("mask.png"), w, h, &mask).unwrap();
+    write_npy_f32(&d.join("theta.npy"), &[h, w], &theta);
+    let out = bin()
+        .args([
+            "harmonic",
+            "--mask",
+            d.join("mask.png").to_str().unwrap(),
+            "--theta",
+            d.join("theta.npy").to_str().unwrap(),
+            "--out",
+            d.join("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("patch of 6 pixels starting at pixel [8, 2]"),
+        "{err}"
+    );
+    let u = bendfield::io::npy::read_f32(&d.join("o/u.npy")).unwrap();
+    assert!(u.data[2 * (2 * w + 8)].is_nan() && u.data[2 * (3 * w + 3)].is_finite());
+}
+
+#[test]
+fn bad_arguments_get_usage_errors_not_panics() {
+    for args in [
+        vec!["synth", "--kind", "torus", "--out", "/tmp/x"],
+        vec!["synth", "--size", "12", "--out", "/tmp/x"],
+        vec!["harmonic"],
+    ] {
+        let out = bin().args(&args).output().unwrap();
+        assert!(!out.status.success());
+        assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    }
+    let d = tmp("small");
+    let err = fails(&["synth", "--size", "8x8", "--out", d.to_str().unwrap()]);
+    assert!(err.contains("8"), "{err}");
+}
+
+#[test]
+fn demo_writes_its_outputs_and_says_where() {
+    let d = tmp("demo");
+    let out = bin()
+        .current_dir(&d)
+        .args(["demo", "--size", "96x96"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "u.npy",
+        "field.png",
+        "run.json",
+        "scene/sketch.png",
+        "scene/gt/normals.npy",
+    ] {
+        assert!(d.join("bendfield-demo").join(f).exists(), "{f}");
+    }
+    assert!(text.contains("bendfield-demo"), "{text}");
+}

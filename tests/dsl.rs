@@ -1,0 +1,429 @@
+//! The DSL: assembler against finite differences, J^T W J properties, one-step linear
+//! solves, autodiff against hand Jacobians, symbolic reuse, determinism across threads.
+
+use bendfield::assembler::Assembler;
+use bendfield::domain::{Mask, PixelGraph};
+use bendfield::model::Model;
+use bendfield::solvers::gauss_newton::minimize;
+use bendfield::solvers::{EnergyLog, GaussNewton, LinearMethod, LinearSolver, ModelProblem};
+use bendfield::stencil::Stencils;
+use bendfield::term::{check_jacobian, Residual, Scalar};
+use bendfield::terms::vector_strokes::StrokeConstraint;
+use bendfield::terms::{Harmonic, SquaredNorm, VectorStrokes};
+use bendfield::variables::{Block, Variables};
+
+/// A deterministic pseudo-random sequence (tests need no RNG crate).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
+    }
+}
+
+/// A nonlinear test term over forward cells: r = (u_right . u_up) - sin(u_i[0]) * u_i[1].
+struct CellCoupling {
+    cells: Stencils,
+    u: Block,
+}
+impl Residual for CellCoupling {
+    fn name(&self) -> &str {
+        "coupling"
+    }
+    fn n_elements(&self) -> usize {
+        self.cells.len()
+    }
+    fn arity(&self) -> usize {
+        6
+    }
+    fn n_residuals(&self) -> usize {
+        2
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        for (k, &n) in self.cells.element(e).iter().enumerate() {
+            out[2 * k] = self.u.index(n, 0);
+            out[2 * k + 1] = self.u.index(n, 1);
+        }
+    }
+    fn eval<D: Scalar>(&self, _e: usize, x: &[D], r: &mut [D]) {
+        r[0] = x[2] * x[4] + x[3] * x[5] - x[0].sin() * x[1];
+        r[1] = (x[0] - x[2]) * (x[0] - x[2]) * 0.5 + x[5];
+    }
+}
+
+fn blob_mask() -> Mask {
+    Mask::from_ascii(
+        "
+.#####..
+#######.
+########
+.######.
+..###...",
+    )
+}
+
+fn nonlinear_model(rng: &mut Lcg) -> Model {
+    let graph = PixelGraph::new(&blob_mask());
+    let mut vars = Variables::new(graph.n_nodes());
+    let u = vars.add_block("u", 2);
+    vars.values
+        .iter_mut()
+        .for_each(|v| *v = rng.range(-1.0, 1.0));
+    let constraints: Vec<StrokeConstraint> = (0..graph.n_nodes() as u32)
+        .step_by(3)
+        .map(|n| StrokeConstraint {
+            node: n,
+            theta: n as f64 * 0.3,
+            weight: 0.5 + 0.1 * n as f64,
+        })
+        .collect();
+    let mut model = Model::new(vars);
+    model.add_term(1.0, Harmonic::new(&graph, u));
+    model.add_term(0.7, VectorStrokes::new(u, &constraints));
+    model.add_residual(
+        0.3,
+        CellCoupling {
+            cells: Stencils::forward_cells(&graph),
+            u,
+        },
+    );
+    model
+}
+
+#[test]
+fn gradient_and_gauss_newton_matrix_match_finite_differences() {
+    let mut rng = Lcg(7);
+    for _trial in 0..3 {
+        let model = nonlinear_model(&mut rng);
+        let x = model.vars.values.clone();
+        let mut asm = Assembler::new(&model);
+        asm.assemble(&model, &x);
+        let n = asm.n_free();
+        // grad E = 2 J^T W r.
+        let h = 1e-6;
+        for k in 0..n {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[k] += h;
+            xm[k] -= h;
+            let fd = (model.energy_at(&xp) - model.energy_at(&xm)) / (2.0 * h);
+            let g = 2.0 * asm.gradient()[k];
+            assert!(
+                (fd - g).abs() < 1e-6 * (1.0 + g.abs()),
+                "grad[{k}]: fd {fd} vs {g}"
+            );
+        }
+        // J^T W J: the Jacobian of the gradient of the residual model linearized at x equals
+        // the FD Jacobian of J^T W r only for linear terms; check J^T W J via
+        // sum_k w |J_k v|^2 = v^T (J^T W J) v with J v from finite differences of residuals.
+        let dense = asm.pattern().to_dense(asm.matrix());
+        for _ in 0..5 {
+            let v: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+            let quad: f64 = (0..n)
+                .map(|i| (0..n).map(|j| v[i] * dense[i][j] * v[j]).sum::<f64>())
+                .sum();
+            // Directional FD of each residual: E(x + t v) - ... use the Gauss-Newton model:
+            // q(t) = sum w |r + t J v|^2, whose second derivative is 2 v^T J^T W J v.
+            let t = 1e-5;
+            let rs = |xx: &[f64]| -> Vec<f64> { residual_vector(&model, xx) };
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            for i in 0..n {
+                xp[i] += t * v[i];
+                xm[i] -= t * v[i];
+            }
+            let (rp, rm) = (rs(&xp), rs(&xm));
+            let weights = residual_weights(&model);
+            let jv2: f64 = rp
+                .iter()
+                .zip(&rm)
+                .zip(&weights)
+                .map(|((a, b), w)| w * ((a - b) / (2.0 * t)).powi(2))
+                .sum();
+            assert!(
+                (jv2 - quad).abs() < 1e-5 * (1.0 + quad.abs()),
+                "v^T JtWJ v: fd {jv2} vs {quad}"
+            );
+        }
+    }
+}
+
+/// All residuals of all terms, in order (for finite differences).
+fn residual_vector(model: &Model, x: &[f64]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for wt in model.terms() {
+        let t = wt.term.as_ref();
+        let (a, m) = (t.arity(), t.n_residuals());
+        let mut vars = vec![0u32; a];
+        let mut r = vec![0.0; m];
+        for e in 0..t.n_elements() {
+            t.variables(e, &mut vars);
+            let xl: Vec<f64> = vars.iter().map(|&v| x[v as usize]).collect();
+            t.residuals(e, &xl, &mut r);
+            out.extend_from_slice(&r);
+        }
+    }
+    out
+}
+
+fn residual_weights(model: &Model) -> Vec<f64> {
+    model
+        .terms()
+        .iter()
+        .flat_map(|wt| {
+            std::iter::repeat(wt.weight).take(wt.term.n_elements() * wt.term.n_residuals())
+        })
+        .collect()
+}
+
+#[test]
+fn gauss_newton_matrix_is_symmetric_positive_semidefinite() {
+    let mut rng = Lcg(11);
+    let model = nonlinear_model(&mut rng);
+    let mut asm = Assembler::new(&model);
+    asm.assemble(&model, &model.vars.values.clone());
+    let a = asm.pattern().to_dense(asm.matrix());
+    let n = a.len();
+    for i in 0..n {
+        for j in 0..n {
+            assert_eq!(a[i][j], a[j][i], "asymmetric at ({i},{j})");
+        }
+    }
+    for _ in 0..200 {
+        let v: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+        let q: f64 = (0..n)
+            .map(|i| (0..n).map(|j| v[i] * a[i][j] * v[j]).sum::<f64>())
+            .sum();
+        assert!(q >= -1e-10, "v^T A v = {q}");
+    }
+}
+
+/// Dense normal equations by Gaussian elimination with partial pivoting.
+fn dense_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            for k in c..n {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        x[r] = (b[r] - (r + 1..n).map(|k| a[r][k] * x[k]).sum::<f64>()) / a[r][r];
+    }
+    x
+}
+
+fn linear_model(rng: &mut Lcg) -> (Model, PixelGraph) {
+    let graph = PixelGraph::new(&blob_mask());
+    let mut vars = Variables::new(graph.n_nodes());
+    let u = vars.add_block("u", 2);
+    vars.values
+        .iter_mut()
+        .for_each(|v| *v = rng.range(-2.0, 2.0));
+    let constraints: Vec<StrokeConstraint> = (0..graph.n_nodes() as u32)
+        .step_by(4)
+        .map(|n| StrokeConstraint {
+            node: n,
+            theta: rng.range(0.0, 3.0),
+            weight: rng.range(0.2, 1.0),
+        })
+        .collect();
+    let mut model = Model::new(vars);
+    model.add_term(1.0, Harmonic::new(&graph, u));
+    model.add_term(0.5, VectorStrokes::new(u, &constraints));
+    model.add_term(1e-3, SquaredNorm::new("tikhonov", u));
+    (model, graph)
+}
+
+#[test]
+fn linear_model_solved_in_one_step_equals_normal_equations() {
+    let mut rng = Lcg(3);
+    let (mut model, _) = linear_model(&mut rng);
+    let x0 = model.vars.values.clone();
+    // Normal equations at x0, solved densely: x* = x0 - A^{-1} J^T W r(x0).
+    let mut asm = Assembler::new(&model);
+    asm.assemble(&model, &x0);
+    let a = asm.pattern().to_dense(asm.matrix());
+    let b: Vec<f64> = asm.gradient().iter().map(|g| -g).collect();
+    let dx = dense_solve(a, b);
+    let expected: Vec<f64> = x0.iter().zip(&dx).map(|(x, d)| x + d).collect();
+    let mut solver = LinearSolver::new(LinearMethod::Cholesky);
+    let mut asm2 = Assembler::new(&model);
+    solver.minimize_linear(&mut model, &mut asm2).unwrap();
+    for (got, want) in model.vars.values.iter().zip(&expected) {
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+    // At the optimum the gradient vanishes.
+    let x = model.vars.values.clone();
+    asm2.assemble(&model, &x);
+    let gmax = asm2.gradient().iter().fold(0.0f64, |m, g| m.max(g.abs()));
+    assert!(gmax < 1e-9, "gradient at optimum {gmax}");
+    // PCG reaches the same point.
+    let (mut model_pcg, _) = linear_model(&mut Lcg(3));
+    let mut asm3 = Assembler::new(&model_pcg);
+    LinearSolver::new(LinearMethod::Pcg {
+        tol: 1e-12,
+        max_iters: 1000,
+    })
+    .minimize_linear(&mut model_pcg, &mut asm3)
+    .unwrap();
+    for (got, want) in model_pcg.vars.values.iter().zip(&expected) {
+        assert!((got - want).abs() < 1e-7, "pcg {got} vs {want}");
+    }
+}
+
+#[test]
+fn hand_jacobians_match_autodiff() {
+    let mut rng = Lcg(5);
+    let graph = PixelGraph::new(&blob_mask());
+    let mut vars = Variables::new(graph.n_nodes());
+    let u = vars.add_block("u", 2);
+    let x: Vec<f64> = (0..vars.len()).map(|_| rng.range(-1.0, 1.0)).collect();
+    let h = Harmonic::new(&graph, u);
+    assert_eq!(check_jacobian(&h, &h, &x), 0.0);
+    let c: Vec<StrokeConstraint> = (0..5)
+        .map(|n| StrokeConstraint {
+            node: n,
+            theta: 0.4 * n as f64,
+            weight: 0.3,
+        })
+        .collect();
+    let s = VectorStrokes::new(u, &c);
+    assert!(check_jacobian(&s, &s, &x) < 1e-15);
+    let q = SquaredNorm::new("beta", u);
+    assert_eq!(check_jacobian(&q, &q, &x), 0.0);
+}
+
+#[test]
+fn symbolic_factorization_is_computed_once_per_pattern() {
+    let mut rng = Lcg(9);
+    let model = nonlinear_model(&mut rng);
+    let problem = ModelProblem::new(model, LinearMethod::Cholesky);
+    let log = EnergyLog::new(
+        problem
+            .model
+            .terms()
+            .iter()
+            .map(|t| t.term.name().to_string())
+            .collect(),
+    );
+    let (problem, report) =
+        minimize(problem, GaussNewton::default(), 30, Some(log.clone())).unwrap();
+    assert!(report.iterations >= 2, "{report:?}");
+    assert_eq!(problem.linear.cholesky.symbolic_factorizations, 1);
+    assert_eq!(
+        problem.linear.cholesky.numeric_factorizations as u64,
+        report.iterations
+    );
+    assert_eq!(problem.assembler.stats().pattern_builds, 1);
+    // Linear terms are filled once although the matrix is refilled every iteration.
+    assert_eq!(problem.assembler.stats().linear_fills, 1);
+    // The observer logged energies per term, and they never increase (LM accepts descent only).
+    let records = log.snapshot();
+    assert_eq!(records.len() as u64, report.iterations + 1);
+    for w in records.windows(2) {
+        assert!(
+            w[1].total <= w[0].total + 1e-12,
+            "{} -> {}",
+            w[0].total,
+            w[1].total
+        );
+        let sum: f64 = w[1].terms.iter().map(|t| t.1).sum();
+        assert!((sum - w[1].total).abs() < 1e-9 * (1.0 + sum.abs()));
+    }
+    assert!(records.last().unwrap().total < records[0].total);
+}
+
+#[test]
+fn gauss_newton_on_a_linear_model_converges_in_one_step() {
+    let (model, _) = linear_model(&mut Lcg(21));
+    let problem = ModelProblem::new(model, LinearMethod::Cholesky);
+    let (problem, _) = minimize(problem, GaussNewton::gauss_newton(), 3, None).unwrap();
+    let e1 = problem.model.energy_at(&problem.model.vars.values);
+    let (mut lin, _) = linear_model(&mut Lcg(21));
+    let mut asm = Assembler::new(&lin);
+    LinearSolver::new(LinearMethod::Cholesky)
+        .minimize_linear(&mut lin, &mut asm)
+        .unwrap();
+    let e2 = lin.energy_at(&lin.vars.values);
+    assert!((e1 - e2).abs() <= 1e-12 * e2.abs().max(1.0), "{e1} vs {e2}");
+}
+
+#[test]
+fn fixed_variables_are_not_unknowns() {
+    let (mut model, graph) = linear_model(&mut Lcg(4));
+    let u = model.vars.block("u").unwrap();
+    model.vars.set_fixed(u.index(0, 0), true);
+    model.vars.values[u.index(0, 0) as usize] = 42.0;
+    let mut asm = Assembler::new(&model);
+    assert_eq!(asm.n_free(), 2 * graph.n_nodes() - 1);
+    LinearSolver::new(LinearMethod::Cholesky)
+        .minimize_linear(&mut model, &mut asm)
+        .unwrap();
+    assert_eq!(model.vars.values[u.index(0, 0) as usize], 42.0);
+}
+
+#[test]
+fn assembly_is_bitwise_identical_across_thread_counts() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            // Large enough for several reduction chunks.
+            let graph = PixelGraph::new(&Mask::full(120, 90));
+            let mut vars = Variables::new(graph.n_nodes());
+            let u = vars.add_block("u", 2);
+            let mut rng = Lcg(1);
+            vars.values
+                .iter_mut()
+                .for_each(|v| *v = rng.range(-1.0, 1.0));
+            let mut model = Model::new(vars);
+            model.add_term(1.0, Harmonic::new(&graph, u));
+            model.add_residual(
+                0.2,
+                CellCoupling {
+                    cells: Stencils::forward_cells(&graph),
+                    u,
+                },
+            );
+            let x = model.vars.values.clone();
+            let mut asm = Assembler::new(&model);
+            asm.assemble(&model, &x);
+            (
+                asm.matrix().to_vec(),
+                asm.gradient().to_vec(),
+                model.energy_at(&x),
+            )
+        })
+    };
+    let (a1, g1, e1) = run(1);
+    let (a2, g2, e2) = run(2);
+    let (a3, g3, e3) = run(3);
+    assert!(a1
+        .iter()
+        .zip(&a2)
+        .chain(a1.iter().zip(&a3))
+        .all(|(p, q)| p.to_bits() == q.to_bits()));
+    assert!(g1
+        .iter()
+        .zip(&g2)
+        .chain(g1.iter().zip(&g3))
+        .all(|(p, q)| p.to_bits() == q.to_bits()));
+    assert_eq!(e1.to_bits(), e2.to_bits());
+    assert_eq!(e1.to_bits(), e3.to_bits());
+}
