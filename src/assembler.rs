@@ -323,6 +323,12 @@ impl Assembler {
         let key = self.linear_key(model, x);
         let linear_valid = self.linear.as_ref().is_some_and(|c| c.key == key);
         for (plan, wt) in self.plans.iter().zip(model.terms()) {
+            assert_eq!(
+                wt.term.n_elements() * plan.arity,
+                plan.free_vars.len(),
+                "term {} changed its elements; rebuild the assembler",
+                wt.term.name()
+            );
             if plan.linear && linear_valid {
                 continue;
             }
@@ -407,7 +413,8 @@ impl Assembler {
     }
 
     fn linear_key(&self, model: &Model, x: &[f64]) -> Vec<f64> {
-        let mut key: Vec<f64> = model.terms().iter().map(|t| t.weight).collect();
+        let mut key: Vec<f64> = vec![model.revision() as f64];
+        key.extend(model.terms().iter().map(|t| t.weight));
         key.extend(
             self.free_of_var
                 .iter()

@@ -30,6 +30,8 @@ pub struct Model {
     pub vars: Variables,
     terms: Vec<WeightedTerm>,
     constraints: Vec<Box<dyn Term>>,
+    /// Bumped whenever a term's data is replaced, so assemblers drop cached linear parts.
+    revision: u64,
 }
 
 impl Model {
@@ -38,6 +40,7 @@ impl Model {
             vars,
             terms: Vec::new(),
             constraints: Vec::new(),
+            revision: 0,
         }
     }
 
@@ -60,6 +63,18 @@ impl Model {
     /// Adds equality constraints c_e(x_e) = 0, one per residual of `constraint`.
     pub fn add_constraint(&mut self, constraint: impl Term + 'static) {
         self.constraints.push(Box::new(constraint));
+    }
+
+    /// Replaces the data of a term (same elements and variables, new values, e.g. new
+    /// transition functions); assemblers built for this model stay valid.
+    pub fn replace_term(&mut self, id: TermId, term: impl Term + 'static) {
+        self.terms[id.0].term = Box::new(term);
+        self.revision += 1;
+    }
+
+    /// Changes whenever [`Self::replace_term`] is called.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     pub fn set_weight(&mut self, id: TermId, weight: f64) {

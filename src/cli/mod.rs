@@ -3,6 +3,7 @@
 
 mod demo;
 mod harmonic;
+mod run;
 mod synth;
 
 use bendfield::Result;
@@ -26,6 +27,9 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Write a synthetic ground-truth scene (sketch, mask, hints, exact normals and directions).
     Synth(synth::SynthArgs),
+    /// Sketch + mask to a cross field: stroke analysis and the greedy mixed-integer
+    /// harmonic cross field (Eq. 5); writes u.npy, v.npy, hatching.png, run.json.
+    Run(run::RunArgs),
     /// Harmonic vector-field baseline: minimize E_h + w E_strokes from given stroke angles.
     Harmonic(harmonic::HarmonicArgs),
 }
@@ -38,6 +42,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Harmonic(a) => harmonic::run(a),
+        Command::Run(a) => run::run(a),
     }
 }
 

@@ -69,6 +69,7 @@ pub fn harmonic_vector_field(
         solver: match params.linear {
             LinearMethod::Cholesky => "cholesky".into(),
             LinearMethod::Pcg { .. } => "pcg".into(),
+            LinearMethod::AmgPcg { .. } => "amg_pcg".into(),
         },
         unknowns: assembler.n_free(),
         energy_before,

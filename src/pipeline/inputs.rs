@@ -136,3 +136,37 @@ pub fn pixels_of_unconstrained(graph: &PixelGraph, constrained: &[u32]) -> Vec<b
     }
     out
 }
+
+/// One user hint: at `pixel` the surface normal's image-plane part points toward `lean`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hint {
+    pub pixel: [i64; 2],
+    pub lean: [f64; 2],
+}
+
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HintsFile {
+    hints: Vec<Hint>,
+}
+
+/// Reads `hints.json` and refuses malformed files, hints outside the image or the mask,
+/// and lean vectors that are zero or not finite.
+pub fn load_hints(path: &Path, mask: &Mask) -> Result<Vec<Hint>> {
+    let file: HintsFile = io::json::read_json(path)?;
+    for (k, h) in file.hints.iter().enumerate() {
+        let [c, r] = h.pixel;
+        if c < 0 || r < 0 || c as usize >= mask.width || r as usize >= mask.height {
+            return Err(Error::bad_file(path, format!("hint {k}: pixel [{c}, {r}] is outside the {}x{} image", mask.width, mask.height)));
+        }
+        if !mask.get(c as usize, r as usize) {
+            return Err(Error::bad_file(path, format!("hint {k}: pixel [{c}, {r}] is outside the mask")));
+        }
+        let n = h.lean[0].hypot(h.lean[1]);
+        if !n.is_finite() || n == 0.0 {
+            return Err(Error::bad_file(path, format!("hint {k}: lean {:?} must be a finite nonzero vector", h.lean)));
+        }
+    }
+    Ok(file.hints)
+}

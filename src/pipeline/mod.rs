@@ -1,9 +1,11 @@
 //! Pipelines: the only layer (with the CLI) that touches files and names parameters. Each
 //! stage builds a model from terms, hands it to a solver and records what happened.
 
+pub mod cross_field;
 pub mod harmonic_baseline;
 pub mod inputs;
 pub mod record;
+pub mod run;
 
 pub use harmonic_baseline::{harmonic_vector_field, HarmonicBaseline, HarmonicParams};
 pub use record::{RunRecord, StageRecord};

@@ -29,6 +29,8 @@ pub struct RunRecord {
     pub constrained_pixels: usize,
     pub stages: Vec<StageRecord>,
     pub outputs: Vec<String>,
+    /// Singularities of the final cross field (cells with a nonzero loop sum of p_ij).
+    pub singularities: Vec<crate::cross::singularities::Singularity>,
     /// Problems that did not stop the run (e.g. patches left out for lack of constraints).
     pub warnings: Vec<String>,
     pub threads: usize,

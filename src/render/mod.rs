@@ -1,3 +1,5 @@
 //! Pictures of fields for people: glyphs over the sketch.
 
 pub mod glyphs;
+pub mod hatching;
+pub mod shading;

@@ -1,7 +1,7 @@
 //! Linear least squares: one Gauss-Newton step, exact for models whose residuals are
 //! affine. The linear system is solved by sparse Cholesky or by warm-started PCG.
 
-use super::{Pcg, PcgReport, SparseCholesky};
+use super::{Amg, AmgParams, Pcg, PcgReport, SparseCholesky};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
 use crate::model::Model;
@@ -17,6 +17,21 @@ pub enum LinearMethod {
     Cholesky,
     /// Jacobi-preconditioned CG from the current point.
     Pcg { tol: f64, max_iters: usize },
+    /// CG preconditioned by one smoothed-aggregation AMG V-cycle ([`super::amg`]), from
+    /// the current point. The hierarchy is reused while pattern and values are unchanged
+    /// and rebuilt otherwise (`factor_seconds` is its setup time, 0 when reused).
+    AmgPcg { tol: f64, max_iters: usize },
+}
+
+impl LinearMethod {
+    /// Short name for reports: "cholesky", "pcg" or "amg_pcg".
+    pub fn name(&self) -> &'static str {
+        match self {
+            LinearMethod::Cholesky => "cholesky",
+            LinearMethod::Pcg { .. } => "pcg",
+            LinearMethod::AmgPcg { .. } => "amg_pcg",
+        }
+    }
 }
 
 impl Default for LinearMethod {
@@ -41,6 +56,10 @@ pub struct LinearSolveReport {
 pub struct LinearSolver {
     pub method: LinearMethod,
     pub cholesky: SparseCholesky,
+    /// The AMG hierarchy of the last [`LinearMethod::AmgPcg`] solve.
+    pub amg: Option<Amg>,
+    /// Number of AMG hierarchies built (one per new pattern or new values).
+    pub amg_setups: usize,
     last_step: Vec<f64>,
 }
 
@@ -52,7 +71,7 @@ impl LinearSolver {
         }
     }
 
-    /// Solves A dx = rhs. PCG starts from the previous step when sizes match.
+    /// Solves A dx = rhs. PCG and AMG-PCG start from the previous step when sizes match.
     pub fn solve(
         &mut self,
         pattern: &Pattern,
@@ -77,11 +96,7 @@ impl LinearSolver {
             }
             LinearMethod::Pcg { tol, max_iters } => {
                 let t = Instant::now();
-                let mut x = if self.last_step.len() == rhs.len() {
-                    self.last_step.clone()
-                } else {
-                    vec![0.0; rhs.len()]
-                };
+                let mut x = self.warm_start(rhs.len());
                 let r = Pcg { tol, max_iters }.solve(pattern, values, rhs, &mut x);
                 report.solve_seconds = t.elapsed().as_secs_f64();
                 report.pcg = Some(r);
@@ -90,9 +105,33 @@ impl LinearSolver {
                 }
                 x
             }
+            LinearMethod::AmgPcg { tol, max_iters } => {
+                let t = Instant::now();
+                if !self.amg.as_ref().is_some_and(|a| a.is_built_for(pattern, values)) {
+                    self.amg = None; // free the old hierarchy before building the new one
+                    self.amg = Some(Amg::new(pattern, values, &AmgParams::default())?);
+                    self.amg_setups += 1;
+                    report.factor_seconds = t.elapsed().as_secs_f64();
+                }
+                let t = Instant::now();
+                let mut x = self.warm_start(rhs.len());
+                let amg = self.amg.as_mut().expect("built above");
+                let r = amg.solve(&Pcg { tol, max_iters }, pattern, values, rhs, &mut x);
+                report.solve_seconds = t.elapsed().as_secs_f64();
+                report.pcg = Some(r);
+                if !r.relative_residual.is_finite() {
+                    return Err(Error::solver("amg_pcg", "residual is not finite"));
+                }
+                x
+            }
         };
         self.last_step.clone_from(&dx);
         Ok((dx, report))
+    }
+
+    /// The previous step when its size matches (warm start), else zero.
+    fn warm_start(&self, n: usize) -> Vec<f64> {
+        if self.last_step.len() == n { self.last_step.clone() } else { vec![0.0; n] }
     }
 
     /// Minimizes a model with affine residuals in one step from its current values:

@@ -1,13 +1,16 @@
 //! Solvers. They know models and linear algebra, never images, files or the CLI.
 
+pub mod amg;
 pub mod cholesky;
 pub mod gauss_newton;
 pub mod linear;
 pub mod observer;
 pub mod pcg;
 
+pub use amg::{Amg, AmgParams, AmgStats};
 pub use cholesky::SparseCholesky;
 pub use gauss_newton::{GaussNewton, GaussNewtonReport, ModelProblem};
 pub use linear::{LinearMethod, LinearSolveReport, LinearSolver};
 pub use observer::{EnergyLog, IterationRecord};
-pub use pcg::{Pcg, PcgReport};
+pub use pcg::{Jacobi, Pcg, PcgReport, Preconditioner};
+pub mod greedy_miq;

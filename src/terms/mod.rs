@@ -2,10 +2,14 @@
 //! residual, its hand-written Jacobian where the term is hot, and the equation it
 //! discretizes.
 
+pub mod angle_strokes;
+pub mod cross_smooth;
 pub mod harmonic;
 pub mod squared_norm;
 pub mod vector_strokes;
 
+pub use angle_strokes::AngleStrokes;
+pub use cross_smooth::CrossSmooth;
 pub use harmonic::Harmonic;
 pub use squared_norm::SquaredNorm;
 pub use vector_strokes::VectorStrokes;

@@ -1,0 +1,287 @@
+//! `bendfield run`: the pipeline of the paper's Algorithm (Sec. 5.4) as far as it is
+//! implemented: (1) stroke constraints (Sec. 4), (2i) the unit-length harmonic cross field
+//! (Eq. 5). Later stages (2ii bend2d, 3 bend3d) extend this file.
+
+use crate::cross::singularities::Singularity;
+use crate::domain::{Lattice, Mask, PixelGraph, NONE};
+use crate::error::{Error, Result};
+use crate::io::png::{GrayImage, RgbImage};
+use crate::pipeline::{cross_field, inputs, RunRecord};
+use crate::progress::StageProgress;
+use crate::render::hatching::{self, HatchingStyle, SingularityMark};
+use crate::sketch::{self, StrokeParams};
+use crate::solvers::greedy_miq::GreedyParams;
+use crate::terms::vector_strokes::StrokeConstraint;
+use crate::{io, memory};
+use serde::Serialize;
+use std::collections::VecDeque;
+use std::path::Path;
+
+/// The presets of Sec. 9: sigma_s of the bilateral filter and w_strokes of the 2D
+/// BendField stage (Eq. 6); Eq. 5 keeps w_strokes = 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// Clean curves (CrossShade comparison, ground-truth scenes): 3 / 0.1.
+    Clean,
+    /// Most sketches: 13 / 0.25.
+    Default,
+    /// Very sketchy drawings (Figs. 3, 17): 23 / 0.25.
+    Sketchy,
+}
+
+impl Preset {
+    pub fn sigma_s(self) -> f64 {
+        match self {
+            Preset::Clean => 3.0,
+            Preset::Default => 13.0,
+            Preset::Sketchy => 23.0,
+        }
+    }
+    pub fn w_strokes_bend2d(self) -> f64 {
+        match self {
+            Preset::Clean => 0.1,
+            Preset::Default | Preset::Sketchy => 0.25,
+        }
+    }
+}
+
+/// The last stage to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// Stroke constraints and the harmonic cross field of Eq. 5.
+    Harmonic,
+}
+
+/// Everything a run needs besides its inputs.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunParams {
+    pub preset: Preset,
+    pub strokes: StrokeParams,
+    pub harmonic: GreedyParams,
+    /// w_strokes of Eq. 6 (used by the bend2d stage).
+    pub bend2d_w_strokes: f64,
+    pub stop_after: Stage,
+}
+
+impl RunParams {
+    pub fn from_preset(preset: Preset) -> Self {
+        RunParams {
+            preset,
+            strokes: StrokeParams::with_sigma_s(preset.sigma_s()),
+            harmonic: GreedyParams::default(),
+            bend2d_w_strokes: preset.w_strokes_bend2d(),
+            stop_after: Stage::Harmonic,
+        }
+    }
+
+    /// The keys `--set` understands, with what they set.
+    pub const KEYS: &'static [(&'static str, &'static str)] = &[
+        ("strokes.sigma_s", "spatial sigma of the bilateral tensor filter, px (Sec. 4)"),
+        ("strokes.sigma_r", "range sigma of the bilateral tensor filter (Sec. 4)"),
+        ("strokes.sigma_blur", "pre-blur of the sketch, px (Sec. 8)"),
+        ("strokes.threshold", "darkness threshold of stroke pixels, (0, 1] (Sec. 8)"),
+        ("harmonic.w_strokes", "w_strokes of Eq. 5"),
+        ("harmonic.w_beta", "w_beta of Eq. 5"),
+        ("harmonic.local_max_updates", "node updates of the local Gauss-Seidel per activation"),
+        ("harmonic.local_tol", "local Gauss-Seidel propagation tolerance, rad"),
+        ("harmonic.dipole_radius", "singularity pairs closer than this (cells) are tried for cancellation"),
+        ("bend2d.w_strokes", "w_strokes of Eq. 6 (2D BendField stage)"),
+    ];
+
+    /// Applies one `KEY=VALUE` override.
+    pub fn set(&mut self, assignment: &str) -> Result<()> {
+        let (key, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| Error::input(format!("--set {assignment:?}: expected KEY=VALUE")))?;
+        let (key, value) = (key.trim(), value.trim());
+        let num: f64 = value
+            .parse()
+            .map_err(|_| Error::input(format!("--set {key}={value}: {value:?} is not a number")))?;
+        if !num.is_finite() || num < 0.0 {
+            return Err(Error::input(format!("--set {key}={value}: must be a finite non-negative number")));
+        }
+        let as_count = || -> Result<usize> {
+            if num.fract() != 0.0 {
+                return Err(Error::input(format!("--set {key}={value}: must be a whole number")));
+            }
+            Ok(num as usize)
+        };
+        match key {
+            "strokes.sigma_s" => self.strokes.sigma_s = num,
+            "strokes.sigma_r" => self.strokes.sigma_r = num,
+            "strokes.sigma_blur" => self.strokes.sigma_blur = num,
+            "strokes.threshold" => self.strokes.darkness_threshold = num,
+            "harmonic.w_strokes" => self.harmonic.w_strokes = num,
+            "harmonic.w_beta" => self.harmonic.w_beta = num,
+            "harmonic.local_max_updates" => self.harmonic.local_max_updates = as_count()?,
+            "harmonic.local_tol" => self.harmonic.local_tol = num,
+            "harmonic.dipole_radius" => self.harmonic.dipole_radius = as_count()?,
+            "bend2d.w_strokes" => self.bend2d_w_strokes = num,
+            _ => {
+                let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
+                return Err(Error::input(format!("--set {key}: unknown key (known: {})", keys.join(", "))));
+            }
+        }
+        if self.harmonic.w_strokes <= 0.0 {
+            return Err(Error::input("harmonic.w_strokes must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// The inputs of one (sketch, mask) layer.
+pub struct RunInputs {
+    pub sketch: RgbImage,
+    pub mask: Mask,
+    pub discontinuities: Option<GrayImage>,
+    /// Ground-truth stroke angles replacing the estimate (weight 1 wherever finite).
+    pub theta: Option<Vec<f64>>,
+}
+
+/// Bytes a run needs per masked pixel (stroke analysis buffers, graph, greedy state, the
+/// angle system with its Cholesky factor, outputs), doubled for headroom.
+pub const RUN_BYTES_PER_PIXEL: u64 = 4_000;
+
+/// Runs the pipeline on one layer and writes its outputs into `out` (an existing,
+/// writable folder). Returns the run record (also written as `run.json`).
+pub fn run(inputs: &RunInputs, params: &RunParams, out: &Path, mut record: RunRecord) -> Result<RunRecord> {
+    let (w, h) = (inputs.mask.width, inputs.mask.height);
+    if (inputs.sketch.width, inputs.sketch.height) != (w, h) {
+        return Err(Error::input(format!(
+            "the sketch is {}x{} but the mask is {w}x{h}; they must have the same size",
+            inputs.sketch.width, inputs.sketch.height
+        )));
+    }
+    memory::check(&format!("run on {} masked pixels", inputs.mask.count()), inputs.mask.count() as u64 * RUN_BYTES_PER_PIXEL)?;
+    record.image_size = [w, h];
+    record.parameters.insert("params".into(), serde_json::to_value(params).unwrap_or_default());
+    // (1) Stroke constraints.
+    let t = std::time::Instant::now();
+    let progress = StageProgress::start("stroke analysis");
+    let analysis = sketch::analyze(&inputs.sketch, &inputs.mask, inputs.discontinuities.as_ref(), &params.strokes)?;
+    let strokes_s = t.elapsed().as_secs_f64();
+    progress.done(&format!("stroke analysis: {} constrained pixels, {strokes_s:.2} s", analysis.constrained_pixels));
+    let (theta, weight): (Vec<f64>, Vec<f64>) = match &inputs.theta {
+        Some(th) => (th.clone(), th.iter().map(|v| if v.is_finite() { 1.0 } else { f64::NAN }).collect()),
+        None => (analysis.theta.clone(), analysis.weight.clone()),
+    };
+    // The graph: masked pixels minus discontinuity strokes, minus patches without strokes.
+    let full = PixelGraph::build(&inputs.mask, Some(&analysis.discontinuity), Lattice::default());
+    let constrained: Vec<u32> = nodes_with_theta(&full, &theta);
+    let dropped = inputs::unconstrained_patches(&full, &constrained)?;
+    let mut excluded = analysis.discontinuity.clone();
+    if !dropped.is_empty() {
+        for p in &dropped {
+            eprintln!("warning: {p}");
+            record.warnings.push(p.to_string());
+        }
+        for (k, &f) in inputs::pixels_of_unconstrained(&full, &constrained).iter().enumerate() {
+            excluded[k] |= f;
+        }
+    }
+    let mut graph = PixelGraph::build(&inputs.mask, Some(&excluded), Lattice::default());
+    let constraints = constraints_at(&graph, &theta, &weight);
+    record.masked_pixels = inputs.mask.count();
+    record.constrained_pixels = constraints.len();
+    // (2i) Harmonic cross field.
+    let progress = StageProgress::start("harmonic cross field (greedy mixed-integer)");
+    let field = cross_field::harmonic_cross_field(&mut graph, &constraints, &params.harmonic)?;
+    progress.done(&format!(
+        "harmonic: {} singularities, {:.2} s",
+        field.singularities.len(),
+        field.report.seconds.get("total").copied().unwrap_or(0.0)
+    ));
+    let mut stage = field.record.clone();
+    stage.seconds.insert("stroke_analysis".into(), strokes_s);
+    record.stages.push(stage);
+    record.parameters.insert("harmonic_report".into(), serde_json::to_value(&field.report).unwrap_or_default());
+    record.singularities = field.singularities.clone();
+    write_outputs(inputs, &analysis, &graph, &field.u, &field.v, &field.singularities, out, &mut record)?;
+    Ok(record)
+}
+
+fn nodes_with_theta(graph: &PixelGraph, theta: &[f64]) -> Vec<u32> {
+    (0..graph.n_nodes() as u32)
+        .filter(|&n| {
+            let [c, r] = graph.pixel(n);
+            theta[r as usize * graph.width + c as usize].is_finite()
+        })
+        .collect()
+}
+
+fn constraints_at(graph: &PixelGraph, theta: &[f64], weight: &[f64]) -> Vec<StrokeConstraint> {
+    nodes_with_theta(graph, theta)
+        .into_iter()
+        .map(|n| {
+            let [c, r] = graph.pixel(n);
+            let k = r as usize * graph.width + c as usize;
+            StrokeConstraint { node: n, theta: theta[k], weight: if weight[k].is_finite() { weight[k] } else { 1.0 } }
+        })
+        .collect()
+}
+
+/// Per-pixel (H, W, dim) array of a node field, with mask pixels that are not nodes
+/// (discontinuity strokes) filled from the nearest node (breadth first over the mask).
+/// Pixels of dropped patches stay NaN.
+pub fn fill_from_nearest_node(graph: &PixelGraph, mask: &Mask, excluded_patches: &[bool], dim: usize, values: &[f64]) -> Vec<f32> {
+    let (w, h) = (graph.width, graph.height);
+    let mut out = crate::field::to_image_array(graph, dim, values);
+    let mut source = vec![NONE; w * h];
+    let mut queue = VecDeque::new();
+    for (p, &n) in graph.node_of_pixel().iter().enumerate() {
+        if n != NONE {
+            source[p] = n;
+            queue.push_back(p);
+        }
+    }
+    while let Some(p) = queue.pop_front() {
+        let (c, r) = (p % w, p / w);
+        let nbrs = [(c + 1 < w).then(|| p + 1), (c > 0).then(|| p - 1), (r + 1 < h).then(|| p + w), (r > 0).then(|| p - w)];
+        for q in nbrs.into_iter().flatten() {
+            if mask.inside[q] && !excluded_patches[q] && source[q] == NONE {
+                source[q] = source[p];
+                for k in 0..dim {
+                    out[q * dim + k] = values[source[p] as usize * dim + k] as f32;
+                }
+                queue.push_back(q);
+            }
+        }
+    }
+    out
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    singularities: &[Singularity],
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<()> {
+    let (w, h) = (graph.width, graph.height);
+    // Pixels of patches left out stay NaN; discontinuity pixels take the nearest node.
+    let dropped: Vec<bool> = (0..w * h)
+        .map(|p| inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE)
+        .collect();
+    let u_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, u);
+    let v_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, v);
+    io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
+    io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &v_img)?;
+    // Normals come from the bend3d stage; until it runs, the view direction stands in.
+    let flat: Vec<f32> = u_img.chunks(2).flat_map(|c| if c[0].is_nan() { [f32::NAN; 3] } else { [0.0, 0.0, 1.0] }).collect();
+    io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &flat)?;
+    record.warnings.push("normals.npy holds the view direction (0, 0, 1): normals are estimated by the bend3d stage".into());
+    let pairs = |a: &[f32]| -> Vec<[f32; 2]> { a.chunks(2).map(|c| [c[0], c[1]]).collect() };
+    let marks: Vec<SingularityMark> =
+        singularities.iter().map(|s| SingularityMark { x: s.center[0], y: s.center[1], index: s.index }).collect();
+    let picture = hatching::hatching(w, h, &inputs.sketch.data, &pairs(&u_img), &pairs(&v_img), &marks, &HatchingStyle::default());
+    io::png::write_rgb8(&out.join("hatching.png"), w, h, &picture)?;
+    io::png::write_rgb8(&out.join("orientation.png"), w, h, &sketch::orientation_picture(&inputs.sketch, analysis))?;
+    record.outputs = ["u.npy", "v.npy", "normals.npy", "hatching.png", "orientation.png", "run.json"].map(String::from).to_vec();
+    io::json::write_json(&out.join("run.json"), record)
+}

@@ -1,0 +1,547 @@
+//! Greedy mixed-integer optimization of the non-orthogonal cross field (Sec. 6, Eq. 5).
+//!
+//! E_angle = E_smooth + w_strokes E_strokes + w_beta E_beta over alpha, beta per node and the
+//! integer transition p_ij per edge. With the p_ij known, E_angle is a convex quadratic;
+//! the solver fixes them greedily:
+//! 1. Forest initialization: every node takes the cross of its nearest constraint
+//!    (multi-source breadth-first search) and p_ij = 0 is fixed between nodes initialized
+//!    from the same constraint (Fig. 11b). This is already the minimizer over those edges.
+//! 2. Greedy activation: the undetermined edge with the smallest activation cost
+//!    A_ij = min_p E_smooth^ij (two candidates, [`crate::cross::best_transition`]) is fixed,
+//!    and the solution is updated (Fig. 11c), with the hierarchy of Sec. 8: a local
+//!    Gauss-Seidel sweep around the new edge first; a global solve of the activated system
+//!    (warm-started iterative) whenever enough activations have accumulated.
+//! 3. A final solve with every p_ij fixed, then a polishing pass: any edge whose p_ij is not
+//!    the best for the final crosses is switched and the system re-solved (each switch lowers
+//!    E_angle), so the result is a local optimum in every single p_ij.
+
+use crate::assembler::Assembler;
+use crate::cross::{best_transition, Cross};
+use crate::domain::{PixelGraph, Transition, NONE};
+use crate::error::{Error, Result};
+use crate::model::{Model, TermEnergy, TermId};
+use crate::solvers::{LinearMethod, LinearSolver};
+use crate::terms::vector_strokes::StrokeConstraint;
+use crate::terms::{AngleStrokes, CrossSmooth, SquaredNorm};
+use crate::variables::{Block, Variables};
+use serde::Serialize;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, VecDeque};
+use std::f64::consts::FRAC_PI_2;
+use std::time::Instant;
+
+/// w_strokes of Eq. 5: smoothness and stroke constraints balanced equally.
+pub const W_STROKES_ANGLE: f64 = 1.0;
+/// w_beta of Eq. 5: just enough to regularize underdetermined non-orthogonality.
+pub const W_BETA: f64 = 1e-6;
+
+/// Settings of the greedy solver.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct GreedyParams {
+    pub w_strokes: f64,
+    pub w_beta: f64,
+    /// Node updates allowed in the local Gauss-Seidel after one activation.
+    pub local_max_updates: usize,
+    /// A local update smaller than this (radians) does not propagate further.
+    pub local_tol: f64,
+    /// A global solve of the activated system runs once the activation costs summed since
+    /// the last one exceed this (the released code's rule, with budget 1)...
+    pub global_cost_budget: f64,
+    /// ... but never before this fraction of the undetermined edges was activated since
+    /// the last one (bounds the number of global solves).
+    pub global_solve_fraction: f64,
+    /// Edges activated per greedy round before the local update (the paper: 1).
+    pub batch: usize,
+    /// Solver of the intermediate global solves.
+    pub intermediate: LinearMethod,
+    /// Solver of the final solve(s) with all transitions fixed.
+    pub final_solve: LinearMethod,
+    /// Maximum polishing rounds after the final solve.
+    pub polish_rounds: usize,
+    /// Pairs of opposite singularities closer than this (in cells) are tried for
+    /// cancellation; 0 disables it.
+    pub dipole_radius: usize,
+}
+
+impl Default for GreedyParams {
+    fn default() -> Self {
+        GreedyParams {
+            w_strokes: W_STROKES_ANGLE,
+            w_beta: W_BETA,
+            local_max_updates: 1024,
+            local_tol: 1e-3,
+            global_cost_budget: 1.0,
+            global_solve_fraction: 1.0,
+            batch: 1,
+            intermediate: LinearMethod::Pcg { tol: 1e-3, max_iters: 2000 },
+            final_solve: LinearMethod::Cholesky,
+            polish_rounds: 8,
+            dipole_radius: 24,
+        }
+    }
+}
+
+/// What the solver did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct GreedyReport {
+    pub nodes: usize,
+    pub edges: usize,
+    pub forest_edges: usize,
+    pub greedy_activations: usize,
+    pub local_updates: usize,
+    pub local_cap_hits: usize,
+    pub global_solves: usize,
+    pub polish_switches: usize,
+    /// Singularity pairs tried for cancellation, and cancelled (energy lowered).
+    pub dipoles_tried: usize,
+    pub dipoles_cancelled: usize,
+    pub energy: Vec<TermEnergy>,
+    pub seconds: std::collections::BTreeMap<String, f64>,
+}
+
+/// The activated subgraph and the current crosses during the greedy phase.
+struct State<'a> {
+    graph: &'a PixelGraph,
+    crosses: Vec<Cross>,
+    active: Vec<bool>,
+    p: Vec<i32>,
+    /// w_strokes * w_i and theta_i per node (0 weight where unconstrained).
+    stroke_w: Vec<f64>,
+    stroke_theta: Vec<f64>,
+    w_beta: f64,
+    /// Scratch: whether a node waits in the local update queue.
+    queued: Vec<bool>,
+}
+
+impl State<'_> {
+    fn cost(&self, e: u32) -> (i32, f64) {
+        let [i, j] = self.graph.edges()[e as usize];
+        best_transition(self.crosses[i as usize], self.crosses[j as usize])
+    }
+
+    /// The minimizer of E_angle over (alpha_k, beta_k) with every other node fixed.
+    fn local_optimum(&self, k: usize) -> Option<Cross> {
+        let (mut n, mut ta, mut tb) = (0.0, 0.0, 0.0);
+        for d in 0..4 {
+            let e = self.graph.node_edges()[k][d];
+            if e == NONE || !self.active[e as usize] {
+                continue;
+            }
+            let [i, j] = self.graph.edges()[e as usize];
+            let p = self.p[e as usize];
+            let s = if p.rem_euclid(2) == 0 { 1.0 } else { -1.0 };
+            let (target_alpha, other) = if i as usize == k {
+                (self.crosses[j as usize].alpha - p as f64 * FRAC_PI_2, j)
+            } else {
+                (self.crosses[i as usize].alpha + p as f64 * FRAC_PI_2, i)
+            };
+            n += 1.0;
+            ta += target_alpha;
+            tb += s * self.crosses[other as usize].beta;
+        }
+        let (c, th) = (self.stroke_w[k], self.stroke_theta[k]);
+        if n == 0.0 && c == 0.0 {
+            return None;
+        }
+        // d/d(alpha, beta) of 2 sum_edges [...] + c (alpha + beta - theta)^2 + w_beta beta^2 = 0.
+        let (a11, a12, a22) = (2.0 * n + c, c, 2.0 * n + c + self.w_beta);
+        let (b1, b2) = (2.0 * ta + c * th, 2.0 * tb + c * th);
+        let det = a11 * a22 - a12 * a12;
+        if det.abs() < 1e-300 {
+            return None;
+        }
+        Some(Cross { alpha: (b1 * a22 - a12 * b2) / det, beta: (a11 * b2 - a12 * b1) / det })
+    }
+
+    /// Gauss-Seidel from `seeds` outward along activated edges while updates exceed `tol`.
+    /// Returns (updates done, whether the cap was hit, nodes changed).
+    fn local_update(&mut self, seeds: &[u32], cap: usize, tol: f64, changed: &mut Vec<u32>) -> (usize, bool) {
+        let mut queue: VecDeque<u32> = VecDeque::new();
+        for &s in seeds {
+            if !self.queued[s as usize] {
+                self.queued[s as usize] = true;
+                queue.push_back(s);
+            }
+        }
+        let mut updates = 0;
+        while let Some(k) = queue.pop_front() {
+            self.queued[k as usize] = false;
+            if updates >= cap {
+                for &rest in &queue {
+                    self.queued[rest as usize] = false;
+                }
+                return (updates, true);
+            }
+            updates += 1;
+            let Some(new) = self.local_optimum(k as usize) else { continue };
+            let old = self.crosses[k as usize];
+            let delta = (new.alpha - old.alpha).abs().max((new.beta - old.beta).abs());
+            self.crosses[k as usize] = new;
+            if delta <= tol {
+                continue;
+            }
+            changed.push(k);
+            for d in 0..4 {
+                let e = self.graph.node_edges()[k as usize][d];
+                let m = self.graph.neighbours()[k as usize][d];
+                if e != NONE && self.active[e as usize] && !self.queued[m as usize] {
+                    self.queued[m as usize] = true;
+                    queue.push_back(m);
+                }
+            }
+        }
+        (updates, false)
+    }
+}
+
+/// The quadratic system of E_angle on a fixed pattern (every edge, inactive ones with
+/// a_ij = 0), kept across the global solves so its sparsity pattern and symbolic
+/// factorization are built once.
+struct AngleSystem {
+    model: Model,
+    assembler: Assembler,
+    solver: LinearSolver,
+    smooth: TermId,
+    alpha: Block,
+    beta: Block,
+}
+
+impl AngleSystem {
+    fn new(graph: &PixelGraph, constraints: &[StrokeConstraint], params: &GreedyParams, p: &[i32], active: &[bool]) -> Self {
+        let mut vars = Variables::new(graph.n_nodes());
+        let alpha = vars.add_block("alpha", 1);
+        let beta = vars.add_block("beta", 1);
+        let mut model = Model::new(vars);
+        let smooth = model.add_term(1.0, CrossSmooth::with_activation(graph, alpha, beta, p, active));
+        model.add_term(params.w_strokes, AngleStrokes::new(alpha, beta, constraints));
+        model.add_term(params.w_beta, SquaredNorm::new("beta", beta));
+        let assembler = Assembler::new(&model);
+        AngleSystem { model, assembler, solver: LinearSolver::new(params.final_solve), smooth, alpha, beta }
+    }
+
+    /// Minimizes E_angle for the given activation state, starting from `crosses`.
+    fn solve(&mut self, graph: &PixelGraph, p: &[i32], active: &[bool], method: LinearMethod, crosses: &mut [Cross]) -> Result<()> {
+        self.model.replace_term(self.smooth, CrossSmooth::with_activation(graph, self.alpha, self.beta, p, active));
+        for (k, c) in crosses.iter().enumerate() {
+            self.model.vars.values[self.alpha.index(k as u32, 0) as usize] = c.alpha;
+            self.model.vars.values[self.beta.index(k as u32, 0) as usize] = c.beta;
+        }
+        self.solver.method = method;
+        self.solver.minimize_linear(&mut self.model, &mut self.assembler)?;
+        let (av, bv) = (self.model.vars.block_values(self.alpha), self.model.vars.block_values(self.beta));
+        for (c, (&alpha, &beta)) in crosses.iter_mut().zip(av.iter().zip(bv)) {
+            *c = Cross { alpha, beta };
+        }
+        Ok(())
+    }
+}
+
+/// Switches every p_ij that is not the best for the current crosses and re-solves, until
+/// none changes (each switch lowers E_angle). Returns the number of switches.
+fn polish(
+    graph: &PixelGraph,
+    system: &mut AngleSystem,
+    p: &mut [i32],
+    all: &[bool],
+    params: &GreedyParams,
+    crosses: &mut [Cross],
+) -> Result<usize> {
+    let mut total = 0;
+    for _ in 0..params.polish_rounds {
+        let mut switched = 0;
+        for (e, &[i, j]) in graph.edges().iter().enumerate() {
+            let (ci, cj) = (crosses[i as usize], crosses[j as usize]);
+            let (best, cost) = best_transition(ci, cj);
+            if best != p[e] && cost < crate::cross::smooth_energy(ci, cj, p[e]) - 1e-12 {
+                p[e] = best;
+                switched += 1;
+            }
+        }
+        if switched == 0 {
+            break;
+        }
+        total += switched;
+        system.solve(graph, p, all, params.final_solve, crosses)?;
+    }
+    Ok(total)
+}
+
+/// Loop sum of the transitions around the cell whose lower-left node is `i`
+/// (see [`crate::cross::singularities`]), or `None` for an incomplete cell.
+fn cell_sum(graph: &PixelGraph, p: &[i32], i: u32) -> Option<i32> {
+    let [b, rs, t, l] = cell_edges(graph, i)?;
+    Some(p[b as usize] + p[rs as usize] - p[t as usize] - p[l as usize])
+}
+
+/// Edges [bottom, right, top, left] of the cell whose lower-left node is `i`.
+fn cell_edges(graph: &PixelGraph, i: u32) -> Option<[u32; 4]> {
+    let (nb, ne) = (graph.neighbours(), graph.node_edges());
+    let (r, u) = (nb[i as usize][0], nb[i as usize][1]);
+    if r == NONE || u == NONE {
+        return None;
+    }
+    let (b, l) = (ne[i as usize][0], ne[i as usize][1]);
+    let (rs, t) = (ne[r as usize][1], ne[u as usize][0]);
+    (rs != NONE && t != NONE).then_some([b, rs, t, l])
+}
+
+/// Tries to cancel pairs of opposite singularities: the transitions are changed along the
+/// shortest path of cells between the two (which moves one unit of loop sum from one
+/// cell to the other, removing both), the crosses re-solved, and the change kept only when
+/// E_angle decreases. Spurious dipoles are left by the greedy order near strongly
+/// foreshortened stroke crossings; a genuine singularity pair costs less than its removal
+/// and stays.
+fn cancel_dipoles(
+    graph: &PixelGraph,
+    system: &mut AngleSystem,
+    p: &mut Vec<i32>,
+    all: &[bool],
+    params: &GreedyParams,
+    crosses: &mut Vec<Cross>,
+    report: &mut GreedyReport,
+) -> Result<()> {
+    const MAX_TRIES: usize = 32;
+    let mut energy = system.model.energy_at(&system.model.vars.values.clone());
+    let mut rejected: Vec<(u32, u32)> = Vec::new();
+    for _ in 0..MAX_TRIES {
+        let cells: Vec<(u32, i32)> = (0..graph.n_nodes() as u32)
+            .filter_map(|i| cell_sum(graph, p, i).filter(|&s| s != 0).map(|s| (i, s)))
+            .collect();
+        // The closest opposite pair not yet rejected.
+        let mut best: Option<(usize, u32, u32)> = None;
+        for (a, &(ia, sa)) in cells.iter().enumerate() {
+            for &(ib, sb) in &cells[a + 1..] {
+                if sa != -sb || rejected.contains(&(ia, ib)) {
+                    continue;
+                }
+                let (pa, pb) = (graph.pixel(ia), graph.pixel(ib));
+                let d = pa[0].abs_diff(pb[0]) as usize + pa[1].abs_diff(pb[1]) as usize;
+                if d <= params.dipole_radius && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, ia, ib));
+                }
+            }
+        }
+        let Some((_, from, to)) = best else { break };
+        report.dipoles_tried += 1;
+        let s = cell_sum(graph, p, from).unwrap_or(0).signum();
+        let Some(path) = cell_path(graph, from, to, params.dipole_radius * 4) else {
+            rejected.push((from, to));
+            continue;
+        };
+        let saved_p = p.clone();
+        let saved_x = crosses.clone();
+        for (edge, delta) in path_flips(graph, &path, s) {
+            p[edge as usize] += delta;
+        }
+        system.solve(graph, p, all, params.final_solve, crosses)?;
+        polish(graph, system, p, all, params, crosses)?;
+        let e_new = system.model.energy_at(&system.model.vars.values.clone());
+        if e_new < energy - 1e-9 {
+            energy = e_new;
+            report.dipoles_cancelled += 1;
+        } else {
+            *p = saved_p;
+            *crosses = saved_x;
+            rejected.push((from, to));
+        }
+    }
+    // Leave the system holding the kept state.
+    system.solve(graph, p, all, params.final_solve, crosses)?;
+    Ok(())
+}
+
+/// Shortest path of complete cells (by lower-left node) from `from` to `to`, breadth
+/// first over the four neighbouring cells, at most `limit` cells long.
+fn cell_path(graph: &PixelGraph, from: u32, to: u32, limit: usize) -> Option<Vec<u32>> {
+    let complete = |i: u32| cell_edges(graph, i).is_some();
+    let nb = graph.neighbours();
+    let mut prev = std::collections::HashMap::new();
+    let mut queue = VecDeque::from([(from, 0usize)]);
+    prev.insert(from, from);
+    while let Some((c, depth)) = queue.pop_front() {
+        if c == to {
+            let mut path = vec![to];
+            let mut k = to;
+            while k != from {
+                k = prev[&k];
+                path.push(k);
+            }
+            path.reverse();
+            return Some(path);
+        }
+        if depth >= limit {
+            continue;
+        }
+        for &m in &nb[c as usize] {
+            if m != NONE && !prev.contains_key(&m) && complete(m) {
+                prev.insert(m, c);
+                queue.push_back((m, depth + 1));
+            }
+        }
+    }
+    None
+}
+
+/// The transition changes that move a loop sum of sign `s` along `path` (cells by their
+/// lower-left node): crossing into the right cell changes the shared vertical edge by -s,
+/// into the left cell by +s, into the upper cell the shared horizontal edge by +s, into
+/// the lower cell by -s (derived from the loop orientation of [`cell_sum`]).
+fn path_flips(graph: &PixelGraph, path: &[u32], s: i32) -> Vec<(u32, i32)> {
+    let (nb, ne) = (graph.neighbours(), graph.node_edges());
+    path.windows(2)
+        .map(|w| {
+            let (x, y) = (w[0] as usize, w[1]);
+            if nb[x][0] == y {
+                (ne[y as usize][1], -s) // Y right of X: Y's left side, the up edge of Y's node
+            } else if nb[x][2] == y {
+                (ne[x][1], s) // Y left of X: X's left side
+            } else if nb[x][1] == y {
+                (ne[y as usize][0], s) // Y above X: X's top, the right edge of Y's node
+            } else {
+                (ne[x][0], -s) // Y below X: X's bottom
+            }
+        })
+        .collect()
+}
+
+/// Solves Eq. 5 on `graph`, writing the fixed transitions onto its edges. Every connected
+/// component must hold at least one constraint.
+pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &GreedyParams) -> Result<(Vec<Cross>, GreedyReport)> {
+    let t0 = Instant::now();
+    let n = graph.n_nodes();
+    let mut report = GreedyReport { nodes: n, edges: graph.n_edges(), ..Default::default() };
+    if constraints.is_empty() {
+        return Err(Error::solver("harmonic", "no stroke constraint"));
+    }
+    // 1. Forest: multi-source BFS from the constraints in node order.
+    let mut root = vec![NONE; n];
+    let mut queue = VecDeque::new();
+    let mut stroke_w = vec![0.0; n];
+    let mut stroke_theta = vec![0.0; n];
+    for (k, c) in constraints.iter().enumerate() {
+        let i = c.node as usize;
+        stroke_w[i] = params.w_strokes * c.weight;
+        stroke_theta[i] = c.theta;
+        if root[i] == NONE {
+            root[i] = k as u32;
+            queue.push_back(c.node);
+        }
+    }
+    while let Some(i) = queue.pop_front() {
+        for &m in &graph.neighbours()[i as usize] {
+            if m != NONE && root[m as usize] == NONE {
+                root[m as usize] = root[i as usize];
+                queue.push_back(m);
+            }
+        }
+    }
+    if let Some(orphan) = root.iter().position(|&r| r == NONE) {
+        let [col, row] = graph.pixel(orphan as u32);
+        return Err(Error::solver(
+            "harmonic",
+            format!("pixel [{col}, {row}] is in a patch without any stroke constraint"),
+        ));
+    }
+    let graph_ro: &PixelGraph = graph;
+    let crosses: Vec<Cross> = root.iter().map(|&r| Cross { alpha: constraints[r as usize].theta, beta: 0.0 }).collect();
+    let mut state = State {
+        graph: graph_ro,
+        crosses,
+        active: vec![false; graph_ro.n_edges()],
+        p: vec![0; graph_ro.n_edges()],
+        stroke_w,
+        stroke_theta,
+        w_beta: params.w_beta,
+        queued: vec![false; n],
+    };
+    for (e, &[i, j]) in graph_ro.edges().iter().enumerate() {
+        if root[i as usize] == root[j as usize] {
+            state.active[e] = true;
+            report.forest_edges += 1;
+        }
+    }
+    report.seconds.insert("forest".into(), t0.elapsed().as_secs_f64());
+    // 2. Greedy activation.
+    let t = Instant::now();
+    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
+    for e in 0..graph_ro.n_edges() as u32 {
+        if !state.active[e as usize] {
+            heap.push(Reverse((state.cost(e).1.to_bits(), e)));
+        }
+    }
+    let undetermined = heap.len();
+    let step = ((undetermined as f64 * params.global_solve_fraction).ceil() as usize).max(1);
+    let mut next_global = step;
+    let mut cost_since_global = 0.0;
+    let mut system = AngleSystem::new(graph_ro, constraints, params, &state.p, &state.active);
+    let mut changed = Vec::new();
+    let mut batch: Vec<u32> = Vec::with_capacity(params.batch.max(1));
+    while let Some(Reverse((bits, e))) = heap.pop() {
+        if state.active[e as usize] {
+            continue;
+        }
+        let (p, cost) = state.cost(e);
+        // Lazy re-evaluation: the cost may have grown since it was queued.
+        if cost > f64::from_bits(bits) + 1e-12 {
+            if let Some(Reverse((top, _))) = heap.peek() {
+                if cost > f64::from_bits(*top) {
+                    heap.push(Reverse((cost.to_bits(), e)));
+                    continue;
+                }
+            }
+        }
+        state.active[e as usize] = true;
+        state.p[e as usize] = p;
+        report.greedy_activations += 1;
+        cost_since_global += cost;
+        batch.push(e);
+        if batch.len() < params.batch.max(1) && !heap.is_empty() {
+            continue;
+        }
+        let seeds: Vec<u32> = batch.iter().flat_map(|&b| graph_ro.edges()[b as usize]).collect();
+        batch.clear();
+        changed.clear();
+        let (updates, capped) = state.local_update(&seeds, params.local_max_updates, params.local_tol, &mut changed);
+        report.local_updates += updates;
+        report.local_cap_hits += capped as usize;
+        if report.greedy_activations >= next_global
+            && cost_since_global > params.global_cost_budget
+            && report.greedy_activations < undetermined
+        {
+            next_global = report.greedy_activations + step;
+            cost_since_global = 0.0;
+            system.solve(graph_ro, &state.p, &state.active, params.intermediate, &mut state.crosses)?;
+            report.global_solves += 1;
+            changed.clear();
+            changed.extend(0..n as u32);
+        }
+        // Costs of undetermined edges next to moved nodes changed: queue fresh entries.
+        for &k in &changed {
+            for &e2 in &graph_ro.node_edges()[k as usize] {
+                if e2 != NONE && !state.active[e2 as usize] {
+                    heap.push(Reverse((state.cost(e2).1.to_bits(), e2)));
+                }
+            }
+        }
+    }
+    report.seconds.insert("greedy".into(), t.elapsed().as_secs_f64());
+    let mut crosses = std::mem::take(&mut state.crosses);
+    let p = std::mem::take(&mut state.p);
+    drop(state);
+    // 3. Final solve with every transition fixed, then polishing.
+    let t = Instant::now();
+    let all = vec![true; graph.n_edges()];
+    let mut p = p;
+    system.solve(graph, &p, &all, params.final_solve, &mut crosses)?;
+    report.polish_switches += polish(graph, &mut system, &mut p, &all, params, &mut crosses)?;
+    if params.dipole_radius > 0 {
+        cancel_dipoles(graph, &mut system, &mut p, &all, params, &mut crosses, &mut report)?;
+    }
+    for (e, &pe) in p.iter().enumerate() {
+        graph.set_transition(e as u32, Transition { p: pe, fixed: true });
+    }
+    report.seconds.insert("final".into(), t.elapsed().as_secs_f64());
+    report.energy = system.model.energies();
+    report.seconds.insert("total".into(), t0.elapsed().as_secs_f64());
+    Ok((crosses, report))
+}
