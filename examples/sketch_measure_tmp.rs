@@ -78,6 +78,7 @@ fn main() {
             }
         }
     }
+    if std::env::var("BF_SYNTH").is_ok() { synth_check(); return; }
     // vacuum timing
     let sk = read_rgb(Path::new("/work/shared/sketches/vacuum/layers/l1.png")).unwrap();
     let mask = read_mask(Path::new("/work/shared/sketches/vacuum/layers/l1_mask.png")).unwrap();
@@ -108,5 +109,44 @@ pub fn patch(a: &StrokeAnalysis, gt: &[f32], c0: usize, r0: usize, rad: usize) {
             }
         }
         println!("{line}");
+    }
+}
+#[allow(dead_code)]
+pub fn synth_check() {
+    use bendfield::synth::{generate, SceneKind, SceneParams};
+    for size in [200usize, 300, 400] {
+        for kind in [SceneKind::Cylinder, SceneKind::Wave] {
+            let t0 = Instant::now();
+            let sc = generate(&SceneParams::new(kind, size, size)).unwrap();
+            let tg = t0.elapsed().as_secs_f64();
+            let sk = rgb_image_from_bytes(size, size, &sc.sketch_rgb).unwrap();
+            for filter in [TensorFilter::DominantBilateral, TensorFilter::Bilateral, TensorFilter::Gaussian] {
+                let a = analyze_with_filter(&sk, &sc.mask, None, &StrokeParams::with_sigma_s(3.0), filter).unwrap();
+                let mut e = vec![];
+                for i in 0..size * size {
+                    if sc.theta[i].is_finite() && a.theta[i].is_finite() { e.push(ang(a.theta[i], sc.theta[i])); }
+                }
+                let gtn = sc.theta.iter().filter(|v| v.is_finite()).count();
+                if size == 200 && filter == TensorFilter::DominantBilateral {
+                    let mut img = vec![255u8; 3*size*size];
+                    for i in 0..size*size {
+                        if sc.mask.inside[i] { img[3*i]=230; img[3*i+1]=230; img[3*i+2]=230; }
+                        if a.discontinuity[i] { img[3*i]=0; img[3*i+1]=0; img[3*i+2]=0; }
+                        if a.theta[i].is_finite() { img[3*i]=150; img[3*i+1]=150; img[3*i+2]=255; }
+                        if sc.theta[i].is_finite() && a.theta[i].is_finite() {
+                            let v = (ang(a.theta[i], sc.theta[i]) / 5.0).min(1.0);
+                            img[3*i] = (255.0*v) as u8; img[3*i+1] = (255.0*(1.0-v)) as u8; img[3*i+2]=0;
+                        }
+                    }
+                    write_rgb8(&Path::new(&format!("/tmp/err_synth_{kind:?}.png")), size, size, &img).unwrap();
+                    let mut e2 = vec![]; let mut hi = vec![];
+                    for i in 0..size*size { if sc.theta[i].is_finite() && a.theta[i].is_finite() { let er = ang(a.theta[i], sc.theta[i]); e2.push(er); if a.weight[i] > 0.7 { hi.push(er);} } }
+                    let (m2, mn2, _, _, n2) = stats(&mut hi);
+                    println!("   weight>0.7: {n2} px median {m2:.3} mean {mn2:.3}");
+                }
+                let (med, mean, p95, max, n) = stats(&mut e);
+                println!("synth {size} {kind:?} {filter:?} gen {tg:.2}s: gt {gtn} both {n} median {med:.3} mean {mean:.3} p95 {p95:.2} max {max:.1}");
+            }
+        }
     }
 }

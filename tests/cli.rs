@@ -28,7 +28,7 @@ fn fails(args: &[&str]) -> String {
 }
 
 fn no_outputs(dir: &Path) {
-    for f in ["u.npy", "field.png", "run.json"] {
+    for f in ["u.npy", "v.npy", "normals.npy", "field.png", "hatching.png", "orientation.png", "run.json"] {
         assert!(
             !dir.join(f).exists(),
             "partial output {f} left in {}",
@@ -417,4 +417,107 @@ fn demo_writes_its_outputs_and_says_where() {
         assert!(d.join("bendfield-demo").join(f).exists(), "{f}");
     }
     assert!(text.contains("bendfield-demo"), "{text}");
+}
+
+fn run_args<'a>(s: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<String> {
+    let mut v: Vec<String> = vec![
+        "run".into(),
+        "--sketch".into(),
+        s.join("sketch.png").display().to_string(),
+        "--mask".into(),
+        s.join("mask.png").display().to_string(),
+        "--preset".into(),
+        "clean".into(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    v.extend(extra.iter().map(|e| e.to_string()));
+    v
+}
+
+#[test]
+fn run_writes_the_cross_field_and_its_pictures() {
+    let s = scene("run");
+    let out = s.join("o");
+    let o = bin().args(run_args(&s, &out, &["--stop-after", "harmonic"])).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["u.npy", "v.npy", "normals.npy", "hatching.png", "orientation.png", "run.json"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let u = bendfield::io::npy::read_f32(&out.join("u.npy")).unwrap();
+    let v = bendfield::io::npy::read_f32(&out.join("v.npy")).unwrap();
+    assert_eq!((u.shape.clone(), v.shape.clone()), (vec![48, 64, 2], vec![48, 64, 2]));
+    let record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert!(record["singularities"].is_array());
+    assert_eq!(record["stages"][0]["name"], "harmonic");
+    // With given angles too.
+    let o = bin().args(run_args(&s, &s.join("o2"), &["--theta", s.join("gt/theta.npy").to_str().unwrap()])).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn run_refuses_blank_sketches_and_strokes_outside_the_mask() {
+    let s = scene("blank");
+    let (w, h) = (64, 48);
+    for (name, value) in [("white.png", 255u8), ("black.png", 0u8)] {
+        bendfield::io::png::write_rgb8(&s.join(name), w, h, &vec![value; w * h * 3]).unwrap();
+        let mut args = run_args(&s, &s.join("o"), &[]);
+        args[2] = s.join(name).display().to_string();
+        let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(err.contains("white") || err.contains("black") || err.contains("ink"), "{name}: {err}");
+        no_outputs(&s.join("o"));
+    }
+    // Strokes only outside the mask: a mask covering a stroke-free corner.
+    let mut mask = vec![0u8; w * h];
+    for r in 0..4 {
+        for c in 0..4 {
+            mask[r * w + c] = 255;
+        }
+    }
+    bendfield::io::png::write_luma8(&s.join("corner.png"), w, h, &mask).unwrap();
+    let mut args = run_args(&s, &s.join("o"), &[]);
+    args[4] = s.join("corner.png").display().to_string();
+    let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(err.contains("outside the mask") || err.contains("no stroke"), "{err}");
+    no_outputs(&s.join("o"));
+}
+
+#[test]
+fn run_leaves_out_strokeless_patches_and_single_pixel_islands_with_a_warning() {
+    let s = scene("islands");
+    let mask = bendfield::io::png::read_mask(&s.join("mask.png")).unwrap();
+    let (w, h) = (mask.width, mask.height);
+    let mut bytes: Vec<u8> = mask.inside.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    // Two single-pixel islands in the (white) top-left corner, away from any stroke.
+    bytes[w + 1] = 255;
+    bytes[3 * w + 3] = 255;
+    bendfield::io::png::write_luma8(&s.join("islands.png"), w, h, &bytes).unwrap();
+    let mut args = run_args(&s, &s.join("o"), &[]);
+    args[4] = s.join("islands.png").display().to_string();
+    let o = bin().args(&args).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("patch of 1 pixels starting at pixel [1, 1]"), "{err}");
+    assert!(err.contains("patch of 1 pixels starting at pixel [3, 3]"), "{err}");
+    let u = bendfield::io::npy::read_f32(&s.join("o/u.npy")).unwrap();
+    assert!(u.data[2 * (w + 1)].is_nan());
+}
+
+#[test]
+fn run_refuses_bad_settings_and_hints() {
+    let s = scene("settings");
+    let o = s.join("o");
+    let e = fails(&run_args(&s, &o, &["--set", "harmonic.w_beta=abc"]).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("not a number"), "{e}");
+    let e = fails(&run_args(&s, &o, &["--set", "nonsense.key=1"]).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("unknown key") && e.contains("strokes.sigma_s"), "{e}");
+    let e = fails(&run_args(&s, &o, &["--set", "strokes.sigma_s=-3"]).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("sigma_s") || e.contains("non-negative"), "{e}");
+    std::fs::write(s.join("bad.json"), "{\"hints\": [ {\"pixel\": [1, 2], }").unwrap();
+    let e = fails(&run_args(&s, &o, &["--hints", s.join("bad.json").to_str().unwrap()]).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("bad.json") && e.contains("JSON"), "{e}");
+    std::fs::write(s.join("out.json"), "{\"hints\": [ {\"pixel\": [0, 0], \"lean\": [1, 0]} ]}").unwrap();
+    let e = fails(&run_args(&s, &o, &["--hints", s.join("out.json").to_str().unwrap()]).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("out.json") && e.contains("outside the mask"), "{e}");
+    no_outputs(&o);
 }

@@ -11,6 +11,7 @@ use crate::progress::StageProgress;
 use crate::render::hatching::{self, HatchingStyle, SingularityMark};
 use crate::sketch::{self, StrokeParams};
 use crate::solvers::greedy_miq::GreedyParams;
+use crate::solvers::LinearMethod;
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::{io, memory};
 use serde::Serialize;
@@ -87,6 +88,7 @@ impl RunParams {
         ("harmonic.local_max_updates", "node updates of the local Gauss-Seidel per activation"),
         ("harmonic.local_tol", "local Gauss-Seidel propagation tolerance, rad"),
         ("harmonic.dipole_radius", "singularity pairs closer than this (cells) are tried for cancellation"),
+        ("harmonic.solver", "final linear solver of Eq. 5: cholesky or amg"),
         ("bend2d.w_strokes", "w_strokes of Eq. 6 (2D BendField stage)"),
     ];
 
@@ -96,6 +98,14 @@ impl RunParams {
             .split_once('=')
             .ok_or_else(|| Error::input(format!("--set {assignment:?}: expected KEY=VALUE")))?;
         let (key, value) = (key.trim(), value.trim());
+        if key == "harmonic.solver" {
+            self.harmonic.final_solve = match value {
+                "cholesky" => LinearMethod::Cholesky,
+                "amg" => LinearMethod::AmgPcg { tol: 1e-8, max_iters: 500 },
+                _ => return Err(Error::input(format!("--set {key}={value}: expected cholesky or amg"))),
+            };
+            return Ok(());
+        }
         let num: f64 = value
             .parse()
             .map_err(|_| Error::input(format!("--set {key}={value}: {value:?} is not a number")))?;

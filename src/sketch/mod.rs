@@ -5,10 +5,8 @@
 //!
 //! 1. **Split** ([`split`]). A *colored* sketch (red curvature strokes, black or other dark
 //!    discontinuity strokes, white paper) gives a curvature-ink intensity `1 - redness`,
-//!    where redness is the chromatic excess `(r - max(g, b)) / r` (the red coverage under a
-//!    multiplicative ink model, so black lines are *not* curvature ink and a red stroke is
-//!    not cut where a black line crosses it), and a discontinuity mask of the dark non-red
-//!    pixels (`max(r, g, b) < 0.5`). A *gray* sketch (the paper's published layers: every
+//!    redness = `clamp(r - max(g, b), 0, 1)` (so black lines are *not* curvature ink), and
+//!    a discontinuity mask of the dark non-red pixels (`max(r, g, b) < 0.5`). A *gray* sketch (the paper's published layers: every
 //!    stroke is a curvature line) gives its luminance and no discontinuity pixels. An
 //!    optional discontinuity image adds its dark pixels (< 0.5) to the mask. The kind is
 //!    detected ([`SketchKind::Auto`]: colored when at least

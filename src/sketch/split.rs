@@ -13,9 +13,6 @@ pub const RED_DETECT_MIN_PIXELS: usize = 16;
 pub const DISCONTINUITY_MAX_CHANNEL: f32 = 0.5;
 /// Optional discontinuity image: a pixel darker than this marks a discontinuity stroke.
 pub const DISCONTINUITY_IMAGE_THRESHOLD: f32 = 0.5;
-/// Colored sketches: below this red level the chromatic redness is not measured (the pixel
-/// is covered by black ink and carries no usable color) and counts as no red ink.
-pub const REDNESS_MIN_RED: f32 = 0.1;
 
 /// Rec. 709 luminance of an RGB pixel.
 #[inline]
@@ -37,18 +34,14 @@ pub fn detect_kind(sketch: &RgbImage) -> SketchKind {
     }
 }
 
-/// Redness of a colored pixel in [0, 1]: the red stroke's coverage under a multiplicative
-/// ink model. A pixel `keep * [1, 1 - c, 1 - c]` (red coverage `c`, darkened by black ink
-/// by the factor `keep`) gives `(r - max(g, b)) / r = c`: black ink over a red stroke does
-/// not erase the red, so red strokes do not appear to end where they cross a black line.
-/// Gray and black pixels give 0.
+/// Redness of a colored pixel in [0, 1]: how much the red channel exceeds the brighter
+/// of green and blue, `clamp(r - max(g, b), 0, 1)`. White paper, gray and black ink give
+/// 0; a full red stroke gives 1. (The chromatic ratio `(r - max(g, b)) / r`, which would
+/// undo the darkening of red under black ink, measured the same on the reference scenes
+/// and reads dark warm pencil as red, so the plain difference is used.)
 #[inline]
 pub fn redness(p: &[f32; 3]) -> f32 {
-    let excess = p[0] - p[1].max(p[2]);
-    if p[0] < REDNESS_MIN_RED || excess <= 0.0 {
-        return 0.0;
-    }
-    excess.clamp(0.0, 1.0)
+    (p[0] - p[1].max(p[2])).clamp(0.0, 1.0)
 }
 
 /// Curvature-ink intensity (1 = white, 0 = full ink) and discontinuity pixels.

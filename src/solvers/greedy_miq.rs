@@ -303,6 +303,7 @@ fn cancel_dipoles(
     const MAX_TRIES: usize = 32;
     let mut energy = system.model.energy_at(&system.model.vars.values.clone());
     let mut rejected: Vec<(u32, u32)> = Vec::new();
+    let mut stale = false;
     for _ in 0..MAX_TRIES {
         let cells: Vec<(u32, i32)> = (0..graph.n_nodes() as u32)
             .filter_map(|i| cell_sum(graph, p, i).filter(|&s| s != 0).map(|s| (i, s)))
@@ -339,14 +340,18 @@ fn cancel_dipoles(
         if e_new < energy - 1e-9 {
             energy = e_new;
             report.dipoles_cancelled += 1;
+            stale = false;
         } else {
             *p = saved_p;
             *crosses = saved_x;
             rejected.push((from, to));
+            stale = true;
         }
     }
-    // Leave the system holding the kept state.
-    system.solve(graph, p, all, params.final_solve, crosses)?;
+    // Leave the system holding the kept state (it holds the last trial otherwise).
+    if stale {
+        system.solve(graph, p, all, params.final_solve, crosses)?;
+    }
     Ok(())
 }
 

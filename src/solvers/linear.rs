@@ -144,6 +144,8 @@ impl LinearSolver {
         let x = model.vars.values.clone();
         assembler.assemble(model, &x);
         let rhs: Vec<f64> = assembler.gradient().iter().map(|g| -g).collect();
+        // The current point is the warm start: iterative solvers begin from dx = 0.
+        self.last_step.clear();
         let (dx, report) = self.solve(assembler.pattern(), assembler.matrix(), &rhs)?;
         assembler.add_step(&mut model.vars.values, &dx);
         Ok(report)

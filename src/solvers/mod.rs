@@ -14,3 +14,4 @@ pub use linear::{LinearMethod, LinearSolveReport, LinearSolver};
 pub use observer::{EnergyLog, IterationRecord};
 pub use pcg::{Jacobi, Pcg, PcgReport, Preconditioner};
 pub mod greedy_miq;
+pub mod labeling;

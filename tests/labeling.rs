@@ -1,0 +1,463 @@
+//! TRW-S binary labeling (src/solvers/labeling.rs) against exhaustive search.
+
+use bendfield::solvers::labeling::{brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport};
+use std::time::Instant;
+
+/// Relative tolerance when comparing energies computed in different orders.
+const ENERGY_EPS: f64 = 1e-9;
+/// Random instances per (graph, cost) family.
+const INSTANCES: u64 = 40;
+/// Nodes in the random small graphs (brute force stays instant).
+const SMALL_N: usize = 12;
+
+/// Deterministic splitmix64 generator.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    fn coin(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+}
+
+// ----- graphs -----------------------------------------------------------------------------
+
+type Edges = Vec<(usize, usize)>;
+
+/// A random permutation, so that node order does not follow the graph's structure.
+fn permutation(rng: &mut Rng, n: usize) -> Vec<usize> {
+    let mut p: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        p.swap(i, rng.below(i + 1));
+    }
+    p
+}
+
+fn relabel(edges: Edges, p: &[usize]) -> Edges {
+    edges.into_iter().map(|(i, j)| (p[i], p[j])).collect()
+}
+
+/// Random tree (random parent among earlier nodes), nodes shuffled.
+fn tree(rng: &mut Rng, n: usize) -> Edges {
+    let edges = (1..n).map(|i| (rng.below(i), i)).collect();
+    let p = permutation(rng, n);
+    relabel(edges, &p)
+}
+
+/// Path through the nodes in index order.
+fn chain(n: usize) -> Edges {
+    (1..n).map(|i| (i - 1, i)).collect()
+}
+
+/// Cycle, nodes shuffled.
+fn cycle(rng: &mut Rng, n: usize) -> Edges {
+    let edges = (0..n).map(|i| (i, (i + 1) % n)).collect();
+    let p = permutation(rng, n);
+    relabel(edges, &p)
+}
+
+/// 4-connected w x h grid, row-major.
+fn grid(w: usize, h: usize) -> Edges {
+    let mut edges = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let s = y * w + x;
+            if x + 1 < w {
+                edges.push((s, s + 1));
+            }
+            if y + 1 < h {
+                edges.push((s, s + w));
+            }
+        }
+    }
+    edges
+}
+
+/// Erdos-Renyi graph with edge probability p.
+fn random_graph(rng: &mut Rng, n: usize, p: f64) -> Edges {
+    let mut edges = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            if rng.coin(p) {
+                edges.push(if rng.coin(0.5) { (i, j) } else { (j, i) });
+            }
+        }
+    }
+    edges
+}
+
+// ----- costs ------------------------------------------------------------------------------
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Costs {
+    /// Random tables with c00 + c11 <= c01 + c10.
+    Submodular,
+    /// The paper's |a - b| between candidates +-u_i, u_i >= 0 (submodular).
+    Paper,
+    /// The paper's costs with random transition flips (frustrated cycles possible).
+    PaperFlips,
+    /// Arbitrary random tables.
+    Arbitrary,
+}
+
+/// c00 = a, c11 = b, c01 = d, c10 = a + b - d + c with c >= 0, so c00 + c11 <= c01 + c10.
+fn submodular_table(rng: &mut Rng) -> Pairwise {
+    let (a, b, c, d) = (rng.unit(), rng.unit(), rng.unit(), rng.unit());
+    [[a, d], [a + b - d + c, b]]
+}
+
+fn paper_table(u_i: f64, u_j: f64, flip: bool) -> Pairwise {
+    let value = |u: f64, l: usize| if l == 0 { u } else { -u };
+    let sign = if flip { -1.0 } else { 1.0 };
+    let mut t = [[0.0; 2]; 2];
+    for (a, row) in t.iter_mut().enumerate() {
+        for (b, c) in row.iter_mut().enumerate() {
+            *c = (value(u_i, a) - sign * value(u_j, b)).abs();
+        }
+    }
+    t
+}
+
+fn is_submodular(t: &Pairwise) -> bool {
+    t[0][0] + t[1][1] <= t[0][1] + t[1][0] + 1e-12
+}
+
+/// A field on `edges` with costs of `kind`; random unaries with probability `p_unary`.
+fn build(rng: &mut Rng, n: usize, edges: &Edges, kind: Costs, p_unary: f64) -> BinaryMrf {
+    let mut mrf = BinaryMrf::new(n);
+    let u: Vec<f64> = (0..n).map(|_| rng.unit()).collect();
+    for s in 0..n {
+        if rng.coin(p_unary) {
+            mrf.set_unary(s, [rng.unit(), rng.unit()]);
+        }
+    }
+    for &(i, j) in edges {
+        let t = match kind {
+            Costs::Submodular => submodular_table(rng),
+            Costs::Paper => paper_table(u[i], u[j], false),
+            Costs::PaperFlips => paper_table(u[i], u[j], rng.coin(0.3)),
+            Costs::Arbitrary => [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]],
+        };
+        mrf.add_edge(i, j, t);
+    }
+    mrf
+}
+
+fn solve(mrf: &BinaryMrf) -> (Vec<u8>, TrwsReport) {
+    trws(mrf, &TrwsParams::default()).expect("valid field")
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= ENERGY_EPS * a.abs().max(b.abs()).max(1.0)
+}
+
+/// Checks the invariants that hold for every instance; returns whether TRW-S was optimal.
+fn check_instance(mrf: &BinaryMrf, what: &str) -> bool {
+    let (labels, report) = solve(mrf);
+    let optimum = mrf.energy(&brute_force(mrf));
+    let eps = ENERGY_EPS * optimum.abs().max(1.0);
+    assert!(close(mrf.energy(&labels), report.energy), "{what}: reported energy");
+    assert!(report.lower_bound <= optimum + eps, "{what}: bound {} > optimum {optimum}", report.lower_bound);
+    assert!(report.energy >= optimum - eps, "{what}: energy below the optimum");
+    // Documented certificate: energy - optimum <= energy - lower_bound.
+    assert!(report.energy - optimum <= report.energy - report.lower_bound + eps, "{what}: certificate");
+    let ok = close(report.energy, optimum);
+    if !ok {
+        println!("{what}: {report:?} optimum {optimum}");
+    }
+    ok
+}
+
+// ----- tests ------------------------------------------------------------------------------
+
+#[test]
+fn trees_are_exact_for_any_costs() {
+    let mut rng = Rng(1);
+    for kind in [Costs::Submodular, Costs::Paper, Costs::PaperFlips, Costs::Arbitrary] {
+        for k in 0..INSTANCES {
+            let n = 2 + (k as usize % (SMALL_N - 1));
+            let edges = if k % 4 == 0 { chain(n) } else { tree(&mut rng, n) };
+            let mrf = build(&mut rng, n, &edges, kind, 0.7);
+            assert!(check_instance(&mrf, &format!("tree {kind:?} #{k}")), "tree {kind:?} #{k} not optimal");
+        }
+    }
+}
+
+#[test]
+fn submodular_loopy_graphs_are_exact() {
+    let mut rng = Rng(2);
+    for kind in [Costs::Submodular, Costs::Paper] {
+        for k in 0..INSTANCES {
+            for (name, edges) in loopy_graphs(&mut rng) {
+                let mrf = build(&mut rng, SMALL_N, &edges, kind, 0.5);
+                let what = format!("{name} {kind:?} #{k}");
+                assert!(check_instance(&mrf, &what), "{what} not optimal");
+            }
+        }
+    }
+}
+
+fn loopy_graphs(rng: &mut Rng) -> Vec<(&'static str, Edges)> {
+    vec![
+        ("cycle", cycle(rng, SMALL_N)),
+        ("grid 3x4", grid(3, 4)),
+        ("sparse random", random_graph(rng, SMALL_N, 0.25)),
+        ("dense random", random_graph(rng, SMALL_N, 0.6)),
+    ]
+}
+
+/// Non-submodular loopy fields: no a priori guarantee, so every instance must satisfy the
+/// bound and certificate invariants and the large majority must be optimal.
+#[test]
+fn non_submodular_loopy_graphs() {
+    let mut rng = Rng(3);
+    for kind in [Costs::PaperFlips, Costs::Arbitrary] {
+        let (mut optimal, mut total) = (0, 0);
+        for k in 0..INSTANCES {
+            for (name, edges) in loopy_graphs(&mut rng) {
+                let mrf = build(&mut rng, SMALL_N, &edges, kind, 0.5);
+                optimal += usize::from(check_instance(&mrf, &format!("{name} {kind:?} #{k}")));
+                total += 1;
+            }
+        }
+        println!("{kind:?}: {optimal}/{total} optimal");
+        assert!(optimal * 10 >= total * 9, "{kind:?}: only {optimal}/{total} optimal");
+    }
+}
+
+#[test]
+fn cost_generators_are_what_they_claim() {
+    let mut rng = Rng(4);
+    for _ in 0..1000 {
+        assert!(is_submodular(&submodular_table(&mut rng)));
+        assert!(is_submodular(&paper_table(rng.unit(), rng.unit(), false)));
+    }
+}
+
+#[test]
+fn strong_unary_hint_propagates_along_a_chain() {
+    const N: usize = 15;
+    const HINT_NODE: usize = 9;
+    const HINT: f64 = 100.0;
+    let agree: Pairwise = [[0.0, 1.0], [1.0, 0.0]];
+    for wanted in [0u8, 1] {
+        let mut mrf = BinaryMrf::new(N);
+        for (i, j) in chain(N) {
+            mrf.add_edge(i, j, agree);
+        }
+        // The paper's hint: 0 for the favoured label, a penalty for the other.
+        let mut hint = [HINT; 2];
+        hint[wanted as usize] = 0.0;
+        mrf.set_unary(HINT_NODE, hint);
+        // A weak contrary preference elsewhere must be overruled by the chain.
+        let mut weak = [0.0; 2];
+        weak[wanted as usize] = 0.1;
+        mrf.set_unary(0, weak);
+        let (labels, report) = solve(&mrf);
+        assert_eq!(labels, vec![wanted; N]);
+        assert!(close(report.energy, 0.1));
+        assert!(close(report.lower_bound, 0.1));
+    }
+}
+
+#[test]
+fn hint_on_paper_costs_picks_the_interpretation() {
+    // Paper |a - b| costs on a grid, no other unary: the two global flips tie, the hint
+    // selects one of them.
+    let (w, h) = (7, 6);
+    let mut rng = Rng(5);
+    let u: Vec<f64> = (0..w * h).map(|_| 0.5 + rng.unit()).collect();
+    for wanted in [0u8, 1] {
+        let mut mrf = BinaryMrf::new(w * h);
+        for (i, j) in grid(w, h) {
+            mrf.add_edge(i, j, paper_table(u[i], u[j], false));
+        }
+        let mut hint = [1.0; 2];
+        hint[wanted as usize] = 0.0;
+        mrf.set_unary(w * h / 2, hint);
+        let (labels, _) = solve(&mrf);
+        assert_eq!(labels, vec![wanted; w * h]);
+    }
+}
+
+#[test]
+fn lower_bound_never_exceeds_energy_on_larger_fields() {
+    let mut rng = Rng(6);
+    for kind in [Costs::Submodular, Costs::Paper, Costs::PaperFlips, Costs::Arbitrary] {
+        for (w, h) in [(20, 20), (31, 17)] {
+            let edges = grid(w, h);
+            let mrf = build(&mut rng, w * h, &edges, kind, 0.5);
+            let (labels, report) = solve(&mrf);
+            assert!(close(mrf.energy(&labels), report.energy));
+            let eps = ENERGY_EPS * report.energy.abs().max(1.0);
+            assert!(report.lower_bound <= report.energy + eps, "{kind:?} {w}x{h}: {report:?}");
+            if kind != Costs::PaperFlips && kind != Costs::Arbitrary {
+                assert!(report.energy - report.lower_bound <= 1e-6 * report.energy.abs().max(1.0), "{kind:?} {w}x{h}: {report:?}");
+            }
+        }
+        let edges = random_graph(&mut rng, 200, 0.02);
+        let mrf = build(&mut rng, 200, &edges, kind, 0.5);
+        let (_, report) = solve(&mrf);
+        assert!(report.lower_bound <= report.energy + ENERGY_EPS * report.energy.abs().max(1.0), "{kind:?} random: {report:?}");
+    }
+}
+
+#[test]
+fn lower_bound_is_monotone_in_iterations() {
+    let mut rng = Rng(7);
+    let edges = grid(15, 15);
+    let mrf = build(&mut rng, 225, &edges, Costs::Arbitrary, 0.5);
+    let mut prev = f64::NEG_INFINITY;
+    for max_iters in 1..12 {
+        let (_, report) = trws(&mrf, &TrwsParams { max_iters, tol: 0.0 }).unwrap();
+        assert!(report.lower_bound >= prev - 1e-9 * prev.abs().max(1.0), "iters {max_iters}: {report:?}");
+        prev = report.lower_bound;
+    }
+}
+
+#[test]
+fn deterministic() {
+    let mut rng = Rng(8);
+    let edges = grid(40, 30);
+    let mrf = build(&mut rng, 1200, &edges, Costs::PaperFlips, 0.3);
+    let first = solve(&mrf);
+    for _ in 0..3 {
+        let again = solve(&mrf);
+        assert_eq!(first.0, again.0);
+        assert_eq!(first.1.energy.to_bits(), again.1.energy.to_bits());
+        assert_eq!(first.1.lower_bound.to_bits(), again.1.lower_bound.to_bits());
+        assert_eq!(first.1.iterations, again.1.iterations);
+    }
+}
+
+#[test]
+fn isolated_nodes_and_empty_graph() {
+    let (labels, report) = solve(&BinaryMrf::new(0));
+    assert!(labels.is_empty());
+    assert_eq!(report.energy, 0.0);
+
+    let mut mrf = BinaryMrf::new(3);
+    mrf.set_unary(0, [2.0, 1.0]);
+    mrf.set_unary(2, [-1.0, 3.0]);
+    let (labels, report) = solve(&mrf);
+    assert_eq!(labels, vec![1, 0, 0]);
+    assert!(close(report.energy, 0.0));
+    assert!(close(report.lower_bound, 0.0));
+    assert_eq!(report.iterations, 1);
+}
+
+#[test]
+fn edge_direction_does_not_matter() {
+    let mut rng = Rng(9);
+    for _ in 0..20 {
+        let edges = random_graph(&mut rng, 8, 0.5);
+        let tables: Vec<Pairwise> = edges.iter().map(|_| [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]]).collect();
+        let mut a = BinaryMrf::new(8);
+        let mut b = BinaryMrf::new(8);
+        for (&(i, j), t) in edges.iter().zip(&tables) {
+            a.add_edge(i, j, *t);
+            b.add_edge(j, i, [[t[0][0], t[1][0]], [t[0][1], t[1][1]]]);
+        }
+        let labels = brute_force(&a);
+        assert!(close(a.energy(&labels), b.energy(&labels)));
+        assert_eq!(solve(&a).0, solve(&b).0);
+    }
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let params = TrwsParams::default();
+    let err = |mrf: &BinaryMrf| trws(mrf, &params).expect_err("should be rejected").to_string();
+
+    let mut mrf = BinaryMrf::new(3);
+    mrf.set_unary(1, [f64::NAN, 0.0]);
+    assert!(err(&mrf).contains("non-finite"));
+
+    let mut mrf = BinaryMrf::new(3);
+    mrf.add_edge(0, 1, [[0.0, f64::INFINITY], [0.0, 0.0]]);
+    assert!(err(&mrf).contains("non-finite"));
+
+    let mut mrf = BinaryMrf::new(3);
+    mrf.add_edge(0, 3, [[0.0; 2]; 2]);
+    assert!(err(&mrf).contains("out of range"));
+
+    let mut mrf = BinaryMrf::new(3);
+    mrf.add_edge(2, 2, [[0.0; 2]; 2]);
+    assert!(err(&mrf).contains("self-loop"));
+
+    let mut mrf = BinaryMrf::new(3);
+    mrf.set_unary(5, [0.0, 1.0]);
+    assert!(err(&mrf).contains("node 5"));
+    assert!(mrf.validate().is_err());
+
+    let mrf = BinaryMrf::new(3);
+    assert!(trws(&mrf, &TrwsParams { max_iters: 0, tol: 1e-9 }).is_err());
+    assert!(trws(&mrf, &TrwsParams { max_iters: 5, tol: f64::NAN }).is_err());
+    assert!(trws(&mrf, &TrwsParams { max_iters: 5, tol: -1.0 }).is_err());
+
+    // Energy of a labeling that does not fit is NaN, not a panic.
+    assert!(mrf.energy(&[0, 1]).is_nan());
+    assert!(mrf.energy(&[0, 1, 2]).is_nan());
+    assert_eq!(mrf.energy(&[0, 1, 0]), 0.0);
+}
+
+/// A 900 x 800 grid with random unaries and |a - b| costs; `--ignored --nocapture` prints
+/// the time of one solve.
+#[test]
+#[ignore]
+fn timing_900x800_grid() {
+    let (w, h) = (900, 800);
+    let mut rng = Rng(10);
+    let u: Vec<f64> = (0..w * h).map(|_| rng.unit()).collect();
+    let mut mrf = BinaryMrf::new(w * h);
+    for s in 0..w * h {
+        mrf.set_unary(s, [rng.unit() * 0.1, rng.unit() * 0.1]);
+    }
+    for (i, j) in grid(w, h) {
+        mrf.add_edge(i, j, paper_table(u[i], u[j], false));
+    }
+    for max_iters in [10, 100] {
+        let start = Instant::now();
+        let (labels, report) = trws(&mrf, &TrwsParams { max_iters, tol: 0.0 }).unwrap();
+        let elapsed = start.elapsed();
+        println!("900x800, {max_iters} iterations: {elapsed:?}, {report:?}");
+        assert_eq!(labels.len(), w * h);
+    }
+    let start = Instant::now();
+    let (_, report) = solve(&mrf);
+    println!("900x800, default params: {:?}, {report:?}", start.elapsed());
+}
+
+#[test]
+fn debug_case() {
+    let mut rng = Rng(2);
+    for kind in [Costs::Submodular, Costs::Paper] {
+        for k in 0..INSTANCES {
+            for (name, edges) in loopy_graphs(&mut rng) {
+                let mrf = build(&mut rng, SMALL_N, &edges, kind, 0.5);
+                if kind == Costs::Paper && k == 24 && name == "cycle" {
+                    println!("{mrf:?}");
+                    let bf = brute_force(&mrf);
+                    println!("bf {bf:?} {}", mrf.energy(&bf));
+                    for it in 1..6 {
+                        let (l, r) = trws(&mrf, &TrwsParams { max_iters: it, tol: 0.0 }).unwrap();
+                        println!("{it} {l:?} {r:?}");
+                    }
+                }
+            }
+        }
+    }
+}
