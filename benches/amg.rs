@@ -57,7 +57,8 @@ fn bench(c: &mut Criterion) {
     asm.assemble(&m, &x0);
     let (pattern, values) = (asm.pattern(), asm.matrix());
     let rhs: Vec<f64> = asm.gradient().iter().map(|v| -v).collect();
-    let pcg = Pcg { tol: TOL, max_iters: MAX_ITERS };
+    let max_iters = std::env::var("AMG_MAX_ITERS").ok().and_then(|v| v.parse().ok()).unwrap_or(MAX_ITERS);
+    let pcg = Pcg { tol: TOL, max_iters };
     let mut params = AmgParams::default();
     if let Some(k) = std::env::var("AMG_POWER_ITERS").ok().and_then(|v| v.parse().ok()) {
         params.power_iterations = k;

@@ -79,6 +79,7 @@ fn main() {
         }
     }
     if std::env::var("BF_SYNTH").is_ok() { synth_check(); return; }
+    if let Ok(n) = std::env::var("BF_VAC") { let sk = read_rgb(Path::new("/work/shared/sketches/vacuum/layers/l1.png")).unwrap(); let mask = read_mask(Path::new("/work/shared/sketches/vacuum/layers/l1_mask.png")).unwrap(); let ss: f64 = n.parse().unwrap(); let mut best = 1e9f64; for _ in 0..5 { let t0 = Instant::now(); let a = analyze(&sk, &mask, None, &StrokeParams::with_sigma_s(ss)).unwrap(); best = best.min(t0.elapsed().as_secs_f64()); std::hint::black_box(a); } println!("vacuum sigma_s {ss}: best of 5 {best:.3}s"); return; }
     // vacuum timing
     let sk = read_rgb(Path::new("/work/shared/sketches/vacuum/layers/l1.png")).unwrap();
     let mask = read_mask(Path::new("/work/shared/sketches/vacuum/layers/l1_mask.png")).unwrap();

@@ -19,9 +19,10 @@ pub enum PresetArg {
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum StageArg {
-    /// Stroke constraints and the harmonic cross field (Eq. 5). The 2D and 3D BendField
-    /// stages are not implemented yet, so this is also where a run ends by default.
+    /// Stroke constraints and the harmonic cross field (Eq. 5).
     Harmonic,
+    /// The 2D BendField (Eq. 6), the default last stage (the 3D lift is not implemented yet).
+    Bend2d,
 }
 
 #[derive(Args, Debug)]
@@ -48,7 +49,8 @@ pub struct RunArgs {
     preset: PresetArg,
     /// Override a parameter, KEY=VALUE (repeatable). Keys: strokes.sigma_s, strokes.sigma_r,
     /// strokes.sigma_blur, strokes.threshold, harmonic.w_strokes, harmonic.w_beta,
-    /// harmonic.local_max_updates, harmonic.local_tol, harmonic.dipole_radius, bend2d.w_strokes.
+    /// harmonic.local_max_updates, harmonic.local_tol, harmonic.dipole_radius, harmonic.solver,
+    /// bend2d.w_strokes, bend2d.eps_h, bend2d.iterations, bend2d.solver.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Last stage to run.
@@ -70,7 +72,8 @@ pub fn run(a: RunArgs) -> Result<()> {
         params.set(s)?;
     }
     params.stop_after = match a.stop_after {
-        Some(StageArg::Harmonic) | None => Stage::Harmonic,
+        Some(StageArg::Harmonic) => Stage::Harmonic,
+        Some(StageArg::Bend2d) | None => Stage::Bend2d,
     };
     bendfield::io::ensure_output_dir(&a.out)?;
     let mask = inputs::load_mask(&a.mask)?;

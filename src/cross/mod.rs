@@ -6,6 +6,7 @@
 //! from orthogonality (Fig. 10). Transition functions permute the four vectors (Fig. 9).
 
 pub mod singularities;
+pub mod transition;
 
 use std::f64::consts::FRAC_PI_2;
 

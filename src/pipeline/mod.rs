@@ -1,6 +1,7 @@
 //! Pipelines: the only layer (with the CLI) that touches files and names parameters. Each
 //! stage builds a model from terms, hands it to a solver and records what happened.
 
+pub mod bend2d;
 pub mod cross_field;
 pub mod harmonic_baseline;
 pub mod inputs;

@@ -28,6 +28,8 @@ pub struct RunRecord {
     pub masked_pixels: usize,
     pub constrained_pixels: usize,
     pub stages: Vec<StageRecord>,
+    /// Energy per term per iteration of the iterative stages.
+    pub convergence: BTreeMap<String, Vec<crate::solvers::IterationRecord>>,
     pub outputs: Vec<String>,
     /// Singularities of the final cross field (cells with a nonzero loop sum of p_ij).
     pub singularities: Vec<crate::cross::singularities::Singularity>,

@@ -6,6 +6,7 @@ use crate::cross::singularities::Singularity;
 use crate::domain::{Lattice, Mask, PixelGraph, NONE};
 use crate::error::{Error, Result};
 use crate::io::png::{GrayImage, RgbImage};
+use crate::pipeline::bend2d::{self, Bend2dParams, Bend2dSolver};
 use crate::pipeline::{cross_field, inputs, RunRecord};
 use crate::progress::StageProgress;
 use crate::render::hatching::{self, HatchingStyle, SingularityMark};
@@ -53,6 +54,8 @@ impl Preset {
 pub enum Stage {
     /// Stroke constraints and the harmonic cross field of Eq. 5.
     Harmonic,
+    /// The free-length 2D BendField of Eq. 6.
+    Bend2d,
 }
 
 /// Everything a run needs besides its inputs.
@@ -61,8 +64,8 @@ pub struct RunParams {
     pub preset: Preset,
     pub strokes: StrokeParams,
     pub harmonic: GreedyParams,
-    /// w_strokes of Eq. 6 (used by the bend2d stage).
-    pub bend2d_w_strokes: f64,
+    /// Eq. 6 (w_strokes from the preset).
+    pub bend2d: Bend2dParams,
     pub stop_after: Stage,
 }
 
@@ -72,8 +75,8 @@ impl RunParams {
             preset,
             strokes: StrokeParams::with_sigma_s(preset.sigma_s()),
             harmonic: GreedyParams::default(),
-            bend2d_w_strokes: preset.w_strokes_bend2d(),
-            stop_after: Stage::Harmonic,
+            bend2d: Bend2dParams::new(preset.w_strokes_bend2d()),
+            stop_after: Stage::Bend2d,
         }
     }
 
@@ -90,6 +93,9 @@ impl RunParams {
         ("harmonic.dipole_radius", "singularity pairs closer than this (cells) are tried for cancellation"),
         ("harmonic.solver", "final linear solver of Eq. 5: cholesky or amg"),
         ("bend2d.w_strokes", "w_strokes of Eq. 6 (2D BendField stage)"),
+        ("bend2d.eps_h", "eps_h of Eq. 6"),
+        ("bend2d.iterations", "iterations of the Eq. 6 solver"),
+        ("bend2d.solver", "frozen_directions, frozen_derivatives or gauss_newton"),
     ];
 
     /// Applies one `KEY=VALUE` override.
@@ -98,6 +104,19 @@ impl RunParams {
             .split_once('=')
             .ok_or_else(|| Error::input(format!("--set {assignment:?}: expected KEY=VALUE")))?;
         let (key, value) = (key.trim(), value.trim());
+        if key == "bend2d.solver" {
+            self.bend2d.solver = match value {
+                "frozen_directions" => Bend2dSolver::FrozenDirections,
+                "frozen_derivatives" => Bend2dSolver::FrozenDerivatives,
+                "gauss_newton" => Bend2dSolver::GaussNewton,
+                _ => {
+                    return Err(Error::input(format!(
+                        "--set {key}={value}: expected frozen_directions, frozen_derivatives or gauss_newton"
+                    )))
+                }
+            };
+            return Ok(());
+        }
         if key == "harmonic.solver" {
             self.harmonic.final_solve = match value {
                 "cholesky" => LinearMethod::Cholesky,
@@ -128,7 +147,9 @@ impl RunParams {
             "harmonic.local_max_updates" => self.harmonic.local_max_updates = as_count()?,
             "harmonic.local_tol" => self.harmonic.local_tol = num,
             "harmonic.dipole_radius" => self.harmonic.dipole_radius = as_count()?,
-            "bend2d.w_strokes" => self.bend2d_w_strokes = num,
+            "bend2d.w_strokes" => self.bend2d.w_strokes = num,
+            "bend2d.eps_h" => self.bend2d.eps_h = num,
+            "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
             _ => {
                 let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
                 return Err(Error::input(format!("--set {key}: unknown key (known: {})", keys.join(", "))));
@@ -208,7 +229,17 @@ pub fn run(inputs: &RunInputs, params: &RunParams, out: &Path, mut record: RunRe
     record.stages.push(stage);
     record.parameters.insert("harmonic_report".into(), serde_json::to_value(&field.report).unwrap_or_default());
     record.singularities = field.singularities.clone();
-    write_outputs(inputs, &analysis, &graph, &field.u, &field.v, &field.singularities, out, &mut record)?;
+    let (mut u, mut v) = (field.u, field.v);
+    if params.stop_after != Stage::Harmonic {
+        // (2ii) 2D BendField.
+        let progress = StageProgress::start("2D BendField (Eq. 6)");
+        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &params.bend2d)?;
+        progress.done(&format!("bend2d: {} iterations, {:.2} s", refined.record.iterations, refined.record.seconds["total"]));
+        record.stages.push(refined.record);
+        record.convergence.insert("bend2d".into(), refined.history);
+        (u, v) = (refined.u, refined.v);
+    }
+    write_outputs(inputs, &analysis, &graph, &u, &v, &field.singularities, out, &mut record)?;
     Ok(record)
 }
 

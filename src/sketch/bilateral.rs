@@ -88,7 +88,7 @@ impl SparseTensors {
                 let i = row * width + col;
                 let s = tensors[i];
                 let tr = s[0] + s[2];
-                if !(tr > floor) {
+                if tr.is_nan() || tr <= floor {
                     continue;
                 }
                 let l = guide[i];
@@ -165,7 +165,8 @@ pub fn filter_at(
     let table: Vec<f32> = (0..=RANGE_TABLE_SIZE + 1)
         .map(|k| (-(k as f64) * RANGE_TABLE_MAX as f64 / RANGE_TABLE_SIZE as f64).exp() as f32)
         .collect();
-    let scale = (2.0 / (2.0 * sigma_r * sigma_r)) as f32 * RANGE_TABLE_SIZE as f32 / RANGE_TABLE_MAX;
+    let scale =
+        (2.0 / (2.0 * sigma_r * sigma_r)) as f32 * RANGE_TABLE_SIZE as f32 / RANGE_TABLE_MAX;
     let range_weight = |x: f32| -> f32 {
         // x is already in table units.
         if x >= RANGE_TABLE_SIZE as f32 {
@@ -229,7 +230,11 @@ pub fn filter_at(
             } else {
                 [0.0; 3]
             };
-            let dominant = if modes { histogram_peak(&hist) } else { f64::NAN };
+            let dominant = if modes {
+                histogram_peak(&hist)
+            } else {
+                f64::NAN
+            };
             Filtered { tensor, dominant }
         })
         .collect()
@@ -245,7 +250,7 @@ fn histogram_peak(hist: &[f32; MODE_BINS]) -> f64 {
         }
     }
     let h0 = hist[best] as f64;
-    if !(h0 > 0.0) {
+    if h0.is_nan() || h0 <= 0.0 {
         return f64::NAN;
     }
     let hm = hist[(best + MODE_BINS - 1) % MODE_BINS] as f64;

@@ -48,7 +48,10 @@ pub fn gaussian_blur(img: &[f32], width: usize, height: usize, sigma: f64) -> Ve
             let a = (row - k).clamp(0, h - 1) as usize;
             let b = (row + k).clamp(0, h - 1) as usize;
             let gk = g[k as usize];
-            let (ra, rb) = (&tmp[a * width..(a + 1) * width], &tmp[b * width..(b + 1) * width]);
+            let (ra, rb) = (
+                &tmp[a * width..(a + 1) * width],
+                &tmp[b * width..(b + 1) * width],
+            );
             for c in 0..width {
                 o[c] += gk * (ra[c] + rb[c]);
             }

@@ -6,10 +6,10 @@
 //! 1. **Split** ([`split`]). A *colored* sketch (red curvature strokes, black or other dark
 //!    discontinuity strokes, white paper) gives a curvature-ink intensity `1 - redness`,
 //!    redness = `clamp(r - max(g, b), 0, 1)` (so black lines are *not* curvature ink), and
-//!    a discontinuity mask of the dark non-red pixels (`max(r, g, b) < 0.5`). A *gray* sketch (the paper's published layers: every
-//!    stroke is a curvature line) gives its luminance and no discontinuity pixels. An
-//!    optional discontinuity image adds its dark pixels (< 0.5) to the mask. The kind is
-//!    detected ([`SketchKind::Auto`]: colored when at least
+//!    a discontinuity mask of the dark non-red pixels (`max(r, g, b) < 0.5`). A *gray*
+//!    sketch (the paper's published layers: every stroke is a curvature line) gives its
+//!    luminance and no discontinuity pixels. An optional discontinuity image adds its dark
+//!    pixels (< 0.5). The kind is detected ([`SketchKind::Auto`]: colored when at least
 //!    [`split::RED_DETECT_MIN_PIXELS`] pixels have red exceeding green and blue by
 //!    [`split::RED_DETECT_EXCESS`]) or forced by the caller.
 //! 2. **Blur** the curvature intensity by a Gaussian of [`SIGMA_BLUR`] px (Sec. 8).
@@ -18,7 +18,7 @@
 //!    become constraints.
 //! 4. **Structure tensor** `S = [Ix^2, IxIy; IxIy, Iy^2]` of the blurred intensity
 //!    (Scharr gradients, x right, y up). Discontinuity pixels carry no tensor, so the
-//!    edges of black lines do not leak into nearby curvature strokes.
+//!    edges of discontinuity strokes do not leak into nearby curvature strokes.
 //! 5. **Bilateral filter** of the tensor ([`bilateral`]): a spatial Gaussian of `sigma_s`
 //!    (presets clean 3, default 13, sketchy 23), truncated to a disc of
 //!    [`bilateral::SPATIAL_TRUNCATION_SIGMAS`] sigma_s, times a range kernel of
@@ -26,9 +26,11 @@
 //!    at the curvature-stroke pixels, in parallel (each pixel summed in a fixed order, so
 //!    the result is bit-identical whatever the thread count), and gathers only from the
 //!    pixels that carry a gradient (a sparse row-by-row list), which is what makes a large
-//!    `sigma_s` affordable.
+//!    `sigma_s` affordable. A second pass of the same filter, centred on each pixel's
+//!    dominant orientation, gives the tangent (see [`bilateral`] and below).
 //! 6. **Tangent and weight**: theta = angle of the minor eigenvector, in `[0, pi)` (x right,
-//!    y up); `w_i = 1 - lambda2(i) / max lambda2` over the constrained pixels (Sec. 4).
+//!    y up); `w_i = 1 - lambda2(i) / max lambda2` over the constrained pixels (Sec. 4),
+//!    `lambda2` from the bilateral filter of the paper (the first pass).
 //! 7. A Fig. 5-style picture ([`orientation_picture`]).
 //!
 //! # What the range kernel compares (the paper does not say)
@@ -55,8 +57,30 @@
 //! with the 0.01 floor, two clean stroke pixels `delta` apart are weighted
 //! `exp(-(6.5 sin delta)^2 / 8)`: 0.96 at 5 deg, 0.85 at 10 deg, 0.54 at 20 deg, 0.07 at
 //! 45 deg and 0.005 at 90 deg: neighbouring parts of one stroke are averaged, a crossing
-//! stroke is not. [`TensorFilter::Gaussian`] drops the range kernel (the plain Gaussian
-//! smoothing it is measured against, `tests/sketch.rs`).
+//! stroke is not.
+//!
+//! # Measured (reference scenes `gt/scenes/{cylinder,wave}`, 400x400, sigma_s = 3)
+//!
+//! Angle error at the ground-truth stroke pixels (all of which are constrained), median /
+//! mean in degrees, for the three [`TensorFilter`]s:
+//!
+//! | filter | cylinder | wave |
+//! |---|---|---|
+//! | `Gaussian` (no range kernel) | 0.38 / 4.53 | 0.59 / 5.71 |
+//! | `Bilateral` (the paper's single pass) | 0.21 / 3.16 | 0.34 / 3.93 |
+//! | `DominantBilateral` (default) | 0.21 / 1.85 | 0.32 / 2.18 |
+//!
+//! At sigma_s = 13 the Gaussian smears crossing strokes together (medians 20.6 / 31.2
+//! deg) while the default stays at 0.85 / 1.48 (means 3.3 / 3.2). Mean error of the
+//! default filter for sigma_r = 0.5 / 1 / **2** / 4 / 8:
+//!
+//! | sigma_s | cylinder | wave |
+//! |---|---|---|
+//! | 3 | 2.34 / 2.33 / **1.85** / 3.15 / 4.06 | 2.88 / 3.07 / **2.18** / 3.53 / 4.91 |
+//! | 13 | 3.15 / 2.65 / **3.29** / 9.41 / 16.3 | 3.94 / 3.52 / **3.20** / 11.1 / 23.6 |
+//!
+//! so on this scale the paper's 2 is at or near the best. What remains is at the
+//! crossings themselves, where the ground truth takes the nearer of the two strokes.
 
 pub mod bilateral;
 pub mod blur;
@@ -91,7 +115,9 @@ pub const MAX_SIGMA_PX: f64 = 200.0;
 pub const BLANK_TOLERANCE: f32 = 0.02;
 
 /// How to read the sketch's colors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum SketchKind {
     /// Colored if enough pixels are saturated red, gray otherwise.
@@ -246,17 +272,21 @@ pub fn analyze_with_filter(
             "the sketch is blank (all white): there are no strokes to analyse",
         ));
     }
-    if sketch.data.iter().all(|p| split::luminance(p) < BLANK_TOLERANCE) {
+    if sketch
+        .data
+        .iter()
+        .all(|p| split::luminance(p) < BLANK_TOLERANCE)
+    {
         return Err(Error::input(
             "the sketch is all black: strokes cannot be told from the paper",
         ));
     }
     if mask.count() == 0 {
-        return Err(Error::input("the mask is empty: no pixel belongs to the object"));
+        return Err(Error::input(
+            "the mask is empty: no pixel belongs to the object",
+        ));
     }
 
-    let _t0 = std::time::Instant::now();
-    macro_rules! tick { ($n:expr) => { if std::env::var("BF_TIME").is_ok() { eprintln!("{}: {:.3}", $n, _t0.elapsed().as_secs_f64()); } } }
     // 1. Split.
     let kind = match params.sketch_kind {
         SketchKind::Auto => split::detect_kind(sketch),
@@ -290,7 +320,6 @@ pub fn analyze_with_filter(
         )));
     }
 
-    tick!("split+blur");
     // 4. Structure tensor; discontinuity pixels carry none.
     let (gx, gy) = tensor::gradients(&blurred, w, h);
     let mut tensors = tensor::structure_tensors(&gx, &gy);
@@ -318,15 +347,11 @@ pub fn analyze_with_filter(
     } else {
         vec![[0.0; 3]; w * h]
     };
-    tick!("tensor+guide");
     let sparse = bilateral::SparseTensors::new(w, h, &tensors, &guide);
-    tick!("sparse");
-    if std::env::var("BF_TIME").is_ok() { eprintln!("taps {} candidates {}", sparse.len(), candidates.len()); }
     let dominant = filter == TensorFilter::DominantBilateral;
     let own: Vec<[f32; 3]> = candidates.iter().map(|&i| guide[i]).collect();
     let (s, r) = (params.sigma_s, params.sigma_r);
     let first = bilateral::filter_at(&sparse, &own, &candidates, s, r, range, dominant);
-    tick!("pass1");
     let oriented: Vec<[f64; 3]> = if dominant {
         let centre: Vec<[f32; 3]> = first
             .iter()
@@ -347,7 +372,6 @@ pub fn analyze_with_filter(
         first.iter().map(|f| f.tensor).collect()
     };
 
-    tick!("pass2");
     // 6. Tangents and weights.
     let mut theta = vec![f64::NAN; w * h];
     let mut lambda2 = vec![f64::NAN; w * h];
@@ -359,7 +383,7 @@ pub fn analyze_with_filter(
             xy: f.tensor[1],
             yy: f.tensor[2],
         };
-        if !(t.trace() > 0.0) {
+        if t.trace().is_nan() || t.trace() <= 0.0 {
             continue; // no gradient in reach: no orientation
         }
         let e = t.eigen();

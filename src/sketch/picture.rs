@@ -53,7 +53,10 @@ pub fn orientation_picture(sketch: &RgbImage, analysis: &StrokeAnalysis) -> Vec<
         let t = analysis.theta[i];
         if t.is_finite() {
             let wt = analysis.weight[i].clamp(0.0, 1.0);
-            let c = hue_rgb(t / std::f64::consts::PI, MIN_BRIGHTNESS + (1.0 - MIN_BRIGHTNESS) * wt);
+            let c = hue_rgb(
+                t / std::f64::consts::PI,
+                MIN_BRIGHTNESS + (1.0 - MIN_BRIGHTNESS) * wt,
+            );
             v = c.map(to_u8);
         }
         rgb[3 * i..3 * i + 3].copy_from_slice(&v);

@@ -90,7 +90,7 @@ pub const LOG_EIGEN_FLOOR: f64 = 0.01;
 pub fn log_signature(t: [f32; 3]) -> [f32; 3] {
     let (xx, xy, yy) = (t[0] as f64, t[1] as f64, t[2] as f64);
     let tr = xx + yy;
-    if !(tr > 0.0) {
+    if tr.is_nan() || tr <= 0.0 {
         return [0.5f64.ln() as f32, 0.0, 0.0];
     }
     let half_diff = 0.5 * (xx - yy) / tr;

@@ -178,9 +178,9 @@ pub struct GaussNewtonReport {
 
 /// Runs `solver` on `problem` for at most `max_iters` iterations with `log` observing every
 /// iteration, and writes the result back into the model's variables.
-pub fn minimize(
+pub fn minimize<S: Solver<ModelProblem, ModelState>>(
     problem: ModelProblem,
-    solver: GaussNewton,
+    solver: S,
     max_iters: u64,
     log: Option<EnergyLog>,
 ) -> Result<(ModelProblem, GaussNewtonReport)> {

@@ -48,15 +48,20 @@
 //! In a forward pass node s takes the label minimizing
 //! theta_s(x) + sum_(u < s) theta_us(x_u, x) + sum_(t > s) M_ts(x) with the labels x_u
 //! already chosen in this pass (symmetrically in the backward pass). The labeling of lowest
-//! energy over all passes is returned.
+//! energy over all passes is kept, then polished by iterated conditional modes (single label
+//! flips that lower the energy, in index order, until none is left).
 //!
 //! # Guarantees
 //! On trees (and chains) the bound reaches the optimum and the decoded labeling is a global
 //! minimum. For submodular costs (theta(0,0) + theta(1,1) <= theta(0,1) + theta(1,0), e.g.
 //! the |a - b| costs of the paper whenever the two candidates keep their sign) the LP
 //! relaxation is tight and TRW-S converges to the optimum. Otherwise there is no a priori
-//! guarantee; the report's `energy - lower_bound` is an a posteriori certificate:
-//! `energy - min_x E(x) <= energy - lower_bound`.
+//! guarantee on the energy; what always holds is
+//! - `lower_bound <= min_x E(x) <= energy` (up to rounding), so `energy - lower_bound`
+//!   is an a posteriori certificate: `energy - min_x E(x) <= energy - lower_bound`;
+//! - the labeling is a local minimum for single flips: changing any one label does not
+//!   lower the energy (unless [`MAX_POLISH_SWEEPS`] ran out, which needs pathological costs);
+//! - its energy is no higher than that of any labeling decoded during the passes.
 
 use crate::error::{Error, Result};
 
@@ -64,6 +69,11 @@ use crate::error::{Error, Result};
 pub const DEFAULT_MAX_ITERS: usize = 100;
 /// Default relative tolerance on the improvement of the lower bound.
 pub const DEFAULT_TOL: f64 = 1e-9;
+/// Iterations with a stalled bound and no better labeling after which TRW-S stops even if
+/// the messages still move (they may wander on a plateau of the bound).
+pub const STALL_PATIENCE: usize = 10;
+/// Cap on the sweeps of the final single-flip polishing (each sweep lowers the energy).
+pub const MAX_POLISH_SWEEPS: usize = 100;
 /// Largest graph [`brute_force`] accepts (2^20 labelings).
 pub const MAX_BRUTE_FORCE_NODES: usize = 20;
 
@@ -174,8 +184,10 @@ fn transpose(c: Pairwise) -> Pairwise {
 pub struct TrwsParams {
     /// Maximum number of iterations (one forward and one backward pass each), >= 1.
     pub max_iters: usize,
-    /// Stop when an iteration raises the lower bound by less than `tol * |bound|`, or when
-    /// the best energy is within `tol * max(|energy|, |bound|)` of the bound.
+    /// Stop when the best energy is within `tol * max(|energy|, |bound|)` of the bound
+    /// (optimal), or when an iteration raised the lower bound by at most `tol * |bound|`
+    /// and either no message moved by more than `tol * max|cost|` (a fixed point) or the
+    /// bound has stalled [`STALL_PATIENCE`] iterations without a better labeling.
     pub tol: f64,
 }
 
@@ -206,19 +218,21 @@ pub fn trws(mrf: &BinaryMrf, params: &TrwsParams) -> Result<(Vec<u8>, TrwsReport
     }
     let mut solver = Trws::new(mrf);
     let mut best = Best::new();
-    let mut prev_bound = f64::NEG_INFINITY;
+    let mut stop = Stopping::new(params.tol, max_abs_cost(mrf));
     let mut iterations = 0;
     while iterations < params.max_iters {
         iterations += 1;
-        let forward_bound = solver.forward_pass();
-        best.offer(mrf, &solver.labels, forward_bound);
-        let bound = solver.backward_pass();
-        best.offer(mrf, &solver.labels, bound);
-        if converged(prev_bound, bound, &best, params.tol) {
+        let forward = solver.forward_pass();
+        let improved_fwd = best.offer(mrf, &solver.labels, forward.bound);
+        let backward = solver.backward_pass();
+        let improved_bwd = best.offer(mrf, &solver.labels, backward.bound);
+        let change = forward.max_change.max(backward.max_change);
+        if stop.done(&best, backward.bound, change, improved_fwd || improved_bwd) {
             break;
         }
-        prev_bound = bound;
     }
+    solver.polish(&mut best.labels);
+    best.energy = mrf.energy(&best.labels);
     let report = TrwsReport { iterations, energy: best.energy, lower_bound: best.bound };
     Ok((best.labels, report))
 }
@@ -233,13 +247,40 @@ fn check_params(params: &TrwsParams) -> Result<()> {
     Ok(())
 }
 
-/// Stopping rule of [`TrwsParams::tol`].
-fn converged(prev_bound: f64, bound: f64, best: &Best, tol: f64) -> bool {
-    let gap_scale = best.energy.abs().max(best.bound.abs());
-    if best.energy - best.bound <= tol * gap_scale {
-        return true;
+/// Largest |cost| of the field, the scale of the messages.
+fn max_abs_cost(mrf: &BinaryMrf) -> f64 {
+    let unary = mrf.unary.iter().flatten();
+    let pairwise = mrf.cost.iter().flatten().flatten();
+    unary.chain(pairwise).fold(0.0, |m, c| m.max(c.abs()))
+}
+
+/// Stopping rule of [`TrwsParams::tol`]; see [`TrwsParams`].
+struct Stopping {
+    tol: f64,
+    cost_scale: f64,
+    prev_bound: f64,
+    /// Consecutive iterations with a stalled bound and no better labeling.
+    stalled: usize,
+}
+
+impl Stopping {
+    fn new(tol: f64, cost_scale: f64) -> Self {
+        Stopping { tol, cost_scale, prev_bound: f64::NEG_INFINITY, stalled: 0 }
     }
-    prev_bound.is_finite() && bound - prev_bound <= tol * bound.abs()
+
+    /// Whether to stop after an iteration that ended with `bound`, changed no message by
+    /// more than `change` and found a better labeling or not (`improved`).
+    fn done(&mut self, best: &Best, bound: f64, change: f64, improved: bool) -> bool {
+        let gap_scale = best.energy.abs().max(best.bound.abs());
+        if best.energy - best.bound <= self.tol * gap_scale {
+            return true;
+        }
+        let bound_stalled = self.prev_bound.is_finite() && bound - self.prev_bound <= self.tol * bound.abs();
+        self.prev_bound = bound;
+        self.stalled = if bound_stalled && !improved { self.stalled + 1 } else { 0 };
+        let fixed_point = change <= self.tol * self.cost_scale;
+        bound_stalled && (fixed_point || self.stalled >= STALL_PATIENCE)
+    }
 }
 
 /// Best labeling and bound found so far.
@@ -254,14 +295,17 @@ impl Best {
         Best { labels: Vec::new(), energy: f64::INFINITY, bound: f64::NEG_INFINITY }
     }
 
-    fn offer(&mut self, mrf: &BinaryMrf, labels: &[u8], bound: f64) {
+    /// Keeps `labels` if better; returns whether they were.
+    fn offer(&mut self, mrf: &BinaryMrf, labels: &[u8], bound: f64) -> bool {
         self.bound = self.bound.max(bound);
         let energy = mrf.energy(labels);
-        if energy < self.energy {
+        let better = energy < self.energy;
+        if better {
             self.energy = energy;
             self.labels.clear();
             self.labels.extend_from_slice(labels);
         }
+        better
     }
 }
 
@@ -343,9 +387,9 @@ impl<'a> Trws<'a> {
         ends * self.gamma[s] * belief[0].min(belief[1])
     }
 
-    /// Increasing order: decode, send messages to later nodes. Returns the lower bound.
-    fn forward_pass(&mut self) -> f64 {
-        let mut bound = 0.0;
+    /// Increasing order: decode, send messages to later nodes.
+    fn forward_pass(&mut self) -> PassResult {
+        let (mut bound, mut max_change) = (0.0, 0.0f64);
         for s in 0..self.mrf.n_nodes() {
             let belief = self.belief(s);
             self.labels[s] = self.decode_forward(s);
@@ -355,16 +399,17 @@ impl<'a> Trws<'a> {
                 let e = e as usize;
                 let h = [g * belief[0], g * belief[1] - self.to_lo[e]];
                 let (delta, msg) = send(h, &self.mrf.cost[e]);
+                max_change = max_change.max((msg - self.to_hi[e]).abs());
                 self.to_hi[e] = msg;
                 bound += delta;
             }
         }
-        bound
+        PassResult { bound, max_change }
     }
 
-    /// Decreasing order: decode, send messages to earlier nodes. Returns the lower bound.
-    fn backward_pass(&mut self) -> f64 {
-        let mut bound = 0.0;
+    /// Decreasing order: decode, send messages to earlier nodes.
+    fn backward_pass(&mut self) -> PassResult {
+        let (mut bound, mut max_change) = (0.0, 0.0f64);
         for s in (0..self.mrf.n_nodes()).rev() {
             let belief = self.belief(s);
             self.labels[s] = self.decode_backward(s);
@@ -374,11 +419,12 @@ impl<'a> Trws<'a> {
                 let e = e as usize;
                 let h = [g * belief[0], g * belief[1] - self.to_hi[e]];
                 let (delta, msg) = send(h, &transpose(self.mrf.cost[e]));
+                max_change = max_change.max((msg - self.to_lo[e]).abs());
                 self.to_lo[e] = msg;
                 bound += delta;
             }
         }
-        bound
+        PassResult { bound, max_change }
     }
 
     /// argmin_x theta_s(x) + sum_(u < s) theta_us(x_u, x) + sum_(t > s) M_ts(x).
@@ -409,6 +455,50 @@ impl<'a> Trws<'a> {
         }
         argmin(c)
     }
+}
+
+impl Trws<'_> {
+    /// Iterated conditional modes: sweeps the nodes in order, flipping any label whose
+    /// flip lowers the energy, until a sweep flips none (at most [`MAX_POLISH_SWEEPS`]).
+    fn polish(&self, labels: &mut [u8]) {
+        for _ in 0..MAX_POLISH_SWEEPS {
+            let mut flipped = false;
+            for s in 0..labels.len() {
+                let c = self.local_costs(s, labels);
+                let l = labels[s] as usize;
+                if c[1 - l] < c[l] {
+                    labels[s] = 1 - labels[s];
+                    flipped = true;
+                }
+            }
+            if !flipped {
+                return;
+            }
+        }
+    }
+
+    /// theta_s(x) + sum over all neighbours t of theta_st(x, x_t), for x = 0, 1.
+    fn local_costs(&self, s: usize, labels: &[u8]) -> Unary {
+        let mut c = self.mrf.unary[s];
+        for &e in self.earlier.of(s) {
+            let row = self.mrf.cost[e as usize][labels[self.mrf.lo[e as usize] as usize] as usize];
+            c[0] += row[0];
+            c[1] += row[1];
+        }
+        for &e in self.later.of(s) {
+            let cost = &self.mrf.cost[e as usize];
+            let t_label = labels[self.mrf.hi[e as usize] as usize] as usize;
+            c[0] += cost[0][t_label];
+            c[1] += cost[1][t_label];
+        }
+        c
+    }
+}
+
+/// Lower bound and largest message change of one pass.
+struct PassResult {
+    bound: f64,
+    max_change: f64,
 }
 
 /// One message: m(y) = min_x h(x) + cost[x][y] with x the sender's label. Returns the

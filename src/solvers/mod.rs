@@ -15,3 +15,4 @@ pub use observer::{EnergyLog, IterationRecord};
 pub use pcg::{Jacobi, Pcg, PcgReport, Preconditioner};
 pub mod greedy_miq;
 pub mod labeling;
+pub mod frozen;

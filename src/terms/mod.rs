@@ -3,12 +3,16 @@
 //! discretizes.
 
 pub mod angle_strokes;
+pub mod bend2d;
+pub mod cross_harmonic;
 pub mod cross_smooth;
 pub mod harmonic;
 pub mod squared_norm;
 pub mod vector_strokes;
 
 pub use angle_strokes::AngleStrokes;
+pub use bend2d::{Bend2d, Bend2dMode};
+pub use cross_harmonic::CrossHarmonic;
 pub use cross_smooth::CrossSmooth;
 pub use harmonic::Harmonic;
 pub use squared_norm::SquaredNorm;

@@ -1,0 +1,147 @@
+//! The 2D BendField stage (Algorithm step 2(ii), Eq. 6):
+//! E_vector = E_bend2D + w_strokes E_strokes + eps_h E_h over free-length (u, v), from the
+//! harmonic cross field, with its transition functions held fixed.
+
+use crate::domain::PixelGraph;
+use crate::error::Result;
+use crate::model::{Model, TermId};
+use crate::pipeline::StageRecord;
+use crate::solvers::frozen::FrozenIteration;
+use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
+use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
+use crate::terms::vector_strokes::StrokeConstraint;
+use crate::terms::{Bend2d, Bend2dMode, CrossHarmonic, VectorStrokes};
+use crate::variables::{Block, Variables};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// eps_h of Eq. 6: the weak harmonic regularization used for all the paper's results.
+pub const EPS_H: f64 = 0.1;
+/// Iterations of Eq. 6 in the paper (Table I).
+pub const BEND2D_ITERATIONS: u64 = 10;
+
+/// How E_vector is minimized (compared in docs/bend2d_solvers.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Bend2dSolver {
+    /// Iterated quadratic approximation, direction fields frozen.
+    FrozenDirections,
+    /// Iterated quadratic approximation, differentiated fields frozen.
+    FrozenDerivatives,
+    /// Levenberg-Marquardt on the true bilinear residuals.
+    GaussNewton,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Bend2dParams {
+    pub w_strokes: f64,
+    pub eps_h: f64,
+    pub iterations: u64,
+    pub solver: Bend2dSolver,
+    pub linear: LinearMethod,
+}
+
+impl Bend2dParams {
+    pub fn new(w_strokes: f64) -> Self {
+        Bend2dParams {
+            w_strokes,
+            eps_h: EPS_H,
+            iterations: BEND2D_ITERATIONS,
+            solver: Bend2dSolver::FrozenDirections,
+            linear: LinearMethod::Cholesky,
+        }
+    }
+}
+
+/// The refined field and what the stage did.
+pub struct Bend2dResult {
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
+    pub record: StageRecord,
+    pub history: Vec<IterationRecord>,
+}
+
+struct Blocks {
+    u: Block,
+    v: Block,
+    bend: TermId,
+}
+
+fn build(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], v0: &[f64], params: &Bend2dParams) -> (Model, Blocks, Bend2d) {
+    let mut vars = Variables::new(graph.n_nodes());
+    let u = vars.add_block("u", 2);
+    let v = vars.add_block("v", 2);
+    vars.block_values_mut(u).copy_from_slice(u0);
+    vars.block_values_mut(v).copy_from_slice(v0);
+    let bend = Bend2d::new(graph, u, v, Bend2dMode::Bilinear);
+    let mut model = Model::new(vars);
+    let id = model.add_residual(1.0, bend.clone());
+    model.add_term(params.w_strokes, VectorStrokes::new(u, constraints));
+    model.add_term(params.eps_h, CrossHarmonic::new(graph, u, v));
+    (model, Blocks { u, v, bend: id }, bend)
+}
+
+fn pairs(values: &[f64]) -> Vec<[f64; 2]> {
+    values.chunks(2).map(|c| [c[0], c[1]]).collect()
+}
+
+/// Minimizes Eq. 6 from (u0, v0) (per node, (x, y) pairs) on `graph`, whose edges hold the
+/// transitions of the harmonic stage.
+pub fn bend2d(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], v0: &[f64], params: &Bend2dParams) -> Result<Bend2dResult> {
+    let t0 = Instant::now();
+    let (model, blocks, bend) = build(graph, constraints, u0, v0, params);
+    let energy_before = model.energies();
+    let names: Vec<String> = model.terms().iter().map(|t| t.term.name().to_string()).collect();
+    let log = EnergyLog::new(names);
+    let (problem, report) = match params.solver {
+        Bend2dSolver::GaussNewton => {
+            let problem = ModelProblem::new(model, params.linear);
+            minimize(problem, GaussNewton::default(), params.iterations, Some(log.clone()))?
+        }
+        frozen => {
+            let refreeze = refreeze_fn(&blocks, &bend, frozen);
+            let mut problem = ModelProblem::new(model, params.linear);
+            // The frozen terms are linear: build the assembler on the frozen model.
+            let x = problem.model.vars.values.clone();
+            refreeze_fn(&blocks, &bend, frozen)(&mut problem.model, &x);
+            problem.assembler = crate::assembler::Assembler::new(&problem.model);
+            minimize(problem, FrozenIteration::new(Box::new(refreeze)), params.iterations, Some(log.clone()))?
+        }
+    };
+    let mut model = problem.model;
+    // Report the true (bilinear) energy of the result.
+    model.replace_term(blocks.bend, crate::term::AutoDiff(bend_bilinear(graph, blocks.u, blocks.v)));
+    let record = StageRecord {
+        name: "bend2d".into(),
+        solver: report.solver.clone(),
+        unknowns: 4 * graph.n_nodes(),
+        energy_before,
+        energy_after: model.energies(),
+        iterations: report.iterations,
+        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())].into_iter().collect(),
+    };
+    Ok(Bend2dResult {
+        u: model.vars.block_values(blocks.u).to_vec(),
+        v: model.vars.block_values(blocks.v).to_vec(),
+        record,
+        history: log.snapshot(),
+    })
+}
+
+fn bend_bilinear(graph: &PixelGraph, u: Block, v: Block) -> Bend2d {
+    Bend2d::new(graph, u, v, Bend2dMode::Bilinear)
+}
+
+fn refreeze_fn(blocks: &Blocks, bend: &Bend2d, which: Bend2dSolver) -> impl FnMut(&mut Model, &[f64]) + Send + 'static {
+    let (ub, vb, id) = (blocks.u, blocks.v, blocks.bend);
+    let bend = bend.clone();
+    move |m: &mut Model, x: &[f64]| {
+        let (u, v) = (pairs(&x[ub.range()]), pairs(&x[vb.range()]));
+        let mode = if which == Bend2dSolver::FrozenDirections {
+            Bend2dMode::FrozenDirections { u0: u, v0: v }
+        } else {
+            Bend2dMode::FrozenDerivatives { u0: u, v0: v }
+        };
+        m.replace_term(id, crate::term::AutoDiff(bend.with_mode(mode)));
+    }
+}
