@@ -9,7 +9,7 @@
 use bendfield::assembler::Assembler;
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::model::Model;
-use bendfield::solvers::{Amg, AmgParams, Pcg};
+use bendfield::solvers::{Amg, AmgParams, Pcg, Preconditioner};
 use bendfield::terms::{vector_strokes::StrokeConstraint, Harmonic, VectorStrokes};
 use bendfield::variables::Variables;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -63,6 +63,12 @@ fn bench(c: &mut Criterion) {
     if let Some(k) = std::env::var("AMG_POWER_ITERS").ok().and_then(|v| v.parse().ok()) {
         params.power_iterations = k;
     }
+    if let Some(k) = std::env::var("AMG_SMOOTHER_DAMPING").ok().and_then(|v| v.parse().ok()) {
+        params.smoother_damping = k;
+    }
+    if let Some(k) = std::env::var("AMG_P_DAMPING").ok().and_then(|v| v.parse().ok()) {
+        params.prolongator_damping = k;
+    }
 
     // One reported run: hierarchy, iterations, and the Jacobi-PCG baseline.
     let t = Instant::now();
@@ -84,11 +90,18 @@ fn bench(c: &mut Criterion) {
     if let Some(reps) = std::env::var("AMG_BENCH_QUICK").ok().and_then(|v| v.parse::<usize>().ok()) {
         // Development aid: minimum over `reps` runs of setup and solve, no criterion.
         let (mut best_setup, mut best_solve, mut cpu_setup, mut cpu_solve) = (f64::INFINITY, f64::INFINITY, 0.0, 0.0);
+        let mut phases: Vec<(String, f64)> = Vec::new();
         for _ in 0..reps {
             let (t, c) = (Instant::now(), cpu_seconds());
-            let mut amg = Amg::new(pattern, values, &params).unwrap();
+            amg = Amg::new(pattern, values, &params).unwrap();
             best_setup = best_setup.min(t.elapsed().as_secs_f64());
             cpu_setup += cpu_seconds() - c;
+            for (k, (name, t)) in amg.stats().phase_seconds.iter().enumerate() {
+                if phases.len() <= k {
+                    phases.push((name.clone(), f64::INFINITY));
+                }
+                phases[k].1 = phases[k].1.min(*t);
+            }
             if std::env::var_os("AMG_BENCH_SETUP_ONLY").is_some() {
                 continue;
             }
@@ -105,8 +118,27 @@ fn bench(c: &mut Criterion) {
             cpu_solve / r
         );
         if std::env::var_os("AMG_PROFILE").is_some() {
-            amg.debug_profile();
+            let n = rhs.len();
+            let (mut z, mut y) = (vec![0.0; n], vec![0.0; n]);
+            let t = Instant::now();
+            for _ in 0..10 {
+                amg.apply(&rhs, &mut z);
+            }
+            let vcycle = t.elapsed().as_secs_f64() * 100.0;
+            let t = Instant::now();
+            for _ in 0..10 {
+                pattern.spmv(values, &z, &mut y);
+            }
+            let spmv = t.elapsed().as_secs_f64() * 100.0;
+            let t = Instant::now();
+            for _ in 0..10 {
+                std::hint::black_box(bendfield::reduce::dot(&z, &y));
+            }
+            let dot = t.elapsed().as_secs_f64() * 100.0;
+            eprintln!("per call (ms): v-cycle {vcycle:.2}, pattern spmv {spmv:.2}, dot {dot:.2}");
         }
+        let phases: Vec<String> = phases.iter().map(|(n, t)| format!("{n} {:.1}", t * 1e3)).collect();
+        eprintln!("setup phases (min ms): {}", phases.join(", "));
         return;
     }
     let mut g = c.benchmark_group("amg_900x800");

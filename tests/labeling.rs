@@ -1,7 +1,7 @@
 //! TRW-S binary labeling (src/solvers/labeling.rs) against exhaustive search.
 
 use bendfield::solvers::labeling::{brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Relative tolerance when comparing energies computed in different orders.
 const ENERGY_EPS: f64 = 1e-9;
@@ -190,7 +190,10 @@ fn assert_single_flip_optimal(mrf: &BinaryMrf, labels: &[u8], what: &str) {
     for s in 0..labels.len() {
         flipped[s] ^= 1;
         let e = mrf.energy(&flipped);
-        assert!(e >= energy - ENERGY_EPS * energy.abs().max(1.0), "{what}: flipping node {s} lowers {energy} to {e}");
+        assert!(
+            e >= energy - ENERGY_EPS * energy.abs().max(1.0),
+            "{what}: flipping node {s} lowers {energy} to {e}"
+        );
         flipped[s] ^= 1;
     }
 }
@@ -209,7 +212,10 @@ fn trees_are_exact_for_any_costs() {
             let n = 2 + (k as usize % (SMALL_N - 1));
             let edges = if k % 4 == 0 { chain(n) } else { tree(&mut rng, n) };
             let mrf = build(&mut rng, n, &edges, kind, 0.7);
-            assert!(is_optimal(check_instance(&mrf, &format!("tree {kind:?} #{k}"))), "tree {kind:?} #{k} not optimal");
+            assert!(
+                is_optimal(check_instance(&mrf, &format!("tree {kind:?} #{k}"))),
+                "tree {kind:?} #{k} not optimal"
+            );
         }
     }
 }
@@ -336,13 +342,19 @@ fn lower_bound_never_exceeds_energy_on_larger_fields() {
             let eps = ENERGY_EPS * report.energy.abs().max(1.0);
             assert!(report.lower_bound <= report.energy + eps, "{kind:?} {w}x{h}: {report:?}");
             if kind != Costs::PaperFlips && kind != Costs::Arbitrary {
-                assert!(report.energy - report.lower_bound <= 1e-6 * report.energy.abs().max(1.0), "{kind:?} {w}x{h}: {report:?}");
+                assert!(
+                    report.energy - report.lower_bound <= 1e-6 * report.energy.abs().max(1.0),
+                    "{kind:?} {w}x{h}: {report:?}"
+                );
             }
         }
         let edges = random_graph(&mut rng, 200, 0.02);
         let mrf = build(&mut rng, 200, &edges, kind, 0.5);
         let (_, report) = solve(&mrf);
-        assert!(report.lower_bound <= report.energy + ENERGY_EPS * report.energy.abs().max(1.0), "{kind:?} random: {report:?}");
+        assert!(
+            report.lower_bound <= report.energy + ENERGY_EPS * report.energy.abs().max(1.0),
+            "{kind:?} random: {report:?}"
+        );
     }
 }
 
@@ -395,7 +407,8 @@ fn edge_direction_does_not_matter() {
     let mut rng = Rng(9);
     for _ in 0..20 {
         let edges = random_graph(&mut rng, 8, 0.5);
-        let tables: Vec<Pairwise> = edges.iter().map(|_| [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]]).collect();
+        let tables: Vec<Pairwise> =
+            edges.iter().map(|_| [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]]).collect();
         let mut a = BinaryMrf::new(8);
         let mut b = BinaryMrf::new(8);
         for (&(i, j), t) in edges.iter().zip(&tables) {
@@ -406,6 +419,36 @@ fn edge_direction_does_not_matter() {
         assert!(close(a.energy(&labels), b.energy(&labels)));
         assert_eq!(solve(&a).0, solve(&b).0);
     }
+}
+
+#[test]
+fn parallel_edges_add_up() {
+    let mut rng = Rng(11);
+    for _ in 0..20 {
+        let edges = random_graph(&mut rng, 9, 0.4);
+        let mut doubled = BinaryMrf::new(9);
+        let mut summed = BinaryMrf::new(9);
+        for &(i, j) in &edges {
+            let a: Pairwise = [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]];
+            let b: Pairwise = [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]];
+            doubled.add_edge(i, j, a);
+            doubled.add_edge(j, i, [[b[0][0], b[1][0]], [b[0][1], b[1][1]]]);
+            summed.add_edge(
+                i,
+                j,
+                [[a[0][0] + b[0][0], a[0][1] + b[0][1]], [a[1][0] + b[1][0], a[1][1] + b[1][1]]],
+            );
+        }
+        let labels = brute_force(&summed);
+        assert!(close(doubled.energy(&labels), summed.energy(&labels)));
+        check_instance(&doubled, "parallel edges");
+    }
+}
+
+#[test]
+#[should_panic(expected = "brute_force")]
+fn brute_force_refuses_large_fields() {
+    brute_force(&BinaryMrf::new(21));
 }
 
 #[test]
@@ -434,6 +477,10 @@ fn bad_inputs_are_errors() {
     assert!(err(&mrf).contains("node 5"));
     assert!(mrf.validate().is_err());
 
+    let mut mrf = BinaryMrf::new(3);
+    mrf.add_edge(0, 1, [[f64::MAX, 0.0], [0.0, f64::MAX]]);
+    assert!(err(&mrf).contains("too large"));
+
     let mrf = BinaryMrf::new(3);
     assert!(trws(&mrf, &TrwsParams { max_iters: 0, tol: 1e-9 }).is_err());
     assert!(trws(&mrf, &TrwsParams { max_iters: 5, tol: f64::NAN }).is_err());
@@ -443,6 +490,31 @@ fn bad_inputs_are_errors() {
     assert!(mrf.energy(&[0, 1]).is_nan());
     assert!(mrf.energy(&[0, 1, 2]).is_nan());
     assert_eq!(mrf.energy(&[0, 1, 0]), 0.0);
+}
+
+/// Runs of each timed solve; the fastest is reported (the test machine is shared).
+const TIMING_RUNS: usize = 5;
+
+/// CPU time of this thread (Linux), less sensitive than wall time to a loaded machine.
+fn thread_cpu_time() -> Option<Duration> {
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = stat.split_whitespace().next()?.parse().ok()?;
+    Some(Duration::from_nanos(ns))
+}
+
+/// Fastest wall time and fastest thread CPU time over `runs` calls, and the last output.
+fn best_time<T>(runs: usize, mut f: impl FnMut() -> T) -> (String, T) {
+    let (mut wall, mut cpu) = (Duration::MAX, Duration::MAX);
+    let mut out = None;
+    for _ in 0..runs {
+        let (start, start_cpu) = (Instant::now(), thread_cpu_time());
+        out = Some(f());
+        wall = wall.min(start.elapsed());
+        if let (Some(a), Some(b)) = (start_cpu, thread_cpu_time()) {
+            cpu = cpu.min(b - a);
+        }
+    }
+    (format!("wall {wall:?}, cpu {cpu:?} (best of {runs})"), out.expect("runs >= 1"))
 }
 
 /// A 900 x 800 grid with random unaries and |a - b| costs; `--ignored --nocapture` prints
@@ -460,15 +532,28 @@ fn timing_900x800_grid() {
     for (i, j) in grid(w, h) {
         mrf.add_edge(i, j, paper_table(u[i], u[j], false));
     }
-    for max_iters in [10, 100] {
-        let start = Instant::now();
-        let (labels, report) = trws(&mrf, &TrwsParams { max_iters, tol: 0.0 }).unwrap();
-        let elapsed = start.elapsed();
-        println!("900x800, {max_iters} iterations: {elapsed:?}, {report:?}");
+    for max_iters in [1, 10, 100] {
+        let runs = if max_iters == 100 { 1 } else { TIMING_RUNS };
+        let (elapsed, (labels, report)) =
+            best_time(runs, || trws(&mrf, &TrwsParams { max_iters, tol: 0.0 }).unwrap());
+        println!("900x800, {max_iters} iterations: {elapsed}, {report:?}");
         assert_eq!(labels.len(), w * h);
     }
-    let start = Instant::now();
-    let (_, report) = solve(&mrf);
-    println!("900x800, default params: {:?}, {report:?}", start.elapsed());
-}
+    let (elapsed, (_, report)) = best_time(1, || solve(&mrf));
+    println!("900x800, default params: {elapsed}, {report:?}");
 
+    // Closer to the lift: a smooth |u_z| field, one hint, no other unary.
+    let smooth = |s: usize| {
+        let (x, y) = ((s % w) as f64 / w as f64, (s / w) as f64 / h as f64);
+        0.2 + (3.0 * x).sin().abs() * (2.0 * y).cos().abs() + 0.01 * rng.unit()
+    };
+    let u: Vec<f64> = (0..w * h).map(smooth).collect();
+    let mut mrf = BinaryMrf::new(w * h);
+    mrf.set_unary(w * h / 2, [0.0, 1.0]);
+    for (i, j) in grid(w, h) {
+        mrf.add_edge(i, j, paper_table(u[i], u[j], false));
+    }
+    let (elapsed, (labels, report)) = best_time(TIMING_RUNS, || solve(&mrf));
+    println!("900x800 smooth + hint, default params: {elapsed}, {report:?}");
+    assert!(labels.iter().all(|&l| l == 0));
+}

@@ -209,7 +209,7 @@ fn scene_errors(kind: SceneKind, size: usize, filter: TensorFilter) -> Vec<f64> 
 #[test]
 fn synthetic_scenes_match_the_true_stroke_angles() {
     // The reference scenes' size: at 200x200 the same line counts make a grid of ~8 px
-    // cells where crossings dominate (see the report in the module doc of bendfield::sketch).
+    // cells where crossings dominate (numbers in the module doc of bendfield::sketch).
     for kind in [SceneKind::Cylinder, SceneKind::Wave] {
         let e = scene_errors(kind, 400, TensorFilter::DominantBilateral);
         let (med, avg) = (quantile(&e, 0.5), mean(&e));

@@ -6,6 +6,7 @@ use crate::domain::PixelGraph;
 use crate::error::Result;
 use crate::model::{Model, TermId};
 use crate::pipeline::StageRecord;
+use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
 use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
@@ -30,6 +31,9 @@ pub enum Bend2dSolver {
     FrozenDerivatives,
     /// Levenberg-Marquardt on the true bilinear residuals.
     GaussNewton,
+    /// Exact minimization over u with v fixed, then over v with u fixed (the energy is
+    /// quadratic in each): two-unknown systems, monotone.
+    Alternating,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -97,6 +101,13 @@ pub fn bend2d(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], 
         Bend2dSolver::GaussNewton => {
             let problem = ModelProblem::new(model, params.linear);
             minimize(problem, GaussNewton::default(), params.iterations, Some(log.clone()))?
+        }
+        Bend2dSolver::Alternating => {
+            let mut model = model;
+            let solver = AlternatingBlocks::new(&mut model, &[vec![blocks.u], vec![blocks.v]], params.linear);
+            // The problem's own assembler is unused by this solver: build it on nothing.
+            let problem = ModelProblem { assembler: crate::assembler::Assembler::new(&Model::new(Variables::new(0))), linear: crate::solvers::LinearSolver::new(params.linear), model };
+            minimize(problem, solver, params.iterations, Some(log.clone()))?
         }
         frozen => {
             let refreeze = refreeze_fn(&blocks, &bend, frozen);

@@ -10,3 +10,20 @@ pub mod run;
 
 pub use harmonic_baseline::{harmonic_vector_field, HarmonicBaseline, HarmonicParams};
 pub use record::{RunRecord, StageRecord};
+
+/// The pixel and class of every unknown of an assembled system, for the nested-dissection
+/// ordering of the sparse Cholesky solver.
+pub fn unknown_pixels(
+    graph: &crate::domain::PixelGraph,
+    vars: &crate::variables::Variables,
+    free_vars: &[u32],
+) -> (Vec<[f32; 2]>, Vec<u32>) {
+    let coords = free_vars
+        .iter()
+        .map(|&v| {
+            let [c, r] = graph.pixel(vars.node_of(v));
+            [c as f32, r as f32]
+        })
+        .collect();
+    (coords, free_vars.iter().map(|&v| vars.class_of(v)).collect())
+}

@@ -95,7 +95,8 @@ impl RunParams {
         ("bend2d.w_strokes", "w_strokes of Eq. 6 (2D BendField stage)"),
         ("bend2d.eps_h", "eps_h of Eq. 6"),
         ("bend2d.iterations", "iterations of the Eq. 6 solver"),
-        ("bend2d.solver", "frozen_directions, frozen_derivatives or gauss_newton"),
+        ("bend2d.solver", "frozen_directions, frozen_derivatives, gauss_newton or alternating"),
+        ("bend2d.linear", "linear solver of each bend2d step: cholesky, pcg or amg"),
     ];
 
     /// Applies one `KEY=VALUE` override.
@@ -109,12 +110,17 @@ impl RunParams {
                 "frozen_directions" => Bend2dSolver::FrozenDirections,
                 "frozen_derivatives" => Bend2dSolver::FrozenDerivatives,
                 "gauss_newton" => Bend2dSolver::GaussNewton,
+                "alternating" => Bend2dSolver::Alternating,
                 _ => {
                     return Err(Error::input(format!(
                         "--set {key}={value}: expected frozen_directions, frozen_derivatives or gauss_newton"
                     )))
                 }
             };
+            return Ok(());
+        }
+        if key == "bend2d.linear" {
+            self.bend2d.linear = parse_linear(key, value)?;
             return Ok(());
         }
         if key == "harmonic.solver" {
@@ -160,6 +166,15 @@ impl RunParams {
         }
         Ok(())
     }
+}
+
+fn parse_linear(key: &str, value: &str) -> Result<LinearMethod> {
+    Ok(match value {
+        "cholesky" => LinearMethod::Cholesky,
+        "pcg" => LinearMethod::Pcg { tol: 1e-4, max_iters: 2000 },
+        "amg" => LinearMethod::AmgPcg { tol: 1e-4, max_iters: 500 },
+        _ => return Err(Error::input(format!("--set {key}={value}: expected cholesky, pcg or amg"))),
+    })
 }
 
 /// The inputs of one (sketch, mask) layer.

@@ -5,9 +5,9 @@ use crate::io::png::{to_u8, RgbImage};
 
 /// Glyphs (short segments along the estimated tangent) are drawn at one analysed pixel per
 /// square cell of this many pixels.
-pub const GLYPH_CELL_PX: usize = 12;
+pub const GLYPH_CELL_PX: usize = 16;
 /// Half-length of a glyph, pixels.
-pub const GLYPH_HALF_LEN_PX: f64 = 5.0;
+pub const GLYPH_HALF_LEN_PX: f64 = 6.0;
 /// Brightness of a pixel of weight 0 (weight 1 is full brightness).
 pub const MIN_BRIGHTNESS: f64 = 0.15;
 

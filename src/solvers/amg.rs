@@ -8,47 +8,54 @@
 //! 1. **Strength of connection.** j is a strong neighbour of i (i != j) when
 //!    |a_ij| >= eps_l sqrt(|a_ii a_jj|), with eps_0 = [`STRENGTH_THRESHOLD`] = 0.08 and
 //!    eps_{l+1} = eps_l / 2 (the classic SA choice: coarse operators get denser and their
-//!    off-diagonal entries relatively smaller). Weak entries are ignored by the aggregation
-//!    only; the operators keep every entry.
+//!    off-diagonal entries relatively smaller). Weak entries only matter to aggregation;
+//!    the operators keep every entry.
 //! 2. **Aggregation** (greedy, three passes, in row order so it is deterministic):
 //!    (1) a row whose strong neighbours are all still free becomes the root of a new
 //!    aggregate {i} + N(i); (2) each row left over joins the pass-1 aggregate of its
 //!    strongest aggregated neighbour; (3) anything still free becomes a singleton (after
-//!    passes 1-2 this can only be a defensive no-op). Rows with no strong neighbour at all
-//!    (isolated, e.g. dominated by their diagonal) stay out of the coarse space: Jacobi
-//!    smoothing alone reduces their error, and leaving them out keeps coarsening going on
-//!    diagonally dominated matrices.
+//!    passes 1-2 this is a defensive no-op: a row skipped in pass 1 had an aggregated
+//!    neighbour). Rows with no strong neighbour at all (isolated, e.g. dominated by their
+//!    diagonal) stay out of the coarse space: Jacobi smoothing alone reduces their error,
+//!    and leaving them out keeps diagonally dominated matrices coarsening.
 //! 3. **Tentative prolongator.** Piecewise constant on aggregates: the near-null-space
 //!    candidate B (the constant vector by default) restricted to aggregate J and
 //!    normalised, T_iJ = B_i / |B|_J|; the coarse candidate is B_c[J] = |B|_J|, so that
 //!    T B_c = B exactly (orthonormal columns, the "QR" of SA).
 //! 4. **Prolongator smoothing.** P = (I - omega D^-1 A) T with omega = (4/3) / rho(D^-1 A)
-//!    ([`PROLONGATOR_DAMPING`]); rho is estimated by [`POWER_ITERATIONS`] power iterations
-//!    from a fixed pseudo-random start (capped by the Gershgorin bound). The Jacobi step
-//!    damps the high-energy part of the piecewise-constant basis functions, which is what
-//!    turns aggregation into an optimal two-grid method for Laplacian-like problems.
-//! 5. **Galerkin operator.** A_c = R (A P) with R = P^T, two sparse products by
-//!    Gustavson's row-by-row algorithm with a dense marker. Every row is computed
-//!    independently, in parallel, and sorted: the result does not depend on threads.
+//!    ([`PROLONGATOR_DAMPING`]). rho is estimated by [`POWER_ITERATIONS`] power
+//!    iterations from a fixed zero-mean pseudo-random start, scaled by [`POWER_SAFETY`]
+//!    and capped by the Gershgorin bound max_i sum_j |a_ij| / a_ii. The Jacobi step damps the high-energy part of the
+//!    piecewise-constant basis functions, which is what makes aggregation an efficient
+//!    two-grid method for Laplacian-like problems.
+//! 5. **Galerkin operator.** A_c = R A P with R = P^T, by Gustavson's row-by-row algorithm
+//!    on the triple product with a dense accumulator, then symmetrised exactly
+//!    ((a_IJ + a_JI) / 2 on both sides). Every row is computed independently, in parallel,
+//!    and sorted: the result does not depend on the thread count.
 //!
-//! Coarsening stops when a level has fewer than [`COARSE_SIZE`] rows (or coarsening
-//! stalls); that level is factorized by sparse Cholesky (faer, sequential, AMD ordering).
-//! If the factorization fails (a coarse matrix of a singular or nearly singular problem),
-//! the diagonal is shifted by a growing relative amount and the factorization retried;
-//! as a last resort the coarse level is "solved" by Jacobi sweeps. All of these keep the
-//! coarse solve symmetric positive definite, so the preconditioner stays valid.
+//! Coarsening stops when a level has at most [`COARSE_SIZE`] rows (or coarsening stalls);
+//! that level is factorized by sparse Cholesky (faer, sequential, AMD ordering). If the
+//! factorization fails (a coarse matrix of a singular or nearly singular problem), the
+//! diagonal is shifted by a growing relative amount ([`COARSE_SHIFTS`]) and the
+//! factorization retried; as a last resort the coarse level is "solved" by Jacobi sweeps.
+//! Each of these is a symmetric positive definite coarse solve, so the preconditioner stays
+//! valid.
 //!
 //! **Cycle.** A symmetric V(nu, nu) cycle: nu damped-Jacobi sweeps
-//! x += w D^-1 (b - A x), w = (4/3) / rho ([`SMOOTHER_DAMPING`]), before the coarse
-//! correction x += P A_c^-1 P^T (b - A x) and the same nu sweeps after. Jacobi is a
-//! symmetric smoother and the coarse solve is symmetric, so the cycle is a symmetric
-//! positive definite linear operator: a valid CG preconditioner.
+//! x += w D^-1 (b - A x), w = (4/3) / rho ([`SMOOTHER_DAMPING`]), from x = 0, the coarse
+//! correction x += P A_c^-1 P^T (b - A x), and nu sweeps again. Jacobi is symmetric and
+//! so is the coarse solve, so the cycle is a symmetric positive definite linear operator:
+//! a valid CG preconditioner. The operators of the cycle are stored with `f32` values (the
+//! arithmetic stays `f64`): this halves the memory traffic of the cycle, and CG itself
+//! uses the exact `f64` matrix, so only the preconditioner (not the solution) is affected,
+//! by a relative perturbation of ~1e-7. For nu = 1 the kernels are fused (the first sweep
+//! from zero is folded into the residual, the correction into the last sweep).
 //!
 //! **Determinism.** Aggregation is sequential; every parallel loop writes per-row
-//! results; reductions go through [`crate::reduce`]. Same input, same bits for any
-//! number of rayon threads.
+//! results; reductions use fixed chunks ([`crate::reduce`]). Same input, same bits for
+//! any number of rayon threads.
 
-use super::pcg::{Pcg, PcgReport, Preconditioner};
+use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::error::{Error, Result};
 use crate::reduce::CHUNK;
 use crate::sparse::Pattern;
@@ -57,13 +64,14 @@ use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, Symbol
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::time::Instant;
 
 /// eps_0 of the strength test |a_ij| >= eps sqrt(|a_ii a_jj|) (Vaněk et al.: 0.08).
 pub const STRENGTH_THRESHOLD: f64 = 0.08;
 /// Factor applied to eps from one level to the next.
 pub const STRENGTH_DECAY: f64 = 0.5;
-/// Levels with fewer rows than this are solved directly.
+/// Levels with at most this many rows are solved directly.
 pub const COARSE_SIZE: usize = 2000;
 /// Upper bound on the number of levels (level 0 included).
 pub const MAX_LEVELS: usize = 25;
@@ -74,12 +82,16 @@ pub const SMOOTHER_DAMPING: f64 = 4.0 / 3.0;
 /// Jacobi sweeps before and after the coarse correction.
 pub const SMOOTHING_SWEEPS: usize = 1;
 /// Power iterations estimating rho(D^-1 A).
-pub const POWER_ITERATIONS: usize = 8;
+pub const POWER_ITERATIONS: usize = 4;
+/// The power-iteration estimate is a lower bound; it is scaled by this factor (and capped
+/// by the Gershgorin bound) so that the Jacobi weights stay well below 2 / rho.
+pub const POWER_SAFETY: f64 = 1.1;
 /// Coarsening stalls (and stops) when n_coarse > this fraction of n.
 pub const MAX_COARSENING_RATIO: f64 = 0.8;
 /// A stalled level larger than this is not factorized but smoothed.
 pub const DIRECT_SOLVE_LIMIT: usize = 8 * COARSE_SIZE;
-/// Relative diagonal shifts tried, in order, when the coarse Cholesky fails.
+/// Relative diagonal shifts (times the mean diagonal) tried, in order, when the coarse
+/// Cholesky fails.
 pub const COARSE_SHIFTS: [f64; 4] = [0.0, 1e-10, 1e-6, 1e-2];
 /// Jacobi sweeps of the last-resort coarse "solve".
 pub const COARSE_JACOBI_SWEEPS: usize = 30;
@@ -97,6 +109,10 @@ pub struct AmgParams {
     pub max_levels: usize,
     pub smoothing_sweeps: usize,
     pub power_iterations: usize,
+    /// omega rho of the prolongator smoother.
+    pub prolongator_damping: f64,
+    /// w rho of the Jacobi smoother (must stay below 2).
+    pub smoother_damping: f64,
 }
 
 impl Default for AmgParams {
@@ -107,6 +123,8 @@ impl Default for AmgParams {
             max_levels: MAX_LEVELS,
             smoothing_sweeps: SMOOTHING_SWEEPS,
             power_iterations: POWER_ITERATIONS,
+            prolongator_damping: PROLONGATOR_DAMPING,
+            smoother_damping: SMOOTHER_DAMPING,
         }
     }
 }
@@ -123,21 +141,46 @@ pub struct AmgStats {
     /// "cholesky", "cholesky_shifted" or "jacobi".
     pub coarse_solver: String,
     pub setup_seconds: f64,
+    /// Setup time per phase, summed over levels, in order of first use.
+    pub phase_seconds: Vec<(String, f64)>,
+}
+
+impl AmgStats {
+    /// Adds the time since `*since` to `phase` and restarts the clock.
+    fn lap(&mut self, phase: &str, since: &mut Instant) {
+        let dt = since.elapsed().as_secs_f64();
+        *since = Instant::now();
+        match self.phase_seconds.iter_mut().find(|(p, _)| p == phase) {
+            Some((_, t)) => *t += dt,
+            None => self.phase_seconds.push((phase.to_string(), dt)),
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------
-// Compressed sparse rows with 32-bit column indices.
+// Matrices: `Csr` (f64, for the setup) and `Op` (f32 values, for the cycle).
 
-/// A sparse matrix by rows (for the symmetric operators also by columns).
-#[derive(Debug, Clone, Default)]
-struct Csr {
+/// A sparse matrix by rows with 32-bit column indices, rows sorted; for the symmetric
+/// operators also the matrix by columns. Level 0 borrows the pattern's row pointers and
+/// the caller's values.
+#[derive(Debug, Clone)]
+struct Csr<'a> {
     n_cols: usize,
-    ptr: Vec<usize>,
+    ptr: Cow<'a, [usize]>,
     cols: Vec<u32>,
-    vals: Vec<f64>,
+    vals: Cow<'a, [f64]>,
 }
 
-impl Csr {
+impl<'a> Csr<'a> {
+    /// Level 0: the pattern with 32-bit indices, the values borrowed.
+    fn from_pattern(pattern: &'a Pattern, values: &'a [f64]) -> Result<Self> {
+        if pattern.n >= NONE as usize || pattern.nnz() >= NONE as usize || values.len() != pattern.nnz() {
+            return Err(Error::solver("amg", "matrix too large for 32-bit indices or values do not match the pattern"));
+        }
+        let cols = pattern.row_idx.par_iter().with_min_len(1 << 16).map(|&r| r as u32).collect();
+        Ok(Csr { n_cols: pattern.n, ptr: Cow::Borrowed(&pattern.col_ptr), cols, vals: Cow::Borrowed(values) })
+    }
+
     fn n_rows(&self) -> usize {
         self.ptr.len() - 1
     }
@@ -158,46 +201,15 @@ impl Csr {
         c.iter().zip(v).map(|(&j, a)| a * x[j as usize]).sum()
     }
 
-    /// Level 0: a copy of the pattern's values with 32-bit indices.
-    fn from_pattern(pattern: &Pattern, values: &[f64]) -> Result<Csr> {
-        if pattern.n >= NONE as usize || values.len() != pattern.nnz() {
-            return Err(Error::solver("amg", "matrix too large or values do not match the pattern"));
-        }
-        let cols = pattern.row_idx.par_iter().with_min_len(1 << 16).map(|&r| r as u32).collect();
-        let vals = values.par_iter().with_min_len(1 << 16).copied().collect();
-        let ptr = pattern.col_ptr.par_iter().with_min_len(1 << 16).copied().collect();
-        Ok(Csr { n_cols: pattern.n, ptr, cols, vals })
+    /// Position of entry (i, j), if stored.
+    #[inline]
+    fn find(&self, i: usize, j: u32) -> Option<usize> {
+        let (c, _) = self.row(i);
+        c.binary_search(&j).ok().map(|q| self.ptr[i] + q)
     }
 
-    /// Diagonal entries (0 where a row stores none; rows are sorted).
-    fn diagonal(&self) -> Vec<f64> {
-        (0..self.n_rows())
-            .into_par_iter()
-            .with_min_len(ROWS_PER_TASK)
-            .map(|i| {
-                let (c, v) = self.row(i);
-                c.binary_search(&(i as u32)).map_or(0.0, |p| v[p])
-            })
-            .collect()
-    }
-
-    /// y = A x.
-    fn spmv(&self, x: &[f64], y: &mut [f64]) {
-        y.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, yi)| *yi = self.row_dot(i, x));
-    }
-
-    /// y += A x.
-    fn spmv_add(&self, x: &[f64], y: &mut [f64]) {
-        y.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, yi)| *yi += self.row_dot(i, x));
-    }
-
-    /// r = b - A x.
-    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        r.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, ri)| *ri = b[i] - self.row_dot(i, x));
-    }
-
-    /// The transpose, by a counting sort over columns (rows of the result come out sorted).
-    fn transpose(&self) -> Csr {
+    /// The transpose by a sequential counting sort (rows of the result come out sorted).
+    fn transpose(&self) -> Csr<'static> {
         let mut ptr = vec![0usize; self.n_cols + 1];
         for &c in &self.cols {
             ptr[c as usize + 1] += 1;
@@ -217,9 +229,50 @@ impl Csr {
                 *p += 1;
             }
         }
-        Csr { n_cols: self.n_rows(), ptr, cols, vals }
+        Csr { n_cols: self.n_rows(), ptr: Cow::Owned(ptr), cols, vals: Cow::Owned(vals) }
     }
 }
+
+/// A cycle operator: u32 row pointers and columns, f32 values, f64 arithmetic.
+struct Op {
+    ptr: Vec<u32>,
+    cols: Vec<u32>,
+    vals: Vec<f32>,
+}
+
+impl Op {
+    /// Rounds the values to f32, keeping the column indices.
+    fn new(m: Csr<'_>) -> Self {
+        let ptr = m.ptr.par_iter().with_min_len(1 << 16).map(|&p| p as u32).collect();
+        let vals = m.vals.par_iter().with_min_len(1 << 16).map(|&v| v as f32).collect();
+        Op { ptr, cols: m.cols, vals }
+    }
+
+    fn n_rows(&self) -> usize {
+        self.ptr.len() - 1
+    }
+
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
+        self.cols[r.clone()].iter().zip(&self.vals[r]).map(|(&j, &a)| a as f64 * x[j as usize]).sum()
+    }
+
+    /// Sum_j a_ij s_j b_j: row i of A (S b) without forming S b.
+    #[inline]
+    fn row_dot_scaled(&self, i: usize, s: &[f64], b: &[f64]) -> f64 {
+        let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
+        self.cols[r.clone()].iter().zip(&self.vals[r]).map(|(&j, &a)| a as f64 * (s[j as usize] * b[j as usize])).sum()
+    }
+
+    /// y = A x.
+    fn spmv(&self, x: &[f64], y: &mut [f64]) {
+        y.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, yi)| *yi = self.row_dot(i, x));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Parallel, deterministic construction of sparse rows.
 
 /// Rows computed by one task of [`build_rows`]: row lengths and entries.
 struct RowBlock {
@@ -230,8 +283,8 @@ struct RowBlock {
 
 /// Builds a matrix row by row in parallel. `row(scratch, i, cols, vals)` appends row i's
 /// entries and leaves `scratch` as it found it, so every row depends on its inputs only and
-/// the result is the same for any number of threads.
-fn build_rows<S, I, F>(n_rows: usize, n_cols: usize, init: I, row: F) -> Csr
+/// the result is the same for any number of threads. `per_row` sizes the buffers.
+fn build_rows<S, I, F>(n_rows: usize, n_cols: usize, per_row: usize, init: I, row: F) -> Csr<'static>
 where
     S: Send,
     I: Fn() -> S + Sync + Send,
@@ -242,7 +295,8 @@ where
         .into_par_iter()
         .map_init(init, |scratch, t| {
             let rows = t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(n_rows);
-            let mut block = RowBlock { lens: Vec::with_capacity(rows.len()), cols: Vec::new(), vals: Vec::new() };
+            let cap = rows.len() * per_row;
+            let mut block = RowBlock { lens: Vec::with_capacity(rows.len()), cols: Vec::with_capacity(cap), vals: Vec::with_capacity(cap) };
             for i in rows {
                 let before = block.cols.len();
                 row(scratch, i, &mut block.cols, &mut block.vals);
@@ -255,11 +309,11 @@ where
 }
 
 /// Stacks row blocks into one matrix, copying them in parallel.
-fn concatenate(n_cols: usize, blocks: Vec<RowBlock>) -> Csr {
+fn concatenate(n_cols: usize, blocks: Vec<RowBlock>) -> Csr<'static> {
     let n_rows: usize = blocks.iter().map(|b| b.lens.len()).sum();
     let nnz: usize = blocks.iter().map(|b| b.cols.len()).sum();
-    let mut out = Csr { n_cols, ptr: vec![0; n_rows + 1], cols: vec![0; nnz], vals: vec![0.0; nnz] };
-    let (mut ptr, mut cols, mut vals) = (&mut out.ptr[1..], &mut out.cols[..], &mut out.vals[..]);
+    let (mut ptr_out, mut cols_out, mut vals_out) = (vec![0usize; n_rows + 1], vec![0u32; nnz], vec![0.0; nnz]);
+    let (mut ptr, mut cols, mut vals) = (&mut ptr_out[1..], &mut cols_out[..], &mut vals_out[..]);
     let mut jobs = Vec::with_capacity(blocks.len());
     let mut base = 0;
     for b in &blocks {
@@ -279,104 +333,100 @@ fn concatenate(n_cols: usize, blocks: Vec<RowBlock>) -> Csr {
         c.copy_from_slice(&b.cols);
         v.copy_from_slice(&b.vals);
     });
-    out
+    Csr { n_cols, ptr: Cow::Owned(ptr_out), cols: cols_out, vals: Cow::Owned(vals_out) }
 }
 
-/// A sparse row accumulator: a dense marker over the columns plus the touched entries.
+/// A sparse row accumulator: dense values and marks over the columns, plus the list of
+/// touched columns.
 struct RowAccumulator {
-    slot: Vec<u32>,
-    entries: Vec<(u32, f64)>,
+    value: Vec<f64>,
+    touched: Vec<bool>,
+    cols: Vec<u32>,
 }
 
 impl RowAccumulator {
     fn new(n_cols: usize) -> Self {
-        RowAccumulator { slot: vec![NONE; n_cols], entries: Vec::new() }
+        RowAccumulator { value: vec![0.0; n_cols], touched: vec![false; n_cols], cols: Vec::new() }
     }
 
     #[inline]
     fn add(&mut self, j: u32, v: f64) {
-        let s = &mut self.slot[j as usize];
-        if *s == NONE {
-            *s = self.entries.len() as u32;
-            self.entries.push((j, v));
-        } else {
-            self.entries[*s as usize].1 += v;
+        let j = j as usize;
+        if !self.touched[j] {
+            self.touched[j] = true;
+            self.cols.push(j as u32);
         }
+        self.value[j] += v;
     }
 
-    /// Appends the row, columns sorted, and resets the marker.
+    /// Appends the row, columns sorted, and resets the accumulator.
     fn flush(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
-        self.entries.sort_unstable_by_key(|e| e.0);
-        for &(j, v) in &self.entries {
-            self.slot[j as usize] = NONE;
-            cols.push(j);
-            vals.push(v);
+        self.cols.sort_unstable();
+        for &j in &self.cols {
+            let j = j as usize;
+            cols.push(j as u32);
+            vals.push(self.value[j]);
+            self.value[j] = 0.0;
+            self.touched[j] = false;
         }
-        self.entries.clear();
+        self.cols.clear();
     }
-}
-
-/// The Galerkin product R A P, row by row (Gustavson's algorithm on the triple product):
-/// row I of the result is sum_{i in R_I} r_Ii sum_{k in A_i} a_ik (row k of P).
-fn galerkin(r: &Csr, a: &Csr, p: &Csr) -> Csr {
-    build_rows(r.n_rows(), p.n_cols, || RowAccumulator::new(p.n_cols), |acc, row, cols, vals| {
-        let (rc, rv) = r.row(row);
-        for (&i, &ri) in rc.iter().zip(rv) {
-            let (ac, av) = a.row(i as usize);
-            for (&k, &aik) in ac.iter().zip(av) {
-                let w = ri * aik;
-                let (pc, pv) = p.row(k as usize);
-                for (&j, &pkj) in pc.iter().zip(pv) {
-                    acc.add(j, w * pkj);
-                }
-            }
-        }
-        acc.flush(cols, vals);
-    })
 }
 
 // ---------------------------------------------------------------------------------------
 // Setup steps.
 
-/// 1 / a_ii and sqrt(a_ii), after checking that every diagonal entry is positive and
-/// every entry finite.
+/// 1 / a_ii and sqrt(a_ii).
 struct Diagonal {
     inv: Vec<f64>,
     sqrt: Vec<f64>,
 }
 
+/// The diagonal, after checking that every diagonal entry is positive and every entry of
+/// the row finite (else an error naming the first bad row: a zero row, typically).
 fn checked_diagonal(a: &Csr, level: usize) -> Result<Diagonal> {
-    let d = a.diagonal();
-    if let Some(i) = d.par_iter().position_first(|v| !(v.is_finite() && *v > 0.0)) {
+    let n = a.n_rows();
+    let (mut inv, mut sqrt) = (vec![0.0; n], vec![0.0; n]);
+    inv.par_iter_mut().zip(sqrt.par_iter_mut()).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, (di, si))| {
+        let d = a.find(i, i as u32).map_or(0.0, |q| a.vals[q]);
+        let finite = a.row(i).1.iter().all(|v| v.is_finite());
+        (*di, *si) = if finite && d > 0.0 { (1.0 / d, d.sqrt()) } else { (f64::NAN, d) };
+    });
+    if let Some(i) = inv.par_iter().position_first(|v| v.is_nan()) {
         let what = if level == 0 { "the matrix" } else { "a coarse matrix" };
         return Err(Error::solver(
             "amg",
-            format!("row {i} of {what} (level {level}) has diagonal {}: zero row or not positive definite", d[i]),
+            format!("row {i} of {what} (level {level}) has diagonal {} or non-finite entries: zero row or not positive definite", sqrt[i]),
         ));
     }
-    if a.vals.par_iter().with_min_len(1 << 14).any(|v| !v.is_finite()) {
-        return Err(Error::solver("amg", format!("level {level} has non-finite entries")));
-    }
-    let inv = d.par_iter().with_min_len(ROWS_PER_TASK).map(|v| 1.0 / v).collect();
-    let sqrt = d.par_iter().with_min_len(ROWS_PER_TASK).map(|v| v.sqrt()).collect();
     Ok(Diagonal { inv, sqrt })
 }
 
-/// Strong neighbours of row i: j != i with |a_ij| >= eps sqrt(a_ii a_jj), as (j, |a_ij|).
-#[inline]
-fn strong_neighbours<'a>(a: &'a Csr, sqrt_diag: &'a [f64], eps: f64, i: usize) -> impl Iterator<Item = (usize, f64)> + 'a {
-    let (c, v) = a.row(i);
-    let bound = eps * sqrt_diag[i];
-    c.iter().zip(v).filter_map(move |(&j, &aij)| {
-        let (j, m) = (j as usize, aij.abs());
-        (j != i && m != 0.0 && m >= bound * sqrt_diag[j]).then_some((j, m))
-    })
+/// Marks the strong entries: j != i with a_ij != 0 and |a_ij| >= eps sqrt(a_ii a_jj).
+fn strength(a: &Csr, sqrt_diag: &[f64], eps: f64) -> Vec<bool> {
+    let mut strong = vec![false; a.nnz()];
+    let mut rows: Vec<&mut [bool]> = Vec::with_capacity(a.n_rows());
+    let mut rest = &mut strong[..];
+    for i in 0..a.n_rows() {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(a.ptr[i + 1] - a.ptr[i]);
+        rows.push(head);
+        rest = tail;
+    }
+    rows.into_par_iter().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, out)| {
+        let (c, v) = a.row(i);
+        let bound = eps * sqrt_diag[i];
+        for ((o, &j), &aij) in out.iter_mut().zip(c).zip(v) {
+            *o = j as usize != i && aij != 0.0 && aij.abs() >= bound * sqrt_diag[j as usize];
+        }
+    });
+    strong
 }
 
 /// Greedy aggregation (module doc, step 2). Returns the aggregate of every row ([`NONE`]
 /// for isolated rows) and the number of aggregates.
-fn aggregate(a: &Csr, sqrt_diag: &[f64], eps: f64) -> (Vec<u32>, usize) {
+fn aggregate(a: &Csr, strong: &[bool], sqrt_diag: &[f64]) -> (Vec<u32>, usize) {
     let n = a.n_rows();
+    let neighbours = |i: usize| (a.ptr[i]..a.ptr[i + 1]).filter(|&q| strong[q]).map(|q| (a.cols[q] as usize, q));
     let mut agg = vec![NONE; n];
     let mut isolated = vec![false; n];
     let mut n_agg = 0u32;
@@ -385,33 +435,36 @@ fn aggregate(a: &Csr, sqrt_diag: &[f64], eps: f64) -> (Vec<u32>, usize) {
         if agg[i] != NONE {
             continue;
         }
-        let mut neighbours = strong_neighbours(a, sqrt_diag, eps, i).peekable();
-        if neighbours.peek().is_none() {
-            isolated[i] = true;
-            continue;
-        }
-        if neighbours.all(|(j, _)| agg[j] == NONE) {
-            agg[i] = n_agg;
-            for (j, _) in strong_neighbours(a, sqrt_diag, eps, i) {
-                agg[j] = n_agg;
+        let mut any = false;
+        if neighbours(i).all(|(j, _)| {
+            any = true;
+            agg[j] == NONE
+        }) {
+            if !any {
+                isolated[i] = true;
+                continue;
             }
+            agg[i] = n_agg;
+            neighbours(i).for_each(|(j, _)| agg[j] = n_agg);
             n_agg += 1;
         }
     }
-    // Pass 2: leftovers join the pass-1 aggregate they are most strongly connected to.
+    // Pass 2: leftovers join the pass-1 aggregate they are most strongly connected to,
+    // measured by |a_ij| / sqrt(a_jj).
     let pass1 = agg.clone();
     for i in 0..n {
         if agg[i] != NONE || isolated[i] {
             continue;
         }
-        let best = strong_neighbours(a, sqrt_diag, eps, i)
-            .filter(|&(j, _)| pass1[j] != NONE)
-            .fold(None, |best: Option<(usize, f64)>, (j, m)| match best {
-                Some((_, bm)) if bm >= m / sqrt_diag[j] => best,
-                _ => Some((j, m / sqrt_diag[j])),
-            });
-        if let Some((j, _)) = best {
-            agg[i] = pass1[j];
+        let mut best: Option<(u32, f64)> = None;
+        for (j, q) in neighbours(i).filter(|&(j, _)| pass1[j] != NONE) {
+            let m = a.vals[q].abs() / sqrt_diag[j];
+            if best.is_none_or(|(_, bm)| m > bm) {
+                best = Some((pass1[j], m));
+            }
+        }
+        if let Some((g, _)) = best {
+            agg[i] = g;
         }
     }
     // Pass 3: singletons for whatever is left (defensive, see module doc).
@@ -434,23 +487,25 @@ fn tentative(agg: &[u32], n_agg: usize, candidate: &[f64]) -> (Vec<f64>, Vec<f64
             size[g as usize] += 1;
         }
     }
-    let coarse: Vec<f64> = norm2.iter().map(|s| s.sqrt()).collect();
+    // A candidate vanishing on a whole aggregate falls back to the constant there.
+    let coarse: Vec<f64> = norm2.iter().zip(&size).map(|(&s, &k)| if s > 0.0 { s.sqrt() } else { (k as f64).sqrt() }).collect();
     let t = agg
-        .iter()
+        .par_iter()
         .enumerate()
+        .with_min_len(ROWS_PER_TASK)
         .map(|(i, &g)| match g {
             NONE => 0.0,
-            g if coarse[g as usize] > 0.0 => candidate[i] / coarse[g as usize],
-            g => 1.0 / (size[g as usize] as f64).sqrt(), // candidate vanishes on the aggregate
+            g if norm2[g as usize] > 0.0 => candidate[i] / coarse[g as usize],
+            g => 1.0 / coarse[g as usize],
         })
         .collect();
-    let coarse = coarse.iter().zip(&size).map(|(&c, &s)| if c > 0.0 { c } else { (s as f64).sqrt() }).collect();
     (t, coarse)
 }
 
 /// P = (I - omega D^-1 A) T: row i is t_i e_agg(i) - (omega / a_ii) sum_k a_ik t_k e_agg(k).
-fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], agg: &[u32], t: &[f64], n_agg: usize, omega: f64) -> Csr {
-    build_rows(a.n_rows(), n_agg, Vec::<(u32, f64)>::new, |row, i, cols, vals| {
+fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], agg: &[u32], t: &[f64], n_agg: usize, omega: f64) -> Csr<'static> {
+    let per_row = a.nnz().div_ceil(a.n_rows().max(1)) + 1;
+    build_rows(a.n_rows(), n_agg, per_row, Vec::<(u32, f64)>::new, |row, i, cols, vals| {
         let mut add = |j: u32, v: f64| match row.iter_mut().find(|e| e.0 == j) {
             Some(e) => e.1 += v,
             None => row.push((j, v)),
@@ -475,112 +530,228 @@ fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], agg: &[u32], t: &[f64], n_agg
     })
 }
 
-/// A deterministic pseudo-random number in [0.5, 1.5) for index i (splitmix64).
+/// R = P^T, in parallel over the aggregates. Row J of R can only hold the members of
+/// aggregate J and their neighbours in A (A is structurally symmetric); each candidate's
+/// value is looked up in P, so R holds exactly P's values. Falls back to the sequential
+/// transpose if the structure assumption fails.
+fn restriction(p: &Csr, a: &Csr, agg: &[u32]) -> Csr<'static> {
+    let n_agg = p.n_cols;
+    let mut member_ptr = vec![0usize; n_agg + 1];
+    for &g in agg.iter().filter(|&&g| g != NONE) {
+        member_ptr[g as usize + 1] += 1;
+    }
+    for g in 0..n_agg {
+        member_ptr[g + 1] += member_ptr[g];
+    }
+    let mut fill = member_ptr[..n_agg].to_vec();
+    let mut members = vec![0u32; member_ptr[n_agg]];
+    for (i, &g) in agg.iter().enumerate().filter(|(_, &g)| g != NONE) {
+        members[fill[g as usize]] = i as u32;
+        fill[g as usize] += 1;
+    }
+    let n = p.n_rows();
+    let per_row = p.nnz().div_ceil(n_agg.max(1));
+    let init = || (vec![false; n], Vec::<u32>::new());
+    let r = build_rows(n_agg, n, per_row, init, |(seen, cand), g, cols, vals| {
+        for &m in &members[member_ptr[g]..member_ptr[g + 1]] {
+            for &k in a.row(m as usize).0 {
+                if !seen[k as usize] {
+                    seen[k as usize] = true;
+                    cand.push(k);
+                }
+            }
+        }
+        cand.sort_unstable();
+        for &k in cand.iter() {
+            seen[k as usize] = false;
+            if let Some(q) = p.find(k as usize, g as u32) {
+                cols.push(k);
+                vals.push(p.vals[q]);
+            }
+        }
+        cand.clear();
+    });
+    if r.nnz() == p.nnz() {
+        r
+    } else {
+        p.transpose()
+    }
+}
+
+/// The Galerkin product R A P, row by row (Gustavson's algorithm on the triple product):
+/// row I of the result is sum_{i in R_I} r_Ii sum_{k in A_i} a_ik (row k of P).
+fn galerkin(r: &Csr, a: &Csr, p: &Csr) -> Csr<'static> {
+    let per_row = 4 * p.nnz().div_ceil(p.n_rows().max(1)) * a.nnz().div_ceil(a.n_rows().max(1));
+    build_rows(r.n_rows(), p.n_cols, per_row, || RowAccumulator::new(p.n_cols), |acc, row, cols, vals| {
+        let (rc, rv) = r.row(row);
+        for (&i, &ri) in rc.iter().zip(rv) {
+            let (ac, av) = a.row(i as usize);
+            for (&k, &aik) in ac.iter().zip(av) {
+                let w = ri * aik;
+                let (pc, pv) = p.row(k as usize);
+                for (&j, &pkj) in pc.iter().zip(pv) {
+                    acc.add(j, w * pkj);
+                }
+            }
+        }
+        acc.flush(cols, vals);
+    })
+}
+
+/// Makes a structurally symmetric matrix exactly symmetric: both a_IJ and a_JI become
+/// (a_IJ + a_JI) / 2 (floating-point addition commutes, so the two agree bit for bit).
+fn symmetrize(m: &mut Csr<'static>) {
+    let view: &Csr = m;
+    let vals: Vec<f64> = (0..view.n_rows())
+        .into_par_iter()
+        .with_min_len(ROWS_PER_TASK / 4)
+        .flat_map_iter(|i| {
+            let (c, v) = view.row(i);
+            c.iter().zip(v).map(move |(&j, &x)| match view.find(j as usize, i as u32) {
+                Some(q) => 0.5 * (x + view.vals[q]),
+                None => x,
+            })
+        })
+        .collect();
+    m.vals = Cow::Owned(vals);
+}
+
+/// A deterministic pseudo-random number in [-1, 1) for index i (splitmix64). Zero mean,
+/// so the power iteration does not start inside the (constant) near-null space.
 fn start_value(i: usize) -> f64 {
     let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
-    0.5 + (z >> 11) as f64 / (1u64 << 53) as f64
+    2.0 * ((z >> 11) as f64 / (1u64 << 53) as f64) - 1.0
 }
 
-/// Estimates rho(D^-1 A) by power iteration v <- D^-1 A v, with the Rayleigh quotient
-/// v^T A v / v^T D v (a lower bound that converges faster than the norm ratio), capped by
-/// the Gershgorin bound max_i sum_j |a_ij| / sqrt(a_ii a_jj) of D^-1/2 A D^-1/2.
+/// Estimates rho(D^-1 A) by power iteration v <- D^-1 A v with the Rayleigh quotient
+/// v^T A v / v^T D v (a lower bound), scaled by [`POWER_SAFETY`] and capped by the
+/// Gershgorin bound max_i sum_j |a_ij| / a_ii (the row-sum norm of D^-1 A).
 fn spectral_radius(a: &Csr, diag: &Diagonal, iterations: usize) -> f64 {
     let n = a.n_rows();
-    let gershgorin = (0..n)
-        .into_par_iter()
-        .with_min_len(ROWS_PER_TASK)
-        .map(|i| {
-            let (c, v) = a.row(i);
-            c.iter().zip(v).map(|(&j, aij)| aij.abs() / diag.sqrt[j as usize]).sum::<f64>() / diag.sqrt[i]
-        })
-        .reduce(|| 0.0, f64::max);
     let mut v: Vec<f64> = (0..n).into_par_iter().with_min_len(ROWS_PER_TASK).map(start_value).collect();
     let mut av = vec![0.0; n];
-    let mut rho = 0.0;
-    for _ in 0..iterations {
-        let [vav, vdv, avav] = power_step(a, &diag.sqrt, &v, &mut av);
-        if !(vdv > 0.0 && vav.is_finite() && avav > 0.0) {
+    let (mut rho, mut gershgorin) = (0.0, f64::INFINITY);
+    for k in 0..iterations.max(1) {
+        let step = power_step(a, diag, &v, &mut av, k == 0);
+        if k == 0 {
+            gershgorin = step.gershgorin;
+        }
+        if iterations == 0 || !(step.vdv > 0.0 && step.vav.is_finite() && step.avav > 0.0) {
             break;
         }
-        rho = vav / vdv;
-        let scale = 1.0 / avav.sqrt();
+        rho = step.vav / step.vdv;
+        let scale = 1.0 / step.avav.sqrt();
         v.par_iter_mut()
             .zip(av.par_iter().zip(&diag.inv))
             .with_min_len(ROWS_PER_TASK)
             .for_each(|(vi, (a, d))| *vi = a * d * scale);
     }
     if rho > 0.0 && rho.is_finite() {
-        rho.min(gershgorin)
+        (POWER_SAFETY * rho).min(gershgorin)
     } else {
         gershgorin
     }
 }
 
-/// av = A v together with v.av, v.Dv and av.av, in fixed chunks of rows (deterministic).
-fn power_step(a: &Csr, sqrt_diag: &[f64], v: &[f64], av: &mut [f64]) -> [f64; 3] {
-    let partial: Vec<[f64; 3]> = av
+/// The sums of one power step.
+#[derive(Clone, Copy, Default)]
+struct PowerStep {
+    vav: f64,
+    vdv: f64,
+    avav: f64,
+    gershgorin: f64,
+}
+
+/// av = A v together with v.Av, v.Dv, Av.Av (and, if asked, the Gershgorin bound), in
+/// fixed chunks of rows (deterministic).
+fn power_step(a: &Csr, diag: &Diagonal, v: &[f64], av: &mut [f64], with_bound: bool) -> PowerStep {
+    let partial: Vec<PowerStep> = av
         .par_chunks_mut(CHUNK)
         .enumerate()
         .map(|(c, out)| {
-            let mut s = [0.0; 3];
+            let mut s = PowerStep::default();
             for (k, o) in out.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
                 *o = a.row_dot(i, v);
-                let dv = sqrt_diag[i] * v[i];
-                s[0] += v[i] * *o;
-                s[1] += dv * dv;
-                s[2] += *o * *o;
+                let dv = diag.sqrt[i] * v[i];
+                s.vav += v[i] * *o;
+                s.vdv += dv * dv;
+                s.avav += *o * *o;
+                if with_bound {
+                    s.gershgorin = s.gershgorin.max(a.row(i).1.iter().map(|x| x.abs()).sum::<f64>() * diag.inv[i]);
+                }
             }
             s
         })
         .collect();
-    partial.iter().fold([0.0; 3], |t, s| [t[0] + s[0], t[1] + s[1], t[2] + s[2]])
+    partial.iter().fold(PowerStep::default(), |t, s| PowerStep {
+        vav: t.vav + s.vav,
+        vdv: t.vdv + s.vdv,
+        avav: t.avav + s.avav,
+        gershgorin: t.gershgorin.max(s.gershgorin),
+    })
 }
 
-/// Damped-Jacobi weights w / a_ii with w = [`SMOOTHER_DAMPING`] / rho(D^-1 A).
-fn jacobi_weights(diag: &Diagonal, rho: f64) -> Vec<f64> {
-    let w = SMOOTHER_DAMPING / rho;
+/// Damped-Jacobi weights w / a_ii with w = damping / rho(D^-1 A).
+fn jacobi_weights(diag: &Diagonal, damping: f64, rho: f64) -> Vec<f64> {
+    let w = damping / rho;
     diag.inv.par_iter().with_min_len(ROWS_PER_TASK).map(|d| w * d).collect()
 }
 
 /// One level of the hierarchy: its operator, smoother and transfer operators.
 struct Level {
-    a: Csr,
+    a: Op,
     /// Damped-Jacobi weight w / a_ii, per row.
     smoother: Vec<f64>,
-    p: Csr,
-    r: Csr,
+    p: Op,
+    r: Op,
 }
 
-/// Builds level `l` from its operator and candidate; returns it with the coarse operator
-/// and the coarse candidate, or gives the operator back when coarsening stalls.
-fn build_level(a: Csr, candidate: &[f64], eps: f64, params: &AmgParams, l: usize) -> Result<std::result::Result<(Level, Csr, Vec<f64>), Csr>> {
-    let tr = std::env::var_os("AMG_TRACE").is_some();
-    let mut t = Instant::now();
-    let mut lap = |name: &str| { if tr { eprintln!("  L{l} {name}: {:.1} ms", t.elapsed().as_secs_f64()*1e3); } t = Instant::now(); };
+/// What [`build_level`] gives back.
+enum Coarsened {
+    /// The level, the coarse operator and the coarse candidate.
+    Built(Level, Csr<'static>, Vec<f64>),
+    /// Coarsening stalled: the operator, to be solved as the coarsest level.
+    Stalled(Csr<'static>),
+}
+
+/// Builds level `l` from its operator and near-null-space candidate.
+fn build_level(a: Csr<'_>, candidate: &[f64], eps: f64, params: &AmgParams, stats: &mut AmgStats) -> Result<Coarsened> {
+    let l = stats.rows.len() - 1;
+    let mut clock = Instant::now();
+    let t_probe = Instant::now();
     let diag = checked_diagonal(&a, l)?;
-    lap("diag");
-    let (agg, n_agg) = aggregate(&a, &diag.sqrt, eps);
-    lap("aggregate");
+    if std::env::var_os("AMG_PROBE").is_some() { eprintln!("probe L{l} diag {:.2} ms", t_probe.elapsed().as_secs_f64()*1e3); }
+    stats.lap("diagonal", &mut clock);
+    let strong = strength(&a, &diag.sqrt, eps);
+    let (agg, n_agg) = aggregate(&a, &strong, &diag.sqrt);
+    drop(strong);
+    stats.lap("aggregation", &mut clock);
     if n_agg == 0 || n_agg as f64 > MAX_COARSENING_RATIO * a.n_rows() as f64 {
-        return Ok(Err(a));
+        return Ok(Coarsened::Stalled(into_owned(a)));
     }
     let rho = spectral_radius(&a, &diag, params.power_iterations);
-    lap("rho");
-    let (t_vals, coarse_candidate) = tentative(&agg, n_agg, candidate);
-    lap("tentative");
-    let p = smoothed_prolongator(&a, &diag.inv, &agg, &t_vals, n_agg, PROLONGATOR_DAMPING / rho);
-    lap("smooth P");
-    let r = p.transpose();
-    lap("transpose");
-    let coarse = galerkin(&r, &a, &p);
-    lap("RAP");
-    if tr { eprintln!("  L{l} rho {rho:.4} nnzP {}", p.nnz()); }
-    let smoother = jacobi_weights(&diag, rho);
-    Ok(Ok((Level { a, smoother, p, r }, coarse, coarse_candidate)))
+    stats.lap("spectral_radius", &mut clock);
+    let (t, coarse_candidate) = tentative(&agg, n_agg, candidate);
+    let p = smoothed_prolongator(&a, &diag.inv, &agg, &t, n_agg, params.prolongator_damping / rho);
+    stats.lap("prolongator", &mut clock);
+    let r = restriction(&p, &a, &agg);
+    stats.lap("restriction", &mut clock);
+    let mut coarse = galerkin(&r, &a, &p);
+    stats.lap("galerkin", &mut clock);
+    symmetrize(&mut coarse);
+    stats.lap("symmetrize", &mut clock);
+    let smoother = jacobi_weights(&diag, params.smoother_damping, rho);
+    let level = Level { a: Op::new(a), smoother, p: Op::new(p), r: Op::new(r) };
+    stats.lap("f32_operators", &mut clock);
+    Ok(Coarsened::Built(level, coarse, coarse_candidate))
+}
+
+fn into_owned(a: Csr<'_>) -> Csr<'static> {
+    Csr { n_cols: a.n_cols, ptr: Cow::Owned(a.ptr.into_owned()), cols: a.cols, vals: Cow::Owned(a.vals.into_owned()) }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -589,36 +760,34 @@ fn build_level(a: Csr, candidate: &[f64], eps: f64, params: &AmgParams, l: usize
 /// The exact (or last-resort approximate) solve on the coarsest level.
 enum CoarseSolver {
     Cholesky { symbolic: SymbolicCholesky<usize>, l_values: Vec<f64>, buffer: MemBuffer },
-    Jacobi { a: Csr, smoother: Vec<f64>, tmp: Vec<f64> },
+    Jacobi { a: Op, smoother: Vec<f64>, tmp: Vec<f64> },
 }
 
 impl CoarseSolver {
-    /// Sparse Cholesky of A + shift * mean(diag) I for the first shift in [`COARSE_SHIFTS`]
+    /// Sparse Cholesky of A + shift mean(diag) I for the first shift in [`COARSE_SHIFTS`]
     /// that factorizes and gives a finite solve; damped Jacobi if none does.
-    fn new(a: Csr, l: usize) -> Result<(Self, &'static str)> {
+    fn new(a: Csr<'_>, l: usize) -> Result<(Self, &'static str)> {
         let diag = checked_diagonal(&a, l)?;
         if a.n_rows() <= DIRECT_SOLVE_LIMIT {
             for (k, &shift) in COARSE_SHIFTS.iter().enumerate() {
-                if let Some(s) = Self::try_cholesky(&a, shift) {
+                if let Some(s) = Self::try_cholesky(&a, &diag, shift) {
                     return Ok((s, if k == 0 { "cholesky" } else { "cholesky_shifted" }));
                 }
             }
         }
-        let smoother = jacobi_weights(&diag, spectral_radius(&a, &diag, POWER_ITERATIONS));
+        let smoother = jacobi_weights(&diag, SMOOTHER_DAMPING, spectral_radius(&a, &diag, POWER_ITERATIONS));
         let tmp = vec![0.0; a.n_rows()];
-        Ok((CoarseSolver::Jacobi { a, smoother, tmp }, "jacobi"))
+        Ok((CoarseSolver::Jacobi { a: Op::new(a), smoother, tmp }, "jacobi"))
     }
 
-    fn try_cholesky(a: &Csr, shift: f64) -> Option<Self> {
+    fn try_cholesky(a: &Csr, diag: &Diagonal, shift: f64) -> Option<Self> {
         let n = a.n_rows();
         let rows: Vec<usize> = a.cols.iter().map(|&c| c as usize).collect();
-        let mut vals = a.vals.clone();
+        let mut vals = a.vals.to_vec();
         if shift > 0.0 {
-            let mean = a.diagonal().iter().sum::<f64>() / n as f64;
+            let mean = diag.sqrt.iter().map(|s| s * s).sum::<f64>() / n as f64;
             for i in 0..n {
-                let (c, _) = a.row(i);
-                let p = a.ptr[i] + c.iter().position(|&j| j as usize == i)?;
-                vals[p] += shift * mean;
+                vals[a.find(i, i as u32)?] += shift * mean;
             }
         }
         let structure = SymbolicSparseColMatRef::new_checked(n, n, &a.ptr, None, &rows);
@@ -651,36 +820,60 @@ impl CoarseSolver {
                 );
             }
             CoarseSolver::Jacobi { a, smoother, tmp } => {
-                jacobi_from_zero(smoother, b, x);
+                jacobi_start(smoother, b, tmp);
                 for _ in 1..COARSE_JACOBI_SWEEPS {
-                    jacobi_sweep(a, smoother, b, x, tmp);
+                    jacobi_sweep(a, smoother, b, tmp, x);
+                    tmp.copy_from_slice(x);
                 }
+                jacobi_sweep(a, smoother, b, tmp, x);
             }
         }
     }
 }
 
 // ---------------------------------------------------------------------------------------
-// Smoothing and the cycle.
+// Smoothing kernels and the cycle. S is the diagonal of Jacobi weights w / a_ii.
 
-/// First Jacobi sweep from x = 0: x = w D^-1 b.
-fn jacobi_from_zero(smoother: &[f64], b: &[f64], x: &mut [f64]) {
-    x.par_iter_mut().zip(b.par_iter().zip(smoother)).with_min_len(ROWS_PER_TASK).for_each(|(xi, (bi, s))| *xi = s * bi);
+/// The first sweep from zero: out = S b.
+fn jacobi_start(s: &[f64], b: &[f64], out: &mut [f64]) {
+    out.par_iter_mut().zip(b.par_iter().zip(s)).with_min_len(ROWS_PER_TASK).for_each(|(o, (bi, si))| *o = si * bi);
 }
 
-/// One damped-Jacobi sweep x += w D^-1 (b - A x) (`tmp` holds the correction).
-fn jacobi_sweep(a: &Csr, smoother: &[f64], b: &[f64], x: &mut [f64], tmp: &mut [f64]) {
-    tmp.par_iter_mut()
+/// One sweep: out = x + S (b - A x).
+fn jacobi_sweep(a: &Op, s: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
+    out.par_iter_mut()
         .enumerate()
         .with_min_len(ROWS_PER_TASK)
-        .for_each(|(i, t)| *t = smoother[i] * (b[i] - a.row_dot(i, x)));
-    x.par_iter_mut().zip(tmp.par_iter()).with_min_len(ROWS_PER_TASK).for_each(|(xi, t)| *xi += t);
+        .for_each(|(i, o)| *o = x[i] + s[i] * (b[i] - a.row_dot(i, x)));
 }
 
-/// Per-level vectors of the cycle: fine residual and correction, coarse right-hand side
-/// and solution.
+/// res = b - A x.
+fn residual(a: &Op, b: &[f64], x: &[f64], res: &mut [f64]) {
+    res.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, r)| *r = b[i] - a.row_dot(i, x));
+}
+
+/// res = b - A S b: the residual after the first sweep from zero, without forming S b.
+fn residual_after_start(a: &Op, s: &[f64], b: &[f64], res: &mut [f64]) {
+    res.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, r)| *r = b[i] - a.row_dot_scaled(i, s, b));
+}
+
+/// out = S b + P e: the first sweep from zero plus the coarse correction.
+fn start_plus_correction(p: &Op, s: &[f64], b: &[f64], e: &[f64], out: &mut [f64]) {
+    out.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, o)| *o = s[i] * b[i] + p.row_dot(i, e));
+}
+
+/// x += P e.
+fn add_correction(p: &Op, e: &[f64], x: &mut [f64]) {
+    x.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, xi)| *xi += p.row_dot(i, e));
+}
+
+/// Per-level vectors of the cycle.
+#[derive(Default)]
 struct Work {
     residual: Vec<f64>,
+    /// Smoothed iterates (ping-pong pair; `xb` is empty for one sweep).
+    xa: Vec<f64>,
+    xb: Vec<f64>,
     coarse_b: Vec<f64>,
     coarse_x: Vec<f64>,
 }
@@ -688,11 +881,17 @@ struct Work {
 /// A smoothed-aggregation AMG hierarchy; as a [`Preconditioner`] it applies one V-cycle.
 pub struct Amg {
     levels: Vec<Level>,
-    coarse: CoarseSolver,
-    work: Vec<Work>,
+    state: CycleState,
     sweeps: usize,
     pattern_id: u64,
+    fingerprint: u64,
     stats: AmgStats,
+}
+
+/// What a cycle writes: the coarse solver's scratch and the per-level vectors.
+struct CycleState {
+    coarse: CoarseSolver,
+    work: Vec<Work>,
 }
 
 impl Amg {
@@ -710,135 +909,151 @@ impl Amg {
         if candidate.len() != pattern.n {
             return Err(Error::solver("amg", "candidate length differs from the matrix size"));
         }
+        let fingerprint = fingerprint(values);
         let mut a = Csr::from_pattern(pattern, values)?;
-        let mut candidate = candidate.to_vec();
+        let mut stats = AmgStats::default();
+        stats.lap("copy_pattern", &mut t0.clone());
+        let mut candidate = Cow::Borrowed(candidate);
         let mut levels = Vec::new();
         let mut eps = params.strength_threshold;
         while a.n_rows() > params.coarse_size && levels.len() + 1 < params.max_levels {
-            match build_level(a, &candidate, eps, params, levels.len())? {
-                Ok((level, coarse, coarse_candidate)) => {
+            stats.rows.push(a.n_rows());
+            stats.nonzeros.push(a.nnz());
+            match build_level(a, &candidate, eps, params, &mut stats)? {
+                Coarsened::Built(level, coarse, coarse_candidate) => {
                     levels.push(level);
-                    (a, candidate) = (coarse, coarse_candidate);
+                    (a, candidate) = (coarse, Cow::Owned(coarse_candidate));
                     eps *= STRENGTH_DECAY;
                 }
-                Err(stalled) => {
-                    a = stalled;
+                Coarsened::Stalled(same) => {
+                    (stats.rows.pop(), stats.nonzeros.pop());
+                    a = same;
                     break;
                 }
             }
         }
-        let mut stats = AmgStats::default();
-        for level in &levels {
-            stats.rows.push(level.a.n_rows());
-            stats.nonzeros.push(level.a.nnz());
-        }
         stats.rows.push(a.n_rows());
         stats.nonzeros.push(a.nnz());
+        let mut clock = Instant::now();
         let (coarse, kind) = CoarseSolver::new(a, levels.len())?;
+        stats.lap("coarse_solver", &mut clock);
         stats.coarse_solver = kind.to_string();
         stats.operator_complexity = stats.nonzeros.iter().sum::<usize>() as f64 / stats.nonzeros[0].max(1) as f64;
-        let work = levels
-            .iter()
-            .map(|l| Work { residual: vec![0.0; l.a.n_rows()], coarse_b: vec![0.0; l.p.n_cols], coarse_x: vec![0.0; l.p.n_cols] })
-            .collect();
+        let sweeps = params.smoothing_sweeps.max(1);
+        let work = levels.iter().map(|l| Work::new(l, sweeps)).collect();
         stats.setup_seconds = t0.elapsed().as_secs_f64();
-        Ok(Amg { levels, coarse, work, sweeps: params.smoothing_sweeps.max(1), pattern_id: pattern.id, stats })
+        let state = CycleState { coarse, work };
+        Ok(Amg { levels, state, sweeps, pattern_id: pattern.id, fingerprint, stats })
     }
 
     pub fn stats(&self) -> &AmgStats {
         &self.stats
     }
 
-    /// Whether this hierarchy was built for exactly this matrix (same pattern id, same
-    /// value bits), so it can be reused as is.
+    /// Whether this hierarchy was built for this matrix: the same pattern id and the same
+    /// values (compared by a 64-bit fingerprint of their bits, so a false match has
+    /// probability ~2^-64).
     pub fn is_built_for(&self, pattern: &Pattern, values: &[f64]) -> bool {
-        let a0 = match self.levels.first() {
-            Some(l) => &l.a,
-            None => match &self.coarse {
-                CoarseSolver::Jacobi { a, .. } => a,
-                CoarseSolver::Cholesky { .. } => return false,
-            },
-        };
-        self.pattern_id == pattern.id
-            && a0.vals.len() == values.len()
-            && a0.vals.par_iter().zip(values).with_min_len(1 << 14).all(|(p, q)| p.to_bits() == q.to_bits())
+        self.pattern_id == pattern.id && self.fingerprint == fingerprint(values)
     }
 
-    /// Solves A x = b by CG preconditioned with this hierarchy, from the given x.
+    /// Solves A x = b by CG preconditioned with this hierarchy, from the given x. On the
+    /// hierarchy's own pattern, CG multiplies with its 32-bit copy of the structure (same
+    /// arithmetic, less memory traffic).
     pub fn solve(&mut self, pcg: &Pcg, pattern: &Pattern, values: &[f64], b: &[f64], x: &mut [f64]) -> PcgReport {
-        pcg.solve_preconditioned(pattern, values, b, x, self)
-    }
-
-    /// One V-cycle on level l for A_l x = b, from x = 0.
-    fn cycle(&mut self, l: usize, b: &[f64], x: &mut [f64]) {
-        if l == self.levels.len() {
-            self.coarse.solve(b, x);
-            return;
+        let mut cycle = Cycle { levels: &self.levels, state: &mut self.state, sweeps: self.sweeps };
+        match self.levels.first() {
+            Some(l) if self.pattern_id == pattern.id && l.a.cols.len() == values.len() => {
+                let a = FineMatrix { ptr: &l.a.ptr, cols: &l.a.cols, values };
+                pcg.solve_with(&a, b, x, &mut cycle)
+            }
+            _ => pcg.solve_with(&PatternMatrix { pattern, values }, b, x, &mut cycle),
         }
-        let mut work = std::mem::take(&mut self.work[l]);
-        let level = &self.levels[l];
-        jacobi_from_zero(&level.smoother, b, x);
-        for _ in 1..self.sweeps {
-            jacobi_sweep(&level.a, &level.smoother, b, x, &mut work.residual);
-        }
-        level.a.residual(b, x, &mut work.residual);
-        level.r.spmv(&work.residual, &mut work.coarse_b);
-        self.cycle(l + 1, &work.coarse_b, &mut work.coarse_x);
-        let level = &self.levels[l];
-        level.p.spmv_add(&work.coarse_x, x);
-        for _ in 0..self.sweeps {
-            jacobi_sweep(&level.a, &level.smoother, b, x, &mut work.residual);
-        }
-        self.work[l] = work;
     }
 }
 
-impl Default for Work {
-    fn default() -> Self {
-        Work { residual: Vec::new(), coarse_b: Vec::new(), coarse_x: Vec::new() }
+/// The fine matrix for CG: the hierarchy's 32-bit structure with the caller's values.
+struct FineMatrix<'a> {
+    ptr: &'a [u32],
+    cols: &'a [u32],
+    values: &'a [f64],
+}
+
+impl RowOperator for FineMatrix<'_> {
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
+        self.cols[r.clone()].iter().zip(&self.values[r]).map(|(&j, v)| v * x[j as usize]).sum()
+    }
+}
+
+/// The hierarchy (read) and its cycle state (written), as a preconditioner.
+struct Cycle<'a> {
+    levels: &'a [Level],
+    state: &'a mut CycleState,
+    sweeps: usize,
+}
+
+impl Cycle<'_> {
+    /// One V-cycle on level l for A_l x = b from x = 0; writes x.
+    fn run(&mut self, l: usize, b: &[f64], x: &mut [f64]) {
+        if l == self.levels.len() {
+            self.state.coarse.solve(b, x);
+            return;
+        }
+        let mut w = std::mem::take(&mut self.state.work[l]);
+        let (level, nu) = (&self.levels[l], self.sweeps);
+        if nu == 1 {
+            residual_after_start(&level.a, &level.smoother, b, &mut w.residual);
+        } else {
+            jacobi_start(&level.smoother, b, &mut w.xa);
+            for _ in 1..nu {
+                jacobi_sweep(&level.a, &level.smoother, b, &w.xa, &mut w.xb);
+                std::mem::swap(&mut w.xa, &mut w.xb);
+            }
+            residual(&level.a, b, &w.xa, &mut w.residual);
+        }
+        level.r.spmv(&w.residual, &mut w.coarse_b);
+        self.run(l + 1, &w.coarse_b, &mut w.coarse_x);
+        if nu == 1 {
+            start_plus_correction(&level.p, &level.smoother, b, &w.coarse_x, &mut w.xa);
+        } else {
+            add_correction(&level.p, &w.coarse_x, &mut w.xa);
+        }
+        for _ in 1..nu {
+            jacobi_sweep(&level.a, &level.smoother, b, &w.xa, &mut w.xb);
+            std::mem::swap(&mut w.xa, &mut w.xb);
+        }
+        jacobi_sweep(&level.a, &level.smoother, b, &w.xa, x);
+        self.state.work[l] = w;
+    }
+}
+
+impl Preconditioner for Cycle<'_> {
+    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        self.run(0, r, z);
+    }
+}
+
+impl Work {
+    fn new(level: &Level, sweeps: usize) -> Self {
+        let (n, nc) = (level.a.n_rows(), level.r.n_rows());
+        let xb = if sweeps > 1 { vec![0.0; n] } else { Vec::new() };
+        Work { residual: vec![0.0; n], xa: vec![0.0; n], xb, coarse_b: vec![0.0; nc], coarse_x: vec![0.0; nc] }
     }
 }
 
 impl Preconditioner for Amg {
     /// z = M^-1 r: one symmetric V-cycle from zero.
     fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        self.cycle(0, r, z);
+        Cycle { levels: &self.levels, state: &mut self.state, sweeps: self.sweeps }.apply(r, z);
     }
 }
 
-impl Amg {
-    #[doc(hidden)]
-    pub fn debug_profile(&mut self) {
-        for (li, l0) in self.levels.iter().enumerate() {
-        let n = l0.a.n_rows();
-        let nc = l0.p.n_cols;
-        let b: Vec<f64> = (0..n).map(start_value).collect();
-        let mut x = vec![0.0; n];
-        let mut y = vec![0.0; n];
-        let mut c = vec![0.0; nc];
-        let time = |name: &str, f: &mut dyn FnMut()| {
-            f();
-            let t = Instant::now();
-            for _ in 0..10 { f(); }
-            eprintln!("  L{li} {name}: {:.3} ms", t.elapsed().as_secs_f64() * 100.0);
-        };
-        time("from_zero", &mut || jacobi_from_zero(&l0.smoother, &b, &mut x));
-        time("residual", &mut || l0.a.residual(&b, &x, &mut y));
-        time("restrict", &mut || l0.r.spmv(&y, &mut c));
-        time("prolong", &mut || l0.p.spmv_add(&c, &mut x));
-        time("sweep", &mut || jacobi_sweep(&l0.a, &l0.smoother, &b, &mut x, &mut y));
-        }
-        let n = self.levels[0].a.n_rows();
-        let b: Vec<f64> = (0..n).map(start_value).collect();
-        let mut z = vec![0.0; n];
-        let t = Instant::now();
-        for _ in 0..10 { self.apply(&b, &mut z); }
-        eprintln!("  vcycle: {:.2} ms", t.elapsed().as_secs_f64() * 100.0);
-        let nc = self.stats.rows.last().copied().unwrap();
-        let b: Vec<f64> = (0..nc).map(start_value).collect();
-        let mut z = vec![0.0; nc];
-        let t = Instant::now();
-        for _ in 0..10 { self.coarse.solve(&b, &mut z); }
-        eprintln!("  coarse: {:.3} ms", t.elapsed().as_secs_f64() * 100.0);
-    }
+/// A 64-bit fingerprint of the value bits, hashed in fixed chunks (deterministic).
+fn fingerprint(values: &[f64]) -> u64 {
+    const K: u64 = 0x9E37_79B9_7F4A_7C15;
+    let chunk_hash = |c: &[f64]| c.iter().fold(0u64, |h, v| (h.rotate_left(5) ^ v.to_bits()).wrapping_mul(K));
+    let partial: Vec<u64> = values.par_chunks(CHUNK).map(chunk_hash).collect();
+    partial.iter().fold(values.len() as u64, |h, &p| (h.rotate_left(5) ^ p).wrapping_mul(K))
 }

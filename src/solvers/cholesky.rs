@@ -1,19 +1,28 @@
-//! Sparse Cholesky (faer) with the symbolic factorization computed once per pattern and
-//! reused for every new set of values on it.
+//! Sparse Cholesky (faer, supernodal) with the symbolic factorization computed once per
+//! pattern and reused for every new set of values on it.
+//!
+//! The fill-reducing ordering is faer's AMD, or geometric nested dissection
+//! ([`super::ordering`]) when the caller gives each unknown a position.
 
+use super::ordering::nested_dissection;
 use crate::error::{Error, Result};
 use crate::sparse::Pattern;
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{MatMut, Side};
+use faer::{Conj, MatMut, Par, Side};
 
-/// A reusable sparse LL^T solver. `symbolic_factorizations` counts the (expensive, AMD
-/// ordering + elimination tree) symbolic phases, which happen only when the pattern changes.
+/// A reusable sparse LL^T solver. `symbolic_factorizations` counts the (expensive:
+/// ordering, elimination tree, supernodes) symbolic phases, which happen only when the
+/// pattern changes.
 #[derive(Default)]
 pub struct SparseCholesky {
-    symbolic: Option<(u64, SymbolicLlt<usize>)>,
-    numeric: Option<Llt<usize, f64>>,
+    symbolic: Option<(u64, SymbolicCholesky<usize>)>,
+    numeric: Vec<f64>,
+    factored: bool,
+    /// Position of each unknown (e.g. its pixel), enabling nested dissection.
+    coordinates: Option<(Vec<[f32; 2]>, Vec<u32>)>,
     pub symbolic_factorizations: usize,
     pub numeric_factorizations: usize,
 }
@@ -23,51 +32,92 @@ impl SparseCholesky {
         Self::default()
     }
 
+    /// Orders by geometric nested dissection over these positions (one per unknown) from
+    /// the next symbolic factorization on.
+    /// `class` tells apart unknowns at the same position (block and component).
+    pub fn set_coordinates(&mut self, coordinates: Vec<[f32; 2]>, class: Vec<u32>) {
+        self.coordinates = Some((coordinates, class));
+        self.symbolic = None;
+    }
+
     /// Factorizes the symmetric positive definite matrix `values` on `pattern` (only the
     /// upper triangle is read).
     pub fn factorize(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
-        let symbolic = SymbolicSparseColMatRef::new_checked(
-            pattern.n,
-            pattern.n,
-            &pattern.col_ptr,
-            None,
-            &pattern.row_idx,
-        );
-        if self
-            .symbolic
-            .as_ref()
-            .is_none_or(|(id, _)| *id != pattern.id)
-        {
-            let s = SymbolicLlt::try_new(symbolic, Side::Upper).map_err(|e| {
-                Error::solver("cholesky", format!("symbolic factorization failed: {e:?}"))
-            })?;
-            self.symbolic = Some((pattern.id, s));
+        let a = SymbolicSparseColMatRef::new_checked(pattern.n, pattern.n, &pattern.col_ptr, None, &pattern.row_idx);
+        if self.symbolic.as_ref().is_none_or(|(id, _)| *id != pattern.id) {
+            let fail = |e| Error::solver("cholesky", format!("symbolic factorization failed: {e:?}"));
+            let symbolic = match self.coordinates.as_ref().filter(|c| c.0.len() == pattern.n) {
+                Some((coords, class)) => {
+                    let fwd = nested_dissection(coords, class);
+                    let mut inv = vec![0usize; fwd.len()];
+                    for (new, &old) in fwd.iter().enumerate() {
+                        inv[old] = new;
+                    }
+                    let perm = PermRef::new_checked(&fwd, &inv, pattern.n);
+                    factorize_symbolic_cholesky(a, Side::Upper, SymmetricOrdering::Custom(perm), Default::default())
+                        .map_err(fail)?
+                }
+                None => factorize_symbolic_cholesky(a, Side::Upper, SymmetricOrdering::Amd, Default::default())
+                    .map_err(fail)?,
+            };
+            self.symbolic = Some((pattern.id, symbolic));
             self.symbolic_factorizations += 1;
         }
-        let (_, s) = self.symbolic.as_ref().expect("set above");
-        let mat = SparseColMatRef::new(symbolic, values);
-        let llt = Llt::try_new_with_symbolic(s.clone(), mat, Side::Upper).map_err(|e| {
-            Error::solver(
-                "cholesky",
-                format!("matrix is not positive definite ({e:?}): some unknowns are not constrained by any term"),
+        let (_, symbolic) = self.symbolic.as_ref().expect("set above");
+        self.numeric.resize(symbolic.len_val(), 0.0);
+        let par = Par::Seq;
+        let mut mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
+            .map_err(|_| Error::solver("cholesky", "out of memory for the numeric factorization"))?;
+        let mat = SparseColMatRef::new(a, values);
+        self.factored = false;
+        symbolic
+            .factorize_numeric_llt(
+                &mut self.numeric,
+                mat,
+                Side::Upper,
+                Default::default(),
+                par,
+                MemStack::new(&mut mem),
+                Default::default(),
             )
-        })?;
-        self.numeric = Some(llt);
+            .map_err(|e| {
+                Error::solver(
+                    "cholesky",
+                    format!("matrix is not positive definite ({e:?}): some unknowns are not constrained by any term"),
+                )
+            })?;
+        self.factored = true;
         self.numeric_factorizations += 1;
         Ok(())
     }
 
     /// Solves A x = b in place with the last factorization.
     pub fn solve_in_place(&self, b: &mut [f64]) -> Result<()> {
-        let llt = self
-            .numeric
+        let (_, symbolic) = self
+            .symbolic
             .as_ref()
+            .filter(|_| self.factored)
             .ok_or_else(|| Error::solver("cholesky", "solve called before factorize"))?;
         let n = b.len();
-        llt.solve_in_place(MatMut::from_column_major_slice_mut(b, n, 1));
+        let par = Par::Seq;
+        let mut mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, par))
+            .map_err(|_| Error::solver("cholesky", "out of memory for the solve"))?;
+        LltRef::new(symbolic, &self.numeric).solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(b, n, 1),
+            par,
+            MemStack::new(&mut mem),
+        );
         if b.iter().any(|v| !v.is_finite()) {
             return Err(Error::solver("cholesky", "solution is not finite"));
         }
         Ok(())
+    }
+}
+
+impl SparseCholesky {
+    /// Nonzeros stored in the factor (after the last symbolic factorization).
+    pub fn factor_nonzeros(&self) -> usize {
+        self.symbolic.as_ref().map_or(0, |(_, s)| s.len_val())
     }
 }

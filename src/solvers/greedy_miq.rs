@@ -216,7 +216,10 @@ impl AngleSystem {
         model.add_term(params.w_strokes, AngleStrokes::new(alpha, beta, constraints));
         model.add_term(params.w_beta, SquaredNorm::new("beta", beta));
         let assembler = Assembler::new(&model);
-        AngleSystem { model, assembler, solver: LinearSolver::new(params.final_solve), smooth, alpha, beta }
+        let mut solver = LinearSolver::new(params.final_solve);
+        let (coords, class) = crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+        solver.cholesky.set_coordinates(coords, class);
+        AngleSystem { model, assembler, solver, smooth, alpha, beta }
     }
 
     /// Minimizes E_angle for the given activation state, starting from `crosses`.

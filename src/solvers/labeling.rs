@@ -38,7 +38,7 @@
 //! last node) to min_x theta^_first(T)(x) / n_first(T) plus the deltas of its edges, so
 //!
 //! ```text
-//! LB = sum_e delta_e + sum_s max(0, n_s - n_in(s)) min_x theta^_s(x) / n_s,
+//! LB = sum_e delta_e + sum_s (n_s - n_in(s)) min_x theta^_s(x) / n_s,
 //! ```
 //!
 //! (n_s - n_in(s) chains start at s), and symmetrically at the end of a forward pass with
@@ -49,21 +49,26 @@
 //! theta_s(x) + sum_(u < s) theta_us(x_u, x) + sum_(t > s) M_ts(x) with the labels x_u
 //! already chosen in this pass (symmetrically in the backward pass). The labeling of lowest
 //! energy over all passes is kept, then polished by iterated conditional modes (single label
-//! flips that lower the energy, in index order, until none is left).
+//! flips that lower the energy, every node in index order and then the neighbours of flipped
+//! nodes, until none is left).
 //!
 //! # Guarantees
-//! On trees (and chains) the bound reaches the optimum and the decoded labeling is a global
-//! minimum. For submodular costs (theta(0,0) + theta(1,1) <= theta(0,1) + theta(1,0), e.g.
-//! the |a - b| costs of the paper whenever the two candidates keep their sign) the LP
-//! relaxation is tight and TRW-S converges to the optimum. Otherwise there is no a priori
-//! guarantee on the energy; what always holds is
+//! On trees (chains included) the bound converges to min_x E(x) and the decoded labeling is
+//! a global minimum. For submodular costs (theta(0,0) + theta(1,1) <= theta(0,1) +
+//! theta(1,0)) the LP relaxation is tight and the bound converges to min_x E(x) too; the
+//! paper's |a - b| costs are submodular when no transition flips a candidate's sign, or more
+//! generally when the flips leave no frustrated cycle (relabeling the nodes then makes them
+//! submodular, and TRW-S does not depend on how each node's labels are named). Otherwise
+//! there is no a priori guarantee on the energy; what always holds is
 //! - `lower_bound <= min_x E(x) <= energy` (up to rounding), so `energy - lower_bound`
 //!   is an a posteriori certificate: `energy - min_x E(x) <= energy - lower_bound`;
 //! - the labeling is a local minimum for single flips: changing any one label does not
-//!   lower the energy (unless [`MAX_POLISH_SWEEPS`] ran out, which needs pathological costs);
+//!   lower the energy (unless [`MAX_POLISH_VISITS_PER_NODE`] ran out, which takes
+//!   pathological costs);
 //! - its energy is no higher than that of any labeling decoded during the passes.
 
 use crate::error::{Error, Result};
+use std::collections::VecDeque;
 
 /// Default cap on forward + backward iterations.
 pub const DEFAULT_MAX_ITERS: usize = 100;
@@ -72,8 +77,9 @@ pub const DEFAULT_TOL: f64 = 1e-9;
 /// Iterations with a stalled bound and no better labeling after which TRW-S stops even if
 /// the messages still move (they may wander on a plateau of the bound).
 pub const STALL_PATIENCE: usize = 10;
-/// Cap on the sweeps of the final single-flip polishing (each sweep lowers the energy).
-pub const MAX_POLISH_SWEEPS: usize = 100;
+/// Cap on the visits per node of the final single-flip polishing (every flip lowers the
+/// energy, so it ends long before in practice).
+pub const MAX_POLISH_VISITS_PER_NODE: usize = 100;
 /// Largest graph [`brute_force`] accepts (2^20 labelings).
 pub const MAX_BRUTE_FORCE_NODES: usize = 20;
 
@@ -135,6 +141,8 @@ impl BinaryMrf {
             self.record(format!("labeling: edge ({i}, {j}) out of range for {n} nodes"));
         } else if i == j {
             self.record(format!("labeling: self-loop on node {i}"));
+        } else if self.n_edges() >= u32::MAX as usize {
+            self.record(format!("labeling: more than {} edges", u32::MAX));
         } else if !costs.iter().flatten().all(|c| c.is_finite()) {
             self.record(format!("labeling: non-finite pairwise cost {costs:?} on edge ({i}, {j})"));
         } else if i < j {
@@ -216,16 +224,17 @@ pub fn trws(mrf: &BinaryMrf, params: &TrwsParams) -> Result<(Vec<u8>, TrwsReport
     if mrf.n_nodes() == 0 {
         return Ok((Vec::new(), TrwsReport { iterations: 0, energy: 0.0, lower_bound: 0.0 }));
     }
+    let cost_scale = cost_scale(mrf)?;
     let mut solver = Trws::new(mrf);
     let mut best = Best::new();
-    let mut stop = Stopping::new(params.tol, max_abs_cost(mrf));
+    let mut stop = Stopping::new(params.tol, cost_scale);
     let mut iterations = 0;
     while iterations < params.max_iters {
         iterations += 1;
         let forward = solver.forward_pass();
-        let improved_fwd = best.offer(mrf, &solver.labels, forward.bound);
+        let improved_fwd = best.offer(&solver.labels, &forward);
         let backward = solver.backward_pass();
-        let improved_bwd = best.offer(mrf, &solver.labels, backward.bound);
+        let improved_bwd = best.offer(&solver.labels, &backward);
         let change = forward.max_change.max(backward.max_change);
         if stop.done(&best, backward.bound, change, improved_fwd || improved_bwd) {
             break;
@@ -242,16 +251,23 @@ fn check_params(params: &TrwsParams) -> Result<()> {
         return Err(Error::input("labeling: TRW-S needs max_iters >= 1"));
     }
     if !(params.tol.is_finite() && params.tol >= 0.0) {
-        return Err(Error::input(format!("labeling: TRW-S tolerance {} must be finite and >= 0", params.tol)));
+        return Err(Error::input(format!(
+            "labeling: TRW-S tolerance {} must be finite and >= 0",
+            params.tol
+        )));
     }
     Ok(())
 }
 
-/// Largest |cost| of the field, the scale of the messages.
-fn max_abs_cost(mrf: &BinaryMrf) -> f64 {
-    let unary = mrf.unary.iter().flatten();
-    let pairwise = mrf.cost.iter().flatten().flatten();
-    unary.chain(pairwise).fold(0.0, |m, c| m.max(c.abs()))
+/// Largest |cost| of the field, the scale of the messages; errors when the costs are so
+/// large that energies and messages (bounded by the sum of all |costs|) would overflow.
+fn cost_scale(mrf: &BinaryMrf) -> Result<f64> {
+    let costs = || mrf.unary.iter().flatten().chain(mrf.cost.iter().flatten().flatten());
+    let total: f64 = costs().map(|c| c.abs()).sum();
+    if !total.is_finite() {
+        return Err(Error::input("labeling: costs too large, their sum overflows"));
+    }
+    Ok(costs().fold(0.0, |m, c| m.max(c.abs())))
 }
 
 /// Stopping rule of [`TrwsParams::tol`]; see [`TrwsParams`].
@@ -295,13 +311,12 @@ impl Best {
         Best { labels: Vec::new(), energy: f64::INFINITY, bound: f64::NEG_INFINITY }
     }
 
-    /// Keeps `labels` if better; returns whether they were.
-    fn offer(&mut self, mrf: &BinaryMrf, labels: &[u8], bound: f64) -> bool {
-        self.bound = self.bound.max(bound);
-        let energy = mrf.energy(labels);
-        let better = energy < self.energy;
+    /// Keeps the labels decoded by a pass if better; returns whether they were.
+    fn offer(&mut self, labels: &[u8], pass: &PassResult) -> bool {
+        self.bound = self.bound.max(pass.bound);
+        let better = pass.energy < self.energy;
         if better {
-            self.energy = energy;
+            self.energy = pass.energy;
             self.labels.clear();
             self.labels.extend_from_slice(labels);
         }
@@ -309,15 +324,29 @@ impl Best {
     }
 }
 
-/// Compressed adjacency: the edges of node s are `edges[start[s]..start[s + 1]]`.
+/// Lower bound, energy of the decoded labeling and largest message change of one pass.
+struct PassResult {
+    bound: f64,
+    energy: f64,
+    max_change: f64,
+}
+
+/// One adjacency entry: an edge id and the node at its other end.
+#[derive(Clone, Copy, Default)]
+struct Slot {
+    edge: u32,
+    other: u32,
+}
+
+/// Compressed adjacency: the slots of node s are `slots[start[s]..start[s + 1]]`.
 struct Csr {
     start: Vec<u32>,
-    edges: Vec<u32>,
+    slots: Vec<Slot>,
 }
 
 impl Csr {
-    /// Groups the edge ids by `owner[e]`, keeping insertion order within a node.
-    fn group(n_nodes: usize, owner: &[u32]) -> Self {
+    /// Groups the edges by `owner[e]` (other end `other[e]`), in insertion order.
+    fn group(n_nodes: usize, owner: &[u32], other: &[u32]) -> Self {
         let mut start = vec![0u32; n_nodes + 1];
         for &s in owner {
             start[s as usize + 1] += 1;
@@ -326,18 +355,20 @@ impl Csr {
             start[s + 1] += start[s];
         }
         let mut next = start.clone();
-        let mut edges = vec![0u32; owner.len()];
-        for (e, &s) in owner.iter().enumerate() {
-            edges[next[s as usize] as usize] = e as u32;
+        let mut slots = vec![Slot::default(); owner.len()];
+        for (e, (&s, &t)) in owner.iter().zip(other).enumerate() {
+            slots[next[s as usize] as usize] = Slot { edge: e as u32, other: t };
             next[s as usize] += 1;
         }
-        Csr { start, edges }
+        Csr { start, slots }
     }
 
-    fn of(&self, s: usize) -> &[u32] {
-        &self.edges[self.start[s] as usize..self.start[s + 1] as usize]
+    #[inline]
+    fn of(&self, s: usize) -> &[Slot] {
+        &self.slots[self.start[s] as usize..self.start[s + 1] as usize]
     }
 
+    #[inline]
     fn degree(&self, s: usize) -> usize {
         (self.start[s + 1] - self.start[s]) as usize
     }
@@ -346,9 +377,9 @@ impl Csr {
 /// Message-passing state. Messages are stored as M(1) - M(0) (with M(0) = 0).
 struct Trws<'a> {
     mrf: &'a BinaryMrf,
-    /// Edges to earlier nodes (node is the edge's `hi`).
+    /// Edges to earlier nodes (the node is the edge's `hi`).
     earlier: Csr,
-    /// Edges to later nodes (node is the edge's `lo`).
+    /// Edges to later nodes (the node is the edge's `lo`).
     later: Csr,
     /// gamma_s = 1 / n_s.
     gamma: Vec<f64>,
@@ -362,117 +393,114 @@ struct Trws<'a> {
 impl<'a> Trws<'a> {
     fn new(mrf: &'a BinaryMrf) -> Self {
         let n = mrf.n_nodes();
-        let earlier = Csr::group(n, &mrf.hi);
-        let later = Csr::group(n, &mrf.lo);
-        let gamma = (0..n)
-            .map(|s| 1.0 / earlier.degree(s).max(later.degree(s)).max(1) as f64)
-            .collect();
+        let earlier = Csr::group(n, &mrf.hi, &mrf.lo);
+        let later = Csr::group(n, &mrf.lo, &mrf.hi);
+        let gamma = (0..n).map(|s| 1.0 / chains_through(&earlier, &later, s) as f64).collect();
         let m = mrf.n_edges();
         Trws { mrf, earlier, later, gamma, to_hi: vec![0.0; m], to_lo: vec![0.0; m], labels: vec![0; n] }
     }
 
-    /// theta^_s = theta_s + all incoming messages.
-    fn belief(&self, s: usize) -> Unary {
-        let incoming: f64 = self.earlier.of(s).iter().map(|&e| self.to_hi[e as usize]).sum::<f64>()
-            + self.later.of(s).iter().map(|&e| self.to_lo[e as usize]).sum::<f64>();
-        let u = self.mrf.unary[s];
-        [u[0], u[1] + incoming]
-    }
-
-    /// Share of the lower bound of the chains that start (or end) at s, of which there are
-    /// n_s - n_other.
-    fn chain_ends_bound(&self, s: usize, belief: Unary, n_other: usize) -> f64 {
-        let n_s = self.earlier.degree(s).max(self.later.degree(s)).max(1);
-        let ends = (n_s - n_other) as f64;
-        ends * self.gamma[s] * belief[0].min(belief[1])
-    }
-
     /// Increasing order: decode, send messages to later nodes.
     fn forward_pass(&mut self) -> PassResult {
-        let (mut bound, mut max_change) = (0.0, 0.0f64);
+        let mut pass = PassResult { bound: 0.0, energy: 0.0, max_change: 0.0 };
         for s in 0..self.mrf.n_nodes() {
-            let belief = self.belief(s);
-            self.labels[s] = self.decode_forward(s);
-            bound += self.chain_ends_bound(s, belief, self.later.degree(s));
+            // local: unary + pairwise to the earlier nodes, labelled in this pass.
+            let mut local = self.mrf.unary[s];
+            let mut from_earlier = 0.0;
+            for slot in self.earlier.of(s) {
+                let e = slot.edge as usize;
+                from_earlier += self.to_hi[e];
+                add(&mut local, self.mrf.cost[e][self.labels[slot.other as usize] as usize]);
+            }
+            let from_later: f64 = self.later.of(s).iter().map(|slot| self.to_lo[slot.edge as usize]).sum();
+            let label = argmin([local[0], local[1] + from_later]);
+            self.labels[s] = label;
+            pass.energy += local[label as usize];
+
+            let belief = self.belief(s, from_earlier + from_later);
+            let ends = chains_through(&self.earlier, &self.later, s) - self.later.degree(s);
+            pass.bound += chain_ends_bound(ends, self.gamma[s], belief);
             let g = self.gamma[s];
-            for &e in self.later.of(s) {
-                let e = e as usize;
+            for slot in self.later.of(s) {
+                let e = slot.edge as usize;
                 let h = [g * belief[0], g * belief[1] - self.to_lo[e]];
                 let (delta, msg) = send(h, &self.mrf.cost[e]);
-                max_change = max_change.max((msg - self.to_hi[e]).abs());
+                pass.max_change = pass.max_change.max((msg - self.to_hi[e]).abs());
                 self.to_hi[e] = msg;
-                bound += delta;
+                pass.bound += delta;
             }
         }
-        PassResult { bound, max_change }
+        pass
     }
 
     /// Decreasing order: decode, send messages to earlier nodes.
     fn backward_pass(&mut self) -> PassResult {
-        let (mut bound, mut max_change) = (0.0, 0.0f64);
+        let mut pass = PassResult { bound: 0.0, energy: 0.0, max_change: 0.0 };
         for s in (0..self.mrf.n_nodes()).rev() {
-            let belief = self.belief(s);
-            self.labels[s] = self.decode_backward(s);
-            bound += self.chain_ends_bound(s, belief, self.earlier.degree(s));
+            // local: unary + pairwise to the later nodes, labelled in this pass.
+            let mut local = self.mrf.unary[s];
+            let mut from_later = 0.0;
+            for slot in self.later.of(s) {
+                let e = slot.edge as usize;
+                from_later += self.to_lo[e];
+                add(&mut local, column(&self.mrf.cost[e], self.labels[slot.other as usize]));
+            }
+            let from_earlier: f64 =
+                self.earlier.of(s).iter().map(|slot| self.to_hi[slot.edge as usize]).sum();
+            let label = argmin([local[0], local[1] + from_earlier]);
+            self.labels[s] = label;
+            pass.energy += local[label as usize];
+
+            let belief = self.belief(s, from_earlier + from_later);
+            let ends = chains_through(&self.earlier, &self.later, s) - self.earlier.degree(s);
+            pass.bound += chain_ends_bound(ends, self.gamma[s], belief);
             let g = self.gamma[s];
-            for &e in self.earlier.of(s) {
-                let e = e as usize;
+            for slot in self.earlier.of(s) {
+                let e = slot.edge as usize;
                 let h = [g * belief[0], g * belief[1] - self.to_hi[e]];
                 let (delta, msg) = send(h, &transpose(self.mrf.cost[e]));
-                max_change = max_change.max((msg - self.to_lo[e]).abs());
+                pass.max_change = pass.max_change.max((msg - self.to_lo[e]).abs());
                 self.to_lo[e] = msg;
-                bound += delta;
+                pass.bound += delta;
             }
         }
-        PassResult { bound, max_change }
+        pass
     }
 
-    /// argmin_x theta_s(x) + sum_(u < s) theta_us(x_u, x) + sum_(t > s) M_ts(x).
-    fn decode_forward(&self, s: usize) -> u8 {
-        let mut c = self.mrf.unary[s];
-        for &e in self.earlier.of(s) {
-            let row = self.mrf.cost[e as usize][self.labels[self.mrf.lo[e as usize] as usize] as usize];
-            c[0] += row[0];
-            c[1] += row[1];
-        }
-        for &e in self.later.of(s) {
-            c[1] += self.to_lo[e as usize];
-        }
-        argmin(c)
+    /// theta^_s = theta_s + all incoming messages (their sum `incoming`, on label 1).
+    #[inline]
+    fn belief(&self, s: usize, incoming: f64) -> Unary {
+        let u = self.mrf.unary[s];
+        [u[0], u[1] + incoming]
     }
 
-    /// argmin_x theta_s(x) + sum_(t > s) theta_st(x, x_t) + sum_(u < s) M_us(x).
-    fn decode_backward(&self, s: usize) -> u8 {
-        let mut c = self.mrf.unary[s];
-        for &e in self.later.of(s) {
-            let cost = &self.mrf.cost[e as usize];
-            let t_label = self.labels[self.mrf.hi[e as usize] as usize] as usize;
-            c[0] += cost[0][t_label];
-            c[1] += cost[1][t_label];
-        }
-        for &e in self.earlier.of(s) {
-            c[1] += self.to_hi[e as usize];
-        }
-        argmin(c)
-    }
-}
-
-impl Trws<'_> {
-    /// Iterated conditional modes: sweeps the nodes in order, flipping any label whose
-    /// flip lowers the energy, until a sweep flips none (at most [`MAX_POLISH_SWEEPS`]).
+    /// Iterated conditional modes: visits every node in index order, then the neighbours of
+    /// flipped nodes first-in first-out, flipping any label whose flip lowers the energy,
+    /// until no node is left to visit (or after [`MAX_POLISH_VISITS_PER_NODE`] visits per node).
     fn polish(&self, labels: &mut [u8]) {
-        for _ in 0..MAX_POLISH_SWEEPS {
-            let mut flipped = false;
-            for s in 0..labels.len() {
-                let c = self.local_costs(s, labels);
-                let l = labels[s] as usize;
-                if c[1 - l] < c[l] {
-                    labels[s] = 1 - labels[s];
-                    flipped = true;
-                }
-            }
-            if !flipped {
+        let n = labels.len();
+        let mut queued = vec![true; n];
+        let mut queue: VecDeque<u32> = (0..n as u32).collect();
+        let mut visits_left = n.saturating_mul(MAX_POLISH_VISITS_PER_NODE);
+        while let Some(s) = queue.pop_front() {
+            let s = s as usize;
+            queued[s] = false;
+            if visits_left == 0 {
                 return;
+            }
+            visits_left -= 1;
+            let c = self.local_costs(s, labels);
+            let l = labels[s] as usize;
+            if c[1 - l] >= c[l] {
+                continue;
+            }
+            labels[s] ^= 1;
+            for slot in self.earlier.of(s).iter().chain(self.later.of(s)) {
+                let t = slot.other as usize;
+                if !queued[t] {
+                    queued[t] = true;
+                    queue.push_back(t as u32);
+                }
             }
         }
     }
@@ -480,25 +508,42 @@ impl Trws<'_> {
     /// theta_s(x) + sum over all neighbours t of theta_st(x, x_t), for x = 0, 1.
     fn local_costs(&self, s: usize, labels: &[u8]) -> Unary {
         let mut c = self.mrf.unary[s];
-        for &e in self.earlier.of(s) {
-            let row = self.mrf.cost[e as usize][labels[self.mrf.lo[e as usize] as usize] as usize];
-            c[0] += row[0];
-            c[1] += row[1];
+        for slot in self.earlier.of(s) {
+            add(&mut c, self.mrf.cost[slot.edge as usize][labels[slot.other as usize] as usize]);
         }
-        for &e in self.later.of(s) {
-            let cost = &self.mrf.cost[e as usize];
-            let t_label = labels[self.mrf.hi[e as usize] as usize] as usize;
-            c[0] += cost[0][t_label];
-            c[1] += cost[1][t_label];
+        for slot in self.later.of(s) {
+            add(&mut c, column(&self.mrf.cost[slot.edge as usize], labels[slot.other as usize]));
         }
         c
     }
 }
 
-/// Lower bound and largest message change of one pass.
-struct PassResult {
-    bound: f64,
-    max_change: f64,
+/// n_s = max(n_in(s), n_out(s), 1), the number of monotonic chains through s.
+#[inline]
+fn chains_through(earlier: &Csr, later: &Csr, s: usize) -> usize {
+    earlier.degree(s).max(later.degree(s)).max(1)
+}
+
+/// Share of the lower bound of the `ends` chains that start (backward pass) or end
+/// (forward pass) at a node: ends * gamma_s * min_x theta^_s(x).
+#[inline]
+fn chain_ends_bound(ends: usize, gamma: f64, belief: Unary) -> f64 {
+    if ends == 0 {
+        return 0.0;
+    }
+    ends as f64 * gamma * belief[0].min(belief[1])
+}
+
+#[inline]
+fn add(acc: &mut Unary, c: [f64; 2]) {
+    acc[0] += c[0];
+    acc[1] += c[1];
+}
+
+/// cost[.][label]: the costs of the row node's labels given the column node's label.
+#[inline]
+fn column(cost: &Pairwise, label: u8) -> [f64; 2] {
+    [cost[0][label as usize], cost[1][label as usize]]
 }
 
 /// One message: m(y) = min_x h(x) + cost[x][y] with x the sender's label. Returns the

@@ -5,6 +5,7 @@ pub mod cholesky;
 pub mod gauss_newton;
 pub mod linear;
 pub mod observer;
+pub mod ordering;
 pub mod pcg;
 
 pub use amg::{Amg, AmgParams, AmgStats};
@@ -12,7 +13,8 @@ pub use cholesky::SparseCholesky;
 pub use gauss_newton::{GaussNewton, GaussNewtonReport, ModelProblem};
 pub use linear::{LinearMethod, LinearSolveReport, LinearSolver};
 pub use observer::{EnergyLog, IterationRecord};
-pub use pcg::{Jacobi, Pcg, PcgReport, Preconditioner};
+pub use pcg::{Jacobi, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 pub mod greedy_miq;
 pub mod labeling;
 pub mod frozen;
+pub mod alternating;

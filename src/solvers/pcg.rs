@@ -4,7 +4,7 @@
 //! initial guess and its sparse product ignores parallelism (see STACK.md). The matrix
 //! product runs on rayon; every reduction is deterministic ([`crate::reduce`]).
 
-use crate::reduce::dot;
+use crate::reduce::{dot, CHUNK};
 use crate::sparse::Pattern;
 use rayon::prelude::*;
 
@@ -58,6 +58,29 @@ impl Preconditioner for Jacobi {
     }
 }
 
+/// The matrix of a CG solve, accessed row by row: rows are independent, so products run in
+/// parallel and give the same bits for any thread count.
+pub trait RowOperator: Sync {
+    /// (A x)_i.
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64;
+}
+
+/// Symmetric values on a [`Pattern`] (the assembler's matrix).
+#[derive(Clone, Copy)]
+pub struct PatternMatrix<'a> {
+    pub pattern: &'a Pattern,
+    pub values: &'a [f64],
+}
+
+impl RowOperator for PatternMatrix<'_> {
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let range = self.pattern.col_ptr[i]..self.pattern.col_ptr[i + 1];
+        // The expression of Pattern::spmv, so both give the same bits.
+        self.pattern.row_idx[range.clone()].iter().zip(&self.values[range]).map(|(&r, v)| v * x[r]).sum()
+    }
+}
+
 impl Pcg {
     /// Solves A x = b, starting from the given `x` (warm start), Jacobi-preconditioned.
     pub fn solve(&self, pattern: &Pattern, values: &[f64], b: &[f64], x: &mut [f64]) -> PcgReport {
@@ -74,6 +97,13 @@ impl Pcg {
         x: &mut [f64],
         m: &mut dyn Preconditioner,
     ) -> PcgReport {
+        self.solve_with(&PatternMatrix { pattern, values }, b, x, m)
+    }
+
+    /// Solves A x = b from the given `x`, A given row by row, preconditioned by `m`. The
+    /// product A p is fused with p.Ap, and the x, r updates with r.r, in the fixed chunks
+    /// of [`crate::reduce`] (the same bits as separate passes).
+    pub fn solve_with<A: RowOperator>(&self, a: &A, b: &[f64], x: &mut [f64], m: &mut dyn Preconditioner) -> PcgReport {
         let n = b.len();
         let b_norm = dot(b, b).sqrt();
         if b_norm == 0.0 {
@@ -81,8 +111,7 @@ impl Pcg {
             return PcgReport { iterations: 0, relative_residual: 0.0, converged: true };
         }
         let mut r = vec![0.0; n];
-        pattern.spmv(values, x, &mut r);
-        r.par_iter_mut().zip(b).for_each(|(ri, bi)| *ri = bi - *ri);
+        r.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, ri)| *ri = b[i] - a.row_dot(i, x));
         let mut z = vec![0.0; n];
         m.apply(&r, &mut z);
         let mut p = z.clone();
@@ -91,22 +120,55 @@ impl Pcg {
         let mut res = dot(&r, &r).sqrt() / b_norm;
         let mut it = 0;
         while res > self.tol && it < self.max_iters {
-            pattern.spmv(values, &p, &mut ap);
-            let pap = dot(&p, &ap);
+            let pap = product_and_dot(a, &p, &mut ap);
             if pap <= 0.0 || !pap.is_finite() {
                 break;
             }
             let alpha = rz / pap;
-            x.par_iter_mut().zip(&p).for_each(|(xi, pi)| *xi += alpha * pi);
-            r.par_iter_mut().zip(&ap).for_each(|(ri, api)| *ri -= alpha * api);
+            let rr = update_and_norm(x, &mut r, &p, &ap, alpha);
             m.apply(&r, &mut z);
             let rz_new = dot(&r, &z);
             let beta = rz_new / rz;
             rz = rz_new;
             p.par_iter_mut().zip(&z).for_each(|(pi, zi)| *pi = zi + beta * *pi);
-            res = dot(&r, &r).sqrt() / b_norm;
+            res = rr.sqrt() / b_norm;
             it += 1;
         }
         PcgReport { iterations: it, relative_residual: res, converged: res <= self.tol }
     }
+}
+
+/// ap = A p; returns p.ap, summed like [`crate::reduce::dot`].
+fn product_and_dot<A: RowOperator>(a: &A, p: &[f64], ap: &mut [f64]) -> f64 {
+    let partial: Vec<f64> = ap
+        .par_chunks_mut(CHUNK)
+        .zip(p.par_chunks(CHUNK))
+        .enumerate()
+        .map(|(c, (out, pc))| {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = a.row_dot(c * CHUNK + k, p);
+            }
+            pc.iter().zip(out.iter()).map(|(x, y)| x * y).sum::<f64>()
+        })
+        .collect();
+    partial.iter().sum()
+}
+
+/// x += alpha p, r -= alpha ap; returns r.r, summed like [`crate::reduce::dot`].
+fn update_and_norm(x: &mut [f64], r: &mut [f64], p: &[f64], ap: &[f64], alpha: f64) -> f64 {
+    let partial: Vec<f64> = x
+        .par_chunks_mut(CHUNK)
+        .zip(r.par_chunks_mut(CHUNK))
+        .zip(p.par_chunks(CHUNK).zip(ap.par_chunks(CHUNK)))
+        .map(|((xc, rc), (pc, apc))| {
+            for (xi, pi) in xc.iter_mut().zip(pc) {
+                *xi += alpha * pi;
+            }
+            for (ri, api) in rc.iter_mut().zip(apc) {
+                *ri -= alpha * api;
+            }
+            rc.iter().zip(rc.iter()).map(|(p, q)| p * q).sum::<f64>()
+        })
+        .collect();
+    partial.iter().sum()
 }
