@@ -29,7 +29,11 @@ fn model() -> Model {
             let [c, r] = graph.pixel(n);
             (c % STROKE_SPACING == 0 || r % STROKE_SPACING == 0).then(|| {
                 let (x, y) = (c as f64 - W as f64 / 2.0, H as f64 / 2.0 - r as f64);
-                StrokeConstraint { node: n, theta: y.atan2(x) + std::f64::consts::FRAC_PI_2, weight: 1.0 }
+                StrokeConstraint {
+                    node: n,
+                    theta: y.atan2(x) + std::f64::consts::FRAC_PI_2,
+                    weight: 1.0,
+                }
             })
         })
         .collect();
@@ -44,8 +48,18 @@ fn model() -> Model {
 /// User + system CPU time of this process (Linux /proc; 0 elsewhere).
 fn cpu_seconds() -> f64 {
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-    let ticks = |k: usize| fields.get(k).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    let fields: Vec<&str> = stat
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let ticks = |k: usize| {
+        fields
+            .get(k)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
     (ticks(11) + ticks(12)) / 100.0
 }
 
@@ -57,16 +71,31 @@ fn bench(c: &mut Criterion) {
     asm.assemble(&m, &x0);
     let (pattern, values) = (asm.pattern(), asm.matrix());
     let rhs: Vec<f64> = asm.gradient().iter().map(|v| -v).collect();
-    let max_iters = std::env::var("AMG_MAX_ITERS").ok().and_then(|v| v.parse().ok()).unwrap_or(MAX_ITERS);
-    let pcg = Pcg { tol: TOL, max_iters };
+    let max_iters = std::env::var("AMG_MAX_ITERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(MAX_ITERS);
+    let pcg = Pcg {
+        tol: TOL,
+        max_iters,
+    };
     let mut params = AmgParams::default();
-    if let Some(k) = std::env::var("AMG_POWER_ITERS").ok().and_then(|v| v.parse().ok()) {
+    if let Some(k) = std::env::var("AMG_POWER_ITERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
         params.power_iterations = k;
     }
-    if let Some(k) = std::env::var("AMG_SMOOTHER_DAMPING").ok().and_then(|v| v.parse().ok()) {
+    if let Some(k) = std::env::var("AMG_SMOOTHER_DAMPING")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
         params.smoother_damping = k;
     }
-    if let Some(k) = std::env::var("AMG_P_DAMPING").ok().and_then(|v| v.parse().ok()) {
+    if let Some(k) = std::env::var("AMG_P_DAMPING")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
         params.prolongator_damping = k;
     }
 
@@ -78,7 +107,12 @@ fn bench(c: &mut Criterion) {
     let t = Instant::now();
     let report = amg.solve(&pcg, pattern, values, &rhs, &mut x);
     let solve_s = t.elapsed().as_secs_f64();
-    eprintln!("amg bench: {} unknowns, {} nonzeros; hierarchy {:?}", pattern.n, pattern.nnz(), amg.stats());
+    eprintln!(
+        "amg bench: {} unknowns, {} nonzeros; hierarchy {:?}",
+        pattern.n,
+        pattern.nnz(),
+        amg.stats()
+    );
     eprintln!("amg-pcg: setup {setup_s:.3} s, solve {solve_s:.3} s, {report:?}");
     if std::env::var_os("AMG_BENCH_SKIP_JACOBI").is_none() {
         let mut xj = vec![0.0; rhs.len()];
@@ -87,9 +121,13 @@ fn bench(c: &mut Criterion) {
         eprintln!("jacobi-pcg: {:.3} s, {jr:?}", t.elapsed().as_secs_f64());
     }
 
-    if let Some(reps) = std::env::var("AMG_BENCH_QUICK").ok().and_then(|v| v.parse::<usize>().ok()) {
+    if let Some(reps) = std::env::var("AMG_BENCH_QUICK")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
         // Development aid: minimum over `reps` runs of setup and solve, no criterion.
-        let (mut best_setup, mut best_solve, mut cpu_setup, mut cpu_solve) = (f64::INFINITY, f64::INFINITY, 0.0, 0.0);
+        let (mut best_setup, mut best_solve, mut cpu_setup, mut cpu_solve) =
+            (f64::INFINITY, f64::INFINITY, 0.0, 0.0);
         let mut phases: Vec<(String, f64)> = Vec::new();
         for _ in 0..reps {
             let (t, c) = (Instant::now(), cpu_seconds());
@@ -136,14 +174,22 @@ fn bench(c: &mut Criterion) {
             }
             let dot = t.elapsed().as_secs_f64() * 100.0;
             eprintln!("per call (ms): v-cycle {vcycle:.2}, pattern spmv {spmv:.2}, dot {dot:.2}");
+            amg.debug_profile();
         }
-        let phases: Vec<String> = phases.iter().map(|(n, t)| format!("{n} {:.1}", t * 1e3)).collect();
+        let phases: Vec<String> = phases
+            .iter()
+            .map(|(n, t)| format!("{n} {:.1}", t * 1e3))
+            .collect();
         eprintln!("setup phases (min ms): {}", phases.join(", "));
         return;
     }
     let mut g = c.benchmark_group("amg_900x800");
-    g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(10));
-    g.bench_function("setup", |b| b.iter(|| Amg::new(pattern, values, &params).unwrap()));
+    g.sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(10));
+    g.bench_function("setup", |b| {
+        b.iter(|| Amg::new(pattern, values, &params).unwrap())
+    });
     g.bench_function("pcg_solve", |b| {
         b.iter(|| {
             let mut x = vec![0.0; rhs.len()];

@@ -13,6 +13,7 @@ pub mod synth;
 
 pub use error::{Error, Result};
 pub mod assembler;
+pub mod cross;
 pub mod field;
 pub mod memory;
 pub mod model;
@@ -27,4 +28,3 @@ pub mod stencil;
 pub mod term;
 pub mod terms;
 pub mod variables;
-pub mod cross;

@@ -108,14 +108,24 @@ impl Variables {
     /// The node a variable belongs to.
     pub fn node_of(&self, var: u32) -> u32 {
         let v = var as usize;
-        let b = self.blocks.iter().rev().find(|b| b.offset <= v).expect("variable index in range");
+        let b = self
+            .blocks
+            .iter()
+            .rev()
+            .find(|b| b.offset <= v)
+            .expect("variable index in range");
         ((v - b.offset) / b.dim) as u32
     }
 
     /// A small integer telling apart the variables of one node: block id * 16 + component.
     pub fn class_of(&self, var: u32) -> u32 {
         let v = var as usize;
-        let b = self.blocks.iter().rev().find(|b| b.offset <= v).expect("variable index in range");
+        let b = self
+            .blocks
+            .iter()
+            .rev()
+            .find(|b| b.offset <= v)
+            .expect("variable index in range");
         (b.id * 16 + (v - b.offset) % b.dim) as u32
     }
 

@@ -18,7 +18,10 @@ use bendfield::variables::{Block, Variables};
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
     }
     fn range(&mut self, a: f64, b: f64) -> f64 {
@@ -28,13 +31,23 @@ impl Lcg {
 
 /// A mask with round holes and vertical cuts, so the graph has several patches with holes.
 fn holey_mask(w: usize, h: usize, rng: &mut Lcg) -> Mask {
-    let holes: Vec<(f64, f64, f64)> =
-        (0..6).map(|_| (rng.range(0.0, w as f64), rng.range(0.0, h as f64), rng.range(2.0, 0.12 * w as f64))).collect();
+    let holes: Vec<(f64, f64, f64)> = (0..6)
+        .map(|_| {
+            (
+                rng.range(0.0, w as f64),
+                rng.range(0.0, h as f64),
+                rng.range(2.0, 0.12 * w as f64),
+            )
+        })
+        .collect();
     let cuts = [w / 3, (2 * w) / 3 + 1];
     let inside = (0..w * h)
         .map(|p| {
             let (c, r) = ((p % w) as f64, (p / w) as f64);
-            !cuts.contains(&(p % w)) && holes.iter().all(|&(x, y, rad)| (c - x).powi(2) + (r - y).powi(2) > rad * rad)
+            !cuts.contains(&(p % w))
+                && holes
+                    .iter()
+                    .all(|&(x, y, rad)| (c - x).powi(2) + (r - y).powi(2) > rad * rad)
         })
         .collect();
     Mask::new(w, h, inside)
@@ -50,7 +63,11 @@ fn strokes(graph: &PixelGraph, every: u32, rng: &mut Lcg) -> Vec<StrokeConstrain
         let first = !seen[c];
         seen[c] = true;
         if first || (rng.next() * every as f64) < 1.0 {
-            out.push(StrokeConstraint { node, theta: rng.range(0.0, 6.28), weight: rng.range(0.3, 3.0) });
+            out.push(StrokeConstraint {
+                node,
+                theta: rng.range(0.0, 6.28),
+                weight: rng.range(0.3, 3.0),
+            });
         }
     }
     out
@@ -78,7 +95,12 @@ impl Residual for DirectionalEdge {
     }
     fn variables(&self, e: usize, out: &mut [u32]) {
         let [i, j] = self.edges[e];
-        out.copy_from_slice(&[self.u.index(i, 0), self.u.index(i, 1), self.u.index(j, 0), self.u.index(j, 1)]);
+        out.copy_from_slice(&[
+            self.u.index(i, 0),
+            self.u.index(i, 1),
+            self.u.index(j, 0),
+            self.u.index(j, 1),
+        ]);
     }
     fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
         let (c, s) = (self.angles[e].cos(), self.angles[e].sin());
@@ -123,10 +145,15 @@ fn model(w: usize, h: usize, coupled: bool, rng: &mut Lcg) -> Model {
     let graph = PixelGraph::new(&holey_mask(w, h, rng));
     let mut vars = Variables::new(graph.n_nodes());
     let u = vars.add_block("u", 2);
-    vars.values.iter_mut().for_each(|v| *v = rng.range(-1.0, 1.0));
+    vars.values
+        .iter_mut()
+        .for_each(|v| *v = rng.range(-1.0, 1.0));
     let mut m = Model::new(vars);
     m.add_term(1.0, Harmonic::new(&graph, u));
-    m.add_term(rng.range(0.5, 2.0), VectorStrokes::new(u, &strokes(&graph, 20, rng)));
+    m.add_term(
+        rng.range(0.5, 2.0),
+        VectorStrokes::new(u, &strokes(&graph, 20, rng)),
+    );
     if coupled {
         let edges = graph.edges().to_vec();
         let angles = edges.iter().map(|_| rng.range(0.0, 3.14)).collect();
@@ -155,12 +182,20 @@ fn solve_with(method: LinearMethod, pattern: &Pattern, a: &[f64], b: &[f64]) -> 
     LinearSolver::new(method).solve(pattern, a, b).unwrap().0
 }
 
-const TIGHT: LinearMethod = LinearMethod::AmgPcg { tol: 1e-12, max_iters: 500 };
+const TIGHT: LinearMethod = LinearMethod::AmgPcg {
+    tol: 1e-12,
+    max_iters: 500,
+};
 
 #[test]
 fn amg_pcg_equals_cholesky_on_holey_multi_patch_problems() {
     let mut rng = Lcg(17);
-    for (w, h, coupled) in [(150, 110, false), (97, 131, false), (120, 90, true), (70, 60, true)] {
+    for (w, h, coupled) in [
+        (150, 110, false),
+        (97, 131, false),
+        (120, 90, true),
+        (70, 60, true),
+    ] {
         let m = model(w, h, coupled, &mut rng);
         let (pattern, a, b) = system(&m);
         let direct = solve_with(LinearMethod::Cholesky, &pattern, &a, &b);
@@ -170,9 +205,20 @@ fn amg_pcg_equals_cholesky_on_holey_multi_patch_problems() {
         let levels = solver.amg.as_ref().unwrap().stats().rows.len();
         assert!(pcg.converged, "{w}x{h} coupled={coupled}: {pcg:?}");
         let err = relative_difference(&x, &direct);
-        assert!(err < 1e-7, "{w}x{h} coupled={coupled}: relative difference {err:e}, {pcg:?}");
-        assert!(levels >= 2 || pattern.n <= AmgParams::default().coarse_size, "{w}x{h}: {levels} levels");
-        eprintln!("{w}x{h} coupled={coupled}: n {}, {} iterations, difference {err:.1e}, {:?}", pattern.n, pcg.iterations, solver.amg.as_ref().unwrap().stats());
+        assert!(
+            err < 1e-7,
+            "{w}x{h} coupled={coupled}: relative difference {err:e}, {pcg:?}"
+        );
+        assert!(
+            levels >= 2 || pattern.n <= AmgParams::default().coarse_size,
+            "{w}x{h}: {levels} levels"
+        );
+        eprintln!(
+            "{w}x{h} coupled={coupled}: n {}, {} iterations, difference {err:.1e}, {:?}",
+            pattern.n,
+            pcg.iterations,
+            solver.amg.as_ref().unwrap().stats()
+        );
     }
 }
 
@@ -184,7 +230,11 @@ fn iterations_on_a_300x300_laplacian_plus_diagonal_stay_below_40() {
             let [c, r] = graph.pixel(n);
             c % 20 == 0 || r % 20 == 0
         })
-        .map(|node| StrokeConstraint { node, theta: node as f64 * 0.01, weight: 1.0 })
+        .map(|node| StrokeConstraint {
+            node,
+            theta: node as f64 * 0.01,
+            weight: 1.0,
+        })
         .collect();
     let mut vars = Variables::new(graph.n_nodes());
     let u = vars.add_block("u", 2);
@@ -192,15 +242,27 @@ fn iterations_on_a_300x300_laplacian_plus_diagonal_stay_below_40() {
     m.add_term(1.0, Harmonic::new(&graph, u));
     m.add_term(1.0, VectorStrokes::new(u, &constraints));
     let (pattern, a, b) = system(&m);
-    let pcg = Pcg { tol: 1e-8, max_iters: 5000 };
+    let pcg = Pcg {
+        tol: 1e-8,
+        max_iters: 5000,
+    };
     let mut amg = Amg::new(&pattern, &a, &AmgParams::default()).unwrap();
     let mut x = vec![0.0; b.len()];
     let r = amg.solve(&pcg, &pattern, &a, &b, &mut x);
-    assert!(r.converged && r.iterations < 40, "AMG-PCG: {r:?}, hierarchy {:?}", amg.stats());
+    assert!(
+        r.converged && r.iterations < 40,
+        "AMG-PCG: {r:?}, hierarchy {:?}",
+        amg.stats()
+    );
     let mut xj = vec![0.0; b.len()];
     let rj = pcg.solve(&pattern, &a, &b, &mut xj);
     assert!(rj.iterations > 100, "Jacobi-PCG took only {rj:?}");
-    eprintln!("300x300: AMG-PCG {} iterations, Jacobi-PCG {}; {:?}", r.iterations, rj.iterations, amg.stats());
+    eprintln!(
+        "300x300: AMG-PCG {} iterations, Jacobi-PCG {}; {:?}",
+        r.iterations,
+        rj.iterations,
+        amg.stats()
+    );
 }
 
 #[test]
@@ -209,7 +271,10 @@ fn the_v_cycle_is_a_symmetric_positive_definite_operator() {
     for coupled in [false, true] {
         let m = model(90, 80, coupled, &mut rng);
         let (pattern, a, _) = system(&m);
-        let params = AmgParams { coarse_size: 200, ..Default::default() };
+        let params = AmgParams {
+            coarse_size: 200,
+            ..Default::default()
+        };
         let mut amg = Amg::new(&pattern, &a, &params).unwrap();
         assert!(amg.stats().rows.len() >= 3, "{:?}", amg.stats());
         let n = pattern.n;
@@ -221,7 +286,10 @@ fn the_v_cycle_is_a_symmetric_positive_definite_operator() {
             amg.apply(&v, &mut mv);
             let dot = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
             let (uv, vu) = (dot(&mu, &v), dot(&u, &mv));
-            assert!((uv - vu).abs() <= 1e-10 * (uv.abs() + vu.abs()), "<Mu,v> {uv} vs <u,Mv> {vu}");
+            assert!(
+                (uv - vu).abs() <= 1e-10 * (uv.abs() + vu.abs()),
+                "<Mu,v> {uv} vs <u,Mv> {vu}"
+            );
             assert!(dot(&mu, &u) > 0.0);
         }
     }
@@ -232,21 +300,42 @@ fn results_are_bitwise_identical_for_1_and_2_threads() {
     let m = model(160, 120, true, &mut Lcg(23));
     let (pattern, a, b) = system(&m);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| {
             let mut amg = Amg::new(&pattern, &a, &AmgParams::default()).unwrap();
             let mut x = vec![0.0; b.len()];
-            let r = amg.solve(&Pcg { tol: 1e-10, max_iters: 500 }, &pattern, &a, &b, &mut x);
+            let r = amg.solve(
+                &Pcg {
+                    tol: 1e-10,
+                    max_iters: 500,
+                },
+                &pattern,
+                &a,
+                &b,
+                &mut x,
+            );
             (x, r, amg.stats().clone())
         })
     };
     let (x1, r1, s1) = run(1);
     let (x2, r2, s2) = run(2);
     assert!(s1.rows.len() >= 2, "{s1:?}");
-    assert_eq!((s1.rows.clone(), s1.nonzeros.clone()), (s2.rows, s2.nonzeros));
+    assert_eq!(
+        (s1.rows.clone(), s1.nonzeros.clone()),
+        (s2.rows, s2.nonzeros)
+    );
     assert_eq!(r1.iterations, r2.iterations);
-    assert_eq!(r1.relative_residual.to_bits(), r2.relative_residual.to_bits());
-    assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()), "solutions differ");
+    assert_eq!(
+        r1.relative_residual.to_bits(),
+        r2.relative_residual.to_bits()
+    );
+    assert!(
+        x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()),
+        "solutions differ"
+    );
 }
 
 #[test]
@@ -257,12 +346,23 @@ fn a_zero_row_is_an_error_not_a_panic() {
     let _unused = vars.add_block("w", 1); // free, but no term touches it: zero rows
     let mut m = Model::new(vars);
     m.add_term(1.0, Harmonic::new(&graph, u));
-    m.add_term(1.0, VectorStrokes::new(u, &strokes(&graph, 10, &mut Lcg(3))));
+    m.add_term(
+        1.0,
+        VectorStrokes::new(u, &strokes(&graph, 10, &mut Lcg(3))),
+    );
     let (pattern, a, b) = system(&m);
-    let err = Amg::new(&pattern, &a, &AmgParams::default()).err().expect("zero rows must be refused");
+    let err = Amg::new(&pattern, &a, &AmgParams::default())
+        .err()
+        .expect("zero rows must be refused");
     assert!(err.to_string().contains("zero row"), "{err}");
-    let method = LinearMethod::AmgPcg { tol: 1e-8, max_iters: 100 };
-    let err = LinearSolver::new(method).solve(&pattern, &a, &b).err().expect("error");
+    let method = LinearMethod::AmgPcg {
+        tol: 1e-8,
+        max_iters: 100,
+    };
+    let err = LinearSolver::new(method)
+        .solve(&pattern, &a, &b)
+        .err()
+        .expect("error");
     assert!(err.to_string().contains("amg"), "{err}");
     // Non-finite values, too.
     let mut bad = a.clone();
@@ -280,12 +380,29 @@ fn nearly_singular_problems_do_not_panic() {
     let mut m = Model::new(vars);
     m.add_term(1.0, Harmonic::new(&graph, u));
     m.add_term(1e-13, SquaredNorm::new("tikhonov", u));
-    m.vars.values.iter_mut().enumerate().for_each(|(i, v)| *v = (i as f64 * 0.37).sin());
+    m.vars
+        .values
+        .iter_mut()
+        .enumerate()
+        .for_each(|(i, v)| *v = (i as f64 * 0.37).sin());
     let (pattern, a, b) = system(&m);
     let mut amg = Amg::new(&pattern, &a, &AmgParams::default()).unwrap();
     let mut x = vec![0.0; b.len()];
-    let r = amg.solve(&Pcg { tol: 1e-8, max_iters: 300 }, &pattern, &a, &b, &mut x);
-    assert!(r.relative_residual.is_finite() && x.iter().all(|v| v.is_finite()), "{r:?} {:?}", amg.stats());
+    let r = amg.solve(
+        &Pcg {
+            tol: 1e-8,
+            max_iters: 300,
+        },
+        &pattern,
+        &a,
+        &b,
+        &mut x,
+    );
+    assert!(
+        r.relative_residual.is_finite() && x.iter().all(|v| v.is_finite()),
+        "{r:?} {:?}",
+        amg.stats()
+    );
 }
 
 #[test]
@@ -293,7 +410,10 @@ fn the_hierarchy_is_reused_for_the_same_values_and_rebuilt_for_new_ones() {
     let mut rng = Lcg(31);
     let mut m = model(100, 80, false, &mut rng);
     let (pattern, a, b) = system(&m);
-    let mut solver = LinearSolver::new(LinearMethod::AmgPcg { tol: 1e-10, max_iters: 300 });
+    let mut solver = LinearSolver::new(LinearMethod::AmgPcg {
+        tol: 1e-10,
+        max_iters: 300,
+    });
     let (x1, r1) = solver.solve(&pattern, &a, &b).unwrap();
     assert_eq!(solver.amg_setups, 1);
     assert!(r1.factor_seconds > 0.0);
@@ -322,10 +442,17 @@ fn warm_start_from_a_good_guess_needs_fewer_iterations() {
     let (pattern, a, b) = system(&m);
     let exact = solve_with(LinearMethod::Cholesky, &pattern, &a, &b);
     let mut amg = Amg::new(&pattern, &a, &AmgParams::default()).unwrap();
-    let pcg = Pcg { tol: 1e-10, max_iters: 300 };
+    let pcg = Pcg {
+        tol: 1e-10,
+        max_iters: 300,
+    };
     let mut cold = vec![0.0; b.len()];
     let rc = amg.solve(&pcg, &pattern, &a, &b, &mut cold);
-    let mut warm: Vec<f64> = exact.iter().enumerate().map(|(i, v)| v * (1.0 + 1e-6 * (i as f64).sin())).collect();
+    let mut warm: Vec<f64> = exact
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v * (1.0 + 1e-6 * (i as f64).sin()))
+        .collect();
     let rw = amg.solve(&pcg, &pattern, &a, &b, &mut warm);
     assert!(rc.converged && rw.converged);
     assert!(rw.iterations < rc.iterations, "warm {rw:?} vs cold {rc:?}");
@@ -333,7 +460,10 @@ fn warm_start_from_a_good_guess_needs_fewer_iterations() {
 
 #[test]
 fn linear_method_amg_pcg_serializes_in_snake_case() {
-    let m = LinearMethod::AmgPcg { tol: 1e-8, max_iters: 200 };
+    let m = LinearMethod::AmgPcg {
+        tol: 1e-8,
+        max_iters: 200,
+    };
     let json = serde_json::to_string(&m).unwrap();
     assert_eq!(json, r#"{"amg_pcg":{"tol":1e-8,"max_iters":200}}"#);
     assert_eq!(serde_json::from_str::<LinearMethod>(&json).unwrap(), m);

@@ -28,7 +28,15 @@ fn fails(args: &[&str]) -> String {
 }
 
 fn no_outputs(dir: &Path) {
-    for f in ["u.npy", "v.npy", "normals.npy", "field.png", "hatching.png", "orientation.png", "run.json"] {
+    for f in [
+        "u.npy",
+        "v.npy",
+        "normals.npy",
+        "field.png",
+        "hatching.png",
+        "orientation.png",
+        "run.json",
+    ] {
         assert!(
             !dir.join(f).exists(),
             "partial output {f} left in {}",
@@ -439,19 +447,40 @@ fn run_args<'a>(s: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<String> {
 fn run_writes_the_cross_field_and_its_pictures() {
     let s = scene("run");
     let out = s.join("o");
-    let o = bin().args(run_args(&s, &out, &["--stop-after", "harmonic"])).output().unwrap();
+    let o = bin()
+        .args(run_args(&s, &out, &["--stop-after", "harmonic"]))
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["u.npy", "v.npy", "normals.npy", "hatching.png", "orientation.png", "run.json"] {
+    for f in [
+        "u.npy",
+        "v.npy",
+        "normals.npy",
+        "hatching.png",
+        "orientation.png",
+        "run.json",
+    ] {
         assert!(out.join(f).exists(), "{f}");
     }
     let u = bendfield::io::npy::read_f32(&out.join("u.npy")).unwrap();
     let v = bendfield::io::npy::read_f32(&out.join("v.npy")).unwrap();
-    assert_eq!((u.shape.clone(), v.shape.clone()), (vec![48, 64, 2], vec![48, 64, 2]));
-    let record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(
+        (u.shape.clone(), v.shape.clone()),
+        (vec![48, 64, 2], vec![48, 64, 2])
+    );
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert!(record["singularities"].is_array());
     assert_eq!(record["stages"][0]["name"], "harmonic");
     // With given angles too.
-    let o = bin().args(run_args(&s, &s.join("o2"), &["--theta", s.join("gt/theta.npy").to_str().unwrap()])).output().unwrap();
+    let o = bin()
+        .args(run_args(
+            &s,
+            &s.join("o2"),
+            &["--theta", s.join("gt/theta.npy").to_str().unwrap()],
+        ))
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
@@ -464,7 +493,10 @@ fn run_refuses_blank_sketches_and_strokes_outside_the_mask() {
         let mut args = run_args(&s, &s.join("o"), &[]);
         args[2] = s.join(name).display().to_string();
         let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
-        assert!(err.contains("white") || err.contains("black") || err.contains("ink"), "{name}: {err}");
+        assert!(
+            err.contains("white") || err.contains("black") || err.contains("ink"),
+            "{name}: {err}"
+        );
         no_outputs(&s.join("o"));
     }
     // Strokes only outside the mask: a mask covering a stroke-free corner.
@@ -478,7 +510,10 @@ fn run_refuses_blank_sketches_and_strokes_outside_the_mask() {
     let mut args = run_args(&s, &s.join("o"), &[]);
     args[4] = s.join("corner.png").display().to_string();
     let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(err.contains("outside the mask") || err.contains("no stroke"), "{err}");
+    assert!(
+        err.contains("outside the mask") || err.contains("no stroke"),
+        "{err}"
+    );
     no_outputs(&s.join("o"));
 }
 
@@ -487,7 +522,11 @@ fn run_leaves_out_strokeless_patches_and_single_pixel_islands_with_a_warning() {
     let s = scene("islands");
     let mask = bendfield::io::png::read_mask(&s.join("mask.png")).unwrap();
     let (w, h) = (mask.width, mask.height);
-    let mut bytes: Vec<u8> = mask.inside.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    let mut bytes: Vec<u8> = mask
+        .inside
+        .iter()
+        .map(|&m| if m { 255 } else { 0 })
+        .collect();
     // Two single-pixel islands in the (white) top-left corner, away from any stroke.
     bytes[w + 1] = 255;
     bytes[3 * w + 3] = 255;
@@ -497,8 +536,14 @@ fn run_leaves_out_strokeless_patches_and_single_pixel_islands_with_a_warning() {
     let o = bin().args(&args).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("patch of 1 pixels starting at pixel [1, 1]"), "{err}");
-    assert!(err.contains("patch of 1 pixels starting at pixel [3, 3]"), "{err}");
+    assert!(
+        err.contains("patch of 1 pixels starting at pixel [1, 1]"),
+        "{err}"
+    );
+    assert!(
+        err.contains("patch of 1 pixels starting at pixel [3, 3]"),
+        "{err}"
+    );
     let u = bendfield::io::npy::read_f32(&s.join("o/u.npy")).unwrap();
     assert!(u.data[2 * (w + 1)].is_nan());
 }
@@ -507,17 +552,52 @@ fn run_leaves_out_strokeless_patches_and_single_pixel_islands_with_a_warning() {
 fn run_refuses_bad_settings_and_hints() {
     let s = scene("settings");
     let o = s.join("o");
-    let e = fails(&run_args(&s, &o, &["--set", "harmonic.w_beta=abc"]).iter().map(String::as_str).collect::<Vec<_>>());
+    let e = fails(
+        &run_args(&s, &o, &["--set", "harmonic.w_beta=abc"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
     assert!(e.contains("not a number"), "{e}");
-    let e = fails(&run_args(&s, &o, &["--set", "nonsense.key=1"]).iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(e.contains("unknown key") && e.contains("strokes.sigma_s"), "{e}");
-    let e = fails(&run_args(&s, &o, &["--set", "strokes.sigma_s=-3"]).iter().map(String::as_str).collect::<Vec<_>>());
+    let e = fails(
+        &run_args(&s, &o, &["--set", "nonsense.key=1"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        e.contains("unknown key") && e.contains("strokes.sigma_s"),
+        "{e}"
+    );
+    let e = fails(
+        &run_args(&s, &o, &["--set", "strokes.sigma_s=-3"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
     assert!(e.contains("sigma_s") || e.contains("non-negative"), "{e}");
     std::fs::write(s.join("bad.json"), "{\"hints\": [ {\"pixel\": [1, 2], }").unwrap();
-    let e = fails(&run_args(&s, &o, &["--hints", s.join("bad.json").to_str().unwrap()]).iter().map(String::as_str).collect::<Vec<_>>());
+    let e = fails(
+        &run_args(&s, &o, &["--hints", s.join("bad.json").to_str().unwrap()])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
     assert!(e.contains("bad.json") && e.contains("JSON"), "{e}");
-    std::fs::write(s.join("out.json"), "{\"hints\": [ {\"pixel\": [0, 0], \"lean\": [1, 0]} ]}").unwrap();
-    let e = fails(&run_args(&s, &o, &["--hints", s.join("out.json").to_str().unwrap()]).iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(e.contains("out.json") && e.contains("outside the mask"), "{e}");
+    std::fs::write(
+        s.join("out.json"),
+        "{\"hints\": [ {\"pixel\": [0, 0], \"lean\": [1, 0]} ]}",
+    )
+    .unwrap();
+    let e = fails(
+        &run_args(&s, &o, &["--hints", s.join("out.json").to_str().unwrap()])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        e.contains("out.json") && e.contains("outside the mask"),
+        "{e}"
+    );
     no_outputs(&o);
 }

@@ -14,7 +14,10 @@ use std::f64::consts::{FRAC_PI_2, PI};
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
     }
     fn range(&mut self, a: f64, b: f64) -> f64 {
@@ -27,13 +30,22 @@ fn smooth_energy_matches_the_permuted_angle_definition_and_the_term() {
     let mut rng = Lcg(1);
     let graph = PixelGraph::new(&Mask::full(2, 1));
     for _ in 0..50 {
-        let ci = Cross { alpha: rng.range(-4.0, 4.0), beta: rng.range(-0.7, 0.7) };
-        let cj = Cross { alpha: rng.range(-4.0, 4.0), beta: rng.range(-0.7, 0.7) };
+        let ci = Cross {
+            alpha: rng.range(-4.0, 4.0),
+            beta: rng.range(-0.7, 0.7),
+        };
+        let cj = Cross {
+            alpha: rng.range(-4.0, 4.0),
+            beta: rng.range(-0.7, 0.7),
+        };
         for p in -4..=4 {
             // || [phi_p^i, phi_{p+1}^i] - [phi_0^j, phi_1^j] ||^2
             let direct = (ci.phi(p) - cj.phi(0)).powi(2) + (ci.phi(p + 1) - cj.phi(1)).powi(2);
             let closed = smooth_energy(ci, cj, p);
-            assert!((direct - closed).abs() < 1e-9 * (1.0 + direct), "p {p}: {direct} vs {closed}");
+            assert!(
+                (direct - closed).abs() < 1e-9 * (1.0 + direct),
+                "p {p}: {direct} vs {closed}"
+            );
             // The DSL term over the single edge gives the same number.
             let mut g = graph.clone();
             g.set_transition(0, Transition { p, fixed: true });
@@ -51,7 +63,13 @@ fn smooth_energy_matches_the_permuted_angle_definition_and_the_term() {
 fn cross_term_jacobians_match_autodiff() {
     let mut g = PixelGraph::new(&Mask::full(4, 3));
     for e in 0..g.n_edges() as u32 {
-        g.set_transition(e, Transition { p: (e as i32 % 5) - 2, fixed: true });
+        g.set_transition(
+            e,
+            Transition {
+                p: (e as i32 % 5) - 2,
+                fixed: true,
+            },
+        );
     }
     let mut vars = Variables::new(g.n_nodes());
     let (a, b) = (vars.add_block("alpha", 1), vars.add_block("beta", 1));
@@ -59,7 +77,13 @@ fn cross_term_jacobians_match_autodiff() {
     let x: Vec<f64> = (0..vars.len()).map(|_| rng.range(-2.0, 2.0)).collect();
     let s = CrossSmooth::new(&g, a, b);
     assert!(bendfield::term::check_jacobian(&s, &s, &x) < 1e-14);
-    let c: Vec<StrokeConstraint> = (0..4).map(|n| StrokeConstraint { node: n, theta: 0.3 * n as f64, weight: 0.4 }).collect();
+    let c: Vec<StrokeConstraint> = (0..4)
+        .map(|n| StrokeConstraint {
+            node: n,
+            theta: 0.3 * n as f64,
+            weight: 0.4,
+        })
+        .collect();
     let st = AngleStrokes::new(a, b, &c);
     assert!(bendfield::term::check_jacobian(&st, &st, &x) < 1e-14);
 }
@@ -68,16 +92,30 @@ fn cross_term_jacobians_match_autodiff() {
 fn two_candidates_find_the_true_minimizer() {
     let mut rng = Lcg(3);
     for _ in 0..2000 {
-        let ci = Cross { alpha: rng.range(-10.0, 10.0), beta: rng.range(-1.0, 1.0) };
-        let cj = Cross { alpha: ci.alpha + rng.range(-6.0, 6.0), beta: rng.range(-1.0, 1.0) };
+        let ci = Cross {
+            alpha: rng.range(-10.0, 10.0),
+            beta: rng.range(-1.0, 1.0),
+        };
+        let cj = Cross {
+            alpha: ci.alpha + rng.range(-6.0, 6.0),
+            beta: rng.range(-1.0, 1.0),
+        };
         let (_, best) = best_transition(ci, cj);
         let p0 = ((cj.alpha - ci.alpha) / FRAC_PI_2).round() as i32;
-        let brute = (p0 - 8..=p0 + 8).map(|p| smooth_energy(ci, cj, p)).fold(f64::INFINITY, f64::min);
+        let brute = (p0 - 8..=p0 + 8)
+            .map(|p| smooth_energy(ci, cj, p))
+            .fold(f64::INFINITY, f64::min);
         assert!((best - brute).abs() < 1e-12, "{best} vs {brute}");
     }
     // p* integer: both neighbours of p* are equally good; checking {p*, p*+1} suffices.
-    let ci = Cross { alpha: 0.0, beta: 0.3 };
-    let cj = Cross { alpha: FRAC_PI_2, beta: 0.3 };
+    let ci = Cross {
+        alpha: 0.0,
+        beta: 0.3,
+    };
+    let cj = Cross {
+        alpha: FRAC_PI_2,
+        beta: 0.3,
+    };
     assert!((smooth_energy(ci, cj, 0) - smooth_energy(ci, cj, 2)).abs() < 1e-12);
 }
 
@@ -90,7 +128,9 @@ fn resolved_energy(graph: &PixelGraph, c: &[StrokeConstraint], params: &GreedyPa
     m.add_term(params.w_strokes, AngleStrokes::new(a, b, c));
     m.add_term(params.w_beta, SquaredNorm::new("beta", b));
     let mut asm = bendfield::assembler::Assembler::new(&m);
-    bendfield::solvers::LinearSolver::new(bendfield::solvers::LinearMethod::Cholesky).minimize_linear(&mut m, &mut asm).unwrap();
+    bendfield::solvers::LinearSolver::new(bendfield::solvers::LinearMethod::Cholesky)
+        .minimize_linear(&mut m, &mut asm)
+        .unwrap();
     m.energy_at(&m.vars.values.clone())
 }
 
@@ -103,7 +143,11 @@ fn greedy_result_is_a_local_optimum_in_every_transition() {
         let mut c = Vec::new();
         for n in 0..g.n_nodes() as u32 {
             if rng.next() < 0.3 {
-                c.push(StrokeConstraint { node: n, theta: rng.range(0.0, PI), weight: rng.range(0.3, 1.0) });
+                c.push(StrokeConstraint {
+                    node: n,
+                    theta: rng.range(0.0, PI),
+                    weight: rng.range(0.3, 1.0),
+                });
             }
         }
         if c.is_empty() {
@@ -118,7 +162,10 @@ fn greedy_result_is_a_local_optimum_in_every_transition() {
                 let mut h = g.clone();
                 h.set_transition(e, Transition { p: q, fixed: true });
                 let e1 = resolved_energy(&h, &c, &params);
-                assert!(e1 >= e0 - 1e-9, "seed {seed} edge {e}: p {p} -> {q} lowers {e0} to {e1}");
+                assert!(
+                    e1 >= e0 - 1e-9,
+                    "seed {seed} edge {e}: p {p} -> {q} lowers {e0} to {e1}"
+                );
             }
         }
     }
@@ -134,18 +181,31 @@ fn rotating_every_theta_by_a_quarter_turn_rotates_the_field() {
     let scene = generate(&SceneParams::new(SceneKind::Wave, 80, 64)).unwrap();
     let base = PixelGraph::new(&scene.mask);
     let c = bendfield::pipeline::inputs::constraints_from_theta(&base, &scene.theta);
-    let keep = bendfield::pipeline::inputs::pixels_of_unconstrained(&base, &c.iter().map(|k| k.node).collect::<Vec<_>>());
+    let keep = bendfield::pipeline::inputs::pixels_of_unconstrained(
+        &base,
+        &c.iter().map(|k| k.node).collect::<Vec<_>>(),
+    );
     let graph = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
     let c = bendfield::pipeline::inputs::constraints_from_theta(&graph, &scene.theta);
-    let rotated: Vec<StrokeConstraint> = c.iter().map(|k| StrokeConstraint { theta: k.theta + FRAC_PI_2, ..*k }).collect();
+    let rotated: Vec<StrokeConstraint> = c
+        .iter()
+        .map(|k| StrokeConstraint {
+            theta: k.theta + FRAC_PI_2,
+            ..*k
+        })
+        .collect();
     let (mut g1, mut g2) = (graph.clone(), graph.clone());
     let (x1, _) = greedy_miq::solve(&mut g1, &c, &GreedyParams::default()).unwrap();
     let (x2, _) = greedy_miq::solve(&mut g2, &rotated, &GreedyParams::default()).unwrap();
     assert_eq!(g1.transitions(), g2.transitions());
     for (a, b) in x1.iter().zip(&x2) {
         // Lines {phi0, phi1} rotated by pi/2 as a set.
-        let (l1, l2) = ([a.phi(0) + FRAC_PI_2, a.phi(1) + FRAC_PI_2], [b.phi(0), b.phi(1)]);
-        let d = (line_angle(l1[0], l2[0]) + line_angle(l1[1], l2[1])).min(line_angle(l1[0], l2[1]) + line_angle(l1[1], l2[0]));
+        let (l1, l2) = (
+            [a.phi(0) + FRAC_PI_2, a.phi(1) + FRAC_PI_2],
+            [b.phi(0), b.phi(1)],
+        );
+        let d = (line_angle(l1[0], l2[0]) + line_angle(l1[1], l2[1]))
+            .min(line_angle(l1[0], l2[1]) + line_angle(l1[1], l2[0]));
         assert!(d < 1e-8, "{d}");
     }
 }
@@ -162,14 +222,26 @@ fn singularity_index_has_the_sign_of_the_turning() {
     };
     for e in 0..g.n_edges() as u32 {
         let [i, j] = g.edges()[e as usize];
-        let (ci, cj) = (Cross { alpha: alpha(i, &g), beta: 0.0 }, Cross { alpha: alpha(j, &g), beta: 0.0 });
+        let (ci, cj) = (
+            Cross {
+                alpha: alpha(i, &g),
+                beta: 0.0,
+            },
+            Cross {
+                alpha: alpha(j, &g),
+                beta: 0.0,
+            },
+        );
         let (p, _) = best_transition(ci, cj);
         g.set_transition(e, Transition { p, fixed: true });
     }
     let s = singularities::find(&g);
     assert_eq!(s.len(), 1, "{s:?}");
     assert_eq!(s[0].index, 0.25);
-    assert!((s[0].center[0] - 10.5).abs() <= 1.0 && (s[0].center[1] - 10.5).abs() <= 1.0, "{s:?}");
+    assert!(
+        (s[0].center[0] - 10.5).abs() <= 1.0 && (s[0].center[1] - 10.5).abs() <= 1.0,
+        "{s:?}"
+    );
 }
 
 /// A triangular patch drawn like the paper's Fig. 12: split into three quads around its
@@ -178,7 +250,8 @@ fn singularity_index_has_the_sign_of_the_turning() {
 /// line family along a side runs through two quads, so the three quads cannot agree on a
 /// cross without one interior singularity.
 fn triangle_scene(size: usize) -> (Mask, Vec<f64>) {
-    let v = [[0.1, 0.12], [0.9, 0.2], [0.45, 0.88]].map(|p: [f64; 2]| [p[0] * size as f64, p[1] * size as f64]);
+    let v = [[0.1, 0.12], [0.9, 0.2], [0.45, 0.88]]
+        .map(|p: [f64; 2]| [p[0] * size as f64, p[1] * size as f64]);
     let side = |k: usize| (v[k], v[(k + 1) % 3]);
     // Signed distance to side k (counterclockwise vertices: inside is on the left).
     let dist = |k: usize, x: f64, y: f64| {
@@ -202,7 +275,11 @@ fn triangle_scene(size: usize) -> (Mask, Vec<f64>) {
             }
             inside[row * size + col] = true;
             // Corner k sits opposite side k + 1; its barycentric weight grows with d[k + 1].
-            let heights = [dist(1, v[0][0], v[0][1]), dist(2, v[1][0], v[1][1]), dist(0, v[2][0], v[2][1])];
+            let heights = [
+                dist(1, v[0][0], v[0][1]),
+                dist(2, v[1][0], v[1][1]),
+                dist(0, v[2][0], v[2][1]),
+            ];
             let bary = [d[1] / heights[0], d[2] / heights[1], d[0] / heights[2]];
             let corner = (0..3).max_by(|&a, &b| bary[a].total_cmp(&bary[b])).unwrap();
             // Sides meeting at corner k: k (from it) and k + 2 (into it).
@@ -227,7 +304,10 @@ fn triangular_patch_gets_exactly_one_interior_singularity() {
     assert_eq!(s.len(), 1, "{s:?}");
     // Interior: far from the sides (the triangle's centroid is near (46, 41) in pixels).
     let [x, y] = s[0].center;
-    assert!((x - 77.0).abs() < 30.0 && (y - (160.0 - 69.0)).abs() < 30.0, "{s:?}");
+    assert!(
+        (x - 77.0).abs() < 30.0 && (y - (160.0 - 69.0)).abs() < 30.0,
+        "{s:?}"
+    );
     assert_eq!(s[0].index.abs(), 0.25);
 }
 
@@ -237,7 +317,10 @@ fn synthetic_cylinder_and_wave_have_no_singularity() {
         let scene = generate(&SceneParams::new(kind, 200, 200)).unwrap();
         let base = PixelGraph::new(&scene.mask);
         let c = bendfield::pipeline::inputs::constraints_from_theta(&base, &scene.theta);
-        let keep = bendfield::pipeline::inputs::pixels_of_unconstrained(&base, &c.iter().map(|k| k.node).collect::<Vec<_>>());
+        let keep = bendfield::pipeline::inputs::pixels_of_unconstrained(
+            &base,
+            &c.iter().map(|k| k.node).collect::<Vec<_>>(),
+        );
         let mut g = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
         let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &scene.theta);
         greedy_miq::solve(&mut g, &c, &GreedyParams::default()).unwrap();
@@ -253,9 +336,15 @@ fn debug_triangle_picture() {
     let mut g = PixelGraph::new(&mask);
     let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &theta);
     let mut gp = GreedyParams::default();
-    if let Ok(v) = std::env::var("BUDGET") { gp.global_cost_budget = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("GF") { gp.global_solve_fraction = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("CAP") { gp.local_max_updates = v.parse().unwrap(); }
+    if let Ok(v) = std::env::var("BUDGET") {
+        gp.global_cost_budget = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("GF") {
+        gp.global_solve_fraction = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("CAP") {
+        gp.local_max_updates = v.parse().unwrap();
+    }
     let (x, rep) = greedy_miq::solve(&mut g, &c, &gp).unwrap();
     eprintln!("{rep:?}");
     eprintln!("singularities {:?}", singularities::find(&g));
@@ -268,12 +357,29 @@ fn debug_triangle_picture() {
         u[row as usize * n + col as usize] = [w0[0] as f32, w0[1] as f32];
         v[row as usize * n + col as usize] = [w1[0] as f32, w1[1] as f32];
     }
-    let bg: Vec<[f32; 3]> = mask.inside.iter().zip(&theta).map(|(&m, t)| if t.is_finite() { [1.0, 0.5, 0.5] } else if m { [1.0; 3] } else { [0.7; 3] }).collect();
+    let bg: Vec<[f32; 3]> = mask
+        .inside
+        .iter()
+        .zip(&theta)
+        .map(|(&m, t)| {
+            if t.is_finite() {
+                [1.0, 0.5, 0.5]
+            } else if m {
+                [1.0; 3]
+            } else {
+                [0.7; 3]
+            }
+        })
+        .collect();
     let mut rgb = bendfield::render::glyphs::faded_background(&bg);
     bendfield::render::glyphs::draw_segments(&mut rgb, n, n, &u, 6, 2.5, [200, 0, 0]);
     bendfield::render::glyphs::draw_segments(&mut rgb, n, n, &v, 6, 2.5, [0, 0, 200]);
-    let big: Vec<u8> = (0..n * 4).flat_map(|r| (0..n * 4).flat_map(move |c| [0usize, 1, 2].map(|k| (r / 4, c / 4, k)))).map(|(r, c, k)| rgb[(r * n + c) * 3 + k]).collect();
-    bendfield::io::png::write_rgb8(std::path::Path::new("/tmp/tri.png"), n * 4, n * 4, &big).unwrap();
+    let big: Vec<u8> = (0..n * 4)
+        .flat_map(|r| (0..n * 4).flat_map(move |c| [0usize, 1, 2].map(|k| (r / 4, c / 4, k))))
+        .map(|(r, c, k)| rgb[(r * n + c) * 3 + k])
+        .collect();
+    bendfield::io::png::write_rgb8(std::path::Path::new("/tmp/tri.png"), n * 4, n * 4, &big)
+        .unwrap();
 }
 
 #[test]
@@ -287,20 +393,34 @@ fn debug_triangle_cells() {
     let mut found = 0;
     for i in 0..g.n_nodes() {
         let (r, u) = (nb[i][0], nb[i][1]);
-        if r == u32::MAX || u == u32::MAX { continue; }
+        if r == u32::MAX || u == u32::MAX {
+            continue;
+        }
         let ur = nb[r as usize][1];
-        if ur == u32::MAX { continue; }
+        if ur == u32::MAX {
+            continue;
+        }
         let loop_ = [i as u32, r, ur, u, i as u32];
         let mut sum = 0;
         for w in loop_.windows(2) {
             let (p, _) = best_transition(x[w[0] as usize], x[w[1] as usize]);
             sum += p;
         }
-        if sum != 0 { found += 1; eprintln!("cell {:?} local sum {}", g.pixel(i as u32), sum); }
+        if sum != 0 {
+            found += 1;
+            eprintln!("cell {:?} local sum {}", g.pixel(i as u32), sum);
+        }
     }
     eprintln!("{found} cells by local best p");
-    let mut tot = 0; 
-    for e in 0..g.n_edges() as u32 { let [i,j] = g.edges()[e as usize]; let (p,_) = best_transition(x[i as usize], x[j as usize]); if p != g.transition(e).p { tot += 1; } }
+    let mut tot = 0;
+    for e in 0..g.n_edges() as u32 {
+        let [i, j] = g.edges()[e as usize];
+        let (p, _) = best_transition(x[i as usize], x[j as usize]);
+        if p != g.transition(e).p {
+            tot += 1;
+        }
+    }
     eprintln!("{tot} edges whose stored p differs from local best");
-    let bnd: Vec<_> = x.iter().take(3).collect(); eprintln!("{bnd:?}");
+    let bnd: Vec<_> = x.iter().take(3).collect();
+    eprintln!("{bnd:?}");
 }

@@ -1,6 +1,8 @@
 //! TRW-S binary labeling (src/solvers/labeling.rs) against exhaustive search.
 
-use bendfield::solvers::labeling::{brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport};
+use bendfield::solvers::labeling::{
+    brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport,
+};
 use std::time::{Duration, Instant};
 
 /// Relative tolerance when comparing energies computed in different orders.
@@ -177,9 +179,19 @@ fn check_instance(mrf: &BinaryMrf, what: &str) -> f64 {
     let optimum = mrf.energy(&brute_force(mrf));
     let scale = optimum.abs().max(1.0);
     let eps = ENERGY_EPS * scale;
-    assert!(close(mrf.energy(&labels), report.energy), "{what}: reported energy");
-    assert!(report.lower_bound <= optimum + eps, "{what}: bound {} > optimum {optimum}", report.lower_bound);
-    assert!(report.energy >= optimum - eps, "{what}: energy below the optimum");
+    assert!(
+        close(mrf.energy(&labels), report.energy),
+        "{what}: reported energy"
+    );
+    assert!(
+        report.lower_bound <= optimum + eps,
+        "{what}: bound {} > optimum {optimum}",
+        report.lower_bound
+    );
+    assert!(
+        report.energy >= optimum - eps,
+        "{what}: energy below the optimum"
+    );
     assert_single_flip_optimal(mrf, &labels, what);
     (report.energy - optimum).max(0.0) / scale
 }
@@ -207,10 +219,20 @@ fn is_optimal(excess: f64) -> bool {
 #[test]
 fn trees_are_exact_for_any_costs() {
     let mut rng = Rng(1);
-    for kind in [Costs::Submodular, Costs::Paper, Costs::PaperGauge, Costs::PaperFlips, Costs::Arbitrary] {
+    for kind in [
+        Costs::Submodular,
+        Costs::Paper,
+        Costs::PaperGauge,
+        Costs::PaperFlips,
+        Costs::Arbitrary,
+    ] {
         for k in 0..INSTANCES {
             let n = 2 + (k as usize % (SMALL_N - 1));
-            let edges = if k % 4 == 0 { chain(n) } else { tree(&mut rng, n) };
+            let edges = if k % 4 == 0 {
+                chain(n)
+            } else {
+                tree(&mut rng, n)
+            };
             let mrf = build(&mut rng, n, &edges, kind, 0.7);
             assert!(
                 is_optimal(check_instance(&mrf, &format!("tree {kind:?} #{k}"))),
@@ -228,7 +250,10 @@ fn submodular_loopy_graphs_are_exact() {
             for (name, edges) in loopy_graphs(&mut rng) {
                 let mrf = build(&mut rng, SMALL_N, &edges, kind, 0.5);
                 let what = format!("{name} {kind:?} #{k}");
-                assert!(is_optimal(check_instance(&mrf, &what)), "{what} not optimal");
+                assert!(
+                    is_optimal(check_instance(&mrf, &what)),
+                    "{what} not optimal"
+                );
             }
         }
     }
@@ -269,7 +294,10 @@ fn non_submodular_loopy_graphs() {
         let worst = excess.iter().cloned().fold(0.0, f64::max);
         let mean = excess.iter().sum::<f64>() / total;
         println!("{kind:?}: optimal {optimal:.3}, worst excess {worst:.4}, mean excess {mean:.5}");
-        assert!(optimal >= MIN_OPTIMAL_SHARE, "{kind:?}: optimal share {optimal}");
+        assert!(
+            optimal >= MIN_OPTIMAL_SHARE,
+            "{kind:?}: optimal share {optimal}"
+        );
         assert!(worst <= MAX_EXCESS, "{kind:?}: worst excess {worst}");
         assert!(mean <= MAX_MEAN_EXCESS, "{kind:?}: mean excess {mean}");
     }
@@ -333,14 +361,23 @@ fn hint_on_paper_costs_picks_the_interpretation() {
 #[test]
 fn lower_bound_never_exceeds_energy_on_larger_fields() {
     let mut rng = Rng(6);
-    for kind in [Costs::Submodular, Costs::Paper, Costs::PaperGauge, Costs::PaperFlips, Costs::Arbitrary] {
+    for kind in [
+        Costs::Submodular,
+        Costs::Paper,
+        Costs::PaperGauge,
+        Costs::PaperFlips,
+        Costs::Arbitrary,
+    ] {
         for (w, h) in [(20, 20), (31, 17)] {
             let edges = grid(w, h);
             let mrf = build(&mut rng, w * h, &edges, kind, 0.5);
             let (labels, report) = solve(&mrf);
             assert!(close(mrf.energy(&labels), report.energy));
             let eps = ENERGY_EPS * report.energy.abs().max(1.0);
-            assert!(report.lower_bound <= report.energy + eps, "{kind:?} {w}x{h}: {report:?}");
+            assert!(
+                report.lower_bound <= report.energy + eps,
+                "{kind:?} {w}x{h}: {report:?}"
+            );
             if kind != Costs::PaperFlips && kind != Costs::Arbitrary {
                 assert!(
                     report.energy - report.lower_bound <= 1e-6 * report.energy.abs().max(1.0),
@@ -365,8 +402,18 @@ fn lower_bound_is_monotone_in_iterations() {
     let mrf = build(&mut rng, 225, &edges, Costs::Arbitrary, 0.5);
     let mut prev = f64::NEG_INFINITY;
     for max_iters in 1..12 {
-        let (_, report) = trws(&mrf, &TrwsParams { max_iters, tol: 0.0 }).unwrap();
-        assert!(report.lower_bound >= prev - 1e-9 * prev.abs().max(1.0), "iters {max_iters}: {report:?}");
+        let (_, report) = trws(
+            &mrf,
+            &TrwsParams {
+                max_iters,
+                tol: 0.0,
+            },
+        )
+        .unwrap();
+        assert!(
+            report.lower_bound >= prev - 1e-9 * prev.abs().max(1.0),
+            "iters {max_iters}: {report:?}"
+        );
         prev = report.lower_bound;
     }
 }
@@ -407,8 +454,10 @@ fn edge_direction_does_not_matter() {
     let mut rng = Rng(9);
     for _ in 0..20 {
         let edges = random_graph(&mut rng, 8, 0.5);
-        let tables: Vec<Pairwise> =
-            edges.iter().map(|_| [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]]).collect();
+        let tables: Vec<Pairwise> = edges
+            .iter()
+            .map(|_| [[rng.unit(), rng.unit()], [rng.unit(), rng.unit()]])
+            .collect();
         let mut a = BinaryMrf::new(8);
         let mut b = BinaryMrf::new(8);
         for (&(i, j), t) in edges.iter().zip(&tables) {
@@ -436,7 +485,10 @@ fn parallel_edges_add_up() {
             summed.add_edge(
                 i,
                 j,
-                [[a[0][0] + b[0][0], a[0][1] + b[0][1]], [a[1][0] + b[1][0], a[1][1] + b[1][1]]],
+                [
+                    [a[0][0] + b[0][0], a[0][1] + b[0][1]],
+                    [a[1][0] + b[1][0], a[1][1] + b[1][1]],
+                ],
             );
         }
         let labels = brute_force(&summed);
@@ -454,7 +506,11 @@ fn brute_force_refuses_large_fields() {
 #[test]
 fn bad_inputs_are_errors() {
     let params = TrwsParams::default();
-    let err = |mrf: &BinaryMrf| trws(mrf, &params).expect_err("should be rejected").to_string();
+    let err = |mrf: &BinaryMrf| {
+        trws(mrf, &params)
+            .expect_err("should be rejected")
+            .to_string()
+    };
 
     let mut mrf = BinaryMrf::new(3);
     mrf.set_unary(1, [f64::NAN, 0.0]);
@@ -482,9 +538,30 @@ fn bad_inputs_are_errors() {
     assert!(err(&mrf).contains("too large"));
 
     let mrf = BinaryMrf::new(3);
-    assert!(trws(&mrf, &TrwsParams { max_iters: 0, tol: 1e-9 }).is_err());
-    assert!(trws(&mrf, &TrwsParams { max_iters: 5, tol: f64::NAN }).is_err());
-    assert!(trws(&mrf, &TrwsParams { max_iters: 5, tol: -1.0 }).is_err());
+    assert!(trws(
+        &mrf,
+        &TrwsParams {
+            max_iters: 0,
+            tol: 1e-9
+        }
+    )
+    .is_err());
+    assert!(trws(
+        &mrf,
+        &TrwsParams {
+            max_iters: 5,
+            tol: f64::NAN
+        }
+    )
+    .is_err());
+    assert!(trws(
+        &mrf,
+        &TrwsParams {
+            max_iters: 5,
+            tol: -1.0
+        }
+    )
+    .is_err());
 
     // Energy of a labeling that does not fit is NaN, not a panic.
     assert!(mrf.energy(&[0, 1]).is_nan());
@@ -514,7 +591,10 @@ fn best_time<T>(runs: usize, mut f: impl FnMut() -> T) -> (String, T) {
             cpu = cpu.min(b - a);
         }
     }
-    (format!("wall {wall:?}, cpu {cpu:?} (best of {runs})"), out.expect("runs >= 1"))
+    (
+        format!("wall {wall:?}, cpu {cpu:?} (best of {runs})"),
+        out.expect("runs >= 1"),
+    )
 }
 
 /// A 900 x 800 grid with random unaries and |a - b| costs; `--ignored --nocapture` prints
@@ -534,8 +614,16 @@ fn timing_900x800_grid() {
     }
     for max_iters in [1, 10, 100] {
         let runs = if max_iters == 100 { 1 } else { TIMING_RUNS };
-        let (elapsed, (labels, report)) =
-            best_time(runs, || trws(&mrf, &TrwsParams { max_iters, tol: 0.0 }).unwrap());
+        let (elapsed, (labels, report)) = best_time(runs, || {
+            trws(
+                &mrf,
+                &TrwsParams {
+                    max_iters,
+                    tol: 0.0,
+                },
+            )
+            .unwrap()
+        });
         println!("900x800, {max_iters} iterations: {elapsed}, {report:?}");
         assert_eq!(labels.len(), w * h);
     }

@@ -1,6 +1,7 @@
 //! Subcommands. Each parses its arguments, validates every input before computing, and
 //! writes outputs atomically.
 
+mod bench;
 mod demo;
 mod harmonic;
 mod run;
@@ -23,6 +24,8 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Medians of the pipeline's stage timings over repeated runs on one input.
+    Bench(bench::BenchArgs),
     /// Run the pipeline on a built-in synthetic scene and print where the outputs are.
     Demo(demo::DemoArgs),
     /// Write a synthetic ground-truth scene (sketch, mask, hints, exact normals and directions).
@@ -40,6 +43,7 @@ pub fn run(cli: Cli) -> Result<()> {
     faer::set_global_parallelism(faer::Par::Seq);
     match cli.command {
         Command::Demo(a) => demo::run(a),
+        Command::Bench(a) => bench::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Harmonic(a) => harmonic::run(a),
         Command::Run(a) => run::run(a),

@@ -89,20 +89,41 @@ pub fn run(a: RunArgs) -> Result<()> {
             mask.height
         )));
     }
-    let discontinuities = a.discontinuities.as_ref().map(|p| png::read_gray(p)).transpose()?;
-    let theta = a.theta.as_ref().map(|p| inputs::load_theta(p, &mask)).transpose()?;
+    let discontinuities = a
+        .discontinuities
+        .as_ref()
+        .map(|p| png::read_gray(p))
+        .transpose()?;
+    let theta = a
+        .theta
+        .as_ref()
+        .map(|p| inputs::load_theta(p, &mask))
+        .transpose()?;
     if let Some(h) = &a.hints {
         inputs::load_hints(h, &mask)?;
     }
     let mut record = RunRecord::new("run");
-    record.inputs.insert("sketch".into(), a.sketch.display().to_string());
-    record.inputs.insert("mask".into(), a.mask.display().to_string());
-    for (k, p) in [("discontinuities", &a.discontinuities), ("hints", &a.hints), ("theta", &a.theta)] {
+    record
+        .inputs
+        .insert("sketch".into(), a.sketch.display().to_string());
+    record
+        .inputs
+        .insert("mask".into(), a.mask.display().to_string());
+    for (k, p) in [
+        ("discontinuities", &a.discontinuities),
+        ("hints", &a.hints),
+        ("theta", &a.theta),
+    ] {
         if let Some(p) = p {
             record.inputs.insert(k.into(), p.display().to_string());
         }
     }
-    let inputs = RunInputs { sketch, mask, discontinuities, theta };
+    let inputs = RunInputs {
+        sketch,
+        mask,
+        discontinuities,
+        theta,
+    };
     let record = run::run(&inputs, &params, &a.out, record)?;
     println!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",

@@ -34,7 +34,10 @@ impl Cross {
     /// in angles, alpha + p pi/2 and (-1)^p beta.
     pub fn transported(&self, p: i32) -> Cross {
         let sign = if p.rem_euclid(2) == 0 { 1.0 } else { -1.0 };
-        Cross { alpha: self.alpha + p as f64 * FRAC_PI_2, beta: sign * self.beta }
+        Cross {
+            alpha: self.alpha + p as f64 * FRAC_PI_2,
+            beta: sign * self.beta,
+        }
     }
 }
 
@@ -52,7 +55,11 @@ pub fn smooth_energy(ci: Cross, cj: Cross, p: i32) -> f64 {
 pub fn best_transition(ci: Cross, cj: Cross) -> (i32, f64) {
     let p_star = (cj.alpha - ci.alpha) / FRAC_PI_2;
     let lo = p_star.floor();
-    let candidates = if p_star == lo { [lo as i32, lo as i32 + 1] } else { [lo as i32, lo as i32 + 1] };
+    let candidates = if p_star == lo {
+        [lo as i32, lo as i32 + 1]
+    } else {
+        [lo as i32, lo as i32 + 1]
+    };
     let (a, b) = (candidates[0], candidates[1]);
     let (ea, eb) = (smooth_energy(ci, cj, a), smooth_energy(ci, cj, b));
     if ea < eb || (ea == eb && (a.abs(), a) <= (b.abs(), b)) {

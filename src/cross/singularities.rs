@@ -41,7 +41,12 @@ pub fn find(graph: &PixelGraph) -> Vec<Singularity> {
             - graph.transition(e_iu).p;
         if sum != 0 {
             let [col, row] = graph.pixel(i as u32);
-            out.push(Singularity { col, row, index: -(sum as f64) / 4.0, center: [col as f64 + 0.5, row as f64 - 0.5] });
+            out.push(Singularity {
+                col,
+                row,
+                index: -(sum as f64) / 4.0,
+                center: [col as f64 + 0.5, row as f64 - 0.5],
+            });
         }
     }
     out

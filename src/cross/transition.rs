@@ -5,7 +5,11 @@ use std::ops::Neg;
 
 /// (u, v) expressed after q permutations: q mod 4 = 0: (u, v); 1: (v, -u); 2: (-u, -v);
 /// 3: (-v, u). Components are permuted as whole vectors, so this holds for 2D and 3D.
-pub fn permute<T: Copy + Neg<Output = T>, const N: usize>(q: i32, u: [T; N], v: [T; N]) -> ([T; N], [T; N]) {
+pub fn permute<T: Copy + Neg<Output = T>, const N: usize>(
+    q: i32,
+    u: [T; N],
+    v: [T; N],
+) -> ([T; N], [T; N]) {
     let neg = |a: [T; N]| a.map(|x| -x);
     match q.rem_euclid(4) {
         0 => (u, v),

@@ -51,7 +51,7 @@ impl Bend2dParams {
             w_strokes,
             eps_h: EPS_H,
             iterations: BEND2D_ITERATIONS,
-            solver: Bend2dSolver::FrozenDirections,
+            solver: Bend2dSolver::GaussNewton,
             linear: LinearMethod::Cholesky,
         }
     }
@@ -71,7 +71,13 @@ struct Blocks {
     bend: TermId,
 }
 
-fn build(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], v0: &[f64], params: &Bend2dParams) -> (Model, Blocks, Bend2d) {
+fn build(
+    graph: &PixelGraph,
+    constraints: &[StrokeConstraint],
+    u0: &[f64],
+    v0: &[f64],
+    params: &Bend2dParams,
+) -> (Model, Blocks, Bend2d) {
     let mut vars = Variables::new(graph.n_nodes());
     let u = vars.add_block("u", 2);
     let v = vars.add_block("v", 2);
@@ -91,22 +97,45 @@ fn pairs(values: &[f64]) -> Vec<[f64; 2]> {
 
 /// Minimizes Eq. 6 from (u0, v0) (per node, (x, y) pairs) on `graph`, whose edges hold the
 /// transitions of the harmonic stage.
-pub fn bend2d(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], v0: &[f64], params: &Bend2dParams) -> Result<Bend2dResult> {
+pub fn bend2d(
+    graph: &PixelGraph,
+    constraints: &[StrokeConstraint],
+    u0: &[f64],
+    v0: &[f64],
+    params: &Bend2dParams,
+) -> Result<Bend2dResult> {
     let t0 = Instant::now();
     let (model, blocks, bend) = build(graph, constraints, u0, v0, params);
     let energy_before = model.energies();
-    let names: Vec<String> = model.terms().iter().map(|t| t.term.name().to_string()).collect();
+    let names: Vec<String> = model
+        .terms()
+        .iter()
+        .map(|t| t.term.name().to_string())
+        .collect();
     let log = EnergyLog::new(names);
     let (problem, report) = match params.solver {
         Bend2dSolver::GaussNewton => {
             let problem = ModelProblem::new(model, params.linear);
-            minimize(problem, GaussNewton::default(), params.iterations, Some(log.clone()))?
+            minimize(
+                problem,
+                GaussNewton::default(),
+                params.iterations,
+                Some(log.clone()),
+            )?
         }
         Bend2dSolver::Alternating => {
             let mut model = model;
-            let solver = AlternatingBlocks::new(&mut model, &[vec![blocks.u], vec![blocks.v]], params.linear);
+            let solver = AlternatingBlocks::new(
+                &mut model,
+                &[vec![blocks.u], vec![blocks.v]],
+                params.linear,
+            );
             // The problem's own assembler is unused by this solver: build it on nothing.
-            let problem = ModelProblem { assembler: crate::assembler::Assembler::new(&Model::new(Variables::new(0))), linear: crate::solvers::LinearSolver::new(params.linear), model };
+            let problem = ModelProblem {
+                assembler: crate::assembler::Assembler::new(&Model::new(Variables::new(0))),
+                linear: crate::solvers::LinearSolver::new(params.linear),
+                model,
+            };
             minimize(problem, solver, params.iterations, Some(log.clone()))?
         }
         frozen => {
@@ -116,12 +145,20 @@ pub fn bend2d(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], 
             let x = problem.model.vars.values.clone();
             refreeze_fn(&blocks, &bend, frozen)(&mut problem.model, &x);
             problem.assembler = crate::assembler::Assembler::new(&problem.model);
-            minimize(problem, FrozenIteration::new(Box::new(refreeze)), params.iterations, Some(log.clone()))?
+            minimize(
+                problem,
+                FrozenIteration::new(Box::new(refreeze)),
+                params.iterations,
+                Some(log.clone()),
+            )?
         }
     };
     let mut model = problem.model;
     // Report the true (bilinear) energy of the result.
-    model.replace_term(blocks.bend, crate::term::AutoDiff(bend_bilinear(graph, blocks.u, blocks.v)));
+    model.replace_term(
+        blocks.bend,
+        crate::term::AutoDiff(bend_bilinear(graph, blocks.u, blocks.v)),
+    );
     let record = StageRecord {
         name: "bend2d".into(),
         solver: report.solver.clone(),
@@ -129,7 +166,9 @@ pub fn bend2d(graph: &PixelGraph, constraints: &[StrokeConstraint], u0: &[f64], 
         energy_before,
         energy_after: model.energies(),
         iterations: report.iterations,
-        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())].into_iter().collect(),
+        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())]
+            .into_iter()
+            .collect(),
     };
     Ok(Bend2dResult {
         u: model.vars.block_values(blocks.u).to_vec(),
@@ -143,7 +182,11 @@ fn bend_bilinear(graph: &PixelGraph, u: Block, v: Block) -> Bend2d {
     Bend2d::new(graph, u, v, Bend2dMode::Bilinear)
 }
 
-fn refreeze_fn(blocks: &Blocks, bend: &Bend2d, which: Bend2dSolver) -> impl FnMut(&mut Model, &[f64]) + Send + 'static {
+fn refreeze_fn(
+    blocks: &Blocks,
+    bend: &Bend2d,
+    which: Bend2dSolver,
+) -> impl FnMut(&mut Model, &[f64]) + Send + 'static {
     let (ub, vb, id) = (blocks.u, blocks.v, blocks.bend);
     let bend = bend.clone();
     move |m: &mut Model, x: &[f64]| {

@@ -21,7 +21,11 @@ pub struct CrossField {
 }
 
 /// Runs the greedy mixed-integer solver on `graph` (its edges receive the transitions).
-pub fn harmonic_cross_field(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &GreedyParams) -> Result<CrossField> {
+pub fn harmonic_cross_field(
+    graph: &mut PixelGraph,
+    constraints: &[StrokeConstraint],
+    params: &GreedyParams,
+) -> Result<CrossField> {
     let (crosses, report) = greedy_miq::solve(graph, constraints, params)?;
     let mut u = Vec::with_capacity(2 * crosses.len());
     let mut v = Vec::with_capacity(2 * crosses.len());
@@ -40,5 +44,12 @@ pub fn harmonic_cross_field(graph: &mut PixelGraph, constraints: &[StrokeConstra
         iterations: report.greedy_activations as u64,
         seconds: report.seconds.clone(),
     };
-    Ok(CrossField { crosses, u, v, singularities, report, record })
+    Ok(CrossField {
+        crosses,
+        u,
+        v,
+        singularities,
+        report,
+        record,
+    })
 }

@@ -55,7 +55,8 @@ pub fn harmonic_vector_field(
     let mut assembler = Assembler::new(&model);
     let pattern_s = t.elapsed().as_secs_f64();
     let mut solver = LinearSolver::new(params.linear);
-    let (coords, class) = crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+    let (coords, class) =
+        crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
     solver.cholesky.set_coordinates(coords, class);
     let t = Instant::now();
     let x = model.vars.values.clone();

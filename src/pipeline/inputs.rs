@@ -158,14 +158,29 @@ pub fn load_hints(path: &Path, mask: &Mask) -> Result<Vec<Hint>> {
     for (k, h) in file.hints.iter().enumerate() {
         let [c, r] = h.pixel;
         if c < 0 || r < 0 || c as usize >= mask.width || r as usize >= mask.height {
-            return Err(Error::bad_file(path, format!("hint {k}: pixel [{c}, {r}] is outside the {}x{} image", mask.width, mask.height)));
+            return Err(Error::bad_file(
+                path,
+                format!(
+                    "hint {k}: pixel [{c}, {r}] is outside the {}x{} image",
+                    mask.width, mask.height
+                ),
+            ));
         }
         if !mask.get(c as usize, r as usize) {
-            return Err(Error::bad_file(path, format!("hint {k}: pixel [{c}, {r}] is outside the mask")));
+            return Err(Error::bad_file(
+                path,
+                format!("hint {k}: pixel [{c}, {r}] is outside the mask"),
+            ));
         }
         let n = h.lean[0].hypot(h.lean[1]);
         if !n.is_finite() || n == 0.0 {
-            return Err(Error::bad_file(path, format!("hint {k}: lean {:?} must be a finite nonzero vector", h.lean)));
+            return Err(Error::bad_file(
+                path,
+                format!(
+                    "hint {k}: lean {:?} must be a finite nonzero vector",
+                    h.lean
+                ),
+            ));
         }
     }
     Ok(file.hints)

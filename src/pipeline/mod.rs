@@ -25,5 +25,8 @@ pub fn unknown_pixels(
             [c as f32, r as f32]
         })
         .collect();
-    (coords, free_vars.iter().map(|&v| vars.class_of(v)).collect())
+    (
+        coords,
+        free_vars.iter().map(|&v| vars.class_of(v)).collect(),
+    )
 }

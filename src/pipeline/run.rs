@@ -82,21 +82,59 @@ impl RunParams {
 
     /// The keys `--set` understands, with what they set.
     pub const KEYS: &'static [(&'static str, &'static str)] = &[
-        ("strokes.sigma_s", "spatial sigma of the bilateral tensor filter, px (Sec. 4)"),
-        ("strokes.sigma_r", "range sigma of the bilateral tensor filter (Sec. 4)"),
+        (
+            "strokes.sigma_s",
+            "spatial sigma of the bilateral tensor filter, px (Sec. 4)",
+        ),
+        (
+            "strokes.sigma_r",
+            "range sigma of the bilateral tensor filter (Sec. 4)",
+        ),
         ("strokes.sigma_blur", "pre-blur of the sketch, px (Sec. 8)"),
-        ("strokes.threshold", "darkness threshold of stroke pixels, (0, 1] (Sec. 8)"),
+        (
+            "strokes.threshold",
+            "darkness threshold of stroke pixels, (0, 1] (Sec. 8)",
+        ),
         ("harmonic.w_strokes", "w_strokes of Eq. 5"),
         ("harmonic.w_beta", "w_beta of Eq. 5"),
-        ("harmonic.local_max_updates", "node updates of the local Gauss-Seidel per activation"),
-        ("harmonic.local_tol", "local Gauss-Seidel propagation tolerance, rad"),
-        ("harmonic.dipole_radius", "singularity pairs closer than this (cells) are tried for cancellation"),
-        ("harmonic.solver", "final linear solver of Eq. 5: cholesky or amg"),
-        ("bend2d.w_strokes", "w_strokes of Eq. 6 (2D BendField stage)"),
+        (
+            "harmonic.local_max_updates",
+            "node updates of the local Gauss-Seidel per activation",
+        ),
+        (
+            "harmonic.local_tol",
+            "local Gauss-Seidel propagation tolerance, rad",
+        ),
+        (
+            "harmonic.coarse_local_tol",
+            "the tolerance after activations cheaper than harmonic.fine_update_cost",
+        ),
+        (
+            "harmonic.fine_update_cost",
+            "activation cost from which harmonic.local_tol applies",
+        ),
+        (
+            "harmonic.dipole_radius",
+            "singularity pairs closer than this (cells) are tried for cancellation",
+        ),
+        (
+            "harmonic.solver",
+            "final linear solver of Eq. 5: cholesky or amg",
+        ),
+        (
+            "bend2d.w_strokes",
+            "w_strokes of Eq. 6 (2D BendField stage)",
+        ),
         ("bend2d.eps_h", "eps_h of Eq. 6"),
         ("bend2d.iterations", "iterations of the Eq. 6 solver"),
-        ("bend2d.solver", "frozen_directions, frozen_derivatives, gauss_newton or alternating"),
-        ("bend2d.linear", "linear solver of each bend2d step: cholesky, pcg or amg"),
+        (
+            "bend2d.solver",
+            "frozen_directions, frozen_derivatives, gauss_newton or alternating",
+        ),
+        (
+            "bend2d.linear",
+            "linear solver of each bend2d step: cholesky, pcg or amg",
+        ),
     ];
 
     /// Applies one `KEY=VALUE` override.
@@ -126,8 +164,15 @@ impl RunParams {
         if key == "harmonic.solver" {
             self.harmonic.final_solve = match value {
                 "cholesky" => LinearMethod::Cholesky,
-                "amg" => LinearMethod::AmgPcg { tol: 1e-8, max_iters: 500 },
-                _ => return Err(Error::input(format!("--set {key}={value}: expected cholesky or amg"))),
+                "amg" => LinearMethod::AmgPcg {
+                    tol: 1e-8,
+                    max_iters: 500,
+                },
+                _ => {
+                    return Err(Error::input(format!(
+                        "--set {key}={value}: expected cholesky or amg"
+                    )))
+                }
             };
             return Ok(());
         }
@@ -135,11 +180,15 @@ impl RunParams {
             .parse()
             .map_err(|_| Error::input(format!("--set {key}={value}: {value:?} is not a number")))?;
         if !num.is_finite() || num < 0.0 {
-            return Err(Error::input(format!("--set {key}={value}: must be a finite non-negative number")));
+            return Err(Error::input(format!(
+                "--set {key}={value}: must be a finite non-negative number"
+            )));
         }
         let as_count = || -> Result<usize> {
             if num.fract() != 0.0 {
-                return Err(Error::input(format!("--set {key}={value}: must be a whole number")));
+                return Err(Error::input(format!(
+                    "--set {key}={value}: must be a whole number"
+                )));
             }
             Ok(num as usize)
         };
@@ -152,13 +201,18 @@ impl RunParams {
             "harmonic.w_beta" => self.harmonic.w_beta = num,
             "harmonic.local_max_updates" => self.harmonic.local_max_updates = as_count()?,
             "harmonic.local_tol" => self.harmonic.local_tol = num,
+            "harmonic.coarse_local_tol" => self.harmonic.coarse_local_tol = num,
+            "harmonic.fine_update_cost" => self.harmonic.fine_update_cost = num,
             "harmonic.dipole_radius" => self.harmonic.dipole_radius = as_count()?,
             "bend2d.w_strokes" => self.bend2d.w_strokes = num,
             "bend2d.eps_h" => self.bend2d.eps_h = num,
             "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
             _ => {
                 let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
-                return Err(Error::input(format!("--set {key}: unknown key (known: {})", keys.join(", "))));
+                return Err(Error::input(format!(
+                    "--set {key}: unknown key (known: {})",
+                    keys.join(", ")
+                )));
             }
         }
         if self.harmonic.w_strokes <= 0.0 {
@@ -171,9 +225,19 @@ impl RunParams {
 fn parse_linear(key: &str, value: &str) -> Result<LinearMethod> {
     Ok(match value {
         "cholesky" => LinearMethod::Cholesky,
-        "pcg" => LinearMethod::Pcg { tol: 1e-4, max_iters: 2000 },
-        "amg" => LinearMethod::AmgPcg { tol: 1e-4, max_iters: 500 },
-        _ => return Err(Error::input(format!("--set {key}={value}: expected cholesky, pcg or amg"))),
+        "pcg" => LinearMethod::Pcg {
+            tol: 1e-4,
+            max_iters: 2000,
+        },
+        "amg" => LinearMethod::AmgPcg {
+            tol: 1e-4,
+            max_iters: 500,
+        },
+        _ => {
+            return Err(Error::input(format!(
+                "--set {key}={value}: expected cholesky, pcg or amg"
+            )))
+        }
     })
 }
 
@@ -192,7 +256,12 @@ pub const RUN_BYTES_PER_PIXEL: u64 = 4_000;
 
 /// Runs the pipeline on one layer and writes its outputs into `out` (an existing,
 /// writable folder). Returns the run record (also written as `run.json`).
-pub fn run(inputs: &RunInputs, params: &RunParams, out: &Path, mut record: RunRecord) -> Result<RunRecord> {
+pub fn run(
+    inputs: &RunInputs,
+    params: &RunParams,
+    out: &Path,
+    mut record: RunRecord,
+) -> Result<RunRecord> {
     let (w, h) = (inputs.mask.width, inputs.mask.height);
     if (inputs.sketch.width, inputs.sketch.height) != (w, h) {
         return Err(Error::input(format!(
@@ -200,21 +269,44 @@ pub fn run(inputs: &RunInputs, params: &RunParams, out: &Path, mut record: RunRe
             inputs.sketch.width, inputs.sketch.height
         )));
     }
-    memory::check(&format!("run on {} masked pixels", inputs.mask.count()), inputs.mask.count() as u64 * RUN_BYTES_PER_PIXEL)?;
+    memory::check(
+        &format!("run on {} masked pixels", inputs.mask.count()),
+        inputs.mask.count() as u64 * RUN_BYTES_PER_PIXEL,
+    )?;
     record.image_size = [w, h];
-    record.parameters.insert("params".into(), serde_json::to_value(params).unwrap_or_default());
+    record.parameters.insert(
+        "params".into(),
+        serde_json::to_value(params).unwrap_or_default(),
+    );
     // (1) Stroke constraints.
     let t = std::time::Instant::now();
     let progress = StageProgress::start("stroke analysis");
-    let analysis = sketch::analyze(&inputs.sketch, &inputs.mask, inputs.discontinuities.as_ref(), &params.strokes)?;
+    let analysis = sketch::analyze(
+        &inputs.sketch,
+        &inputs.mask,
+        inputs.discontinuities.as_ref(),
+        &params.strokes,
+    )?;
     let strokes_s = t.elapsed().as_secs_f64();
-    progress.done(&format!("stroke analysis: {} constrained pixels, {strokes_s:.2} s", analysis.constrained_pixels));
+    progress.done(&format!(
+        "stroke analysis: {} constrained pixels, {strokes_s:.2} s",
+        analysis.constrained_pixels
+    ));
     let (theta, weight): (Vec<f64>, Vec<f64>) = match &inputs.theta {
-        Some(th) => (th.clone(), th.iter().map(|v| if v.is_finite() { 1.0 } else { f64::NAN }).collect()),
+        Some(th) => (
+            th.clone(),
+            th.iter()
+                .map(|v| if v.is_finite() { 1.0 } else { f64::NAN })
+                .collect(),
+        ),
         None => (analysis.theta.clone(), analysis.weight.clone()),
     };
     // The graph: masked pixels minus discontinuity strokes, minus patches without strokes.
-    let full = PixelGraph::build(&inputs.mask, Some(&analysis.discontinuity), Lattice::default());
+    let full = PixelGraph::build(
+        &inputs.mask,
+        Some(&analysis.discontinuity),
+        Lattice::default(),
+    );
     let constrained: Vec<u32> = nodes_with_theta(&full, &theta);
     let dropped = inputs::unconstrained_patches(&full, &constrained)?;
     let mut excluded = analysis.discontinuity.clone();
@@ -223,7 +315,10 @@ pub fn run(inputs: &RunInputs, params: &RunParams, out: &Path, mut record: RunRe
             eprintln!("warning: {p}");
             record.warnings.push(p.to_string());
         }
-        for (k, &f) in inputs::pixels_of_unconstrained(&full, &constrained).iter().enumerate() {
+        for (k, &f) in inputs::pixels_of_unconstrained(&full, &constrained)
+            .iter()
+            .enumerate()
+        {
             excluded[k] |= f;
         }
     }
@@ -242,19 +337,34 @@ pub fn run(inputs: &RunInputs, params: &RunParams, out: &Path, mut record: RunRe
     let mut stage = field.record.clone();
     stage.seconds.insert("stroke_analysis".into(), strokes_s);
     record.stages.push(stage);
-    record.parameters.insert("harmonic_report".into(), serde_json::to_value(&field.report).unwrap_or_default());
+    record.parameters.insert(
+        "harmonic_report".into(),
+        serde_json::to_value(&field.report).unwrap_or_default(),
+    );
     record.singularities = field.singularities.clone();
     let (mut u, mut v) = (field.u, field.v);
     if params.stop_after != Stage::Harmonic {
         // (2ii) 2D BendField.
         let progress = StageProgress::start("2D BendField (Eq. 6)");
         let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &params.bend2d)?;
-        progress.done(&format!("bend2d: {} iterations, {:.2} s", refined.record.iterations, refined.record.seconds["total"]));
+        progress.done(&format!(
+            "bend2d: {} iterations, {:.2} s",
+            refined.record.iterations, refined.record.seconds["total"]
+        ));
         record.stages.push(refined.record);
         record.convergence.insert("bend2d".into(), refined.history);
         (u, v) = (refined.u, refined.v);
     }
-    write_outputs(inputs, &analysis, &graph, &u, &v, &field.singularities, out, &mut record)?;
+    write_outputs(
+        inputs,
+        &analysis,
+        &graph,
+        &u,
+        &v,
+        &field.singularities,
+        out,
+        &mut record,
+    )?;
     Ok(record)
 }
 
@@ -273,7 +383,15 @@ fn constraints_at(graph: &PixelGraph, theta: &[f64], weight: &[f64]) -> Vec<Stro
         .map(|n| {
             let [c, r] = graph.pixel(n);
             let k = r as usize * graph.width + c as usize;
-            StrokeConstraint { node: n, theta: theta[k], weight: if weight[k].is_finite() { weight[k] } else { 1.0 } }
+            StrokeConstraint {
+                node: n,
+                theta: theta[k],
+                weight: if weight[k].is_finite() {
+                    weight[k]
+                } else {
+                    1.0
+                },
+            }
         })
         .collect()
 }
@@ -281,7 +399,13 @@ fn constraints_at(graph: &PixelGraph, theta: &[f64], weight: &[f64]) -> Vec<Stro
 /// Per-pixel (H, W, dim) array of a node field, with mask pixels that are not nodes
 /// (discontinuity strokes) filled from the nearest node (breadth first over the mask).
 /// Pixels of dropped patches stay NaN.
-pub fn fill_from_nearest_node(graph: &PixelGraph, mask: &Mask, excluded_patches: &[bool], dim: usize, values: &[f64]) -> Vec<f32> {
+pub fn fill_from_nearest_node(
+    graph: &PixelGraph,
+    mask: &Mask,
+    excluded_patches: &[bool],
+    dim: usize,
+    values: &[f64],
+) -> Vec<f32> {
     let (w, h) = (graph.width, graph.height);
     let mut out = crate::field::to_image_array(graph, dim, values);
     let mut source = vec![NONE; w * h];
@@ -294,7 +418,12 @@ pub fn fill_from_nearest_node(graph: &PixelGraph, mask: &Mask, excluded_patches:
     }
     while let Some(p) = queue.pop_front() {
         let (c, r) = (p % w, p / w);
-        let nbrs = [(c + 1 < w).then(|| p + 1), (c > 0).then(|| p - 1), (r + 1 < h).then(|| p + w), (r > 0).then(|| p - w)];
+        let nbrs = [
+            (c + 1 < w).then(|| p + 1),
+            (c > 0).then(|| p - 1),
+            (r + 1 < h).then(|| p + w),
+            (r > 0).then(|| p - w),
+        ];
         for q in nbrs.into_iter().flatten() {
             if mask.inside[q] && !excluded_patches[q] && source[q] == NONE {
                 source[q] = source[p];
@@ -322,22 +451,64 @@ fn write_outputs(
     let (w, h) = (graph.width, graph.height);
     // Pixels of patches left out stay NaN; discontinuity pixels take the nearest node.
     let dropped: Vec<bool> = (0..w * h)
-        .map(|p| inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE)
+        .map(|p| {
+            inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE
+        })
         .collect();
     let u_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, u);
     let v_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, v);
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
     io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &v_img)?;
     // Normals come from the bend3d stage; until it runs, the view direction stands in.
-    let flat: Vec<f32> = u_img.chunks(2).flat_map(|c| if c[0].is_nan() { [f32::NAN; 3] } else { [0.0, 0.0, 1.0] }).collect();
+    let flat: Vec<f32> = u_img
+        .chunks(2)
+        .flat_map(|c| {
+            if c[0].is_nan() {
+                [f32::NAN; 3]
+            } else {
+                [0.0, 0.0, 1.0]
+            }
+        })
+        .collect();
     io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &flat)?;
-    record.warnings.push("normals.npy holds the view direction (0, 0, 1): normals are estimated by the bend3d stage".into());
+    record.warnings.push(
+        "normals.npy holds the view direction (0, 0, 1): normals are estimated by the bend3d stage"
+            .into(),
+    );
     let pairs = |a: &[f32]| -> Vec<[f32; 2]> { a.chunks(2).map(|c| [c[0], c[1]]).collect() };
-    let marks: Vec<SingularityMark> =
-        singularities.iter().map(|s| SingularityMark { x: s.center[0], y: s.center[1], index: s.index }).collect();
-    let picture = hatching::hatching(w, h, &inputs.sketch.data, &pairs(&u_img), &pairs(&v_img), &marks, &HatchingStyle::default());
+    let marks: Vec<SingularityMark> = singularities
+        .iter()
+        .map(|s| SingularityMark {
+            x: s.center[0],
+            y: s.center[1],
+            index: s.index,
+        })
+        .collect();
+    let picture = hatching::hatching(
+        w,
+        h,
+        &inputs.sketch.data,
+        &pairs(&u_img),
+        &pairs(&v_img),
+        &marks,
+        &HatchingStyle::default(),
+    );
     io::png::write_rgb8(&out.join("hatching.png"), w, h, &picture)?;
-    io::png::write_rgb8(&out.join("orientation.png"), w, h, &sketch::orientation_picture(&inputs.sketch, analysis))?;
-    record.outputs = ["u.npy", "v.npy", "normals.npy", "hatching.png", "orientation.png", "run.json"].map(String::from).to_vec();
+    io::png::write_rgb8(
+        &out.join("orientation.png"),
+        w,
+        h,
+        &sketch::orientation_picture(&inputs.sketch, analysis),
+    )?;
+    record.outputs = [
+        "u.npy",
+        "v.npy",
+        "normals.npy",
+        "hatching.png",
+        "orientation.png",
+        "run.json",
+    ]
+    .map(String::from)
+    .to_vec();
     io::json::write_json(&out.join("run.json"), record)
 }

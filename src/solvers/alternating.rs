@@ -38,13 +38,20 @@ impl AlternatingBlocks {
                 for b in &all {
                     model.vars.set_block_fixed(*b, !g.contains(b));
                 }
-                Group { assembler: Assembler::new(model), linear: LinearSolver::new(method) }
+                Group {
+                    assembler: Assembler::new(model),
+                    linear: LinearSolver::new(method),
+                }
             })
             .collect();
         for (v, f) in saved.into_iter().enumerate() {
             model.vars.set_fixed(v as u32, f);
         }
-        AlternatingBlocks { groups: built, rel_tol: 1e-6, converged: false }
+        AlternatingBlocks {
+            groups: built,
+            rel_tol: 1e-6,
+            converged: false,
+        }
     }
 }
 
@@ -70,8 +77,13 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem.problem.as_mut().ok_or_else(|| Error::solver("alternating", "problem missing"))?;
-        let x = state.take_param().unwrap_or_else(|| p.model.vars.values.clone());
+        let p = problem
+            .problem
+            .as_mut()
+            .ok_or_else(|| Error::solver("alternating", "problem missing"))?;
+        let x = state
+            .take_param()
+            .unwrap_or_else(|| p.model.vars.values.clone());
         let (e, kv) = energy_kv(&p.model, &x);
         Ok((state.param(x).cost(e), Some(kv)))
     }
@@ -81,8 +93,13 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem.problem.as_mut().ok_or_else(|| Error::solver("alternating", "problem missing"))?;
-        let x = state.take_param().ok_or_else(|| Error::solver("alternating", "no parameters"))?;
+        let p = problem
+            .problem
+            .as_mut()
+            .ok_or_else(|| Error::solver("alternating", "problem missing"))?;
+        let x = state
+            .take_param()
+            .ok_or_else(|| Error::solver("alternating", "no parameters"))?;
         let e_old = state.get_cost();
         p.model.vars.values.clone_from(&x);
         for g in &mut self.groups {

@@ -60,7 +60,9 @@ use crate::error::{Error, Result};
 use crate::reduce::CHUNK;
 use crate::sparse::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use rayon::prelude::*;
@@ -158,27 +160,99 @@ impl AmgStats {
 }
 
 // ---------------------------------------------------------------------------------------
-// Matrices: `Csr` (f64, for the setup) and `Op` (f32 values, for the cycle).
+// Matrices: `Csr` (for the setup) and `Op` (for the cycle).
+
+/// Stored matrix values: f64 for the caller's matrix, f32 for everything the setup builds
+/// (arithmetic is always f64).
+trait Value: Copy + Send + Sync + 'static {
+    fn get(self) -> f64;
+    fn of(v: f64) -> Self;
+    /// The values as an f32 vector (moved when they already are f32).
+    fn into_f32(v: Cow<'_, [Self]>) -> Vec<f32>;
+}
+
+impl Value for f64 {
+    #[inline]
+    fn get(self) -> f64 {
+        self
+    }
+    #[inline]
+    fn of(v: f64) -> Self {
+        v
+    }
+    fn into_f32(v: Cow<'_, [f64]>) -> Vec<f32> {
+        v.par_iter()
+            .with_min_len(1 << 16)
+            .map(|&x| x as f32)
+            .collect()
+    }
+}
+
+impl Value for f32 {
+    #[inline]
+    fn get(self) -> f64 {
+        self as f64
+    }
+    #[inline]
+    fn of(v: f64) -> Self {
+        v as f32
+    }
+    fn into_f32(v: Cow<'_, [f32]>) -> Vec<f32> {
+        v.into_owned()
+    }
+}
 
 /// A sparse matrix by rows with 32-bit column indices, rows sorted; for the symmetric
 /// operators also the matrix by columns. Level 0 borrows the pattern's row pointers and
-/// the caller's values.
+/// diagonal positions and the caller's values.
 #[derive(Debug, Clone)]
-struct Csr<'a> {
+struct Csr<'a, T: Value = f32> {
     n_cols: usize,
     ptr: Cow<'a, [usize]>,
     cols: Vec<u32>,
-    vals: Cow<'a, [f64]>,
+    vals: Cow<'a, [T]>,
+    diag_pos: Option<&'a [usize]>,
 }
 
-impl<'a> Csr<'a> {
+impl<'a> Csr<'a, f64> {
     /// Level 0: the pattern with 32-bit indices, the values borrowed.
     fn from_pattern(pattern: &'a Pattern, values: &'a [f64]) -> Result<Self> {
-        if pattern.n >= NONE as usize || pattern.nnz() >= NONE as usize || values.len() != pattern.nnz() {
-            return Err(Error::solver("amg", "matrix too large for 32-bit indices or values do not match the pattern"));
+        if pattern.n >= NONE as usize
+            || pattern.nnz() >= NONE as usize
+            || values.len() != pattern.nnz()
+        {
+            return Err(Error::solver(
+                "amg",
+                "matrix too large for 32-bit indices or values do not match the pattern",
+            ));
         }
-        let cols = pattern.row_idx.par_iter().with_min_len(1 << 16).map(|&r| r as u32).collect();
-        Ok(Csr { n_cols: pattern.n, ptr: Cow::Borrowed(&pattern.col_ptr), cols, vals: Cow::Borrowed(values) })
+        let cols = pattern
+            .row_idx
+            .par_iter()
+            .with_min_len(1 << 16)
+            .map(|&r| r as u32)
+            .collect();
+        let ptr = Cow::Borrowed(&pattern.col_ptr[..]);
+        Ok(Csr {
+            n_cols: pattern.n,
+            ptr,
+            cols,
+            vals: Cow::Borrowed(values),
+            diag_pos: Some(&pattern.diag),
+        })
+    }
+}
+
+impl<T: Value> Csr<'_, T> {
+    /// Plain slices of the matrix, for the setup loops.
+    fn view(&self) -> View<'_, T> {
+        View {
+            n_cols: self.n_cols,
+            ptr: &self.ptr,
+            cols: &self.cols,
+            vals: &self.vals,
+            diag_pos: self.diag_pos,
+        }
     }
 
     fn n_rows(&self) -> usize {
@@ -188,9 +262,29 @@ impl<'a> Csr<'a> {
     fn nnz(&self) -> usize {
         self.cols.len()
     }
+}
+
+/// A borrowed [`Csr`].
+#[derive(Clone, Copy)]
+struct View<'a, T> {
+    n_cols: usize,
+    ptr: &'a [usize],
+    cols: &'a [u32],
+    vals: &'a [T],
+    diag_pos: Option<&'a [usize]>,
+}
+
+impl<'a, T: Value> View<'a, T> {
+    fn n_rows(&self) -> usize {
+        self.ptr.len() - 1
+    }
+
+    fn nnz(&self) -> usize {
+        self.cols.len()
+    }
 
     #[inline]
-    fn row(&self, i: usize) -> (&[u32], &[f64]) {
+    fn row(&self, i: usize) -> (&'a [u32], &'a [T]) {
         let r = self.ptr[i]..self.ptr[i + 1];
         (&self.cols[r.clone()], &self.vals[r])
     }
@@ -198,7 +292,7 @@ impl<'a> Csr<'a> {
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let (c, v) = self.row(i);
-        c.iter().zip(v).map(|(&j, a)| a * x[j as usize]).sum()
+        c.iter().zip(v).map(|(&j, a)| a.get() * x[j as usize]).sum()
     }
 
     /// Position of entry (i, j), if stored.
@@ -208,10 +302,19 @@ impl<'a> Csr<'a> {
         c.binary_search(&j).ok().map(|q| self.ptr[i] + q)
     }
 
+    /// a_ii (0 if not stored).
+    #[inline]
+    fn diagonal(&self, i: usize) -> f64 {
+        match self.diag_pos {
+            Some(d) => self.vals[d[i]].get(),
+            None => self.find(i, i as u32).map_or(0.0, |q| self.vals[q].get()),
+        }
+    }
+
     /// The transpose by a sequential counting sort (rows of the result come out sorted).
-    fn transpose(&self) -> Csr<'static> {
+    fn transpose(&self) -> Csr<'static, T> {
         let mut ptr = vec![0usize; self.n_cols + 1];
-        for &c in &self.cols {
+        for &c in self.cols {
             ptr[c as usize + 1] += 1;
         }
         for k in 0..self.n_cols {
@@ -219,7 +322,7 @@ impl<'a> Csr<'a> {
         }
         let mut fill = ptr[..self.n_cols].to_vec();
         let mut cols = vec![0u32; self.nnz()];
-        let mut vals = vec![0.0; self.nnz()];
+        let mut vals = vec![T::of(0.0); self.nnz()];
         for i in 0..self.n_rows() {
             let (c, v) = self.row(i);
             for (&j, &a) in c.iter().zip(v) {
@@ -229,7 +332,30 @@ impl<'a> Csr<'a> {
                 *p += 1;
             }
         }
-        Csr { n_cols: self.n_rows(), ptr: Cow::Owned(ptr), cols, vals: Cow::Owned(vals) }
+        Csr {
+            n_cols: self.n_rows(),
+            ptr: Cow::Owned(ptr),
+            cols,
+            vals: Cow::Owned(vals),
+            diag_pos: None,
+        }
+    }
+
+    /// An owned f32 copy (for a stalled level 0).
+    fn to_f32(&self) -> Csr<'static, f32> {
+        let vals = self
+            .vals
+            .par_iter()
+            .with_min_len(1 << 16)
+            .map(|v| v.get() as f32)
+            .collect::<Vec<_>>();
+        Csr {
+            n_cols: self.n_cols,
+            ptr: Cow::Owned(self.ptr.to_vec()),
+            cols: self.cols.to_vec(),
+            vals: Cow::Owned(vals),
+            diag_pos: None,
+        }
     }
 }
 
@@ -241,11 +367,20 @@ struct Op {
 }
 
 impl Op {
-    /// Rounds the values to f32, keeping the column indices.
-    fn new(m: Csr<'_>) -> Self {
-        let ptr = m.ptr.par_iter().with_min_len(1 << 16).map(|&p| p as u32).collect();
-        let vals = m.vals.par_iter().with_min_len(1 << 16).map(|&v| v as f32).collect();
-        Op { ptr, cols: m.cols, vals }
+    /// The cycle form of a setup matrix: 32-bit row pointers, f32 values (moved if they
+    /// already are), the same column indices.
+    fn new<T: Value>(m: Csr<'_, T>) -> Self {
+        let ptr = m
+            .ptr
+            .par_iter()
+            .with_min_len(1 << 16)
+            .map(|&p| p as u32)
+            .collect();
+        Op {
+            ptr,
+            cols: m.cols,
+            vals: T::into_f32(m.vals),
+        }
     }
 
     fn n_rows(&self) -> usize {
@@ -255,19 +390,30 @@ impl Op {
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
-        self.cols[r.clone()].iter().zip(&self.vals[r]).map(|(&j, &a)| a as f64 * x[j as usize]).sum()
+        self.cols[r.clone()]
+            .iter()
+            .zip(&self.vals[r])
+            .map(|(&j, &a)| a as f64 * x[j as usize])
+            .sum()
     }
 
     /// Sum_j a_ij s_j b_j: row i of A (S b) without forming S b.
     #[inline]
     fn row_dot_scaled(&self, i: usize, s: &[f64], b: &[f64]) -> f64 {
         let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
-        self.cols[r.clone()].iter().zip(&self.vals[r]).map(|(&j, &a)| a as f64 * (s[j as usize] * b[j as usize])).sum()
+        self.cols[r.clone()]
+            .iter()
+            .zip(&self.vals[r])
+            .map(|(&j, &a)| a as f64 * (s[j as usize] * b[j as usize]))
+            .sum()
     }
 
     /// y = A x.
     fn spmv(&self, x: &[f64], y: &mut [f64]) {
-        y.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, yi)| *yi = self.row_dot(i, x));
+        y.par_iter_mut()
+            .enumerate()
+            .with_min_len(ROWS_PER_TASK)
+            .for_each(|(i, yi)| *yi = self.row_dot(i, x));
     }
 }
 
@@ -275,28 +421,39 @@ impl Op {
 // Parallel, deterministic construction of sparse rows.
 
 /// Rows computed by one task of [`build_rows`]: row lengths and entries.
-struct RowBlock {
+struct RowBlock<T> {
     lens: Vec<usize>,
     cols: Vec<u32>,
-    vals: Vec<f64>,
+    vals: Vec<T>,
 }
 
 /// Builds a matrix row by row in parallel. `row(scratch, i, cols, vals)` appends row i's
 /// entries and leaves `scratch` as it found it, so every row depends on its inputs only and
 /// the result is the same for any number of threads. `per_row` sizes the buffers.
-fn build_rows<S, I, F>(n_rows: usize, n_cols: usize, per_row: usize, init: I, row: F) -> Csr<'static>
+fn build_rows<T, S, I, F>(
+    n_rows: usize,
+    n_cols: usize,
+    per_row: usize,
+    init: I,
+    row: F,
+) -> Csr<'static, T>
 where
+    T: Value,
     S: Send,
     I: Fn() -> S + Sync + Send,
-    F: Fn(&mut S, usize, &mut Vec<u32>, &mut Vec<f64>) + Sync + Send,
+    F: Fn(&mut S, usize, &mut Vec<u32>, &mut Vec<T>) + Sync + Send,
 {
     let n_tasks = n_rows.div_ceil(ROWS_PER_TASK);
-    let blocks: Vec<RowBlock> = (0..n_tasks)
+    let blocks: Vec<RowBlock<T>> = (0..n_tasks)
         .into_par_iter()
         .map_init(init, |scratch, t| {
             let rows = t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(n_rows);
             let cap = rows.len() * per_row;
-            let mut block = RowBlock { lens: Vec::with_capacity(rows.len()), cols: Vec::with_capacity(cap), vals: Vec::with_capacity(cap) };
+            let mut block = RowBlock {
+                lens: Vec::with_capacity(rows.len()),
+                cols: Vec::with_capacity(cap),
+                vals: Vec::with_capacity(cap),
+            };
             for i in rows {
                 let before = block.cols.len();
                 row(scratch, i, &mut block.cols, &mut block.vals);
@@ -309,10 +466,14 @@ where
 }
 
 /// Stacks row blocks into one matrix, copying them in parallel.
-fn concatenate(n_cols: usize, blocks: Vec<RowBlock>) -> Csr<'static> {
+fn concatenate<T: Value>(n_cols: usize, blocks: Vec<RowBlock<T>>) -> Csr<'static, T> {
     let n_rows: usize = blocks.iter().map(|b| b.lens.len()).sum();
     let nnz: usize = blocks.iter().map(|b| b.cols.len()).sum();
-    let (mut ptr_out, mut cols_out, mut vals_out) = (vec![0usize; n_rows + 1], vec![0u32; nnz], vec![0.0; nnz]);
+    let (mut ptr_out, mut cols_out, mut vals_out) = (
+        vec![0usize; n_rows + 1],
+        vec![0u32; nnz],
+        vec![T::of(0.0); nnz],
+    );
     let (mut ptr, mut cols, mut vals) = (&mut ptr_out[1..], &mut cols_out[..], &mut vals_out[..]);
     let mut jobs = Vec::with_capacity(blocks.len());
     let mut base = 0;
@@ -333,41 +494,52 @@ fn concatenate(n_cols: usize, blocks: Vec<RowBlock>) -> Csr<'static> {
         c.copy_from_slice(&b.cols);
         v.copy_from_slice(&b.vals);
     });
-    Csr { n_cols, ptr: Cow::Owned(ptr_out), cols: cols_out, vals: Cow::Owned(vals_out) }
+    Csr {
+        n_cols,
+        ptr: Cow::Owned(ptr_out),
+        cols: cols_out,
+        vals: Cow::Owned(vals_out),
+        diag_pos: None,
+    }
 }
 
-/// A sparse row accumulator: dense values and marks over the columns, plus the list of
-/// touched columns.
+/// A sparse row accumulator: dense values over the columns (NaN = untouched, so one load
+/// both tests and accumulates) and the list of touched columns.
 struct RowAccumulator {
     value: Vec<f64>,
-    touched: Vec<bool>,
     cols: Vec<u32>,
 }
 
 impl RowAccumulator {
     fn new(n_cols: usize) -> Self {
-        RowAccumulator { value: vec![0.0; n_cols], touched: vec![false; n_cols], cols: Vec::new() }
+        RowAccumulator {
+            value: vec![f64::NAN; n_cols],
+            cols: Vec::new(),
+        }
     }
 
     #[inline]
     fn add(&mut self, j: u32, v: f64) {
-        let j = j as usize;
-        if !self.touched[j] {
-            self.touched[j] = true;
-            self.cols.push(j as u32);
+        let slot = &mut self.value[j as usize];
+        if slot.is_nan() {
+            // First touch (or a sum that overflowed to NaN: the column is listed twice,
+            // and `flush` removes the duplicate).
+            *slot = v;
+            self.cols.push(j);
+        } else {
+            *slot += v;
         }
-        self.value[j] += v;
     }
 
     /// Appends the row, columns sorted, and resets the accumulator.
-    fn flush(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<f64>) {
+    fn flush<V: Value>(&mut self, cols: &mut Vec<u32>, vals: &mut Vec<V>) {
         self.cols.sort_unstable();
+        self.cols.dedup();
         for &j in &self.cols {
-            let j = j as usize;
-            cols.push(j as u32);
-            vals.push(self.value[j]);
-            self.value[j] = 0.0;
-            self.touched[j] = false;
+            let slot = &mut self.value[j as usize];
+            cols.push(j);
+            vals.push(V::of(*slot));
+            *slot = f64::NAN;
         }
         self.cols.clear();
     }
@@ -384,16 +556,28 @@ struct Diagonal {
 
 /// The diagonal, after checking that every diagonal entry is positive and every entry of
 /// the row finite (else an error naming the first bad row: a zero row, typically).
-fn checked_diagonal(a: &Csr, level: usize) -> Result<Diagonal> {
+fn checked_diagonal<T: Value>(a: View<'_, T>, level: usize) -> Result<Diagonal> {
     let n = a.n_rows();
     let (mut inv, mut sqrt) = (vec![0.0; n], vec![0.0; n]);
-    inv.par_iter_mut().zip(sqrt.par_iter_mut()).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, (di, si))| {
-        let d = a.find(i, i as u32).map_or(0.0, |q| a.vals[q]);
-        let finite = a.row(i).1.iter().all(|v| v.is_finite());
-        (*di, *si) = if finite && d > 0.0 { (1.0 / d, d.sqrt()) } else { (f64::NAN, d) };
-    });
+    inv.par_iter_mut()
+        .zip(sqrt.par_iter_mut())
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(i, (di, si))| {
+            let d = a.diagonal(i);
+            let finite = a.diag_pos.is_some() || a.row(i).1.iter().all(|v| v.get().is_finite());
+            (*di, *si) = if finite && d > 0.0 {
+                (1.0 / d, d.sqrt())
+            } else {
+                (f64::NAN, d)
+            };
+        });
     if let Some(i) = inv.par_iter().position_first(|v| v.is_nan()) {
-        let what = if level == 0 { "the matrix" } else { "a coarse matrix" };
+        let what = if level == 0 {
+            "the matrix"
+        } else {
+            "a coarse matrix"
+        };
         return Err(Error::solver(
             "amg",
             format!("row {i} of {what} (level {level}) has diagonal {} or non-finite entries: zero row or not positive definite", sqrt[i]),
@@ -403,7 +587,7 @@ fn checked_diagonal(a: &Csr, level: usize) -> Result<Diagonal> {
 }
 
 /// Marks the strong entries: j != i with a_ij != 0 and |a_ij| >= eps sqrt(a_ii a_jj).
-fn strength(a: &Csr, sqrt_diag: &[f64], eps: f64) -> Vec<bool> {
+fn strength<T: Value>(a: View<'_, T>, sqrt_diag: &[f64], eps: f64) -> Vec<bool> {
     let mut strong = vec![false; a.nnz()];
     let mut rows: Vec<&mut [bool]> = Vec::with_capacity(a.n_rows());
     let mut rest = &mut strong[..];
@@ -412,21 +596,29 @@ fn strength(a: &Csr, sqrt_diag: &[f64], eps: f64) -> Vec<bool> {
         rows.push(head);
         rest = tail;
     }
-    rows.into_par_iter().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, out)| {
-        let (c, v) = a.row(i);
-        let bound = eps * sqrt_diag[i];
-        for ((o, &j), &aij) in out.iter_mut().zip(c).zip(v) {
-            *o = j as usize != i && aij != 0.0 && aij.abs() >= bound * sqrt_diag[j as usize];
-        }
-    });
+    rows.into_par_iter()
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(i, out)| {
+            let (c, v) = a.row(i);
+            let bound = eps * sqrt_diag[i];
+            for ((o, &j), &aij) in out.iter_mut().zip(c).zip(v) {
+                let m = aij.get().abs();
+                *o = j as usize != i && m != 0.0 && m >= bound * sqrt_diag[j as usize];
+            }
+        });
     strong
 }
 
 /// Greedy aggregation (module doc, step 2). Returns the aggregate of every row ([`NONE`]
 /// for isolated rows) and the number of aggregates.
-fn aggregate(a: &Csr, strong: &[bool], sqrt_diag: &[f64]) -> (Vec<u32>, usize) {
+fn aggregate<T: Value>(a: View<'_, T>, strong: &[bool], sqrt_diag: &[f64]) -> (Vec<u32>, usize) {
     let n = a.n_rows();
-    let neighbours = |i: usize| (a.ptr[i]..a.ptr[i + 1]).filter(|&q| strong[q]).map(|q| (a.cols[q] as usize, q));
+    let neighbours = |i: usize| {
+        (a.ptr[i]..a.ptr[i + 1])
+            .filter(|&q| strong[q])
+            .map(|q| (a.cols[q] as usize, q))
+    };
     let mut agg = vec![NONE; n];
     let mut isolated = vec![false; n];
     let mut n_agg = 0u32;
@@ -458,7 +650,7 @@ fn aggregate(a: &Csr, strong: &[bool], sqrt_diag: &[f64]) -> (Vec<u32>, usize) {
         }
         let mut best: Option<(u32, f64)> = None;
         for (j, q) in neighbours(i).filter(|&(j, _)| pass1[j] != NONE) {
-            let m = a.vals[q].abs() / sqrt_diag[j];
+            let m = a.vals[q].get().abs() / sqrt_diag[j];
             if best.is_none_or(|(_, bm)| m > bm) {
                 best = Some((pass1[j], m));
             }
@@ -488,7 +680,11 @@ fn tentative(agg: &[u32], n_agg: usize, candidate: &[f64]) -> (Vec<f64>, Vec<f64
         }
     }
     // A candidate vanishing on a whole aggregate falls back to the constant there.
-    let coarse: Vec<f64> = norm2.iter().zip(&size).map(|(&s, &k)| if s > 0.0 { s.sqrt() } else { (k as f64).sqrt() }).collect();
+    let coarse: Vec<f64> = norm2
+        .iter()
+        .zip(&size)
+        .map(|(&s, &k)| if s > 0.0 { s.sqrt() } else { (k as f64).sqrt() })
+        .collect();
     let t = agg
         .par_iter()
         .enumerate()
@@ -503,38 +699,42 @@ fn tentative(agg: &[u32], n_agg: usize, candidate: &[f64]) -> (Vec<f64>, Vec<f64
 }
 
 /// P = (I - omega D^-1 A) T: row i is t_i e_agg(i) - (omega / a_ii) sum_k a_ik t_k e_agg(k).
-fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], agg: &[u32], t: &[f64], n_agg: usize, omega: f64) -> Csr<'static> {
+fn smoothed_prolongator<T: Value>(
+    a: View<'_, T>,
+    inv_diag: &[f64],
+    agg: &[u32],
+    t: &[f64],
+    n_agg: usize,
+    omega: f64,
+) -> Csr<'static> {
     let per_row = a.nnz().div_ceil(a.n_rows().max(1)) + 1;
-    build_rows(a.n_rows(), n_agg, per_row, Vec::<(u32, f64)>::new, |row, i, cols, vals| {
-        let mut add = |j: u32, v: f64| match row.iter_mut().find(|e| e.0 == j) {
-            Some(e) => e.1 += v,
-            None => row.push((j, v)),
-        };
-        if agg[i] != NONE {
-            add(agg[i], t[i]);
-        }
-        let scale = omega * inv_diag[i];
-        let (c, v) = a.row(i);
-        for (&k, &aik) in c.iter().zip(v) {
-            let g = agg[k as usize];
-            if g != NONE {
-                add(g, -scale * aik * t[k as usize]);
+    build_rows(
+        a.n_rows(),
+        n_agg,
+        per_row,
+        || RowAccumulator::new(n_agg),
+        |acc, i, cols, vals| {
+            if agg[i] != NONE {
+                acc.add(agg[i], t[i]);
             }
-        }
-        row.sort_unstable_by_key(|e| e.0);
-        for &(j, v) in row.iter() {
-            cols.push(j);
-            vals.push(v);
-        }
-        row.clear();
-    })
+            let scale = omega * inv_diag[i];
+            let (c, v) = a.row(i);
+            for (&k, &aik) in c.iter().zip(v) {
+                let g = agg[k as usize];
+                if g != NONE {
+                    acc.add(g, -scale * aik.get() * t[k as usize]);
+                }
+            }
+            acc.flush(cols, vals);
+        },
+    )
 }
 
 /// R = P^T, in parallel over the aggregates. Row J of R can only hold the members of
 /// aggregate J and their neighbours in A (A is structurally symmetric); each candidate's
 /// value is looked up in P, so R holds exactly P's values. Falls back to the sequential
 /// transpose if the structure assumption fails.
-fn restriction(p: &Csr, a: &Csr, agg: &[u32]) -> Csr<'static> {
+fn restriction<T: Value>(p: View<'_, f32>, a: View<'_, T>, agg: &[u32]) -> Csr<'static> {
     let n_agg = p.n_cols;
     let mut member_ptr = vec![0usize; n_agg + 1];
     for &g in agg.iter().filter(|&&g| g != NONE) {
@@ -580,40 +780,56 @@ fn restriction(p: &Csr, a: &Csr, agg: &[u32]) -> Csr<'static> {
 
 /// The Galerkin product R A P, row by row (Gustavson's algorithm on the triple product):
 /// row I of the result is sum_{i in R_I} r_Ii sum_{k in A_i} a_ik (row k of P).
-fn galerkin(r: &Csr, a: &Csr, p: &Csr) -> Csr<'static> {
+fn galerkin<T: Value>(r: View<'_, f32>, a: View<'_, T>, p: View<'_, f32>) -> Csr<'static, f64> {
     let per_row = 4 * p.nnz().div_ceil(p.n_rows().max(1)) * a.nnz().div_ceil(a.n_rows().max(1));
-    build_rows(r.n_rows(), p.n_cols, per_row, || RowAccumulator::new(p.n_cols), |acc, row, cols, vals| {
-        let (rc, rv) = r.row(row);
-        for (&i, &ri) in rc.iter().zip(rv) {
-            let (ac, av) = a.row(i as usize);
-            for (&k, &aik) in ac.iter().zip(av) {
-                let w = ri * aik;
-                let (pc, pv) = p.row(k as usize);
-                for (&j, &pkj) in pc.iter().zip(pv) {
-                    acc.add(j, w * pkj);
+    build_rows(
+        r.n_rows(),
+        p.n_cols,
+        per_row,
+        || RowAccumulator::new(p.n_cols),
+        |acc, row, cols, vals| {
+            let (rc, rv) = r.row(row);
+            for (&i, &ri) in rc.iter().zip(rv) {
+                let (ac, av) = a.row(i as usize);
+                for (&k, &aik) in ac.iter().zip(av) {
+                    let w = ri.get() * aik.get();
+                    let (pc, pv) = p.row(k as usize);
+                    for (&j, &pkj) in pc.iter().zip(pv) {
+                        acc.add(j, w * pkj.get());
+                    }
                 }
             }
-        }
-        acc.flush(cols, vals);
-    })
+            acc.flush(cols, vals);
+        },
+    )
 }
 
-/// Makes a structurally symmetric matrix exactly symmetric: both a_IJ and a_JI become
-/// (a_IJ + a_JI) / 2 (floating-point addition commutes, so the two agree bit for bit).
-fn symmetrize(m: &mut Csr<'static>) {
-    let view: &Csr = m;
-    let vals: Vec<f64> = (0..view.n_rows())
+/// Makes a structurally symmetric matrix exactly symmetric and rounds it to f32: both
+/// a_IJ and a_JI become (a_IJ + a_JI) / 2 (floating-point addition commutes, so the two
+/// agree bit for bit).
+fn symmetrize(m: Csr<'static, f64>) -> Csr<'static> {
+    let view = m.view();
+    let vals: Vec<f32> = (0..m.n_rows())
         .into_par_iter()
         .with_min_len(ROWS_PER_TASK / 4)
         .flat_map_iter(|i| {
             let (c, v) = view.row(i);
-            c.iter().zip(v).map(move |(&j, &x)| match view.find(j as usize, i as u32) {
-                Some(q) => 0.5 * (x + view.vals[q]),
-                None => x,
-            })
+            let m = view;
+            c.iter()
+                .zip(v)
+                .map(move |(&j, &x)| match m.find(j as usize, i as u32) {
+                    Some(q) => (0.5 * (x + m.vals[q])) as f32,
+                    None => x as f32,
+                })
         })
         .collect();
-    m.vals = Cow::Owned(vals);
+    Csr {
+        n_cols: m.n_cols,
+        ptr: m.ptr,
+        cols: m.cols,
+        vals: Cow::Owned(vals),
+        diag_pos: None,
+    }
 }
 
 /// A deterministic pseudo-random number in [-1, 1) for index i (splitmix64). Zero mean,
@@ -629,9 +845,13 @@ fn start_value(i: usize) -> f64 {
 /// Estimates rho(D^-1 A) by power iteration v <- D^-1 A v with the Rayleigh quotient
 /// v^T A v / v^T D v (a lower bound), scaled by [`POWER_SAFETY`] and capped by the
 /// Gershgorin bound max_i sum_j |a_ij| / a_ii (the row-sum norm of D^-1 A).
-fn spectral_radius(a: &Csr, diag: &Diagonal, iterations: usize) -> f64 {
+fn spectral_radius<T: Value>(a: View<'_, T>, diag: &Diagonal, iterations: usize) -> f64 {
     let n = a.n_rows();
-    let mut v: Vec<f64> = (0..n).into_par_iter().with_min_len(ROWS_PER_TASK).map(start_value).collect();
+    let mut v: Vec<f64> = (0..n)
+        .into_par_iter()
+        .with_min_len(ROWS_PER_TASK)
+        .map(start_value)
+        .collect();
     let mut av = vec![0.0; n];
     let (mut rho, mut gershgorin) = (0.0, f64::INFINITY);
     for k in 0..iterations.max(1) {
@@ -667,7 +887,13 @@ struct PowerStep {
 
 /// av = A v together with v.Av, v.Dv, Av.Av (and, if asked, the Gershgorin bound), in
 /// fixed chunks of rows (deterministic).
-fn power_step(a: &Csr, diag: &Diagonal, v: &[f64], av: &mut [f64], with_bound: bool) -> PowerStep {
+fn power_step<T: Value>(
+    a: View<'_, T>,
+    diag: &Diagonal,
+    v: &[f64],
+    av: &mut [f64],
+    with_bound: bool,
+) -> PowerStep {
     let partial: Vec<PowerStep> = av
         .par_chunks_mut(CHUNK)
         .enumerate()
@@ -681,7 +907,9 @@ fn power_step(a: &Csr, diag: &Diagonal, v: &[f64], av: &mut [f64], with_bound: b
                 s.vdv += dv * dv;
                 s.avav += *o * *o;
                 if with_bound {
-                    s.gershgorin = s.gershgorin.max(a.row(i).1.iter().map(|x| x.abs()).sum::<f64>() * diag.inv[i]);
+                    s.gershgorin = s
+                        .gershgorin
+                        .max(a.row(i).1.iter().map(|x| x.get().abs()).sum::<f64>() * diag.inv[i]);
                 }
             }
             s
@@ -698,7 +926,11 @@ fn power_step(a: &Csr, diag: &Diagonal, v: &[f64], av: &mut [f64], with_bound: b
 /// Damped-Jacobi weights w / a_ii with w = damping / rho(D^-1 A).
 fn jacobi_weights(diag: &Diagonal, damping: f64, rho: f64) -> Vec<f64> {
     let w = damping / rho;
-    diag.inv.par_iter().with_min_len(ROWS_PER_TASK).map(|d| w * d).collect()
+    diag.inv
+        .par_iter()
+        .with_min_len(ROWS_PER_TASK)
+        .map(|d| w * d)
+        .collect()
 }
 
 /// One level of the hierarchy: its operator, smoother and transfer operators.
@@ -718,40 +950,69 @@ enum Coarsened {
     Stalled(Csr<'static>),
 }
 
+/// The operator of the level being coarsened: the caller's f64 matrix (level 0) or one
+/// the setup built.
+enum LevelMatrix<'a> {
+    Fine(Csr<'a, f64>),
+    Built(Csr<'static>),
+}
+
+impl LevelMatrix<'_> {
+    fn shape(&self) -> (usize, usize) {
+        match self {
+            LevelMatrix::Fine(m) => (m.n_rows(), m.nnz()),
+            LevelMatrix::Built(m) => (m.n_rows(), m.nnz()),
+        }
+    }
+}
+
 /// Builds level `l` from its operator and near-null-space candidate.
-fn build_level(a: Csr<'_>, candidate: &[f64], eps: f64, params: &AmgParams, stats: &mut AmgStats) -> Result<Coarsened> {
+fn build_level<T: Value>(
+    a: Csr<'_, T>,
+    candidate: &[f64],
+    eps: f64,
+    params: &AmgParams,
+    stats: &mut AmgStats,
+) -> Result<Coarsened> {
     let l = stats.rows.len() - 1;
     let mut clock = Instant::now();
-    let t_probe = Instant::now();
-    let diag = checked_diagonal(&a, l)?;
-    if std::env::var_os("AMG_PROBE").is_some() { eprintln!("probe L{l} diag {:.2} ms", t_probe.elapsed().as_secs_f64()*1e3); }
+    let v = a.view();
+    let diag = checked_diagonal(v, l)?;
     stats.lap("diagonal", &mut clock);
-    let strong = strength(&a, &diag.sqrt, eps);
-    let (agg, n_agg) = aggregate(&a, &strong, &diag.sqrt);
+    let strong = strength(v, &diag.sqrt, eps);
+    let (agg, n_agg) = aggregate(v, &strong, &diag.sqrt);
     drop(strong);
     stats.lap("aggregation", &mut clock);
     if n_agg == 0 || n_agg as f64 > MAX_COARSENING_RATIO * a.n_rows() as f64 {
-        return Ok(Coarsened::Stalled(into_owned(a)));
+        return Ok(Coarsened::Stalled(v.to_f32()));
     }
-    let rho = spectral_radius(&a, &diag, params.power_iterations);
+    let rho = spectral_radius(v, &diag, params.power_iterations);
     stats.lap("spectral_radius", &mut clock);
     let (t, coarse_candidate) = tentative(&agg, n_agg, candidate);
-    let p = smoothed_prolongator(&a, &diag.inv, &agg, &t, n_agg, params.prolongator_damping / rho);
+    let p = smoothed_prolongator(
+        v,
+        &diag.inv,
+        &agg,
+        &t,
+        n_agg,
+        params.prolongator_damping / rho,
+    );
     stats.lap("prolongator", &mut clock);
-    let r = restriction(&p, &a, &agg);
+    let r = restriction(p.view(), v, &agg);
     stats.lap("restriction", &mut clock);
-    let mut coarse = galerkin(&r, &a, &p);
+    let coarse = galerkin(r.view(), v, p.view());
     stats.lap("galerkin", &mut clock);
-    symmetrize(&mut coarse);
+    let coarse = symmetrize(coarse);
     stats.lap("symmetrize", &mut clock);
     let smoother = jacobi_weights(&diag, params.smoother_damping, rho);
-    let level = Level { a: Op::new(a), smoother, p: Op::new(p), r: Op::new(r) };
-    stats.lap("f32_operators", &mut clock);
+    let level = Level {
+        a: Op::new(a),
+        smoother,
+        p: Op::new(p),
+        r: Op::new(r),
+    };
+    stats.lap("cycle_operators", &mut clock);
     Ok(Coarsened::Built(level, coarse, coarse_candidate))
-}
-
-fn into_owned(a: Csr<'_>) -> Csr<'static> {
-    Csr { n_cols: a.n_cols, ptr: Cow::Owned(a.ptr.into_owned()), cols: a.cols, vals: Cow::Owned(a.vals.into_owned()) }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -759,48 +1020,93 @@ fn into_owned(a: Csr<'_>) -> Csr<'static> {
 
 /// The exact (or last-resort approximate) solve on the coarsest level.
 enum CoarseSolver {
-    Cholesky { symbolic: SymbolicCholesky<usize>, l_values: Vec<f64>, buffer: MemBuffer },
-    Jacobi { a: Op, smoother: Vec<f64>, tmp: Vec<f64> },
+    Cholesky {
+        symbolic: SymbolicCholesky<usize>,
+        l_values: Vec<f64>,
+        buffer: MemBuffer,
+    },
+    Jacobi {
+        a: Op,
+        smoother: Vec<f64>,
+        tmp: Vec<f64>,
+    },
 }
 
 impl CoarseSolver {
     /// Sparse Cholesky of A + shift mean(diag) I for the first shift in [`COARSE_SHIFTS`]
     /// that factorizes and gives a finite solve; damped Jacobi if none does.
-    fn new(a: Csr<'_>, l: usize) -> Result<(Self, &'static str)> {
-        let diag = checked_diagonal(&a, l)?;
+    fn new<T: Value>(a: Csr<'_, T>, l: usize) -> Result<(Self, &'static str)> {
+        let diag = checked_diagonal(a.view(), l)?;
         if a.n_rows() <= DIRECT_SOLVE_LIMIT {
             for (k, &shift) in COARSE_SHIFTS.iter().enumerate() {
-                if let Some(s) = Self::try_cholesky(&a, &diag, shift) {
-                    return Ok((s, if k == 0 { "cholesky" } else { "cholesky_shifted" }));
+                if let Some(s) = Self::try_cholesky(a.view(), &diag, shift) {
+                    return Ok((
+                        s,
+                        if k == 0 {
+                            "cholesky"
+                        } else {
+                            "cholesky_shifted"
+                        },
+                    ));
                 }
             }
         }
-        let smoother = jacobi_weights(&diag, SMOOTHER_DAMPING, spectral_radius(&a, &diag, POWER_ITERATIONS));
+        let smoother = jacobi_weights(
+            &diag,
+            SMOOTHER_DAMPING,
+            spectral_radius(a.view(), &diag, POWER_ITERATIONS),
+        );
         let tmp = vec![0.0; a.n_rows()];
-        Ok((CoarseSolver::Jacobi { a: Op::new(a), smoother, tmp }, "jacobi"))
+        Ok((
+            CoarseSolver::Jacobi {
+                a: Op::new(a),
+                smoother,
+                tmp,
+            },
+            "jacobi",
+        ))
     }
 
-    fn try_cholesky(a: &Csr, diag: &Diagonal, shift: f64) -> Option<Self> {
+    fn try_cholesky<T: Value>(a: View<'_, T>, diag: &Diagonal, shift: f64) -> Option<Self> {
         let n = a.n_rows();
         let rows: Vec<usize> = a.cols.iter().map(|&c| c as usize).collect();
-        let mut vals = a.vals.to_vec();
+        let mut vals: Vec<f64> = a.vals.iter().map(|v| v.get()).collect();
         if shift > 0.0 {
             let mean = diag.sqrt.iter().map(|s| s * s).sum::<f64>() / n as f64;
             for i in 0..n {
                 vals[a.find(i, i as u32)?] += shift * mean;
             }
         }
-        let structure = SymbolicSparseColMatRef::new_checked(n, n, &a.ptr, None, &rows);
-        let symbolic = factorize_symbolic_cholesky(structure, Side::Upper, SymmetricOrdering::Amd, Default::default()).ok()?;
+        let structure = SymbolicSparseColMatRef::new_checked(n, n, a.ptr, None, &rows);
+        let symbolic = factorize_symbolic_cholesky(
+            structure,
+            Side::Upper,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .ok()?;
         let mut l_values = vec![0.0; symbolic.len_val()];
         let req = symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
         let mut buffer = MemBuffer::try_new(req).ok()?;
         let mat = SparseColMatRef::new(structure, &vals);
         symbolic
-            .factorize_numeric_llt(&mut l_values, mat, Side::Upper, Default::default(), Par::Seq, MemStack::new(&mut buffer), Default::default())
+            .factorize_numeric_llt(
+                &mut l_values,
+                mat,
+                Side::Upper,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            )
             .ok()?;
-        let buffer = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq)).ok()?;
-        let mut solver = CoarseSolver::Cholesky { symbolic, l_values, buffer };
+        let buffer =
+            MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq)).ok()?;
+        let mut solver = CoarseSolver::Cholesky {
+            symbolic,
+            l_values,
+            buffer,
+        };
         let b: Vec<f64> = (0..n).map(start_value).collect();
         let mut x = vec![0.0; n];
         solver.solve(&b, &mut x);
@@ -809,7 +1115,11 @@ impl CoarseSolver {
 
     fn solve(&mut self, b: &[f64], x: &mut [f64]) {
         match self {
-            CoarseSolver::Cholesky { symbolic, l_values, buffer } => {
+            CoarseSolver::Cholesky {
+                symbolic,
+                l_values,
+                buffer,
+            } => {
                 x.copy_from_slice(b);
                 let n = x.len();
                 LltRef::new(symbolic, l_values).solve_in_place_with_conj(
@@ -836,7 +1146,10 @@ impl CoarseSolver {
 
 /// The first sweep from zero: out = S b.
 fn jacobi_start(s: &[f64], b: &[f64], out: &mut [f64]) {
-    out.par_iter_mut().zip(b.par_iter().zip(s)).with_min_len(ROWS_PER_TASK).for_each(|(o, (bi, si))| *o = si * bi);
+    out.par_iter_mut()
+        .zip(b.par_iter().zip(s))
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(o, (bi, si))| *o = si * bi);
 }
 
 /// One sweep: out = x + S (b - A x).
@@ -849,22 +1162,34 @@ fn jacobi_sweep(a: &Op, s: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
 
 /// res = b - A x.
 fn residual(a: &Op, b: &[f64], x: &[f64], res: &mut [f64]) {
-    res.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, r)| *r = b[i] - a.row_dot(i, x));
+    res.par_iter_mut()
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(i, r)| *r = b[i] - a.row_dot(i, x));
 }
 
 /// res = b - A S b: the residual after the first sweep from zero, without forming S b.
 fn residual_after_start(a: &Op, s: &[f64], b: &[f64], res: &mut [f64]) {
-    res.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, r)| *r = b[i] - a.row_dot_scaled(i, s, b));
+    res.par_iter_mut()
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(i, r)| *r = b[i] - a.row_dot_scaled(i, s, b));
 }
 
 /// out = S b + P e: the first sweep from zero plus the coarse correction.
 fn start_plus_correction(p: &Op, s: &[f64], b: &[f64], e: &[f64], out: &mut [f64]) {
-    out.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, o)| *o = s[i] * b[i] + p.row_dot(i, e));
+    out.par_iter_mut()
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(i, o)| *o = s[i] * b[i] + p.row_dot(i, e));
 }
 
 /// x += P e.
 fn add_correction(p: &Op, e: &[f64], x: &mut [f64]) {
-    x.par_iter_mut().enumerate().with_min_len(ROWS_PER_TASK).for_each(|(i, xi)| *xi += p.row_dot(i, e));
+    x.par_iter_mut()
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(i, xi)| *xi += p.row_dot(i, e));
 }
 
 /// Per-level vectors of the cycle.
@@ -904,46 +1229,74 @@ impl Amg {
 
     /// As [`Amg::new`] with a given near-null-space candidate B (the vectors A should
     /// nearly annihilate, e.g. a rotating field for a connection Laplacian).
-    pub fn with_candidate(pattern: &Pattern, values: &[f64], params: &AmgParams, candidate: &[f64]) -> Result<Self> {
+    pub fn with_candidate(
+        pattern: &Pattern,
+        values: &[f64],
+        params: &AmgParams,
+        candidate: &[f64],
+    ) -> Result<Self> {
         let t0 = Instant::now();
         if candidate.len() != pattern.n {
-            return Err(Error::solver("amg", "candidate length differs from the matrix size"));
+            return Err(Error::solver(
+                "amg",
+                "candidate length differs from the matrix size",
+            ));
         }
         let fingerprint = fingerprint(values);
-        let mut a = Csr::from_pattern(pattern, values)?;
+        if !all_finite(values) {
+            return Err(Error::solver("amg", "the matrix has non-finite entries"));
+        }
+        let mut a = LevelMatrix::Fine(Csr::from_pattern(pattern, values)?);
         let mut stats = AmgStats::default();
         stats.lap("copy_pattern", &mut t0.clone());
         let mut candidate = Cow::Borrowed(candidate);
         let mut levels = Vec::new();
         let mut eps = params.strength_threshold;
-        while a.n_rows() > params.coarse_size && levels.len() + 1 < params.max_levels {
-            stats.rows.push(a.n_rows());
-            stats.nonzeros.push(a.nnz());
-            match build_level(a, &candidate, eps, params, &mut stats)? {
+        while a.shape().0 > params.coarse_size && levels.len() + 1 < params.max_levels {
+            let (rows, nnz) = a.shape();
+            stats.rows.push(rows);
+            stats.nonzeros.push(nnz);
+            let built = match a {
+                LevelMatrix::Fine(m) => build_level(m, &candidate, eps, params, &mut stats)?,
+                LevelMatrix::Built(m) => build_level(m, &candidate, eps, params, &mut stats)?,
+            };
+            match built {
                 Coarsened::Built(level, coarse, coarse_candidate) => {
                     levels.push(level);
-                    (a, candidate) = (coarse, Cow::Owned(coarse_candidate));
+                    (a, candidate) = (LevelMatrix::Built(coarse), Cow::Owned(coarse_candidate));
                     eps *= STRENGTH_DECAY;
                 }
                 Coarsened::Stalled(same) => {
                     (stats.rows.pop(), stats.nonzeros.pop());
-                    a = same;
+                    a = LevelMatrix::Built(same);
                     break;
                 }
             }
         }
-        stats.rows.push(a.n_rows());
-        stats.nonzeros.push(a.nnz());
+        let (rows, nnz) = a.shape();
+        stats.rows.push(rows);
+        stats.nonzeros.push(nnz);
         let mut clock = Instant::now();
-        let (coarse, kind) = CoarseSolver::new(a, levels.len())?;
+        let (coarse, kind) = match a {
+            LevelMatrix::Fine(m) => CoarseSolver::new(m, levels.len())?,
+            LevelMatrix::Built(m) => CoarseSolver::new(m, levels.len())?,
+        };
         stats.lap("coarse_solver", &mut clock);
         stats.coarse_solver = kind.to_string();
-        stats.operator_complexity = stats.nonzeros.iter().sum::<usize>() as f64 / stats.nonzeros[0].max(1) as f64;
+        stats.operator_complexity =
+            stats.nonzeros.iter().sum::<usize>() as f64 / stats.nonzeros[0].max(1) as f64;
         let sweeps = params.smoothing_sweeps.max(1);
         let work = levels.iter().map(|l| Work::new(l, sweeps)).collect();
         stats.setup_seconds = t0.elapsed().as_secs_f64();
         let state = CycleState { coarse, work };
-        Ok(Amg { levels, state, sweeps, pattern_id: pattern.id, fingerprint, stats })
+        Ok(Amg {
+            levels,
+            state,
+            sweeps,
+            pattern_id: pattern.id,
+            fingerprint,
+            stats,
+        })
     }
 
     pub fn stats(&self) -> &AmgStats {
@@ -960,11 +1313,26 @@ impl Amg {
     /// Solves A x = b by CG preconditioned with this hierarchy, from the given x. On the
     /// hierarchy's own pattern, CG multiplies with its 32-bit copy of the structure (same
     /// arithmetic, less memory traffic).
-    pub fn solve(&mut self, pcg: &Pcg, pattern: &Pattern, values: &[f64], b: &[f64], x: &mut [f64]) -> PcgReport {
-        let mut cycle = Cycle { levels: &self.levels, state: &mut self.state, sweeps: self.sweeps };
+    pub fn solve(
+        &mut self,
+        pcg: &Pcg,
+        pattern: &Pattern,
+        values: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        let mut cycle = Cycle {
+            levels: &self.levels,
+            state: &mut self.state,
+            sweeps: self.sweeps,
+        };
         match self.levels.first() {
             Some(l) if self.pattern_id == pattern.id && l.a.cols.len() == values.len() => {
-                let a = FineMatrix { ptr: &l.a.ptr, cols: &l.a.cols, values };
+                let a = FineMatrix {
+                    ptr: &l.a.ptr,
+                    cols: &l.a.cols,
+                    values,
+                };
                 pcg.solve_with(&a, b, x, &mut cycle)
             }
             _ => pcg.solve_with(&PatternMatrix { pattern, values }, b, x, &mut cycle),
@@ -983,7 +1351,11 @@ impl RowOperator for FineMatrix<'_> {
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
-        self.cols[r.clone()].iter().zip(&self.values[r]).map(|(&j, v)| v * x[j as usize]).sum()
+        self.cols[r.clone()]
+            .iter()
+            .zip(&self.values[r])
+            .map(|(&j, v)| v * x[j as usize])
+            .sum()
     }
 }
 
@@ -1039,21 +1411,84 @@ impl Work {
     fn new(level: &Level, sweeps: usize) -> Self {
         let (n, nc) = (level.a.n_rows(), level.r.n_rows());
         let xb = if sweeps > 1 { vec![0.0; n] } else { Vec::new() };
-        Work { residual: vec![0.0; n], xa: vec![0.0; n], xb, coarse_b: vec![0.0; nc], coarse_x: vec![0.0; nc] }
+        Work {
+            residual: vec![0.0; n],
+            xa: vec![0.0; n],
+            xb,
+            coarse_b: vec![0.0; nc],
+            coarse_x: vec![0.0; nc],
+        }
     }
 }
 
 impl Preconditioner for Amg {
     /// z = M^-1 r: one symmetric V-cycle from zero.
     fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        Cycle { levels: &self.levels, state: &mut self.state, sweeps: self.sweeps }.apply(r, z);
+        Cycle {
+            levels: &self.levels,
+            state: &mut self.state,
+            sweeps: self.sweeps,
+        }
+        .apply(r, z);
     }
 }
 
 /// A 64-bit fingerprint of the value bits, hashed in fixed chunks (deterministic).
 fn fingerprint(values: &[f64]) -> u64 {
     const K: u64 = 0x9E37_79B9_7F4A_7C15;
-    let chunk_hash = |c: &[f64]| c.iter().fold(0u64, |h, v| (h.rotate_left(5) ^ v.to_bits()).wrapping_mul(K));
+    let chunk_hash = |c: &[f64]| {
+        c.iter().fold(0u64, |h, v| {
+            (h.rotate_left(5) ^ v.to_bits()).wrapping_mul(K)
+        })
+    };
     let partial: Vec<u64> = values.par_chunks(CHUNK).map(chunk_hash).collect();
-    partial.iter().fold(values.len() as u64, |h, &p| (h.rotate_left(5) ^ p).wrapping_mul(K))
+    partial.iter().fold(values.len() as u64, |h, &p| {
+        (h.rotate_left(5) ^ p).wrapping_mul(K)
+    })
+}
+
+/// Whether every value is finite.
+fn all_finite(values: &[f64]) -> bool {
+    values
+        .par_chunks(CHUNK)
+        .all(|c| c.iter().all(|v| v.is_finite()))
+}
+
+impl Amg {
+    #[doc(hidden)]
+    pub fn debug_profile(&mut self) {
+        for (li, l0) in self.levels.iter().enumerate() {
+            let n = l0.a.n_rows();
+            let nc = l0.r.n_rows();
+            let b: Vec<f64> = (0..n).map(start_value).collect();
+            let mut x = vec![0.0; n];
+            let mut y = vec![0.0; n];
+            let mut c = vec![0.0; nc];
+            let time = |name: &str, f: &mut dyn FnMut()| {
+                f();
+                let t = Instant::now();
+                for _ in 0..10 {
+                    f();
+                }
+                eprintln!(
+                    "  L{li} {name}: {:.3} ms",
+                    t.elapsed().as_secs_f64() * 100.0
+                );
+            };
+            time("residual_after_start", &mut || {
+                residual_after_start(&l0.a, &l0.smoother, &b, &mut y)
+            });
+            time("restrict", &mut || l0.r.spmv(&y, &mut c));
+            time("start_plus_correction", &mut || {
+                start_plus_correction(&l0.p, &l0.smoother, &b, &c, &mut x)
+            });
+            time("sweep", &mut || {
+                jacobi_sweep(&l0.a, &l0.smoother, &b, &x, &mut y)
+            });
+            time("residual", &mut || residual(&l0.a, &b, &x, &mut y));
+            if li > 1 {
+                break;
+            }
+        }
+    }
 }

@@ -9,7 +9,9 @@ use crate::error::{Error, Result};
 use crate::sparse::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
@@ -43,9 +45,20 @@ impl SparseCholesky {
     /// Factorizes the symmetric positive definite matrix `values` on `pattern` (only the
     /// upper triangle is read).
     pub fn factorize(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
-        let a = SymbolicSparseColMatRef::new_checked(pattern.n, pattern.n, &pattern.col_ptr, None, &pattern.row_idx);
-        if self.symbolic.as_ref().is_none_or(|(id, _)| *id != pattern.id) {
-            let fail = |e| Error::solver("cholesky", format!("symbolic factorization failed: {e:?}"));
+        let a = SymbolicSparseColMatRef::new_checked(
+            pattern.n,
+            pattern.n,
+            &pattern.col_ptr,
+            None,
+            &pattern.row_idx,
+        );
+        if self
+            .symbolic
+            .as_ref()
+            .is_none_or(|(id, _)| *id != pattern.id)
+        {
+            let fail =
+                |e| Error::solver("cholesky", format!("symbolic factorization failed: {e:?}"));
             let symbolic = match self.coordinates.as_ref().filter(|c| c.0.len() == pattern.n) {
                 Some((coords, class)) => {
                     let fwd = nested_dissection(coords, class);
@@ -54,11 +67,21 @@ impl SparseCholesky {
                         inv[old] = new;
                     }
                     let perm = PermRef::new_checked(&fwd, &inv, pattern.n);
-                    factorize_symbolic_cholesky(a, Side::Upper, SymmetricOrdering::Custom(perm), Default::default())
-                        .map_err(fail)?
+                    factorize_symbolic_cholesky(
+                        a,
+                        Side::Upper,
+                        SymmetricOrdering::Custom(perm),
+                        Default::default(),
+                    )
+                    .map_err(fail)?
                 }
-                None => factorize_symbolic_cholesky(a, Side::Upper, SymmetricOrdering::Amd, Default::default())
-                    .map_err(fail)?,
+                None => factorize_symbolic_cholesky(
+                    a,
+                    Side::Upper,
+                    SymmetricOrdering::Amd,
+                    Default::default(),
+                )
+                .map_err(fail)?,
             };
             self.symbolic = Some((pattern.id, symbolic));
             self.symbolic_factorizations += 1;
@@ -66,8 +89,10 @@ impl SparseCholesky {
         let (_, symbolic) = self.symbolic.as_ref().expect("set above");
         self.numeric.resize(symbolic.len_val(), 0.0);
         let par = Par::Seq;
-        let mut mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
-            .map_err(|_| Error::solver("cholesky", "out of memory for the numeric factorization"))?;
+        let mut mem = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|_| Error::solver("cholesky", "out of memory for the numeric factorization"))?;
         let mat = SparseColMatRef::new(a, values);
         self.factored = false;
         symbolic

@@ -24,7 +24,11 @@ pub struct FrozenIteration {
 
 impl FrozenIteration {
     pub fn new(refreeze: Refreeze) -> Self {
-        FrozenIteration { refreeze, rel_tol: 1e-6, converged: false }
+        FrozenIteration {
+            refreeze,
+            rel_tol: 1e-6,
+            converged: false,
+        }
     }
 }
 
@@ -50,8 +54,13 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem.problem.as_mut().ok_or_else(|| Error::solver("frozen", "problem missing"))?;
-        let x = state.take_param().unwrap_or_else(|| p.model.vars.values.clone());
+        let p = problem
+            .problem
+            .as_mut()
+            .ok_or_else(|| Error::solver("frozen", "problem missing"))?;
+        let x = state
+            .take_param()
+            .unwrap_or_else(|| p.model.vars.values.clone());
         (self.refreeze)(&mut p.model, &x);
         let (e, kv) = energy_kv(&p.model, &x);
         Ok((state.param(x).cost(e), Some(kv)))
@@ -62,8 +71,13 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem.problem.as_mut().ok_or_else(|| Error::solver("frozen", "problem missing"))?;
-        let x = state.take_param().ok_or_else(|| Error::solver("frozen", "no parameters"))?;
+        let p = problem
+            .problem
+            .as_mut()
+            .ok_or_else(|| Error::solver("frozen", "problem missing"))?;
+        let x = state
+            .take_param()
+            .ok_or_else(|| Error::solver("frozen", "no parameters"))?;
         let e_old = state.get_cost();
         (self.refreeze)(&mut p.model, &x);
         p.model.vars.values.clone_from(&x);

@@ -42,8 +42,12 @@ pub struct GreedyParams {
     pub w_beta: f64,
     /// Node updates allowed in the local Gauss-Seidel after one activation.
     pub local_max_updates: usize,
-    /// A local update smaller than this (radians) does not propagate further.
+    /// A local update smaller than this (radians) does not propagate further...
     pub local_tol: f64,
+    /// ... after activations costing at least `fine_update_cost`; cheaper ones use
+    /// `coarse_local_tol`.
+    pub coarse_local_tol: f64,
+    pub fine_update_cost: f64,
     /// A global solve of the activated system runs once the activation costs summed since
     /// the last one exceed this (the released code's rule, with budget 1)...
     pub global_cost_budget: f64,
@@ -69,11 +73,16 @@ impl Default for GreedyParams {
             w_strokes: W_STROKES_ANGLE,
             w_beta: W_BETA,
             local_max_updates: 1024,
-            local_tol: 1e-3,
+            local_tol: 1e-4,
+            coarse_local_tol: 1e-3,
+            fine_update_cost: 1e-3,
             global_cost_budget: 1.0,
             global_solve_fraction: 1.0,
             batch: 1,
-            intermediate: LinearMethod::Pcg { tol: 1e-3, max_iters: 2000 },
+            intermediate: LinearMethod::Pcg {
+                tol: 1e-3,
+                max_iters: 2000,
+            },
             final_solve: LinearMethod::Cholesky,
             polish_rounds: 8,
             dipole_radius: 24,
@@ -150,12 +159,21 @@ impl State<'_> {
         if det.abs() < 1e-300 {
             return None;
         }
-        Some(Cross { alpha: (b1 * a22 - a12 * b2) / det, beta: (a11 * b2 - a12 * b1) / det })
+        Some(Cross {
+            alpha: (b1 * a22 - a12 * b2) / det,
+            beta: (a11 * b2 - a12 * b1) / det,
+        })
     }
 
     /// Gauss-Seidel from `seeds` outward along activated edges while updates exceed `tol`.
     /// Returns (updates done, whether the cap was hit, nodes changed).
-    fn local_update(&mut self, seeds: &[u32], cap: usize, tol: f64, changed: &mut Vec<u32>) -> (usize, bool) {
+    fn local_update(
+        &mut self,
+        seeds: &[u32],
+        cap: usize,
+        tol: f64,
+        changed: &mut Vec<u32>,
+    ) -> (usize, bool) {
         let mut queue: VecDeque<u32> = VecDeque::new();
         for &s in seeds {
             if !self.queued[s as usize] {
@@ -173,9 +191,13 @@ impl State<'_> {
                 return (updates, true);
             }
             updates += 1;
-            let Some(new) = self.local_optimum(k as usize) else { continue };
+            let Some(new) = self.local_optimum(k as usize) else {
+                continue;
+            };
             let old = self.crosses[k as usize];
-            let delta = (new.alpha - old.alpha).abs().max((new.beta - old.beta).abs());
+            let delta = (new.alpha - old.alpha)
+                .abs()
+                .max((new.beta - old.beta).abs());
             self.crosses[k as usize] = new;
             if delta <= tol {
                 continue;
@@ -207,31 +229,65 @@ struct AngleSystem {
 }
 
 impl AngleSystem {
-    fn new(graph: &PixelGraph, constraints: &[StrokeConstraint], params: &GreedyParams, p: &[i32], active: &[bool]) -> Self {
+    fn new(
+        graph: &PixelGraph,
+        constraints: &[StrokeConstraint],
+        params: &GreedyParams,
+        p: &[i32],
+        active: &[bool],
+    ) -> Self {
         let mut vars = Variables::new(graph.n_nodes());
         let alpha = vars.add_block("alpha", 1);
         let beta = vars.add_block("beta", 1);
         let mut model = Model::new(vars);
-        let smooth = model.add_term(1.0, CrossSmooth::with_activation(graph, alpha, beta, p, active));
-        model.add_term(params.w_strokes, AngleStrokes::new(alpha, beta, constraints));
+        let smooth = model.add_term(
+            1.0,
+            CrossSmooth::with_activation(graph, alpha, beta, p, active),
+        );
+        model.add_term(
+            params.w_strokes,
+            AngleStrokes::new(alpha, beta, constraints),
+        );
         model.add_term(params.w_beta, SquaredNorm::new("beta", beta));
         let assembler = Assembler::new(&model);
         let mut solver = LinearSolver::new(params.final_solve);
-        let (coords, class) = crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+        let (coords, class) =
+            crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
         solver.cholesky.set_coordinates(coords, class);
-        AngleSystem { model, assembler, solver, smooth, alpha, beta }
+        AngleSystem {
+            model,
+            assembler,
+            solver,
+            smooth,
+            alpha,
+            beta,
+        }
     }
 
     /// Minimizes E_angle for the given activation state, starting from `crosses`.
-    fn solve(&mut self, graph: &PixelGraph, p: &[i32], active: &[bool], method: LinearMethod, crosses: &mut [Cross]) -> Result<()> {
-        self.model.replace_term(self.smooth, CrossSmooth::with_activation(graph, self.alpha, self.beta, p, active));
+    fn solve(
+        &mut self,
+        graph: &PixelGraph,
+        p: &[i32],
+        active: &[bool],
+        method: LinearMethod,
+        crosses: &mut [Cross],
+    ) -> Result<()> {
+        self.model.replace_term(
+            self.smooth,
+            CrossSmooth::with_activation(graph, self.alpha, self.beta, p, active),
+        );
         for (k, c) in crosses.iter().enumerate() {
             self.model.vars.values[self.alpha.index(k as u32, 0) as usize] = c.alpha;
             self.model.vars.values[self.beta.index(k as u32, 0) as usize] = c.beta;
         }
         self.solver.method = method;
-        self.solver.minimize_linear(&mut self.model, &mut self.assembler)?;
-        let (av, bv) = (self.model.vars.block_values(self.alpha), self.model.vars.block_values(self.beta));
+        self.solver
+            .minimize_linear(&mut self.model, &mut self.assembler)?;
+        let (av, bv) = (
+            self.model.vars.block_values(self.alpha),
+            self.model.vars.block_values(self.beta),
+        );
         for (c, (&alpha, &beta)) in crosses.iter_mut().zip(av.iter().zip(bv)) {
             *c = Cross { alpha, beta };
         }
@@ -325,16 +381,41 @@ fn cancel_dipoles(
                 }
             }
         }
-        let Some((_, from, to)) = best else { break };
-        report.dipoles_tried += 1;
-        let s = cell_sum(graph, p, from).unwrap_or(0).signum();
-        let Some(path) = cell_path(graph, from, to, params.dipole_radius * 4) else {
-            rejected.push((from, to));
-            continue;
+        // Otherwise the singularity closest to the mask border, pushed out through it.
+        let (from, flips) = match best {
+            Some((_, from, to)) => {
+                let s = cell_sum(graph, p, from).unwrap_or(0).signum();
+                let Some(path) = cell_path(graph, from, to, params.dipole_radius * 4) else {
+                    rejected.push((from, to));
+                    continue;
+                };
+                (from, path_flips(graph, &path, s))
+            }
+            None => {
+                let lone = cells
+                    .iter()
+                    .filter(|(i, _)| !rejected.contains(&(*i, NONE)))
+                    .filter_map(|&(i, s)| {
+                        path_to_border(graph, i, params.dipole_radius).map(|f| (f, i, s))
+                    })
+                    .min_by_key(|(f, i, _)| (f.0.len(), *i));
+                let Some(((path, edge, last_delta), i, s)) = lone else {
+                    break;
+                };
+                let mut flips = path_flips(graph, &path, s.signum());
+                flips.push((edge, last_delta * s.signum()));
+                (i, flips)
+            }
         };
+        let to = if best.is_some() {
+            best.map(|b| b.2).unwrap_or(NONE)
+        } else {
+            NONE
+        };
+        report.dipoles_tried += 1;
         let saved_p = p.clone();
         let saved_x = crosses.clone();
-        for (edge, delta) in path_flips(graph, &path, s) {
+        for (edge, delta) in flips {
             p[edge as usize] += delta;
         }
         system.solve(graph, p, all, params.final_solve, crosses)?;
@@ -356,6 +437,53 @@ fn cancel_dipoles(
         system.solve(graph, p, all, params.final_solve, crosses)?;
     }
     Ok(())
+}
+
+/// Shortest path of complete cells from `from` to a cell with an edge on the mask border
+/// (an edge whose cell on the other side is incomplete), within `radius` cells. Returns
+/// the path, that border edge, and the change of its p (per unit of the loop sum's sign)
+/// that removes the loop sum from the last cell.
+fn path_to_border(graph: &PixelGraph, from: u32, radius: usize) -> Option<(Vec<u32>, u32, i32)> {
+    let nb = graph.neighbours();
+    let mut prev = std::collections::HashMap::new();
+    let mut queue = VecDeque::from([(from, 0usize)]);
+    prev.insert(from, from);
+    while let Some((c, depth)) = queue.pop_front() {
+        // The cell's sides: [bottom, right, top, left] and the lower-left node of the cell
+        // beyond each: below, right, above, left.
+        let edges = cell_edges(graph, c)?;
+        let beyond = [
+            nb[c as usize][3],
+            nb[c as usize][0],
+            nb[c as usize][1],
+            nb[c as usize][2],
+        ];
+        // Loop-sum signs of the sides: + bottom, + right, - top, - left.
+        let delta = [-1, -1, 1, 1];
+        for k in 0..4 {
+            let open = beyond[k] == NONE || cell_edges(graph, beyond[k]).is_none();
+            if open {
+                let mut path = vec![c];
+                let mut x = c;
+                while x != from {
+                    x = prev[&x];
+                    path.push(x);
+                }
+                path.reverse();
+                return Some((path, edges[k], delta[k]));
+            }
+        }
+        if depth >= radius {
+            continue;
+        }
+        for &m in &nb[c as usize] {
+            if m != NONE && !prev.contains_key(&m) && cell_edges(graph, m).is_some() {
+                prev.insert(m, c);
+                queue.push_back((m, depth + 1));
+            }
+        }
+    }
+    None
 }
 
 /// Shortest path of complete cells (by lower-left node) from `from` to `to`, breadth
@@ -414,10 +542,18 @@ fn path_flips(graph: &PixelGraph, path: &[u32], s: i32) -> Vec<(u32, i32)> {
 
 /// Solves Eq. 5 on `graph`, writing the fixed transitions onto its edges. Every connected
 /// component must hold at least one constraint.
-pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &GreedyParams) -> Result<(Vec<Cross>, GreedyReport)> {
+pub fn solve(
+    graph: &mut PixelGraph,
+    constraints: &[StrokeConstraint],
+    params: &GreedyParams,
+) -> Result<(Vec<Cross>, GreedyReport)> {
     let t0 = Instant::now();
     let n = graph.n_nodes();
-    let mut report = GreedyReport { nodes: n, edges: graph.n_edges(), ..Default::default() };
+    let mut report = GreedyReport {
+        nodes: n,
+        edges: graph.n_edges(),
+        ..Default::default()
+    };
     if constraints.is_empty() {
         return Err(Error::solver("harmonic", "no stroke constraint"));
     }
@@ -451,7 +587,13 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
         ));
     }
     let graph_ro: &PixelGraph = graph;
-    let crosses: Vec<Cross> = root.iter().map(|&r| Cross { alpha: constraints[r as usize].theta, beta: 0.0 }).collect();
+    let crosses: Vec<Cross> = root
+        .iter()
+        .map(|&r| Cross {
+            alpha: constraints[r as usize].theta,
+            beta: 0.0,
+        })
+        .collect();
     let mut state = State {
         graph: graph_ro,
         crosses,
@@ -468,7 +610,9 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
             report.forest_edges += 1;
         }
     }
-    report.seconds.insert("forest".into(), t0.elapsed().as_secs_f64());
+    report
+        .seconds
+        .insert("forest".into(), t0.elapsed().as_secs_f64());
     // 2. Greedy activation.
     let t = Instant::now();
     let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
@@ -481,6 +625,7 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
     let step = ((undetermined as f64 * params.global_solve_fraction).ceil() as usize).max(1);
     let mut next_global = step;
     let mut cost_since_global = 0.0;
+    let mut cost_of_batch = 0.0;
     let mut system = AngleSystem::new(graph_ro, constraints, params, &state.p, &state.active);
     let mut changed = Vec::new();
     let mut batch: Vec<u32> = Vec::with_capacity(params.batch.max(1));
@@ -502,14 +647,26 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
         state.p[e as usize] = p;
         report.greedy_activations += 1;
         cost_since_global += cost;
+        cost_of_batch += cost;
         batch.push(e);
         if batch.len() < params.batch.max(1) && !heap.is_empty() {
             continue;
         }
-        let seeds: Vec<u32> = batch.iter().flat_map(|&b| graph_ro.edges()[b as usize]).collect();
+        let seeds: Vec<u32> = batch
+            .iter()
+            .flat_map(|&b| graph_ro.edges()[b as usize])
+            .collect();
         batch.clear();
         changed.clear();
-        let (updates, capped) = state.local_update(&seeds, params.local_max_updates, params.local_tol, &mut changed);
+        // Cheap activations barely move the solution: propagate them coarsely.
+        let tol = if cost_of_batch >= params.fine_update_cost {
+            params.local_tol
+        } else {
+            params.coarse_local_tol
+        };
+        cost_of_batch = 0.0;
+        let (updates, capped) =
+            state.local_update(&seeds, params.local_max_updates, tol, &mut changed);
         report.local_updates += updates;
         report.local_cap_hits += capped as usize;
         if report.greedy_activations >= next_global
@@ -518,7 +675,13 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
         {
             next_global = report.greedy_activations + step;
             cost_since_global = 0.0;
-            system.solve(graph_ro, &state.p, &state.active, params.intermediate, &mut state.crosses)?;
+            system.solve(
+                graph_ro,
+                &state.p,
+                &state.active,
+                params.intermediate,
+                &mut state.crosses,
+            )?;
             report.global_solves += 1;
             changed.clear();
             changed.extend(0..n as u32);
@@ -532,7 +695,9 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
             }
         }
     }
-    report.seconds.insert("greedy".into(), t.elapsed().as_secs_f64());
+    report
+        .seconds
+        .insert("greedy".into(), t.elapsed().as_secs_f64());
     let mut crosses = std::mem::take(&mut state.crosses);
     let p = std::mem::take(&mut state.p);
     drop(state);
@@ -543,13 +708,25 @@ pub fn solve(graph: &mut PixelGraph, constraints: &[StrokeConstraint], params: &
     system.solve(graph, &p, &all, params.final_solve, &mut crosses)?;
     report.polish_switches += polish(graph, &mut system, &mut p, &all, params, &mut crosses)?;
     if params.dipole_radius > 0 {
-        cancel_dipoles(graph, &mut system, &mut p, &all, params, &mut crosses, &mut report)?;
+        cancel_dipoles(
+            graph,
+            &mut system,
+            &mut p,
+            &all,
+            params,
+            &mut crosses,
+            &mut report,
+        )?;
     }
     for (e, &pe) in p.iter().enumerate() {
         graph.set_transition(e as u32, Transition { p: pe, fixed: true });
     }
-    report.seconds.insert("final".into(), t.elapsed().as_secs_f64());
+    report
+        .seconds
+        .insert("final".into(), t.elapsed().as_secs_f64());
     report.energy = system.model.energies();
-    report.seconds.insert("total".into(), t0.elapsed().as_secs_f64());
+    report
+        .seconds
+        .insert("total".into(), t0.elapsed().as_secs_f64());
     Ok((crosses, report))
 }

@@ -106,9 +106,15 @@ pub struct BinaryMrf {
 impl BinaryMrf {
     /// `n_nodes` nodes with zero unary costs and no edge.
     pub fn new(n_nodes: usize) -> Self {
-        let mut mrf = BinaryMrf { unary: vec![[0.0; 2]; n_nodes], ..Default::default() };
+        let mut mrf = BinaryMrf {
+            unary: vec![[0.0; 2]; n_nodes],
+            ..Default::default()
+        };
         if n_nodes > u32::MAX as usize {
-            mrf.record(format!("labeling: {n_nodes} nodes exceed the supported {}", u32::MAX));
+            mrf.record(format!(
+                "labeling: {n_nodes} nodes exceed the supported {}",
+                u32::MAX
+            ));
         }
         mrf
     }
@@ -126,9 +132,14 @@ impl BinaryMrf {
     /// Sets theta_node = costs.
     pub fn set_unary(&mut self, node: usize, costs: Unary) {
         if node >= self.n_nodes() {
-            self.record(format!("labeling: unary on node {node} of {}", self.n_nodes()));
+            self.record(format!(
+                "labeling: unary on node {node} of {}",
+                self.n_nodes()
+            ));
         } else if !costs.iter().all(|c| c.is_finite()) {
-            self.record(format!("labeling: non-finite unary cost {costs:?} on node {node}"));
+            self.record(format!(
+                "labeling: non-finite unary cost {costs:?} on node {node}"
+            ));
         } else {
             self.unary[node] = costs;
         }
@@ -138,13 +149,17 @@ impl BinaryMrf {
     pub fn add_edge(&mut self, i: usize, j: usize, costs: Pairwise) {
         let n = self.n_nodes();
         if i >= n || j >= n {
-            self.record(format!("labeling: edge ({i}, {j}) out of range for {n} nodes"));
+            self.record(format!(
+                "labeling: edge ({i}, {j}) out of range for {n} nodes"
+            ));
         } else if i == j {
             self.record(format!("labeling: self-loop on node {i}"));
         } else if self.n_edges() >= u32::MAX as usize {
             self.record(format!("labeling: more than {} edges", u32::MAX));
         } else if !costs.iter().flatten().all(|c| c.is_finite()) {
-            self.record(format!("labeling: non-finite pairwise cost {costs:?} on edge ({i}, {j})"));
+            self.record(format!(
+                "labeling: non-finite pairwise cost {costs:?} on edge ({i}, {j})"
+            ));
         } else if i < j {
             self.push_edge(i, j, costs);
         } else {
@@ -157,9 +172,17 @@ impl BinaryMrf {
         if labels.len() != self.n_nodes() || labels.iter().any(|&l| l > 1) {
             return f64::NAN;
         }
-        let unary: f64 = self.unary.iter().zip(labels).map(|(u, &l)| u[l as usize]).sum();
+        let unary: f64 = self
+            .unary
+            .iter()
+            .zip(labels)
+            .map(|(u, &l)| u[l as usize])
+            .sum();
         let pairwise: f64 = (0..self.n_edges())
-            .map(|e| self.cost[e][labels[self.lo[e] as usize] as usize][labels[self.hi[e] as usize] as usize])
+            .map(|e| {
+                self.cost[e][labels[self.lo[e] as usize] as usize]
+                    [labels[self.hi[e] as usize] as usize]
+            })
             .sum();
         unary + pairwise
     }
@@ -201,7 +224,10 @@ pub struct TrwsParams {
 
 impl Default for TrwsParams {
     fn default() -> Self {
-        TrwsParams { max_iters: DEFAULT_MAX_ITERS, tol: DEFAULT_TOL }
+        TrwsParams {
+            max_iters: DEFAULT_MAX_ITERS,
+            tol: DEFAULT_TOL,
+        }
     }
 }
 
@@ -222,7 +248,14 @@ pub fn trws(mrf: &BinaryMrf, params: &TrwsParams) -> Result<(Vec<u8>, TrwsReport
     mrf.validate()?;
     check_params(params)?;
     if mrf.n_nodes() == 0 {
-        return Ok((Vec::new(), TrwsReport { iterations: 0, energy: 0.0, lower_bound: 0.0 }));
+        return Ok((
+            Vec::new(),
+            TrwsReport {
+                iterations: 0,
+                energy: 0.0,
+                lower_bound: 0.0,
+            },
+        ));
     }
     let cost_scale = cost_scale(mrf)?;
     let mut solver = Trws::new(mrf);
@@ -242,7 +275,11 @@ pub fn trws(mrf: &BinaryMrf, params: &TrwsParams) -> Result<(Vec<u8>, TrwsReport
     }
     solver.polish(&mut best.labels);
     best.energy = mrf.energy(&best.labels);
-    let report = TrwsReport { iterations, energy: best.energy, lower_bound: best.bound };
+    let report = TrwsReport {
+        iterations,
+        energy: best.energy,
+        lower_bound: best.bound,
+    };
     Ok((best.labels, report))
 }
 
@@ -262,10 +299,17 @@ fn check_params(params: &TrwsParams) -> Result<()> {
 /// Largest |cost| of the field, the scale of the messages; errors when the costs are so
 /// large that energies and messages (bounded by the sum of all |costs|) would overflow.
 fn cost_scale(mrf: &BinaryMrf) -> Result<f64> {
-    let costs = || mrf.unary.iter().flatten().chain(mrf.cost.iter().flatten().flatten());
+    let costs = || {
+        mrf.unary
+            .iter()
+            .flatten()
+            .chain(mrf.cost.iter().flatten().flatten())
+    };
     let total: f64 = costs().map(|c| c.abs()).sum();
     if !total.is_finite() {
-        return Err(Error::input("labeling: costs too large, their sum overflows"));
+        return Err(Error::input(
+            "labeling: costs too large, their sum overflows",
+        ));
     }
     Ok(costs().fold(0.0, |m, c| m.max(c.abs())))
 }
@@ -281,7 +325,12 @@ struct Stopping {
 
 impl Stopping {
     fn new(tol: f64, cost_scale: f64) -> Self {
-        Stopping { tol, cost_scale, prev_bound: f64::NEG_INFINITY, stalled: 0 }
+        Stopping {
+            tol,
+            cost_scale,
+            prev_bound: f64::NEG_INFINITY,
+            stalled: 0,
+        }
     }
 
     /// Whether to stop after an iteration that ended with `bound`, changed no message by
@@ -291,9 +340,14 @@ impl Stopping {
         if best.energy - best.bound <= self.tol * gap_scale {
             return true;
         }
-        let bound_stalled = self.prev_bound.is_finite() && bound - self.prev_bound <= self.tol * bound.abs();
+        let bound_stalled =
+            self.prev_bound.is_finite() && bound - self.prev_bound <= self.tol * bound.abs();
         self.prev_bound = bound;
-        self.stalled = if bound_stalled && !improved { self.stalled + 1 } else { 0 };
+        self.stalled = if bound_stalled && !improved {
+            self.stalled + 1
+        } else {
+            0
+        };
         let fixed_point = change <= self.tol * self.cost_scale;
         bound_stalled && (fixed_point || self.stalled >= STALL_PATIENCE)
     }
@@ -308,7 +362,11 @@ struct Best {
 
 impl Best {
     fn new() -> Self {
-        Best { labels: Vec::new(), energy: f64::INFINITY, bound: f64::NEG_INFINITY }
+        Best {
+            labels: Vec::new(),
+            energy: f64::INFINITY,
+            bound: f64::NEG_INFINITY,
+        }
     }
 
     /// Keeps the labels decoded by a pass if better; returns whether they were.
@@ -357,7 +415,10 @@ impl Csr {
         let mut next = start.clone();
         let mut slots = vec![Slot::default(); owner.len()];
         for (e, (&s, &t)) in owner.iter().zip(other).enumerate() {
-            slots[next[s as usize] as usize] = Slot { edge: e as u32, other: t };
+            slots[next[s as usize] as usize] = Slot {
+                edge: e as u32,
+                other: t,
+            };
             next[s as usize] += 1;
         }
         Csr { start, slots }
@@ -395,14 +456,28 @@ impl<'a> Trws<'a> {
         let n = mrf.n_nodes();
         let earlier = Csr::group(n, &mrf.hi, &mrf.lo);
         let later = Csr::group(n, &mrf.lo, &mrf.hi);
-        let gamma = (0..n).map(|s| 1.0 / chains_through(&earlier, &later, s) as f64).collect();
+        let gamma = (0..n)
+            .map(|s| 1.0 / chains_through(&earlier, &later, s) as f64)
+            .collect();
         let m = mrf.n_edges();
-        Trws { mrf, earlier, later, gamma, to_hi: vec![0.0; m], to_lo: vec![0.0; m], labels: vec![0; n] }
+        Trws {
+            mrf,
+            earlier,
+            later,
+            gamma,
+            to_hi: vec![0.0; m],
+            to_lo: vec![0.0; m],
+            labels: vec![0; n],
+        }
     }
 
     /// Increasing order: decode, send messages to later nodes.
     fn forward_pass(&mut self) -> PassResult {
-        let mut pass = PassResult { bound: 0.0, energy: 0.0, max_change: 0.0 };
+        let mut pass = PassResult {
+            bound: 0.0,
+            energy: 0.0,
+            max_change: 0.0,
+        };
         for s in 0..self.mrf.n_nodes() {
             // local: unary + pairwise to the earlier nodes, labelled in this pass.
             let mut local = self.mrf.unary[s];
@@ -410,9 +485,17 @@ impl<'a> Trws<'a> {
             for slot in self.earlier.of(s) {
                 let e = slot.edge as usize;
                 from_earlier += self.to_hi[e];
-                add(&mut local, self.mrf.cost[e][self.labels[slot.other as usize] as usize]);
+                add(
+                    &mut local,
+                    self.mrf.cost[e][self.labels[slot.other as usize] as usize],
+                );
             }
-            let from_later: f64 = self.later.of(s).iter().map(|slot| self.to_lo[slot.edge as usize]).sum();
+            let from_later: f64 = self
+                .later
+                .of(s)
+                .iter()
+                .map(|slot| self.to_lo[slot.edge as usize])
+                .sum();
             let label = argmin([local[0], local[1] + from_later]);
             self.labels[s] = label;
             pass.energy += local[label as usize];
@@ -435,7 +518,11 @@ impl<'a> Trws<'a> {
 
     /// Decreasing order: decode, send messages to earlier nodes.
     fn backward_pass(&mut self) -> PassResult {
-        let mut pass = PassResult { bound: 0.0, energy: 0.0, max_change: 0.0 };
+        let mut pass = PassResult {
+            bound: 0.0,
+            energy: 0.0,
+            max_change: 0.0,
+        };
         for s in (0..self.mrf.n_nodes()).rev() {
             // local: unary + pairwise to the later nodes, labelled in this pass.
             let mut local = self.mrf.unary[s];
@@ -443,10 +530,17 @@ impl<'a> Trws<'a> {
             for slot in self.later.of(s) {
                 let e = slot.edge as usize;
                 from_later += self.to_lo[e];
-                add(&mut local, column(&self.mrf.cost[e], self.labels[slot.other as usize]));
+                add(
+                    &mut local,
+                    column(&self.mrf.cost[e], self.labels[slot.other as usize]),
+                );
             }
-            let from_earlier: f64 =
-                self.earlier.of(s).iter().map(|slot| self.to_hi[slot.edge as usize]).sum();
+            let from_earlier: f64 = self
+                .earlier
+                .of(s)
+                .iter()
+                .map(|slot| self.to_hi[slot.edge as usize])
+                .sum();
             let label = argmin([local[0], local[1] + from_earlier]);
             self.labels[s] = label;
             pass.energy += local[label as usize];
@@ -509,10 +603,19 @@ impl<'a> Trws<'a> {
     fn local_costs(&self, s: usize, labels: &[u8]) -> Unary {
         let mut c = self.mrf.unary[s];
         for slot in self.earlier.of(s) {
-            add(&mut c, self.mrf.cost[slot.edge as usize][labels[slot.other as usize] as usize]);
+            add(
+                &mut c,
+                self.mrf.cost[slot.edge as usize][labels[slot.other as usize] as usize],
+            );
         }
         for slot in self.later.of(s) {
-            add(&mut c, column(&self.mrf.cost[slot.edge as usize], labels[slot.other as usize]));
+            add(
+                &mut c,
+                column(
+                    &self.mrf.cost[slot.edge as usize],
+                    labels[slot.other as usize],
+                ),
+            );
         }
         c
     }
@@ -568,7 +671,10 @@ fn argmin(c: Unary) -> u8 {
 /// If the field has more than [`MAX_BRUTE_FORCE_NODES`] nodes.
 pub fn brute_force(mrf: &BinaryMrf) -> Vec<u8> {
     let n = mrf.n_nodes();
-    assert!(n <= MAX_BRUTE_FORCE_NODES, "brute_force: {n} nodes > {MAX_BRUTE_FORCE_NODES}");
+    assert!(
+        n <= MAX_BRUTE_FORCE_NODES,
+        "brute_force: {n} nodes > {MAX_BRUTE_FORCE_NODES}"
+    );
     let mut labels = vec![0u8; n];
     let mut best = (f64::INFINITY, labels.clone());
     for code in 0u32..(1u32 << n) {

@@ -107,7 +107,11 @@ impl LinearSolver {
             }
             LinearMethod::AmgPcg { tol, max_iters } => {
                 let t = Instant::now();
-                if !self.amg.as_ref().is_some_and(|a| a.is_built_for(pattern, values)) {
+                if !self
+                    .amg
+                    .as_ref()
+                    .is_some_and(|a| a.is_built_for(pattern, values))
+                {
                     self.amg = None; // free the old hierarchy before building the new one
                     self.amg = Some(Amg::new(pattern, values, &AmgParams::default())?);
                     self.amg_setups += 1;
@@ -131,7 +135,11 @@ impl LinearSolver {
 
     /// The previous step when its size matches (warm start), else zero.
     fn warm_start(&self, n: usize) -> Vec<f64> {
-        if self.last_step.len() == n { self.last_step.clone() } else { vec![0.0; n] }
+        if self.last_step.len() == n {
+            self.last_step.clone()
+        } else {
+            vec![0.0; n]
+        }
     }
 
     /// Minimizes a model with affine residuals in one step from its current values:

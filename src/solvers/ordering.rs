@@ -26,7 +26,11 @@ pub fn nested_dissection(coords: &[[f32; 2]], class: &[u32]) -> Vec<usize> {
 fn emit(ids: &[usize], coords: &[[f32; 2]], class: &[u32], out: &mut Vec<usize>) {
     let mut sorted = ids.to_vec();
     sorted.sort_by(|&a, &b| {
-        class[a].cmp(&class[b]).then(coords[a][1].total_cmp(&coords[b][1])).then(coords[a][0].total_cmp(&coords[b][0])).then(a.cmp(&b))
+        class[a]
+            .cmp(&class[b])
+            .then(coords[a][1].total_cmp(&coords[b][1]))
+            .then(coords[a][0].total_cmp(&coords[b][0]))
+            .then(a.cmp(&b))
     });
     out.extend_from_slice(&sorted);
 }
@@ -49,7 +53,9 @@ fn dissect(ids: &mut [usize], coords: &[[f32; 2]], class: &[u32], out: &mut Vec<
         return;
     }
     let mid = ids.len() / 2;
-    ids.select_nth_unstable_by(mid, |&a, &b| coords[a][axis].total_cmp(&coords[b][axis]).then(a.cmp(&b)));
+    ids.select_nth_unstable_by(mid, |&a, &b| {
+        coords[a][axis].total_cmp(&coords[b][axis]).then(a.cmp(&b))
+    });
     let m = coords[ids[mid]][axis];
     // Partition into < m, > m, == m (the separator line), keeping a deterministic order.
     let (mut left, mut right, mut sep) = (Vec::new(), Vec::new(), Vec::new());

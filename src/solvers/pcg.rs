@@ -47,14 +47,26 @@ pub struct Jacobi {
 
 impl Jacobi {
     pub fn new(pattern: &Pattern, values: &[f64]) -> Self {
-        let inv_diag = pattern.diag.iter().map(|&p| if values[p] > 0.0 { 1.0 / values[p] } else { 1.0 }).collect();
+        let inv_diag = pattern
+            .diag
+            .iter()
+            .map(|&p| {
+                if values[p] > 0.0 {
+                    1.0 / values[p]
+                } else {
+                    1.0
+                }
+            })
+            .collect();
         Jacobi { inv_diag }
     }
 }
 
 impl Preconditioner for Jacobi {
     fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        z.par_iter_mut().zip(r.par_iter().zip(&self.inv_diag)).for_each(|(zi, (ri, di))| *zi = ri * di);
+        z.par_iter_mut()
+            .zip(r.par_iter().zip(&self.inv_diag))
+            .for_each(|(zi, (ri, di))| *zi = ri * di);
     }
 }
 
@@ -77,7 +89,11 @@ impl RowOperator for PatternMatrix<'_> {
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let range = self.pattern.col_ptr[i]..self.pattern.col_ptr[i + 1];
         // The expression of Pattern::spmv, so both give the same bits.
-        self.pattern.row_idx[range.clone()].iter().zip(&self.values[range]).map(|(&r, v)| v * x[r]).sum()
+        self.pattern.row_idx[range.clone()]
+            .iter()
+            .zip(&self.values[range])
+            .map(|(&r, v)| v * x[r])
+            .sum()
     }
 }
 
@@ -103,15 +119,28 @@ impl Pcg {
     /// Solves A x = b from the given `x`, A given row by row, preconditioned by `m`. The
     /// product A p is fused with p.Ap, and the x, r updates with r.r, in the fixed chunks
     /// of [`crate::reduce`] (the same bits as separate passes).
-    pub fn solve_with<A: RowOperator>(&self, a: &A, b: &[f64], x: &mut [f64], m: &mut dyn Preconditioner) -> PcgReport {
+    pub fn solve_with<A: RowOperator>(
+        &self,
+        a: &A,
+        b: &[f64],
+        x: &mut [f64],
+        m: &mut dyn Preconditioner,
+    ) -> PcgReport {
         let n = b.len();
         let b_norm = dot(b, b).sqrt();
         if b_norm == 0.0 {
             x.iter_mut().for_each(|v| *v = 0.0);
-            return PcgReport { iterations: 0, relative_residual: 0.0, converged: true };
+            return PcgReport {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
         }
         let mut r = vec![0.0; n];
-        r.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, ri)| *ri = b[i] - a.row_dot(i, x));
+        r.par_iter_mut()
+            .enumerate()
+            .with_min_len(CHUNK)
+            .for_each(|(i, ri)| *ri = b[i] - a.row_dot(i, x));
         let mut z = vec![0.0; n];
         m.apply(&r, &mut z);
         let mut p = z.clone();
@@ -130,11 +159,17 @@ impl Pcg {
             let rz_new = dot(&r, &z);
             let beta = rz_new / rz;
             rz = rz_new;
-            p.par_iter_mut().zip(&z).for_each(|(pi, zi)| *pi = zi + beta * *pi);
+            p.par_iter_mut()
+                .zip(&z)
+                .for_each(|(pi, zi)| *pi = zi + beta * *pi);
             res = rr.sqrt() / b_norm;
             it += 1;
         }
-        PcgReport { iterations: it, relative_residual: res, converged: res <= self.tol }
+        PcgReport {
+            iterations: it,
+            relative_residual: res,
+            converged: res <= self.tol,
+        }
     }
 }
 

@@ -22,7 +22,10 @@ impl AngleStrokes {
             beta,
             nodes: constraints.iter().map(|c| c.node).collect(),
             theta: constraints.iter().map(|c| c.theta).collect(),
-            sqrt_w: constraints.iter().map(|c| c.weight.max(0.0).sqrt()).collect(),
+            sqrt_w: constraints
+                .iter()
+                .map(|c| c.weight.max(0.0).sqrt())
+                .collect(),
         }
     }
 }

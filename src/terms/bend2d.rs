@@ -26,9 +26,15 @@ pub enum Bend2dMode {
     /// Both factors are unknowns: grad_u v with u and v variables.
     Bilinear,
     /// The direction fields are frozen: grad_{u0} v + grad_{v0} u, linear in (u, v).
-    FrozenDirections { u0: Vec<[f64; 2]>, v0: Vec<[f64; 2]> },
+    FrozenDirections {
+        u0: Vec<[f64; 2]>,
+        v0: Vec<[f64; 2]>,
+    },
     /// The differentiated fields are frozen: (J v0) u + (J u0) v, linear in (u, v).
-    FrozenDerivatives { u0: Vec<[f64; 2]>, v0: Vec<[f64; 2]> },
+    FrozenDerivatives {
+        u0: Vec<[f64; 2]>,
+        v0: Vec<[f64; 2]>,
+    },
 }
 
 /// One quadrant stencil at a node: neighbours along the two lattice directions, the sign
@@ -97,12 +103,22 @@ impl Bend2d {
 
     /// The same stencils with another mode (cheap: the stencils are copied, not rebuilt).
     pub fn with_mode(&self, mode: Bend2dMode) -> Self {
-        Bend2d { mode, ..self.clone() }
+        Bend2d {
+            mode,
+            ..self.clone()
+        }
     }
 
     /// (Jacobian of f) times d: the derivative of field f along d, from the node value and
     /// the two neighbour values already in the node's chart.
-    fn along<D: Scalar>(&self, q: &Quadrant, f0: [D; 2], f1: [D; 2], f2: [D; 2], d: [D; 2]) -> [D; 2] {
+    fn along<D: Scalar>(
+        &self,
+        q: &Quadrant,
+        f0: [D; 2],
+        f1: [D; 2],
+        f2: [D; 2],
+        d: [D; 2],
+    ) -> [D; 2] {
         let g = self.grad;
         let mut out = [D::from(0.0); 2];
         for k in 0..2 {
@@ -147,22 +163,43 @@ impl Residual for Bend2d {
         let q = &self.quads[e];
         let get = |k: usize| ([x[4 * k], x[4 * k + 1]], [x[4 * k + 2], x[4 * k + 3]]);
         let (u0, v0) = get(0);
-        let (u1, v1) = { let (a, b) = get(1); permute(q.q1, a, b) };
-        let (u2, v2) = { let (a, b) = get(2); permute(q.q2, a, b) };
+        let (u1, v1) = {
+            let (a, b) = get(1);
+            permute(q.q1, a, b)
+        };
+        let (u2, v2) = {
+            let (a, b) = get(2);
+            permute(q.q2, a, b)
+        };
         let (dv_du, du_dv) = match &self.mode {
             Bend2dMode::Bilinear => (self.along(q, v0, v1, v2, u0), self.along(q, u0, u1, u2, v0)),
             Bend2dMode::FrozenDirections { u0: uf, v0: vf } => {
                 let i = q.node as usize;
-                (self.along(q, v0, v1, v2, c2(uf[i])), self.along(q, u0, u1, u2, c2(vf[i])))
+                (
+                    self.along(q, v0, v1, v2, c2(uf[i])),
+                    self.along(q, u0, u1, u2, c2(vf[i])),
+                )
             }
             Bend2dMode::FrozenDerivatives { u0: uf, v0: vf } => {
-                let frozen = |f: &Vec<[f64; 2]>, g: &Vec<[f64; 2]>, n: u32, t: i32, first: bool| -> [D; 2] {
-                    let (a, b) = permute(t, f[n as usize], g[n as usize]);
-                    c2(if first { a } else { b })
-                };
-                let (fv0, fv1, fv2) = (c2(vf[q.node as usize]), frozen(uf, vf, q.n1, q.q1, false), frozen(uf, vf, q.n2, q.q2, false));
-                let (fu0, fu1, fu2) = (c2(uf[q.node as usize]), frozen(uf, vf, q.n1, q.q1, true), frozen(uf, vf, q.n2, q.q2, true));
-                (self.along(q, fv0, fv1, fv2, u0), self.along(q, fu0, fu1, fu2, v0))
+                let frozen =
+                    |f: &Vec<[f64; 2]>, g: &Vec<[f64; 2]>, n: u32, t: i32, first: bool| -> [D; 2] {
+                        let (a, b) = permute(t, f[n as usize], g[n as usize]);
+                        c2(if first { a } else { b })
+                    };
+                let (fv0, fv1, fv2) = (
+                    c2(vf[q.node as usize]),
+                    frozen(uf, vf, q.n1, q.q1, false),
+                    frozen(uf, vf, q.n2, q.q2, false),
+                );
+                let (fu0, fu1, fu2) = (
+                    c2(uf[q.node as usize]),
+                    frozen(uf, vf, q.n1, q.q1, true),
+                    frozen(uf, vf, q.n2, q.q2, true),
+                );
+                (
+                    self.along(q, fv0, fv1, fv2, u0),
+                    self.along(q, fu0, fu1, fu2, v0),
+                )
             }
         };
         r[0] = dv_du[0] * self.scale;

@@ -18,7 +18,12 @@ pub struct CrossHarmonic {
 
 impl CrossHarmonic {
     pub fn new(graph: &PixelGraph, u: Block, v: Block) -> Self {
-        CrossHarmonic { u, v, edges: graph.edges().to_vec(), p: graph.transitions() }
+        CrossHarmonic {
+            u,
+            v,
+            edges: graph.edges().to_vec(),
+            p: graph.transitions(),
+        }
     }
 
     /// Element e = 4 edge + k: output component k of (u', v') = T_p(u_i, v_i) is a signed

@@ -29,17 +29,27 @@ impl CrossSmooth {
         Self::over_edges(graph, alpha, beta, |_| true)
     }
 
-
     /// Over the edges for which `keep(edge)` holds (the greedy solver's activated set),
     /// with the transitions stored in the graph.
-    pub fn over_edges(graph: &PixelGraph, alpha: Block, beta: Block, keep: impl Fn(u32) -> bool) -> Self {
+    pub fn over_edges(
+        graph: &PixelGraph,
+        alpha: Block,
+        beta: Block,
+        keep: impl Fn(u32) -> bool,
+    ) -> Self {
         let p = graph.transitions();
         Self::with_transitions(graph, alpha, beta, keep, &p)
     }
 
     /// As [`Self::over_edges`] with p_ij taken from `p` (one per graph edge) instead of the
     /// graph, for solvers that hold tentative transitions.
-    pub fn with_transitions(graph: &PixelGraph, alpha: Block, beta: Block, keep: impl Fn(u32) -> bool, p: &[i32]) -> Self {
+    pub fn with_transitions(
+        graph: &PixelGraph,
+        alpha: Block,
+        beta: Block,
+        keep: impl Fn(u32) -> bool,
+        p: &[i32],
+    ) -> Self {
         let ids: Vec<u32> = (0..graph.n_edges() as u32).filter(|&e| keep(e)).collect();
         CrossSmooth {
             alpha,
@@ -53,13 +63,22 @@ impl CrossSmooth {
     /// Over every edge with activation flags: inactive edges contribute nothing but stay
     /// in the element set, so the sparsity pattern is the same for every activation state
     /// and a solver can reuse its symbolic work while edges get activated.
-    pub fn with_activation(graph: &PixelGraph, alpha: Block, beta: Block, p: &[i32], active: &[bool]) -> Self {
+    pub fn with_activation(
+        graph: &PixelGraph,
+        alpha: Block,
+        beta: Block,
+        p: &[i32],
+        active: &[bool],
+    ) -> Self {
         CrossSmooth {
             alpha,
             beta,
             edges: graph.edges().to_vec(),
             p: p.to_vec(),
-            a: active.iter().map(|&on| if on { 1.0 } else { 0.0 }).collect(),
+            a: active
+                .iter()
+                .map(|&on| if on { 1.0 } else { 0.0 })
+                .collect(),
         }
     }
 
@@ -127,7 +146,11 @@ impl Term for CrossSmooth {
     fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         self.eval(e, x, r);
         let scale = SQRT_2 * self.a[e / 2];
-        jac[0] = if e % 2 == 0 { scale } else { scale * self.parity_sign(e / 2) };
+        jac[0] = if e % 2 == 0 {
+            scale
+        } else {
+            scale * self.parity_sign(e / 2)
+        };
         jac[1] = -scale;
     }
     fn is_linear(&self) -> bool {
