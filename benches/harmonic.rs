@@ -1,6 +1,8 @@
 //! Benchmark of the harmonic vector baseline (foundation issue): a 900x800 full mask with
 //! about 5% constrained pixels (every 40th row and column, a circular target field).
-//! Medians of pattern build, numeric fill, factorization + solve, and total.
+//! Medians of pattern build, numeric fill, AMG setup + PCG solve (the default), the sparse
+//! Cholesky alternative (numeric refactorization + solve with the symbolic part reused),
+//! and the whole stage.
 //!
 //!     cargo bench --bench harmonic
 
@@ -60,6 +62,10 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(20));
+    // The whole stage first, while nothing else holds memory.
+    g.bench_function("total", |b| {
+        b.iter(|| harmonic_vector_field(&graph, &constraints, &HarmonicParams::default()).unwrap())
+    });
     let m = model(&graph, &constraints);
     g.bench_function("pattern_build", |b| b.iter(|| Assembler::new(&m)));
     let mut asm = Assembler::new(&m);
@@ -73,13 +79,26 @@ fn bench(c: &mut Criterion) {
     });
     asm.assemble(&m, &x);
     let rhs: Vec<f64> = asm.gradient().iter().map(|v| -v).collect();
-    let mut solver = LinearSolver::new(LinearMethod::Cholesky);
-    solver.solve(asm.pattern(), asm.matrix(), &rhs).unwrap(); // symbolic once, as in a run
-    g.bench_function("factor_solve", |b| {
-        b.iter(|| solver.solve(asm.pattern(), asm.matrix(), &rhs).unwrap())
+    // Setup (AMG hierarchy) + solve: a fresh solver each time, as a run does.
+    g.bench_function("setup_solve", |b| {
+        b.iter(|| {
+            LinearSolver::new(HarmonicParams::default().linear)
+                .solve(asm.pattern(), asm.matrix(), &rhs)
+                .unwrap()
+        })
     });
-    g.bench_function("total", |b| {
-        b.iter(|| harmonic_vector_field(&graph, &constraints, &HarmonicParams::default()).unwrap())
+    let mut solver_chol = LinearSolver::new(LinearMethod::Cholesky);
+    let (coords, class) = bendfield::pipeline::unknown_pixels(&graph, &m.vars, asm.free_vars());
+    solver_chol.cholesky.set_coordinates(coords, class); // nested dissection, as in a run
+    solver_chol
+        .solve(asm.pattern(), asm.matrix(), &rhs)
+        .unwrap(); // symbolic once
+    g.bench_function("cholesky_refactor_solve", |b| {
+        b.iter(|| {
+            solver_chol
+                .solve(asm.pattern(), asm.matrix(), &rhs)
+                .unwrap()
+        })
     });
     g.finish();
 }

@@ -8,7 +8,9 @@ use std::path::PathBuf;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum SolverChoice {
-    /// Sparse Cholesky (exact; the default).
+    /// Conjugate gradients preconditioned by smoothed-aggregation AMG (tolerance 1e-8).
+    Amg,
+    /// Sparse Cholesky with nested-dissection ordering (exact).
     Cholesky,
     /// Jacobi-preconditioned conjugate gradients (tolerance 1e-8).
     Pcg,
@@ -29,7 +31,7 @@ pub struct HarmonicArgs {
     #[arg(long, default_value_t = harmonic_baseline::W_STROKES_HARMONIC)]
     w_strokes: f64,
     /// Linear solver.
-    #[arg(long, value_enum, default_value = "cholesky")]
+    #[arg(long, value_enum, default_value = "amg")]
     solver: SolverChoice,
     /// Output folder: u.npy, field.png, run.json.
     #[arg(long)]
@@ -71,6 +73,7 @@ pub fn run(a: HarmonicArgs) -> Result<()> {
     let params = HarmonicParams {
         w_strokes: a.w_strokes,
         linear: match a.solver {
+            SolverChoice::Amg => HarmonicParams::default().linear,
             SolverChoice::Cholesky => LinearMethod::Cholesky,
             SolverChoice::Pcg => LinearMethod::Pcg {
                 tol: 1e-8,

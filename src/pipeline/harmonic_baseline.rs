@@ -23,11 +23,17 @@ pub struct HarmonicParams {
     pub linear: LinearMethod,
 }
 
+/// Relative residual at which the default AMG-preconditioned CG stops.
+pub const HARMONIC_PCG_TOL: f64 = 1e-8;
+
 impl Default for HarmonicParams {
+    /// AMG-preconditioned CG: the E_h + E_strokes system is the SPD Laplacian-like matrix
+    /// smoothed aggregation is made for, and on the 900x800 benchmark its setup + solve
+    /// beats ordering + factorizing (see the note in benches/harmonic.rs).
     fn default() -> Self {
         HarmonicParams {
             w_strokes: W_STROKES_HARMONIC,
-            linear: LinearMethod::Cholesky,
+            linear: LinearMethod::AmgPcg { tol: HARMONIC_PCG_TOL, max_iters: 1000 },
         }
     }
 }
@@ -69,11 +75,7 @@ pub fn harmonic_vector_field(
     assembler.add_step(&mut model.vars.values, &dx);
     let mut record = StageRecord {
         name: "harmonic".into(),
-        solver: match params.linear {
-            LinearMethod::Cholesky => "cholesky".into(),
-            LinearMethod::Pcg { .. } => "pcg".into(),
-            LinearMethod::AmgPcg { .. } => "amg_pcg".into(),
-        },
+        solver: params.linear.name().into(),
         unknowns: assembler.n_free(),
         energy_before,
         energy_after: model.energies(),
