@@ -5,7 +5,7 @@
 //! group, so the energy never increases, and each linear system has only the unknowns of
 //! one group (half the size, a quarter of the fill for two groups).
 
-use super::gauss_newton::{ModelProblem, ModelState};
+use super::gauss_newton::{energy_kv, ModelProblem, ModelState};
 use super::{LinearMethod, LinearSolver};
 use crate::assembler::Assembler;
 use crate::error::Error;
@@ -55,17 +55,6 @@ impl AlternatingBlocks {
     }
 }
 
-fn energy_kv(model: &Model, x: &[f64]) -> (f64, KV) {
-    let energies = model.energies_at(x);
-    let total: f64 = energies.iter().map(|e| e.energy).sum();
-    let mut kv = KV::new();
-    kv.insert("energy", total.into());
-    kv.insert("lambda", 0.0.into());
-    for e in &energies {
-        kv.insert(format!("term.{}", e.name), e.energy.into());
-    }
-    (total, kv)
-}
 
 impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
     fn name(&self) -> &str {
@@ -84,7 +73,7 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
         let x = state
             .take_param()
             .unwrap_or_else(|| p.model.vars.values.clone());
-        let (e, kv) = energy_kv(&p.model, &x);
+        let (e, kv) = energy_kv(&p.model, &x, 0.0);
         Ok((state.param(x).cost(e), Some(kv)))
     }
 
@@ -106,7 +95,7 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
             g.linear.minimize_linear(&mut p.model, &mut g.assembler)?;
         }
         let x_new = p.model.vars.values.clone();
-        let (e_new, kv) = energy_kv(&p.model, &x_new);
+        let (e_new, kv) = energy_kv(&p.model, &x_new, 0.0);
         if (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
             self.converged = true;
         }

@@ -7,7 +7,7 @@
 //! Energies are reported at the linearization point, where the frozen residuals equal the
 //! true ones, so the log shows the true energy of every iterate.
 
-use super::gauss_newton::{ModelProblem, ModelState};
+use super::gauss_newton::{energy_kv, ModelProblem, ModelState};
 use crate::error::Error;
 use crate::model::Model;
 use argmin::core::{Problem, Solver, TerminationReason, TerminationStatus, KV};
@@ -32,17 +32,6 @@ impl FrozenIteration {
     }
 }
 
-fn energy_kv(model: &Model, x: &[f64]) -> (f64, KV) {
-    let energies = model.energies_at(x);
-    let total: f64 = energies.iter().map(|e| e.energy).sum();
-    let mut kv = KV::new();
-    kv.insert("energy", total.into());
-    kv.insert("lambda", 0.0.into());
-    for e in &energies {
-        kv.insert(format!("term.{}", e.name), e.energy.into());
-    }
-    (total, kv)
-}
 
 impl Solver<ModelProblem, ModelState> for FrozenIteration {
     fn name(&self) -> &str {
@@ -62,7 +51,7 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
             .take_param()
             .unwrap_or_else(|| p.model.vars.values.clone());
         (self.refreeze)(&mut p.model, &x);
-        let (e, kv) = energy_kv(&p.model, &x);
+        let (e, kv) = energy_kv(&p.model, &x, 0.0);
         Ok((state.param(x).cost(e), Some(kv)))
     }
 
@@ -84,7 +73,7 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
         p.linear.minimize_linear(&mut p.model, &mut p.assembler)?;
         let x_new = p.model.vars.values.clone();
         (self.refreeze)(&mut p.model, &x_new);
-        let (e_new, kv) = energy_kv(&p.model, &x_new);
+        let (e_new, kv) = energy_kv(&p.model, &x_new, 0.0);
         if (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
             self.converged = true;
         }

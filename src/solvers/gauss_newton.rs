@@ -74,7 +74,8 @@ impl GaussNewton {
     }
 }
 
-fn energy_kv(model: &Model, x: &[f64], lambda: f64) -> (f64, KV) {
+/// Total energy at `x` and the key-value pairs the [`super::EnergyLog`] observer reads.
+pub(crate) fn energy_kv(model: &Model, x: &[f64], lambda: f64) -> (f64, KV) {
     let energies = model.energies_at(x);
     let total: f64 = energies.iter().map(|e| e.energy).sum();
     let mut kv = KV::new();
