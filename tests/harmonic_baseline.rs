@@ -17,11 +17,18 @@ fn constant_constraints_give_the_constant_field() {
             weight: 1.0,
         })
         .collect();
-    let r = harmonic_vector_field(&graph, &c, &HarmonicParams::default()).unwrap();
+    // Exact with the direct solver...
+    let exact = HarmonicParams { linear: LinearMethod::Cholesky, ..Default::default() };
+    let r = harmonic_vector_field(&graph, &c, &exact).unwrap();
     for u in r.u.chunks(2) {
         assert!((u[0] - 0.7f64.cos()).abs() < 1e-9 && (u[1] - 0.7f64.sin()).abs() < 1e-9);
     }
     assert!(r.record.energy_after.iter().all(|e| e.energy < 1e-16));
+    // ... and to the CG tolerance with the default AMG-preconditioned solver.
+    let r = harmonic_vector_field(&graph, &c, &HarmonicParams::default()).unwrap();
+    for u in r.u.chunks(2) {
+        assert!((u[0] - 0.7f64.cos()).abs() < 1e-6 && (u[1] - 0.7f64.sin()).abs() < 1e-6);
+    }
 }
 
 #[test]
