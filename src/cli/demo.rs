@@ -1,7 +1,9 @@
 //! `bendfield demo`: the main job on a built-in input. Generates a synthetic cylinder scene
-//! (so no file is needed), runs the pipeline on it and prints where everything went.
+//! (so no file is needed), runs the pipeline on its sketch and mask exactly as `run` would,
+//! and prints where everything went.
 
-use bendfield::pipeline::{harmonic_baseline, HarmonicParams, RunRecord};
+use bendfield::pipeline::run::{self, Preset, RunInputs, RunParams};
+use bendfield::pipeline::RunRecord;
 use bendfield::synth::{generate, SceneKind, SceneParams};
 use bendfield::Result;
 use clap::Args;
@@ -13,7 +15,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "bendfield-demo")]
     out: PathBuf,
     /// Size of the built-in scene, WxH.
-    #[arg(long, default_value = "400x400", value_parser = super::parse_size)]
+    #[arg(long, default_value = "300x300", value_parser = super::parse_size)]
     size: (usize, usize),
 }
 
@@ -23,29 +25,35 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let scene_dir = a.out.join("scene");
     bendfield::io::ensure_output_dir(&scene_dir)?;
     scene.write(&scene_dir)?;
-    let sketch: Vec<[f32; 3]> = scene
-        .sketch_rgb
-        .chunks(3)
-        .map(|p| [p[0], p[1], p[2]].map(|v| v as f32 / 255.0))
-        .collect();
+    let sketch =
+        bendfield::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?;
+    let inputs = RunInputs {
+        sketch,
+        mask: scene.mask.clone(),
+        discontinuities: None,
+        theta: None,
+    };
     let mut record = RunRecord::new("demo");
-    record
-        .inputs
-        .insert("scene".into(), "built-in synthetic cylinder".into());
-    let record = harmonic_baseline::run_to_folder(
-        &scene.mask,
-        &scene.theta,
-        &sketch,
-        &HarmonicParams::default(),
+    record.inputs.insert(
+        "scene".into(),
+        "built-in synthetic cylinder (bendfield synth)".into(),
+    );
+    // The ground-truth scenes' clean preset (Sec. 9: sigma_s = 3, w_strokes = 0.1).
+    let record = run::run(
+        &inputs,
+        &RunParams::from_preset(Preset::Clean),
         &a.out,
         record,
     )?;
     println!(
-        "bendfield demo: synthetic cylinder {}x{}, {} masked pixels",
-        a.size.0, a.size.1, record.masked_pixels
+        "bendfield demo: synthetic cylinder {}x{}, {} masked pixels, {} singularities",
+        a.size.0,
+        a.size.1,
+        record.masked_pixels,
+        record.singularities.len()
     );
     println!(
-        "  scene (sketch, mask, ground truth): {}",
+        "  scene (sketch, mask, exact ground truth): {}",
         scene_dir.display()
     );
     for o in &record.outputs {
