@@ -18,7 +18,10 @@ fn constant_constraints_give_the_constant_field() {
         })
         .collect();
     // Exact with the direct solver...
-    let exact = HarmonicParams { linear: LinearMethod::Cholesky, ..Default::default() };
+    let exact = HarmonicParams {
+        linear: LinearMethod::Cholesky,
+        ..Default::default()
+    };
     let r = harmonic_vector_field(&graph, &c, &exact).unwrap();
     for u in r.u.chunks(2) {
         assert!((u[0] - 0.7f64.cos()).abs() < 1e-9 && (u[1] - 0.7f64.sin()).abs() < 1e-9);

@@ -33,7 +33,10 @@ impl Default for HarmonicParams {
     fn default() -> Self {
         HarmonicParams {
             w_strokes: W_STROKES_HARMONIC,
-            linear: LinearMethod::AmgPcg { tol: HARMONIC_PCG_TOL, max_iters: 1000 },
+            linear: LinearMethod::AmgPcg {
+                tol: HARMONIC_PCG_TOL,
+                max_iters: 1000,
+            },
         }
     }
 }

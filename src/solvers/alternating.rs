@@ -55,7 +55,6 @@ impl AlternatingBlocks {
     }
 }
 
-
 impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
     fn name(&self) -> &str {
         "alternating-blocks"

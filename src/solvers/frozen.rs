@@ -32,7 +32,6 @@ impl FrozenIteration {
     }
 }
 
-
 impl Solver<ModelProblem, ModelState> for FrozenIteration {
     fn name(&self) -> &str {
         "frozen-quadratic"
