@@ -56,6 +56,41 @@ pub trait Residual: Send + Sync {
     }
 }
 
+/// A [`Residual`] with a hand-written Jacobian, for hot built-in terms; it is a [`Term`] by
+/// the blanket implementation below, and its tests compare it with autodiff
+/// ([`check_jacobian`]).
+pub trait HandJacobian: Residual {
+    /// Residuals and the local Jacobian (row-major, `n_residuals x arity`).
+    fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]);
+}
+
+impl<T: HandJacobian> Term for T {
+    fn name(&self) -> &str {
+        Residual::name(self)
+    }
+    fn n_elements(&self) -> usize {
+        Residual::n_elements(self)
+    }
+    fn arity(&self) -> usize {
+        Residual::arity(self)
+    }
+    fn n_residuals(&self) -> usize {
+        Residual::n_residuals(self)
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        Residual::variables(self, e, out)
+    }
+    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
+        self.eval(e, x, r)
+    }
+    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        self.hand_jacobian(e, x, r, jac)
+    }
+    fn is_linear(&self) -> bool {
+        Residual::is_linear(self)
+    }
+}
+
 /// Turns a [`Residual`] into a [`Term`] with Jacobians by forward-mode autodiff: one pass
 /// of `Dual64` numbers per local variable.
 #[derive(Debug, Clone)]

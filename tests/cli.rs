@@ -415,7 +415,14 @@ fn demo_writes_its_outputs_and_says_where() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for f in ["u.npy", "v.npy", "hatching.png", "run.json", "scene/sketch.png", "scene/gt/normals.npy"] {
+    for f in [
+        "u.npy",
+        "v.npy",
+        "hatching.png",
+        "run.json",
+        "scene/sketch.png",
+        "scene/gt/normals.npy",
+    ] {
         assert!(d.join("bendfield-demo").join(f).exists(), "{f}");
     }
     assert!(text.contains("bendfield-demo"), "{text}");

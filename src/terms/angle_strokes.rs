@@ -1,7 +1,7 @@
 //! E_strokes of Eq. 5 in angle form: sum_{i in S_c} w_i ((alpha_i + beta_i) - theta_i)^2.
 //! Thanks to the transition functions the constraint always acts on phi_0 = alpha + beta.
 
-use crate::term::{Residual, Scalar, Term};
+use crate::term::{HandJacobian, Residual, Scalar};
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::variables::Block;
 
@@ -55,31 +55,10 @@ impl Residual for AngleStrokes {
     }
 }
 
-impl Term for AngleStrokes {
-    fn name(&self) -> &str {
-        "strokes"
-    }
-    fn n_elements(&self) -> usize {
-        self.nodes.len()
-    }
-    fn arity(&self) -> usize {
-        2
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, e: usize, out: &mut [u32]) {
-        Residual::variables(self, e, out)
-    }
-    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
-        self.eval(e, x, r)
-    }
-    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+impl HandJacobian for AngleStrokes {
+    fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         self.eval(e, x, r);
         jac[0] = self.sqrt_w[e];
         jac[1] = self.sqrt_w[e];
-    }
-    fn is_linear(&self) -> bool {
-        true
     }
 }

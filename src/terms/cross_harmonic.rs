@@ -4,7 +4,7 @@
 
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
-use crate::term::{Residual, Scalar, Term};
+use crate::term::{HandJacobian, Residual, Scalar};
 use crate::variables::Block;
 
 /// Harmonic smoothness of a (u, v) cross field across transitions.
@@ -73,31 +73,10 @@ impl Residual for CrossHarmonic {
     }
 }
 
-impl Term for CrossHarmonic {
-    fn name(&self) -> &str {
-        "harmonic"
-    }
-    fn n_elements(&self) -> usize {
-        4 * self.edges.len()
-    }
-    fn arity(&self) -> usize {
-        2
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, e: usize, out: &mut [u32]) {
-        Residual::variables(self, e, out)
-    }
-    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
-        self.eval(e, x, r)
-    }
-    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+impl HandJacobian for CrossHarmonic {
+    fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         self.eval(e, x, r);
         jac[0] = self.source(e).2;
         jac[1] = -1.0;
-    }
-    fn is_linear(&self) -> bool {
-        true
     }
 }

@@ -5,7 +5,7 @@
 //! part 0 is the alpha residual, part 1 the beta residual, so the two decouple.
 
 use crate::domain::PixelGraph;
-use crate::term::{Residual, Scalar, Term};
+use crate::term::{HandJacobian, Residual, Scalar};
 use crate::variables::Block;
 use std::f64::consts::{FRAC_PI_2, SQRT_2};
 
@@ -124,26 +124,8 @@ impl Residual for CrossSmooth {
     }
 }
 
-impl Term for CrossSmooth {
-    fn name(&self) -> &str {
-        "smooth"
-    }
-    fn n_elements(&self) -> usize {
-        2 * self.edges.len()
-    }
-    fn arity(&self) -> usize {
-        2
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, e: usize, out: &mut [u32]) {
-        Residual::variables(self, e, out)
-    }
-    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
-        self.eval(e, x, r)
-    }
-    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+impl HandJacobian for CrossSmooth {
+    fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         self.eval(e, x, r);
         let scale = SQRT_2 * self.a[e / 2];
         jac[0] = if e % 2 == 0 {
@@ -152,8 +134,5 @@ impl Term for CrossSmooth {
             scale * self.parity_sign(e / 2)
         };
         jac[1] = -scale;
-    }
-    fn is_linear(&self) -> bool {
-        true
     }
 }

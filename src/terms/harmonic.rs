@@ -4,7 +4,7 @@
 
 use crate::domain::PixelGraph;
 use crate::term::Scalar;
-use crate::term::{Residual, Term};
+use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
 
 /// Harmonic smoothness of one variable block, one element per (edge, component), so the
@@ -51,31 +51,10 @@ impl Residual for Harmonic {
     }
 }
 
-impl Term for Harmonic {
-    fn name(&self) -> &str {
-        Residual::name(self)
-    }
-    fn n_elements(&self) -> usize {
-        Residual::n_elements(self)
-    }
-    fn arity(&self) -> usize {
-        2
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, e: usize, out: &mut [u32]) {
-        Residual::variables(self, e, out)
-    }
-    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
-        r[0] = x[0] - x[1];
-    }
-    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+impl HandJacobian for Harmonic {
+    fn hand_jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         r[0] = x[0] - x[1];
         jac[0] = 1.0;
         jac[1] = -1.0;
-    }
-    fn is_linear(&self) -> bool {
-        true
     }
 }

@@ -2,7 +2,7 @@
 //! and the foreshortening regularizer eps_f (u_z^2 + v_z^2) of Eq. 4.
 
 use crate::term::Scalar;
-use crate::term::{Residual, Term};
+use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
 
 /// One element per variable of the block, residual x.
@@ -45,30 +45,9 @@ impl Residual for SquaredNorm {
     }
 }
 
-impl Term for SquaredNorm {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn n_elements(&self) -> usize {
-        Residual::n_elements(self)
-    }
-    fn arity(&self) -> usize {
-        1
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, e: usize, out: &mut [u32]) {
-        Residual::variables(self, e, out)
-    }
-    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
-        r[0] = x[0];
-    }
-    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+impl HandJacobian for SquaredNorm {
+    fn hand_jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         r[0] = x[0];
         jac[0] = 1.0;
-    }
-    fn is_linear(&self) -> bool {
-        true
     }
 }

@@ -1,7 +1,7 @@
 //! Stroke constraints in vector form (Eq. 6): E_strokes = sum_{i in S_c} w_i |u_i - (cos theta_i, sin theta_i)|^2.
 
 use crate::term::Scalar;
-use crate::term::{Residual, Term};
+use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
 
 /// One constrained pixel: its node, stroke angle theta (rad, x right, y up) and weight w_i.
@@ -67,30 +67,9 @@ impl Residual for VectorStrokes {
     }
 }
 
-impl Term for VectorStrokes {
-    fn name(&self) -> &str {
-        Residual::name(self)
-    }
-    fn n_elements(&self) -> usize {
-        Residual::n_elements(self)
-    }
-    fn arity(&self) -> usize {
-        1
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, e: usize, out: &mut [u32]) {
-        Residual::variables(self, e, out)
-    }
-    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
-        self.eval(e, x, r)
-    }
-    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+impl HandJacobian for VectorStrokes {
+    fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
         self.eval(e, x, r);
         jac[0] = self.sqrt_w[e / 2];
-    }
-    fn is_linear(&self) -> bool {
-        true
     }
 }
