@@ -15,6 +15,7 @@ pub use error::{Error, Result};
 pub mod assembler;
 pub mod cross;
 pub mod field;
+pub mod lift;
 pub mod memory;
 pub mod model;
 pub mod pipeline;

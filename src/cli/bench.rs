@@ -63,6 +63,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         mask,
         discontinuities: None,
         theta: None,
+        hints: Vec::new(),
     };
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for _ in 0..a.repeat.max(1) {

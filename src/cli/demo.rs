@@ -32,6 +32,15 @@ pub fn run(a: DemoArgs) -> Result<()> {
         mask: scene.mask.clone(),
         discontinuities: None,
         theta: None,
+        // The scene's own convex / concave hints, as a user would click them.
+        hints: scene
+            .hints
+            .iter()
+            .map(|h| bendfield::pipeline::inputs::Hint {
+                pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
+                lean: h.lean,
+            })
+            .collect(),
     };
     let mut record = RunRecord::new("demo");
     record.inputs.insert(

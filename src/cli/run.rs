@@ -99,9 +99,10 @@ pub fn run(a: RunArgs) -> Result<()> {
         .as_ref()
         .map(|p| inputs::load_theta(p, &mask))
         .transpose()?;
-    if let Some(h) = &a.hints {
-        inputs::load_hints(h, &mask)?;
-    }
+    let hints = match &a.hints {
+        Some(h) => inputs::load_hints(h, &mask)?,
+        None => Vec::new(),
+    };
     let mut record = RunRecord::new("run");
     record
         .inputs
@@ -123,6 +124,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         mask,
         discontinuities,
         theta,
+        hints,
     };
     let record = run::run(&inputs, &params, &a.out, record)?;
     println!(

@@ -248,6 +248,8 @@ pub struct RunInputs {
     pub discontinuities: Option<GrayImage>,
     /// Ground-truth stroke angles replacing the estimate (weight 1 wherever finite).
     pub theta: Option<Vec<f64>>,
+    /// Convex / concave hints for the 3D lift.
+    pub hints: Vec<inputs::Hint>,
 }
 
 /// Bytes a run needs per masked pixel (stroke analysis buffers, graph, greedy state, the
@@ -355,6 +357,39 @@ pub fn run(
         record.convergence.insert("bend2d".into(), refined.history);
         (u, v) = (refined.u, refined.v);
     }
+    let lifted = if params.stop_after == Stage::Harmonic {
+        None
+    } else {
+        // (3i) Local 3D estimate with the labeling of the Appendix.
+        let mut node_hints = Vec::new();
+        for (k, h) in inputs.hints.iter().enumerate() {
+            let [c, r] = [h.pixel[0] as usize, h.pixel[1] as usize];
+            let Some(node) = graph.node_at(c, r) else {
+                return Err(Error::input(format!(
+                    "hint {k} at pixel [{c}, {r}] is on a discontinuity stroke or in a patch without strokes"
+                )));
+            };
+            node_hints.push(crate::lift::NodeHint { node, lean: h.lean });
+        }
+        let t = std::time::Instant::now();
+        let (uu, vv, report) = crate::lift::lift(&graph, &u, &v, &node_hints)?;
+        record.parameters.insert(
+            "lift_report".into(),
+            serde_json::to_value(&report).unwrap_or_default(),
+        );
+        let mut stage = crate::pipeline::StageRecord {
+            name: "lift".into(),
+            solver: "trws".into(),
+            unknowns: graph.n_nodes(),
+            ..Default::default()
+        };
+        stage.iterations = report.trws.iterations as u64;
+        stage
+            .seconds
+            .insert("total".into(), t.elapsed().as_secs_f64());
+        record.stages.push(stage);
+        Some((uu, vv))
+    };
     write_outputs(
         inputs,
         &analysis,
@@ -365,6 +400,10 @@ pub fn run(
         out,
         &mut record,
     )?;
+    if let Some((uu, vv)) = lifted {
+        write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
+    }
+    io::json::write_json(&out.join("run.json"), &record)?;
     Ok(record)
 }
 
@@ -510,5 +549,58 @@ fn write_outputs(
     ]
     .map(String::from)
     .to_vec();
-    io::json::write_json(&out.join("run.json"), record)
+    Ok(())
+}
+
+/// Normals from the lifted cross (N = U x V facing the viewer), `field3d.npy` (U then V),
+/// `normal_map.png` and `shading.png`. Replaces the view-direction placeholder.
+fn write_lift_outputs(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    graph: &PixelGraph,
+    uu: &[[f64; 3]],
+    vv: &[[f64; 3]],
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<()> {
+    let (w, h) = (graph.width, graph.height);
+    let dropped: Vec<bool> = (0..w * h)
+        .map(|p| {
+            inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE
+        })
+        .collect();
+    let normals: Vec<f64> = uu
+        .iter()
+        .zip(vv)
+        .flat_map(|(a, b)| crate::lift::normal(*a, *b))
+        .collect();
+    let field3d: Vec<f64> = uu
+        .iter()
+        .zip(vv)
+        .flat_map(|(a, b)| [a[0], a[1], a[2], b[0], b[1], b[2]])
+        .collect();
+    let n_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 3, &normals);
+    let f_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 6, &field3d);
+    io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &n_img)?;
+    io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], &f_img)?;
+    let triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let shading =
+        crate::render::shading::shading(w, h, &triples, &inputs.sketch.data, &Default::default());
+    io::png::write_rgb8(
+        &out.join("normal_map.png"),
+        w,
+        h,
+        &crate::render::shading::normal_map(w, h, &triples),
+    )?;
+    io::png::write_rgb8(&out.join("shading.png"), w, h, &shading)?;
+    record
+        .warnings
+        .retain(|m| !m.starts_with("normals.npy holds the view direction"));
+    record.warnings.push(
+        "normals.npy is the local 3D lift (Sec. 5.3); the 3D BendField refinement (Eq. 4) is not implemented yet".into(),
+    );
+    record
+        .outputs
+        .extend(["field3d.npy", "normal_map.png", "shading.png"].map(String::from));
+    Ok(())
 }

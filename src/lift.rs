@@ -1,0 +1,223 @@
+//! The local 3D lift of a 2D cross field (Sec. 5.3, Appendix).
+//!
+//! Orthogonality U.V = u.v + u_z v_z = 0 plus minimal foreshortening (u_z = -v_z when
+//! u.v > 0, u_z = v_z otherwise) leave two candidates per pixel, u_z = +-sqrt(|u.v|): the
+//! convex / concave ambiguity. The sign is chosen per pixel by a binary labeling over the
+//! pixel graph (TRW-S, [`crate::solvers::labeling`]) whose pairwise cost is the absolute
+//! difference of the candidates' z components (U_z and V_z) across each edge, with the
+//! neighbour's cross brought into the pixel's chart by the edge's transition function.
+//! Hints are unary costs (0 for the label whose normal leans toward the hint, 1 for the
+//! other, as in the Appendix). A patch without a hint gets the convex default: the labels
+//! of the whole patch are flipped when that makes the normals near its border lean
+//! outward (away from the patch's centroid) on balance.
+
+use crate::cross::transition::{into_chart_of, permute};
+use crate::domain::{PixelGraph, NONE};
+use crate::error::Result;
+use crate::solvers::labeling::{trws, BinaryMrf, TrwsParams, TrwsReport};
+use serde::Serialize;
+
+/// Unary cost of the label a hint rejects (the Appendix uses 1).
+pub const HINT_COST: f64 = 1.0;
+/// Pixels within this distance (in graph steps) of the patch border vote for the convex
+/// default.
+pub const BORDER_BAND: usize = 3;
+/// TRW-S iterations (the lift's costs are smooth; a handful suffices, see labeling docs).
+pub const LIFT_TRWS_ITERS: usize = 20;
+
+/// A hint at a node: the normal's image-plane part should point toward `lean`.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeHint {
+    pub node: u32,
+    pub lean: [f64; 2],
+}
+
+/// What the lift did.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiftReport {
+    pub trws: TrwsReportView,
+    pub patches_flipped_to_convex: usize,
+    pub patches_with_hints: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TrwsReportView {
+    pub iterations: usize,
+    pub energy: f64,
+    pub lower_bound: f64,
+}
+
+impl From<&TrwsReport> for TrwsReportView {
+    fn from(r: &TrwsReport) -> Self {
+        TrwsReportView {
+            iterations: r.iterations,
+            energy: r.energy,
+            lower_bound: r.lower_bound,
+        }
+    }
+}
+
+/// The 3D cross (U, V) of a node for label `label` (0: u_z = +m, 1: u_z = -m).
+fn candidate(u: [f64; 2], v: [f64; 2], label: u8) -> ([f64; 3], [f64; 3]) {
+    let dot = u[0] * v[0] + u[1] * v[1];
+    let m = dot.abs().sqrt();
+    let uz = if label == 0 { m } else { -m };
+    let vz = if dot > 0.0 { -uz } else { uz };
+    ([u[0], u[1], uz], [v[0], v[1], vz])
+}
+
+/// N = U x V, turned to face the viewer (z > 0).
+pub fn normal(uu: [f64; 3], vv: [f64; 3]) -> [f64; 3] {
+    let n = [
+        uu[1] * vv[2] - uu[2] * vv[1],
+        uu[2] * vv[0] - uu[0] * vv[2],
+        uu[0] * vv[1] - uu[1] * vv[0],
+    ];
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-300);
+    let s = if n[2] < 0.0 { -1.0 } else { 1.0 };
+    n.map(|c| s * c / len)
+}
+
+/// Lifts (u, v) (per node, (x, y) pairs) to 3D: returns U and V per node (3 components
+/// each) and the report.
+pub fn lift(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    hints: &[NodeHint],
+) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>, LiftReport)> {
+    let n = graph.n_nodes();
+    let uv = |k: usize| ([u[2 * k], u[2 * k + 1]], [v[2 * k], v[2 * k + 1]]);
+    let mut mrf = BinaryMrf::new(n);
+    for (e, &[i, j]) in graph.edges().iter().enumerate() {
+        let q = into_chart_of(true, graph.transition(e as u32).p); // j into i's chart
+        let mut costs = [[0.0; 2]; 2];
+        for li in 0..2u8 {
+            let (ui, vi) = {
+                let (a, b) = uv(i as usize);
+                candidate(a, b, li)
+            };
+            for lj in 0..2u8 {
+                let (uj, vj) = {
+                    let (a, b) = uv(j as usize);
+                    candidate(a, b, lj)
+                };
+                let (uj, vj) = permute(q, uj, vj);
+                costs[li as usize][lj as usize] = (ui[2] - uj[2]).abs() + (vi[2] - vj[2]).abs();
+            }
+        }
+        mrf.add_edge(i as usize, j as usize, costs);
+    }
+    let mut hinted = vec![false; graph.n_components()];
+    for h in hints {
+        let k = h.node as usize;
+        let (a, b) = uv(k);
+        let mut unary = [0.0; 2];
+        for label in 0..2u8 {
+            let (uu, vv) = candidate(a, b, label);
+            let nn = normal(uu, vv);
+            if nn[0] * h.lean[0] + nn[1] * h.lean[1] < 0.0 {
+                unary[label as usize] += HINT_COST;
+            }
+        }
+        mrf.set_unary(k, unary);
+        hinted[graph.components()[k] as usize] = true;
+    }
+    let (mut labels, report) = trws(
+        &mrf,
+        &TrwsParams {
+            max_iters: LIFT_TRWS_ITERS,
+            ..Default::default()
+        },
+    )?;
+    // Convex default for patches without a hint.
+    let flipped = convex_default(graph, u, v, &mut labels, &hinted);
+    let (mut uu, mut vv) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for k in 0..n {
+        let (a, b) = uv(k);
+        let (x, y) = candidate(a, b, labels[k]);
+        uu.push(x);
+        vv.push(y);
+    }
+    let lift_report = LiftReport {
+        trws: (&report).into(),
+        patches_flipped_to_convex: flipped,
+        patches_with_hints: hinted.iter().filter(|h| **h).count(),
+    };
+    Ok((uu, vv, lift_report))
+}
+
+/// Flips every unhinted patch whose border normals lean inward on balance; returns how
+/// many were flipped.
+fn convex_default(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    labels: &mut [u8],
+    hinted: &[bool],
+) -> usize {
+    let n = graph.n_nodes();
+    let comps = graph.components();
+    // Distance (graph steps) to the patch border: breadth first from nodes with < 4 neighbours.
+    let mut dist = vec![usize::MAX; n];
+    let mut queue = std::collections::VecDeque::new();
+    for k in 0..n {
+        if graph.neighbours()[k].contains(&NONE) {
+            dist[k] = 0;
+            queue.push_back(k);
+        }
+    }
+    while let Some(k) = queue.pop_front() {
+        if dist[k] >= BORDER_BAND {
+            continue;
+        }
+        for &m in &graph.neighbours()[k] {
+            if m != NONE && dist[m as usize] == usize::MAX {
+                dist[m as usize] = dist[k] + 1;
+                queue.push_back(m as usize);
+            }
+        }
+    }
+    let nc = graph.n_components();
+    let mut centroid = vec![[0.0f64; 2]; nc];
+    for k in 0..n {
+        let [c, r] = graph.pixel(k as u32);
+        let cc = &mut centroid[comps[k] as usize];
+        cc[0] += c as f64;
+        cc[1] += r as f64;
+    }
+    for (c, size) in centroid.iter_mut().zip(graph.component_sizes()) {
+        c[0] /= *size as f64;
+        c[1] /= *size as f64;
+    }
+    let mut score = vec![0.0f64; nc];
+    for k in 0..n {
+        if dist[k] > BORDER_BAND {
+            continue;
+        }
+        let p = comps[k] as usize;
+        let [c, r] = graph.pixel(k as u32);
+        // Outward direction in the field frame (y up: rows grow downward).
+        let (ox, oy) = (c as f64 - centroid[p][0], centroid[p][1] - r as f64);
+        let len = ox.hypot(oy).max(1e-9);
+        let (uu, vv) = candidate(
+            [u[2 * k], u[2 * k + 1]],
+            [v[2 * k], v[2 * k + 1]],
+            labels[k],
+        );
+        let nn = normal(uu, vv);
+        score[p] += (nn[0] * ox + nn[1] * oy) / len;
+    }
+    let mut flipped = 0;
+    for p in 0..nc {
+        if !hinted[p] && score[p] < 0.0 {
+            flipped += 1;
+            for k in 0..n {
+                if comps[k] as usize == p {
+                    labels[k] ^= 1;
+                }
+            }
+        }
+    }
+    flipped
+}

@@ -1,0 +1,65 @@
+//! The local 3D lift (Sec. 5.3) with TRW-S labeling, hints and the convex default, on a
+//! Rust-generated cylinder.
+
+use bendfield::domain::PixelGraph;
+use bendfield::lift::{lift, normal, NodeHint};
+use bendfield::pipeline::{cross_field, inputs};
+use bendfield::solvers::greedy_miq::GreedyParams;
+use bendfield::synth::{generate, SceneKind, SceneParams};
+
+fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let c = [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ];
+    (c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        .sqrt()
+        .atan2(d)
+        .to_degrees()
+}
+
+#[test]
+fn lift_orients_a_cylinder_with_and_without_hints() {
+    let scene = generate(&SceneParams::new(SceneKind::Cylinder, 200, 200)).unwrap();
+    let base = PixelGraph::new(&scene.mask);
+    let c = inputs::constraints_from_theta(&base, &scene.theta);
+    let keep =
+        inputs::pixels_of_unconstrained(&base, &c.iter().map(|k| k.node).collect::<Vec<_>>());
+    let mut graph = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
+    let c = inputs::constraints_from_theta(&graph, &scene.theta);
+    let field =
+        cross_field::harmonic_cross_field(&mut graph, &c, &GreedyParams::default()).unwrap();
+    let hints: Vec<NodeHint> = scene
+        .hints
+        .iter()
+        .filter_map(|h| {
+            graph
+                .node_at(h.pixel[0] as usize, h.pixel[1] as usize)
+                .map(|node| NodeHint { node, lean: h.lean })
+        })
+        .collect();
+    assert!(!hints.is_empty());
+    let mean_error = |hs: &[NodeHint], flip: bool| {
+        let (uu, vv, _) = lift(&graph, &field.u, &field.v, hs).unwrap();
+        let mut sum = 0.0;
+        for (k, (a, b)) in uu.iter().zip(&vv).enumerate() {
+            let mut n = normal(*a, *b);
+            if flip {
+                n = [-n[0], -n[1], n[2]];
+            }
+            let [col, row] = graph.pixel(k as u32);
+            sum += angle(n, scene.normals[row as usize * scene.width + col as usize]);
+        }
+        sum / uu.len() as f64
+    };
+    let with_hints = mean_error(&hints, false);
+    let convex_default = mean_error(&[], false);
+    let flipped = mean_error(&[], true);
+    // The local estimate is rough (the 3D BendField refines it) but oriented: the mirrored
+    // interpretation is far worse.
+    assert!(with_hints < 20.0, "with hints {with_hints}");
+    assert!(convex_default < 20.0, "convex default {convex_default}");
+    assert!(flipped > 45.0, "flipped {flipped}");
+}
