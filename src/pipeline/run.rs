@@ -476,6 +476,20 @@ pub fn fill_from_nearest_node(
     out
 }
 
+/// Mask pixels of patches left out of the solve (neither nodes nor discontinuity pixels):
+/// they stay NaN in the outputs.
+fn dropped_patch_pixels(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    graph: &PixelGraph,
+) -> Vec<bool> {
+    (0..graph.width * graph.height)
+        .map(|p| {
+            inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE
+        })
+        .collect()
+}
+
 #[allow(clippy::too_many_arguments)]
 fn write_outputs(
     inputs: &RunInputs,
@@ -489,11 +503,7 @@ fn write_outputs(
 ) -> Result<()> {
     let (w, h) = (graph.width, graph.height);
     // Pixels of patches left out stay NaN; discontinuity pixels take the nearest node.
-    let dropped: Vec<bool> = (0..w * h)
-        .map(|p| {
-            inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE
-        })
-        .collect();
+    let dropped = dropped_patch_pixels(inputs, analysis, graph);
     let u_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, u);
     let v_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, v);
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
@@ -564,11 +574,7 @@ fn write_lift_outputs(
     record: &mut RunRecord,
 ) -> Result<()> {
     let (w, h) = (graph.width, graph.height);
-    let dropped: Vec<bool> = (0..w * h)
-        .map(|p| {
-            inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE
-        })
-        .collect();
+    let dropped = dropped_patch_pixels(inputs, analysis, graph);
     let normals: Vec<f64> = uu
         .iter()
         .zip(vv)

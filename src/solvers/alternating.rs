@@ -5,7 +5,7 @@
 //! group, so the energy never increases, and each linear system has only the unknowns of
 //! one group (half the size, a quarter of the fill for two groups).
 
-use super::gauss_newton::{energy_kv, ModelProblem, ModelState};
+use super::gauss_newton::{converged, energy_kv, problem_mut, ModelProblem, ModelState};
 use super::{LinearMethod, LinearSolver};
 use crate::assembler::Assembler;
 use crate::error::Error;
@@ -65,10 +65,7 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem
-            .problem
-            .as_mut()
-            .ok_or_else(|| Error::solver("alternating", "problem missing"))?;
+        let p = problem_mut(problem, "alternating")?;
         let x = state
             .take_param()
             .unwrap_or_else(|| p.model.vars.values.clone());
@@ -81,10 +78,7 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem
-            .problem
-            .as_mut()
-            .ok_or_else(|| Error::solver("alternating", "problem missing"))?;
+        let p = problem_mut(problem, "alternating")?;
         let x = state
             .take_param()
             .ok_or_else(|| Error::solver("alternating", "no parameters"))?;
@@ -95,7 +89,7 @@ impl Solver<ModelProblem, ModelState> for AlternatingBlocks {
         }
         let x_new = p.model.vars.values.clone();
         let (e_new, kv) = energy_kv(&p.model, &x_new, 0.0);
-        if (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
+        if converged(e_old, e_new, self.rel_tol) {
             self.converged = true;
         }
         Ok((state.param(x_new).cost(e_new), Some(kv)))

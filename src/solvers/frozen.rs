@@ -7,7 +7,7 @@
 //! Energies are reported at the linearization point, where the frozen residuals equal the
 //! true ones, so the log shows the true energy of every iterate.
 
-use super::gauss_newton::{energy_kv, ModelProblem, ModelState};
+use super::gauss_newton::{converged, energy_kv, problem_mut, ModelProblem, ModelState};
 use crate::error::Error;
 use crate::model::Model;
 use argmin::core::{Problem, Solver, TerminationReason, TerminationStatus, KV};
@@ -42,10 +42,7 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem
-            .problem
-            .as_mut()
-            .ok_or_else(|| Error::solver("frozen", "problem missing"))?;
+        let p = problem_mut(problem, "frozen")?;
         let x = state
             .take_param()
             .unwrap_or_else(|| p.model.vars.values.clone());
@@ -59,10 +56,7 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem
-            .problem
-            .as_mut()
-            .ok_or_else(|| Error::solver("frozen", "problem missing"))?;
+        let p = problem_mut(problem, "frozen")?;
         let x = state
             .take_param()
             .ok_or_else(|| Error::solver("frozen", "no parameters"))?;
@@ -73,7 +67,7 @@ impl Solver<ModelProblem, ModelState> for FrozenIteration {
         let x_new = p.model.vars.values.clone();
         (self.refreeze)(&mut p.model, &x_new);
         let (e_new, kv) = energy_kv(&p.model, &x_new, 0.0);
-        if (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
+        if converged(e_old, e_new, self.rel_tol) {
             self.converged = true;
         }
         Ok((state.param(x_new).cost(e_new), Some(kv)))

@@ -87,11 +87,20 @@ pub(crate) fn energy_kv(model: &Model, x: &[f64], lambda: f64) -> (f64, KV) {
     (total, kv)
 }
 
-fn problem_mut(problem: &mut Problem<ModelProblem>) -> Result<&mut ModelProblem> {
+/// The model problem inside argmin's wrapper (it is always there while a solver runs).
+pub(crate) fn problem_mut<'a>(
+    problem: &'a mut Problem<ModelProblem>,
+    solver: &str,
+) -> Result<&'a mut ModelProblem> {
     problem
         .problem
         .as_mut()
-        .ok_or_else(|| Error::solver("gauss-newton", "problem missing"))
+        .ok_or_else(|| Error::solver(solver, "problem missing"))
+}
+
+/// Whether an energy change from `e_old` to `e_new` is below `rel_tol` relative.
+pub(crate) fn converged(e_old: f64, e_new: f64, rel_tol: f64) -> bool {
+    (e_old - e_new).abs() <= rel_tol * e_old.abs().max(f64::MIN_POSITIVE)
 }
 
 impl Solver<ModelProblem, ModelState> for GaussNewton {
@@ -108,7 +117,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> std::result::Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem_mut(problem)?;
+        let p = problem_mut(problem, "gauss-newton")?;
         let x = state
             .take_param()
             .unwrap_or_else(|| p.model.vars.values.clone());
@@ -122,7 +131,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         problem: &mut Problem<ModelProblem>,
         mut state: ModelState,
     ) -> std::result::Result<(ModelState, Option<KV>), argmin::core::Error> {
-        let p = problem_mut(problem)?;
+        let p = problem_mut(problem, "gauss-newton")?;
         let x = state
             .take_param()
             .ok_or_else(|| Error::solver(self.name(), "no parameters"))?;
