@@ -7,7 +7,9 @@
 use bendfield::assembler::Assembler;
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::model::Model;
-use bendfield::solvers::{Amg, AmgParams, LinearMethod, LinearSolver, Pcg, Preconditioner};
+use bendfield::solvers::{
+    Amg, AmgHints, AmgParams, LinearMethod, LinearSolver, Pcg, Preconditioner,
+};
 use bendfield::sparse::Pattern;
 use bendfield::term::{Residual, Scalar};
 use bendfield::terms::vector_strokes::StrokeConstraint;
@@ -65,7 +67,7 @@ fn strokes(graph: &PixelGraph, every: u32, rng: &mut Lcg) -> Vec<StrokeConstrain
         if first || (rng.next() * every as f64) < 1.0 {
             out.push(StrokeConstraint {
                 node,
-                theta: rng.range(0.0, 6.28),
+                theta: rng.range(0.0, std::f64::consts::TAU),
                 weight: rng.range(0.3, 3.0),
             });
         }
@@ -156,9 +158,14 @@ fn model(w: usize, h: usize, coupled: bool, rng: &mut Lcg) -> Model {
     );
     if coupled {
         let edges = graph.edges().to_vec();
-        let angles = edges.iter().map(|_| rng.range(0.0, 3.14)).collect();
+        let angles = edges
+            .iter()
+            .map(|_| rng.range(0.0, std::f64::consts::PI))
+            .collect();
         m.add_residual(0.7, DirectionalEdge { edges, angles, u });
-        let angles = (0..graph.n_nodes()).map(|_| rng.range(0.0, 3.14)).collect();
+        let angles = (0..graph.n_nodes())
+            .map(|_| rng.range(0.0, std::f64::consts::PI))
+            .collect();
         m.add_residual(0.05, NodeMix { angles, u });
     }
     m
@@ -214,10 +221,8 @@ fn amg_pcg_equals_cholesky_on_holey_multi_patch_problems() {
             "{w}x{h}: {levels} levels"
         );
         eprintln!(
-            "{w}x{h} coupled={coupled}: n {}, {} iterations, difference {err:.1e}, {:?}",
-            pattern.n,
-            pcg.iterations,
-            solver.amg.as_ref().unwrap().stats()
+            "{w}x{h} coupled={coupled}: n {}, {} iterations, difference {err:.1e}",
+            pattern.n, pcg.iterations
         );
     }
 }
@@ -258,10 +263,10 @@ fn iterations_on_a_300x300_laplacian_plus_diagonal_stay_below_40() {
     let rj = pcg.solve(&pattern, &a, &b, &mut xj);
     assert!(rj.iterations > 100, "Jacobi-PCG took only {rj:?}");
     eprintln!(
-        "300x300: AMG-PCG {} iterations, Jacobi-PCG {}; {:?}",
+        "300x300: AMG-PCG {} iterations, Jacobi-PCG {}; levels {:?}",
         r.iterations,
         rj.iterations,
-        amg.stats()
+        amg.stats().rows
     );
 }
 
@@ -296,7 +301,7 @@ fn the_v_cycle_is_a_symmetric_positive_definite_operator() {
 }
 
 #[test]
-fn results_are_bitwise_identical_for_1_and_2_threads() {
+fn results_are_bitwise_identical_for_1_2_and_3_threads() {
     let m = model(160, 120, true, &mut Lcg(23));
     let (pattern, a, b) = system(&m);
     let run = |threads: usize| {
@@ -321,21 +326,18 @@ fn results_are_bitwise_identical_for_1_and_2_threads() {
         })
     };
     let (x1, r1, s1) = run(1);
-    let (x2, r2, s2) = run(2);
-    assert!(s1.rows.len() >= 2, "{s1:?}");
-    assert_eq!(
-        (s1.rows.clone(), s1.nonzeros.clone()),
-        (s2.rows, s2.nonzeros)
-    );
-    assert_eq!(r1.iterations, r2.iterations);
-    assert_eq!(
-        r1.relative_residual.to_bits(),
-        r2.relative_residual.to_bits()
-    );
-    assert!(
-        x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()),
-        "solutions differ"
-    );
+    assert!(s1.rows.len() >= 3, "{s1:?}");
+    for threads in [2, 3] {
+        let (x2, r2, s2) = run(threads);
+        assert_eq!((&s1.rows, &s1.nonzeros), (&s2.rows, &s2.nonzeros));
+        assert_eq!(r1.iterations, r2.iterations);
+        assert_eq!(
+            r1.relative_residual.to_bits(),
+            r2.relative_residual.to_bits()
+        );
+        let same = x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits());
+        assert!(same, "{threads} threads: solutions differ");
+    }
 }
 
 #[test]
@@ -359,15 +361,32 @@ fn a_zero_row_is_an_error_not_a_panic() {
         tol: 1e-8,
         max_iters: 100,
     };
-    let err = LinearSolver::new(method)
-        .solve(&pattern, &a, &b)
-        .err()
-        .expect("error");
+    let Err(err) = LinearSolver::new(method).solve(&pattern, &a, &b) else {
+        panic!("zero rows must be refused")
+    };
     assert!(err.to_string().contains("amg"), "{err}");
     // Non-finite values, too.
     let mut bad = a.clone();
     bad[pattern.diag[7]] = f64::NAN;
     assert!(Amg::new(&pattern, &bad, &AmgParams::default()).is_err());
+    // A negative diagonal on a coarse-only (direct) problem.
+    let small = PixelGraph::new(&Mask::full(5, 4));
+    let mut vars = Variables::new(small.n_nodes());
+    let u = vars.add_block("u", 2);
+    let mut m = Model::new(vars);
+    m.add_term(1.0, Harmonic::new(&small, u));
+    m.add_term(1.0, VectorStrokes::new(u, &strokes(&small, 3, &mut Lcg(4))));
+    let (pattern, mut a, _) = system(&m);
+    a[pattern.diag[3]] = -1.0;
+    assert!(Amg::new(&pattern, &a, &AmgParams::default()).is_err());
+}
+
+#[test]
+fn an_empty_system_is_solved_trivially() {
+    let (pattern, _) = Pattern::from_upper(0, &[0], &[]);
+    let mut amg = Amg::new(&pattern, &[], &AmgParams::default()).unwrap();
+    let r = amg.solve(&Pcg::default(), &pattern, &[], &[], &mut []);
+    assert!(r.converged && r.iterations == 0, "{r:?}");
 }
 
 #[test]
@@ -468,4 +487,114 @@ fn linear_method_amg_pcg_serializes_in_snake_case() {
     assert_eq!(json, r#"{"amg_pcg":{"tol":1e-8,"max_iters":200}}"#);
     assert_eq!(serde_json::from_str::<LinearMethod>(&json).unwrap(), m);
     assert_eq!(m.name(), "amg_pcg");
+}
+
+#[test]
+fn indefinite_matrices_do_not_panic() {
+    // The 5-point Laplacian with its diagonal scaled by 0.3: positive diagonal but
+    // indefinite. Coarsened, a coarse diagonal turns negative: an error, not a panic.
+    // Small enough for a direct coarse solve, the Cholesky fails for every shift and the
+    // coarse solver falls back to Jacobi sweeps; CG does not converge, but returns.
+    for (w, h) in [(90, 70), (20, 15)] {
+        let graph = PixelGraph::new(&Mask::full(w, h));
+        let mut vars = Variables::new(graph.n_nodes());
+        let u = vars.add_block("u", 2);
+        let mut m = Model::new(vars);
+        m.add_term(1.0, Harmonic::new(&graph, u));
+        m.add_term(
+            1.0,
+            VectorStrokes::new(u, &strokes(&graph, 10, &mut Lcg(8))),
+        );
+        let (pattern, mut a, b) = system(&m);
+        pattern.diag.iter().for_each(|&p| a[p] *= 0.3);
+        match Amg::new(
+            &pattern,
+            &a,
+            &AmgParams {
+                coarse_size: 1000,
+                ..Default::default()
+            },
+        ) {
+            Err(e) => assert!(w > 20 && e.to_string().contains("positive definite"), "{e}"),
+            Ok(mut amg) => {
+                assert_eq!(amg.stats().coarse_solver, "jacobi", "{:?}", amg.stats());
+                let mut x = vec![0.0; b.len()];
+                let r = amg.solve(
+                    &Pcg {
+                        tol: 1e-8,
+                        max_iters: 50,
+                    },
+                    &pattern,
+                    &a,
+                    &b,
+                    &mut x,
+                );
+                assert!(!r.converged || r.relative_residual <= 1e-8);
+            }
+        }
+    }
+    // Slightly indefinite (Neumann Laplacian, diagonal scaled by 1 - 1e-3): a shifted
+    // coarse Cholesky factorizes it.
+    let graph = PixelGraph::new(&Mask::full(20, 15));
+    let mut m = Model::new(Variables::new(graph.n_nodes()));
+    let u = m.vars.add_block("u", 2);
+    m.add_term(1.0, Harmonic::new(&graph, u));
+    let (pattern, mut a, _) = system(&m);
+    pattern.diag.iter().for_each(|&p| a[p] *= 1.0 - 1e-3);
+    let amg = Amg::new(&pattern, &a, &AmgParams::default()).unwrap();
+    assert_eq!(amg.stats().coarse_solver, "cholesky_shifted");
+}
+
+#[test]
+fn component_labels_keep_aggregates_pure_and_speed_up_coupled_problems() {
+    let m = model(200, 160, true, &mut Lcg(77));
+    let (pattern, a, b) = system(&m);
+    // Every free unknown belongs to the 2-vector block u: its component is index % 2.
+    let labels: Vec<u32> = (0..pattern.n as u32).map(|i| i % 2).collect();
+    let iterations = |labels: Option<&[u32]>| {
+        let hints = AmgHints {
+            labels,
+            ..Default::default()
+        };
+        let mut amg = Amg::with_hints(&pattern, &a, &AmgParams::default(), hints).unwrap();
+        let mut x = vec![0.0; b.len()];
+        let r = amg.solve(
+            &Pcg {
+                tol: 1e-10,
+                max_iters: 500,
+            },
+            &pattern,
+            &a,
+            &b,
+            &mut x,
+        );
+        assert!(r.converged, "{r:?}");
+        (r.iterations, x)
+    };
+    let (plain, _) = iterations(None);
+    let (pure, x) = iterations(Some(&labels));
+    assert!(
+        pure < plain,
+        "with labels {pure} iterations, without {plain}"
+    );
+    let direct = solve_with(LinearMethod::Cholesky, &pattern, &a, &b);
+    assert!(relative_difference(&x, &direct) < 1e-7);
+    // Through the linear solver.
+    let mut solver = LinearSolver::new(LinearMethod::AmgPcg {
+        tol: 1e-10,
+        max_iters: 500,
+    });
+    solver.amg_labels = Some(labels.clone());
+    let (_, report) = solver.solve(&pattern, &a, &b).unwrap();
+    assert_eq!(report.pcg.unwrap().iterations, pure);
+    eprintln!(
+        "coupled {} unknowns: {plain} iterations without labels, {pure} with",
+        pattern.n
+    );
+    // Wrong length: an error, not a panic.
+    let hints = AmgHints {
+        labels: Some(&labels[1..]),
+        ..Default::default()
+    };
+    assert!(Amg::with_hints(&pattern, &a, &AmgParams::default(), hints).is_err());
 }

@@ -8,52 +8,63 @@
 //! 1. **Strength of connection.** j is a strong neighbour of i (i != j) when
 //!    |a_ij| >= eps_l sqrt(|a_ii a_jj|), with eps_0 = [`STRENGTH_THRESHOLD`] = 0.08 and
 //!    eps_{l+1} = eps_l / 2 (the classic SA choice: coarse operators get denser and their
-//!    off-diagonal entries relatively smaller). Weak entries only matter to aggregation;
-//!    the operators keep every entry.
+//!    off-diagonal entries relatively smaller). Given unknown kinds ([`AmgHints::labels`],
+//!    e.g. vector components), only unknowns of the same kind are strongly connected, so
+//!    aggregates never mix kinds. Weak entries only matter to aggregation; the operators
+//!    keep every entry.
 //! 2. **Aggregation** (greedy, three passes, in row order so it is deterministic):
 //!    (1) a row whose strong neighbours are all still free becomes the root of a new
 //!    aggregate {i} + N(i); (2) each row left over joins the pass-1 aggregate of its
-//!    strongest aggregated neighbour; (3) anything still free becomes a singleton (after
-//!    passes 1-2 this is a defensive no-op: a row skipped in pass 1 had an aggregated
-//!    neighbour). Rows with no strong neighbour at all (isolated, e.g. dominated by their
-//!    diagonal) stay out of the coarse space: Jacobi smoothing alone reduces their error,
-//!    and leaving them out keeps diagonally dominated matrices coarsening.
+//!    strongest aggregated neighbour (largest |a_ij| / sqrt(a_jj)); (3) anything still
+//!    free becomes a singleton (after passes 1-2 a defensive no-op: a row skipped in
+//!    pass 1 had an aggregated neighbour). Rows with no strong neighbour at all
+//!    (isolated, e.g. dominated by their diagonal) stay out of the coarse space: Jacobi
+//!    smoothing alone reduces their error, and leaving them out keeps diagonally
+//!    dominated matrices coarsening.
 //! 3. **Tentative prolongator.** Piecewise constant on aggregates: the near-null-space
 //!    candidate B (the constant vector by default) restricted to aggregate J and
 //!    normalised, T_iJ = B_i / |B|_J|; the coarse candidate is B_c[J] = |B|_J|, so that
 //!    T B_c = B exactly (orthonormal columns, the "QR" of SA).
-//! 4. **Prolongator smoothing.** P = (I - omega D^-1 A) T with omega = (4/3) / rho(D^-1 A)
-//!    ([`PROLONGATOR_DAMPING`]). rho is estimated by [`POWER_ITERATIONS`] power
-//!    iterations from a fixed zero-mean pseudo-random start, scaled by [`POWER_SAFETY`]
-//!    and capped by the Gershgorin bound max_i sum_j |a_ij| / a_ii. The Jacobi step damps the high-energy part of the
-//!    piecewise-constant basis functions, which is what makes aggregation an efficient
-//!    two-grid method for Laplacian-like problems.
-//! 5. **Galerkin operator.** A_c = R A P with R = P^T, by Gustavson's row-by-row algorithm
-//!    on the triple product with a dense accumulator, then symmetrised exactly
-//!    ((a_IJ + a_JI) / 2 on both sides). Every row is computed independently, in parallel,
-//!    and sorted: the result does not depend on the thread count.
+//! 4. **Prolongator smoothing.** P = (I - omega D^-1 A) T with
+//!    omega = (4/3) / rho(D^-1 A) ([`PROLONGATOR_DAMPING`]). The Jacobi step removes the
+//!    high-energy part of the piecewise-constant basis functions, which turns aggregation
+//!    into an efficient two-grid method for Laplacian-like problems. rho is estimated by
+//!    [`POWER_ITERATIONS`] power iterations from a fixed zero-mean pseudo-random start
+//!    (a lower bound), scaled by [`POWER_SAFETY`] and capped by the Gershgorin bound
+//!    max_i sum_j |a_ij| / a_ii.
+//! 5. **Galerkin operator.** A_c = R A P with R = P^T (built in parallel per aggregate,
+//!    holding exactly P's values), by Gustavson's row-by-row algorithm on the triple
+//!    product with a dense accumulator, then made exactly symmetric ((a_IJ + a_JI) / 2 on
+//!    both sides). Every row is computed independently, in parallel, and sorted: the
+//!    result does not depend on the thread count.
 //!
 //! Coarsening stops when a level has at most [`COARSE_SIZE`] rows (or coarsening stalls);
 //! that level is factorized by sparse Cholesky (faer, sequential, AMD ordering). If the
 //! factorization fails (a coarse matrix of a singular or nearly singular problem), the
 //! diagonal is shifted by a growing relative amount ([`COARSE_SHIFTS`]) and the
 //! factorization retried; as a last resort the coarse level is "solved" by Jacobi sweeps.
-//! Each of these is a symmetric positive definite coarse solve, so the preconditioner stays
-//! valid.
+//! Each of these is a symmetric positive definite coarse solve, so the preconditioner
+//! stays valid.
 //!
 //! **Cycle.** A symmetric V(nu, nu) cycle: nu damped-Jacobi sweeps
-//! x += w D^-1 (b - A x), w = (4/3) / rho ([`SMOOTHER_DAMPING`]), from x = 0, the coarse
-//! correction x += P A_c^-1 P^T (b - A x), and nu sweeps again. Jacobi is symmetric and
-//! so is the coarse solve, so the cycle is a symmetric positive definite linear operator:
-//! a valid CG preconditioner. The operators of the cycle are stored with `f32` values (the
-//! arithmetic stays `f64`): this halves the memory traffic of the cycle, and CG itself
-//! uses the exact `f64` matrix, so only the preconditioner (not the solution) is affected,
-//! by a relative perturbation of ~1e-7. For nu = 1 the kernels are fused (the first sweep
-//! from zero is folded into the residual, the correction into the last sweep).
+//! x += w D^-1 (b - A x), w = (4/3) / rho ([`SMOOTHER_DAMPING`]), from x = 0 (the first
+//! is x = w D^-1 b), the coarse correction x += P A_c^-1 R (b - A x), and nu sweeps
+//! again. Jacobi is symmetric and so is the coarse solve, so one cycle is a symmetric
+//! positive definite linear operator: a valid CG preconditioner.
+//!
+//! **Precision.** Every matrix the setup builds (P, R, coarse operators) and the cycle's
+//! copy of A are stored as `f32` (all arithmetic is `f64`): this halves the memory traffic
+//! of the cycle, and since CG multiplies with the exact `f64` matrix, only the
+//! preconditioner is perturbed (relatively ~1e-7), not the solution or its accuracy. The
+//! coarse operators are computed from the stored `f32` P and R, so the Galerkin relation
+//! holds for the operators the cycle uses, up to the final rounding.
 //!
 //! **Determinism.** Aggregation is sequential; every parallel loop writes per-row
 //! results; reductions use fixed chunks ([`crate::reduce`]). Same input, same bits for
 //! any number of rayon threads.
+//!
+//! **Cost** (900x800 harmonic system of `benches/amg.rs`, 1.44M unknowns, 2 cores): setup
+//! ~0.4 s, AMG-PCG to 1e-8 in 10 iterations ~0.4 s, against 259 Jacobi-PCG iterations.
 
 use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::error::{Error, Result};
@@ -342,7 +353,7 @@ impl<'a, T: Value> View<'a, T> {
     }
 
     /// An owned f32 copy (for a stalled level 0).
-    fn to_f32(&self) -> Csr<'static, f32> {
+    fn to_f32(self) -> Csr<'static, f32> {
         let vals = self
             .vals
             .par_iter()
@@ -394,17 +405,6 @@ impl Op {
             .iter()
             .zip(&self.vals[r])
             .map(|(&j, &a)| a as f64 * x[j as usize])
-            .sum()
-    }
-
-    /// Sum_j a_ij s_j b_j: row i of A (S b) without forming S b.
-    #[inline]
-    fn row_dot_scaled(&self, i: usize, s: &[f64], b: &[f64]) -> f64 {
-        let r = self.ptr[i] as usize..self.ptr[i + 1] as usize;
-        self.cols[r.clone()]
-            .iter()
-            .zip(&self.vals[r])
-            .map(|(&j, &a)| a as f64 * (s[j as usize] * b[j as usize]))
             .sum()
     }
 
@@ -586,71 +586,106 @@ fn checked_diagonal<T: Value>(a: View<'_, T>, level: usize) -> Result<Diagonal> 
     Ok(Diagonal { inv, sqrt })
 }
 
-/// Marks the strong entries: j != i with a_ij != 0 and |a_ij| >= eps sqrt(a_ii a_jj).
-fn strength<T: Value>(a: View<'_, T>, sqrt_diag: &[f64], eps: f64) -> Vec<bool> {
+/// Marks the strong entries: j != i of the same label with a_ij != 0 and
+/// |a_ij| >= eps sqrt(a_ii a_jj).
+fn strength<T: Value>(a: View<'_, T>, sqrt_diag: &[f64], eps: f64, labels: &[u32]) -> Vec<bool> {
+    let n = a.n_rows();
     let mut strong = vec![false; a.nnz()];
-    let mut rows: Vec<&mut [bool]> = Vec::with_capacity(a.n_rows());
+    // One slice of entries per task of ROWS_PER_TASK rows.
+    let mut tasks = Vec::with_capacity(n.div_ceil(ROWS_PER_TASK));
     let mut rest = &mut strong[..];
-    for i in 0..a.n_rows() {
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(a.ptr[i + 1] - a.ptr[i]);
-        rows.push(head);
+    for first in (0..n).step_by(ROWS_PER_TASK) {
+        let last = (first + ROWS_PER_TASK).min(n);
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(a.ptr[last] - a.ptr[first]);
+        tasks.push((first..last, head));
         rest = tail;
     }
-    rows.into_par_iter()
-        .enumerate()
-        .with_min_len(ROWS_PER_TASK)
-        .for_each(|(i, out)| {
-            let (c, v) = a.row(i);
+    tasks.into_par_iter().for_each(|(rows, out)| {
+        let base = a.ptr[rows.start];
+        for i in rows {
             let bound = eps * sqrt_diag[i];
-            for ((o, &j), &aij) in out.iter_mut().zip(c).zip(v) {
-                let m = aij.get().abs();
-                *o = j as usize != i && m != 0.0 && m >= bound * sqrt_diag[j as usize];
+            for q in a.ptr[i]..a.ptr[i + 1] {
+                let (j, m) = (a.cols[q] as usize, a.vals[q].get().abs());
+                out[q - base] =
+                    j != i && m != 0.0 && m >= bound * sqrt_diag[j] && labels[i] == labels[j];
             }
-        });
+        }
+    });
     strong
 }
 
 /// Greedy aggregation (module doc, step 2). Returns the aggregate of every row ([`NONE`]
 /// for isolated rows) and the number of aggregates.
 fn aggregate<T: Value>(a: View<'_, T>, strong: &[bool], sqrt_diag: &[f64]) -> (Vec<u32>, usize) {
-    let n = a.n_rows();
-    let neighbours = |i: usize| {
-        (a.ptr[i]..a.ptr[i + 1])
-            .filter(|&q| strong[q])
-            .map(|q| (a.cols[q] as usize, q))
-    };
-    let mut agg = vec![NONE; n];
-    let mut isolated = vec![false; n];
-    let mut n_agg = 0u32;
-    // Pass 1: roots whose whole strong neighbourhood is free.
+    let graph = StrengthGraph { a, strong };
+    let (mut agg, isolated, mut n_agg) = aggregate_roots(&graph);
+    attach_leftovers(&graph, sqrt_diag, &isolated, &mut agg);
+    // Pass 3: singletons for whatever is left (defensive, see module doc).
+    for i in 0..agg.len() {
+        if agg[i] == NONE && !isolated[i] {
+            agg[i] = n_agg;
+            n_agg += 1;
+        }
+    }
+    (agg, n_agg as usize)
+}
+
+/// The strong entries of a matrix.
+struct StrengthGraph<'a, T> {
+    a: View<'a, T>,
+    strong: &'a [bool],
+}
+
+impl<T: Value> StrengthGraph<'_, T> {
+    /// Strong neighbours of row i, as (column, position).
+    fn neighbours(&self, i: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (self.a.ptr[i]..self.a.ptr[i + 1])
+            .filter(|&q| self.strong[q])
+            .map(|q| (self.a.cols[q] as usize, q))
+    }
+}
+
+/// Pass 1: every row whose strong neighbourhood is entirely free becomes the root of the
+/// aggregate {i} + N(i). Returns the aggregates, the isolated rows and their count.
+fn aggregate_roots<T: Value>(g: &StrengthGraph<'_, T>) -> (Vec<u32>, Vec<bool>, u32) {
+    let n = g.a.n_rows();
+    let (mut agg, mut isolated, mut n_agg) = (vec![NONE; n], vec![false; n], 0u32);
     for i in 0..n {
         if agg[i] != NONE {
             continue;
         }
         let mut any = false;
-        if neighbours(i).all(|(j, _)| {
+        let free = g.neighbours(i).all(|(j, _)| {
             any = true;
             agg[j] == NONE
-        }) {
-            if !any {
-                isolated[i] = true;
-                continue;
-            }
+        });
+        if !any {
+            isolated[i] = true;
+        } else if free {
             agg[i] = n_agg;
-            neighbours(i).for_each(|(j, _)| agg[j] = n_agg);
+            g.neighbours(i).for_each(|(j, _)| agg[j] = n_agg);
             n_agg += 1;
         }
     }
-    // Pass 2: leftovers join the pass-1 aggregate they are most strongly connected to,
-    // measured by |a_ij| / sqrt(a_jj).
-    let pass1 = agg.clone();
-    for i in 0..n {
+    (agg, isolated, n_agg)
+}
+
+/// Pass 2: leftovers join the pass-1 aggregate they are most strongly connected to,
+/// measured by |a_ij| / sqrt(a_jj).
+fn attach_leftovers<T: Value>(
+    g: &StrengthGraph<'_, T>,
+    sqrt_diag: &[f64],
+    isolated: &[bool],
+    agg: &mut [u32],
+) {
+    let pass1 = agg.to_vec();
+    for i in 0..agg.len() {
         if agg[i] != NONE || isolated[i] {
             continue;
         }
         let mut best: Option<(u32, f64)> = None;
-        for (j, q) in neighbours(i).filter(|&(j, _)| pass1[j] != NONE) {
-            let m = a.vals[q].get().abs() / sqrt_diag[j];
+        for (j, q) in g.neighbours(i).filter(|&(j, _)| pass1[j] != NONE) {
+            let m = g.a.vals[q].get().abs() / sqrt_diag[j];
             if best.is_none_or(|(_, bm)| m > bm) {
                 best = Some((pass1[j], m));
             }
@@ -659,14 +694,6 @@ fn aggregate<T: Value>(a: View<'_, T>, strong: &[bool], sqrt_diag: &[f64]) -> (V
             agg[i] = g;
         }
     }
-    // Pass 3: singletons for whatever is left (defensive, see module doc).
-    for i in 0..n {
-        if agg[i] == NONE && !isolated[i] {
-            agg[i] = n_agg;
-            n_agg += 1;
-        }
-    }
-    (agg, n_agg as usize)
 }
 
 /// Tentative prolongator values t_i = B_i / |B|_agg(i)| and the coarse candidate |B|_J|.
@@ -730,12 +757,9 @@ fn smoothed_prolongator<T: Value>(
     )
 }
 
-/// R = P^T, in parallel over the aggregates. Row J of R can only hold the members of
-/// aggregate J and their neighbours in A (A is structurally symmetric); each candidate's
-/// value is looked up in P, so R holds exactly P's values. Falls back to the sequential
-/// transpose if the structure assumption fails.
-fn restriction<T: Value>(p: View<'_, f32>, a: View<'_, T>, agg: &[u32]) -> Csr<'static> {
-    let n_agg = p.n_cols;
+/// The rows of every aggregate, ascending: aggregate g holds
+/// `members[member_ptr[g]..member_ptr[g + 1]]` (a counting sort of `agg`).
+fn aggregate_members(agg: &[u32], n_agg: usize) -> (Vec<usize>, Vec<u32>) {
     let mut member_ptr = vec![0usize; n_agg + 1];
     for &g in agg.iter().filter(|&&g| g != NONE) {
         member_ptr[g as usize + 1] += 1;
@@ -749,6 +773,16 @@ fn restriction<T: Value>(p: View<'_, f32>, a: View<'_, T>, agg: &[u32]) -> Csr<'
         members[fill[g as usize]] = i as u32;
         fill[g as usize] += 1;
     }
+    (member_ptr, members)
+}
+
+/// R = P^T, in parallel over the aggregates. Row J of R can only hold the members of
+/// aggregate J and their neighbours in A (A is structurally symmetric); each candidate's
+/// value is looked up in P, so R holds exactly P's values. Falls back to the sequential
+/// transpose if the structure assumption fails.
+fn restriction<T: Value>(p: View<'_, f32>, a: View<'_, T>, agg: &[u32]) -> Csr<'static> {
+    let n_agg = p.n_cols;
+    let (member_ptr, members) = aggregate_members(agg, n_agg);
     let n = p.n_rows();
     let per_row = p.nnz().div_ceil(n_agg.max(1));
     let init = || (vec![false; n], Vec::<u32>::new());
@@ -942,10 +976,28 @@ struct Level {
     r: Op,
 }
 
+/// Optional knowledge about the unknowns, for [`Amg::with_hints`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AmgHints<'a> {
+    /// The near-null-space candidate B (default: the constant vector).
+    pub candidate: Option<&'a [f64]>,
+    /// A kind per unknown (e.g. which component of a vector field it is): unknowns of
+    /// different kinds are never aggregated together, so the piecewise-constant coarse
+    /// space holds the constant of every kind separately (two near-null vectors for a
+    /// coupled 2-vector field instead of one). Default: one kind.
+    pub labels: Option<&'a [u32]>,
+}
+
+/// Per-unknown data carried from level to level: the candidate and the labels.
+struct Carried<'a> {
+    candidate: Cow<'a, [f64]>,
+    labels: Cow<'a, [u32]>,
+}
+
 /// What [`build_level`] gives back.
 enum Coarsened {
-    /// The level, the coarse operator and the coarse candidate.
-    Built(Level, Csr<'static>, Vec<f64>),
+    /// The level, the coarse operator and what the coarse unknowns carry.
+    Built(Box<Level>, Csr<'static>, Carried<'static>),
     /// Coarsening stalled: the operator, to be solved as the coarsest level.
     Stalled(Csr<'static>),
 }
@@ -966,10 +1018,10 @@ impl LevelMatrix<'_> {
     }
 }
 
-/// Builds level `l` from its operator and near-null-space candidate.
+/// Builds level `l` from its operator and what its unknowns carry.
 fn build_level<T: Value>(
     a: Csr<'_, T>,
-    candidate: &[f64],
+    carried: &Carried,
     eps: f64,
     params: &AmgParams,
     stats: &mut AmgStats,
@@ -979,7 +1031,7 @@ fn build_level<T: Value>(
     let v = a.view();
     let diag = checked_diagonal(v, l)?;
     stats.lap("diagonal", &mut clock);
-    let strong = strength(v, &diag.sqrt, eps);
+    let strong = strength(v, &diag.sqrt, eps, &carried.labels);
     let (agg, n_agg) = aggregate(v, &strong, &diag.sqrt);
     drop(strong);
     stats.lap("aggregation", &mut clock);
@@ -988,7 +1040,19 @@ fn build_level<T: Value>(
     }
     let rho = spectral_radius(v, &diag, params.power_iterations);
     stats.lap("spectral_radius", &mut clock);
-    let (t, coarse_candidate) = tentative(&agg, n_agg, candidate);
+    let (t, coarse_candidate) = tentative(&agg, n_agg, &carried.candidate);
+    let mut coarse_labels = vec![0u32; n_agg];
+    for (&g, &label) in agg
+        .iter()
+        .zip(carried.labels.iter())
+        .filter(|(&g, _)| g != NONE)
+    {
+        coarse_labels[g as usize] = label; // aggregates are label-pure (see `strength`)
+    }
+    let coarse_carried = Carried {
+        candidate: Cow::Owned(coarse_candidate),
+        labels: Cow::Owned(coarse_labels),
+    };
     let p = smoothed_prolongator(
         v,
         &diag.inv,
@@ -1012,7 +1076,7 @@ fn build_level<T: Value>(
         r: Op::new(r),
     };
     stats.lap("cycle_operators", &mut clock);
-    Ok(Coarsened::Built(level, coarse, coarse_candidate))
+    Ok(Coarsened::Built(Box::new(level), coarse, coarse_carried))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1130,12 +1194,11 @@ impl CoarseSolver {
                 );
             }
             CoarseSolver::Jacobi { a, smoother, tmp } => {
-                jacobi_start(smoother, b, tmp);
+                jacobi_start(smoother, b, x);
                 for _ in 1..COARSE_JACOBI_SWEEPS {
-                    jacobi_sweep(a, smoother, b, tmp, x);
                     tmp.copy_from_slice(x);
+                    jacobi_sweep(a, smoother, b, tmp, x);
                 }
-                jacobi_sweep(a, smoother, b, tmp, x);
             }
         }
     }
@@ -1168,22 +1231,6 @@ fn residual(a: &Op, b: &[f64], x: &[f64], res: &mut [f64]) {
         .for_each(|(i, r)| *r = b[i] - a.row_dot(i, x));
 }
 
-/// res = b - A S b: the residual after the first sweep from zero, without forming S b.
-fn residual_after_start(a: &Op, s: &[f64], b: &[f64], res: &mut [f64]) {
-    res.par_iter_mut()
-        .enumerate()
-        .with_min_len(ROWS_PER_TASK)
-        .for_each(|(i, r)| *r = b[i] - a.row_dot_scaled(i, s, b));
-}
-
-/// out = S b + P e: the first sweep from zero plus the coarse correction.
-fn start_plus_correction(p: &Op, s: &[f64], b: &[f64], e: &[f64], out: &mut [f64]) {
-    out.par_iter_mut()
-        .enumerate()
-        .with_min_len(ROWS_PER_TASK)
-        .for_each(|(i, o)| *o = s[i] * b[i] + p.row_dot(i, e));
-}
-
 /// x += P e.
 fn add_correction(p: &Op, e: &[f64], x: &mut [f64]) {
     x.par_iter_mut()
@@ -1201,6 +1248,67 @@ struct Work {
     xb: Vec<f64>,
     coarse_b: Vec<f64>,
     coarse_x: Vec<f64>,
+}
+
+impl Carried<'_> {
+    /// Level 0: the hints, or the constant candidate and a single kind.
+    fn from_hints(hints: AmgHints<'_>, n: usize) -> Result<Carried<'_>> {
+        if hints.candidate.is_some_and(|c| c.len() != n)
+            || hints.labels.is_some_and(|l| l.len() != n)
+        {
+            return Err(Error::solver(
+                "amg",
+                "candidate or labels length differs from the matrix size",
+            ));
+        }
+        Ok(Carried {
+            candidate: hints
+                .candidate
+                .map_or_else(|| Cow::Owned(vec![1.0; n]), Cow::Borrowed),
+            labels: hints
+                .labels
+                .map_or_else(|| Cow::Owned(vec![0; n]), Cow::Borrowed),
+        })
+    }
+}
+
+/// Builds levels until the operator is small enough (or coarsening stalls, or the level
+/// budget is spent); returns them with the coarsest operator. Records rows and nonzeros
+/// of every level, the coarsest included.
+fn coarsen<'a>(
+    mut a: LevelMatrix<'a>,
+    mut carried: Carried<'_>,
+    params: &AmgParams,
+    stats: &mut AmgStats,
+) -> Result<(Vec<Level>, LevelMatrix<'a>)> {
+    let mut levels = Vec::new();
+    let mut eps = params.strength_threshold;
+    while a.shape().0 > params.coarse_size && levels.len() + 1 < params.max_levels {
+        let (rows, nnz) = a.shape();
+        stats.rows.push(rows);
+        stats.nonzeros.push(nnz);
+        let built = match a {
+            LevelMatrix::Fine(m) => build_level(m, &carried, eps, params, stats)?,
+            LevelMatrix::Built(m) => build_level(m, &carried, eps, params, stats)?,
+        };
+        match built {
+            Coarsened::Built(level, coarse, coarse_carried) => {
+                levels.push(*level);
+                (a, carried) = (LevelMatrix::Built(coarse), coarse_carried);
+                eps *= STRENGTH_DECAY;
+            }
+            Coarsened::Stalled(same) => {
+                stats.rows.pop();
+                stats.nonzeros.pop();
+                a = LevelMatrix::Built(same);
+                break;
+            }
+        }
+    }
+    let (rows, nnz) = a.shape();
+    stats.rows.push(rows);
+    stats.nonzeros.push(nnz);
+    Ok((levels, a))
 }
 
 /// A smoothed-aggregation AMG hierarchy; as a [`Preconditioner`] it applies one V-cycle.
@@ -1224,60 +1332,29 @@ impl Amg {
     /// vector as near-null-space candidate. Fails (no panic) on a non-positive or
     /// non-finite diagonal, e.g. a zero row.
     pub fn new(pattern: &Pattern, values: &[f64], params: &AmgParams) -> Result<Self> {
-        Self::with_candidate(pattern, values, params, &vec![1.0; pattern.n])
+        Self::with_hints(pattern, values, params, AmgHints::default())
     }
 
-    /// As [`Amg::new`] with a given near-null-space candidate B (the vectors A should
-    /// nearly annihilate, e.g. a rotating field for a connection Laplacian).
-    pub fn with_candidate(
+    /// As [`Amg::new`] with knowledge about the unknowns: a near-null-space candidate B
+    /// (the vector A should nearly annihilate) and unknown kinds ([`AmgHints`]).
+    pub fn with_hints(
         pattern: &Pattern,
         values: &[f64],
         params: &AmgParams,
-        candidate: &[f64],
+        hints: AmgHints<'_>,
     ) -> Result<Self> {
         let t0 = Instant::now();
-        if candidate.len() != pattern.n {
-            return Err(Error::solver(
-                "amg",
-                "candidate length differs from the matrix size",
-            ));
-        }
-        let fingerprint = fingerprint(values);
-        if !all_finite(values) {
+        let carried = Carried::from_hints(hints, pattern.n)?;
+        let (fingerprint, finite) = fingerprint(values);
+        if !finite {
             return Err(Error::solver("amg", "the matrix has non-finite entries"));
         }
-        let mut a = LevelMatrix::Fine(Csr::from_pattern(pattern, values)?);
+        let a = LevelMatrix::Fine(Csr::from_pattern(pattern, values)?);
         let mut stats = AmgStats::default();
         stats.lap("copy_pattern", &mut t0.clone());
-        let mut candidate = Cow::Borrowed(candidate);
-        let mut levels = Vec::new();
-        let mut eps = params.strength_threshold;
-        while a.shape().0 > params.coarse_size && levels.len() + 1 < params.max_levels {
-            let (rows, nnz) = a.shape();
-            stats.rows.push(rows);
-            stats.nonzeros.push(nnz);
-            let built = match a {
-                LevelMatrix::Fine(m) => build_level(m, &candidate, eps, params, &mut stats)?,
-                LevelMatrix::Built(m) => build_level(m, &candidate, eps, params, &mut stats)?,
-            };
-            match built {
-                Coarsened::Built(level, coarse, coarse_candidate) => {
-                    levels.push(level);
-                    (a, candidate) = (LevelMatrix::Built(coarse), Cow::Owned(coarse_candidate));
-                    eps *= STRENGTH_DECAY;
-                }
-                Coarsened::Stalled(same) => {
-                    (stats.rows.pop(), stats.nonzeros.pop());
-                    a = LevelMatrix::Built(same);
-                    break;
-                }
-            }
-        }
-        let (rows, nnz) = a.shape();
-        stats.rows.push(rows);
-        stats.nonzeros.push(nnz);
+        let (levels, coarsest) = coarsen(a, carried, params, &mut stats)?;
         let mut clock = Instant::now();
-        let (coarse, kind) = match a {
+        let (coarse, kind) = match coarsest {
             LevelMatrix::Fine(m) => CoarseSolver::new(m, levels.len())?,
             LevelMatrix::Built(m) => CoarseSolver::new(m, levels.len())?,
         };
@@ -1288,10 +1365,9 @@ impl Amg {
         let sweeps = params.smoothing_sweeps.max(1);
         let work = levels.iter().map(|l| Work::new(l, sweeps)).collect();
         stats.setup_seconds = t0.elapsed().as_secs_f64();
-        let state = CycleState { coarse, work };
         Ok(Amg {
             levels,
-            state,
+            state: CycleState { coarse, work },
             sweeps,
             pattern_id: pattern.id,
             fingerprint,
@@ -1307,7 +1383,7 @@ impl Amg {
     /// values (compared by a 64-bit fingerprint of their bits, so a false match has
     /// probability ~2^-64).
     pub fn is_built_for(&self, pattern: &Pattern, values: &[f64]) -> bool {
-        self.pattern_id == pattern.id && self.fingerprint == fingerprint(values)
+        self.pattern_id == pattern.id && self.fingerprint == fingerprint(values).0
     }
 
     /// Solves A x = b by CG preconditioned with this hierarchy, from the given x. On the
@@ -1375,23 +1451,18 @@ impl Cycle<'_> {
         }
         let mut w = std::mem::take(&mut self.state.work[l]);
         let (level, nu) = (&self.levels[l], self.sweeps);
-        if nu == 1 {
-            residual_after_start(&level.a, &level.smoother, b, &mut w.residual);
-        } else {
-            jacobi_start(&level.smoother, b, &mut w.xa);
-            for _ in 1..nu {
-                jacobi_sweep(&level.a, &level.smoother, b, &w.xa, &mut w.xb);
-                std::mem::swap(&mut w.xa, &mut w.xb);
-            }
-            residual(&level.a, b, &w.xa, &mut w.residual);
+        // Pre-smoothing from zero: the first sweep is x = S b.
+        jacobi_start(&level.smoother, b, &mut w.xa);
+        for _ in 1..nu {
+            jacobi_sweep(&level.a, &level.smoother, b, &w.xa, &mut w.xb);
+            std::mem::swap(&mut w.xa, &mut w.xb);
         }
+        // Coarse-grid correction x += P A_c^-1 R (b - A x).
+        residual(&level.a, b, &w.xa, &mut w.residual);
         level.r.spmv(&w.residual, &mut w.coarse_b);
         self.run(l + 1, &w.coarse_b, &mut w.coarse_x);
-        if nu == 1 {
-            start_plus_correction(&level.p, &level.smoother, b, &w.coarse_x, &mut w.xa);
-        } else {
-            add_correction(&level.p, &w.coarse_x, &mut w.xa);
-        }
+        add_correction(&level.p, &w.coarse_x, &mut w.xa);
+        // Post-smoothing; the last sweep writes the output.
         for _ in 1..nu {
             jacobi_sweep(&level.a, &level.smoother, b, &w.xa, &mut w.xb);
             std::mem::swap(&mut w.xa, &mut w.xb);
@@ -1433,62 +1504,19 @@ impl Preconditioner for Amg {
     }
 }
 
-/// A 64-bit fingerprint of the value bits, hashed in fixed chunks (deterministic).
-fn fingerprint(values: &[f64]) -> u64 {
+/// A 64-bit fingerprint of the value bits, hashed in fixed chunks (deterministic), and
+/// whether every value is finite (the same pass).
+fn fingerprint(values: &[f64]) -> (u64, bool) {
     const K: u64 = 0x9E37_79B9_7F4A_7C15;
-    let chunk_hash = |c: &[f64]| {
-        c.iter().fold(0u64, |h, v| {
+    let chunk = |c: &[f64]| {
+        let hash = c.iter().fold(0u64, |h, v| {
             (h.rotate_left(5) ^ v.to_bits()).wrapping_mul(K)
-        })
+        });
+        (hash, c.iter().all(|v| v.is_finite()))
     };
-    let partial: Vec<u64> = values.par_chunks(CHUNK).map(chunk_hash).collect();
-    partial.iter().fold(values.len() as u64, |h, &p| {
+    let partial: Vec<(u64, bool)> = values.par_chunks(CHUNK).map(chunk).collect();
+    let hash = partial.iter().fold(values.len() as u64, |h, &(p, _)| {
         (h.rotate_left(5) ^ p).wrapping_mul(K)
-    })
-}
-
-/// Whether every value is finite.
-fn all_finite(values: &[f64]) -> bool {
-    values
-        .par_chunks(CHUNK)
-        .all(|c| c.iter().all(|v| v.is_finite()))
-}
-
-impl Amg {
-    #[doc(hidden)]
-    pub fn debug_profile(&mut self) {
-        for (li, l0) in self.levels.iter().enumerate() {
-            let n = l0.a.n_rows();
-            let nc = l0.r.n_rows();
-            let b: Vec<f64> = (0..n).map(start_value).collect();
-            let mut x = vec![0.0; n];
-            let mut y = vec![0.0; n];
-            let mut c = vec![0.0; nc];
-            let time = |name: &str, f: &mut dyn FnMut()| {
-                f();
-                let t = Instant::now();
-                for _ in 0..10 {
-                    f();
-                }
-                eprintln!(
-                    "  L{li} {name}: {:.3} ms",
-                    t.elapsed().as_secs_f64() * 100.0
-                );
-            };
-            time("residual_after_start", &mut || {
-                residual_after_start(&l0.a, &l0.smoother, &b, &mut y)
-            });
-            time("restrict", &mut || l0.r.spmv(&y, &mut c));
-            time("start_plus_correction", &mut || {
-                start_plus_correction(&l0.p, &l0.smoother, &b, &c, &mut x)
-            });
-            time("sweep", &mut || {
-                jacobi_sweep(&l0.a, &l0.smoother, &b, &x, &mut y)
-            });
-            time("residual", &mut || residual(&l0.a, &b, &x, &mut y));
-            if li > 1 {
-                break;
-            }
-        }
-    }
+    });
+    (hash, partial.iter().all(|&(_, finite)| finite))
 }

@@ -1,7 +1,7 @@
 //! Linear least squares: one Gauss-Newton step, exact for models whose residuals are
 //! affine. The linear system is solved by sparse Cholesky or by warm-started PCG.
 
-use super::{Amg, AmgParams, Pcg, PcgReport, SparseCholesky};
+use super::{Amg, AmgHints, AmgParams, Pcg, PcgReport, SparseCholesky};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
 use crate::model::Model;
@@ -60,6 +60,10 @@ pub struct LinearSolver {
     pub amg: Option<Amg>,
     /// Number of AMG hierarchies built (one per new pattern or new values).
     pub amg_setups: usize,
+    /// Unknown kinds for the AMG setup, one per unknown (see [`super::AmgHints::labels`]):
+    /// e.g. the component of each vector-field unknown, so that aggregates never mix
+    /// components. Changing them does not by itself rebuild a cached hierarchy.
+    pub amg_labels: Option<Vec<u32>>,
     last_step: Vec<f64>,
 }
 
@@ -113,7 +117,16 @@ impl LinearSolver {
                     .is_some_and(|a| a.is_built_for(pattern, values))
                 {
                     self.amg = None; // free the old hierarchy before building the new one
-                    self.amg = Some(Amg::new(pattern, values, &AmgParams::default())?);
+                    let hints = AmgHints {
+                        labels: self.amg_labels.as_deref(),
+                        candidate: None,
+                    };
+                    self.amg = Some(Amg::with_hints(
+                        pattern,
+                        values,
+                        &AmgParams::default(),
+                        hints,
+                    )?);
                     self.amg_setups += 1;
                     report.factor_seconds = t.elapsed().as_secs_f64();
                 }

@@ -8,7 +8,7 @@ pub mod observer;
 pub mod ordering;
 pub mod pcg;
 
-pub use amg::{Amg, AmgParams, AmgStats};
+pub use amg::{Amg, AmgHints, AmgParams, AmgStats};
 pub use cholesky::SparseCholesky;
 pub use gauss_newton::{GaussNewton, GaussNewtonReport, ModelProblem};
 pub use linear::{LinearMethod, LinearSolveReport, LinearSolver};
