@@ -16,20 +16,8 @@ use bendfield::terms::vector_strokes::StrokeConstraint;
 use bendfield::terms::{Harmonic, SquaredNorm, VectorStrokes};
 use bendfield::variables::{Block, Variables};
 
-/// A deterministic pseudo-random sequence (tests need no RNG crate).
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-    fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next()
-    }
-}
+mod common;
+use common::Lcg;
 
 /// A mask with round holes and vertical cuts, so the graph has several patches with holes.
 fn holey_mask(w: usize, h: usize, rng: &mut Lcg) -> Mask {

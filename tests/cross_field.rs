@@ -11,19 +11,8 @@ use bendfield::terms::{AngleStrokes, CrossSmooth, SquaredNorm};
 use bendfield::variables::Variables;
 use std::f64::consts::{FRAC_PI_2, PI};
 
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-    fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next()
-    }
-}
+mod common;
+use common::Lcg;
 
 #[test]
 fn smooth_energy_matches_the_permuted_angle_definition_and_the_term() {
@@ -327,100 +316,4 @@ fn synthetic_cylinder_and_wave_have_no_singularity() {
         let s = singularities::find(&g);
         assert!(s.is_empty(), "{kind}: {s:?}");
     }
-}
-
-#[test]
-#[ignore]
-fn debug_triangle_picture() {
-    let (mask, theta) = triangle_scene(160);
-    let mut g = PixelGraph::new(&mask);
-    let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &theta);
-    let mut gp = GreedyParams::default();
-    if let Ok(v) = std::env::var("BUDGET") {
-        gp.global_cost_budget = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("GF") {
-        gp.global_solve_fraction = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("CAP") {
-        gp.local_max_updates = v.parse().unwrap();
-    }
-    let (x, rep) = greedy_miq::solve(&mut g, &c, &gp).unwrap();
-    eprintln!("{rep:?}");
-    eprintln!("singularities {:?}", singularities::find(&g));
-    let n = 160;
-    let mut u = vec![[f32::NAN; 2]; n * n];
-    let mut v = vec![[f32::NAN; 2]; n * n];
-    for (k, cr) in x.iter().enumerate() {
-        let [col, row] = g.pixel(k as u32);
-        let [w0, w1] = cr.vectors();
-        u[row as usize * n + col as usize] = [w0[0] as f32, w0[1] as f32];
-        v[row as usize * n + col as usize] = [w1[0] as f32, w1[1] as f32];
-    }
-    let bg: Vec<[f32; 3]> = mask
-        .inside
-        .iter()
-        .zip(&theta)
-        .map(|(&m, t)| {
-            if t.is_finite() {
-                [1.0, 0.5, 0.5]
-            } else if m {
-                [1.0; 3]
-            } else {
-                [0.7; 3]
-            }
-        })
-        .collect();
-    let mut rgb = bendfield::render::glyphs::faded_background(&bg);
-    bendfield::render::glyphs::draw_segments(&mut rgb, n, n, &u, 6, 2.5, [200, 0, 0]);
-    bendfield::render::glyphs::draw_segments(&mut rgb, n, n, &v, 6, 2.5, [0, 0, 200]);
-    let big: Vec<u8> = (0..n * 4)
-        .flat_map(|r| (0..n * 4).flat_map(move |c| [0usize, 1, 2].map(|k| (r / 4, c / 4, k))))
-        .map(|(r, c, k)| rgb[(r * n + c) * 3 + k])
-        .collect();
-    bendfield::io::png::write_rgb8(std::path::Path::new("/tmp/tri.png"), n * 4, n * 4, &big)
-        .unwrap();
-}
-
-#[test]
-#[ignore]
-fn debug_triangle_cells() {
-    let (mask, theta) = triangle_scene(160);
-    let mut g = PixelGraph::new(&mask);
-    let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &theta);
-    let (x, _) = greedy_miq::solve(&mut g, &c, &GreedyParams::default()).unwrap();
-    let nb = g.neighbours();
-    let mut found = 0;
-    for i in 0..g.n_nodes() {
-        let (r, u) = (nb[i][0], nb[i][1]);
-        if r == u32::MAX || u == u32::MAX {
-            continue;
-        }
-        let ur = nb[r as usize][1];
-        if ur == u32::MAX {
-            continue;
-        }
-        let loop_ = [i as u32, r, ur, u, i as u32];
-        let mut sum = 0;
-        for w in loop_.windows(2) {
-            let (p, _) = best_transition(x[w[0] as usize], x[w[1] as usize]);
-            sum += p;
-        }
-        if sum != 0 {
-            found += 1;
-            eprintln!("cell {:?} local sum {}", g.pixel(i as u32), sum);
-        }
-    }
-    eprintln!("{found} cells by local best p");
-    let mut tot = 0;
-    for e in 0..g.n_edges() as u32 {
-        let [i, j] = g.edges()[e as usize];
-        let (p, _) = best_transition(x[i as usize], x[j as usize]);
-        if p != g.transition(e).p {
-            tot += 1;
-        }
-    }
-    eprintln!("{tot} edges whose stored p differs from local best");
-    let bnd: Vec<_> = x.iter().take(3).collect();
-    eprintln!("{bnd:?}");
 }

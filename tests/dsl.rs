@@ -12,20 +12,8 @@ use bendfield::terms::vector_strokes::StrokeConstraint;
 use bendfield::terms::{Harmonic, SquaredNorm, VectorStrokes};
 use bendfield::variables::{Block, Variables};
 
-/// A deterministic pseudo-random sequence (tests need no RNG crate).
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-    fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next()
-    }
-}
+mod common;
+use common::Lcg;
 
 /// A nonlinear test term over forward cells: r = (u_right . u_up) - sin(u_i[0]) * u_i[1].
 struct CellCoupling {

@@ -54,25 +54,14 @@ pub fn smooth_energy(ci: Cross, cj: Cross, p: i32) -> f64 {
 /// Ties go to the smaller |p|, then to the smaller p, so the choice is deterministic.
 pub fn best_transition(ci: Cross, cj: Cross) -> (i32, f64) {
     let p_star = (cj.alpha - ci.alpha) / FRAC_PI_2;
-    let lo = p_star.floor();
-    let candidates = if p_star == lo {
-        [lo as i32, lo as i32 + 1]
-    } else {
-        [lo as i32, lo as i32 + 1]
-    };
-    let (a, b) = (candidates[0], candidates[1]);
+    // floor and floor + 1: also the right pair when p* is an integer, since then
+    // p* - 1 and p* + 1 are equally good.
+    let a = p_star.floor() as i32;
+    let b = a + 1;
     let (ea, eb) = (smooth_energy(ci, cj, a), smooth_energy(ci, cj, b));
     if ea < eb || (ea == eb && (a.abs(), a) <= (b.abs(), b)) {
         (a, ea)
     } else {
         (b, eb)
     }
-}
-
-/// The second-best transition cost (the margin of a decision): the better of the other
-/// candidate and of p = best +- 1 with the opposite parity.
-pub fn activation_margin(ci: Cross, cj: Cross) -> f64 {
-    let (p, e) = best_transition(ci, cj);
-    let alt = smooth_energy(ci, cj, p - 1).min(smooth_energy(ci, cj, p + 1));
-    alt - e
 }
