@@ -7,14 +7,25 @@
 //! difference of the candidates' z components (U_z and V_z) across each edge, with the
 //! neighbour's cross brought into the pixel's chart by the edge's transition function.
 //! Hints are unary costs (0 for the label whose normal leans toward the hint, 1 for the
-//! other, as in the Appendix). A patch without a hint gets the convex default: the labels
-//! of the whole patch are flipped when that makes the normals near its border lean
-//! outward (away from the patch's centroid) on balance.
+//! other, as in the Appendix).
+//!
+//! The pairwise cost cannot order two sign regions of u.v against each other: where u.v
+//! changes sign both candidates have |u_z| = |v_z| -> 0 and the two relative labelings cost
+//! the same (the lift cannot tell whether U or V crosses the image plane there). So after
+//! TRW-S every region over which u.v keeps its sign is a unit: an unhinted region is flipped
+//! when that lowers E_bend3D (Eq. 4) of the lifted candidates across its border (greedy,
+//! deterministic order, regions holding hints stay as the hints say). A patch without any
+//! hint finally gets the convex default: the labels of the whole patch are flipped when that
+//! makes the normals near its border lean outward (away from the patch's centroid) on
+//! balance.
 
 use crate::cross::transition::{into_chart_of, permute};
 use crate::domain::{PixelGraph, NONE};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::solvers::labeling::{trws, BinaryMrf, TrwsParams, TrwsReport};
+use crate::term::Residual;
+use crate::terms::Bend3d;
+use crate::variables::Variables;
 use serde::Serialize;
 
 /// Unary cost of the label a hint rejects (the Appendix uses 1).
@@ -24,6 +35,8 @@ pub const HINT_COST: f64 = 1.0;
 pub const BORDER_BAND: usize = 3;
 /// TRW-S iterations (the lift's costs are smooth; a handful suffices, see labeling docs).
 pub const LIFT_TRWS_ITERS: usize = 20;
+/// Passes of the greedy region-flip search (each pass tries every region once).
+pub const MAX_REGION_PASSES: usize = 20;
 
 /// A hint at a node: the normal's image-plane part should point toward `lean`.
 #[derive(Debug, Clone, Copy)]
@@ -36,6 +49,9 @@ pub struct NodeHint {
 #[derive(Debug, Clone, Serialize)]
 pub struct LiftReport {
     pub trws: TrwsReportView,
+    /// Regions of constant sign of u.v, and how many the E_bend3D search flipped.
+    pub sign_regions: usize,
+    pub regions_flipped: usize,
     pub patches_flipped_to_convex: usize,
     pub patches_with_hints: usize,
 }
@@ -130,6 +146,9 @@ pub fn lift(
             ..Default::default()
         },
     )?;
+    let (region, n_regions) = sign_regions(graph, u, v);
+    let anchored = enforce_hints(graph, u, v, hints, &region, n_regions, &mut labels)?;
+    let regions_flipped = flip_regions(graph, u, v, &region, n_regions, &anchored, &mut labels);
     // Convex default for patches without a hint.
     let flipped = convex_default(graph, u, v, &mut labels, &hinted);
     let (mut uu, mut vv) = (Vec::with_capacity(n), Vec::with_capacity(n));
@@ -141,6 +160,8 @@ pub fn lift(
     }
     let lift_report = LiftReport {
         trws: (&report).into(),
+        sign_regions: n_regions,
+        regions_flipped,
         patches_flipped_to_convex: flipped,
         patches_with_hints: hinted.iter().filter(|h| **h).count(),
     };
@@ -220,4 +241,181 @@ fn convex_default(
         }
     }
     flipped
+}
+
+/// Sign of u.v of node `j` seen from the chart of its neighbour across an edge with
+/// transition `q`: a quarter turn maps (u, v) to (v, -u) and flips the sign of u.v.
+fn dot_sign_factor(q: i32) -> f64 {
+    if q.rem_euclid(2) == 1 {
+        -1.0
+    } else {
+        1.0
+    }
+}
+
+/// Connected sets of nodes over which u.v keeps its sign (compared in a common chart);
+/// returns the region of every node and their number. Breadth first from the lowest node,
+/// so the numbering is deterministic.
+fn sign_regions(graph: &PixelGraph, u: &[f64], v: &[f64]) -> (Vec<u32>, usize) {
+    let n = graph.n_nodes();
+    let dot = |k: usize| u[2 * k] * v[2 * k] + u[2 * k + 1] * v[2 * k + 1];
+    let (nb, ne) = (graph.neighbours(), graph.node_edges());
+    let mut region = vec![u32::MAX; n];
+    let mut count = 0u32;
+    let mut queue = std::collections::VecDeque::new();
+    for start in 0..n {
+        if region[start] != u32::MAX {
+            continue;
+        }
+        region[start] = count;
+        queue.push_back(start);
+        while let Some(k) = queue.pop_front() {
+            for d in 0..4 {
+                let m = nb[k][d];
+                if m == NONE || region[m as usize] != u32::MAX {
+                    continue;
+                }
+                let e = ne[k][d];
+                let first = graph.edges()[e as usize][0] == k as u32;
+                let q = into_chart_of(first, graph.transition(e).p);
+                if (dot(k) > 0.0) == (dot_sign_factor(q) * dot(m as usize) > 0.0) {
+                    region[m as usize] = count;
+                    queue.push_back(m as usize);
+                }
+            }
+        }
+        count += 1;
+    }
+    (region, count as usize)
+}
+
+/// Makes every region holding hints follow them (flipping it when its hints all disagree
+/// with the labeling) and returns which regions are anchored by hints. Hints of one region
+/// that ask for opposite orientations are an error.
+fn enforce_hints(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    hints: &[NodeHint],
+    region: &[u32],
+    n_regions: usize,
+    labels: &mut [u8],
+) -> Result<Vec<bool>> {
+    // Per region: the first hint seen and whether it wants the region flipped.
+    let mut want: Vec<Option<(usize, bool)>> = vec![None; n_regions];
+    for (h_index, h) in hints.iter().enumerate() {
+        let k = h.node as usize;
+        let (uu, vv) = candidate(
+            [u[2 * k], u[2 * k + 1]],
+            [v[2 * k], v[2 * k + 1]],
+            labels[k],
+        );
+        let nn = normal(uu, vv);
+        let flip = nn[0] * h.lean[0] + nn[1] * h.lean[1] < 0.0;
+        let r = region[k] as usize;
+        match want[r] {
+            None => want[r] = Some((h_index, flip)),
+            Some((other, f)) if f != flip => {
+                let (a, b) = (graph.pixel(hints[other].node), graph.pixel(h.node));
+                return Err(Error::input(format!(
+                    "hints at pixels {a:?} and {b:?} contradict each other: they lie on one surface patch (same sign of u.v, connected) but ask for opposite convex/concave orientations"
+                )));
+            }
+            _ => {}
+        }
+    }
+    for k in 0..labels.len() {
+        if let Some((_, true)) = want[region[k] as usize] {
+            labels[k] ^= 1;
+        }
+    }
+    Ok(want.iter().map(|w| w.is_some()).collect())
+}
+
+/// Greedy region flips that lower E_bend3D of the lifted candidates; returns the number of
+/// flips. Only stencils spanning several regions change under a flip (E_bend3D's residual
+/// is linear and homogeneous in the z components), so each trial costs its region's border.
+fn flip_regions(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    region: &[u32],
+    n_regions: usize,
+    anchored: &[bool],
+    labels: &mut [u8],
+) -> usize {
+    let n = graph.n_nodes();
+    let mut vars = Variables::new(n);
+    let zb = vars.add_block("z", 2);
+    let term = Bend3d::new(graph, zb, u, v);
+    let node_of_var = |var: u32| (var as usize - zb.offset) / 2;
+    // Border stencils of every region.
+    let mut border: Vec<Vec<u32>> = vec![Vec::new(); n_regions];
+    let mut vidx = [0u32; 6];
+    for e in 0..Residual::n_elements(&term) {
+        Residual::variables(&term, e, &mut vidx);
+        let rs = [0, 2, 4].map(|k| region[node_of_var(vidx[k])]);
+        if rs[0] == rs[1] && rs[1] == rs[2] {
+            continue;
+        }
+        let mut seen: Vec<u32> = Vec::with_capacity(3);
+        for r in rs {
+            if !seen.contains(&r) {
+                seen.push(r);
+                border[r as usize].push(e as u32);
+            }
+        }
+    }
+    let z_of = |k: usize, label: u8| {
+        let (a, b) = candidate([u[2 * k], u[2 * k + 1]], [v[2 * k], v[2 * k + 1]], label);
+        [a[2], b[2]]
+    };
+    // Energy of stencils `elems` with region `flipped` (if any) flipped.
+    let energy = |labels: &[u8], elems: &[u32], flipped: Option<u32>| -> f64 {
+        let mut total = 0.0;
+        let (mut x, mut r) = ([0.0; 6], [0.0; 2]);
+        for &e in elems {
+            let mut vi = [0u32; 6];
+            Residual::variables(&term, e as usize, &mut vi);
+            for k in 0..3 {
+                let node = node_of_var(vi[2 * k]);
+                let mut label = labels[node];
+                if Some(region[node]) == flipped {
+                    label ^= 1;
+                }
+                let z = z_of(node, label);
+                x[2 * k] = z[0];
+                x[2 * k + 1] = z[1];
+            }
+            term.eval::<f64>(e as usize, &x, &mut r);
+            total += r[0] * r[0] + r[1] * r[1];
+        }
+        total
+    };
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); n_regions];
+    for k in 0..n {
+        members[region[k] as usize].push(k as u32);
+    }
+    let mut flips = 0;
+    for _pass in 0..MAX_REGION_PASSES {
+        let mut changed = false;
+        for r in 0..n_regions {
+            if anchored[r] || border[r].is_empty() {
+                continue;
+            }
+            let now = energy(labels, &border[r], None);
+            let then = energy(labels, &border[r], Some(r as u32));
+            if then < now * (1.0 - 1e-9) {
+                for &k in &members[r] {
+                    labels[k as usize] ^= 1;
+                }
+                flips += 1;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    flips
 }

@@ -5,6 +5,7 @@ use crate::reduce;
 use crate::term::{AutoDiff, Residual, Term, MAX_ARITY};
 use crate::variables::Variables;
 use serde::Serialize;
+use std::sync::Arc;
 
 /// Handle to a term of a model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,7 +30,7 @@ pub struct TermEnergy {
 pub struct Model {
     pub vars: Variables,
     terms: Vec<WeightedTerm>,
-    constraints: Vec<Box<dyn Term>>,
+    constraints: Vec<Arc<dyn Term>>,
     /// Bumped whenever a term's data is replaced, so assemblers drop cached linear parts.
     revision: u64,
 }
@@ -62,7 +63,7 @@ impl Model {
 
     /// Adds equality constraints c_e(x_e) = 0, one per residual of `constraint`.
     pub fn add_constraint(&mut self, constraint: impl Term + 'static) {
-        self.constraints.push(Box::new(constraint));
+        self.constraints.push(Arc::new(constraint));
     }
 
     /// Replaces the data of a term (same elements and variables, new values, e.g. new
@@ -77,6 +78,12 @@ impl Model {
         self.revision
     }
 
+    /// Replaces a term by a boxed one (same elements and variables).
+    pub fn replace_boxed(&mut self, id: TermId, term: Box<dyn Term>) {
+        self.terms[id.0].term = term;
+        self.revision += 1;
+    }
+
     pub fn set_weight(&mut self, id: TermId, weight: f64) {
         self.terms[id.0].weight = weight;
     }
@@ -85,7 +92,7 @@ impl Model {
         &self.terms
     }
 
-    pub fn constraints(&self) -> &[Box<dyn Term>] {
+    pub fn constraints(&self) -> &[Arc<dyn Term>] {
         &self.constraints
     }
 
@@ -136,7 +143,24 @@ pub fn squared_residuals(term: &dyn Term, x: &[f64]) -> f64 {
     })
 }
 
-fn max_abs_residual(term: &dyn Term, x: &[f64]) -> f64 {
+/// All residuals of one term at `x` (element-major).
+pub fn residual_values(term: &dyn Term, x: &[f64]) -> Vec<f64> {
+    let (n, m) = (term.arity(), term.n_residuals());
+    let mut out = vec![0.0; term.n_elements() * m];
+    let mut vars = [0u32; MAX_ARITY];
+    let mut xl = [0.0; MAX_ARITY];
+    for (e, r) in out.chunks_mut(m.max(1)).enumerate().take(term.n_elements()) {
+        term.variables(e, &mut vars[..n]);
+        for k in 0..n {
+            xl[k] = x[vars[k] as usize];
+        }
+        term.residuals(e, &xl[..n], &mut r[..m]);
+    }
+    out
+}
+
+/// max_e |r_e(x)| of one term.
+pub fn max_abs_residual(term: &dyn Term, x: &[f64]) -> f64 {
     let (n, m) = (term.arity(), term.n_residuals());
     let mut worst: f64 = 0.0;
     let mut vars = [0u32; MAX_ARITY];

@@ -20,7 +20,7 @@ pub struct BenchArgs {
     /// Number of runs (medians are reported).
     #[arg(long, default_value_t = 5)]
     repeat: usize,
-    /// Last stage: harmonic or bend2d.
+    /// Last stage: harmonic, bend2d or bend3d.
     #[arg(long, default_value = "harmonic")]
     stop_after: String,
     /// Override a parameter, KEY=VALUE (as for `run`).
@@ -49,9 +49,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
     params.stop_after = match a.stop_after.as_str() {
         "harmonic" => Stage::Harmonic,
         "bend2d" => Stage::Bend2d,
+        "bend3d" => Stage::Bend3d,
         other => {
             return Err(bendfield::Error::input(format!(
-                "--stop-after {other}: expected harmonic or bend2d"
+                "--stop-after {other}: expected harmonic, bend2d or bend3d"
             )))
         }
     };

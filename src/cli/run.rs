@@ -21,8 +21,10 @@ pub enum PresetArg {
 pub enum StageArg {
     /// Stroke constraints and the harmonic cross field (Eq. 5).
     Harmonic,
-    /// The 2D BendField (Eq. 6), the default last stage (the 3D lift is not implemented yet).
+    /// The 2D BendField (Eq. 6) and the local 3D lift (Sec. 5.3).
     Bend2d,
+    /// The 3D BendField (Eq. 4) and its normals: the whole Algorithm (default).
+    Bend3d,
 }
 
 #[derive(Args, Debug)]
@@ -73,7 +75,8 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     params.stop_after = match a.stop_after {
         Some(StageArg::Harmonic) => Stage::Harmonic,
-        Some(StageArg::Bend2d) | None => Stage::Bend2d,
+        Some(StageArg::Bend2d) => Stage::Bend2d,
+        Some(StageArg::Bend3d) | None => Stage::Bend3d,
     };
     bendfield::io::ensure_output_dir(&a.out)?;
     let mask = inputs::load_mask(&a.mask)?;

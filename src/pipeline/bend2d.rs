@@ -169,6 +169,7 @@ pub fn bend2d(
         seconds: [("total".to_string(), t0.elapsed().as_secs_f64())]
             .into_iter()
             .collect(),
+        ..Default::default()
     };
     Ok(Bend2dResult {
         u: model.vars.block_values(blocks.u).to_vec(),

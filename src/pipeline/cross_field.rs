@@ -43,6 +43,7 @@ pub fn harmonic_cross_field(
         energy_after: report.energy.clone(),
         iterations: report.greedy_activations as u64,
         seconds: report.seconds.clone(),
+        ..Default::default()
     };
     Ok(CrossField {
         crosses,

@@ -84,6 +84,7 @@ pub fn harmonic_vector_field(
         energy_after: model.energies(),
         iterations: report.pcg.map_or(1, |p| p.iterations as u64),
         seconds: Default::default(),
+        ..Default::default()
     };
     for (k, v) in [
         ("pattern", pattern_s),

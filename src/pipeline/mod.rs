@@ -2,6 +2,7 @@
 //! stage builds a model from terms, hands it to a solver and records what happened.
 
 pub mod bend2d;
+pub mod bend3d;
 pub mod cross_field;
 pub mod harmonic_baseline;
 pub mod inputs;

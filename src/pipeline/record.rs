@@ -13,6 +13,9 @@ pub struct StageRecord {
     pub energy_before: Vec<TermEnergy>,
     pub energy_after: Vec<TermEnergy>,
     pub iterations: u64,
+    /// max |c| over the stage's equality constraints after it (bend3d: max |U.V|).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_constraint_violation: Option<f64>,
     /// Wall-clock seconds by phase (pattern, fill, factor, solve, total).
     pub seconds: BTreeMap<String, f64>,
 }

@@ -7,6 +7,7 @@ use crate::domain::{Lattice, Mask, PixelGraph, NONE};
 use crate::error::{Error, Result};
 use crate::io::png::{GrayImage, RgbImage};
 use crate::pipeline::bend2d::{self, Bend2dParams, Bend2dSolver};
+use crate::pipeline::bend3d::{self, Bend3dParams};
 use crate::pipeline::{cross_field, inputs, RunRecord};
 use crate::progress::StageProgress;
 use crate::render::hatching::{self, HatchingStyle, SingularityMark};
@@ -54,8 +55,10 @@ impl Preset {
 pub enum Stage {
     /// Stroke constraints and the harmonic cross field of Eq. 5.
     Harmonic,
-    /// The free-length 2D BendField of Eq. 6.
+    /// The free-length 2D BendField of Eq. 6, then the local 3D lift (Sec. 5.3).
     Bend2d,
+    /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm (the default).
+    Bend3d,
 }
 
 /// Everything a run needs besides its inputs.
@@ -66,6 +69,8 @@ pub struct RunParams {
     pub harmonic: GreedyParams,
     /// Eq. 6 (w_strokes from the preset).
     pub bend2d: Bend2dParams,
+    /// Eq. 4.
+    pub bend3d: Bend3dParams,
     pub stop_after: Stage,
 }
 
@@ -76,7 +81,8 @@ impl RunParams {
             strokes: StrokeParams::with_sigma_s(preset.sigma_s()),
             harmonic: GreedyParams::default(),
             bend2d: Bend2dParams::new(preset.w_strokes_bend2d()),
-            stop_after: Stage::Bend2d,
+            bend3d: Bend3dParams::default(),
+            stop_after: Stage::Bend3d,
         }
     }
 
@@ -134,6 +140,14 @@ impl RunParams {
         (
             "bend2d.linear",
             "linear solver of each bend2d step: cholesky, pcg or amg",
+        ),
+        (
+            "bend3d.eps_f",
+            "eps_f of Eq. 4 (foreshortening regularizer)",
+        ),
+        (
+            "bend3d.max_outer",
+            "outer iterations of the augmented Lagrangian of Eq. 4",
         ),
     ];
 
@@ -207,6 +221,8 @@ impl RunParams {
             "bend2d.w_strokes" => self.bend2d.w_strokes = num,
             "bend2d.eps_h" => self.bend2d.eps_h = num,
             "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
+            "bend3d.eps_f" => self.bend3d.eps_f = num,
+            "bend3d.max_outer" => self.bend3d.max_outer = as_count()? as u64,
             _ => {
                 let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
                 return Err(Error::input(format!(
@@ -388,7 +404,22 @@ pub fn run(
             .seconds
             .insert("total".into(), t.elapsed().as_secs_f64());
         record.stages.push(stage);
-        Some((uu, vv))
+        if params.stop_after == Stage::Bend3d {
+            // (3ii) 3D BendField.
+            let progress = StageProgress::start("3D BendField (Eq. 4, augmented Lagrangian)");
+            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &params.bend3d)?;
+            progress.done(&format!(
+                "bend3d: {} outer iterations, max |U.V| = {:.1e}, {:.2} s",
+                refined.record.iterations,
+                refined.report.max_violation,
+                refined.record.seconds["total"]
+            ));
+            record.stages.push(refined.record);
+            record.convergence.insert("bend3d".into(), refined.history);
+            Some((refined.uu, refined.vv))
+        } else {
+            Some((uu, vv))
+        }
     };
     write_outputs(
         inputs,
@@ -580,10 +611,17 @@ fn write_lift_outputs(
         .zip(vv)
         .flat_map(|(a, b)| crate::lift::normal(*a, *b))
         .collect();
+    let unit = |a: &[f64; 3]| {
+        let len = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt().max(1e-300);
+        a.map(|c| c / len)
+    };
     let field3d: Vec<f64> = uu
         .iter()
         .zip(vv)
-        .flat_map(|(a, b)| [a[0], a[1], a[2], b[0], b[1], b[2]])
+        .flat_map(|(a, b)| {
+            let (a, b) = (unit(a), unit(b));
+            [a[0], a[1], a[2], b[0], b[1], b[2]]
+        })
         .collect();
     let n_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 3, &normals);
     let f_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 6, &field3d);
@@ -602,9 +640,11 @@ fn write_lift_outputs(
     record
         .warnings
         .retain(|m| !m.starts_with("normals.npy holds the view direction"));
-    record.warnings.push(
-        "normals.npy is the local 3D lift (Sec. 5.3); the 3D BendField refinement (Eq. 4) is not implemented yet".into(),
-    );
+    if !record.stages.iter().any(|s| s.name == "bend3d") {
+        record.warnings.push(
+            "normals.npy is the local 3D lift (Sec. 5.3): the run stopped before the 3D BendField (Eq. 4)".into(),
+        );
+    }
     record
         .outputs
         .extend(["field3d.npy", "normal_map.png", "shading.png"].map(String::from));

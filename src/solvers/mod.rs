@@ -15,6 +15,7 @@ pub use linear::{LinearMethod, LinearSolveReport, LinearSolver};
 pub use observer::{EnergyLog, IterationRecord};
 pub use pcg::{Jacobi, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 pub mod alternating;
+pub mod augmented_lagrangian;
 pub mod frozen;
 pub mod greedy_miq;
 pub mod labeling;

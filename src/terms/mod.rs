@@ -4,16 +4,20 @@
 
 pub mod angle_strokes;
 pub mod bend2d;
+pub mod bend3d;
 pub mod cross_harmonic;
 pub mod cross_smooth;
 pub mod harmonic;
+pub mod orthogonality;
 pub mod squared_norm;
 pub mod vector_strokes;
 
 pub use angle_strokes::AngleStrokes;
 pub use bend2d::{Bend2d, Bend2dMode};
+pub use bend3d::Bend3d;
 pub use cross_harmonic::CrossHarmonic;
 pub use cross_smooth::CrossSmooth;
 pub use harmonic::Harmonic;
+pub use orthogonality::Orthogonality;
 pub use squared_norm::SquaredNorm;
 pub use vector_strokes::VectorStrokes;

@@ -1,0 +1,146 @@
+//! The 3D BendField stage (Algorithm step 3(ii), Eq. 4): from the local lift, minimize
+//! E_bend3D + eps_f (u_z^2 + v_z^2) over (u_z, v_z) with the image-plane parts fixed,
+//! subject to U . V = 0 at every node, by the augmented Lagrangian solver. Then U and V
+//! are normalized and N = U x V faces the viewer.
+
+use crate::domain::PixelGraph;
+use crate::error::{Error, Result};
+use crate::model::Model;
+use crate::pipeline::StageRecord;
+use crate::solvers::augmented_lagrangian::{
+    minimize_constrained, AlParams, AlReport, PENALTY_PREFIX,
+};
+use crate::solvers::gauss_newton::ModelProblem;
+use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
+use crate::terms::{Bend3d, Orthogonality, SquaredNorm};
+use crate::variables::Variables;
+use serde::Serialize;
+use std::time::Instant;
+
+/// eps_f of Eq. 4 as the paper states it (Sec. 5.3), in units it does not give.
+pub const EPS_F_PAPER: f64 = 0.005;
+/// eps_f of Eq. 4 as used here: on the domain scaled to unit area (the layer's graph of
+/// A nodes), so the weight per pixel is eps_f / A and the balance with E_bend3D (which is
+/// scale invariant) does not depend on the resolution. Measured on the synthetic cylinder
+/// and wave at 120 and 240 px from their exact 2D projections (docs/bend3d.md): the normal
+/// error is lowest for eps_f / A between 1e-5 and 1e-4 per pixel, i.e. eps_f of 0.14 to
+/// 0.35 on the unit-area domain; 0.25 is used. The paper's 0.005 read in pixel units pins
+/// the result to the local lift (9.2 deg on the cylinder instead of about 1).
+pub const EPS_F: f64 = 0.25;
+/// Target of max |U . V| before normalization (the tolerance).
+pub const ORTHOGONALITY_TOL: f64 = 1e-6;
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Bend3dParams {
+    pub eps_f: f64,
+    /// Outer iterations of the augmented Lagrangian.
+    pub max_outer: u64,
+    pub al: AlParams,
+    pub linear: LinearMethod,
+}
+
+impl Default for Bend3dParams {
+    fn default() -> Self {
+        Bend3dParams {
+            eps_f: EPS_F,
+            max_outer: 30,
+            al: AlParams {
+                tol: ORTHOGONALITY_TOL / 10.0,
+                ..Default::default()
+            },
+            linear: LinearMethod::Cholesky,
+        }
+    }
+}
+
+/// The refined 3D cross (not normalized) and what the stage did.
+pub struct Bend3dResult {
+    pub uu: Vec<[f64; 3]>,
+    pub vv: Vec<[f64; 3]>,
+    pub record: StageRecord,
+    pub history: Vec<IterationRecord>,
+    pub report: AlReport,
+}
+
+fn without_penalties(model: &Model) -> Vec<crate::model::TermEnergy> {
+    model
+        .energies()
+        .into_iter()
+        .filter(|e| !e.name.starts_with(PENALTY_PREFIX))
+        .collect()
+}
+
+/// Refines the lifted cross (`uu0`, `vv0`: U and V per node) by Eq. 4 with the image-plane
+/// parts `u`, `v` ((x, y) pairs per node, each in its node's chart) held fixed.
+pub fn bend3d(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    uu0: &[[f64; 3]],
+    vv0: &[[f64; 3]],
+    params: &Bend3dParams,
+) -> Result<Bend3dResult> {
+    let t0 = Instant::now();
+    let n = graph.n_nodes();
+    let mut vars = Variables::new(n);
+    let z = vars.add_block("z", 2);
+    for k in 0..n {
+        vars.block_values_mut(z)[2 * k] = uu0[k][2];
+        vars.block_values_mut(z)[2 * k + 1] = vv0[k][2];
+    }
+    let mut model = Model::new(vars);
+    model.add_residual(1.0, Bend3d::new(graph, z, u, v));
+    let eps_per_pixel = params.eps_f / n.max(1) as f64;
+    model.add_term(eps_per_pixel, SquaredNorm::new("foreshortening", z));
+    model.add_constraint(Orthogonality::new(z, u, v));
+    let energy_before = model.energies();
+    let log = EnergyLog::new(
+        model
+            .terms()
+            .iter()
+            .map(|t| t.term.name().to_string())
+            .chain([format!("{PENALTY_PREFIX}orthogonality")])
+            .collect(),
+    );
+    let mut problem = ModelProblem::new(model, params.linear);
+    let (coords, class) =
+        crate::pipeline::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
+    problem.linear.cholesky.set_coordinates(coords, class);
+    let (problem, report) =
+        minimize_constrained(problem, params.al, params.max_outer, Some(log.clone()))?;
+    if !(report.max_violation <= ORTHOGONALITY_TOL) {
+        return Err(Error::solver(
+            "bend3d",
+            format!(
+                "the augmented Lagrangian stopped after outer iteration {} with max |U.V| = {:.3e}, above the tolerance {ORTHOGONALITY_TOL:e}; no normals were written",
+                report.outer_iterations, report.max_violation
+            ),
+        ));
+    }
+    let zs = problem.model.vars.block_values(z);
+    let uu = (0..n)
+        .map(|k| [u[2 * k], u[2 * k + 1], zs[2 * k]])
+        .collect();
+    let vv = (0..n)
+        .map(|k| [v[2 * k], v[2 * k + 1], zs[2 * k + 1]])
+        .collect();
+    let record = StageRecord {
+        name: "bend3d".into(),
+        solver: "augmented-lagrangian + levenberg-marquardt".into(),
+        unknowns: 2 * n,
+        energy_before,
+        energy_after: without_penalties(&problem.model),
+        iterations: report.outer_iterations,
+        max_constraint_violation: Some(report.max_violation),
+        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())]
+            .into_iter()
+            .collect(),
+    };
+    Ok(Bend3dResult {
+        uu,
+        vv,
+        record,
+        history: log.snapshot(),
+        report,
+    })
+}

@@ -1,0 +1,443 @@
+//! The augmented Lagrangian method for a model with equality constraints c(x) = 0, as an
+//! argmin [`Solver`]: each outer iteration minimizes
+//!
+//!   L(x) = E(x) + sum_i lambda_i c_i(x) + mu/2 sum_i c_i(x)^2
+//!        = E(x) + mu/2 sum_i (c_i(x) + lambda_i / mu)^2 + const
+//!
+//! with the DSL's own nonlinear loop (Levenberg-Marquardt on the model's assembled
+//! J^T W J plus one penalty term per constraint term, residual c + lambda/mu, weight mu/2,
+//! and the constraints' own curvature (lambda + mu c) grad^2 c, which Gauss-Newton would
+//! drop: without it the iterates creep along the constraint manifold), then
+//! updates the multipliers lambda += mu c and raises mu when the violation did not shrink
+//! enough (Nocedal & Wright, Numerical Optimization, Alg. 17.4, in its simplest form).
+//! The paper uses an interior point method for Eq. 4 (Sec. 5.3); an augmented Lagrangian
+//! reaches the same KKT point for equality constraints and reuses the least-squares
+//! machinery, symbolic factorization included.
+//!
+//! The logged and reported cost is the model's objective E(x) without the penalty;
+//! `max_violation` (max_i |c_i|) is logged beside it.
+
+use super::gauss_newton::{energy_kv, minimize, problem_mut, ModelProblem, ModelState};
+use crate::assembler::Assembler;
+use crate::error::Error;
+use crate::model::{max_abs_residual, residual_values, Model, TermId};
+use crate::term::Term;
+use argmin::core::{Problem, Solver, TerminationReason, TerminationStatus, KV};
+use serde::Serialize;
+use std::sync::Arc;
+
+/// Name prefix of the penalty terms the solver adds to the model.
+pub const PENALTY_PREFIX: &str = "al_penalty.";
+
+/// Settings of the outer loop.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct AlParams {
+    /// Initial penalty weight mu.
+    pub mu: f64,
+    /// mu is multiplied by this when the violation shrank by less than `progress`.
+    pub mu_factor: f64,
+    pub mu_max: f64,
+    pub progress: f64,
+    /// Converged when max |c| <= `tol` and the objective changed by less than `rel_tol`.
+    pub tol: f64,
+    pub rel_tol: f64,
+    /// Iterations of the inner Levenberg-Marquardt loop per outer iteration, and its
+    /// relative energy tolerance (the inner problems may be solved inexactly: the
+    /// multiplier update corrects what they leave).
+    pub inner_iters: u64,
+    pub inner_rel_tol: f64,
+}
+
+impl Default for AlParams {
+    fn default() -> Self {
+        AlParams {
+            mu: 10.0,
+            mu_factor: 10.0,
+            mu_max: 1e10,
+            progress: 0.25,
+            tol: 1e-7,
+            rel_tol: 1e-6,
+            inner_iters: 10,
+            inner_rel_tol: 1e-9,
+        }
+    }
+}
+
+/// A constraint term turned into an augmented-Lagrangian penalty: residual c(x) + shift
+/// with shift = lambda / mu.
+struct ShiftedConstraint {
+    name: String,
+    constraint: Arc<dyn Term>,
+    shift: Vec<f64>,
+}
+
+impl Term for ShiftedConstraint {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn n_elements(&self) -> usize {
+        self.constraint.n_elements()
+    }
+    fn arity(&self) -> usize {
+        self.constraint.arity()
+    }
+    fn n_residuals(&self) -> usize {
+        self.constraint.n_residuals()
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        self.constraint.variables(e, out)
+    }
+    fn residuals(&self, e: usize, x: &[f64], r: &mut [f64]) {
+        self.constraint.residuals(e, x, r);
+        self.add_shift(e, r);
+    }
+    fn jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        self.constraint.jacobian(e, x, r, jac);
+        self.add_shift(e, r);
+    }
+}
+
+impl ShiftedConstraint {
+    fn add_shift(&self, e: usize, r: &mut [f64]) {
+        let m = r.len();
+        for (k, v) in r.iter_mut().enumerate() {
+            *v += self.shift[e * m + k];
+        }
+    }
+}
+
+/// The augmented Lagrangian solver. Run it with [`minimize`] like any model solver; the
+/// model must have constraints.
+pub struct AugmentedLagrangian {
+    pub params: AlParams,
+    mu: f64,
+    /// Multipliers, one vector per constraint term.
+    lambda: Vec<Vec<f64>>,
+    penalties: Vec<TermId>,
+    violation: f64,
+    converged: bool,
+    inner_iterations: u64,
+}
+
+impl AugmentedLagrangian {
+    pub fn new(params: AlParams) -> Self {
+        AugmentedLagrangian {
+            params,
+            mu: params.mu,
+            lambda: Vec::new(),
+            penalties: Vec::new(),
+            violation: f64::INFINITY,
+            converged: false,
+            inner_iterations: 0,
+        }
+    }
+}
+
+/// The objective: every term but the penalties.
+fn objective(model: &Model, x: &[f64]) -> f64 {
+    model
+        .energies_at(x)
+        .iter()
+        .filter(|e| !e.name.starts_with(PENALTY_PREFIX))
+        .map(|e| e.energy)
+        .sum()
+}
+
+fn violation(model: &Model, x: &[f64]) -> f64 {
+    model.max_constraint_violation(x)
+}
+
+impl AugmentedLagrangian {
+    fn install_penalties(&self, model: &mut Model) {
+        for (k, (&id, lambda)) in self.penalties.iter().zip(&self.lambda).enumerate() {
+            let constraint = model.constraints()[k].clone();
+            let shift = lambda.iter().map(|l| l / self.mu).collect();
+            let name = format!("{PENALTY_PREFIX}{}", constraint.name());
+            model.replace_boxed(
+                id,
+                Box::new(ShiftedConstraint {
+                    name,
+                    constraint,
+                    shift,
+                }),
+            );
+            model.set_weight(id, self.mu / 2.0);
+        }
+    }
+
+    fn kv(&self, model: &Model, x: &[f64]) -> (f64, KV) {
+        let (_, mut kv) = energy_kv(model, x, 0.0);
+        let e = objective(model, x);
+        kv.insert("energy", e.into());
+        kv.insert("max_violation", self.violation.into());
+        kv.insert("mu", self.mu.into());
+        kv.insert("inner_iterations", (self.inner_iterations as f64).into());
+        (e, kv)
+    }
+}
+
+/// Second derivatives of every constraint residual by differences of the Jacobian (exact
+/// up to rounding for the bilinear constraints used here), one arity x arity block per
+/// element (residuals summed with weights `w`).
+fn constraint_curvature(term: &dyn Term, x: &[f64], weights: &[f64], out: &mut Vec<f64>) {
+    let (n, m) = (term.arity(), term.n_residuals());
+    out.clear();
+    out.resize(term.n_elements() * n * n, 0.0);
+    let mut vars = vec![0u32; n];
+    let mut xl = vec![0.0; n];
+    let (mut r, mut j0, mut j1) = (vec![0.0; m], vec![0.0; n * m], vec![0.0; n * m]);
+    for e in 0..term.n_elements() {
+        term.variables(e, &mut vars);
+        for (l, &v) in xl.iter_mut().zip(&vars) {
+            *l = x[v as usize];
+        }
+        term.jacobian(e, &xl, &mut r, &mut j0);
+        for b in 0..n {
+            let h = 1e-6 * xl[b].abs().max(1.0);
+            let keep = xl[b];
+            xl[b] = keep + h;
+            term.jacobian(e, &xl, &mut r, &mut j1);
+            xl[b] = keep;
+            for a in 0..n {
+                let mut sum = 0.0;
+                for k in 0..m {
+                    sum += weights[e * m + k] * (j1[k * n + a] - j0[k * n + a]) / h;
+                }
+                out[e * n * n + a * n + b] = sum;
+            }
+        }
+    }
+}
+
+impl AugmentedLagrangian {
+    /// Levenberg-Marquardt on L(x) with the constraint curvature added to J^T W J.
+    fn newton_inner(
+        &mut self,
+        p: &mut ModelProblem,
+        mut x: Vec<f64>,
+    ) -> Result<Vec<f64>, argmin::core::Error> {
+        let mut damping = 1e-6;
+        let mut e_old = p.model.energy_at(&x);
+        let mut curvature = Vec::new();
+        for _ in 0..self.params.inner_iters {
+            p.assembler.assemble(&p.model, &x);
+            let mut matrix = p.assembler.matrix().to_vec();
+            let pattern = p.assembler.pattern().clone();
+            let free = p.assembler.free_of_var().to_vec();
+            for (k, c) in p.model.constraints().to_vec().iter().enumerate() {
+                // Half the Hessian of (mu/2)(c + lambda/mu)^2 beyond Gauss-Newton:
+                // (lambda + mu c)/2 grad^2 c, matching the assembler's J^T W J scaling.
+                let values = residual_values(c.as_ref(), &x);
+                let w: Vec<f64> = values
+                    .iter()
+                    .zip(&self.lambda[k])
+                    .map(|(ci, l)| 0.5 * (l + self.mu * ci))
+                    .collect();
+                constraint_curvature(c.as_ref(), &x, &w, &mut curvature);
+                let n = c.arity();
+                let mut vars = vec![0u32; n];
+                for e in 0..c.n_elements() {
+                    c.variables(e, &mut vars);
+                    for a in 0..n {
+                        for b in 0..n {
+                            let h = curvature[e * n * n + a * n + b];
+                            let (fa, fb) = (free[vars[a] as usize], free[vars[b] as usize]);
+                            if h == 0.0 || fa == crate::domain::NONE || fb == crate::domain::NONE {
+                                continue;
+                            }
+                            let (col, row) = (fb as usize, fa as usize);
+                            let range = pattern.col_ptr[col]..pattern.col_ptr[col + 1];
+                            if let Some(pos) = pattern.row_idx[range.clone()]
+                                .iter()
+                                .position(|&r| r == row)
+                            {
+                                matrix[range.start + pos] += h;
+                            }
+                        }
+                    }
+                }
+            }
+            let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
+            let mut accepted = false;
+            while damping < 1e12 {
+                let mut damped = matrix.clone();
+                for &d in &pattern.diag {
+                    damped[d] += damping * matrix[d].abs().max(1e-12);
+                }
+                self.inner_iterations += 1;
+                let Ok((dx, _)) = p.linear.solve(&pattern, &damped, &rhs) else {
+                    damping *= 10.0; // not positive definite: damp more
+                    continue;
+                };
+                let mut x_new = x.clone();
+                p.assembler.add_step(&mut x_new, &dx);
+                let e_new = p.model.energy_at(&x_new);
+                if e_new <= e_old {
+                    let done = (e_old - e_new) <= self.params.inner_rel_tol * e_old.abs();
+                    x = x_new;
+                    e_old = e_new;
+                    damping = (damping / 10.0).max(1e-9);
+                    accepted = true;
+                    if done {
+                        return Ok(x);
+                    }
+                    break;
+                }
+                damping *= 10.0;
+            }
+            if !accepted {
+                break;
+            }
+        }
+        Ok(x)
+    }
+}
+
+impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
+    fn name(&self) -> &str {
+        "augmented-lagrangian"
+    }
+
+    fn init(
+        &mut self,
+        problem: &mut Problem<ModelProblem>,
+        mut state: ModelState,
+    ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
+        let p = problem_mut(problem, "augmented-lagrangian")?;
+        let x = state
+            .take_param()
+            .unwrap_or_else(|| p.model.vars.values.clone());
+        if p.model.constraints().is_empty() {
+            return Err(
+                Error::solver("augmented-lagrangian", "the model has no constraints").into(),
+            );
+        }
+        self.mu = self.params.mu;
+        self.lambda = p
+            .model
+            .constraints()
+            .iter()
+            .map(|c| vec![0.0; c.n_elements() * c.n_residuals()])
+            .collect();
+        self.penalties = p
+            .model
+            .constraints()
+            .to_vec()
+            .into_iter()
+            .map(|c| {
+                let shift = vec![0.0; c.n_elements() * c.n_residuals()];
+                let name = format!("{PENALTY_PREFIX}{}", c.name());
+                p.model.add_boxed(
+                    self.mu / 2.0,
+                    Box::new(ShiftedConstraint {
+                        name,
+                        constraint: c,
+                        shift,
+                    }),
+                )
+            })
+            .collect();
+        // The penalties may couple variables the objective does not: rebuild the pattern.
+        p.assembler = Assembler::new(&p.model);
+        self.violation = violation(&p.model, &x);
+        self.converged = false;
+        let (e, kv) = self.kv(&p.model, &x);
+        Ok((state.param(x).cost(e), Some(kv)))
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Problem<ModelProblem>,
+        mut state: ModelState,
+    ) -> Result<(ModelState, Option<KV>), argmin::core::Error> {
+        let x = state
+            .take_param()
+            .ok_or_else(|| Error::solver("augmented-lagrangian", "no parameters"))?;
+        let e_old = state.get_cost();
+        let mut inner = problem
+            .problem
+            .take()
+            .ok_or_else(|| Error::solver("augmented-lagrangian", "problem missing"))?;
+        inner.model.vars.values.clone_from(&x);
+        let x_new = self.newton_inner(&mut inner, x)?;
+        inner.model.vars.values.clone_from(&x_new);
+        // Multiplier update lambda += mu c, and a larger mu when progress stalls.
+        let previous = self.violation;
+        for (k, lambda) in self.lambda.iter_mut().enumerate() {
+            let c = residual_values(inner.model.constraints()[k].as_ref(), &x_new);
+            for (l, ci) in lambda.iter_mut().zip(&c) {
+                *l += self.mu * ci;
+            }
+        }
+        self.violation = inner
+            .model
+            .constraints()
+            .iter()
+            .map(|c| max_abs_residual(c.as_ref(), &x_new))
+            .fold(0.0, f64::max);
+        if self.violation > self.params.progress * previous {
+            self.mu = (self.mu * self.params.mu_factor).min(self.params.mu_max);
+        }
+        self.install_penalties(&mut inner.model);
+        let (e_new, kv) = self.kv(&inner.model, &x_new);
+        let settled = (e_old - e_new).abs() <= self.params.rel_tol * e_new.abs().max(1e-300);
+        self.converged = self.violation <= self.params.tol && settled;
+        problem.problem = Some(inner);
+        Ok((state.param(x_new).cost(e_new), Some(kv)))
+    }
+
+    fn terminate(&mut self, _state: &ModelState) -> TerminationStatus {
+        if self.converged {
+            TerminationStatus::Terminated(TerminationReason::SolverConverged)
+        } else {
+            TerminationStatus::NotTerminated
+        }
+    }
+}
+
+/// Outcome of [`minimize_constrained`].
+#[derive(Debug, Clone, Serialize)]
+pub struct AlReport {
+    pub outer_iterations: u64,
+    pub objective: f64,
+    pub max_violation: f64,
+    pub converged: bool,
+    pub termination: String,
+}
+
+/// Runs the augmented Lagrangian on `problem` (whose model holds the constraints) for at
+/// most `max_outer` outer iterations; the penalty terms are removed from the energies
+/// reported afterwards by weight 0.
+pub fn minimize_constrained(
+    problem: ModelProblem,
+    params: AlParams,
+    max_outer: u64,
+    log: Option<super::EnergyLog>,
+) -> crate::error::Result<(ModelProblem, AlReport)> {
+    let (mut problem, report) =
+        minimize(problem, AugmentedLagrangian::new(params), max_outer, log)?;
+    let x = problem.model.vars.values.clone();
+    let max_violation = violation(&problem.model, &x);
+    let objective = objective(&problem.model, &x);
+    let ids: Vec<usize> = problem
+        .model
+        .terms()
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.term.name().starts_with(PENALTY_PREFIX))
+        .map(|(k, _)| k)
+        .collect();
+    for k in ids {
+        problem.model.set_weight(TermId(k), 0.0);
+    }
+    Ok((
+        problem,
+        AlReport {
+            outer_iterations: report.iterations,
+            objective,
+            max_violation,
+            converged: report.termination == TerminationReason::SolverConverged.text(),
+            termination: report.termination,
+        },
+    ))
+}
