@@ -3,7 +3,9 @@
 pub mod lattice;
 pub mod mask;
 pub mod pixel_graph;
+pub mod triangles;
 
 pub use lattice::Lattice;
 pub use mask::Mask;
 pub use pixel_graph::{EdgeDir, NodeId, PixelGraph, Transition, NONE};
+pub use triangles::{triangles, PixelTriangle, TriangleKind};

@@ -4,6 +4,7 @@
 pub mod atomic;
 pub mod json;
 pub mod npy;
+pub mod obj;
 pub mod png;
 
 pub use atomic::{ensure_output_dir, write_atomic};

@@ -3,3 +3,4 @@
 pub mod glyphs;
 pub mod hatching;
 pub mod shading;
+pub mod texture;

@@ -1,0 +1,299 @@
+//! Texture parametrization (Sec. 8, "Texture Mapping"): per-pixel coordinates (s, t) whose
+//! differential maps the non-orthogonal cross to the texture axes,
+//! [grad s, grad t]^T [u, v] ~ I_2 (E_param, [`crate::terms::ParamGradient`]).
+//!
+//! Steps:
+//! 1. comb the cross field over a spanning tree ([`comb`]); the edges left with a nonzero
+//!    transition are the cut;
+//! 2. keep the grid triangles ([`crate::domain::triangles`]) whose two graph edges are not
+//!    cut: their three crosses share one chart. A triangle across the cut gets no residual,
+//!    so the two sides of a cut edge do not pull on each other: the cut is a seam where
+//!    (s, t) may jump (the honest simple choice; the exact relation across a seam is the
+//!    transition's rotation plus a translation, which E_param alone leaves free);
+//! 3. minimize E_param over the triangles kept, one linear least-squares solve, with the
+//!    first node of every connected set of kept triangles held at (0, 0) (E_param fixes
+//!    (s, t) only up to a translation per such set);
+//! 4. give nodes in no kept triangle (thin parts of the mask) the value their neighbour's
+//!    cross predicts, walking breadth first from solved nodes.
+//!
+//! Lengths: a field vector of unit 3D length spans [`ParamParams::cell_px`] pixels of
+//! texture per texture unit, i.e. the solver sees the cross scaled by `cell_px`. The paper
+//! encodes foreshortening in the lengths of u and v; [`foreshortened_uv`] builds such
+//! vectors from a lifted 3D cross.
+
+pub mod alignment;
+pub mod comb;
+pub mod quads;
+
+pub use alignment::{iso_line_alignment, AlignmentStats};
+pub use comb::{comb, combed_frames, Combing};
+
+use crate::assembler::Assembler;
+use crate::domain::{triangles, PixelGraph, PixelTriangle, NONE};
+use crate::error::{Error, Result};
+use crate::model::Model;
+use crate::pipeline::StageRecord;
+use crate::solvers::{LinearMethod, LinearSolver};
+use crate::terms::ParamGradient;
+use crate::variables::Variables;
+use petgraph::unionfind::UnionFind;
+use std::collections::VecDeque;
+use std::path::Path;
+use std::time::Instant;
+
+/// Default texture period: pixels per texture unit along a field vector of unit length.
+pub const DEFAULT_CELL_PX: f64 = 16.0;
+/// Relative residual at which the default AMG-preconditioned CG stops.
+pub const PARAM_PCG_TOL: f64 = 1e-9;
+/// A cross whose two vectors span less than this (|det [u v]|, after scaling) predicts no
+/// step when filling nodes outside every triangle.
+pub const MIN_FRAME_DET: f64 = 1e-9;
+
+/// Settings of the parametrization.
+#[derive(Debug, Clone, Copy)]
+pub struct ParamParams {
+    /// Pixels per texture unit for a field vector of unit length (see the module docs).
+    pub cell_px: f64,
+    pub linear: LinearMethod,
+}
+
+impl Default for ParamParams {
+    /// [`DEFAULT_CELL_PX`]; AMG-preconditioned CG (E_param's matrix is an anisotropic
+    /// Laplacian per coordinate).
+    fn default() -> Self {
+        ParamParams {
+            cell_px: DEFAULT_CELL_PX,
+            linear: LinearMethod::AmgPcg {
+                tol: PARAM_PCG_TOL,
+                max_iters: 2000,
+            },
+        }
+    }
+}
+
+/// The solved parametrization.
+#[derive(Debug, Clone)]
+pub struct Parametrization {
+    /// (s, t) per node, flat: st[2 k], st[2 k + 1].
+    pub st: Vec<f64>,
+    pub combing: Combing,
+    /// Triangles that carry E_param residuals (all three nodes in one chart).
+    pub triangles: Vec<PixelTriangle>,
+    /// Triangles left out because one of their edges is cut.
+    pub triangles_cut: usize,
+    /// Connected sets of kept triangles (each has its own translation).
+    pub charts: usize,
+    /// Nodes in no kept triangle, filled from a neighbour.
+    pub filled_nodes: usize,
+    pub record: StageRecord,
+}
+
+/// Image-plane vectors whose lengths carry foreshortening: the lifted 3D cross (U, V) per
+/// node normalized to unit 3D length, then projected (x, y). Flat (x, y) per node.
+pub fn foreshortened_uv(uu: &[[f64; 3]], vv: &[[f64; 3]]) -> (Vec<f64>, Vec<f64>) {
+    let proj = |w: &[[f64; 3]]| {
+        w.iter()
+            .flat_map(|a| {
+                let l = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+                if l.is_finite() && l > 1e-12 {
+                    [a[0] / l, a[1] / l]
+                } else {
+                    [0.0, 0.0]
+                }
+            })
+            .collect()
+    };
+    (proj(uu), proj(vv))
+}
+
+fn check_inputs(graph: &PixelGraph, u: &[f64], v: &[f64], params: &ParamParams) -> Result<()> {
+    let n = graph.n_nodes();
+    if u.len() != 2 * n || v.len() != 2 * n {
+        return Err(Error::input(format!(
+            "parametrization: u and v need 2 values per node ({} nodes), got {} and {}",
+            n,
+            u.len(),
+            v.len()
+        )));
+    }
+    if !(params.cell_px.is_finite() && params.cell_px > 0.0) {
+        return Err(Error::input(format!(
+            "parametrization: cell size {} px must be positive",
+            params.cell_px
+        )));
+    }
+    if let Some(k) = (0..n)
+        .find(|&k| !(u[2 * k..2 * k + 2].iter().chain(&v[2 * k..2 * k + 2])).all(|c| c.is_finite()))
+    {
+        let [c, r] = graph.pixel(k as u32);
+        return Err(Error::input(format!(
+            "parametrization: the cross at pixel [{c}, {r}] is not finite"
+        )));
+    }
+    Ok(())
+}
+
+/// Minimizes E_param for the 2D cross (u, v) over `graph` (flat (x, y) per node, in the
+/// node's chart; the graph's transitions relate neighbouring charts). See the module docs.
+pub fn parametrize(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    params: &ParamParams,
+) -> Result<Parametrization> {
+    let t0 = Instant::now();
+    check_inputs(graph, u, v, params)?;
+    let n = graph.n_nodes();
+    let combing = comb(graph);
+    let frames: Vec<([f64; 2], [f64; 2])> = combed_frames(&combing, u, v)
+        .into_iter()
+        .map(|(a, b)| (a.map(|c| c * params.cell_px), b.map(|c| c * params.cell_px)))
+        .collect();
+    let all = triangles(graph);
+    let total = all.len();
+    let kept: Vec<PixelTriangle> = all
+        .into_iter()
+        .filter(|t| t.edges.iter().all(|&e| !combing.cut[e as usize]))
+        .collect();
+    // Charts: connected sets of kept triangles.
+    let mut uf = UnionFind::<u32>::new(n);
+    let mut in_triangle = vec![false; n];
+    for t in &kept {
+        uf.union(t.nodes[0], t.nodes[1]);
+        uf.union(t.nodes[0], t.nodes[2]);
+        t.nodes.iter().for_each(|&k| in_triangle[k as usize] = true);
+    }
+    let mut vars = Variables::new(n);
+    let st = vars.add_block("st", 2);
+    let mut root_fixed = vec![false; n];
+    let mut charts = 0;
+    for k in 0..n {
+        let fix = if in_triangle[k] {
+            let root = uf.find(k as u32) as usize;
+            let first = !root_fixed[root];
+            root_fixed[root] = true;
+            charts += first as usize;
+            first
+        } else {
+            true // outside every triangle: no residual reads it; filled below
+        };
+        if fix {
+            vars.set_fixed(st.index(k as u32, 0), true);
+            vars.set_fixed(st.index(k as u32, 1), true);
+        }
+    }
+    let mut model = Model::new(vars);
+    let dual_area = 0.5 * graph.lattice.cell_area();
+    model.add_term(
+        dual_area,
+        ParamGradient::new(st, &kept, &frames, graph.lattice.gradient_matrix()),
+    );
+    let energy_before = model.energies();
+    let mut assembler = Assembler::new(&model);
+    let mut solver = LinearSolver::new(params.linear);
+    let mut report = Default::default();
+    if assembler.n_free() > 0 {
+        let (coords, class) =
+            crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+        solver.cholesky.set_coordinates(coords, class);
+        report = solver
+            .minimize_linear(&mut model, &mut assembler)
+            .map_err(|e| Error::solver("param", e.to_string()))?;
+    }
+    let mut values = model.vars.block_values(st).to_vec();
+    let filled_nodes = fill_outside_triangles(graph, &frames, &in_triangle, &mut values);
+    let mut record = StageRecord {
+        name: "param".into(),
+        solver: params.linear.name().into(),
+        unknowns: assembler.n_free(),
+        energy_before,
+        energy_after: model.energies(),
+        iterations: report.pcg.map_or(1, |p| p.iterations as u64),
+        seconds: Default::default(),
+    };
+    record
+        .seconds
+        .insert("solve".into(), report.factor_seconds + report.solve_seconds);
+    record
+        .seconds
+        .insert("total".into(), t0.elapsed().as_secs_f64());
+    Ok(Parametrization {
+        st: values,
+        combing,
+        triangles_cut: total - kept.len(),
+        triangles: kept,
+        charts,
+        filled_nodes,
+        record,
+    })
+}
+
+/// The texture differential D = [u v]^{-1} of a (scaled, combed) cross, or `None` when the
+/// cross is degenerate.
+fn differential(f: ([f64; 2], [f64; 2])) -> Option<[[f64; 2]; 2]> {
+    let ([a, c], [b, d]) = f; // [u v] = [[a, b], [c, d]]
+    let det = a * d - b * c;
+    (det.abs() > MIN_FRAME_DET).then(|| [[d / det, -b / det], [-c / det, a / det]])
+}
+
+/// Breadth-first from the nodes that have a solved value: a node outside every kept
+/// triangle gets (s, t) of its neighbour plus D d, D its neighbour's differential and d
+/// the lattice step between them. Returns how many nodes were filled.
+fn fill_outside_triangles(
+    graph: &PixelGraph,
+    frames: &[([f64; 2], [f64; 2])],
+    solved: &[bool],
+    st: &mut [f64],
+) -> usize {
+    let (offsets, nbrs, _) = graph.csr();
+    let mut known = solved.to_vec();
+    let mut queue: VecDeque<u32> = (0..graph.n_nodes() as u32)
+        .filter(|&k| known[k as usize])
+        .collect();
+    let mut filled = 0;
+    let pos = |k: u32| {
+        let [c, r] = graph.pixel(k);
+        graph.lattice.position(c as usize, r as usize, graph.height)
+    };
+    while let Some(a) = queue.pop_front() {
+        for k in offsets[a as usize] as usize..offsets[a as usize + 1] as usize {
+            let b = nbrs[k];
+            if b == NONE || known[b as usize] {
+                continue;
+            }
+            let (pa, pb) = (pos(a), pos(b));
+            let d = [pb[0] - pa[0], pb[1] - pa[1]];
+            let step = differential(frames[a as usize]).map_or([0.0; 2], |m| {
+                [
+                    m[0][0] * d[0] + m[0][1] * d[1],
+                    m[1][0] * d[0] + m[1][1] * d[1],
+                ]
+            });
+            for c in 0..2 {
+                st[2 * b as usize + c] = st[2 * a as usize + c] + step[c];
+            }
+            known[b as usize] = true;
+            filled += 1;
+            queue.push_back(b);
+        }
+    }
+    filled
+}
+
+/// (s, t) as an (H, W, 2) float32 image array, NaN outside the graph (`st.npy`'s layout).
+pub fn st_image(graph: &PixelGraph, st: &[f64]) -> Vec<f32> {
+    crate::field::to_image_array(graph, 2, st)
+}
+
+/// Writes `st.npy` (H, W, 2), float32, NaN outside the graph, atomically.
+pub fn write_st_npy(path: &Path, graph: &PixelGraph, st: &[f64]) -> Result<()> {
+    if st.len() != 2 * graph.n_nodes() {
+        return Err(Error::input(format!(
+            "{}: {} values for {} nodes",
+            path.display(),
+            st.len(),
+            graph.n_nodes()
+        )));
+    }
+    crate::io::npy::write_f32(path, &[graph.height, graph.width, 2], &st_image(graph, st))
+}

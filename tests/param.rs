@@ -1,0 +1,293 @@
+//! Texture parametrization (Sec. 8, E_param): iso-lines follow the ground-truth curvature
+//! directions on a synthetic cylinder, combing undoes arbitrary chart changes, a
+//! singular field is cut and stays finite, the term's Jacobian, outputs and bad input.
+
+use bendfield::cross::{best_transition, singularities, Cross};
+use bendfield::domain::{triangles, Mask, PixelGraph, Transition};
+use bendfield::param::{
+    comb, iso_line_alignment, parametrize, st_image, write_st_npy, ParamParams,
+};
+use bendfield::render::shading::Light;
+use bendfield::render::texture::{texture, TexturePattern};
+use bendfield::synth::{generate, SceneKind, SceneParams, SyntheticScene};
+use bendfield::term::check_jacobian;
+use bendfield::terms::ParamGradient;
+use bendfield::variables::Variables;
+
+mod common;
+
+/// The ground-truth 2D cross of a scene: U and V (unit 3D) projected, per node.
+fn gt_uv(s: &SyntheticScene, graph: &PixelGraph) -> (Vec<f64>, Vec<f64>) {
+    let pick = |w: &[[f64; 3]]| {
+        graph
+            .pixels()
+            .iter()
+            .flat_map(|&[c, r]| {
+                let a = w[r as usize * s.width + c as usize];
+                [a[0], a[1]]
+            })
+            .collect::<Vec<f64>>()
+    };
+    (pick(&s.u3), pick(&s.v3))
+}
+
+#[test]
+fn cylinder_iso_lines_follow_the_ground_truth_directions() {
+    let s = generate(&SceneParams::new(SceneKind::Cylinder, 160, 160)).unwrap();
+    let graph = PixelGraph::new(&s.mask);
+    let (u, v) = gt_uv(&s, &graph);
+    let params = ParamParams {
+        cell_px: 8.0,
+        ..Default::default()
+    };
+    let p = parametrize(&graph, &u, &v, &params).unwrap();
+    assert!(p.st.iter().all(|x| x.is_finite()));
+    assert_eq!(
+        p.combing.n_cut(),
+        0,
+        "a field without transitions has no cut"
+    );
+    let a = iso_line_alignment(&graph, &p.st, &u, &v, &p.combing);
+    eprintln!(
+        "cylinder {}x{}: {} nodes, {} triangles, {} charts, {} filled; iso-s vs v {:.3} deg, iso-t vs u {:.3} deg (mean), max {:.2} deg, solve {:.3} s",
+        s.width,
+        s.height,
+        graph.n_nodes(),
+        p.triangles.len(),
+        p.charts,
+        p.filled_nodes,
+        a.mean_s_deg,
+        a.mean_t_deg,
+        a.max_deg,
+        p.record.seconds["total"]
+    );
+    assert!(a.samples > graph.n_nodes(), "about two triangles per node");
+    assert!(a.mean_s_deg <= 3.0 && a.mean_t_deg <= 3.0, "{a:?}");
+    // The diagonal of E_param: along v, t grows by 1 per cell_px pixels of unit 3D length.
+    let energy = p.record.energy_after[0].energy / p.record.energy_before[0].energy;
+    assert!(energy < 0.05, "E_param after / before = {energy}");
+}
+
+#[test]
+fn combing_undoes_arbitrary_chart_changes() {
+    let s = generate(&SceneParams::new(SceneKind::Cylinder, 96, 96)).unwrap();
+    let mut graph = PixelGraph::new(&s.mask);
+    let (u, v) = gt_uv(&s, &graph);
+    let reference = parametrize(&graph, &u, &v, &ParamParams::default()).unwrap();
+    // Re-express every node's cross in a random chart q_k, with transitions to match:
+    // the cross at i in j's chart is T_{q_j - q_i} of its own.
+    let mut rng = common::Lcg(7);
+    let q: Vec<i32> = (0..graph.n_nodes())
+        .map(|_| (rng.range(0.0, 4.0) as i32).min(3))
+        .collect();
+    let (mut u2, mut v2) = (u.clone(), v.clone());
+    for k in 0..graph.n_nodes() {
+        let (a, b) = bendfield::cross::transition::permute(
+            q[k],
+            [u[2 * k], u[2 * k + 1]],
+            [v[2 * k], v[2 * k + 1]],
+        );
+        u2[2 * k..2 * k + 2].copy_from_slice(&a);
+        v2[2 * k..2 * k + 2].copy_from_slice(&b);
+    }
+    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
+        // q_j - q_i plus a multiple of 4, which must not matter for vectors.
+        let p = q[j as usize] - q[i as usize] + 4 * (e as i32 % 3 - 1);
+        graph.set_transition(e as u32, Transition { p, fixed: true });
+    }
+    let combed = parametrize(&graph, &u2, &v2, &ParamParams::default()).unwrap();
+    assert_eq!(combed.combing.n_cut(), 0);
+    // Same parametrization up to the texture symmetry of the root's chart: compare the
+    // alignment figures, which do not depend on it.
+    let a = iso_line_alignment(&graph, &combed.st, &u2, &v2, &combed.combing);
+    let b = iso_line_alignment(
+        &PixelGraph::new(&s.mask),
+        &reference.st,
+        &u,
+        &v,
+        &reference.combing,
+    );
+    assert!((a.mean_deg - b.mean_deg).abs() < 1e-4, "{a:?} vs {b:?}");
+}
+
+/// An orthogonal cross of angle theta/4 around the centre of a full square: one index
+/// 1/4 singularity, with the transitions the greedy solver would pick.
+fn singular_field(n: usize) -> (PixelGraph, Vec<f64>, Vec<f64>) {
+    let mut graph = PixelGraph::new(&Mask::full(n, n));
+    let c = (n as f64 - 1.0) / 2.0 + 0.5;
+    let crosses: Vec<Cross> = graph
+        .pixels()
+        .iter()
+        .map(|&[col, row]| {
+            let (x, y) = (col as f64 - c, c - row as f64);
+            Cross {
+                alpha: y.atan2(x) / 4.0,
+                beta: 0.0,
+            }
+        })
+        .collect();
+    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
+        let (p, _) = best_transition(crosses[i as usize], crosses[j as usize]);
+        graph.set_transition(e as u32, Transition { p, fixed: true });
+    }
+    let (mut u, mut v) = (Vec::new(), Vec::new());
+    for x in &crosses {
+        let [a, b] = x.vectors();
+        u.extend(a);
+        v.extend(b);
+    }
+    (graph, u, v)
+}
+
+#[test]
+fn a_singular_field_is_cut_and_stays_finite() {
+    let (graph, u, v) = singular_field(40);
+    assert_eq!(singularities::find(&graph).len(), 1);
+    let p = parametrize(&graph, &u, &v, &ParamParams::default()).unwrap();
+    assert!(p.combing.n_cut() > 0, "a singularity leaves a cut");
+    assert!(p.triangles_cut > 0);
+    assert!(p.st.iter().all(|x| x.is_finite()));
+    let a = iso_line_alignment(&graph, &p.st, &u, &v, &p.combing);
+    eprintln!("singular field: {} cut edges, {a:?}", p.combing.n_cut());
+    // Away from the cut the field is smooth and integrable enough to follow closely.
+    assert!(a.mean_deg < 5.0, "{a:?}");
+    // Combing is deterministic.
+    let c = comb(&graph);
+    assert_eq!(c, p.combing);
+}
+
+#[test]
+fn param_hand_jacobian_matches_autodiff() {
+    let graph = PixelGraph::new(&Mask::full(5, 4));
+    let mut vars = Variables::new(graph.n_nodes());
+    let st = vars.add_block("st", 2);
+    let frames: Vec<([f64; 2], [f64; 2])> = (0..graph.n_nodes())
+        .map(|k| {
+            let a = 0.1 * k as f64;
+            (
+                [a.cos(), a.sin()],
+                [-0.8 * (a + 0.3).sin(), 0.8 * (a + 0.3).cos()],
+            )
+        })
+        .collect();
+    let term = ParamGradient::new(
+        st,
+        &triangles(&graph),
+        &frames,
+        graph.lattice.gradient_matrix(),
+    );
+    let x: Vec<f64> = (0..vars.len()).map(|k| (k as f64 * 0.37).sin()).collect();
+    assert!(check_jacobian(&term, &term, &x) < 1e-14);
+}
+
+#[test]
+fn a_constant_skewed_cross_gives_the_exact_affine_map() {
+    // [u v] constant: (s, t) = [u v]^{-1} (x, y) / cell is E_param's exact minimizer.
+    let graph = PixelGraph::new(&Mask::full(12, 9));
+    let (uu, vv) = ([0.9, 0.2], [0.4, 0.7]);
+    let n = graph.n_nodes();
+    let u: Vec<f64> = (0..n).flat_map(|_| uu).collect();
+    let v: Vec<f64> = (0..n).flat_map(|_| vv).collect();
+    let params = ParamParams {
+        cell_px: 4.0,
+        linear: bendfield::solvers::LinearMethod::Cholesky,
+    };
+    let p = parametrize(&graph, &u, &v, &params).unwrap();
+    let det = uu[0] * vv[1] - vv[0] * uu[1];
+    let pos = |k: usize| {
+        let [c, r] = graph.pixel(k as u32);
+        (c as f64, (graph.height - 1 - r as usize) as f64)
+    };
+    let (x0, y0) = pos(0);
+    for k in 0..n {
+        let (x, y) = pos(k);
+        let (dx, dy) = ((x - x0) / 4.0, (y - y0) / 4.0);
+        let s = (vv[1] * dx - vv[0] * dy) / det;
+        let t = (-uu[1] * dx + uu[0] * dy) / det;
+        assert!((p.st[2 * k] - s).abs() < 1e-8 && (p.st[2 * k + 1] - t).abs() < 1e-8);
+    }
+}
+
+#[test]
+fn bad_inputs_are_refused() {
+    let graph = PixelGraph::new(&Mask::full(4, 4));
+    let n = graph.n_nodes();
+    let u = vec![1.0; 2 * n];
+    let v = vec![0.5; 2 * n];
+    let p = ParamParams::default();
+    assert!(parametrize(&graph, &u[..4], &v, &p).is_err());
+    let bad = ParamParams { cell_px: 0.0, ..p };
+    assert!(parametrize(&graph, &u, &v, &bad).is_err());
+    let mut u_nan = u.clone();
+    u_nan[6] = f64::NAN;
+    let err = parametrize(&graph, &u_nan, &v, &p).unwrap_err();
+    assert!(err.to_string().contains("pixel [3, 0]"), "{err}");
+    // A degenerate (parallel) cross is no error: E_param is still a least-squares problem.
+    let r = parametrize(&graph, &u, &u, &p).unwrap();
+    assert!(r.st.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn st_npy_and_texture_picture() {
+    let s = generate(&SceneParams::new(SceneKind::Cylinder, 64, 64)).unwrap();
+    let graph = PixelGraph::new(&s.mask);
+    let (u, v) = gt_uv(&s, &graph);
+    let p = parametrize(&graph, &u, &v, &ParamParams::default()).unwrap();
+    let dir = std::env::temp_dir().join(format!("bendfield-param-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("st.npy");
+    write_st_npy(&path, &graph, &p.st).unwrap();
+    let back = bendfield::io::npy::read_f32(&path).unwrap();
+    assert_eq!(back.shape, vec![64, 64, 2]);
+    assert_eq!(back.data.len(), st_image(&graph, &p.st).len());
+    for (i, inside) in s.mask.inside.iter().enumerate() {
+        assert_eq!(back.data[2 * i].is_finite(), *inside);
+    }
+    assert!(write_st_npy(&path, &graph, &p.st[1..]).is_err());
+    let st: Vec<[f32; 2]> = back.data.chunks(2).map(|c| [c[0], c[1]]).collect();
+    let normals: Vec<[f32; 3]> = s.normals.iter().map(|n| n.map(|c| c as f32)).collect();
+    let white = vec![[1.0f32; 3]; 64 * 64];
+    let rgb = texture(
+        64,
+        64,
+        &st,
+        &normals,
+        &white,
+        &Light::default(),
+        &TexturePattern::default(),
+    );
+    assert_eq!(rgb.len(), 3 * 64 * 64);
+    // Both checker colors appear inside, white outside.
+    let blue = (0..64 * 64)
+        .filter(|&i| s.mask.inside[i] && rgb[3 * i + 2] > rgb[3 * i] + 30)
+        .count();
+    let cream = (0..64 * 64)
+        .filter(|&i| s.mask.inside[i] && rgb[3 * i] >= rgb[3 * i + 2])
+        .count();
+    assert!(blue > 50 && cream > 50, "{blue} {cream}");
+    assert!((0..64 * 64)
+        .filter(|&i| !s.mask.inside[i])
+        .all(|i| rgb[3 * i..3 * i + 3] == [255, 255, 255]));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn grid_triangles_cover_every_block_corner_with_three_nodes() {
+    let graph = PixelGraph::new(&Mask::full(6, 5));
+    assert_eq!(triangles(&graph).len(), 2 * 5 * 4);
+    // An L of three pixels: only the lower-left triangle of the block.
+    let l = PixelGraph::new(&Mask::from_ascii("#.\n##\n"));
+    let t = triangles(&l);
+    assert_eq!(t.len(), 1);
+    assert_eq!(t[0].kind, bendfield::domain::TriangleKind::LowerLeft);
+    // The mirrored L: only the upper-right one, made of the right and upper edges.
+    let r = PixelGraph::new(&Mask::from_ascii("##\n.#\n"));
+    let t = triangles(&r);
+    assert_eq!(t.len(), 1);
+    assert_eq!(t[0].kind, bendfield::domain::TriangleKind::UpperRight);
+    let ur = r.node_at(1, 0).unwrap();
+    assert_eq!(t[0].nodes[0], ur);
+    for e in t[0].edges {
+        assert!(r.edges()[e as usize].contains(&ur));
+    }
+}
