@@ -9,6 +9,7 @@ use bendfield::param::{
 };
 use bendfield::render::shading::Light;
 use bendfield::render::texture::{texture, TexturePattern};
+use bendfield::solvers::LinearMethod;
 use bendfield::synth::{generate, SceneKind, SceneParams, SyntheticScene};
 use bendfield::term::check_jacobian;
 use bendfield::terms::ParamGradient;
@@ -170,14 +171,17 @@ fn param_hand_jacobian_matches_autodiff() {
             )
         })
         .collect();
-    let term = ParamGradient::new(
-        st,
-        &triangles(&graph),
-        &frames,
-        graph.lattice.gradient_matrix(),
-    );
     let x: Vec<f64> = (0..vars.len()).map(|k| (k as f64 * 0.37).sin()).collect();
-    assert!(check_jacobian(&term, &term, &x) < 1e-14);
+    for c in 0..2 {
+        let term = ParamGradient::new(
+            st,
+            c,
+            &triangles(&graph),
+            &frames,
+            graph.lattice.gradient_matrix(),
+        );
+        assert!(check_jacobian(&term, &term, &x) < 1e-14);
+    }
 }
 
 #[test]
@@ -188,23 +192,39 @@ fn a_constant_skewed_cross_gives_the_exact_affine_map() {
     let n = graph.n_nodes();
     let u: Vec<f64> = (0..n).flat_map(|_| uu).collect();
     let v: Vec<f64> = (0..n).flat_map(|_| vv).collect();
-    let params = ParamParams {
-        cell_px: 4.0,
-        linear: bendfield::solvers::LinearMethod::Cholesky,
-    };
-    let p = parametrize(&graph, &u, &v, &params).unwrap();
     let det = uu[0] * vv[1] - vv[0] * uu[1];
     let pos = |k: usize| {
         let [c, r] = graph.pixel(k as u32);
         (c as f64, (graph.height - 1 - r as usize) as f64)
     };
     let (x0, y0) = pos(0);
-    for k in 0..n {
-        let (x, y) = pos(k);
-        let (dx, dy) = ((x - x0) / 4.0, (y - y0) / 4.0);
-        let s = (vv[1] * dx - vv[0] * dy) / det;
-        let t = (-uu[1] * dx + uu[0] * dy) / det;
-        assert!((p.st[2 * k] - s).abs() < 1e-8 && (p.st[2 * k + 1] - t).abs() < 1e-8);
+    for linear in [
+        LinearMethod::Cholesky,
+        LinearMethod::Pcg {
+            tol: 1e-12,
+            max_iters: 5000,
+        },
+        LinearMethod::AmgPcg {
+            tol: 1e-12,
+            max_iters: 500,
+        },
+    ] {
+        let params = ParamParams {
+            cell_px: 4.0,
+            linear,
+        };
+        let p = parametrize(&graph, &u, &v, &params).unwrap();
+        for k in 0..n {
+            let (x, y) = pos(k);
+            let (dx, dy) = ((x - x0) / 4.0, (y - y0) / 4.0);
+            let s = (vv[1] * dx - vv[0] * dy) / det;
+            let t = (-uu[1] * dx + uu[0] * dy) / det;
+            assert!(
+                (p.st[2 * k] - s).abs() < 1e-7 && (p.st[2 * k + 1] - t).abs() < 1e-7,
+                "{}: node {k}",
+                linear.name()
+            );
+        }
     }
 }
 

@@ -31,9 +31,10 @@ pub use comb::{comb, combed_frames, Combing};
 use crate::assembler::Assembler;
 use crate::domain::{triangles, PixelGraph, PixelTriangle, NONE};
 use crate::error::{Error, Result};
-use crate::model::Model;
+use crate::model::{squared_residuals, Model, TermEnergy};
 use crate::pipeline::StageRecord;
-use crate::solvers::{LinearMethod, LinearSolver};
+use crate::solvers::{Amg, AmgHints, AmgParams, LinearMethod, Pcg, SparseCholesky};
+use crate::sparse::Pattern;
 use crate::terms::ParamGradient;
 use crate::variables::Variables;
 use petgraph::unionfind::UnionFind;
@@ -43,7 +44,8 @@ use std::time::Instant;
 
 /// Default texture period: pixels per texture unit along a field vector of unit length.
 pub const DEFAULT_CELL_PX: f64 = 16.0;
-/// Relative residual at which the default AMG-preconditioned CG stops.
+/// Relative residual for CG when [`ParamParams::linear`] asks for it: well below what a
+/// texture can show (s, t of a few hundred units, errors far below a pixel).
 pub const PARAM_PCG_TOL: f64 = 1e-9;
 /// A cross whose two vectors span less than this (|det [u v]|, after scaling) predicts no
 /// step when filling nodes outside every triangle.
@@ -58,15 +60,14 @@ pub struct ParamParams {
 }
 
 impl Default for ParamParams {
-    /// [`DEFAULT_CELL_PX`]; AMG-preconditioned CG (E_param's matrix is an anisotropic
-    /// Laplacian per coordinate).
+    /// [`DEFAULT_CELL_PX`]; sparse Cholesky. The matrix has one unknown per pixel and is
+    /// shared by s and t, so one factorization serves both; on the 900x773 cylinder of
+    /// `benches/param.rs` (161k nodes) that took 0.44 s against 1.4-1.5 s for AMG setup
+    /// plus two CG solves (68-95 iterations at tolerances 1e-6 to 1e-9).
     fn default() -> Self {
         ParamParams {
             cell_px: DEFAULT_CELL_PX,
-            linear: LinearMethod::AmgPcg {
-                tol: PARAM_PCG_TOL,
-                max_iters: 2000,
-            },
+            linear: LinearMethod::Cholesky,
         }
     }
 }
@@ -163,8 +164,11 @@ pub fn parametrize(
         uf.union(t.nodes[0], t.nodes[2]);
         t.nodes.iter().for_each(|&k| in_triangle[k as usize] = true);
     }
+    // One texture coordinate per unknown: E_param's two terms (s and t) have the same
+    // normal matrix, so it is assembled and factored once and solved for two right-hand
+    // sides.
     let mut vars = Variables::new(n);
-    let st = vars.add_block("st", 2);
+    let f = vars.add_block("f", 1);
     let mut root_fixed = vec![false; n];
     let mut charts = 0;
     for k in 0..n {
@@ -178,45 +182,71 @@ pub fn parametrize(
             true // outside every triangle: no residual reads it; filled below
         };
         if fix {
-            vars.set_fixed(st.index(k as u32, 0), true);
-            vars.set_fixed(st.index(k as u32, 1), true);
+            vars.set_fixed(f.index(k as u32, 0), true);
         }
     }
+    let weight = 0.5 * graph.lattice.cell_area(); // dA of one triangle
+    let grad = graph.lattice.gradient_matrix();
+    let terms = [0, 1].map(|c| ParamGradient::new(f, c, &kept, &frames, grad));
     let mut model = Model::new(vars);
-    let dual_area = 0.5 * graph.lattice.cell_area();
-    model.add_term(
-        dual_area,
-        ParamGradient::new(st, &kept, &frames, graph.lattice.gradient_matrix()),
-    );
-    let energy_before = model.energies();
+    let id = model.add_term(weight, terms[0].clone());
+    let mut seconds = std::collections::BTreeMap::new();
+    let mut lap = |name: &str, t: &mut Instant| {
+        seconds.insert(name.to_string(), t.elapsed().as_secs_f64());
+        *t = Instant::now();
+    };
+    let mut clock = Instant::now();
     let mut assembler = Assembler::new(&model);
-    let mut solver = LinearSolver::new(params.linear);
-    let mut report = Default::default();
-    if assembler.n_free() > 0 {
-        let (coords, class) =
-            crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
-        solver.cholesky.set_coordinates(coords, class);
-        report = solver
-            .minimize_linear(&mut model, &mut assembler)
-            .map_err(|e| Error::solver("param", e.to_string()))?;
+    lap("pattern", &mut clock);
+    let zero = model.vars.values.clone();
+    let mut rhs = [Vec::new(), Vec::new()];
+    for c in 0..2 {
+        if c == 1 {
+            model.replace_term(id, terms[1].clone());
+        }
+        assembler.assemble(&model, &zero);
+        rhs[c] = assembler.gradient().iter().map(|g| -g).collect();
     }
-    let mut values = model.vars.block_values(st).to_vec();
+    lap("fill", &mut clock);
+    let (coords, class) =
+        crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+    let (steps, iterations) = solve_two(
+        params.linear,
+        assembler.pattern(),
+        assembler.matrix(),
+        &rhs,
+        (coords, class),
+    )?;
+    lap("solve", &mut clock);
+    let mut values = vec![0.0; 2 * n];
+    let (mut energy_before, mut energy_after) = (Vec::new(), Vec::new());
+    for c in 0..2 {
+        let mut x = zero.clone();
+        assembler.add_step(&mut x, &steps[c]);
+        let energy = |x: &[f64]| TermEnergy {
+            name: crate::term::Term::name(&terms[c]).to_string(),
+            weight,
+            energy: weight * squared_residuals(&terms[c], x),
+        };
+        energy_before.push(energy(&zero));
+        energy_after.push(energy(&x));
+        for k in 0..n {
+            values[2 * k + c] = x[k];
+        }
+    }
+    lap("energies", &mut clock);
     let filled_nodes = fill_outside_triangles(graph, &frames, &in_triangle, &mut values);
-    let mut record = StageRecord {
+    lap("fill_thin_parts", &mut clock);
+    seconds.insert("total".into(), t0.elapsed().as_secs_f64());
+    let record = StageRecord {
         name: "param".into(),
         solver: params.linear.name().into(),
         unknowns: assembler.n_free(),
         energy_before,
-        energy_after: model.energies(),
-        iterations: report.pcg.map_or(1, |p| p.iterations as u64),
-        seconds: Default::default(),
+        energy_after,
+        iterations,
+        seconds,
     };
-    record
-        .seconds
-        .insert("solve".into(), report.factor_seconds + report.solve_seconds);
-    record
-        .seconds
-        .insert("total".into(), t0.elapsed().as_secs_f64());
     Ok(Parametrization {
         st: values,
         combing,
@@ -226,6 +256,57 @@ pub fn parametrize(
         filled_nodes,
         record,
     })
+}
+
+/// Solves A x_c = rhs_c for both coordinates from zero with one factorization (Cholesky)
+/// or one hierarchy (AMG-PCG). Returns the steps and the iterations (summed over both).
+fn solve_two(
+    method: LinearMethod,
+    pattern: &Pattern,
+    values: &[f64],
+    rhs: &[Vec<f64>; 2],
+    (coords, class): (Vec<[f32; 2]>, Vec<u32>),
+) -> Result<([Vec<f64>; 2], u64)> {
+    let fail = |e: Error| Error::solver("param", e.to_string());
+    let mut x = [vec![0.0; pattern.n], vec![0.0; pattern.n]];
+    if pattern.n == 0 {
+        return Ok((x, 0));
+    }
+    let mut iterations = 0;
+    let mut check = |r: crate::solvers::PcgReport| {
+        iterations += r.iterations as u64;
+        if r.relative_residual.is_finite() {
+            Ok(())
+        } else {
+            Err(Error::solver("param", "the CG residual is not finite"))
+        }
+    };
+    match method {
+        LinearMethod::Cholesky => {
+            let mut chol = SparseCholesky::new();
+            chol.set_coordinates(coords, class);
+            chol.factorize(pattern, values).map_err(fail)?;
+            for (xc, b) in x.iter_mut().zip(rhs) {
+                xc.clone_from(b);
+                chol.solve_in_place(xc).map_err(fail)?;
+            }
+            iterations = 1;
+        }
+        LinearMethod::Pcg { tol, max_iters } => {
+            for (xc, b) in x.iter_mut().zip(rhs) {
+                check(Pcg { tol, max_iters }.solve(pattern, values, b, xc))?;
+            }
+        }
+        LinearMethod::AmgPcg { tol, max_iters } => {
+            let mut amg =
+                Amg::with_hints(pattern, values, &AmgParams::default(), AmgHints::default())
+                    .map_err(fail)?;
+            for (xc, b) in x.iter_mut().zip(rhs) {
+                check(amg.solve(&Pcg { tol, max_iters }, pattern, values, b, xc))?;
+            }
+        }
+    }
+    Ok((x, iterations))
 }
 
 /// The texture differential D = [u v]^{-1} of a (scaled, combed) cross, or `None` when the
@@ -247,8 +328,12 @@ fn fill_outside_triangles(
 ) -> usize {
     let (offsets, nbrs, _) = graph.csr();
     let mut known = solved.to_vec();
+    // Seeds: solved nodes next to an unsolved one (most nodes have none).
     let mut queue: VecDeque<u32> = (0..graph.n_nodes() as u32)
-        .filter(|&k| known[k as usize])
+        .filter(|&k| {
+            let range = offsets[k as usize] as usize..offsets[k as usize + 1] as usize;
+            known[k as usize] && nbrs[range].iter().any(|&b| !known[b as usize])
+        })
         .collect();
     let mut filled = 0;
     let pos = |k: u32| {

@@ -6,24 +6,30 @@
 //! discretized on the triangles of the pixel grid ([`crate::domain::triangles`]): on each
 //! triangle grad s and grad t are constant (P1 elements), [u, v] is the mean of the
 //! (combed) cross at its three nodes, and the four entries of the 2x2 matrix are the
-//! residuals. Row c of the matrix only involves the c-th texture coordinate, so one element
-//! is a (triangle, coordinate) pair with 3 variables and 2 residuals:
+//! residuals. Row c of the matrix only involves the c-th texture coordinate f = s or t, so
+//! E_param is the sum of two terms, one per coordinate, each with one element per triangle
+//! (3 variables, 2 residuals):
 //!
 //! r = [u, v]^T grad f - e_c,  grad f = G (d1, d2),
 //!
 //! with G the lattice gradient matrix and d1, d2 the triangle's forward differences. Both
 //! are linear in the three node values, so each triangle stores its 2x3 matrix B with
-//! r = B f - e_c once. The weight of the term should carry dA (a triangle is half a cell).
+//! r = B f - e_c once. The two terms have the same B, hence the same normal matrix: a
+//! solver can factor it once for both coordinates. The weight should carry dA (a triangle
+//! is half a cell).
 
 use crate::domain::PixelTriangle;
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
 
-/// E_param over a list of triangles; `block` holds (s, t) per node.
+/// The part of E_param that reads texture coordinate `coordinate` (0: s, 1: t) over a
+/// list of triangles. `block` holds that coordinate: either both (dim 2, component
+/// `coordinate` is read) or that one alone (dim 1).
 #[derive(Debug, Clone)]
 pub struct ParamGradient {
     block: Block,
+    coordinate: usize,
     nodes: Vec<[u32; 3]>,
     /// Per triangle, B (row-major 2x3): r = B f - e_c.
     b: Vec<[f64; 6]>,
@@ -32,13 +38,17 @@ pub struct ParamGradient {
 impl ParamGradient {
     /// `frames[k]` is the cross [u, v] of node k in the triangles' common chart (the combed
     /// field, already scaled to texture units); `grad` is the lattice gradient matrix G.
+    ///
+    /// # Panics
+    /// If `coordinate` is not 0 or 1, or `block` has neither 1 nor 2 components.
     pub fn new(
         block: Block,
+        coordinate: usize,
         triangles: &[PixelTriangle],
         frames: &[([f64; 2], [f64; 2])],
         grad: [[f64; 2]; 2],
     ) -> Self {
-        debug_assert_eq!(block.dim, 2);
+        assert!(coordinate < 2 && (block.dim == 1 || block.dim == 2));
         let mut nodes = Vec::with_capacity(triangles.len());
         let mut b = Vec::with_capacity(triangles.len());
         for t in triangles {
@@ -72,16 +82,21 @@ impl ParamGradient {
             nodes.push(t.nodes);
             b.push(bt);
         }
-        ParamGradient { block, nodes, b }
+        ParamGradient {
+            block,
+            coordinate,
+            nodes,
+            b,
+        }
     }
 }
 
 impl Residual for ParamGradient {
     fn name(&self) -> &str {
-        "param"
+        ["param_s", "param_t"][self.coordinate]
     }
     fn n_elements(&self) -> usize {
-        2 * self.nodes.len()
+        self.nodes.len()
     }
     fn arity(&self) -> usize {
         3
@@ -90,13 +105,17 @@ impl Residual for ParamGradient {
         2
     }
     fn variables(&self, e: usize, out: &mut [u32]) {
-        let (tri, c) = (e / 2, e % 2);
-        for (o, &n) in out.iter_mut().zip(&self.nodes[tri]) {
-            *o = self.block.index(n, c);
+        let comp = if self.block.dim == 2 {
+            self.coordinate
+        } else {
+            0
+        };
+        for (o, &n) in out.iter_mut().zip(&self.nodes[e]) {
+            *o = self.block.index(n, comp);
         }
     }
     fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
-        let (b, c) = (&self.b[e / 2], e % 2);
+        let (b, c) = (&self.b[e], self.coordinate);
         for row in 0..2 {
             let target = if row == c { 1.0 } else { 0.0 };
             r[row] = x[0] * b[3 * row] + x[1] * b[3 * row + 1] + x[2] * b[3 * row + 2] - target;
@@ -109,7 +128,7 @@ impl Residual for ParamGradient {
 
 impl HandJacobian for ParamGradient {
     fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
-        let (b, c) = (&self.b[e / 2], e % 2);
+        let (b, c) = (&self.b[e], self.coordinate);
         for row in 0..2 {
             let target = if row == c { 1.0 } else { 0.0 };
             r[row] = x[0] * b[3 * row] + x[1] * b[3 * row + 1] + x[2] * b[3 * row + 2] - target;
