@@ -311,3 +311,66 @@ fn grid_triangles_cover_every_block_corner_with_three_nodes() {
         assert!(r.edges()[e as usize].contains(&ur));
     }
 }
+
+#[test]
+fn quads_of_a_constant_skewed_cross_are_its_parallelograms() {
+    use bendfield::param::extract_quads;
+    let graph = PixelGraph::new(&Mask::full(61, 49));
+    let n = graph.n_nodes();
+    let skew = 60f64.to_radians();
+    let (uu, vv) = ([1.0, 0.0], [skew.cos(), skew.sin()]);
+    let u: Vec<f64> = (0..n).flat_map(|_| uu).collect();
+    let v: Vec<f64> = (0..n).flat_map(|_| vv).collect();
+    let cell = 6.0;
+    let p = parametrize(
+        &graph,
+        &u,
+        &v,
+        &ParamParams {
+            cell_px: cell,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let q = extract_quads(&graph, &p, &u, &v).unwrap();
+    let r = &q.report;
+    eprintln!("{r:?}");
+    // Area 60 x 48 px, a quad covers cell^2 sin(60): about 92 quads minus the border.
+    let full = 60.0 * 48.0 / (cell * cell * skew.sin());
+    assert!(
+        r.quads as f64 > 0.6 * full && r.quads as f64 <= full,
+        "{}",
+        r.quads
+    );
+    assert_eq!(r.corner_angle_histogram.iter().sum::<usize>(), 4 * r.quads);
+    // Half the corners at 60 degrees, half at 120.
+    assert!(
+        (r.corner_angle_min_deg - 60.0).abs() < 1e-6
+            && (r.corner_angle_max_deg - 120.0).abs() < 1e-6
+    );
+    assert!(
+        (r.corner_angle_mean_deg - 90.0).abs() < 1e-6
+            && (r.corner_angle_std_deg - 30.0).abs() < 1e-6
+    );
+    assert!(r.edge_field_angle_mean_deg < 1e-6 && r.edge_field_angle_max_deg < 1e-5);
+    for f in &q.mesh.faces {
+        let [a, b] = [f[0], f[1]].map(|k| q.mesh.vertices[k as usize]);
+        assert!(
+            ((b[0] - a[0]).hypot(b[1] - a[1]) - cell).abs() < 1e-6,
+            "edge length"
+        );
+    }
+    let dir = std::env::temp_dir().join(format!("bendfield-quads-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    bendfield::io::obj::write_obj(&dir.join("quads.obj"), &q.mesh, &[]).unwrap();
+    let text = std::fs::read_to_string(dir.join("quads.obj")).unwrap();
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("f ")).count(),
+        r.quads
+    );
+    assert!(text
+        .lines()
+        .filter(|l| l.starts_with("f "))
+        .all(|l| l.split_whitespace().count() == 5));
+    let _ = std::fs::remove_dir_all(&dir);
+}

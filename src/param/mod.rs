@@ -27,6 +27,7 @@ pub mod quads;
 
 pub use alignment::{iso_line_alignment, AlignmentStats};
 pub use comb::{comb, combed_frames, Combing};
+pub use quads::{extract_quads, quad_edge_alignment, QuadMesh, QuadReport};
 
 use crate::assembler::Assembler;
 use crate::domain::{triangles, PixelGraph, PixelTriangle, NONE};
@@ -84,6 +85,9 @@ pub struct Parametrization {
     pub triangles_cut: usize,
     /// Connected sets of kept triangles (each has its own translation).
     pub charts: usize,
+    /// Per node, the chart (0..charts) of the kept triangles it belongs to, [`NONE`] for
+    /// nodes in none (those filled from a neighbour).
+    pub chart_of_node: Vec<u32>,
     /// Nodes in no kept triangle, filled from a neighbour.
     pub filled_nodes: usize,
     pub record: StageRecord,
@@ -169,14 +173,18 @@ pub fn parametrize(
     // sides.
     let mut vars = Variables::new(n);
     let f = vars.add_block("f", 1);
-    let mut root_fixed = vec![false; n];
+    let mut chart_of_root = vec![NONE; n];
+    let mut chart_of_node = vec![NONE; n];
     let mut charts = 0;
     for k in 0..n {
         let fix = if in_triangle[k] {
             let root = uf.find(k as u32) as usize;
-            let first = !root_fixed[root];
-            root_fixed[root] = true;
-            charts += first as usize;
+            let first = chart_of_root[root] == NONE;
+            if first {
+                chart_of_root[root] = charts as u32;
+                charts += 1;
+            }
+            chart_of_node[k] = chart_of_root[root];
             first
         } else {
             true // outside every triangle: no residual reads it; filled below
@@ -253,6 +261,7 @@ pub fn parametrize(
         triangles_cut: total - kept.len(),
         triangles: kept,
         charts,
+        chart_of_node,
         filled_nodes,
         record,
     })
