@@ -164,6 +164,7 @@ pub fn integrate_normals(
         energy_after: model.energies(),
         iterations: report.pcg.map_or(1, |p| p.iterations as u64),
         seconds: Default::default(),
+        ..Default::default()
     };
     record
         .seconds

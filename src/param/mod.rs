@@ -254,6 +254,7 @@ pub fn parametrize(
         energy_after,
         iterations,
         seconds,
+        ..Default::default()
     };
     Ok(Parametrization {
         st: values,

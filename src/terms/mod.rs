@@ -9,8 +9,8 @@ pub mod cross_harmonic;
 pub mod cross_smooth;
 pub mod harmonic;
 pub mod height_slope;
-pub mod param;
 pub mod orthogonality;
+pub mod param;
 pub mod squared_norm;
 pub mod vector_strokes;
 
@@ -21,7 +21,7 @@ pub use cross_harmonic::CrossHarmonic;
 pub use cross_smooth::CrossSmooth;
 pub use harmonic::Harmonic;
 pub use height_slope::HeightSlope;
-pub use param::ParamGradient;
 pub use orthogonality::Orthogonality;
+pub use param::ParamGradient;
 pub use squared_norm::SquaredNorm;
 pub use vector_strokes::VectorStrokes;
