@@ -37,20 +37,42 @@ pub struct Bend3dParams {
     pub max_outer: u64,
     pub al: AlParams,
     pub linear: LinearMethod,
+    /// Lift the unit 2D directions instead of the free-length 2D BendField (see
+    /// [`unit_directions`]).
+    pub unit_2d: bool,
 }
 
 impl Default for Bend3dParams {
     fn default() -> Self {
         Bend3dParams {
             eps_f: EPS_F,
-            max_outer: 30,
+            max_outer: 20,
             al: AlParams {
                 tol: ORTHOGONALITY_TOL / 10.0,
                 ..Default::default()
             },
             linear: LinearMethod::Cholesky,
+            unit_2d: false,
         }
     }
+}
+
+/// The 2D field scaled to unit length per node. The lengths of the free-length 2D
+/// BendField are pinned to 1 at the strokes (E_strokes targets unit vectors) and only
+/// relaxed in between, so their derivatives carry the stroke pattern; the 3D lift only
+/// needs the directions (a length factor on u is absorbed by u_z), and lifting the unit
+/// directions removes that pattern from E_bend3D (measured in docs/bend3d.md).
+pub fn unit_directions(f: &[f64]) -> Vec<f64> {
+    f.chunks(2)
+        .flat_map(|c| {
+            let len = c[0].hypot(c[1]);
+            if len > 1e-12 {
+                [c[0] / len, c[1] / len]
+            } else {
+                [c[0], c[1]]
+            }
+        })
+        .collect()
 }
 
 /// The refined 3D cross (not normalized) and what the stage did.

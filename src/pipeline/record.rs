@@ -39,6 +39,9 @@ pub struct RunRecord {
     /// Problems that did not stop the run (e.g. patches left out for lack of constraints).
     pub warnings: Vec<String>,
     pub threads: usize,
+    /// The records of the layers of a layered run (Sec. 8), in compositing order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub layers: Vec<RunRecord>,
 }
 
 impl RunRecord {

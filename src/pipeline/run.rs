@@ -142,6 +142,10 @@ impl RunParams {
             "linear solver of each bend2d step: cholesky, pcg or amg",
         ),
         (
+            "bend3d.unit_2d",
+            "1: lift the unit 2D directions (default), 0: the free-length 2D field",
+        ),
+        (
             "bend3d.eps_f",
             "eps_f of Eq. 4 (foreshortening regularizer)",
         ),
@@ -222,6 +226,7 @@ impl RunParams {
             "bend2d.eps_h" => self.bend2d.eps_h = num,
             "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
             "bend3d.eps_f" => self.bend3d.eps_f = num,
+            "bend3d.unit_2d" => self.bend3d.unit_2d = num != 0.0,
             "bend3d.max_outer" => self.bend3d.max_outer = as_count()? as u64,
             _ => {
                 let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
@@ -272,21 +277,168 @@ pub struct RunInputs {
 /// angle system with its Cholesky factor, outputs), doubled for headroom.
 pub const RUN_BYTES_PER_PIXEL: u64 = 4_000;
 
+/// Per-pixel arrays of one layer's result (NaN where the layer has no value), kept for
+/// compositing layers.
+#[derive(Debug, Clone, Default)]
+pub struct LayerImages {
+    pub u: Vec<f32>,
+    pub v: Vec<f32>,
+    /// (H, W, 3) unit normals, when a 3D stage ran.
+    pub normals: Option<Vec<f32>>,
+    /// (H, W, 6) unit U then V.
+    pub field3d: Option<Vec<f32>>,
+}
+
 /// Runs the pipeline on one layer and writes its outputs into `out` (an existing,
 /// writable folder). Returns the run record (also written as `run.json`).
 pub fn run(
     inputs: &RunInputs,
     params: &RunParams,
     out: &Path,
-    mut record: RunRecord,
+    record: RunRecord,
 ) -> Result<RunRecord> {
+    Ok(run_layer(inputs, params, out, record)?.0)
+}
+
+fn check_sizes(inputs: &RunInputs, what: &str) -> Result<()> {
     let (w, h) = (inputs.mask.width, inputs.mask.height);
     if (inputs.sketch.width, inputs.sketch.height) != (w, h) {
         return Err(Error::input(format!(
-            "the sketch is {}x{} but the mask is {w}x{h}; they must have the same size",
+            "{what}: the sketch is {}x{} but the mask is {w}x{h}; they must have the same size",
             inputs.sketch.width, inputs.sketch.height
         )));
     }
+    Ok(())
+}
+
+/// Runs several (sketch, mask) layers independently (Sec. 8), each into `out/layer_K`
+/// (K from 1), and composites them in order into `out`, later layers in front: a pixel
+/// takes the values of the last layer whose result covers it. All inputs are checked
+/// before any computation starts.
+pub fn run_layers(
+    layers: &[RunInputs],
+    params: &RunParams,
+    out: &Path,
+    mut record: RunRecord,
+) -> Result<RunRecord> {
+    let Some(first) = layers.first() else {
+        return Err(Error::input("no layers given"));
+    };
+    let (w, h) = (first.mask.width, first.mask.height);
+    for (k, layer) in layers.iter().enumerate() {
+        check_sizes(layer, &format!("layer {}", k + 1))?;
+        if (layer.mask.width, layer.mask.height) != (w, h) {
+            return Err(Error::input(format!(
+                "layer {} is {}x{} but layer 1 is {w}x{h}; layers must have the same size",
+                k + 1,
+                layer.mask.width,
+                layer.mask.height
+            )));
+        }
+    }
+    if layers.len() == 1 {
+        return run(first, params, out, record);
+    }
+    let mut composite = LayerImages {
+        u: vec![f32::NAN; w * h * 2],
+        v: vec![f32::NAN; w * h * 2],
+        normals: None,
+        field3d: None,
+    };
+    let mut sketch = vec![[1.0f32; 3]; w * h];
+    for (k, layer) in layers.iter().enumerate() {
+        let dir = out.join(format!("layer_{}", k + 1));
+        crate::io::ensure_output_dir(&dir)?;
+        eprintln!("layer {} of {}", k + 1, layers.len());
+        let mut layer_record = RunRecord::new(&record.command);
+        layer_record.inputs = record
+            .inputs
+            .iter()
+            .filter(|(key, _)| key.ends_with(&format!("[{}]", k + 1)))
+            .map(|(a, b)| (a.clone(), b.clone()))
+            .collect();
+        let (layer_record, images) = run_layer(layer, params, &dir, layer_record)?;
+        for p in 0..w * h {
+            for (a, b) in sketch[p].iter_mut().zip(layer.sketch.data[p]) {
+                *a = a.min(b);
+            }
+            if !layer.mask.inside[p] {
+                continue;
+            }
+            overwrite(&mut composite.u, &images.u, p, 2);
+            overwrite(&mut composite.v, &images.v, p, 2);
+            if let Some(n) = &images.normals {
+                let c = composite
+                    .normals
+                    .get_or_insert_with(|| vec![f32::NAN; w * h * 3]);
+                overwrite(c, n, p, 3);
+            }
+            if let Some(f) = &images.field3d {
+                let c = composite
+                    .field3d
+                    .get_or_insert_with(|| vec![f32::NAN; w * h * 6]);
+                overwrite(c, f, p, 6);
+            }
+        }
+        record.masked_pixels += layer_record.masked_pixels;
+        record.constrained_pixels += layer_record.constrained_pixels;
+        record.layers.push(layer_record);
+    }
+    record.image_size = [w, h];
+    io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &composite.u)?;
+    io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &composite.v)?;
+    record.outputs = vec!["u.npy".into(), "v.npy".into()];
+    if let Some(n) = &composite.normals {
+        io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], n)?;
+        write_normal_pictures(w, h, n, &sketch, out)?;
+        record
+            .outputs
+            .extend(["normals.npy", "normal_map.png", "shading.png"].map(String::from));
+    }
+    if let Some(f) = &composite.field3d {
+        io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], f)?;
+        record.outputs.push("field3d.npy".into());
+    }
+    record.outputs.push("run.json".into());
+    io::json::write_json(&out.join("run.json"), &record)?;
+    Ok(record)
+}
+
+/// dst[p] = src[p] (dim values) when src has a finite value there.
+fn overwrite(dst: &mut [f32], src: &[f32], p: usize, dim: usize) {
+    let s = &src[p * dim..(p + 1) * dim];
+    if s.iter().all(|x| x.is_finite()) {
+        dst[p * dim..(p + 1) * dim].copy_from_slice(s);
+    }
+}
+
+fn write_normal_pictures(
+    w: usize,
+    h: usize,
+    n_img: &[f32],
+    sketch: &[[f32; 3]],
+    out: &Path,
+) -> Result<()> {
+    let triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let shading = crate::render::shading::shading(w, h, &triples, sketch, &Default::default());
+    io::png::write_rgb8(
+        &out.join("normal_map.png"),
+        w,
+        h,
+        &crate::render::shading::normal_map(w, h, &triples),
+    )?;
+    io::png::write_rgb8(&out.join("shading.png"), w, h, &shading)
+}
+
+/// One layer: the pipeline, its outputs in `out`, and its per-pixel arrays.
+fn run_layer(
+    inputs: &RunInputs,
+    params: &RunParams,
+    out: &Path,
+    mut record: RunRecord,
+) -> Result<(RunRecord, LayerImages)> {
+    let (w, h) = (inputs.mask.width, inputs.mask.height);
+    check_sizes(inputs, "layer")?;
     memory::check(
         &format!("run on {} masked pixels", inputs.mask.count()),
         inputs.mask.count() as u64 * RUN_BYTES_PER_PIXEL,
@@ -388,6 +540,10 @@ pub fn run(
             node_hints.push(crate::lift::NodeHint { node, lean: h.lean });
         }
         let t = std::time::Instant::now();
+        if params.bend3d.unit_2d {
+            u = bend3d::unit_directions(&u);
+            v = bend3d::unit_directions(&v);
+        }
         let (uu, vv, report) = crate::lift::lift(&graph, &u, &v, &node_hints)?;
         record.parameters.insert(
             "lift_report".into(),
@@ -421,7 +577,7 @@ pub fn run(
             Some((uu, vv))
         }
     };
-    write_outputs(
+    let mut images = write_outputs(
         inputs,
         &analysis,
         &graph,
@@ -432,10 +588,12 @@ pub fn run(
         &mut record,
     )?;
     if let Some((uu, vv)) = lifted {
-        write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
+        let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
+        images.normals = Some(n);
+        images.field3d = Some(f);
     }
     io::json::write_json(&out.join("run.json"), &record)?;
-    Ok(record)
+    Ok((record, images))
 }
 
 fn nodes_with_theta(graph: &PixelGraph, theta: &[f64]) -> Vec<u32> {
@@ -531,7 +689,7 @@ fn write_outputs(
     singularities: &[Singularity],
     out: &Path,
     record: &mut RunRecord,
-) -> Result<()> {
+) -> Result<LayerImages> {
     let (w, h) = (graph.width, graph.height);
     // Pixels of patches left out stay NaN; discontinuity pixels take the nearest node.
     let dropped = dropped_patch_pixels(inputs, analysis, graph);
@@ -590,7 +748,12 @@ fn write_outputs(
     ]
     .map(String::from)
     .to_vec();
-    Ok(())
+    Ok(LayerImages {
+        u: u_img,
+        v: v_img,
+        normals: None,
+        field3d: None,
+    })
 }
 
 /// Normals from the lifted cross (N = U x V facing the viewer), `field3d.npy` (U then V),
@@ -603,7 +766,7 @@ fn write_lift_outputs(
     vv: &[[f64; 3]],
     out: &Path,
     record: &mut RunRecord,
-) -> Result<()> {
+) -> Result<(Vec<f32>, Vec<f32>)> {
     let (w, h) = (graph.width, graph.height);
     let dropped = dropped_patch_pixels(inputs, analysis, graph);
     let normals: Vec<f64> = uu
@@ -623,20 +786,12 @@ fn write_lift_outputs(
             [a[0], a[1], a[2], b[0], b[1], b[2]]
         })
         .collect();
-    let n_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 3, &normals);
+    let mut n_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 3, &normals);
     let f_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 6, &field3d);
+    diffuse_discontinuity_normals(graph, &inputs.mask, &dropped, &mut n_img);
     io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &n_img)?;
     io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], &f_img)?;
-    let triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let shading =
-        crate::render::shading::shading(w, h, &triples, &inputs.sketch.data, &Default::default());
-    io::png::write_rgb8(
-        &out.join("normal_map.png"),
-        w,
-        h,
-        &crate::render::shading::normal_map(w, h, &triples),
-    )?;
-    io::png::write_rgb8(&out.join("shading.png"), w, h, &shading)?;
+    write_normal_pictures(w, h, &n_img, &inputs.sketch.data, out)?;
     record
         .warnings
         .retain(|m| !m.starts_with("normals.npy holds the view direction"));
@@ -648,5 +803,57 @@ fn write_lift_outputs(
     record
         .outputs
         .extend(["field3d.npy", "normal_map.png", "shading.png"].map(String::from));
-    Ok(())
+    Ok((n_img, f_img))
+}
+
+/// Jacobi sweeps of the normal diffusion on discontinuity pixels (Sec. 8, after
+/// Winnemoeller et al. 2009): mask pixels that are not nodes (and not in a dropped patch)
+/// take the average of their 4-neighbours' normals, renormalized, with the nodes' normals
+/// held fixed. Started from the nearest node's normal, so strokes wider than the sweep
+/// count still get a value.
+pub const DIFFUSION_SWEEPS: usize = 50;
+
+fn diffuse_discontinuity_normals(
+    graph: &PixelGraph,
+    mask: &Mask,
+    dropped: &[bool],
+    n_img: &mut [f32],
+) {
+    let (w, h) = (graph.width, graph.height);
+    let free: Vec<usize> = (0..w * h)
+        .filter(|&p| mask.inside[p] && !dropped[p] && graph.node_of_pixel()[p] == NONE)
+        .collect();
+    if free.is_empty() {
+        return;
+    }
+    let mut next = vec![[0.0f32; 3]; free.len()];
+    for _ in 0..DIFFUSION_SWEEPS {
+        for (slot, &p) in next.iter_mut().zip(&free) {
+            let (c, r) = (p % w, p / w);
+            let mut sum = [0.0f32; 3];
+            for q in [
+                (c + 1 < w).then(|| p + 1),
+                (c > 0).then(|| p - 1),
+                (r + 1 < h).then(|| p + w),
+                (r > 0).then(|| p - w),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                let nq = &n_img[3 * q..3 * q + 3];
+                if mask.inside[q] && nq.iter().all(|x| x.is_finite()) {
+                    sum.iter_mut().zip(nq).for_each(|(a, b)| *a += b);
+                }
+            }
+            let len = (sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]).sqrt();
+            *slot = if len > 1e-12 {
+                sum.map(|x| x / len)
+            } else {
+                [n_img[3 * p], n_img[3 * p + 1], n_img[3 * p + 2]]
+            };
+        }
+        for (slot, &p) in next.iter().zip(&free) {
+            n_img[3 * p..3 * p + 3].copy_from_slice(slot);
+        }
+    }
 }

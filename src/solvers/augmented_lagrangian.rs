@@ -56,7 +56,7 @@ impl Default for AlParams {
             mu_max: 1e10,
             progress: 0.25,
             tol: 1e-7,
-            rel_tol: 1e-6,
+            rel_tol: 1e-4,
             inner_iters: 10,
             inner_rel_tol: 1e-9,
         }
