@@ -20,6 +20,12 @@ use std::time::Instant;
 pub const EPS_H: f64 = 0.1;
 /// Iterations of Eq. 6 in the paper (Table I).
 pub const BEND2D_ITERATIONS: u64 = 10;
+/// The plateau of Table I ("the energy decreases quickly during the first 3 iterations,
+/// then converges to a plateau value"): iterations stop once one decreases E_vector by
+/// less than this fraction. Levenberg-Marquardt reaches it in 3-5 steps on the GT scenes,
+/// where iterations 5-10 changed E_vector by less than 1e-5 relative and the direction
+/// error by less than 0.01 deg (docs/bend2d_solvers.md).
+pub const BEND2D_PLATEAU: f64 = 1e-4;
 
 /// How E_vector is minimized (compared in docs/bend2d_solvers.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -41,6 +47,8 @@ pub struct Bend2dParams {
     pub w_strokes: f64,
     pub eps_h: f64,
     pub iterations: u64,
+    /// Relative energy decrease below which the iterations stop ([`BEND2D_PLATEAU`]).
+    pub plateau: f64,
     pub solver: Bend2dSolver,
     pub linear: LinearMethod,
 }
@@ -51,6 +59,7 @@ impl Bend2dParams {
             w_strokes,
             eps_h: EPS_H,
             iterations: BEND2D_ITERATIONS,
+            plateau: BEND2D_PLATEAU,
             solver: Bend2dSolver::GaussNewton,
             linear: LinearMethod::Cholesky,
         }
@@ -85,7 +94,7 @@ fn build(
     vars.block_values_mut(v).copy_from_slice(v0);
     let bend = Bend2d::new(graph, u, v, Bend2dMode::Bilinear);
     let mut model = Model::new(vars);
-    let id = model.add_residual(1.0, bend.clone());
+    let id = model.add_term(1.0, bend.clone());
     model.add_term(params.w_strokes, VectorStrokes::new(u, constraints));
     model.add_term(params.eps_h, CrossHarmonic::new(graph, u, v));
     (model, Blocks { u, v, bend: id }, bend)
@@ -115,10 +124,17 @@ pub fn bend2d(
     let log = EnergyLog::new(names);
     let (problem, report) = match params.solver {
         Bend2dSolver::GaussNewton => {
-            let problem = ModelProblem::new(model, params.linear);
+            let mut problem = ModelProblem::new(model, params.linear);
+            // Pixel positions give the Cholesky a nested-dissection ordering.
+            let (coords, class) = crate::pipeline::unknown_pixels(
+                graph,
+                &problem.model.vars,
+                problem.assembler.free_vars(),
+            );
+            problem.linear.cholesky.set_coordinates(coords, class);
             minimize(
                 problem,
-                GaussNewton::default(),
+                GaussNewton::default().with_rel_tol(params.plateau),
                 params.iterations,
                 Some(log.clone()),
             )?
@@ -135,6 +151,7 @@ pub fn bend2d(
                 assembler: crate::assembler::Assembler::new(&Model::new(Variables::new(0))),
                 linear: crate::solvers::LinearSolver::new(params.linear),
                 model,
+                timings: Default::default(),
             };
             minimize(problem, solver, params.iterations, Some(log.clone()))?
         }
@@ -153,12 +170,10 @@ pub fn bend2d(
             )?
         }
     };
+    let timings = problem.timings;
     let mut model = problem.model;
     // Report the true (bilinear) energy of the result.
-    model.replace_term(
-        blocks.bend,
-        crate::term::AutoDiff(bend_bilinear(graph, blocks.u, blocks.v)),
-    );
+    model.replace_term(blocks.bend, bend_bilinear(graph, blocks.u, blocks.v));
     let record = StageRecord {
         name: "bend2d".into(),
         solver: report.solver.clone(),
@@ -166,9 +181,16 @@ pub fn bend2d(
         energy_before,
         energy_after: model.energies(),
         iterations: report.iterations,
-        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())]
-            .into_iter()
-            .collect(),
+        seconds: [
+            ("total", t0.elapsed().as_secs_f64()),
+            ("assemble", timings.assemble),
+            ("linear_setup", timings.linear_setup),
+            ("linear_solve", timings.linear_solve),
+            ("energy", timings.energy),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect(),
     };
     Ok(Bend2dResult {
         u: model.vars.block_values(blocks.u).to_vec(),
@@ -196,6 +218,6 @@ fn refreeze_fn(
         } else {
             Bend2dMode::FrozenDerivatives { u0: u, v0: v }
         };
-        m.replace_term(id, crate::term::AutoDiff(bend.with_mode(mode)));
+        m.replace_term(id, bend.with_mode(mode));
     }
 }

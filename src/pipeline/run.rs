@@ -128,6 +128,10 @@ impl RunParams {
         ("bend2d.eps_h", "eps_h of Eq. 6"),
         ("bend2d.iterations", "iterations of the Eq. 6 solver"),
         (
+            "bend2d.plateau",
+            "stop Eq. 6 once an iteration lowers the energy by less than this fraction",
+        ),
+        (
             "bend2d.solver",
             "frozen_directions, frozen_derivatives, gauss_newton or alternating",
         ),
@@ -207,6 +211,7 @@ impl RunParams {
             "bend2d.w_strokes" => self.bend2d.w_strokes = num,
             "bend2d.eps_h" => self.bend2d.eps_h = num,
             "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
+            "bend2d.plateau" => self.bend2d.plateau = num,
             _ => {
                 let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
                 return Err(Error::input(format!(

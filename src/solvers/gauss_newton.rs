@@ -14,6 +14,7 @@ use argmin::core::{
     TerminationStatus, KV,
 };
 use serde::Serialize;
+use std::time::Instant;
 
 /// The argmin state of these loops: the full variable vector and the energy.
 pub type ModelState = IterState<Vec<f64>, (), (), (), (), f64>;
@@ -23,6 +24,22 @@ pub struct ModelProblem {
     pub model: Model,
     pub assembler: Assembler,
     pub linear: LinearSolver,
+    /// Where the solver's time went, summed over its iterations.
+    pub timings: StepTimings,
+}
+
+/// Seconds spent in each part of the nonlinear iterations (reported per stage by
+/// `bendfield bench`).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct StepTimings {
+    /// Filling J^T W J and J^T W r.
+    pub assemble: f64,
+    /// Factorizations and preconditioner setups.
+    pub linear_setup: f64,
+    /// Triangular solves and Krylov iterations.
+    pub linear_solve: f64,
+    /// Energy evaluations of trial points.
+    pub energy: f64,
 }
 
 impl ModelProblem {
@@ -33,6 +50,7 @@ impl ModelProblem {
             model,
             assembler,
             linear: LinearSolver::new(method),
+            timings: StepTimings::default(),
         }
     }
 }
@@ -65,6 +83,12 @@ impl Default for GaussNewton {
 }
 
 impl GaussNewton {
+    /// The same loop, converged once a step lowers the energy by less than `rel_tol`
+    /// relative.
+    pub fn with_rel_tol(self, rel_tol: f64) -> Self {
+        GaussNewton { rel_tol, ..self }
+    }
+
     pub fn gauss_newton() -> Self {
         GaussNewton {
             levenberg_marquardt: false,
@@ -136,7 +160,9 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             .take_param()
             .ok_or_else(|| Error::solver(self.name(), "no parameters"))?;
         let e_old = state.get_cost();
+        let t = Instant::now();
         p.assembler.assemble(&p.model, &x);
+        p.timings.assemble += t.elapsed().as_secs_f64();
         let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
         let mut matrix = p.assembler.matrix().to_vec();
         if self.levenberg_marquardt && self.lambda > 0.0 {
@@ -144,10 +170,14 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
                 matrix[d] += self.lambda * matrix[d].abs().max(1e-12);
             }
         }
-        let (dx, _) = p.linear.solve(p.assembler.pattern(), &matrix, &rhs)?;
+        let (dx, report) = p.linear.solve(p.assembler.pattern(), &matrix, &rhs)?;
+        p.timings.linear_setup += report.factor_seconds;
+        p.timings.linear_solve += report.solve_seconds;
         let mut x_new = x.clone();
         p.assembler.add_step(&mut x_new, &dx);
+        let t = Instant::now();
         let e_new = p.model.energy_at(&x_new);
+        p.timings.energy += t.elapsed().as_secs_f64();
         let accept = !self.levenberg_marquardt || e_new <= e_old;
         let (x_next, e_next) = if accept { (x_new, e_new) } else { (x, e_old) };
         if self.levenberg_marquardt {

@@ -17,7 +17,7 @@
 
 use crate::cross::transition::{into_chart_of, permute};
 use crate::domain::{PixelGraph, NONE};
-use crate::term::{Residual, Scalar};
+use crate::term::{HandJacobian, Residual, Scalar};
 use crate::variables::Block;
 
 /// Which factor of the bilinear residual is a constant.
@@ -77,7 +77,8 @@ pub fn quadrants(graph: &PixelGraph) -> Vec<Quadrant> {
     out
 }
 
-/// The 2D BendField energy over blocks `u`, `v` (2 components each).
+/// The 2D BendField energy over blocks `u`, `v` (2 components each). A [`crate::term::Term`]
+/// through its hand-written Jacobian ([`HandJacobian`]), the hot term of Eq. 6.
 #[derive(Debug, Clone)]
 pub struct Bend2d {
     u: Block,
@@ -209,5 +210,114 @@ impl Residual for Bend2d {
     }
     fn is_linear(&self) -> bool {
         !matches!(self.mode, Bend2dMode::Bilinear)
+    }
+}
+
+/// For a transition q, where each chart value of a neighbour comes from: (local slot of the
+/// raw vector, sign) for the chart u and the chart v (local slot 0 = raw u, 2 = raw v).
+fn chart_sources(q: i32) -> [(usize, f64); 2] {
+    // permute on unit markers, as in CrossHarmonic: [+-1, 0] is raw u, [0, +-1] raw v.
+    let (a, b) = permute(q, [1i32, 0], [0i32, 1]);
+    let src = |m: [i32; 2]| {
+        if m[0] != 0 {
+            (0, m[0] as f64)
+        } else {
+            (2, m[1] as f64)
+        }
+    };
+    [src(a), src(b)]
+}
+
+/// c(d) = (s1 (G^T d)_0, s2 (G^T d)_1): (J f) d = c_1 (f1 - f0) + c_2 (f2 - f0) per
+/// component of f.
+fn direction_weights(g: &[[f64; 2]; 2], q: &Quadrant, d: [f64; 2]) -> [f64; 2] {
+    [
+        q.s1 * (g[0][0] * d[0] + g[1][0] * d[1]),
+        q.s2 * (g[0][1] * d[0] + g[1][1] * d[1]),
+    ]
+}
+
+/// Lattice gradient of component k of f: G (s1 (f1 - f0), s2 (f2 - f0)), the derivative of
+/// (J f) d with respect to d.
+fn field_gradient(g: &[[f64; 2]; 2], q: &Quadrant, f: &[[f64; 2]; 3], k: usize) -> [f64; 2] {
+    let d1 = (f[1][k] - f[0][k]) * q.s1;
+    let d2 = (f[2][k] - f[0][k]) * q.s2;
+    [g[0][0] * d1 + g[0][1] * d2, g[1][0] * d1 + g[1][1] * d2]
+}
+
+impl HandJacobian for Bend2d {
+    /// The residual pair sc (J f) d is linear in f (weights [`direction_weights`]) and in d
+    /// (weights [`field_gradient`]); which of f and d are unknowns depends on the mode. The
+    /// Jacobian is first written in chart coordinates (node u, v, then each neighbour's
+    /// u, v in the node's chart), then mapped to the raw variables through the transitions.
+    fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        // The residuals from eval, so that they match the energies bit for bit.
+        self.eval(e, x, r);
+        let q = &self.quads[e];
+        let at = |k: usize| [x[k], x[k + 1]];
+        let src = [chart_sources(q.q1), chart_sources(q.q2)];
+        // Chart values [node, n1, n2] of u and v.
+        let mut cu = [at(0); 3];
+        let mut cv = [at(2); 3];
+        for n in 0..2 {
+            let base = 4 * (n + 1);
+            let [(su, gu), (sv, gv)] = src[n];
+            cu[n + 1] = at(base + su).map(|c| c * gu);
+            cv[n + 1] = at(base + sv).map(|c| c * gv);
+        }
+        // (differentiated field, direction, field is unknown, direction is unknown) for
+        // residual pair 0 (grad_u v) and pair 1 (grad_v u).
+        let (node, n1, n2) = (q.node as usize, q.n1 as usize, q.n2 as usize);
+        let frozen_pair =
+            |f: &Vec<[f64; 2]>, g: &Vec<[f64; 2]>, n: usize, t: i32| permute(t, f[n], g[n]);
+        let pairs: [([[f64; 2]; 3], [f64; 2], bool, bool); 2] = match &self.mode {
+            Bend2dMode::Bilinear => [(cv, cu[0], true, true), (cu, cv[0], true, true)],
+            Bend2dMode::FrozenDirections { u0, v0 } => {
+                [(cv, u0[node], true, false), (cu, v0[node], true, false)]
+            }
+            Bend2dMode::FrozenDerivatives { u0, v0 } => {
+                let (a1, b1) = frozen_pair(u0, v0, n1, q.q1);
+                let (a2, b2) = frozen_pair(u0, v0, n2, q.q2);
+                [
+                    ([v0[node], b1, b2], cu[0], false, true),
+                    ([u0[node], a1, a2], cv[0], false, true),
+                ]
+            }
+        };
+        // Chart columns: u at 0, v at 2 of each of the 3 nodes (node 4 k + 0 / 2).
+        let mut jc = [[0.0f64; 12]; 4];
+        let sc = self.scale;
+        for (p, (f, d, f_free, d_free)) in pairs.iter().enumerate() {
+            // Pair 0 differentiates v along u, pair 1 u along v.
+            let (f_col, d_col) = if p == 0 { (2, 0) } else { (0, 2) };
+            let c = direction_weights(&self.grad, q, *d);
+            for k in 0..2 {
+                let row = 2 * p + k;
+                if *f_free {
+                    jc[row][f_col + k] = -sc * (c[0] + c[1]);
+                    jc[row][4 + f_col + k] = sc * c[0];
+                    jc[row][8 + f_col + k] = sc * c[1];
+                }
+                if *d_free {
+                    let gk = field_gradient(&self.grad, q, f, k);
+                    jc[row][d_col] += sc * gk[0];
+                    jc[row][d_col + 1] += sc * gk[1];
+                }
+            }
+        }
+        // Raw columns: the node's are the chart's; a neighbour's chart u (v) is a signed
+        // copy of its raw u or v.
+        for row in 0..4 {
+            let out = &mut jac[row * 12..(row + 1) * 12];
+            out[..4].copy_from_slice(&jc[row][..4]);
+            for n in 0..2 {
+                let base = 4 * (n + 1);
+                let [(su, gu), (sv, gv)] = src[n];
+                for k in 0..2 {
+                    out[base + su + k] = gu * jc[row][base + k];
+                    out[base + sv + k] = gv * jc[row][base + 2 + k];
+                }
+            }
+        }
     }
 }
