@@ -134,6 +134,10 @@ impl RunParams {
         ("bend2d.eps_h", "eps_h of Eq. 6"),
         ("bend2d.iterations", "iterations of the Eq. 6 solver"),
         (
+            "bend2d.plateau",
+            "stop Eq. 6 once an iteration lowers the energy by less than this fraction",
+        ),
+        (
             "bend2d.solver",
             "frozen_directions, frozen_derivatives, gauss_newton or alternating",
         ),
@@ -228,6 +232,7 @@ impl RunParams {
             "bend3d.eps_f" => self.bend3d.eps_f = num,
             "bend3d.unit_2d" => self.bend3d.unit_2d = num != 0.0,
             "bend3d.max_outer" => self.bend3d.max_outer = as_count()? as u64,
+            "bend2d.plateau" => self.bend2d.plateau = num,
             _ => {
                 let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
                 return Err(Error::input(format!(
