@@ -602,3 +602,112 @@ fn run_refuses_bad_settings_and_hints() {
     );
     no_outputs(&o);
 }
+
+#[test]
+fn layers_folder_with_a_missing_mask_is_refused_before_computing() {
+    let s = scene("layers-missing");
+    let layers = s.join("layers");
+    std::fs::create_dir_all(&layers).unwrap();
+    std::fs::copy(s.join("sketch.png"), layers.join("l1.png")).unwrap();
+    std::fs::copy(s.join("mask.png"), layers.join("l1_mask.png")).unwrap();
+    std::fs::copy(s.join("sketch.png"), layers.join("l2.png")).unwrap();
+    let out = s.join("out");
+    let err = fails(&[
+        "run",
+        "--layers",
+        layers.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("l2.png has no mask l2_mask.png"), "{err}");
+    no_outputs(&out);
+}
+
+#[test]
+fn a_layer_whose_mask_does_not_match_its_sketch_is_refused() {
+    let s = scene("layers-size");
+    let small = tmp("layers-size-small");
+    let o = bin()
+        .args(["synth", "--kind", "cylinder", "--size", "40x40", "--out"])
+        .arg(&small)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let out = s.join("out");
+    let err = fails(&[
+        "run",
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--mask",
+        small.join("mask.png").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("sketch is 64x48 but the mask"), "{err}");
+    no_outputs(&out);
+    let err = fails(&[
+        "run",
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("give them in pairs"), "{err}");
+}
+
+#[test]
+fn contradictory_hints_in_one_patch_are_reported() {
+    let s = scene("hints-contradict");
+    // Two hints next to each other (one patch, one sign region) asking for opposite leans.
+    let mask = bendfield::pipeline::inputs::load_mask(&s.join("mask.png")).unwrap();
+    let sketch = bendfield::io::png::read_rgb(&s.join("sketch.png")).unwrap();
+    let blank = |c: usize, r: usize| {
+        (r.saturating_sub(3)..r + 4).all(|rr| {
+            (c.saturating_sub(3)..c + 5).all(|cc| {
+                mask.get(cc, rr) && sketch.data[rr * mask.width + cc].iter().all(|&x| x > 0.95)
+            })
+        })
+    };
+    let (mut c, mut r) = (0usize, 0usize);
+    'find: for rr in 10..mask.height - 10 {
+        for cc in 10..mask.width - 10 {
+            if blank(cc, rr) {
+                (c, r) = (cc, rr);
+                break 'find;
+            }
+        }
+    }
+    let hints = s.join("bad_hints.json");
+    std::fs::write(
+        &hints,
+        format!(
+            r#"{{"hints": [{{"pixel": [{c}, {r}], "lean": [1.0, 0.0]}}, {{"pixel": [{}, {r}], "lean": [-1.0, 0.0]}}]}}"#,
+            c + 1
+        ),
+    )
+    .unwrap();
+    let out = s.join("out");
+    let err = fails(&[
+        "run",
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--theta",
+        s.join("gt/theta.npy").to_str().unwrap(),
+        "--hints",
+        hints.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("contradict"), "{err}");
+    assert!(!out.join("normals.npy").exists());
+}

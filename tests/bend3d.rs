@@ -1,0 +1,295 @@
+//! The 3D BendField (Eq. 4): residuals against hand-computed differences, invariance
+//! under a quarter turn of the image, the augmented Lagrangian against a closed-form
+//! constrained optimum, and normals of synthetic scenes from their exact projections.
+
+use bendfield::domain::{Mask, PixelGraph};
+use bendfield::lift::{lift, normal, NodeHint};
+use bendfield::model::Model;
+use bendfield::pipeline::bend3d::{bend3d, Bend3dParams};
+use bendfield::solvers::augmented_lagrangian::{minimize_constrained, AlParams};
+use bendfield::solvers::gauss_newton::ModelProblem;
+use bendfield::solvers::LinearMethod;
+use bendfield::synth::{generate, SceneKind, SceneParams};
+use bendfield::term::{Residual, Term};
+use bendfield::terms::{Bend3d, Orthogonality};
+use bendfield::variables::Variables;
+
+mod common;
+use common::Lcg;
+
+fn field(n: usize, rng: &mut Lcg) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let r = |rng: &mut Lcg| rng.range(-1.0, 1.0);
+    let u = (0..2 * n).map(|_| r(rng)).collect();
+    let v = (0..2 * n).map(|_| r(rng)).collect();
+    let z = (0..2 * n).map(|_| r(rng)).collect();
+    (u, v, z)
+}
+
+/// E_bend3D summed by hand: every quadrant (right/left x up/down) of every node, one-sided
+/// differences along x and y (y up, rows down), weight 1/4.
+fn hand_energy(mask: &Mask, graph: &PixelGraph, u: &[f64], v: &[f64], z: &[f64]) -> f64 {
+    let node = |c: i64, r: i64| -> Option<usize> {
+        if c < 0 || r < 0 || c as usize >= mask.width || r as usize >= mask.height {
+            return None;
+        }
+        graph.node_at(c as usize, r as usize).map(|n| n as usize)
+    };
+    let uu = |k: usize| [u[2 * k], u[2 * k + 1], z[2 * k]];
+    let vv = |k: usize| [v[2 * k], v[2 * k + 1], z[2 * k + 1]];
+    let mut total = 0.0;
+    for k in 0..graph.n_nodes() {
+        let [c, r] = graph.pixel(k as u32);
+        let (c, r) = (c as i64, r as i64);
+        for (dx, dy) in [(1i64, 1i64), (-1, 1), (-1, -1), (1, -1)] {
+            // dy = +1 is up, i.e. the row above.
+            let (Some(a), Some(b)) = (node(c + dx, r), node(c, r - dy)) else {
+                continue;
+            };
+            let d = |f: &dyn Fn(usize) -> [f64; 3], dir: [f64; 2]| -> [f64; 3] {
+                let (f0, fa, fb) = (f(k), f(a), f(b));
+                [0, 1, 2].map(|i| {
+                    let gx = (fa[i] - f0[i]) * dx as f64;
+                    let gy = (fb[i] - f0[i]) * dy as f64;
+                    gx * dir[0] + gy * dir[1]
+                })
+            };
+            let (u0, v0) = (uu(k), vv(k));
+            let n0 = [
+                u0[1] * v0[2] - u0[2] * v0[1],
+                u0[2] * v0[0] - u0[0] * v0[2],
+                u0[0] * v0[1] - u0[1] * v0[0],
+            ];
+            let dv = d(&vv, [u0[0], u0[1]]);
+            let du = d(&uu, [v0[0], v0[1]]);
+            let r1: f64 = (0..3).map(|i| n0[i] * dv[i]).sum();
+            let r2: f64 = (0..3).map(|i| n0[i] * du[i]).sum();
+            total += 0.25 * (r1 * r1 + r2 * r2);
+        }
+    }
+    total
+}
+
+fn energy_of(graph: &PixelGraph, u: &[f64], v: &[f64], z: &[f64]) -> f64 {
+    let mut vars = Variables::new(graph.n_nodes());
+    let zb = vars.add_block("z", 2);
+    vars.block_values_mut(zb).copy_from_slice(z);
+    let mut model = Model::new(vars);
+    model.add_residual(1.0, Bend3d::new(graph, zb, u, v));
+    model.energies()[0].energy
+}
+
+const NOTCHED: &str = "\
+.######.
+########
+###..###
+########
+.######.
+";
+
+#[test]
+fn bend3d_residuals_match_hand_computed_differences() {
+    let mask = Mask::from_ascii(NOTCHED);
+    let graph = PixelGraph::new(&mask);
+    let mut rng = Lcg(7);
+    for _ in 0..5 {
+        let (u, v, z) = field(graph.n_nodes(), &mut rng);
+        let ours = energy_of(&graph, &u, &v, &z);
+        let hand = hand_energy(&mask, &graph, &u, &v, &z);
+        assert!(
+            (ours - hand).abs() <= 1e-12 * hand.max(1.0),
+            "{ours} vs {hand}"
+        );
+    }
+}
+
+#[test]
+fn bend3d_is_affine_in_z_and_its_jacobian_is_exact() {
+    let mask = Mask::from_ascii(NOTCHED);
+    let graph = PixelGraph::new(&mask);
+    let mut rng = Lcg(11);
+    let (u, v, z) = field(graph.n_nodes(), &mut rng);
+    let mut vars = Variables::new(graph.n_nodes());
+    let zb = vars.add_block("z", 2);
+    let term = bendfield::term::AutoDiff(Bend3d::new(&graph, zb, &u, &v));
+    assert!(Term::is_linear(&term));
+    // Affine: r(z0 + t dz) is linear in t for every element.
+    let (_, _, dz) = field(graph.n_nodes(), &mut rng);
+    let mut idx = [0u32; 6];
+    for e in 0..Term::n_elements(&term) {
+        Term::variables(&term, e, &mut idx);
+        let at = |t: f64| {
+            let x: Vec<f64> = idx
+                .iter()
+                .map(|&i| z[i as usize] + t * dz[i as usize])
+                .collect();
+            let mut r = [0.0; 2];
+            Term::residuals(&term, e, &x, &mut r);
+            r
+        };
+        let (a, b, c) = (at(0.0), at(1.0), at(2.0));
+        for k in 0..2 {
+            assert!((c[k] - 2.0 * b[k] + a[k]).abs() < 1e-12);
+        }
+    }
+    // The orthogonality constraint's hand Jacobian equals autodiff.
+    let ortho = Orthogonality::new(zb, &u, &v);
+    assert!(bendfield::term::check_jacobian(&ortho, &ortho, &z) < 1e-14);
+}
+
+#[test]
+fn bend3d_energy_is_invariant_under_a_quarter_turn_of_the_image() {
+    let mask = Mask::from_ascii(NOTCHED);
+    let graph = PixelGraph::new(&mask);
+    // The image turned by 90 degrees counter-clockwise: pixel (c, r) goes to (r, W-1-c),
+    // vectors (x, y) to (-y, x).
+    let (w, h) = (mask.width, mask.height);
+    let turned = Mask::new(
+        h,
+        w,
+        (0..w * h)
+            .map(|p| {
+                let (c2, r2) = (p % h, p / h);
+                let (c, r) = (w - 1 - r2, c2);
+                mask.get(c, r)
+            })
+            .collect(),
+    );
+    let graph2 = PixelGraph::new(&turned);
+    let mut rng = Lcg(3);
+    let (u, v, z) = field(graph.n_nodes(), &mut rng);
+    let (mut u2, mut v2, mut z2) = (vec![0.0; u.len()], vec![0.0; v.len()], vec![0.0; z.len()]);
+    for k in 0..graph.n_nodes() {
+        let [c, r] = graph.pixel(k as u32);
+        let (c2, r2) = (r as usize, w - 1 - c as usize);
+        let k2 = graph2.node_at(c2, r2).unwrap() as usize;
+        u2[2 * k2] = -u[2 * k + 1];
+        u2[2 * k2 + 1] = u[2 * k];
+        v2[2 * k2] = -v[2 * k + 1];
+        v2[2 * k2 + 1] = v[2 * k];
+        z2[2 * k2] = z[2 * k];
+        z2[2 * k2 + 1] = z[2 * k + 1];
+    }
+    let (a, b) = (
+        energy_of(&graph, &u, &v, &z),
+        energy_of(&graph2, &u2, &v2, &z2),
+    );
+    assert!((a - b).abs() <= 1e-12 * a.max(1.0), "{a} vs {b}");
+}
+
+#[test]
+fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
+    // min (x - 2)^2 + (y - 1)^2 subject to x y = 1 (one node; the Orthogonality
+    // constraint with u.v = -1 reads x y - 1 = 0). Eliminating y = 1/x leaves the 1D
+    // problem f(x) = (x - 2)^2 + (1/x - 1)^2, whose minimizer on [1, 3] is the root of
+    // f'(x), found by bisection.
+    let reduced = |x: f64| (x - 2.0).powi(2) + (1.0 / x - 1.0).powi(2);
+    let d = |x: f64| 2.0 * (x - 2.0) - 2.0 * (1.0 / x - 1.0) / (x * x);
+    let (mut lo, mut hi) = (1.0, 3.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if d(mid) > 0.0 {
+            hi = mid
+        } else {
+            lo = mid
+        }
+    }
+    let x_star = 0.5 * (lo + hi);
+    let mut vars = Variables::new(1);
+    let zb = vars.add_block("z", 2);
+    vars.block_values_mut(zb).copy_from_slice(&[1.0, 1.0]);
+    let mut model = Model::new(vars);
+    struct Target;
+    impl Residual for Target {
+        fn name(&self) -> &str {
+            "target"
+        }
+        fn n_elements(&self) -> usize {
+            1
+        }
+        fn arity(&self) -> usize {
+            2
+        }
+        fn n_residuals(&self) -> usize {
+            2
+        }
+        fn variables(&self, _e: usize, out: &mut [u32]) {
+            out[0] = 0;
+            out[1] = 1;
+        }
+        fn eval<D: bendfield::term::Scalar>(&self, _e: usize, x: &[D], r: &mut [D]) {
+            r[0] = x[0] - 2.0;
+            r[1] = x[1] - 1.0;
+        }
+        fn is_linear(&self) -> bool {
+            true
+        }
+    }
+    model.add_residual(1.0, Target);
+    model.add_constraint(Orthogonality::new(zb, &[1.0, 0.0], &[-1.0, 0.0]));
+    let problem = ModelProblem::new(model, LinearMethod::Cholesky);
+    let params = AlParams {
+        tol: 1e-10,
+        rel_tol: 1e-12,
+        ..Default::default()
+    };
+    let (problem, report) = minimize_constrained(problem, params, 50, None).unwrap();
+    let x = problem.model.vars.values.clone();
+    assert!(report.converged, "{report:?}");
+    assert!((x[0] - x_star).abs() < 1e-6, "x = {} vs {x_star}", x[0]);
+    assert!((x[1] - 1.0 / x_star).abs() < 1e-6);
+    assert!((report.objective - reduced(x_star)).abs() < 1e-9);
+    assert!(report.max_violation < 1e-10);
+}
+
+fn exact_projection_error(kind: SceneKind, size: usize) -> (f64, f64, f64) {
+    let scene = generate(&SceneParams::new(kind, size, size)).unwrap();
+    let graph = PixelGraph::new(&scene.mask);
+    let n = graph.n_nodes();
+    let (mut u, mut v, mut truth) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![[0.0; 3]; n]);
+    for k in 0..n {
+        let [c, r] = graph.pixel(k as u32);
+        let p = r as usize * size + c as usize;
+        u[2 * k..2 * k + 2].copy_from_slice(&scene.u3[p][..2]);
+        v[2 * k..2 * k + 2].copy_from_slice(&scene.v3[p][..2]);
+        truth[k] = scene.normals[p];
+    }
+    let hints: Vec<NodeHint> = scene
+        .hints
+        .iter()
+        .filter_map(|h| {
+            graph
+                .node_at(h.pixel[0] as usize, h.pixel[1] as usize)
+                .map(|node| NodeHint { node, lean: h.lean })
+        })
+        .collect();
+    let (uu, vv, _) = lift(&graph, &u, &v, &hints).unwrap();
+    let mean = |uu: &[[f64; 3]], vv: &[[f64; 3]]| {
+        (0..n)
+            .map(|k| {
+                let m = normal(uu[k], vv[k]);
+                let d: f64 = (0..3).map(|i| m[i] * truth[k][i]).sum();
+                d.clamp(-1.0, 1.0).acos().to_degrees()
+            })
+            .sum::<f64>()
+            / n as f64
+    };
+    let refined = bend3d(&graph, &u, &v, &uu, &vv, &Bend3dParams::default()).unwrap();
+    let max_dot = (0..n)
+        .map(|k| {
+            let (a, b) = (refined.uu[k], refined.vv[k]);
+            (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).abs()
+        })
+        .fold(0.0, f64::max);
+    (mean(&uu, &vv), mean(&refined.uu, &refined.vv), max_dot)
+}
+
+#[test]
+fn bend3d_recovers_synthetic_normals_from_exact_projections() {
+    // Measured: cylinder 7.07 -> 0.95 deg, wave 7.36 -> 0.66 deg at 120 px.
+    for kind in [SceneKind::Cylinder, SceneKind::Wave] {
+        let (lifted, refined, max_dot) = exact_projection_error(kind, 120);
+        assert!(lifted > 5.0, "{kind:?}: the local lift alone is {lifted}");
+        assert!(refined <= 1.2, "{kind:?}: bend3d normals {refined} deg");
+        assert!(max_dot <= 1e-6, "{kind:?}: max |U.V| = {max_dot}");
+    }
+}
