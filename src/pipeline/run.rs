@@ -594,6 +594,9 @@ fn run_layer(
     )?;
     if let Some((uu, vv)) = lifted {
         let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
+        if params.stop_after == Stage::Bend3d {
+            write_applications(inputs, &graph, &uu, &vv, &n, out, &mut record)?;
+        }
         images.normals = Some(n);
         images.field3d = Some(f);
     }
@@ -861,4 +864,59 @@ fn diffuse_discontinuity_normals(
             n_img[3 * p..3 * p + 3].copy_from_slice(slot);
         }
     }
+}
+
+/// The applications of Sec. 8 on the final 3D cross: the height field integrated from the
+/// normals (Fig. 22: `depth.npy`, `surface.obj`) and the texture parametrization E_param
+/// (Fig. 21: `st.npy`, `texture.png`, a shaded checkerboard).
+fn write_applications(
+    inputs: &RunInputs,
+    graph: &PixelGraph,
+    uu: &[[f64; 3]],
+    vv: &[[f64; 3]],
+    n_img: &[f32],
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<()> {
+    let (w, h) = (graph.width, graph.height);
+    let normals: Vec<[f64; 3]> = uu
+        .iter()
+        .zip(vv)
+        .map(|(a, b)| crate::lift::normal(*a, *b))
+        .collect();
+    let progress = StageProgress::start("height field (Fig. 22)");
+    let height = crate::height::integrate_normals(graph, &normals, &Default::default())?;
+    progress.done("height field");
+    let depth = crate::field::to_image_array(graph, 1, &height.depth);
+    io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
+    crate::height::write_surface_obj(
+        &out.join("surface.obj"),
+        graph,
+        &height.depth,
+        Some(&normals),
+    )?;
+    record.stages.push(height.record);
+    let progress = StageProgress::start("texture parametrization (E_param)");
+    let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
+    let param = crate::param::parametrize(graph, &fu, &fv, &Default::default())?;
+    progress.done("parametrization");
+    crate::param::write_st_npy(&out.join("st.npy"), graph, &param.st)?;
+    let st_img = crate::param::st_image(graph, &param.st);
+    let st_pairs: Vec<[f32; 2]> = st_img.chunks(2).map(|c| [c[0], c[1]]).collect();
+    let n_triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let picture = crate::render::texture::texture(
+        w,
+        h,
+        &st_pairs,
+        &n_triples,
+        &inputs.sketch.data,
+        &Default::default(),
+        &crate::render::texture::TexturePattern::default(),
+    );
+    io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
+    record.stages.push(param.record);
+    record
+        .outputs
+        .extend(["depth.npy", "surface.obj", "st.npy", "texture.png"].map(String::from));
+    Ok(())
 }
