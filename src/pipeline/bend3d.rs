@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::model::Model;
 use crate::pipeline::StageRecord;
 use crate::solvers::augmented_lagrangian::{
-    minimize_constrained, AlParams, AlReport, PENALTY_PREFIX,
+    minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
 use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
@@ -92,6 +92,38 @@ fn without_penalties(model: &Model) -> Vec<crate::model::TermEnergy> {
         .collect()
 }
 
+/// The restoration of the augmented Lagrangian for U.V = u.v + u_z v_z = 0: a node whose
+/// (u_z, v_z) is infeasible and inside the circle u_z^2 + v_z^2 < |u.v| / 2 is near
+/// (0, 0), where the constraint's gradient (v_z, u_z) vanishes and the penalty has a
+/// saddle; it goes back to its local-lift value, which is feasible.
+fn restore_to_lift(
+    offset: usize,
+    u: &[f64],
+    v: &[f64],
+    uu0: &[[f64; 3]],
+    vv0: &[[f64; 3]],
+    tol: f64,
+) -> crate::solvers::augmented_lagrangian::Restoration {
+    let dots: Vec<f64> = u
+        .chunks(2)
+        .zip(v.chunks(2))
+        .map(|(a, b)| a[0] * b[0] + a[1] * b[1])
+        .collect();
+    let start: Vec<[f64; 2]> = uu0.iter().zip(vv0).map(|(a, b)| [a[2], b[2]]).collect();
+    Box::new(move |x: &mut [f64]| {
+        let mut moved = 0;
+        for (k, (&d, z0)) in dots.iter().zip(&start).enumerate() {
+            let (uz, vz) = (x[offset + 2 * k], x[offset + 2 * k + 1]);
+            if (uz * vz + d).abs() > tol && uz * uz + vz * vz < 0.5 * d.abs() {
+                x[offset + 2 * k] = z0[0];
+                x[offset + 2 * k + 1] = z0[1];
+                moved += 1;
+            }
+        }
+        moved
+    })
+}
+
 /// Refines the lifted cross (`uu0`, `vv0`: U and V per node) by Eq. 4 with the image-plane
 /// parts `u`, `v` ((x, y) pairs per node, each in its node's chart) held fixed.
 pub fn bend3d(
@@ -128,14 +160,22 @@ pub fn bend3d(
     let (coords, class) =
         crate::pipeline::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
     problem.linear.cholesky.set_coordinates(coords, class);
+    let solver = AugmentedLagrangian::new(params.al).with_restoration(restore_to_lift(
+        z.offset,
+        u,
+        v,
+        uu0,
+        vv0,
+        ORTHOGONALITY_TOL,
+    ));
     let (problem, report) =
-        minimize_constrained(problem, params.al, params.max_outer, Some(log.clone()))?;
+        minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
     if !(report.max_violation <= ORTHOGONALITY_TOL) {
         return Err(Error::solver(
             "bend3d",
             format!(
-                "the augmented Lagrangian stopped after outer iteration {} with max |U.V| = {:.3e}, above the tolerance {ORTHOGONALITY_TOL:e}; no normals were written",
-                report.outer_iterations, report.max_violation
+                "the augmented Lagrangian stopped after outer iteration {} ({}) with max |U.V| = {:.3e}, above the tolerance {ORTHOGONALITY_TOL:e}; no normals were written",
+                report.outer_iterations, report.termination, report.max_violation
             ),
         ));
     }

@@ -106,6 +106,12 @@ impl ShiftedConstraint {
     }
 }
 
+/// Feasibility restoration: moves variables of elements stuck near a point where the
+/// constraint gradient vanishes (a saddle of the penalty, which no Newton step leaves) back
+/// to a feasible guess; returns how many elements it moved. Supplied by the caller, who
+/// knows the constraint's structure.
+pub type Restoration = Box<dyn FnMut(&mut [f64]) -> usize + Send>;
+
 /// The augmented Lagrangian solver. Run it with [`minimize`] like any model solver; the
 /// model must have constraints.
 pub struct AugmentedLagrangian {
@@ -116,8 +122,15 @@ pub struct AugmentedLagrangian {
     penalties: Vec<TermId>,
     violation: f64,
     converged: bool,
+    /// Outer iterations in a row at mu_max without progress on the violation.
+    stalled: u32,
     inner_iterations: u64,
+    restore: Option<Restoration>,
+    restored: usize,
 }
+
+/// Outer iterations at mu_max without progress after which the solver gives up.
+pub const MAX_STALLED: u32 = 3;
 
 impl AugmentedLagrangian {
     pub fn new(params: AlParams) -> Self {
@@ -128,8 +141,17 @@ impl AugmentedLagrangian {
             penalties: Vec::new(),
             violation: f64::INFINITY,
             converged: false,
+            stalled: 0,
             inner_iterations: 0,
+            restore: None,
+            restored: 0,
         }
+    }
+
+    /// Runs `restore` on the iterate before every inner solve.
+    pub fn with_restoration(mut self, restore: Restoration) -> Self {
+        self.restore = Some(restore);
+        self
     }
 }
 
@@ -358,6 +380,10 @@ impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
             .problem
             .take()
             .ok_or_else(|| Error::solver("augmented-lagrangian", "problem missing"))?;
+        let mut x = x;
+        if let Some(restore) = &mut self.restore {
+            self.restored += restore(&mut x);
+        }
         inner.model.vars.values.clone_from(&x);
         let x_new = self.newton_inner(&mut inner, x)?;
         inner.model.vars.values.clone_from(&x_new);
@@ -376,7 +402,12 @@ impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
             .map(|c| max_abs_residual(c.as_ref(), &x_new))
             .fold(0.0, f64::max);
         if self.violation > self.params.progress * previous {
+            if self.mu >= self.params.mu_max && self.violation >= 0.99 * previous {
+                self.stalled += 1;
+            }
             self.mu = (self.mu * self.params.mu_factor).min(self.params.mu_max);
+        } else {
+            self.stalled = 0;
         }
         self.install_penalties(&mut inner.model);
         let (e_new, kv) = self.kv(&inner.model, &x_new);
@@ -389,6 +420,11 @@ impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
     fn terminate(&mut self, _state: &ModelState) -> TerminationStatus {
         if self.converged {
             TerminationStatus::Terminated(TerminationReason::SolverConverged)
+        } else if self.stalled >= MAX_STALLED {
+            TerminationStatus::Terminated(TerminationReason::SolverExit(format!(
+                "stalled: max violation {:.3e} at mu = {:.1e}",
+                self.violation, self.mu
+            )))
         } else {
             TerminationStatus::NotTerminated
         }
@@ -414,8 +450,17 @@ pub fn minimize_constrained(
     max_outer: u64,
     log: Option<super::EnergyLog>,
 ) -> crate::error::Result<(ModelProblem, AlReport)> {
-    let (mut problem, report) =
-        minimize(problem, AugmentedLagrangian::new(params), max_outer, log)?;
+    minimize_constrained_with(problem, AugmentedLagrangian::new(params), max_outer, log)
+}
+
+/// [`minimize_constrained`] with a configured solver (e.g. with a restoration).
+pub fn minimize_constrained_with(
+    problem: ModelProblem,
+    solver: AugmentedLagrangian,
+    max_outer: u64,
+    log: Option<super::EnergyLog>,
+) -> crate::error::Result<(ModelProblem, AlReport)> {
+    let (mut problem, report) = minimize(problem, solver, max_outer, log)?;
     let x = problem.model.vars.values.clone();
     let max_violation = violation(&problem.model, &x);
     let objective = objective(&problem.model, &x);
