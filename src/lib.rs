@@ -27,6 +27,7 @@ pub mod render;
 pub mod sketch;
 pub mod solvers;
 pub mod sparse;
+pub mod spec;
 pub mod stencil;
 pub mod term;
 pub mod terms;

@@ -3,7 +3,9 @@
 
 mod bench;
 mod demo;
+mod energies;
 mod harmonic;
+mod replay;
 mod run;
 mod synth;
 
@@ -33,6 +35,12 @@ pub enum Command {
     /// Sketch + mask to a cross field: stroke analysis and the greedy mixed-integer
     /// harmonic cross field (Eq. 5); writes u.npy, v.npy, hatching.png, run.json.
     Run(run::RunArgs),
+    /// List the built-in energy specs, the stages and every term kind with its parameters
+    /// and equation.
+    Energies(energies::EnergiesArgs),
+    /// Rerun a recorded run (run.json) with the same inputs (checked by SHA-256), spec and
+    /// parameters into a new folder.
+    Replay(replay::ReplayArgs),
     /// Harmonic vector-field baseline: minimize E_h + w E_strokes from given stroke angles.
     Harmonic(harmonic::HarmonicArgs),
 }
@@ -47,6 +55,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Synth(a) => synth::run(a),
         Command::Harmonic(a) => harmonic::run(a),
         Command::Run(a) => run::run(a),
+        Command::Energies(a) => energies::run(a),
+        Command::Replay(a) => replay::run(a),
     }
 }
 

@@ -1,13 +1,15 @@
 //! `bendfield run`: sketch + mask to a cross field (and, as the pipeline grows, normals).
 
 use bendfield::io::png;
+use bendfield::pipeline::provenance::{sha256_file, sha256_hex};
 use bendfield::pipeline::run::{self, Preset, RunInputs, RunParams, Stage};
 use bendfield::pipeline::{inputs, RunRecord};
+use bendfield::spec::{self, Registry, SpecDoc};
 use bendfield::{Error, Result};
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
 pub enum PresetArg {
     /// Clean curves: sigma_s = 3, w_strokes (Eq. 6) = 0.1.
     Clean,
@@ -17,7 +19,7 @@ pub enum PresetArg {
     Sketchy,
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
 pub enum StageArg {
     /// Stroke constraints and the harmonic cross field (Eq. 5).
     Harmonic,
@@ -33,56 +35,176 @@ pub struct RunArgs {
     /// gray strokes on white where every stroke is a curvature line. Repeat --sketch/--mask
     /// in pairs for a layered drawing (later layers in front).
     #[arg(long, required_unless_present = "layers")]
-    sketch: Vec<PathBuf>,
+    pub sketch: Vec<PathBuf>,
     /// Object mask PNG (pixels above 50% gray are inside), one per --sketch.
     #[arg(long, required_unless_present = "layers")]
-    mask: Vec<PathBuf>,
+    pub mask: Vec<PathBuf>,
     /// A folder of layers in the paper's layout: l1.png, l1_mask.png, l2.png, ... (Sec. 8):
     /// each layer is solved on its own and composited in order, later layers in front.
     #[arg(long, conflicts_with_all = ["sketch", "mask"])]
-    layers: Option<PathBuf>,
+    pub layers: Option<PathBuf>,
     /// Optional PNG marking discontinuity strokes (dark = discontinuity).
     #[arg(long)]
-    discontinuities: Option<PathBuf>,
+    pub discontinuities: Option<PathBuf>,
     /// hints.json: {"hints": [{"pixel": [col, row], "lean": [dx, dy]}]} (used by the 3D lift).
     #[arg(long)]
-    hints: Option<PathBuf>,
+    pub hints: Option<PathBuf>,
     /// theta.npy (H, W): given stroke angles (rad, x right, y up, NaN = none) replacing the
     /// structure-tensor estimate, weight 1 each (the paper's ground-truth-constraints test).
     #[arg(long)]
-    theta: Option<PathBuf>,
+    pub theta: Option<PathBuf>,
     /// Parameter preset of the paper's Sec. 9.
     #[arg(long, value_enum, default_value = "default")]
-    preset: PresetArg,
-    /// Override a parameter, KEY=VALUE (repeatable). Keys: strokes.sigma_s, strokes.sigma_r,
-    /// strokes.sigma_blur, strokes.threshold, harmonic.w_strokes, harmonic.w_beta,
-    /// harmonic.local_max_updates, harmonic.local_tol, harmonic.dipole_radius, harmonic.solver,
-    /// bend2d.w_strokes, bend2d.eps_h, bend2d.iterations, bend2d.solver.
+    pub preset: PresetArg,
+    /// The energy spec: a TOML file, or a built-in name (bendfield, harmonic, quadmesh;
+    /// `bendfield energies` lists them). Default: the embedded energies/bendfield.toml.
+    #[arg(long, value_name = "FILE")]
+    pub energy: Option<PathBuf>,
+    /// The spec's TOML text and origin, when it comes from a run record (replay).
+    #[arg(skip)]
+    pub energy_text: Option<(String, String)>,
+    /// Override a parameter, KEY=VALUE (repeatable). Spec keys STAGE.TERM.PARAM, e.g.
+    /// bend2d.vector_strokes.weight=0.1, bend3d.solver.max_outer=30,
+    /// bend3d.z_harmonic.weight=1 (adds the term); and the two-part keys strokes.sigma_s,
+    /// strokes.sigma_r, strokes.sigma_blur, strokes.threshold, harmonic.w_strokes,
+    /// harmonic.w_beta, harmonic.local_max_updates, harmonic.local_tol,
+    /// harmonic.dipole_radius, harmonic.solver, bend2d.w_strokes, bend2d.eps_h,
+    /// bend2d.iterations, bend2d.solver, bend3d.eps_f, bend3d.max_outer, applied after the spec.
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
+    pub set: Vec<String>,
     /// Last stage to run.
     #[arg(long, value_enum)]
-    stop_after: Option<StageArg>,
+    pub stop_after: Option<StageArg>,
     /// Output folder: u.npy, v.npy, normals.npy, hatching.png, orientation.png, run.json.
     #[arg(long)]
-    out: PathBuf,
+    pub out: PathBuf,
 }
 
-pub fn run(a: RunArgs) -> Result<()> {
+fn stage_index(s: Stage) -> usize {
+    match s {
+        Stage::Harmonic => 0,
+        Stage::Bend2d => 1,
+        Stage::Bend3d => 2,
+    }
+}
+
+/// The energy spec of a run (file, built-in name or replayed text) with the spec
+/// overrides of --set applied and checked; and its origin and text, for the record.
+fn load_spec(a: &RunArgs, registry: &Registry) -> Result<(SpecDoc, String, String)> {
+    let (origin, text) = match (&a.energy_text, &a.energy) {
+        (Some((origin, text)), _) => (origin.clone(), text.clone()),
+        (None, Some(path))
+            if path.is_file() || spec::builtin::builtin(&path.display().to_string()).is_none() =>
+        {
+            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+            (path.display().to_string(), text)
+        }
+        (None, Some(name)) => {
+            let (file, text) =
+                spec::builtin::builtin(&name.display().to_string()).expect("checked");
+            (format!("{file} (built-in)"), text.to_string())
+        }
+        (None, None) => {
+            let (file, text) = spec::builtin::builtin("bendfield").expect("built in");
+            (format!("{file} (built-in)"), text.to_string())
+        }
+    };
+    let doc = spec::parse(&text, &origin, registry)?;
+    let spec_sets: Vec<String> = a
+        .set
+        .iter()
+        .filter(|s| spec::overrides::is_spec_key(s))
+        .cloned()
+        .collect();
+    let doc = spec::with_overrides(doc, &spec_sets, registry)?;
+    Ok((doc, origin, text))
+}
+
+/// Run parameters from the spec, the preset and --set; the resolved spec for the record.
+pub fn params_of(a: &RunArgs, registry: &Registry) -> Result<(RunParams, SpecDoc, String, String)> {
     let preset = match a.preset {
         PresetArg::Clean => Preset::Clean,
         PresetArg::Default => Preset::Default,
         PresetArg::Sketchy => Preset::Sketchy,
     };
-    let mut params = RunParams::from_preset(preset);
-    for s in &a.set {
+    let (doc, origin, text) = load_spec(a, registry)?;
+    let mut params = spec::run_params(&doc, preset, registry)?;
+    for s in a.set.iter().filter(|s| !spec::overrides::is_spec_key(s)) {
         params.set(s)?;
     }
-    params.stop_after = match a.stop_after {
-        Some(StageArg::Harmonic) => Stage::Harmonic,
-        Some(StageArg::Bend2d) => Stage::Bend2d,
-        Some(StageArg::Bend3d) | None => Stage::Bend3d,
+    if let Some(stop) = a.stop_after {
+        let wanted = match stop {
+            StageArg::Harmonic => Stage::Harmonic,
+            StageArg::Bend2d => Stage::Bend2d,
+            StageArg::Bend3d => Stage::Bend3d,
+        };
+        if stage_index(wanted) < stage_index(params.stop_after) {
+            params.stop_after = wanted;
+        }
+    }
+    let resolved = spec::resolved(&doc, &params);
+    Ok((params, resolved, origin, text))
+}
+
+/// Adds the spec, the input digests and the replay arguments to a run record.
+fn provenance(
+    a: &RunArgs,
+    record: &mut RunRecord,
+    resolved: &SpecDoc,
+    origin: &str,
+    text: &str,
+) -> Result<()> {
+    let toml_text = resolved.to_toml();
+    record.spec = toml::from_str::<toml::Value>(&toml_text)
+        .ok()
+        .and_then(|v| serde_json::to_value(v).ok());
+    record.spec_toml = Some(toml_text);
+    record.inputs.insert("energy".into(), origin.to_string());
+    record
+        .input_sha256
+        .insert("energy".into(), sha256_hex(text.as_bytes()));
+    for (k, p) in record.inputs.clone() {
+        if k != "energy" {
+            let path = std::path::Path::new(&p);
+            record.input_sha256.insert(k.clone(), sha256_file(path)?);
+            // Absolute, so a replay from another folder finds the same files.
+            let full = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+            record.inputs.insert(k, full.display().to_string());
+        }
+    }
+    let abs = |p: &PathBuf| {
+        std::fs::canonicalize(p)
+            .unwrap_or_else(|_| p.clone())
+            .display()
+            .to_string()
     };
+    let paths = |v: &[PathBuf]| -> Vec<String> { v.iter().map(abs).collect() };
+    record.replay = Some(serde_json::json!({
+        "sketch": paths(&a.sketch),
+        "mask": paths(&a.mask),
+        "layers": a.layers.as_ref().map(abs),
+        "discontinuities": a.discontinuities.as_ref().map(abs),
+        "hints": a.hints.as_ref().map(abs),
+        "theta": a.theta.as_ref().map(abs),
+        "preset": format!("{:?}", a.preset).to_lowercase(),
+        "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
+        "set": a.set.iter().filter(|s| !spec::overrides::is_spec_key(s)).collect::<Vec<_>>(),
+    }));
+    Ok(())
+}
+
+/// Writes convergence.svg beside run.json and lists it in the record (rewriting run.json).
+fn finish(out: &std::path::Path, mut record: RunRecord) -> Result<RunRecord> {
+    if bendfield::render::convergence::write_convergence_svg(out, &record.convergence)? {
+        record.outputs.push("convergence.svg".into());
+        bendfield::io::json::write_json(&out.join("run.json"), &record)?;
+    }
+    Ok(record)
+}
+
+pub fn run(a: RunArgs) -> Result<()> {
+    let registry = Registry::builtin();
+    let (params, resolved, origin, text) = params_of(&a, &registry)?;
     let pairs = match &a.layers {
         Some(dir) => layer_files(dir)?,
         None => {
@@ -125,7 +247,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     bendfield::io::ensure_output_dir(&a.out)?;
     if loaded.len() > 1 {
-        return run_layered(&a, &params, &pairs, loaded);
+        return run_layered(&a, &params, &pairs, loaded, (&resolved, &origin, &text));
     }
     let (sketch, mask) = loaded.pop().expect("one layer");
     let discontinuities = a
@@ -158,6 +280,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             record.inputs.insert(k.into(), p.display().to_string());
         }
     }
+    provenance(&a, &mut record, &resolved, &origin, &text)?;
     let inputs = RunInputs {
         sketch,
         mask,
@@ -165,7 +288,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         theta,
         hints,
     };
-    let record = run::run(&inputs, &params, &a.out, record)?;
+    let record = finish(&a.out, run::run(&inputs, &params, &a.out, record)?)?;
     println!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",
         record.masked_pixels,
@@ -222,6 +345,7 @@ fn run_layered(
     params: &RunParams,
     pairs: &[(PathBuf, PathBuf)],
     loaded: Vec<(png::RgbImage, bendfield::domain::Mask)>,
+    spec_of: (&SpecDoc, &str, &str),
 ) -> Result<()> {
     let all_hints = match &a.hints {
         Some(h) => {
@@ -256,6 +380,7 @@ fn run_layered(
             .inputs
             .insert("hints".into(), h.display().to_string());
     }
+    provenance(a, &mut record, spec_of.0, spec_of.1, spec_of.2)?;
     let layers: Vec<RunInputs> = loaded
         .into_iter()
         .map(|(sketch, mask)| {
@@ -276,7 +401,7 @@ fn run_layered(
             }
         })
         .collect();
-    let record = run::run_layers(&layers, params, &a.out, record)?;
+    let record = finish(&a.out, run::run_layers(&layers, params, &a.out, record)?)?;
     println!(
         "bendfield run: {} layers, {} masked pixels, {} constrained; outputs in {}",
         layers.len(),

@@ -42,8 +42,10 @@ pub enum Bend2dSolver {
     Alternating,
 }
 
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Bend2dParams {
+    /// Weight of E_bend2D (1 in the paper; 0 in the harmonic-only comparison of Fig. 14).
+    pub w_bend: f64,
     pub w_strokes: f64,
     pub eps_h: f64,
     pub iterations: u64,
@@ -51,17 +53,22 @@ pub struct Bend2dParams {
     pub plateau: f64,
     pub solver: Bend2dSolver,
     pub linear: LinearMethod,
+    /// Generic terms of an energy spec, added beside the stage's own (src/spec/).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub extra: Vec<crate::spec::ExtraTerm>,
 }
 
 impl Bend2dParams {
     pub fn new(w_strokes: f64) -> Self {
         Bend2dParams {
+            w_bend: 1.0,
             w_strokes,
             eps_h: EPS_H,
             iterations: BEND2D_ITERATIONS,
             plateau: BEND2D_PLATEAU,
             solver: Bend2dSolver::GaussNewton,
             linear: LinearMethod::Cholesky,
+            extra: Vec::new(),
         }
     }
 }
@@ -86,7 +93,7 @@ fn build(
     u0: &[f64],
     v0: &[f64],
     params: &Bend2dParams,
-) -> (Model, Blocks, Bend2d) {
+) -> Result<(Model, Blocks, Bend2d)> {
     let mut vars = Variables::new(graph.n_nodes());
     let u = vars.add_block("u", 2);
     let v = vars.add_block("v", 2);
@@ -94,10 +101,19 @@ fn build(
     vars.block_values_mut(v).copy_from_slice(v0);
     let bend = Bend2d::new(graph, u, v, Bend2dMode::Bilinear);
     let mut model = Model::new(vars);
-    let id = model.add_term(1.0, bend.clone());
+    let id = model.add_term(params.w_bend, bend.clone());
     model.add_term(params.w_strokes, VectorStrokes::new(u, constraints));
     model.add_term(params.eps_h, CrossHarmonic::new(graph, u, v));
-    (model, Blocks { u, v, bend: id }, bend)
+    let ctx = crate::spec::StageContext {
+        stage: "bend2d",
+        graph,
+        blocks: &[("u", u), ("v", v)],
+        constraints,
+        u: &[],
+        v: &[],
+    };
+    crate::spec::registry::add_extra_terms(&mut model, &params.extra, &ctx)?;
+    Ok((model, Blocks { u, v, bend: id }, bend))
 }
 
 fn pairs(values: &[f64]) -> Vec<[f64; 2]> {
@@ -114,7 +130,7 @@ pub fn bend2d(
     params: &Bend2dParams,
 ) -> Result<Bend2dResult> {
     let t0 = Instant::now();
-    let (model, blocks, bend) = build(graph, constraints, u0, v0, params);
+    let (model, blocks, bend) = build(graph, constraints, u0, v0, params)?;
     let energy_before = model.energies();
     let names: Vec<String> = model
         .terms()

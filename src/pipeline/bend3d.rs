@@ -30,8 +30,10 @@ pub const EPS_F: f64 = 0.25;
 /// Target of max |U . V| before normalization (the tolerance).
 pub const ORTHOGONALITY_TOL: f64 = 1e-6;
 
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Bend3dParams {
+    /// Weight of E_bend3D (1; 0 in the harmonic-only comparison, energies/harmonic.toml).
+    pub w_bend: f64,
     pub eps_f: f64,
     /// Outer iterations of the augmented Lagrangian.
     pub max_outer: u64,
@@ -40,11 +42,15 @@ pub struct Bend3dParams {
     /// Lift the unit 2D directions instead of the free-length 2D BendField (see
     /// [`unit_directions`]).
     pub unit_2d: bool,
+    /// Generic terms of an energy spec, added beside the stage's own (src/spec/).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub extra: Vec<crate::spec::ExtraTerm>,
 }
 
 impl Default for Bend3dParams {
     fn default() -> Self {
         Bend3dParams {
+            w_bend: 1.0,
             eps_f: EPS_F,
             max_outer: 20,
             al: AlParams {
@@ -53,6 +59,7 @@ impl Default for Bend3dParams {
             },
             linear: LinearMethod::Cholesky,
             unit_2d: false,
+            extra: Vec::new(),
         }
     }
 }
@@ -111,9 +118,18 @@ pub fn bend3d(
         vars.block_values_mut(z)[2 * k + 1] = vv0[k][2];
     }
     let mut model = Model::new(vars);
-    model.add_residual(1.0, Bend3d::new(graph, z, u, v));
+    model.add_residual(params.w_bend, Bend3d::new(graph, z, u, v));
     let eps_per_pixel = params.eps_f / n.max(1) as f64;
     model.add_term(eps_per_pixel, SquaredNorm::new("foreshortening", z));
+    let ctx = crate::spec::StageContext {
+        stage: "bend3d",
+        graph,
+        blocks: &[("z", z)],
+        constraints: &[],
+        u,
+        v,
+    };
+    crate::spec::registry::add_extra_terms(&mut model, &params.extra, &ctx)?;
     model.add_constraint(Orthogonality::new(z, u, v));
     let energy_before = model.energies();
     let log = EnergyLog::new(

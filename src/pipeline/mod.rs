@@ -6,6 +6,7 @@ pub mod bend3d;
 pub mod cross_field;
 pub mod harmonic_baseline;
 pub mod inputs;
+pub mod provenance;
 pub mod record;
 pub mod run;
 

@@ -39,6 +39,18 @@ pub struct RunRecord {
     /// Problems that did not stop the run (e.g. patches left out for lack of constraints).
     pub warnings: Vec<String>,
     pub threads: usize,
+    /// The resolved energy spec (src/spec/): every stage, term weight and solver setting.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spec: Option<serde_json::Value>,
+    /// The same spec as TOML, what `bendfield replay` reads back.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spec_toml: Option<String>,
+    /// SHA-256 (hex) of every input file, keyed like `inputs`.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub input_sha256: BTreeMap<String, String>,
+    /// The command-line arguments that `bendfield replay` needs to rerun the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay: Option<serde_json::Value>,
     /// The records of the layers of a layered run (Sec. 8), in compositing order.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub layers: Vec<RunRecord>,

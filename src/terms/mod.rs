@@ -13,6 +13,7 @@ pub mod orthogonality;
 pub mod param;
 pub mod squared_norm;
 pub mod vector_strokes;
+pub mod z_harmonic;
 
 pub use angle_strokes::AngleStrokes;
 pub use bend2d::{Bend2d, Bend2dMode};
@@ -25,3 +26,4 @@ pub use orthogonality::Orthogonality;
 pub use param::ParamGradient;
 pub use squared_norm::SquaredNorm;
 pub use vector_strokes::VectorStrokes;
+pub use z_harmonic::ZHarmonic;
