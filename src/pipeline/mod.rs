@@ -4,6 +4,7 @@
 pub mod bend2d;
 pub mod bend3d;
 pub mod cross_field;
+pub mod gt_error;
 pub mod harmonic_baseline;
 pub mod inputs;
 pub mod provenance;
