@@ -1,0 +1,164 @@
+//! The command line of energy specs: `run --energy`, spec `--set` keys, `energies`,
+//! `replay` (same bytes; refused when an input changed), and rejections before any
+//! computation with the line and column.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bendfield"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bendfield-clispec-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+fn fails(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+fn scene(name: &str) -> PathBuf {
+    let d = tmp(name);
+    ok(bin()
+        .args(["synth", "--kind", "cylinder", "--size", "64x64", "--out"])
+        .arg(&d));
+    d
+}
+
+fn run(s: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut c = bin();
+    c.arg("run")
+        .arg("--sketch")
+        .arg(s.join("sketch.png"))
+        .arg("--mask")
+        .arg(s.join("mask.png"))
+        .arg("--hints")
+        .arg(s.join("hints.json"))
+        .args(["--preset", "clean", "--out"])
+        .arg(out)
+        .args(extra);
+    c
+}
+
+#[test]
+fn energies_lists_specs_and_term_kinds() {
+    let text = ok(bin().arg("energies"));
+    for word in [
+        "bendfield",
+        "harmonic",
+        "quadmesh",
+        "cross_smooth",
+        "Eq. 5",
+        "bend2d",
+        "Eq. 6",
+        "bend3d",
+        "Eq. 4",
+        "z_harmonic",
+        "foreshortening",
+        "augmented_lagrangian",
+    ] {
+        assert!(text.contains(word), "{word} missing from:\n{text}");
+    }
+    let toml = ok(bin().args(["energies", "--show", "quadmesh"]));
+    assert!(toml.contains("weight = 0.1"));
+}
+
+#[test]
+fn run_records_the_spec_digests_and_replays_byte_identically() {
+    let s = scene("replay");
+    let (a, b) = (s.join("a"), s.join("b"));
+    ok(&mut run(
+        &s,
+        &a,
+        &[
+            "--energy",
+            "harmonic",
+            "--set",
+            "bend3d.solver.max_outer=15",
+            "--set",
+            "harmonic.w_beta=1e-5",
+        ],
+    ));
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("run.json")).unwrap()).unwrap();
+    assert_eq!(record["spec"]["name"], "harmonic");
+    assert!(record["spec_toml"]
+        .as_str()
+        .unwrap()
+        .contains("max_outer = 15"));
+    for k in ["sketch", "mask", "hints", "energy"] {
+        assert_eq!(record["input_sha256"][k].as_str().unwrap().len(), 64, "{k}");
+    }
+    assert!(record["threads"].as_u64().unwrap() >= 1);
+    assert_eq!(record["crate_version"], env!("CARGO_PKG_VERSION"));
+    assert!(a.join("convergence.svg").is_file());
+    assert!(std::fs::read_to_string(a.join("convergence.svg"))
+        .unwrap()
+        .contains("<svg"));
+    ok(bin()
+        .arg("replay")
+        .arg(a.join("run.json"))
+        .arg("--out")
+        .arg(&b));
+    for f in ["u.npy", "v.npy", "normals.npy", "field3d.npy"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // A changed input is refused.
+    let mut hints = std::fs::read_to_string(s.join("hints.json")).unwrap();
+    hints.push(' ');
+    std::fs::write(s.join("hints.json"), hints).unwrap();
+    let err = fails(
+        bin()
+            .arg("replay")
+            .arg(a.join("run.json"))
+            .arg("--out")
+            .arg(s.join("c")),
+    );
+    assert!(
+        err.contains("SHA-256") && err.contains("hints.json"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_specs_are_refused_before_computing_with_line_and_column() {
+    let s = scene("bad");
+    let spec = s.join("bad.toml");
+    let text = include_str!("../energies/bendfield.toml").replace("weight = 0.25", "weight = nan");
+    std::fs::write(&spec, text).unwrap();
+    let out = s.join("o");
+    let err = fails(&mut run(&s, &out, &["--energy", spec.to_str().unwrap()]));
+    assert!(
+        err.contains("bad.toml line ") && err.contains("column 10") && err.contains("not finite"),
+        "{err}"
+    );
+    assert!(!out.exists() || std::fs::read_dir(&out).unwrap().next().is_none());
+    let err = fails(&mut run(&s, &out, &["--set", "bend2d.bend2d.weight=-2"]));
+    assert!(
+        err.contains("--set bend2d.bend2d.weight=-2") && err.contains("negative"),
+        "{err}"
+    );
+    let err = fails(&mut run(&s, &out, &["--energy", "nonexistent.toml"]));
+    assert!(err.contains("nonexistent.toml"), "{err}");
+}
