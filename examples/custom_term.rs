@@ -11,8 +11,8 @@
 use bendfield::error::Result;
 use bendfield::pipeline::run::{self, Preset, RunInputs};
 use bendfield::pipeline::RunRecord;
-use bendfield::spec::{self, ParamInfo, ParamType, Registry, StageContext, TermKind, Value};
 use bendfield::spec::registry::TermParams;
+use bendfield::spec::{self, ParamInfo, ParamType, Registry, StageContext, TermKind, Value};
 use bendfield::synth::{generate, SceneKind, SceneParams};
 use bendfield::term::{AutoDiff, Residual, Scalar, Term};
 use bendfield::variables::Block;
@@ -82,9 +82,10 @@ impl TermKind for UnitLengthKind {
         PARAMS
     }
     fn build(&self, ctx: &StageContext, params: &TermParams) -> Option<Result<Box<dyn Term>>> {
-        Some(ctx.block(&block_of(params)).map(|block| {
-            Box::new(AutoDiff(UnitLength { block })) as Box<dyn Term>
-        }))
+        Some(
+            ctx.block(&block_of(params))
+                .map(|block| Box::new(AutoDiff(UnitLength { block })) as Box<dyn Term>),
+        )
     }
 }
 

@@ -72,12 +72,18 @@ fn unknown_keys_are_rejected_with_line_and_column() {
     assert!(m.contains("t.toml line 14, column 1"), "{m}");
     assert!(m.contains("unknown field `foo`"), "{m}");
     let m = err(&DEFAULT.replace("weight = 1e-6", "weight = 1e-6\nparms = {}"));
-    assert!(m.contains("unknown field `parms`") && m.contains("line "), "{m}");
+    assert!(
+        m.contains("unknown field `parms`") && m.contains("line "),
+        "{m}"
+    );
     let m = err(&DEFAULT.replace("iterations = 10", "iteratons = 10"));
     assert!(m.contains("unknown key \"iteratons\""), "{m}");
     assert!(m.contains("column"), "{m}");
     let m = err(&DEFAULT.replace("[strokes]", "[strokes]\nsigma = 3"));
-    assert!(m.contains("t.toml line 10, column 1: [strokes]: unknown key \"sigma\""), "{m}");
+    assert!(
+        m.contains("t.toml line 10, column 1: [strokes]: unknown key \"sigma\""),
+        "{m}"
+    );
 }
 
 #[test]
@@ -160,7 +166,9 @@ fn overrides_set_weights_settings_and_add_terms() {
     assert_eq!(p.bend3d.max_outer, 7);
     assert_eq!(p.bend3d.extra[0].weight, 0.3);
     assert_eq!(p.harmonic.w_beta, 1e-3);
-    assert!(serde_json::to_string(&p.bend2d).unwrap().contains("alternating"));
+    assert!(serde_json::to_string(&p.bend2d)
+        .unwrap()
+        .contains("alternating"));
     for (bad, what) in [
         ("bend2d.vector_strokes.weight=-1", "negative"),
         ("bend2d.nothing.weight=1", "unknown term kind"),
@@ -170,7 +178,10 @@ fn overrides_set_weights_settings_and_add_terms() {
         let m = spec::with_overrides(spec::default_spec(), &[bad.into()], &r)
             .unwrap_err()
             .to_string();
-        assert!(m.contains(&format!("--set {bad}")) && m.contains(what), "{m}");
+        assert!(
+            m.contains(&format!("--set {bad}")) && m.contains(what),
+            "{m}"
+        );
     }
     assert!(spec::overrides::is_spec_key("a.b.c=1"));
     assert!(!spec::overrides::is_spec_key("harmonic.w_beta=1"));
@@ -189,7 +200,9 @@ fn z_harmonic_jacobian_matches_autodiff_and_vanishes_on_constants() {
     let x: Vec<f64> = (0..vars.len()).map(|k| (k as f64 * 0.37).sin()).collect();
     assert!(check_jacobian(&t, &t, &x) < 1e-12);
     // Identity transitions: a constant field has zero energy.
-    let c: Vec<f64> = (0..vars.len()).map(|k| if k % 2 == 0 { 0.3 } else { -0.2 }).collect();
+    let c: Vec<f64> = (0..vars.len())
+        .map(|k| if k % 2 == 0 { 0.3 } else { -0.2 })
+        .collect();
     let mut vs = [0u32; 2];
     let mut r = [0.0];
     for e in 0..t.n_elements() {

@@ -23,20 +23,95 @@ impl Rng {
 }
 
 const TOKENS: &[&str] = &[
-    "=", "[", "]", "[[", "]]", "\"", "{", "}", ",", ".", "\n", "#", " ", "nan", "inf", "-inf",
-    "-1", "0", "1e308", "1e-400", "3.5", "true", "\"preset\"", "[[stage]]\n", "[[stage.term]]\n",
-    "kind = ", "weight = ", "params = { }", "variables = [", "solver = {", "name = ", "é", "\t",
-    "harmonic", "bend2d", "bend3d", "z_harmonic", "beta", "u", "v", "z", "alpha", "gauss_newton",
-    "augmented_lagrangian", "greedy_miq", "max_outer", "iterations", "unit_2d", "linear",
-    "\"cholesky\"", "\"amg\"", "constraints = [\"orthogonality\"]", "[strokes]\n", "sigma_s = 3\n",
-    "'''", "\"\"\"", "0x1F", "1979-05-27", "[1, 2]", "{ a = 1 }",
+    "=",
+    "[",
+    "]",
+    "[[",
+    "]]",
+    "\"",
+    "{",
+    "}",
+    ",",
+    ".",
+    "\n",
+    "#",
+    " ",
+    "nan",
+    "inf",
+    "-inf",
+    "-1",
+    "0",
+    "1e308",
+    "1e-400",
+    "3.5",
+    "true",
+    "\"preset\"",
+    "[[stage]]\n",
+    "[[stage.term]]\n",
+    "kind = ",
+    "weight = ",
+    "params = { }",
+    "variables = [",
+    "solver = {",
+    "name = ",
+    "é",
+    "\t",
+    "harmonic",
+    "bend2d",
+    "bend3d",
+    "z_harmonic",
+    "beta",
+    "u",
+    "v",
+    "z",
+    "alpha",
+    "gauss_newton",
+    "augmented_lagrangian",
+    "greedy_miq",
+    "max_outer",
+    "iterations",
+    "unit_2d",
+    "linear",
+    "\"cholesky\"",
+    "\"amg\"",
+    "constraints = [\"orthogonality\"]",
+    "[strokes]\n",
+    "sigma_s = 3\n",
+    "'''",
+    "\"\"\"",
+    "0x1F",
+    "1979-05-27",
+    "[1, 2]",
+    "{ a = 1 }",
 ];
 
 const WORDS: &[&str] = &[
-    "harmonic", "bend2d", "bend3d", "lift", "cross_smooth", "angle_strokes", "beta", "bend2d",
-    "vector_strokes", "cross_harmonic", "foreshortening", "z_harmonic", "unknown_kind", "u", "v",
-    "z", "alpha", "w", "gauss_newton", "alternating", "frozen_directions", "augmented_lagrangian",
-    "greedy_miq", "newton", "preset", "orthogonality",
+    "harmonic",
+    "bend2d",
+    "bend3d",
+    "lift",
+    "cross_smooth",
+    "angle_strokes",
+    "beta",
+    "bend2d",
+    "vector_strokes",
+    "cross_harmonic",
+    "foreshortening",
+    "z_harmonic",
+    "unknown_kind",
+    "u",
+    "v",
+    "z",
+    "alpha",
+    "w",
+    "gauss_newton",
+    "alternating",
+    "frozen_directions",
+    "augmented_lagrangian",
+    "greedy_miq",
+    "newton",
+    "preset",
+    "orthogonality",
 ];
 
 fn mutate(rng: &mut Rng, text: &str) -> String {
@@ -114,26 +189,55 @@ fn mutate(rng: &mut Rng, text: &str) -> String {
 fn random_spec(rng: &mut Rng) -> String {
     let stages = ["harmonic", "bend2d", "bend3d", "bogus"];
     let vars = ["alpha", "beta", "u", "v", "z", "w"];
-    let solvers = ["greedy_miq", "gauss_newton", "alternating", "augmented_lagrangian", "x"];
+    let solvers = [
+        "greedy_miq",
+        "gauss_newton",
+        "alternating",
+        "augmented_lagrangian",
+        "x",
+    ];
     let kinds = WORDS;
-    let weights = ["1.0", "0", "0.25", "-1", "nan", "inf", "\"preset\"", "\"w\"", "2", "1e-6"];
+    let weights = [
+        "1.0",
+        "0",
+        "0.25",
+        "-1",
+        "nan",
+        "inf",
+        "\"preset\"",
+        "\"w\"",
+        "2",
+        "1e-6",
+    ];
     let mut s = String::new();
     if rng.below(2) == 0 {
         s.push_str("name = \"random\"\n");
     }
     if rng.below(3) == 0 {
-        s.push_str(&format!("[strokes]\n{} = {}\n", rng.pick(&["sigma_s", "sigma_r", "bad"]), rng.pick(&weights)));
+        s.push_str(&format!(
+            "[strokes]\n{} = {}\n",
+            rng.pick(&["sigma_s", "sigma_r", "bad"]),
+            rng.pick(&weights)
+        ));
     }
     for _ in 0..rng.below(4) {
         s.push_str(&format!("\n[[stage]]\nname = \"{}\"\n", rng.pick(&stages)));
         let nv = rng.below(3);
-        let v: Vec<String> = (0..nv).map(|_| format!("\"{}\"", rng.pick(&vars))).collect();
+        let v: Vec<String> = (0..nv)
+            .map(|_| format!("\"{}\"", rng.pick(&vars)))
+            .collect();
         s.push_str(&format!("variables = [{}]\n", v.join(", ")));
         if rng.below(6) > 0 {
             s.push_str(&format!(
                 "solver = {{ kind = \"{}\"{} }}\n",
                 rng.pick(&solvers),
-                rng.pick(&["", ", iterations = 3", ", max_outer = 2.5", ", linear = \"amg\"", ", foo = 1"])
+                rng.pick(&[
+                    "",
+                    ", iterations = 3",
+                    ", max_outer = 2.5",
+                    ", linear = \"amg\"",
+                    ", foo = 1"
+                ])
             ));
         }
         for _ in 0..rng.below(4) {
@@ -194,7 +298,10 @@ fn ten_thousand_random_and_mutated_specs() {
                     located(&msg) && msg.starts_with("fuzz.toml line "),
                     "case {case}: rejection without line and column: {msg}\n---\n{text}"
                 );
-                assert!(!msg.contains('\n'), "case {case}: multi-line message {msg:?}");
+                assert!(
+                    !msg.contains('\n'),
+                    "case {case}: multi-line message {msg:?}"
+                );
                 rejected += 1;
             }
         }
@@ -208,8 +315,32 @@ fn ten_thousand_random_and_mutated_specs() {
 fn random_overrides_never_panic_and_name_their_set() {
     let registry = Registry::builtin();
     let mut rng = Rng(0xabcdef12345);
-    let keys = ["bend2d", "bend3d", "harmonic", "x", "solver", "weight", "kind", "beta", "z_harmonic", "max_outer", ""];
-    let values = ["1", "-1", "nan", "x", "true", "\"amg\"", "[1]", "", "1e400", "=", "gauss_newton"];
+    let keys = [
+        "bend2d",
+        "bend3d",
+        "harmonic",
+        "x",
+        "solver",
+        "weight",
+        "kind",
+        "beta",
+        "z_harmonic",
+        "max_outer",
+        "",
+    ];
+    let values = [
+        "1",
+        "-1",
+        "nan",
+        "x",
+        "true",
+        "\"amg\"",
+        "[1]",
+        "",
+        "1e400",
+        "=",
+        "gauss_newton",
+    ];
     for case in 0..2_000 {
         let parts: Vec<&str> = (0..1 + rng.below(4)).map(|_| *rng.pick(&keys)).collect();
         let set = format!("{}={}", parts.join("."), rng.pick(&values));
