@@ -56,5 +56,54 @@ fn main() -> bendfield::Result<()> {
     }
     bendfield::io::png::write_rgb8(&out.join("overview.png"), total_w, h, &strip)?;
     println!("wrote {}", out.join("overview.png").display());
+    pipeline_strip(out)
+}
+
+/// docs/images/pipeline.png: the whole pipeline on the synthetic wave (estimated strokes,
+/// the scene's hints): hatching, normal map, shading, texture.
+fn pipeline_strip(out: &Path) -> bendfield::Result<()> {
+    use bendfield::pipeline::run::{run, Preset, RunInputs, RunParams};
+    let (w, h) = (320, 320);
+    let scene = generate(&SceneParams::new(SceneKind::Wave, w, h))?;
+    let inputs = RunInputs {
+        sketch: bendfield::sketch::rgb_image_from_bytes(w, h, &scene.sketch_rgb)?,
+        mask: scene.mask.clone(),
+        discontinuities: None,
+        theta: None,
+        hints: scene
+            .hints
+            .iter()
+            .map(|h| inputs::Hint {
+                pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
+                lean: h.lean,
+            })
+            .collect(),
+    };
+    let dir = std::env::temp_dir().join("bendfield-doc-pictures");
+    bendfield::io::ensure_output_dir(&dir)?;
+    run(
+        &inputs,
+        &RunParams::from_preset(Preset::Clean),
+        &dir,
+        bendfield::pipeline::RunRecord::new("doc_pictures"),
+    )?;
+    let names = ["hatching.png", "normal_map.png", "shading.png", "texture.png"];
+    let gap = 8;
+    let total_w = names.len() * w + (names.len() - 1) * gap;
+    let mut strip = vec![255u8; total_w * h * 3];
+    for (k, name) in names.iter().enumerate() {
+        let img = bendfield::io::png::read_rgb(&dir.join(name))?;
+        for row in 0..h {
+            for col in 0..w {
+                let dst = (row * total_w + k * (w + gap) + col) * 3;
+                let px = img.data[row * w + col];
+                for c in 0..3 {
+                    strip[dst + c] = bendfield::io::png::to_u8(px[c]);
+                }
+            }
+        }
+    }
+    bendfield::io::png::write_rgb8(&out.join("pipeline.png"), total_w, h, &strip)?;
+    println!("wrote {}", out.join("pipeline.png").display());
     Ok(())
 }

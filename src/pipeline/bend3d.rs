@@ -187,11 +187,23 @@ pub fn bend3d(
     let (problem, report) =
         minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
     if !(report.max_violation <= ORTHOGONALITY_TOL) {
+        let zs = problem.model.vars.block_values(z);
+        let worst = (0..n)
+            .max_by(|&a, &b| {
+                let c = |k: usize| {
+                    (u[2 * k] * v[2 * k] + u[2 * k + 1] * v[2 * k + 1] + zs[2 * k] * zs[2 * k + 1])
+                        .abs()
+                };
+                c(a).total_cmp(&c(b))
+            })
+            .unwrap_or(0);
+        let k = worst;
         return Err(Error::solver(
             "bend3d",
             format!(
-                "the augmented Lagrangian stopped after outer iteration {} ({}) with max |U.V| = {:.3e}, above the tolerance {ORTHOGONALITY_TOL:e}; no normals were written",
-                report.outer_iterations, report.termination, report.max_violation
+                "the augmented Lagrangian stopped after outer iteration {} ({}) with max |U.V| = {:.3e} at pixel {:?} (u = ({:.3}, {:.3}), v = ({:.3}, {:.3}), u_z = {:.3e}, v_z = {:.3e}), above the tolerance {ORTHOGONALITY_TOL:e}; no normals were written",
+                report.outer_iterations, report.termination, report.max_violation,
+                graph.pixel(k as u32), u[2 * k], u[2 * k + 1], v[2 * k], v[2 * k + 1], zs[2 * k], zs[2 * k + 1]
             ),
         ));
     }
