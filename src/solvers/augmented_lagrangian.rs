@@ -231,6 +231,48 @@ fn constraint_curvature(term: &dyn Term, x: &[f64], weights: &[f64], out: &mut V
     }
 }
 
+/// Turns the curvature blocks `curvature` (one arity x arity block per element) into the
+/// corrections that make every element's penalty Hessian positive semi-definite: with
+/// G = w_gn J^T J + curvature (w_gn = mu / 2, the assembler's scaling), the block becomes
+/// proj(G) - w_gn J^T J, proj clamping G's negative eigenvalues to zero (the per-element
+/// projection of projected Newton, as in TinyAD). Far from feasibility lambda + mu c is
+/// large and the constraint's curvature alone would make the system indefinite.
+fn project_element_hessians(term: &dyn Term, x: &[f64], w_gn: f64, curvature: &mut [f64]) {
+    let (n, m) = (term.arity(), term.n_residuals());
+    let mut vars = vec![0u32; n];
+    let mut xl = vec![0.0; n];
+    let (mut r, mut jac) = (vec![0.0; m], vec![0.0; n * m]);
+    for e in 0..term.n_elements() {
+        let block = &mut curvature[e * n * n..(e + 1) * n * n];
+        if block.iter().all(|h| *h == 0.0) {
+            continue;
+        }
+        term.variables(e, &mut vars);
+        for (l, &v) in xl.iter_mut().zip(&vars) {
+            *l = x[v as usize];
+        }
+        term.jacobian(e, &xl, &mut r, &mut jac);
+        let gn = nalgebra::DMatrix::from_fn(n, n, |a, b| {
+            w_gn * (0..m).map(|k| jac[k * n + a] * jac[k * n + b]).sum::<f64>()
+        });
+        let g = nalgebra::DMatrix::from_fn(n, n, |a, b| {
+            gn[(a, b)] + 0.5 * (block[a * n + b] + block[b * n + a])
+        });
+        let eig = g.symmetric_eigen();
+        if eig.eigenvalues.iter().all(|l| *l >= 0.0) {
+            continue;
+        }
+        let clamped = eig.eigenvalues.map(|l| l.max(0.0));
+        let projected =
+            &eig.eigenvectors * nalgebra::DMatrix::from_diagonal(&clamped) * eig.eigenvectors.transpose();
+        for a in 0..n {
+            for b in 0..n {
+                block[a * n + b] = projected[(a, b)] - gn[(a, b)];
+            }
+        }
+    }
+}
+
 impl AugmentedLagrangian {
     /// Levenberg-Marquardt on L(x) with the constraint curvature added to J^T W J.
     fn newton_inner(
@@ -256,6 +298,7 @@ impl AugmentedLagrangian {
                     .map(|(ci, l)| 0.5 * (l + self.mu * ci))
                     .collect();
                 constraint_curvature(c.as_ref(), &x, &w, &mut curvature);
+                project_element_hessians(c.as_ref(), &x, 0.5 * self.mu, &mut curvature);
                 let n = c.arity();
                 let mut vars = vec![0u32; n];
                 for e in 0..c.n_elements() {
