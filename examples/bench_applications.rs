@@ -51,7 +51,9 @@ fn main() -> bendfield::Result<()> {
             .min_by(|&a, &b| {
                 let err = |p: i32| {
                     let (x, y) = permute(into_chart_of(true, p), uj, vj);
-                    (0..3).map(|c| (x[c] - ui[c]).powi(2) + (y[c] - vi[c]).powi(2)).sum::<f64>()
+                    (0..3)
+                        .map(|c| (x[c] - ui[c]).powi(2) + (y[c] - vi[c]).powi(2))
+                        .sum::<f64>()
                 };
                 err(a).total_cmp(&err(b))
             })

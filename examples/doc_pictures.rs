@@ -87,7 +87,12 @@ fn pipeline_strip(out: &Path) -> bendfield::Result<()> {
         &dir,
         bendfield::pipeline::RunRecord::new("doc_pictures"),
     )?;
-    let names = ["hatching.png", "normal_map.png", "shading.png", "texture.png"];
+    let names = [
+        "hatching.png",
+        "normal_map.png",
+        "shading.png",
+        "texture.png",
+    ];
     let gap = 8;
     let total_w = names.len() * w + (names.len() - 1) * gap;
     let mut strip = vec![255u8; total_w * h * 3];

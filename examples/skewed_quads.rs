@@ -1,19 +1,20 @@
 //! Non-orthogonal quad meshing on a skewed face (the paper's Fig. 23): a parallelogram
-//! domain (a full pixel mask on a skewed lattice, a1 = (1, 0), a2 at 60 degrees) is
-//! parametrized (E_param, Sec. 8) twice, once with the non-orthogonal cross along the
-//! parallelogram's sides and once with its closest orthogonal cross (beta = 0, the same
-//! alpha), and quads are extracted from the integer iso-lines of each. The non-orthogonal
-//! quads follow the sides (corner angles 60/120 degrees, edges parallel to the outline);
-//! the orthogonal ones are squares that cut across them at 15 degrees.
+//! domain (a full pixel mask on a skewed lattice, a1 = (1, 0), a2 at 60 degrees) with
+//! boundary-aligned constraints (the border rows along a1, the border columns along a2).
+//! The cross field is solved by the greedy mixed-integer stage (Eq. 5) with the harmonic
+//! parameters of two built-in specs: `energies/bendfield.toml` (w_beta = 1e-6, the
+//! non-orthogonal default) and `energies/quadmesh.toml` (w_beta favouring orthogonal crosses
+//! away from the constraints, Sec. 6). Each field is parametrized (E_param, Sec. 8) and quads
+//! are extracted from the integer iso-lines; the reports give quad count, corner angles and
+//! the angle between quad edges and the field / the parallelogram's sides.
 //!
 //! Run: `cargo run --release --example skewed_quads -- OUTDIR`. Writes
 //! quads_orthogonal.obj, quads_nonorthogonal.obj, their reports (.json) and quads.png
 //! (orthogonal left, non-orthogonal right).
 
-use bendfield::cross::Cross;
 use bendfield::domain::{Lattice, Mask, PixelGraph};
 use bendfield::io::{ensure_output_dir, json::write_json, obj::write_obj, png::write_rgb8};
-use bendfield::param::{extract_quads, parametrize, quad_edge_alignment, ParamParams, QuadMesh};
+use bendfield::param::{extract_quads, parametrize, ParamParams, QuadMesh};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -30,8 +31,9 @@ const ZOOM: f64 = 2.0;
 #[derive(Serialize)]
 struct Report<'a> {
     cross: &'a str,
-    u: [f64; 2],
-    v: [f64; 2],
+    /// The built-in spec whose harmonic-stage parameters solved the field.
+    spec: &'a str,
+    w_beta: f64,
     cell_px: f64,
     quads: &'a bendfield::param::QuadReport,
     /// Angle between quad edges and the parallelogram's sides (a1 for edges of constant t,
@@ -58,6 +60,45 @@ fn draw_line(rgb: &mut [u8], w: usize, h: usize, a: [f64; 2], b: [f64; 2], color
     }
 }
 
+/// The cross field of the parallelogram from boundary-aligned constraints, solved by the
+/// greedy harmonic stage (Eq. 5) with the harmonic parameters of built-in spec `spec_name`.
+/// Returns the graph (with the solved transitions), u, v and the spec's w_beta.
+fn solved_field(
+    lattice: Lattice,
+    a2: [f64; 2],
+    spec_name: &str,
+) -> bendfield::Result<(PixelGraph, Vec<f64>, Vec<f64>, f64)> {
+    let registry = bendfield::spec::registry::Registry::builtin();
+    let doc = bendfield::spec::load_builtin(spec_name, &registry)?;
+    let params =
+        bendfield::spec::run_params(&doc, bendfield::pipeline::run::Preset::Default, &registry)?;
+    let mut graph = PixelGraph::build(&Mask::full(WIDTH, HEIGHT), None, lattice);
+    let theta_a2 = a2[1].atan2(a2[0]);
+    let mut constraints = Vec::new();
+    for k in 0..graph.n_nodes() as u32 {
+        let [c, r] = graph.pixel(k);
+        let (c, r) = (c as usize, r as usize);
+        let theta = if r == 0 || r == HEIGHT - 1 {
+            0.0
+        } else if c == 0 || c == WIDTH - 1 {
+            theta_a2
+        } else {
+            continue;
+        };
+        constraints.push(bendfield::terms::vector_strokes::StrokeConstraint {
+            node: k,
+            theta,
+            weight: 1.0,
+        });
+    }
+    let field = bendfield::pipeline::cross_field::harmonic_cross_field(
+        &mut graph,
+        &constraints,
+        &params.harmonic,
+    )?;
+    Ok((graph, field.u, field.v, params.harmonic.w_beta))
+}
+
 fn main() -> bendfield::Result<()> {
     let out = PathBuf::from(
         std::env::args()
@@ -71,14 +112,7 @@ fn main() -> bendfield::Result<()> {
         Lattice::skewed(a1, a2).ok_or_else(|| bendfield::Error::input("degenerate lattice"))?;
     let graph = PixelGraph::build(&Mask::full(WIDTH, HEIGHT), None, lattice);
     let n = graph.n_nodes();
-    // The cross along the sides, phi0 = 0 and phi1 = SKEW: alpha + beta = phi0 and
-    // alpha - beta + pi/2 = phi1 (Sec. 6); its orthogonal neighbour has beta = 0.
-    let alpha = 0.5 * (skew - std::f64::consts::FRAC_PI_2);
-    let orthogonal = Cross { alpha, beta: 0.0 }.vectors();
-    let crosses = [
-        ("orthogonal", orthogonal[0], orthogonal[1]),
-        ("nonorthogonal", a1, a2),
-    ];
+    let crosses = [("orthogonal", "quadmesh"), ("nonorthogonal", "bendfield")];
     // Picture: both panels side by side, y up.
     let (max_x, max_y) = (
         (WIDTH - 1) as f64 + (HEIGHT - 1) as f64 * a2[0],
@@ -96,20 +130,22 @@ fn main() -> bendfield::Result<()> {
         ]
     };
     let (side_u, side_v) = (constant(n, a1), constant(n, a2));
-    for (panel, &(name, u0, v0)) in crosses.iter().enumerate() {
-        let (u, v) = (constant(n, u0), constant(n, v0));
+    for (panel, &(name, spec_name)) in crosses.iter().enumerate() {
+        let (graph, u, v, w_beta) = solved_field(lattice, a2, spec_name)?;
+        let graph = &graph;
         let params = ParamParams {
             cell_px: CELL_PX,
             ..Default::default()
         };
-        let p = parametrize(&graph, &u, &v, &params)?;
+        let p = parametrize(graph, &u, &v, &params)?;
         let QuadMesh {
             mesh,
             vertex_st,
             report,
-        } = extract_quads(&graph, &p, &u, &v)?;
+        } = extract_quads(graph, &p, &u, &v)?;
+        let _ = (&vertex_st, &side_u, &side_v);
         let (side_mean, side_max) =
-            quad_edge_alignment(&graph, &mesh, &vertex_st, &p, &side_u, &side_v);
+            bendfield::param::quads::edge_alignment_to_directions(&mesh, &[a1, a2]);
         let obj = out.join(format!("quads_{name}.obj"));
         write_obj(
             &obj,
@@ -120,8 +156,8 @@ fn main() -> bendfield::Result<()> {
         )?;
         let r = Report {
             cross: name,
-            u: u0,
-            v: v0,
+            spec: spec_name,
+            w_beta,
             cell_px: CELL_PX,
             quads: &report,
             edge_side_angle_mean_deg: side_mean,

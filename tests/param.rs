@@ -374,3 +374,68 @@ fn quads_of_a_constant_skewed_cross_are_its_parallelograms() {
         .all(|l| l.split_whitespace().count() == 5));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Fig. 23: a 60-degree parallelogram on a skewed lattice with boundary-aligned
+/// constraints; the cross field solved by the greedy stage with each built-in spec's
+/// harmonic parameters, parametrized and meshed.
+fn skewed_quads(spec_name: &str) -> (bendfield::param::QuadReport, f64, f64) {
+    use bendfield::domain::{Lattice, Mask, PixelGraph};
+    let (w, h) = (96usize, 72usize);
+    let skew = 60f64.to_radians();
+    let (a1, a2) = ([1.0, 0.0], [skew.cos(), skew.sin()]);
+    let lattice = Lattice::skewed(a1, a2).unwrap();
+    let registry = bendfield::spec::Registry::builtin();
+    let doc = bendfield::spec::load_builtin(spec_name, &registry).unwrap();
+    let params =
+        bendfield::spec::run_params(&doc, bendfield::pipeline::run::Preset::Default, &registry)
+            .unwrap();
+    let mut graph = PixelGraph::build(&Mask::full(w, h), None, lattice);
+    let mut constraints = Vec::new();
+    for k in 0..graph.n_nodes() as u32 {
+        let [c, r] = graph.pixel(k);
+        let (c, r) = (c as usize, r as usize);
+        let theta = if r == 0 || r == h - 1 {
+            0.0
+        } else if c == 0 || c == w - 1 {
+            skew
+        } else {
+            continue;
+        };
+        constraints.push(bendfield::terms::vector_strokes::StrokeConstraint {
+            node: k,
+            theta,
+            weight: 1.0,
+        });
+    }
+    let field = bendfield::pipeline::cross_field::harmonic_cross_field(
+        &mut graph,
+        &constraints,
+        &params.harmonic,
+    )
+    .unwrap();
+    let pp = bendfield::param::ParamParams {
+        cell_px: 12.0,
+        ..Default::default()
+    };
+    let p = bendfield::param::parametrize(&graph, &field.u, &field.v, &pp).unwrap();
+    let q = bendfield::param::extract_quads(&graph, &p, &field.u, &field.v).unwrap();
+    let (mean, max) = bendfield::param::quads::edge_alignment_to_directions(&q.mesh, &[a1, a2]);
+    (q.report, mean, max)
+}
+
+#[test]
+fn skewed_lattice_quads_follow_the_sides_with_the_nonorthogonal_spec_only() {
+    let (report, _, max) = skewed_quads("bendfield");
+    assert!(report.quads > 20, "{report:?}");
+    assert!(
+        max <= 2.0,
+        "non-orthogonal spec: quad edges {max} deg from a1/a2"
+    );
+    assert!((report.corner_angle_min_deg - 60.0).abs() < 2.0);
+    let (ortho, mean, _) = skewed_quads("quadmesh");
+    assert!(
+        mean > 5.0,
+        "quadmesh spec: edges only {mean} deg from the sides"
+    );
+    assert!(ortho.corner_angle_std_deg < report.corner_angle_std_deg / 2.0);
+}

@@ -238,3 +238,37 @@ pub fn quad_edge_alignment(
     // Every edge is shared by two quads in the interior: counting it twice keeps the mean.
     (sum / count.max(1) as f64, max)
 }
+
+/// Angle of every quad edge (as a line) to the nearest of the directions `dirs`: mean and
+/// max, degrees. Family-agnostic (it does not ask which chart calls a direction u), for
+/// checking quads against a domain's sides, e.g. a1 and a2 of a skewed lattice.
+pub fn edge_alignment_to_directions(
+    mesh: &crate::io::obj::ObjMesh,
+    dirs: &[[f64; 2]],
+) -> (f64, f64) {
+    let line = |d: [f64; 2]| d[1].atan2(d[0]).rem_euclid(std::f64::consts::PI);
+    let gap = |a: f64, b: f64| {
+        let t = (a - b).abs();
+        t.min(std::f64::consts::PI - t)
+    };
+    let lines: Vec<f64> = dirs.iter().map(|&d| line(d)).collect();
+    let (mut sum, mut max, mut count) = (0.0f64, 0.0f64, 0usize);
+    for face in &mesh.faces {
+        for k in 0..face.len() {
+            let (p, q) = (
+                mesh.vertices[face[k] as usize],
+                mesh.vertices[face[(k + 1) % face.len()] as usize],
+            );
+            let a = line([q[0] - p[0], q[1] - p[1]]);
+            let e = lines
+                .iter()
+                .map(|&l| gap(a, l))
+                .fold(f64::INFINITY, f64::min)
+                .to_degrees();
+            sum += e;
+            max = max.max(e);
+            count += 1;
+        }
+    }
+    (sum / count.max(1) as f64, max)
+}

@@ -263,8 +263,9 @@ fn project_element_hessians(term: &dyn Term, x: &[f64], w_gn: f64, curvature: &m
             continue;
         }
         let clamped = eig.eigenvalues.map(|l| l.max(0.0));
-        let projected =
-            &eig.eigenvectors * nalgebra::DMatrix::from_diagonal(&clamped) * eig.eigenvectors.transpose();
+        let projected = &eig.eigenvectors
+            * nalgebra::DMatrix::from_diagonal(&clamped)
+            * eig.eigenvectors.transpose();
         for a in 0..n {
             for b in 0..n {
                 block[a * n + b] = projected[(a, b)] - gn[(a, b)];
