@@ -32,8 +32,9 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Write a synthetic ground-truth scene (sketch, mask, hints, exact normals and directions).
     Synth(synth::SynthArgs),
-    /// Sketch + mask to a cross field: stroke analysis and the greedy mixed-integer
-    /// harmonic cross field (Eq. 5); writes u.npy, v.npy, hatching.png, run.json.
+    /// Sketch + mask (or layers) to a 3D cross field and normals: the paper's Algorithm
+    /// (strokes Sec. 4, harmonic cross field Eq. 5, 2D BendField Eq. 6, lift Sec. 5.3, 3D
+    /// BendField Eq. 4), then height field and texture parametrization.
     Run(run::RunArgs),
     /// List the built-in energy specs, the stages and every term kind with its parameters
     /// and equation.

@@ -75,7 +75,9 @@ pub struct RunArgs {
     /// Last stage to run.
     #[arg(long, value_enum)]
     pub stop_after: Option<StageArg>,
-    /// Output folder: u.npy, v.npy, normals.npy, hatching.png, orientation.png, run.json.
+    /// Output folder: u.npy, v.npy, hatching.png, orientation.png, normals.npy, field3d.npy,
+    /// normal_map.png, shading.png, depth.npy, surface.obj, st.npy, texture.png, run.json,
+    /// convergence.svg (layered runs: the composite here, each layer in layer_K/).
     #[arg(long)]
     pub out: PathBuf,
 }
