@@ -7,7 +7,9 @@
 //! with the DSL's own nonlinear loop (Levenberg-Marquardt on the model's assembled
 //! J^T W J plus one penalty term per constraint term, residual c + lambda/mu, weight mu/2,
 //! and the constraints' own curvature (lambda + mu c) grad^2 c, which Gauss-Newton would
-//! drop: without it the iterates creep along the constraint manifold), then
+//! drop: without it the iterates creep along the constraint manifold; when that exact
+//! Newton matrix is indefinite, each constraint element's penalty Hessian is projected onto
+//! the positive semi-definite cone instead, as projected Newton does), then
 //! updates the multipliers lambda += mu c and raises mu when the violation did not shrink
 //! enough (Nocedal & Wright, Numerical Optimization, Alg. 17.4, in its simplest form).
 //! The paper uses an interior point method for Eq. 4 (Sec. 5.3); an augmented Lagrangian
@@ -231,6 +233,38 @@ fn constraint_curvature(term: &dyn Term, x: &[f64], weights: &[f64], out: &mut V
     }
 }
 
+/// Adds one arity x arity block per element of `term` into the full matrix values.
+fn add_element_blocks(
+    term: &dyn Term,
+    blocks: &[f64],
+    free: &[u32],
+    pattern: &crate::sparse::Pattern,
+    matrix: &mut [f64],
+) {
+    let n = term.arity();
+    let mut vars = vec![0u32; n];
+    for e in 0..term.n_elements() {
+        term.variables(e, &mut vars);
+        for a in 0..n {
+            for b in 0..n {
+                let h = blocks[e * n * n + a * n + b];
+                let (fa, fb) = (free[vars[a] as usize], free[vars[b] as usize]);
+                if h == 0.0 || fa == crate::domain::NONE || fb == crate::domain::NONE {
+                    continue;
+                }
+                let (col, row) = (fb as usize, fa as usize);
+                let range = pattern.col_ptr[col]..pattern.col_ptr[col + 1];
+                if let Some(pos) = pattern.row_idx[range.clone()]
+                    .iter()
+                    .position(|&r| r == row)
+                {
+                    matrix[range.start + pos] += h;
+                }
+            }
+        }
+    }
+}
+
 /// Turns the curvature blocks `curvature` (one arity x arity block per element) into the
 /// corrections that make every element's penalty Hessian positive semi-definite: with
 /// G = w_gn J^T J + curvature (w_gn = mu / 2, the assembler's scaling), the block becomes
@@ -286,9 +320,11 @@ impl AugmentedLagrangian {
         let mut curvature = Vec::new();
         for _ in 0..self.params.inner_iters {
             p.assembler.assemble(&p.model, &x);
-            let mut matrix = p.assembler.matrix().to_vec();
             let pattern = p.assembler.pattern().clone();
             let free = p.assembler.free_of_var().to_vec();
+            // Exact Newton first; the per-element PSD projection when that is indefinite.
+            let mut exact = p.assembler.matrix().to_vec();
+            let mut projected = exact.clone();
             for (k, c) in p.model.constraints().to_vec().iter().enumerate() {
                 // Half the Hessian of (mu/2)(c + lambda/mu)^2 beyond Gauss-Newton:
                 // (lambda + mu c)/2 grad^2 c, matching the assembler's J^T W J scaling.
@@ -299,30 +335,12 @@ impl AugmentedLagrangian {
                     .map(|(ci, l)| 0.5 * (l + self.mu * ci))
                     .collect();
                 constraint_curvature(c.as_ref(), &x, &w, &mut curvature);
+                add_element_blocks(c.as_ref(), &curvature, &free, &pattern, &mut exact);
                 project_element_hessians(c.as_ref(), &x, 0.5 * self.mu, &mut curvature);
-                let n = c.arity();
-                let mut vars = vec![0u32; n];
-                for e in 0..c.n_elements() {
-                    c.variables(e, &mut vars);
-                    for a in 0..n {
-                        for b in 0..n {
-                            let h = curvature[e * n * n + a * n + b];
-                            let (fa, fb) = (free[vars[a] as usize], free[vars[b] as usize]);
-                            if h == 0.0 || fa == crate::domain::NONE || fb == crate::domain::NONE {
-                                continue;
-                            }
-                            let (col, row) = (fb as usize, fa as usize);
-                            let range = pattern.col_ptr[col]..pattern.col_ptr[col + 1];
-                            if let Some(pos) = pattern.row_idx[range.clone()]
-                                .iter()
-                                .position(|&r| r == row)
-                            {
-                                matrix[range.start + pos] += h;
-                            }
-                        }
-                    }
-                }
+                add_element_blocks(c.as_ref(), &curvature, &free, &pattern, &mut projected);
             }
+            let mut matrix = exact;
+            let mut use_projection = false;
             let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
             let mut accepted = false;
             while damping < 1e12 {
@@ -332,7 +350,13 @@ impl AugmentedLagrangian {
                 }
                 self.inner_iterations += 1;
                 let Ok((dx, _)) = p.linear.solve(&pattern, &damped, &rhs) else {
-                    damping *= 10.0; // not positive definite: damp more
+                    if !use_projection {
+                        // Indefinite: project the constraint curvature per element.
+                        use_projection = true;
+                        matrix = projected.clone();
+                    } else {
+                        damping *= 10.0;
+                    }
                     continue;
                 };
                 let mut x_new = x.clone();
