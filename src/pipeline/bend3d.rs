@@ -99,9 +99,15 @@ fn without_penalties(model: &Model) -> Vec<crate::model::TermEnergy> {
         .collect()
 }
 
+/// Squared radius, relative to |u.v|, of the disc around (u_z, v_z) = (0, 0) in which a
+/// node counts as stuck at the penalty's saddle (the feasible hyperbola's vertex is at
+/// 2 |u.v|). Small, so that ordinary infeasible iterates of the early outer iterations are
+/// left to the multiplier updates rather than reset to the lift.
+pub const SADDLE_RADIUS2: f64 = 0.01;
+
 /// The restoration of the augmented Lagrangian for U.V = u.v + u_z v_z = 0: a node whose
-/// (u_z, v_z) is infeasible and inside the circle u_z^2 + v_z^2 < |u.v| / 2 is near
-/// (0, 0), where the constraint's gradient (v_z, u_z) vanishes and the penalty has a
+/// (u_z, v_z) is infeasible and inside the disc u_z^2 + v_z^2 < SADDLE_RADIUS2 |u.v| is
+/// near (0, 0), where the constraint's gradient (v_z, u_z) vanishes and the penalty has a
 /// saddle; it goes back to its local-lift value, which is feasible.
 fn restore_to_lift(
     offset: usize,
@@ -121,7 +127,7 @@ fn restore_to_lift(
         let mut moved = 0;
         for (k, (&d, z0)) in dots.iter().zip(&start).enumerate() {
             let (uz, vz) = (x[offset + 2 * k], x[offset + 2 * k + 1]);
-            if (uz * vz + d).abs() > tol && uz * uz + vz * vz < 0.5 * d.abs() {
+            if (uz * vz + d).abs() > tol && uz * uz + vz * vz < SADDLE_RADIUS2 * d.abs() {
                 x[offset + 2 * k] = z0[0];
                 x[offset + 2 * k + 1] = z0[1];
                 moved += 1;
