@@ -711,3 +711,43 @@ fn contradictory_hints_in_one_patch_are_reported() {
     assert!(err.contains("contradict"), "{err}");
     assert!(!out.join("normals.npy").exists());
 }
+
+#[test]
+fn texture_image_is_mapped_and_a_bad_one_is_refused_up_front() {
+    let s = scene("texture");
+    let out = s.join("out");
+    let bad = fails(&[
+        "run",
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--texture",
+        s.join("missing.png").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(bad.contains("missing.png"), "{bad}");
+    no_outputs(&out);
+    let ok = bin()
+        .args(["run", "--preset", "clean", "--sketch"])
+        .arg(s.join("sketch.png"))
+        .arg("--mask")
+        .arg(s.join("mask.png"))
+        .arg("--theta")
+        .arg(s.join("gt/theta.npy"))
+        .arg("--texture")
+        .arg(s.join("sketch.png"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    for f in ["texture.png", "st.npy", "depth.npy", "surface.obj"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}

@@ -68,6 +68,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         discontinuities: text("discontinuities").map(PathBuf::from),
         hints: text("hints").map(PathBuf::from),
         theta: text("theta").map(PathBuf::from),
+        texture: text("texture").map(PathBuf::from),
         preset,
         energy: None,
         energy_text: Some((

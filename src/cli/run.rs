@@ -72,6 +72,10 @@ pub struct RunArgs {
     /// bend2d.iterations, bend2d.solver, bend3d.eps_f, bend3d.max_outer, applied after the spec.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Image mapped onto the texture parametrization in texture.png (default: a
+    /// checkerboard), Fig. 21.
+    #[arg(long)]
+    pub texture: Option<PathBuf>,
     /// Last stage to run.
     #[arg(long, value_enum)]
     pub stop_after: Option<StageArg>,
@@ -188,6 +192,7 @@ fn provenance(
         "discontinuities": a.discontinuities.as_ref().map(abs),
         "hints": a.hints.as_ref().map(abs),
         "theta": a.theta.as_ref().map(abs),
+        "texture": a.texture.as_ref().map(abs),
         "preset": format!("{:?}", a.preset).to_lowercase(),
         "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
         "set": a.set.iter().filter(|s| !spec::overrides::is_spec_key(s)).collect::<Vec<_>>(),
@@ -206,7 +211,11 @@ fn finish(out: &std::path::Path, mut record: RunRecord) -> Result<RunRecord> {
 
 pub fn run(a: RunArgs) -> Result<()> {
     let registry = Registry::builtin();
-    let (params, resolved, origin, text) = params_of(&a, &registry)?;
+    let (mut params, resolved, origin, text) = params_of(&a, &registry)?;
+    if let Some(t) = &a.texture {
+        png::read_rgb(t)?; // refused now rather than after the computation
+        params.texture = Some(t.clone());
+    }
     let pairs = match &a.layers {
         Some(dir) => layer_files(dir)?,
         None => {
@@ -277,6 +286,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         ("discontinuities", &a.discontinuities),
         ("hints", &a.hints),
         ("theta", &a.theta),
+        ("texture", &a.texture),
     ] {
         if let Some(p) = p {
             record.inputs.insert(k.into(), p.display().to_string());

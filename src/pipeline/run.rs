@@ -72,6 +72,9 @@ pub struct RunParams {
     /// Eq. 4.
     pub bend3d: Bend3dParams,
     pub stop_after: Stage,
+    /// Image mapped onto the (s, t) parametrization in `texture.png` (a checkerboard when
+    /// absent).
+    pub texture: Option<std::path::PathBuf>,
 }
 
 impl RunParams {
@@ -83,6 +86,7 @@ impl RunParams {
             bend2d: Bend2dParams::new(preset.w_strokes_bend2d()),
             bend3d: Bend3dParams::default(),
             stop_after: Stage::Bend3d,
+            texture: None,
         }
     }
 
@@ -595,7 +599,7 @@ fn run_layer(
     if let Some((uu, vv)) = lifted {
         let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
         if params.stop_after == Stage::Bend3d {
-            write_applications(inputs, &graph, &uu, &vv, &n, out, &mut record)?;
+            write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)?;
         }
         images.normals = Some(n);
         images.field3d = Some(f);
@@ -869,8 +873,10 @@ fn diffuse_discontinuity_normals(
 /// The applications of Sec. 8 on the final 3D cross: the height field integrated from the
 /// normals (Fig. 22: `depth.npy`, `surface.obj`) and the texture parametrization E_param
 /// (Fig. 21: `st.npy`, `texture.png`, a shaded checkerboard).
+#[allow(clippy::too_many_arguments)]
 fn write_applications(
     inputs: &RunInputs,
+    params: &RunParams,
     graph: &PixelGraph,
     uu: &[[f64; 3]],
     vv: &[[f64; 3]],
@@ -911,7 +917,10 @@ fn write_applications(
         &n_triples,
         &inputs.sketch.data,
         &Default::default(),
-        &crate::render::texture::TexturePattern::default(),
+        &match &params.texture {
+            Some(path) => crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?),
+            None => crate::render::texture::TexturePattern::default(),
+        },
     );
     io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
     record.stages.push(param.record);
