@@ -43,10 +43,6 @@ struct Report<'a> {
     param_seconds: f64,
 }
 
-fn constant(n: usize, w: [f64; 2]) -> Vec<f64> {
-    (0..n).flat_map(|_| w).collect()
-}
-
 fn draw_line(rgb: &mut [u8], w: usize, h: usize, a: [f64; 2], b: [f64; 2], color: [u8; 3]) {
     let steps = (2.0 * ((b[0] - a[0]).hypot(b[1] - a[1]))).ceil().max(1.0) as usize;
     for k in 0..=steps {
@@ -73,24 +69,7 @@ fn solved_field(
     let params =
         bendfield::spec::run_params(&doc, bendfield::pipeline::run::Preset::Default, &registry)?;
     let mut graph = PixelGraph::build(&Mask::full(WIDTH, HEIGHT), None, lattice);
-    let theta_a2 = a2[1].atan2(a2[0]);
-    let mut constraints = Vec::new();
-    for k in 0..graph.n_nodes() as u32 {
-        let [c, r] = graph.pixel(k);
-        let (c, r) = (c as usize, r as usize);
-        let theta = if r == 0 || r == HEIGHT - 1 {
-            0.0
-        } else if c == 0 || c == WIDTH - 1 {
-            theta_a2
-        } else {
-            continue;
-        };
-        constraints.push(bendfield::terms::vector_strokes::StrokeConstraint {
-            node: k,
-            theta,
-            weight: 1.0,
-        });
-    }
+    let constraints = bendfield::param::quads::boundary_aligned_constraints(&graph, [1.0, 0.0], a2);
     let field = bendfield::pipeline::cross_field::harmonic_cross_field(
         &mut graph,
         &constraints,
@@ -110,8 +89,6 @@ fn main() -> bendfield::Result<()> {
     let (a1, a2) = ([1.0, 0.0], [skew.cos(), skew.sin()]);
     let lattice =
         Lattice::skewed(a1, a2).ok_or_else(|| bendfield::Error::input("degenerate lattice"))?;
-    let graph = PixelGraph::build(&Mask::full(WIDTH, HEIGHT), None, lattice);
-    let n = graph.n_nodes();
     let crosses = [("orthogonal", "quadmesh"), ("nonorthogonal", "bendfield")];
     // Picture: both panels side by side, y up.
     let (max_x, max_y) = (
@@ -129,7 +106,6 @@ fn main() -> bendfield::Result<()> {
             pic_h as f64 - margin - p[1] * ZOOM,
         ]
     };
-    let (side_u, side_v) = (constant(n, a1), constant(n, a2));
     for (panel, &(name, spec_name)) in crosses.iter().enumerate() {
         let (graph, u, v, w_beta) = solved_field(lattice, a2, spec_name)?;
         let graph = &graph;
@@ -140,10 +116,9 @@ fn main() -> bendfield::Result<()> {
         let p = parametrize(graph, &u, &v, &params)?;
         let QuadMesh {
             mesh,
-            vertex_st,
+            vertex_st: _,
             report,
         } = extract_quads(graph, &p, &u, &v)?;
-        let _ = (&vertex_st, &side_u, &side_v);
         let (side_mean, side_max) =
             bendfield::param::quads::edge_alignment_to_directions(&mesh, &[a1, a2]);
         let obj = out.join(format!("quads_{name}.obj"));

@@ -390,23 +390,7 @@ fn skewed_quads(spec_name: &str) -> (bendfield::param::QuadReport, f64, f64) {
         bendfield::spec::run_params(&doc, bendfield::pipeline::run::Preset::Default, &registry)
             .unwrap();
     let mut graph = PixelGraph::build(&Mask::full(w, h), None, lattice);
-    let mut constraints = Vec::new();
-    for k in 0..graph.n_nodes() as u32 {
-        let [c, r] = graph.pixel(k);
-        let (c, r) = (c as usize, r as usize);
-        let theta = if r == 0 || r == h - 1 {
-            0.0
-        } else if c == 0 || c == w - 1 {
-            skew
-        } else {
-            continue;
-        };
-        constraints.push(bendfield::terms::vector_strokes::StrokeConstraint {
-            node: k,
-            theta,
-            weight: 1.0,
-        });
-    }
+    let constraints = bendfield::param::quads::boundary_aligned_constraints(&graph, a1, a2);
     let field = bendfield::pipeline::cross_field::harmonic_cross_field(
         &mut graph,
         &constraints,

@@ -272,3 +272,33 @@ pub fn edge_alignment_to_directions(
     }
     (sum / count.max(1) as f64, max)
 }
+
+/// Stroke constraints along the border of a full rectangular pixel domain on a (possibly
+/// skewed) lattice: the first and last rows follow the lattice direction a1, the first and
+/// last columns a2 (Fig. 23's boundary-aligned setting). Angles in the image frame.
+pub fn boundary_aligned_constraints(
+    graph: &PixelGraph,
+    a1: [f64; 2],
+    a2: [f64; 2],
+) -> Vec<crate::terms::vector_strokes::StrokeConstraint> {
+    let (w, h) = (graph.width, graph.height);
+    let (t1, t2) = (a1[1].atan2(a1[0]), a2[1].atan2(a2[0]));
+    (0..graph.n_nodes() as u32)
+        .filter_map(|node| {
+            let [c, r] = graph.pixel(node);
+            let (c, r) = (c as usize, r as usize);
+            let theta = if r == 0 || r + 1 == h {
+                t1
+            } else if c == 0 || c + 1 == w {
+                t2
+            } else {
+                return None;
+            };
+            Some(crate::terms::vector_strokes::StrokeConstraint {
+                node,
+                theta,
+                weight: 1.0,
+            })
+        })
+        .collect()
+}
