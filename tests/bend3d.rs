@@ -5,9 +5,14 @@
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::lift::{lift, normal, NodeHint};
 use bendfield::model::Model;
-use bendfield::pipeline::bend3d::{bend3d, Bend3dParams};
-use bendfield::solvers::augmented_lagrangian::{minimize_constrained, AlParams};
+use bendfield::pipeline::bend3d::{bend3d, Bend3dParams, BranchNewtonMode, EPS_F_EXACT_2D};
+use bendfield::solvers::augmented_lagrangian::{
+    minimize_constrained, minimize_constrained_with, AlParams, AugmentedLagrangian,
+};
 use bendfield::solvers::gauss_newton::ModelProblem;
+use bendfield::solvers::hyperbola::{
+    minimize_on_branches, multipliers, BranchNewtonParams, HyperbolaBranch,
+};
 use bendfield::solvers::LinearMethod;
 use bendfield::synth::{generate, SceneKind, SceneParams};
 use bendfield::term::{Residual, Term};
@@ -176,12 +181,11 @@ fn bend3d_energy_is_invariant_under_a_quarter_turn_of_the_image() {
     assert!((a - b).abs() <= 1e-12 * a.max(1.0), "{a} vs {b}");
 }
 
-#[test]
-fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
-    // min (x - 2)^2 + (y - 1)^2 subject to x y = 1 (one node; the Orthogonality
-    // constraint with u.v = -1 reads x y - 1 = 0). Eliminating y = 1/x leaves the 1D
-    // problem f(x) = (x - 2)^2 + (1/x - 1)^2, whose minimizer on [1, 3] is the root of
-    // f'(x), found by bisection.
+/// min (x - 2)^2 + (y - 1)^2 subject to x y = 1 (one node; the Orthogonality constraint
+/// with u.v = -1 reads x y - 1 = 0), started at (1, 1). Eliminating y = 1/x leaves the 1D
+/// problem f(x) = (x - 2)^2 + (1/x - 1)^2, whose minimizer on [1, 3] is the root of f'(x),
+/// found by bisection. Returns the problem, x* and f(x*).
+fn closed_form_problem() -> (ModelProblem, bendfield::variables::Block, f64, f64) {
     let reduced = |x: f64| (x - 2.0).powi(2) + (1.0 / x - 1.0).powi(2);
     let d = |x: f64| 2.0 * (x - 2.0) - 2.0 * (1.0 / x - 1.0) / (x * x);
     let (mut lo, mut hi) = (1.0, 3.0);
@@ -227,6 +231,12 @@ fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
     model.add_residual(1.0, Target);
     model.add_constraint(Orthogonality::new(zb, &[1.0, 0.0], &[-1.0, 0.0]));
     let problem = ModelProblem::new(model, LinearMethod::Cholesky);
+    (problem, zb, x_star, reduced(x_star))
+}
+
+#[test]
+fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
+    let (problem, _, x_star, f_star) = closed_form_problem();
     let params = AlParams {
         tol: 1e-10,
         rel_tol: 1e-12,
@@ -237,11 +247,71 @@ fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
     assert!(report.converged, "{report:?}");
     assert!((x[0] - x_star).abs() < 1e-6, "x = {} vs {x_star}", x[0]);
     assert!((x[1] - 1.0 / x_star).abs() < 1e-6);
-    assert!((report.objective - reduced(x_star)).abs() < 1e-9);
+    assert!((report.objective - f_star).abs() < 1e-9);
     assert!(report.max_violation < 1e-10);
 }
 
-fn exact_projection_error(kind: SceneKind, size: usize) -> (f64, f64, f64) {
+#[test]
+fn branch_newton_and_its_multipliers_match_the_closed_form_optimum() {
+    let (mut problem, zb, x_star, f_star) = closed_form_problem();
+    // u.v = -1: the branch of u_z v_z = 1 through the start (1, 1).
+    let (branch, t0) = HyperbolaBranch::through(-1.0, 1.0, 1.0);
+    let mut t = vec![t0];
+    let report = minimize_on_branches(
+        &mut problem,
+        zb,
+        &[branch],
+        &mut t,
+        vec![[0.0, 0.0]],
+        BranchNewtonParams {
+            max_iters: 100,
+            rel_tol: 1e-15,
+        },
+    )
+    .unwrap();
+    let x = problem.model.vars.values.clone();
+    assert!(
+        (x[0] - x_star).abs() < 1e-6,
+        "x = {} vs {x_star} ({report:?})",
+        x[0]
+    );
+    assert!(
+        (x[0] * x[1] - 1.0).abs() < 1e-12,
+        "feasible at every iterate"
+    );
+    assert!((report.energy_after - f_star).abs() < 1e-9);
+    // The multiplier of grad E + lambda grad c = 0, then the augmented Lagrangian started
+    // there confirms the KKT point at once.
+    problem.assembler.assemble(&problem.model, &x);
+    let gradient = problem.assembler.gradient().to_vec();
+    let lambda = multipliers(&problem, zb, &gradient);
+    let expected = -2.0 * (x[0] - 2.0) / x[1];
+    assert!(
+        (lambda[0] - expected).abs() < 1e-6,
+        "{} vs {expected}",
+        lambda[0]
+    );
+    let params = AlParams {
+        tol: 1e-10,
+        rel_tol: 1e-12,
+        ..Default::default()
+    };
+    let solver = AugmentedLagrangian::new(params).with_multipliers(vec![lambda]);
+    let (problem, warm) = minimize_constrained_with(problem, solver, 50, None).unwrap();
+    let (_, cold) = minimize_constrained(closed_form_problem().0, params, 50, None).unwrap();
+    eprintln!(
+        "outer iterations: {} from the branch optimum, {} from the start",
+        warm.outer_iterations, cold.outer_iterations
+    );
+    assert!(warm.converged, "{warm:?}");
+    assert!(
+        warm.outer_iterations < cold.outer_iterations,
+        "{warm:?} vs {cold:?}"
+    );
+    assert!((problem.model.vars.values[0] - x_star).abs() < 1e-6);
+}
+
+fn exact_projection_error(kind: SceneKind, size: usize, params: &Bend3dParams) -> (f64, f64, f64) {
     let scene = generate(&SceneParams::new(kind, size, size)).unwrap();
     let graph = PixelGraph::new(&scene.mask);
     let n = graph.n_nodes();
@@ -273,7 +343,7 @@ fn exact_projection_error(kind: SceneKind, size: usize) -> (f64, f64, f64) {
             .sum::<f64>()
             / n as f64
     };
-    let refined = bend3d(&graph, &u, &v, &uu, &vv, &Bend3dParams::default()).unwrap();
+    let refined = bend3d(&graph, &u, &v, &uu, &vv, params).unwrap();
     let max_dot = (0..n)
         .map(|k| {
             let (a, b) = (refined.uu[k], refined.vv[k]);
@@ -283,13 +353,39 @@ fn exact_projection_error(kind: SceneKind, size: usize) -> (f64, f64, f64) {
     (mean(&uu, &vv), mean(&refined.uu, &refined.vv), max_dot)
 }
 
+/// The stage on exact 2D projections, with the eps_f that suits exact input.
+fn exact_params(mode: BranchNewtonMode) -> Bend3dParams {
+    Bend3dParams {
+        eps_f: EPS_F_EXACT_2D,
+        branch_newton: mode,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn bend3d_recovers_synthetic_normals_from_exact_projections() {
-    // Measured: cylinder 7.07 -> 0.95 deg, wave 7.36 -> 0.66 deg at 120 px.
+    // Measured: cylinder 7.07 -> 0.96 deg, wave 7.36 -> 0.54 deg at 120 px, the same in
+    // every branch Newton mode.
     for kind in [SceneKind::Cylinder, SceneKind::Wave] {
-        let (lifted, refined, max_dot) = exact_projection_error(kind, 120);
-        assert!(lifted > 5.0, "{kind:?}: the local lift alone is {lifted}");
-        assert!(refined <= 1.2, "{kind:?}: bend3d normals {refined} deg");
-        assert!(max_dot <= 1e-6, "{kind:?}: max |U.V| = {max_dot}");
+        let mut results = Vec::new();
+        for mode in [
+            BranchNewtonMode::Off,
+            BranchNewtonMode::AfterRelaxation,
+            BranchNewtonMode::FromLift,
+        ] {
+            let (lifted, refined, max_dot) = exact_projection_error(kind, 120, &exact_params(mode));
+            eprintln!("{kind:?} {mode:?}: lift {lifted:.3} -> bend3d {refined:.3} deg");
+            assert!(lifted > 5.0, "{kind:?}: the local lift alone is {lifted}");
+            assert!(
+                refined <= 1.2,
+                "{kind:?} {mode:?}: bend3d normals {refined} deg"
+            );
+            assert!(max_dot <= 1e-6, "{kind:?} {mode:?}: max |U.V| = {max_dot}");
+            results.push(refined);
+        }
+        assert!(
+            (results[0] - results[1]).abs() < 0.01,
+            "{kind:?}: branch Newton after the relaxation reaches the augmented Lagrangian's result: {results:?}"
+        );
     }
 }

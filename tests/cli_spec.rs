@@ -145,7 +145,7 @@ fn run_records_the_spec_digests_and_replays_byte_identically() {
 fn bad_specs_are_refused_before_computing_with_line_and_column() {
     let s = scene("bad");
     let spec = s.join("bad.toml");
-    let text = include_str!("../energies/bendfield.toml").replace("weight = 0.25", "weight = nan");
+    let text = include_str!("../energies/bendfield.toml").replace("weight = 4.0", "weight = nan");
     std::fs::write(&spec, text).unwrap();
     let out = s.join("o");
     let err = fails(&mut run(&s, &out, &["--energy", spec.to_str().unwrap()]));

@@ -109,7 +109,7 @@ fn bad_weights_are_rejected() {
         assert!(m.contains(what), "{w}: {m}");
         assert!(m.contains("t.toml line 45, column 10"), "{w}: {m}");
     }
-    let m = err(&DEFAULT.replace("weight = 0.25", "weight = \"preset\""));
+    let m = err(&DEFAULT.replace("weight = 4.0", "weight = \"preset\""));
     assert!(m.contains("only for bend2d's vector_strokes"), "{m}");
 }
 

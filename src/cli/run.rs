@@ -69,7 +69,8 @@ pub struct RunArgs {
     /// strokes.sigma_r, strokes.sigma_blur, strokes.threshold, harmonic.w_strokes,
     /// harmonic.w_beta, harmonic.local_max_updates, harmonic.local_tol,
     /// harmonic.dipole_radius, harmonic.solver, bend2d.w_strokes, bend2d.eps_h,
-    /// bend2d.iterations, bend2d.solver, bend3d.eps_f, bend3d.max_outer, applied after the spec.
+    /// bend2d.iterations, bend2d.solver, bend3d.eps_f, bend3d.max_outer,
+    /// bend3d.branch_newton (off, from_lift, after_relaxation), applied after the spec.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Image mapped onto the texture parametrization in texture.png (default: a

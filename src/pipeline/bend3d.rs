@@ -11,6 +11,9 @@ use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
 use crate::solvers::gauss_newton::ModelProblem;
+use crate::solvers::hyperbola::{
+    minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
+};
 use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
 use crate::terms::{Bend3d, Orthogonality, SquaredNorm};
 use crate::variables::Variables;
@@ -21,12 +24,18 @@ use std::time::Instant;
 pub const EPS_F_PAPER: f64 = 0.005;
 /// eps_f of Eq. 4 as used here: on the domain scaled to unit area (the layer's graph of
 /// A nodes), so the weight per pixel is eps_f / A and the balance with E_bend3D (which is
-/// scale invariant) does not depend on the resolution. Measured on the synthetic cylinder
-/// and wave at 120 and 240 px from their exact 2D projections (docs/bend3d.md): the normal
-/// error is lowest for eps_f / A between 1e-5 and 1e-4 per pixel, i.e. eps_f of 0.14 to
-/// 0.35 on the unit-area domain; 0.25 is used. The paper's 0.005 read in pixel units pins
-/// the result to the local lift (9.2 deg on the cylinder instead of about 1).
-pub const EPS_F: f64 = 0.25;
+/// scale invariant) does not depend on the resolution. The paper's 0.005 read in pixel
+/// units pins the result to the local lift. Measured over the full pipeline on both
+/// ground-truth scenes (estimated and `--theta` constraints) and the paper's sketches
+/// (docs/bend3d.md): 4 gives the lowest normal error; smaller values leave a nearly flat
+/// valley of Eq. 4 in which the minimum wanders away from the truth when the 2D field is
+/// not exact (cylinder 17.6 deg at 0.25 against 4.8 at 4).
+pub const EPS_F: f64 = 4.0;
+/// The eps_f that suits exact 2D input (the projections of the true field): lowest normal
+/// error from exact projections at 120 and 240 px (docs/bend3d.md); with exact input
+/// there is no noise to regularize and the larger [`EPS_F`] only biases (3.3 deg instead
+/// of 1.0 on the cylinder).
+pub const EPS_F_EXACT_2D: f64 = 0.25;
 /// Target of max |U . V| before normalization (the tolerance).
 pub const ORTHOGONALITY_TOL: f64 = 1e-6;
 
@@ -42,6 +51,10 @@ pub struct Bend3dParams {
     /// Lift the unit 2D directions instead of the free-length 2D BendField (see
     /// [`unit_directions`]).
     pub unit_2d: bool,
+    /// Where Newton on the branches of U.V = 0 ([`crate::solvers::hyperbola`]) takes over.
+    pub branch_newton: BranchNewtonMode,
+    /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over.
+    pub branch_switch: f64,
     /// Generic terms of an energy spec, added beside the stage's own (src/spec/).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub extra: Vec<crate::spec::ExtraTerm>,
@@ -59,10 +72,48 @@ impl Default for Bend3dParams {
             },
             linear: LinearMethod::Cholesky,
             unit_2d: false,
+            branch_newton: BranchNewtonMode::AfterRelaxation,
+            branch_switch: BRANCH_SWITCH_VIOLATION,
             extra: Vec::new(),
         }
     }
 }
+
+/// How the stage combines the augmented Lagrangian with Newton on the feasible branches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BranchNewtonMode {
+    /// The augmented Lagrangian alone, from the lift.
+    Off,
+    /// Branch Newton from the lift, then the augmented Lagrangian (with the matching
+    /// multipliers) confirms the KKT point: fastest, but every node keeps the lift's
+    /// branch of its hyperbola.
+    FromLift,
+    /// The augmented Lagrangian from the lift until max |U.V| <= [`BRANCH_SWITCH_VIOLATION`]
+    /// (its early, loosely constrained outer iterations are where nodes change branch),
+    /// then branch Newton from the branches it reached, then the augmented Lagrangian
+    /// confirms. The default: the augmented Lagrangian's result at a fraction of its
+    /// factorizations (measured in docs/bend3d.md).
+    AfterRelaxation,
+}
+
+impl BranchNewtonMode {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "off" => Some(Self::Off),
+            "from_lift" => Some(Self::FromLift),
+            "after_relaxation" => Some(Self::AfterRelaxation),
+            _ => None,
+        }
+    }
+}
+
+/// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over to branch Newton.
+/// Measured on both ground-truth scenes and three sketch layers (docs/bend3d.md): 0.1 and
+/// 0.01 give the same normals (to 0.003 deg), 0.1 one outer iteration sooner; handing over
+/// after the first outer iteration whatever the violation (about 0.2) left branch Newton
+/// far from its minimum on the stool (50 iterations, then 11 confirming ones).
+pub const BRANCH_SWITCH_VIOLATION: f64 = 0.1;
 
 /// The 2D field scaled to unit length per node. The lengths of the free-length 2D
 /// BendField are pinned to 1 at the strokes (E_strokes targets unit vectors) and only
@@ -182,16 +233,82 @@ pub fn bend3d(
     let (coords, class) =
         crate::pipeline::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
     problem.linear.cholesky.set_coordinates(coords, class);
-    let solver = AugmentedLagrangian::new(params.al).with_restoration(restore_to_lift(
-        z.offset,
-        u,
-        v,
-        uu0,
-        vv0,
-        ORTHOGONALITY_TOL,
-    ));
-    let (problem, report) =
+    let restoration = || restore_to_lift(z.offset, u, v, uu0, vv0, ORTHOGONALITY_TOL);
+    let mut solver_name = Vec::new();
+    let mut seconds = Vec::new();
+    let mut outer_before = 0;
+    let mut problem = problem;
+    if params.branch_newton == BranchNewtonMode::AfterRelaxation {
+        let t1 = Instant::now();
+        let al = AlParams {
+            stop_violation: params.branch_switch,
+            ..params.al
+        };
+        let solver = AugmentedLagrangian::new(al).with_restoration(restoration());
+        let (p, report) =
+            minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
+        problem = p;
+        outer_before = report.outer_iterations;
+        solver_name.push(format!(
+            "augmented-lagrangian ({} outer iterations, to max |U.V| {:.1e})",
+            report.outer_iterations, report.max_violation
+        ));
+        seconds.push(("relaxation".to_string(), t1.elapsed().as_secs_f64()));
+    }
+    let mut multipliers = None;
+    if params.branch_newton != BranchNewtonMode::Off {
+        let t1 = Instant::now();
+        let zs = problem.model.vars.block_values(z).to_vec();
+        let (branches, mut t): (Vec<HyperbolaBranch>, Vec<f64>) = (0..n)
+            .map(|k| {
+                let c = u[2 * k] * v[2 * k] + u[2 * k + 1] * v[2 * k + 1];
+                HyperbolaBranch::through(c, zs[2 * k], zs[2 * k + 1])
+            })
+            .unzip();
+        let positions = (0..n as u32)
+            .map(|k| {
+                let [c, r] = graph.pixel(k);
+                [c as f32, r as f32]
+            })
+            .collect();
+        // Spec terms on other blocks make the reduction inapplicable: the augmented
+        // Lagrangian then goes on alone.
+        if let Ok(report) = minimize_on_branches(
+            &mut problem,
+            z,
+            &branches,
+            &mut t,
+            positions,
+            BranchNewtonParams::default(),
+        ) {
+            let x = problem.model.vars.values.clone();
+            problem.assembler.assemble(&problem.model, &x);
+            let gradient = problem.assembler.gradient().to_vec();
+            multipliers = Some(vec![hyperbola_multipliers(&problem, z, &gradient)]);
+            solver_name.push(format!(
+                "branch-newton ({} iterations, {} factorizations)",
+                report.iterations, report.factorizations
+            ));
+            seconds.push(("branch_newton".to_string(), t1.elapsed().as_secs_f64()));
+        }
+    }
+    let t1 = Instant::now();
+    let mut solver = AugmentedLagrangian::new(params.al).with_restoration(restoration());
+    if let Some(lambda) = multipliers {
+        solver = solver.with_multipliers(lambda);
+    }
+    let (problem, mut report) =
         minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
+    solver_name.push(format!(
+        "augmented-lagrangian ({} outer iterations) + levenberg-marquardt",
+        report.outer_iterations
+    ));
+    seconds.push((
+        "augmented_lagrangian".to_string(),
+        t1.elapsed().as_secs_f64(),
+    ));
+    report.outer_iterations += outer_before;
+    let solver_name = solver_name.join(" + ");
     if !(report.max_violation <= ORTHOGONALITY_TOL) {
         let zs = problem.model.vars.block_values(z);
         let worst = (0..n)
@@ -222,14 +339,15 @@ pub fn bend3d(
         .collect();
     let record = StageRecord {
         name: "bend3d".into(),
-        solver: "augmented-lagrangian + levenberg-marquardt".into(),
+        solver: solver_name,
         unknowns: 2 * n,
         energy_before,
         energy_after: without_penalties(&problem.model),
         iterations: report.outer_iterations,
         max_constraint_violation: Some(report.max_violation),
-        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())]
+        seconds: seconds
             .into_iter()
+            .chain([("total".to_string(), t0.elapsed().as_secs_f64())])
             .collect(),
     };
     Ok(Bend3dResult {

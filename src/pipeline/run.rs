@@ -151,7 +151,15 @@ impl RunParams {
         ),
         (
             "bend3d.unit_2d",
-            "1: lift the unit 2D directions (default), 0: the free-length 2D field",
+            "1: lift the unit 2D directions, 0: the free-length 2D field (default)",
+        ),
+        (
+            "bend3d.branch_newton",
+            "off (augmented Lagrangian alone), from_lift (fastest, keeps the lift's branches) or after_relaxation (default: once max |U.V| <= 0.1)",
+        ),
+        (
+            "bend3d.branch_switch",
+            "max |U.V| at which after_relaxation hands over to branch Newton (0.1)",
         ),
         (
             "bend3d.eps_f",
@@ -181,6 +189,15 @@ impl RunParams {
                     )))
                 }
             };
+            return Ok(());
+        }
+        if key == "bend3d.branch_newton" {
+            self.bend3d.branch_newton = crate::pipeline::bend3d::BranchNewtonMode::parse(value)
+                .ok_or_else(|| {
+                    Error::input(format!(
+                        "--set {key}={value}: expected off, from_lift or after_relaxation"
+                    ))
+                })?;
             return Ok(());
         }
         if key == "bend2d.linear" {
@@ -234,6 +251,7 @@ impl RunParams {
             "bend2d.eps_h" => self.bend2d.eps_h = num,
             "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
             "bend3d.eps_f" => self.bend3d.eps_f = num,
+            "bend3d.branch_switch" => self.bend3d.branch_switch = num,
             "bend3d.unit_2d" => self.bend3d.unit_2d = num != 0.0,
             "bend3d.max_outer" => self.bend3d.max_outer = as_count()? as u64,
             "bend2d.plateau" => self.bend2d.plateau = num,

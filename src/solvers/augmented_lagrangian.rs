@@ -48,6 +48,9 @@ pub struct AlParams {
     /// multiplier update corrects what they leave).
     pub inner_iters: u64,
     pub inner_rel_tol: f64,
+    /// Stop early once max |c| <= this (0: never), e.g. to finish by another method
+    /// once the iterate is near the feasible set.
+    pub stop_violation: f64,
 }
 
 impl Default for AlParams {
@@ -61,6 +64,7 @@ impl Default for AlParams {
             rel_tol: 1e-4,
             inner_iters: 10,
             inner_rel_tol: 1e-9,
+            stop_violation: 0.0,
         }
     }
 }
@@ -129,6 +133,10 @@ pub struct AugmentedLagrangian {
     inner_iterations: u64,
     restore: Option<Restoration>,
     restored: usize,
+    initial_lambda: Option<Vec<Vec<f64>>>,
+    /// Levenberg-Marquardt damping of the inner loop, kept across outer iterations.
+    damping: f64,
+    outer_done: u64,
 }
 
 /// Outer iterations at mu_max without progress after which the solver gives up.
@@ -147,12 +155,23 @@ impl AugmentedLagrangian {
             inner_iterations: 0,
             restore: None,
             restored: 0,
+            initial_lambda: None,
+            damping: 1e-6,
+            outer_done: 0,
         }
     }
 
     /// Runs `restore` on the iterate before every inner solve.
     pub fn with_restoration(mut self, restore: Restoration) -> Self {
         self.restore = Some(restore);
+        self
+    }
+
+    /// Starts from these multipliers (one vector per constraint term, one value per
+    /// residual) instead of zero: with a feasible start at a KKT point (as from
+    /// [`super::hyperbola`]) the first outer iteration then confirms it.
+    pub fn with_multipliers(mut self, lambda: Vec<Vec<f64>>) -> Self {
+        self.initial_lambda = Some(lambda);
         self
     }
 }
@@ -315,7 +334,11 @@ impl AugmentedLagrangian {
         p: &mut ModelProblem,
         mut x: Vec<f64>,
     ) -> Result<Vec<f64>, argmin::core::Error> {
-        let mut damping = 1e-6;
+        // Damping and the indefiniteness of the exact matrix carry over from the last
+        // inner iteration (and outer iteration): restarting at 1e-6 cost several rejected
+        // factorizations per outer iteration.
+        let mut damping = self.damping;
+        let mut indefinite = false;
         let mut e_old = p.model.energy_at(&x);
         let mut curvature = Vec::new();
         for _ in 0..self.params.inner_iters {
@@ -340,7 +363,10 @@ impl AugmentedLagrangian {
                 add_element_blocks(c.as_ref(), &curvature, &free, &pattern, &mut projected);
             }
             let mut matrix = exact;
-            let mut use_projection = false;
+            let mut use_projection = indefinite;
+            if use_projection {
+                matrix = projected.clone();
+            }
             let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
             let mut accepted = false;
             while damping < 1e12 {
@@ -349,10 +375,12 @@ impl AugmentedLagrangian {
                     damped[d] += damping * matrix[d].abs().max(1e-12);
                 }
                 self.inner_iterations += 1;
-                let Ok((dx, _)) = p.linear.solve(&pattern, &damped, &rhs) else {
+                let solved = p.linear.solve(&pattern, &damped, &rhs);
+                let Ok((dx, _)) = solved else {
                     if !use_projection {
                         // Indefinite: project the constraint curvature per element.
                         use_projection = true;
+                        indefinite = true;
                         matrix = projected.clone();
                     } else {
                         damping *= 10.0;
@@ -369,6 +397,31 @@ impl AugmentedLagrangian {
                     damping = (damping / 10.0).max(1e-9);
                     accepted = true;
                     if done {
+                        self.damping = damping.clamp(1e-9, 1e3);
+                        return Ok(x);
+                    }
+                    break;
+                }
+                // Rejected: try shorter steps along the same direction before
+                // refactorizing with more damping.
+                let mut shorter = None;
+                for alpha in [0.5, 0.25] {
+                    let mut x_try = x.clone();
+                    let step: Vec<f64> = dx.iter().map(|d| alpha * d).collect();
+                    p.assembler.add_step(&mut x_try, &step);
+                    let e_try = p.model.energy_at(&x_try);
+                    if e_try <= e_old {
+                        shorter = Some((x_try, e_try));
+                        break;
+                    }
+                }
+                if let Some((x_try, e_try)) = shorter {
+                    let done = (e_old - e_try) <= self.params.inner_rel_tol * e_old.abs();
+                    x = x_try;
+                    e_old = e_try;
+                    accepted = true;
+                    if done {
+                        self.damping = damping.clamp(1e-9, 1e3);
                         return Ok(x);
                     }
                     break;
@@ -379,6 +432,7 @@ impl AugmentedLagrangian {
                 break;
             }
         }
+        self.damping = damping.clamp(1e-9, 1e3);
         Ok(x)
     }
 }
@@ -427,6 +481,22 @@ impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
                 )
             })
             .collect();
+        if let Some(initial) = self.initial_lambda.take() {
+            let fits = initial.len() == self.lambda.len()
+                && initial
+                    .iter()
+                    .zip(&self.lambda)
+                    .all(|(a, b)| a.len() == b.len());
+            if !fits {
+                return Err(Error::solver(
+                    "augmented-lagrangian",
+                    "the initial multipliers do not match the constraints",
+                )
+                .into());
+            }
+            self.lambda = initial;
+            self.install_penalties(&mut p.model);
+        }
         // The penalties may couple variables the objective does not: rebuild the pattern.
         p.assembler = Assembler::new(&p.model);
         self.violation = violation(&p.model, &x);
@@ -454,6 +524,7 @@ impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
         }
         inner.model.vars.values.clone_from(&x);
         let x_new = self.newton_inner(&mut inner, x)?;
+        self.outer_done += 1;
         inner.model.vars.values.clone_from(&x_new);
         // Multiplier update lambda += mu c, and a larger mu when progress stalls.
         let previous = self.violation;
@@ -488,6 +559,11 @@ impl Solver<ModelProblem, ModelState> for AugmentedLagrangian {
     fn terminate(&mut self, _state: &ModelState) -> TerminationStatus {
         if self.converged {
             TerminationStatus::Terminated(TerminationReason::SolverConverged)
+        } else if self.outer_done > 0 && self.violation <= self.params.stop_violation {
+            TerminationStatus::Terminated(TerminationReason::SolverExit(format!(
+                "max violation {:.3e} below the stop_violation {:.1e}",
+                self.violation, self.params.stop_violation
+            )))
         } else if self.stalled >= MAX_STALLED {
             TerminationStatus::Terminated(TerminationReason::SolverExit(format!(
                 "stalled: max violation {:.3e} at mu = {:.1e}",

@@ -100,6 +100,12 @@ const BEND3D: &[ParamInfo] = &[
         default: "false",
         doc: "lift the unit 2D directions instead of the free-length 2D BendField",
     },
+    ParamInfo {
+        name: "branch_newton",
+        kind: ParamType::Choice(&["off", "from_lift", "after_relaxation"]),
+        default: "\"after_relaxation\"",
+        doc: "when Newton along each node's branch of U.V = 0 takes over from the augmented Lagrangian: never, from the lift, or once max |U.V| <= 0.1",
+    },
 ];
 
 /// The stages in pipeline order.

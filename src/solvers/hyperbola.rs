@@ -1,0 +1,368 @@
+//! Newton's method on the feasible set of the orthogonality constraint of Eq. 4: at every
+//! node u_z v_z = -c with c = u . v fixed, a hyperbola in the (u_z, v_z) plane. Each node
+//! keeps the branch it starts on (the one the lift's labeling chose, Sec. 5.3) and moves
+//! along it by one parameter t, so the constrained problem in 2n unknowns becomes an
+//! unconstrained one in n unknowns whose iterates are feasible to rounding.
+//!
+//! In the rotated coordinates a = (u_z + v_z)/sqrt 2, b = (u_z - v_z)/sqrt 2 the constraint
+//! reads a^2 - b^2 = -2c:
+//! - c >= 0: t = a, b = sigma sqrt(t^2 + 2c);
+//! - c < 0: t = b, a = sigma sqrt(t^2 + 2|c|);
+//!
+//! with sigma = +-1 the branch. Both are smooth for c != 0; |c| is kept above [`C_MIN`] so
+//! that the branch's corner at c = 0 stays differentiable (the violation this leaves is
+//! below C_MIN).
+//!
+//! With z(t) the map and E the model's energy (a sum of squared residuals), the step solves
+//! the reduced Newton system
+//!
+//!   (P^T (J^T W J) P + diag(max(0, (J^T W r) . z''))) dt = -P^T J^T W r,  P = dz/dt,
+//!
+//! Levenberg-Marquardt damped, on the node adjacency pattern (a quarter of the nonzeros of
+//! the (u_z, v_z) system, so each sparse Cholesky costs far less). It is the feasible start
+//! of the augmented Lagrangian ([`super::augmented_lagrangian`]), which then only has to
+//! confirm the KKT point; [`multipliers`] gives it the matching Lagrange multipliers.
+
+use super::cholesky::SparseCholesky;
+use super::gauss_newton::ModelProblem;
+use crate::domain::NONE;
+use crate::error::{Error, Result};
+use crate::sparse::Pattern;
+use crate::variables::Block;
+use serde::Serialize;
+
+/// Smallest |u . v| a branch is built for: below it the hyperbola is that of +-C_MIN.
+pub const C_MIN: f64 = 1e-12;
+
+/// One node's branch of u_z v_z = -c.
+#[derive(Debug, Clone, Copy)]
+pub struct HyperbolaBranch {
+    /// |c| (at least C_MIN).
+    c: f64,
+    /// Whether c < 0 (then t = b and a is the square root).
+    negative: bool,
+    sigma: f64,
+}
+
+/// A point of a branch with its first and second derivatives in t.
+#[derive(Debug, Clone, Copy)]
+pub struct BranchPoint {
+    pub z: [f64; 2],
+    pub dz: [f64; 2],
+    pub ddz: [f64; 2],
+}
+
+impl HyperbolaBranch {
+    /// The branch of u_z v_z = -c nearest to (u_z, v_z) and the parameter of the point on
+    /// it with the same free coordinate (the point itself when it is feasible).
+    pub fn through(c: f64, uz: f64, vz: f64) -> (Self, f64) {
+        let a = (uz + vz) * std::f64::consts::FRAC_1_SQRT_2;
+        let b = (uz - vz) * std::f64::consts::FRAC_1_SQRT_2;
+        let negative = c < 0.0;
+        let (t, root) = if negative { (b, a) } else { (a, b) };
+        let sigma = if root < 0.0 { -1.0 } else { 1.0 };
+        (
+            HyperbolaBranch {
+                c: c.abs().max(C_MIN),
+                negative,
+                sigma,
+            },
+            t,
+        )
+    }
+
+    pub fn eval(&self, t: f64) -> BranchPoint {
+        let s = (t * t + 2.0 * self.c).sqrt();
+        let ds = t / s;
+        let dds = 2.0 * self.c / (s * s * s);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let sg = self.sigma;
+        if self.negative {
+            // a = sigma s, b = t.
+            BranchPoint {
+                z: [h * (sg * s + t), h * (sg * s - t)],
+                dz: [h * (sg * ds + 1.0), h * (sg * ds - 1.0)],
+                ddz: [h * sg * dds, h * sg * dds],
+            }
+        } else {
+            // a = t, b = sigma s.
+            BranchPoint {
+                z: [h * (t + sg * s), h * (t - sg * s)],
+                dz: [h * (1.0 + sg * ds), h * (1.0 - sg * ds)],
+                ddz: [h * sg * dds, -h * sg * dds],
+            }
+        }
+    }
+}
+
+/// Settings of [`minimize_on_branches`].
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct BranchNewtonParams {
+    pub max_iters: usize,
+    /// Stop when one accepted step lowers the energy by less than this fraction.
+    pub rel_tol: f64,
+}
+
+impl Default for BranchNewtonParams {
+    fn default() -> Self {
+        BranchNewtonParams {
+            max_iters: 50,
+            rel_tol: 1e-9,
+        }
+    }
+}
+
+/// What [`minimize_on_branches`] did.
+#[derive(Debug, Clone, Serialize)]
+pub struct BranchNewtonReport {
+    pub iterations: usize,
+    pub factorizations: usize,
+    pub energy_before: f64,
+    pub energy_after: f64,
+}
+
+/// The reduced system's pattern and where each entry of the (u_z, v_z) pattern goes in it.
+struct Reduction {
+    pattern: Pattern,
+    /// Per entry of the full pattern: its position in the reduced one.
+    target: Vec<usize>,
+    /// Per unknown of the full system: (node, component).
+    node_comp: Vec<(u32, u8)>,
+}
+
+fn reduction(full: &Pattern, node_comp: Vec<(u32, u8)>, n: usize) -> Reduction {
+    let mut upper: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for col in 0..full.n {
+        let j = node_comp[col].0;
+        for &row in &full.row_idx[full.col_ptr[col]..full.col_ptr[col + 1]] {
+            let i = node_comp[row].0;
+            if i <= j {
+                upper[j as usize].push(i);
+            }
+        }
+    }
+    let mut ptr = vec![0usize; n + 1];
+    let mut rows = Vec::new();
+    for (j, col) in upper.iter_mut().enumerate() {
+        col.push(j as u32);
+        col.sort_unstable();
+        col.dedup();
+        rows.extend_from_slice(col);
+        ptr[j + 1] = rows.len();
+    }
+    let (pattern, _) = Pattern::from_upper(n, &ptr, &rows);
+    let mut target = vec![0usize; full.row_idx.len()];
+    for col in 0..full.n {
+        let j = node_comp[col].0 as usize;
+        let range = pattern.col_ptr[j]..pattern.col_ptr[j + 1];
+        for k in full.col_ptr[col]..full.col_ptr[col + 1] {
+            let i = node_comp[full.row_idx[k]].0 as usize;
+            let at = pattern.row_idx[range.clone()]
+                .binary_search(&i)
+                .expect("every coupled node pair is in the reduced pattern");
+            target[k] = range.start + at;
+        }
+    }
+    Reduction {
+        pattern,
+        target,
+        node_comp,
+    }
+}
+
+/// Minimizes the model's energy over the branches: node k's (u_z, v_z) = the `z` block's
+/// two components = `branches[k].eval(t[k])`. `t` holds the start and receives the result;
+/// the model's variables are left at z(t). `positions` (one per node) order the Cholesky
+/// factorization by nested dissection.
+///
+/// Every variable of the model must be a free component of `z`.
+pub fn minimize_on_branches(
+    problem: &mut ModelProblem,
+    z: Block,
+    branches: &[HyperbolaBranch],
+    t: &mut [f64],
+    positions: Vec<[f32; 2]>,
+    params: BranchNewtonParams,
+) -> Result<BranchNewtonReport> {
+    let n = branches.len();
+    let free = problem.assembler.free_of_var().to_vec();
+    if problem.assembler.n_free() != 2 * n || z.dim != 2 || z.n_nodes != n {
+        return Err(Error::solver(
+            "branch-newton",
+            "the model's unknowns are not exactly the (u_z, v_z) block",
+        ));
+    }
+    let mut node_comp = vec![(0u32, 0u8); 2 * n];
+    for k in 0..n {
+        for c in 0..2 {
+            let f = free[z.index(k as u32, c) as usize];
+            if f == NONE {
+                return Err(Error::solver("branch-newton", "a z component is fixed"));
+            }
+            node_comp[f as usize] = (k as u32, c as u8);
+        }
+    }
+    let red = reduction(problem.assembler.pattern(), node_comp, n);
+    let mut cholesky = SparseCholesky::new();
+    cholesky.set_coordinates(positions, vec![0; n]);
+
+    let mut x = problem.model.vars.values.clone();
+    let place = |x: &mut [f64], t: &[f64]| -> Vec<BranchPoint> {
+        let points: Vec<BranchPoint> = branches.iter().zip(t).map(|(b, &t)| b.eval(t)).collect();
+        for (k, p) in points.iter().enumerate() {
+            x[z.index(k as u32, 0) as usize] = p.z[0];
+            x[z.index(k as u32, 1) as usize] = p.z[1];
+        }
+        points
+    };
+    let mut points = place(&mut x, t);
+    let energy_before = problem.model.energy_at(&x);
+    let mut energy = energy_before;
+    let mut damping = 1e-6;
+    let mut report = BranchNewtonReport {
+        iterations: 0,
+        factorizations: 0,
+        energy_before,
+        energy_after: energy_before,
+    };
+    let mut matrix = vec![0.0; red.pattern.row_idx.len()];
+    let mut rhs = vec![0.0; n];
+    'outer: for _ in 0..params.max_iters {
+        report.iterations += 1;
+        problem.assembler.assemble(&problem.model, &x);
+        let full = problem.assembler.pattern();
+        let (m, g) = (problem.assembler.matrix(), problem.assembler.gradient());
+        matrix.iter_mut().for_each(|v| *v = 0.0);
+        rhs.iter_mut().for_each(|v| *v = 0.0);
+        let d = |f: usize| {
+            let (k, c) = red.node_comp[f];
+            points[k as usize].dz[c as usize]
+        };
+        for col in 0..full.n {
+            let dc = d(col);
+            for k in full.col_ptr[col]..full.col_ptr[col + 1] {
+                matrix[red.target[k]] += d(full.row_idx[k]) * m[k] * dc;
+            }
+            let (node, c) = red.node_comp[col];
+            let p = &points[node as usize];
+            rhs[node as usize] -= p.dz[c as usize] * g[col];
+        }
+        // The map's curvature (J^T W r) . z'' per node, kept where it is positive so the
+        // system stays positive definite.
+        let mut curvature = vec![0.0; n];
+        for col in 0..full.n {
+            let (node, c) = red.node_comp[col];
+            curvature[node as usize] += g[col] * points[node as usize].ddz[c as usize];
+        }
+        for (k, &dk) in red.pattern.diag.iter().enumerate() {
+            matrix[dk] += curvature[k].max(0.0);
+        }
+        loop {
+            let mut damped = matrix.clone();
+            for &dk in &red.pattern.diag {
+                damped[dk] += damping * matrix[dk].abs().max(1e-12);
+            }
+            report.factorizations += 1;
+            let solved = cholesky.factorize(&red.pattern, &damped).and_then(|_| {
+                let mut dt = rhs.clone();
+                cholesky.solve_in_place(&mut dt).map(|_| dt)
+            });
+            let Ok(dt) = solved else {
+                damping *= 10.0;
+                if damping > 1e12 {
+                    break 'outer;
+                }
+                continue;
+            };
+            let t_new: Vec<f64> = t.iter().zip(&dt).map(|(a, b)| a + b).collect();
+            let mut x_new = x.clone();
+            let points_new = place(&mut x_new, &t_new);
+            let e_new = problem.model.energy_at(&x_new);
+            if e_new <= energy {
+                let done = energy - e_new <= params.rel_tol * energy.abs();
+                t.copy_from_slice(&t_new);
+                x = x_new;
+                points = points_new;
+                energy = e_new;
+                damping = (damping / 10.0).max(1e-9);
+                if done {
+                    break 'outer;
+                }
+                break;
+            }
+            damping *= 10.0;
+            if damping > 1e12 {
+                break 'outer;
+            }
+        }
+    }
+    report.energy_after = energy;
+    problem.model.vars.values = x;
+    Ok(report)
+}
+
+/// Lagrange multipliers of u_z v_z + c = 0 at a minimizer over the branches: at such a
+/// point grad E is normal to each node's hyperbola, grad E + lambda grad c = 0, so per node
+/// lambda = -(grad E . grad c) / |grad c|^2 with grad c = (v_z, u_z). `gradient` is the
+/// assembler's J^T W r (half of grad E).
+pub fn multipliers(problem: &ModelProblem, z: Block, gradient: &[f64]) -> Vec<f64> {
+    let free = problem.assembler.free_of_var();
+    let x = &problem.model.vars.values;
+    (0..z.n_nodes as u32)
+        .map(|k| {
+            let (iu, iv) = (z.index(k, 0) as usize, z.index(k, 1) as usize);
+            let (uz, vz) = (x[iu], x[iv]);
+            let (gu, gv) = (
+                2.0 * gradient[free[iu] as usize],
+                2.0 * gradient[free[iv] as usize],
+            );
+            let norm2 = uz * uz + vz * vz;
+            if norm2 > 0.0 {
+                -(gu * vz + gv * uz) / norm2
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn branches_are_feasible_and_their_derivatives_match_differences() {
+        for &(c, uz, vz) in &[
+            (0.3, 0.7, -0.2),
+            (0.3, -0.5, 0.6),
+            (-0.2, 0.4, 0.5),
+            (-0.2, -0.4, -0.5),
+            (0.0, 0.0, 0.8),
+        ] {
+            let (b, t0) = HyperbolaBranch::through(c, uz, vz);
+            for t in [t0, t0 + 0.3, t0 - 0.7] {
+                let p = b.eval(t);
+                assert!(
+                    (p.z[0] * p.z[1] + c).abs() < 1e-11,
+                    "c {c} t {t}: {:?}",
+                    p.z
+                );
+                let h = 1e-5;
+                let (p1, p0) = (b.eval(t + h), b.eval(t - h));
+                for k in 0..2 {
+                    let fd = (p1.z[k] - p0.z[k]) / (2.0 * h);
+                    assert!((fd - p.dz[k]).abs() < 1e-6, "dz");
+                    let fdd = (p1.dz[k] - p0.dz[k]) / (2.0 * h);
+                    assert!(
+                        (fdd - p.ddz[k]).abs() < 1e-4 * (1.0 + p.ddz[k].abs()),
+                        "ddz"
+                    );
+                }
+            }
+        }
+        // A feasible start is reproduced exactly.
+        let (b, t) = HyperbolaBranch::through(0.25, 1.0, -0.25);
+        let p = b.eval(t);
+        assert!((p.z[0] - 1.0).abs() < 1e-12 && (p.z[1] + 0.25).abs() < 1e-12);
+    }
+}
