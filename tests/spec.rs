@@ -211,3 +211,24 @@ fn z_harmonic_jacobian_matches_autodiff_and_vanishes_on_constants() {
         assert!(r[0].abs() < 1e-15);
     }
 }
+
+#[test]
+fn bend3d_branch_newton_mode_is_read_and_checked() {
+    use bendfield::pipeline::bend3d::BranchNewtonMode;
+    let off = DEFAULT.replace(
+        "branch_newton = \"after_relaxation\"",
+        "branch_newton = \"off\"",
+    );
+    assert_ne!(off, DEFAULT, "the default spec names the mode");
+    let doc = spec::parse(&off, "t.toml", &reg()).unwrap();
+    let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
+    assert_eq!(p.bend3d.branch_newton, BranchNewtonMode::Off);
+    let m = err(&DEFAULT.replace(
+        "branch_newton = \"after_relaxation\"",
+        "branch_newton = \"sometimes\"",
+    ));
+    assert!(
+        m.contains("t.toml line 52") && m.contains("branch_newton"),
+        "{m}"
+    );
+}
