@@ -751,3 +751,48 @@ fn texture_image_is_mapped_and_a_bad_one_is_refused_up_front() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
 }
+
+#[test]
+fn a_hint_on_a_discontinuity_stroke_is_refused() {
+    let s = scene("hint-on-stroke");
+    let o = s.join("o");
+    let mask = image::open(s.join("mask.png")).unwrap().to_luma8();
+    let (w, h) = mask.dimensions();
+    // A discontinuity stroke: a dark column through the mask's widest row's middle.
+    let row = (0..h)
+        .max_by_key(|&r| (0..w).filter(|&c| mask.get_pixel(c, r)[0] > 127).count())
+        .unwrap();
+    let inside: Vec<u32> = (0..w)
+        .filter(|&c| mask.get_pixel(c, row)[0] > 127)
+        .collect();
+    let col = inside[inside.len() / 2];
+    let mut stroke = image::GrayImage::from_pixel(w, h, image::Luma([255]));
+    for r in 0..h {
+        for c in col.saturating_sub(1)..=(col + 1).min(w - 1) {
+            stroke.put_pixel(c, r, image::Luma([0]));
+        }
+    }
+    stroke.save(s.join("disc.png")).unwrap();
+    std::fs::write(
+        s.join("on_stroke.json"),
+        format!("{{\"hints\": [ {{\"pixel\": [{col}, {row}], \"lean\": [1, 0]}} ]}}"),
+    )
+    .unwrap();
+    let e = fails(
+        &run_args(
+            &s,
+            &o,
+            &[
+                "--discontinuities",
+                s.join("disc.png").to_str().unwrap(),
+                "--hints",
+                s.join("on_stroke.json").to_str().unwrap(),
+            ],
+        )
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>(),
+    );
+    assert!(e.contains("discontinuity"), "{e}");
+    no_outputs(&o);
+}
