@@ -362,11 +362,11 @@ impl AugmentedLagrangian {
                 project_element_hessians(c.as_ref(), &x, 0.5 * self.mu, &mut curvature);
                 add_element_blocks(c.as_ref(), &curvature, &free, &pattern, &mut projected);
             }
-            let mut matrix = exact;
-            let mut use_projection = indefinite;
-            if use_projection {
-                matrix = projected.clone();
-            }
+            let (mut matrix, mut use_projection) = if indefinite {
+                (projected.clone(), true)
+            } else {
+                (exact, false)
+            };
             let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
             let mut accepted = false;
             while damping < 1e12 {
@@ -375,8 +375,7 @@ impl AugmentedLagrangian {
                     damped[d] += damping * matrix[d].abs().max(1e-12);
                 }
                 self.inner_iterations += 1;
-                let solved = p.linear.solve(&pattern, &damped, &rhs);
-                let Ok((dx, _)) = solved else {
+                let Ok((dx, _)) = p.linear.solve(&pattern, &damped, &rhs) else {
                     if !use_projection {
                         // Indefinite: project the constraint curvature per element.
                         use_projection = true;
@@ -387,46 +386,31 @@ impl AugmentedLagrangian {
                     }
                     continue;
                 };
-                let mut x_new = x.clone();
-                p.assembler.add_step(&mut x_new, &dx);
-                let e_new = p.model.energy_at(&x_new);
-                if e_new <= e_old {
-                    let done = (e_old - e_new) <= self.params.inner_rel_tol * e_old.abs();
-                    x = x_new;
-                    e_old = e_new;
-                    damping = (damping / 10.0).max(1e-9);
-                    accepted = true;
-                    if done {
-                        self.damping = damping.clamp(1e-9, 1e3);
-                        return Ok(x);
-                    }
-                    break;
-                }
-                // Rejected: try shorter steps along the same direction before
-                // refactorizing with more damping.
-                let mut shorter = None;
-                for alpha in [0.5, 0.25] {
+                // The full step, else a half or a quarter of it, before refactorizing with
+                // more damping.
+                let trial = [1.0, 0.5, 0.25].into_iter().find_map(|alpha| {
                     let mut x_try = x.clone();
                     let step: Vec<f64> = dx.iter().map(|d| alpha * d).collect();
                     p.assembler.add_step(&mut x_try, &step);
                     let e_try = p.model.energy_at(&x_try);
-                    if e_try <= e_old {
-                        shorter = Some((x_try, e_try));
-                        break;
-                    }
+                    (e_try <= e_old).then_some((alpha, x_try, e_try))
+                });
+                let Some((alpha, x_new, e_new)) = trial else {
+                    damping *= 10.0;
+                    continue;
+                };
+                let done = (e_old - e_new) <= self.params.inner_rel_tol * e_old.abs();
+                x = x_new;
+                e_old = e_new;
+                if alpha == 1.0 {
+                    damping = (damping / 10.0).max(1e-9);
                 }
-                if let Some((x_try, e_try)) = shorter {
-                    let done = (e_old - e_try) <= self.params.inner_rel_tol * e_old.abs();
-                    x = x_try;
-                    e_old = e_try;
-                    accepted = true;
-                    if done {
-                        self.damping = damping.clamp(1e-9, 1e3);
-                        return Ok(x);
-                    }
-                    break;
+                accepted = true;
+                if done {
+                    self.damping = damping.clamp(1e-9, 1e3);
+                    return Ok(x);
                 }
-                damping *= 10.0;
+                break;
             }
             if !accepted {
                 break;

@@ -6,7 +6,6 @@
 use super::document::{SpecDoc, StageSpec, Weight};
 use super::registry::{ExtraTerm, Registry, Value};
 use crate::error::Result;
-use crate::pipeline::bend3d::BranchNewtonMode;
 use crate::pipeline::run::{Preset, RunParams, Stage};
 use crate::solvers::LinearMethod;
 
@@ -73,10 +72,15 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
     for st in &spec.stages {
         let settings = |set: &mut RunParams, prefix: &str| -> Result<()> {
             for (k, v) in &st.solver.settings {
-                if k.value == "linear" || k.value == "unit_2d" || k.value == "branch_newton" {
+                if k.value == "linear" || k.value == "unit_2d" {
                     continue;
                 }
-                set.set(&format!("{prefix}.{}={}", k.value, v.value.to_toml()))
+                // Choices go over as the bare word (`branch_newton = "off"` -> `...=off`).
+                let value = match &v.value {
+                    Value::Text(t) => t.clone(),
+                    other => other.to_toml(),
+                };
+                set.set(&format!("{prefix}.{}={value}", k.value))
                     .map_err(|e| v.at.error(e))?;
             }
             Ok(())
@@ -136,17 +140,6 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
                     .find(|(k, _)| k.value == "unit_2d")
                 {
                     p.bend3d.unit_2d = v.value == Value::Bool(true);
-                }
-                if let Some((_, v)) = st
-                    .solver
-                    .settings
-                    .iter()
-                    .find(|(k, _)| k.value == "branch_newton")
-                {
-                    let mode = v.value.as_str().and_then(BranchNewtonMode::parse);
-                    p.bend3d.branch_newton = mode.ok_or_else(|| {
-                        v.at.error("branch_newton: expected off, from_lift or after_relaxation")
-                    })?;
                 }
                 p.bend3d.extra = extras(st, registry);
                 last = Stage::Bend3d;
