@@ -50,7 +50,7 @@ struct UnitLengthKind;
 const PARAMS: &[ParamInfo] = &[ParamInfo {
     name: "block",
     kind: ParamType::Choice(&["u", "v"]),
-    default: "\"u\"",
+    required: false,
     doc: "the field pulled to unit length",
 }];
 
@@ -81,11 +81,9 @@ impl TermKind for UnitLengthKind {
     fn params(&self) -> &'static [ParamInfo] {
         PARAMS
     }
-    fn build(&self, ctx: &StageContext, params: &TermParams) -> Option<Result<Box<dyn Term>>> {
-        Some(
-            ctx.block(&block_of(params))
-                .map(|block| Box::new(AutoDiff(UnitLength { block })) as Box<dyn Term>),
-        )
+    fn build(&self, ctx: &StageContext, params: &TermParams) -> Result<Box<dyn Term>> {
+        ctx.block(&block_of(params))
+            .map(|block| Box::new(AutoDiff(UnitLength { block })) as Box<dyn Term>)
     }
 }
 

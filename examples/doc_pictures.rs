@@ -62,7 +62,7 @@ fn main() -> bendfield::Result<()> {
 /// docs/images/pipeline.png: the whole pipeline on the synthetic wave (estimated strokes,
 /// the scene's hints): hatching, normal map, shading, texture.
 fn pipeline_strip(out: &Path) -> bendfield::Result<()> {
-    use bendfield::pipeline::run::{run, Preset, RunInputs, RunParams};
+    use bendfield::pipeline::run::{run, Preset, RunInputs};
     let (w, h) = (320, 320);
     let scene = generate(&SceneParams::new(SceneKind::Wave, w, h))?;
     let inputs = RunInputs {
@@ -83,7 +83,7 @@ fn pipeline_strip(out: &Path) -> bendfield::Result<()> {
     bendfield::io::ensure_output_dir(&dir)?;
     run(
         &inputs,
-        &RunParams::from_preset(Preset::Clean),
+        &bendfield::spec::default_params(Preset::Clean),
         &dir,
         bendfield::pipeline::RunRecord::new("doc_pictures"),
     )?;

@@ -70,12 +70,14 @@ fn solved_field(
         bendfield::spec::run_params(&doc, bendfield::pipeline::run::Preset::Default, &registry)?;
     let mut graph = PixelGraph::build(&Mask::full(WIDTH, HEIGHT), None, lattice);
     let constraints = bendfield::param::quads::boundary_aligned_constraints(&graph, [1.0, 0.0], a2);
-    let field = bendfield::pipeline::cross_field::harmonic_cross_field(
+    let field = bendfield::pipeline::cross_field::cross_field(
         &mut graph,
         &constraints,
-        &params.harmonic,
+        &params.cross_field.settings,
+        &params.cross_field.model,
     )?;
-    Ok((graph, field.u, field.v, params.harmonic.w_beta))
+    let w_beta = params.cross_field.model.find("beta").map_or(0.0, |t| t.weight);
+    Ok((graph, field.u, field.v, w_beta))
 }
 
 fn main() -> bendfield::Result<()> {

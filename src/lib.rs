@@ -13,6 +13,8 @@ pub mod synth;
 
 pub use error::{Error, Result};
 pub mod assembler;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod cross;
 pub mod field;
 pub mod height;
@@ -30,5 +32,6 @@ pub mod sparse;
 pub mod spec;
 pub mod stencil;
 pub mod term;
+pub mod term_kind;
 pub mod terms;
 pub mod variables;

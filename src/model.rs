@@ -11,8 +11,10 @@ use std::sync::Arc;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TermId(pub usize);
 
-/// A term with its weight.
+/// A term with its weight and the name energy reports use (the term's own name unless
+/// a spec named it).
 pub struct WeightedTerm {
+    pub name: String,
     pub term: Box<dyn Term>,
     pub weight: f64,
 }
@@ -52,7 +54,17 @@ impl Model {
 
     /// Adds a boxed term (what the spec loader builds).
     pub fn add_boxed(&mut self, weight: f64, term: Box<dyn Term>) -> TermId {
-        self.terms.push(WeightedTerm { term, weight });
+        let name = term.name().to_string();
+        self.add_named(&name, weight, term)
+    }
+
+    /// Adds a boxed term reported under `name` (a spec's term name).
+    pub fn add_named(&mut self, name: &str, weight: f64, term: Box<dyn Term>) -> TermId {
+        self.terms.push(WeightedTerm {
+            name: name.to_string(),
+            term,
+            weight,
+        });
         TermId(self.terms.len() - 1)
     }
 
@@ -64,6 +76,11 @@ impl Model {
     /// Adds equality constraints c_e(x_e) = 0, one per residual of `constraint`.
     pub fn add_constraint(&mut self, constraint: impl Term + 'static) {
         self.constraints.push(Arc::new(constraint));
+    }
+
+    /// Adds boxed equality constraints (what a spec's constraint kind builds).
+    pub fn add_boxed_constraint(&mut self, constraint: Box<dyn Term>) {
+        self.constraints.push(Arc::from(constraint));
     }
 
     /// Replaces the data of a term (same elements and variables, new values, e.g. new
@@ -101,7 +118,7 @@ impl Model {
         self.terms
             .iter()
             .map(|t| TermEnergy {
-                name: t.term.name().to_string(),
+                name: t.name.clone(),
                 weight: t.weight,
                 energy: t.weight * squared_residuals(t.term.as_ref(), x),
             })

@@ -1,28 +1,45 @@
-//! Progress display for stages that take more than a moment: an indicatif spinner on
-//! stderr with the stage name and elapsed time. Hidden when stderr is not a terminal (CI,
-//! pipes), so logs stay clean.
+//! Progress display for stages that take more than a moment: with the `cli` feature an
+//! indicatif spinner on stderr with the stage name and elapsed time (hidden when stderr
+//! is not a terminal, so logs stay clean); without it, nothing. Library code reports
+//! through here rather than printing.
 
+#[cfg(feature = "cli")]
 use indicatif::{ProgressBar, ProgressStyle};
+#[cfg(feature = "cli")]
 use std::time::Duration;
 
 /// A running stage; finish it with [`StageProgress::done`].
 pub struct StageProgress {
+    #[cfg(feature = "cli")]
     bar: ProgressBar,
 }
 
 impl StageProgress {
-    pub fn start(name: &str) -> Self {
-        let bar = ProgressBar::new_spinner();
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} {msg} [{elapsed_precise}]")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-        );
-        bar.set_message(name.to_string());
-        bar.enable_steady_tick(Duration::from_millis(120));
-        StageProgress { bar }
+    pub fn start(_name: &str) -> Self {
+        #[cfg(feature = "cli")]
+        {
+            let bar = ProgressBar::new_spinner();
+            bar.set_style(
+                ProgressStyle::with_template("{spinner} {msg} [{elapsed_precise}]")
+                    .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+            );
+            bar.set_message(_name.to_string());
+            bar.enable_steady_tick(Duration::from_millis(120));
+            StageProgress { bar }
+        }
+        #[cfg(not(feature = "cli"))]
+        StageProgress {}
     }
 
-    pub fn done(self, summary: &str) {
-        self.bar.finish_with_message(summary.to_string());
+    pub fn done(self, _summary: &str) {
+        #[cfg(feature = "cli")]
+        self.bar.finish_with_message(_summary.to_string());
     }
+}
+
+/// A line for the user (a warning, the layer being solved): on stderr with the `cli`
+/// feature, nowhere without it (warnings are also kept in the run record).
+pub fn note(_line: &str) {
+    #[cfg(feature = "cli")]
+    eprintln!("{_line}");
 }

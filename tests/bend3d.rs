@@ -343,7 +343,7 @@ fn exact_projection_error(kind: SceneKind, size: usize, params: &Bend3dParams) -
             .sum::<f64>()
             / n as f64
     };
-    let refined = bend3d(&graph, &u, &v, &uu, &vv, params).unwrap();
+    let refined = bend3d(&graph, &u, &v, &uu, &vv, params, &exact_model()).unwrap();
     let max_dot = (0..n)
         .map(|k| {
             let (a, b) = (refined.uu[k], refined.vv[k]);
@@ -353,13 +353,22 @@ fn exact_projection_error(kind: SceneKind, size: usize, params: &Bend3dParams) -
     (mean(&uu, &vv), mean(&refined.uu, &refined.vv), max_dot)
 }
 
-/// The stage on exact 2D projections, with the eps_f that suits exact input.
+/// The stage on exact 2D projections.
 fn exact_params(mode: BranchNewtonMode) -> Bend3dParams {
     Bend3dParams {
-        eps_f: EPS_F_EXACT_2D,
         branch_newton: mode,
         ..Default::default()
     }
+}
+
+/// The default spec's bend3d terms with the eps_f that suits exact input.
+fn exact_model() -> bendfield::term_kind::StageModel {
+    let mut model = bendfield::spec::default_params(bendfield::pipeline::run::Preset::Clean)
+        .bend3d
+        .expect("the default spec has a bend3d stage")
+        .model;
+    model.set_weight("foreshortening", EPS_F_EXACT_2D).unwrap();
+    model
 }
 
 #[test]

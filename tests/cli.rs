@@ -98,7 +98,7 @@ fn harmonic_runs_on_a_synthetic_scene() {
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(record["crate_version"], env!("CARGO_PKG_VERSION"));
-    assert_eq!(record["stages"][0]["name"], "harmonic");
+    assert_eq!(record["stages"][0]["name"], "vector_harmonic");
     assert!(record["stages"][0]["seconds"]["total"].as_f64().unwrap() > 0.0);
 }
 
@@ -449,7 +449,7 @@ fn run_writes_the_cross_field_and_its_pictures() {
     let s = scene("run");
     let out = s.join("o");
     let o = bin()
-        .args(run_args(&s, &out, &["--stop-after", "harmonic"]))
+        .args(run_args(&s, &out, &["--stop-after", "cross_field"]))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -472,7 +472,7 @@ fn run_writes_the_cross_field_and_its_pictures() {
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert!(record["singularities"].is_array());
-    assert_eq!(record["stages"][0]["name"], "harmonic");
+    assert_eq!(record["stages"][0]["name"], "cross_field");
     // With given angles too.
     let o = bin()
         .args(run_args(
@@ -554,12 +554,12 @@ fn run_refuses_bad_settings_and_hints() {
     let s = scene("settings");
     let o = s.join("o");
     let e = fails(
-        &run_args(&s, &o, &["--set", "harmonic.w_beta=abc"])
+        &run_args(&s, &o, &["--set", "cross_field.beta.weight=abc"])
             .iter()
             .map(String::as_str)
             .collect::<Vec<_>>(),
     );
-    assert!(e.contains("not a number"), "{e}");
+    assert!(e.contains("a weight is a number"), "{e}");
     let e = fails(
         &run_args(&s, &o, &["--set", "nonsense.key=1"])
             .iter()
@@ -567,7 +567,7 @@ fn run_refuses_bad_settings_and_hints() {
             .collect::<Vec<_>>(),
     );
     assert!(
-        e.contains("unknown key") && e.contains("strokes.sigma_s"),
+        e.contains("unknown key") && e.contains("strokes.KEY"),
         "{e}"
     );
     let e = fails(

@@ -93,7 +93,7 @@ fn run_records_the_spec_digests_and_replays_byte_identically() {
             "--set",
             "bend3d.solver.max_outer=15",
             "--set",
-            "harmonic.w_beta=1e-5",
+            "cross_field.beta.weight=1e-5",
         ],
     ));
     let record: serde_json::Value =
@@ -161,4 +161,72 @@ fn bad_specs_are_refused_before_computing_with_line_and_column() {
     );
     let err = fails(&mut run(&s, &out, &["--energy", "nonexistent.toml"]));
     assert!(err.contains("nonexistent.toml"), "{err}");
+}
+
+fn stage_energies(record: &serde_json::Value, stage: &str) -> Vec<(String, f64)> {
+    record["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == stage)
+        .unwrap_or_else(|| panic!("no stage {stage}"))["energy_after"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["name"].as_str().unwrap().to_string(), e["energy"].as_f64().unwrap()))
+        .collect()
+}
+
+fn record_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_commented_out_term_changes_the_stage_energy() {
+    // energies/bendfield.toml with E_h (cross_harmonic) of bend2d commented out: the term
+    // is gone from the stage's model, and the stage ends at another energy.
+    let s = scene("commented");
+    let spec = s.join("no_eh.toml");
+    let full = include_str!("../energies/bendfield.toml");
+    let text = full.replace(
+        "[[stage.term]]\nkind = \"cross_harmonic\"    # eps_h E_h\nweight = 0.1",
+        "# [[stage.term]]\n# kind = \"cross_harmonic\"    # eps_h E_h\n# weight = 0.1",
+    );
+    assert_ne!(text, full, "the line to comment out is in the spec");
+    std::fs::write(&spec, text).unwrap();
+    let (a, b) = (s.join("full"), s.join("no_eh"));
+    let stop = ["--stop-after", "bend2d"];
+    ok(&mut run(&s, &a, &stop));
+    ok(&mut run(&s, &b, &[&stop[..], &["--energy", spec.to_str().unwrap()]].concat()));
+    let (ea, eb) = (stage_energies(&record_of(&a), "bend2d"), stage_energies(&record_of(&b), "bend2d"));
+    let names = |e: &[(String, f64)]| e.iter().map(|t| t.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&ea), ["bend2d", "vector_strokes", "cross_harmonic"]);
+    assert_eq!(names(&eb), ["bend2d", "vector_strokes"]);
+    let total = |e: &[(String, f64)]| e.iter().map(|t| t.1).sum::<f64>();
+    let bend = |e: &[(String, f64)]| e[0].1;
+    assert!(
+        (bend(&ea) - bend(&eb)).abs() > 1e-9 * bend(&ea).abs() && total(&ea) != total(&eb),
+        "{ea:?} vs {eb:?}"
+    );
+    // The cross field before it is the same: only bend2d changed.
+    assert_eq!(
+        stage_energies(&record_of(&a), "cross_field"),
+        stage_energies(&record_of(&b), "cross_field")
+    );
+}
+
+#[test]
+fn set_keys_that_do_not_exist_are_refused_with_the_nearest_keys() {
+    let s = scene("nearest");
+    let out = s.join("o");
+    for (key, near) in [
+        ("bend2d.cross_harmonic.wieght=0.1", "bend2d.cross_harmonic.weight"),
+        ("bend2d.eps_h=0.1", "bend2d.cross_harmonic.weight"),
+        ("harmonic.w_beta=1e-5", "cross_field.beta.weight"),
+    ] {
+        let err = fails(&mut run(&s, &out, &["--set", key]));
+        assert!(err.contains("unknown key") && err.contains(near), "{key}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(!out.exists() || std::fs::read_dir(&out).unwrap().next().is_none());
+    }
 }

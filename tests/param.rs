@@ -391,10 +391,11 @@ fn skewed_quads(spec_name: &str) -> (bendfield::param::QuadReport, f64, f64) {
             .unwrap();
     let mut graph = PixelGraph::build(&Mask::full(w, h), None, lattice);
     let constraints = bendfield::param::quads::boundary_aligned_constraints(&graph, a1, a2);
-    let field = bendfield::pipeline::cross_field::harmonic_cross_field(
+    let field = bendfield::pipeline::cross_field::cross_field(
         &mut graph,
         &constraints,
-        &params.harmonic,
+        &params.cross_field.settings,
+        &params.cross_field.model,
     )
     .unwrap();
     let pp = bendfield::param::ParamParams {

@@ -1,7 +1,7 @@
 //! Energy specs: the built-in specs, validation before computation (every message located
 //! by line and column), overrides, the registry, and the z_harmonic term.
 
-use bendfield::pipeline::run::{Preset, RunParams, Stage};
+use bendfield::pipeline::run::{Preset, Stage};
 use bendfield::spec::{self, Registry};
 
 fn reg() -> Registry {
@@ -18,17 +18,51 @@ fn err(text: &str) -> String {
 const DEFAULT: &str = include_str!("../energies/bendfield.toml");
 
 #[test]
-fn default_spec_gives_the_current_default_parameters() {
+fn default_spec_settings_are_the_parameter_structs_defaults() {
+    // The Default impls are the only place a default is written: the built-in spec's
+    // solver tables and [strokes] resolve to exactly them.
+    use bendfield::pipeline::bend2d::Bend2dParams;
+    use bendfield::pipeline::bend3d::Bend3dParams;
+    use bendfield::sketch::StrokeParams;
+    use bendfield::solvers::greedy_miq::GreedyParams;
+    let json = |v: &dyn erased::Ser| v.json();
     for preset in [Preset::Clean, Preset::Default, Preset::Sketchy] {
-        let doc = spec::load_builtin("bendfield", &reg()).unwrap();
-        let p = spec::run_params(&doc, preset, &reg()).unwrap();
-        let old = RunParams::from_preset(preset);
+        let p = spec::default_params(preset);
         assert_eq!(
-            serde_json::to_value(&p).unwrap(),
-            serde_json::to_value(&old).unwrap(),
-            "{preset:?}"
+            json(&p.strokes),
+            json(&StrokeParams::with_sigma_s(preset.sigma_s()))
         );
+        assert_eq!(json(&p.cross_field.settings), json(&GreedyParams::default()));
+        assert_eq!(
+            json(&p.bend2d.as_ref().unwrap().settings),
+            json(&Bend2dParams::default())
+        );
+        assert_eq!(
+            json(&p.bend3d.as_ref().unwrap().settings),
+            json(&Bend3dParams::default())
+        );
+        assert_eq!(p.last_stage(), Stage::Bend3d);
     }
+}
+
+/// serde_json of anything Serialize, behind a trait object.
+mod erased {
+    pub trait Ser {
+        fn json(&self) -> serde_json::Value;
+    }
+    impl<T: serde::Serialize> Ser for T {
+        fn json(&self) -> serde_json::Value {
+            serde_json::to_value(self).unwrap()
+        }
+    }
+}
+
+fn weights(model: &bendfield::term_kind::StageModel) -> Vec<(String, f64)> {
+    model
+        .terms
+        .iter()
+        .map(|t| (t.name.clone(), t.weight))
+        .collect()
 }
 
 #[test]
@@ -36,16 +70,63 @@ fn builtin_specs_parse_and_differ_as_documented() {
     let r = reg();
     let h = spec::load_builtin("harmonic", &r).unwrap();
     let p = spec::run_params(&h, Preset::Clean, &r).unwrap();
-    assert_eq!(p.bend2d.w_bend, 0.0);
-    assert_eq!(p.bend2d.eps_h, 1.0);
-    assert_eq!(p.bend2d.w_strokes, 0.1);
-    assert_eq!(p.bend3d.w_bend, 0.0);
-    assert_eq!(p.bend3d.extra.len(), 1);
-    assert_eq!(p.bend3d.extra[0].kind.kind(), "z_harmonic");
+    let w = |k: &str, m: &bendfield::term_kind::StageModel| m.find(k).map(|t| t.weight);
+    let (b2, b3) = (&p.bend2d.as_ref().unwrap().model, &p.bend3d.as_ref().unwrap().model);
+    assert_eq!(w("bend2d", b2), Some(0.0));
+    assert_eq!(w("cross_harmonic", b2), Some(1.0));
+    assert_eq!(w("vector_strokes", b2), Some(0.1), "the clean preset's w_strokes");
+    assert_eq!(w("bend3d", b3), Some(0.0));
+    assert_eq!(w("z_harmonic", b3), Some(1.0));
     let q = spec::load_builtin("quadmesh", &r).unwrap();
     let p = spec::run_params(&q, Preset::Default, &r).unwrap();
-    assert_eq!(p.harmonic.w_beta, 0.1);
-    assert_eq!(p.stop_after, Stage::Bend3d);
+    assert_eq!(w("beta", &p.cross_field.model), Some(0.1));
+    assert_eq!(p.last_stage(), Stage::Bend3d);
+    // Every stage lists every term the paper's Algorithm uses, in the order of the file.
+    let d = spec::default_params(Preset::Default);
+    assert_eq!(
+        weights(&d.cross_field.model),
+        [("cross_smooth", 1.0), ("angle_strokes", 1.0), ("beta", 1e-6)].map(|(a, b)| (a.to_string(), b))
+    );
+    assert_eq!(
+        weights(&d.bend2d.as_ref().unwrap().model),
+        [("bend2d", 1.0), ("vector_strokes", 0.25), ("cross_harmonic", 0.1)].map(|(a, b)| (a.to_string(), b))
+    );
+    assert_eq!(
+        weights(&d.bend3d.as_ref().unwrap().model),
+        [("bend3d", 1.0), ("foreshortening", 4.0)].map(|(a, b)| (a.to_string(), b))
+    );
+    assert!(d.bend3d.as_ref().unwrap().model.has_constraint("orthogonality"));
+}
+
+#[test]
+fn a_term_line_left_out_is_a_term_left_out() {
+    // Commenting out E_h in bend2d removes the term from the stage's model.
+    let text = DEFAULT.replace(
+        "[[stage.term]]\nkind = \"cross_harmonic\"",
+        "# [[stage.term]]\n# kind = \"cross_harmonic\"",
+    );
+    let text = text.replace("weight = 0.1\n", "# weight = 0.1\n");
+    assert_ne!(text, DEFAULT);
+    let doc = spec::parse(&text, "t.toml", &reg()).unwrap();
+    let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
+    let names: Vec<String> = weights(&p.bend2d.unwrap().model).into_iter().map(|t| t.0).collect();
+    assert_eq!(names, ["bend2d", "vector_strokes"]);
+}
+
+#[test]
+fn docs_spec_reference_holds_the_generated_reference() {
+    let doc = include_str!("../docs/spec_reference.md");
+    let generated = spec::markdown::markdown(&reg());
+    let start = doc
+        .find(spec::markdown::BEGIN)
+        .expect("docs/spec_reference.md has the generated part");
+    let end = doc[start..].find(spec::markdown::END).expect("its end marker") + start;
+    let in_docs = &doc[start..end + spec::markdown::END.len()];
+    assert_eq!(
+        in_docs.trim(),
+        generated.trim(),
+        "docs/spec_reference.md differs from `bendfield energies --markdown`: regenerate it"
+    );
 }
 
 #[test]
@@ -68,7 +149,7 @@ fn to_toml_round_trips() {
 
 #[test]
 fn unknown_keys_are_rejected_with_line_and_column() {
-    let m = err(&DEFAULT.replace("name = \"harmonic\"", "name = \"harmonic\"\nfoo = 1"));
+    let m = err(&DEFAULT.replace("name = \"cross_field\"", "name = \"cross_field\"\nfoo = 1"));
     assert!(m.contains("t.toml line 14, column 1"), "{m}");
     assert!(m.contains("unknown field `foo`"), "{m}");
     let m = err(&DEFAULT.replace("weight = 1e-6", "weight = 1e-6\nparms = {}"));
@@ -93,6 +174,34 @@ fn unknown_term_kinds_are_rejected() {
     assert!(m.contains("t.toml line 26, column 8"), "{m}");
     let m = err(&DEFAULT.replace("kind = \"beta\"", "kind = \"bend3d\""));
     assert!(m.contains("belongs to stage"), "{m}");
+    // A constraint kind is not a term, a term kind is not a constraint.
+    let m = err(&DEFAULT.replace("kind = \"foreshortening\"", "kind = \"orthogonality\""));
+    assert!(m.contains("is a constraint kind") && m.contains("constraints = ["), "{m}");
+    let m = err(&DEFAULT.replace("constraints = [\"orthogonality\"]", "constraints = [\"bend3d\"]"));
+    assert!(m.contains("is a term kind") && m.contains("line 51, column 16"), "{m}");
+    // Misspelt kinds get the nearest names.
+    let m = err(&DEFAULT.replace("kind = \"beta\"", "kind = \"betta\""));
+    assert!(m.contains("did you mean \"beta\""), "{m}");
+}
+
+#[test]
+fn duplicated_term_names_are_rejected_and_names_tell_terms_apart() {
+    let two = DEFAULT.replace(
+        "kind = \"foreshortening\"",
+        "kind = \"foreshortening\"\nweight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"",
+    );
+    let two = two.replacen("weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0", "weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0", 1);
+    let m = err(&two);
+    assert!(m.contains("two terms are named \"foreshortening\""), "{m}");
+    let named = two.replacen(
+        "[[stage.term]]\nkind = \"foreshortening\"\nweight = 1.0",
+        "[[stage.term]]\nname = \"tilt\"\nkind = \"foreshortening\"\nweight = 1.0",
+        1,
+    );
+    let doc = spec::parse(&named, "t.toml", &reg()).unwrap();
+    let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
+    let names: Vec<String> = weights(&p.bend3d.unwrap().model).into_iter().map(|t| t.0).collect();
+    assert_eq!(names, ["bend3d", "tilt", "foreshortening"]);
 }
 
 #[test]
@@ -121,6 +230,9 @@ fn variables_a_stage_does_not_have_are_rejected() {
     let m = err(&DEFAULT.replace("variables = [\"u\", \"v\"]", "variables = [\"u\"]"));
     assert!(m.contains("reads variable \"v\""), "{m}");
     assert!(m.contains("line 36, column 8"), "{m}");
+    // A term on a stage that lacks its variables: beta on a cross field without beta.
+    let m = err(&DEFAULT.replace("variables = [\"alpha\", \"beta\"]", "variables = [\"alpha\"]"));
+    assert!(m.contains("term cross_smooth reads variable \"beta\""), "{m}");
 }
 
 #[test]
@@ -142,7 +254,7 @@ fn a_prefix_of_the_pipeline_stops_early() {
     let cut = DEFAULT.split("# (2ii)").next().unwrap();
     let doc = spec::parse(cut, "t.toml", &reg()).unwrap();
     let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
-    assert_eq!(p.stop_after, Stage::Harmonic);
+    assert_eq!(p.last_stage(), Stage::CrossField);
 }
 
 #[test]
@@ -155,25 +267,28 @@ fn overrides_set_weights_settings_and_add_terms() {
             "bend2d.vector_strokes.weight=0.5".into(),
             "bend3d.solver.max_outer=7".into(),
             "bend3d.z_harmonic.weight=0.3".into(),
-            "harmonic.beta.weight=1e-3".into(),
+            "cross_field.beta.weight=1e-3".into(),
             "bend2d.solver.kind=alternating".into(),
         ],
         &r,
     )
     .unwrap();
     let p = spec::run_params(&doc, Preset::Default, &r).unwrap();
-    assert_eq!(p.bend2d.w_strokes, 0.5);
-    assert_eq!(p.bend3d.max_outer, 7);
-    assert_eq!(p.bend3d.extra[0].weight, 0.3);
-    assert_eq!(p.harmonic.w_beta, 1e-3);
-    assert!(serde_json::to_string(&p.bend2d)
-        .unwrap()
-        .contains("alternating"));
+    let (b2, b3) = (p.bend2d.unwrap(), p.bend3d.unwrap());
+    assert_eq!(b2.model.find("vector_strokes").unwrap().weight, 0.5);
+    assert_eq!(b3.settings.max_outer, 7);
+    assert_eq!(b3.model.find("z_harmonic").unwrap().weight, 0.3);
+    assert_eq!(p.cross_field.model.find("beta").unwrap().weight, 1e-3);
+    assert_eq!(
+        b2.settings.solver,
+        bendfield::pipeline::bend2d::Bend2dSolver::Alternating
+    );
     for (bad, what) in [
         ("bend2d.vector_strokes.weight=-1", "negative"),
-        ("bend2d.nothing.weight=1", "unknown term kind"),
-        ("bend9.solver.kind=x", "no stage"),
+        ("bend2d.nothing.weight=1", "unknown key"),
+        ("bend9.solver.kind=x", "unknown key"),
         ("bend2d.solver.iterations=nan", "whole number"),
+        ("bend2d.solver.kind=x", "unknown solver"),
     ] {
         let m = spec::with_overrides(spec::default_spec(), &[bad.into()], &r)
             .unwrap_err()
@@ -183,8 +298,19 @@ fn overrides_set_weights_settings_and_add_terms() {
             "{m}"
         );
     }
-    assert!(spec::overrides::is_spec_key("a.b.c=1"));
-    assert!(!spec::overrides::is_spec_key("harmonic.w_beta=1"));
+    // Keys that do not exist are answered with the nearest existing ones.
+    for (bad, near) in [
+        ("bend2d.cross_harmonic.wieght=1", "bend2d.cross_harmonic.weight"),
+        ("bend3d.solver.max_outr=3", "bend3d.solver.max_outer"),
+        ("strokes.sigma_z=3", "strokes.sigma_s"),
+        ("bend2d.eps_h=0.1", "bend2d.cross_harmonic.weight"),
+    ] {
+        let m = spec::with_overrides(spec::default_spec(), &[bad.into()], &r)
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("unknown key") && m.contains(near), "{bad}: {m}");
+    }
+    assert!(spec::overrides::keys(&spec::default_spec(), &r).contains(&"bend3d.foreshortening.weight".to_string()));
 }
 
 #[test]
@@ -222,7 +348,7 @@ fn bend3d_branch_newton_mode_is_read_and_checked() {
     assert_ne!(off, DEFAULT, "the default spec names the mode");
     let doc = spec::parse(&off, "t.toml", &reg()).unwrap();
     let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
-    assert_eq!(p.bend3d.branch_newton, BranchNewtonMode::Off);
+    assert_eq!(p.bend3d.unwrap().settings.branch_newton, BranchNewtonMode::Off);
     let m = err(&DEFAULT.replace(
         "branch_newton = \"after_relaxation\"",
         "branch_newton = \"sometimes\"",
@@ -231,4 +357,18 @@ fn bend3d_branch_newton_mode_is_read_and_checked() {
         m.contains("t.toml line 52") && m.contains("branch_newton"),
         "{m}"
     );
+}
+
+#[test]
+fn every_setting_is_documented_and_every_documented_key_exists() {
+    use bendfield::spec::stages::{STAGES, STROKES};
+    for (what, info) in std::iter::once(("[strokes]", &STROKES))
+        .chain(STAGES.iter().map(|s| (s.name, &s.settings)))
+    {
+        let mut keys: Vec<String> = (info.defaults)().keys().cloned().collect();
+        let mut docs: Vec<String> = info.docs.iter().map(|d| d.0.to_string()).collect();
+        keys.sort();
+        docs.sort();
+        assert_eq!(keys, docs, "{what}: settings and their docs differ");
+    }
 }

@@ -1,12 +1,12 @@
 //! `bendfield bench`: medians of the pipeline's stages on one input, over repeated runs.
 
-use bendfield::io::png;
-use bendfield::pipeline::inputs;
-use bendfield::pipeline::run::{self, Preset, RunInputs, RunParams, Stage};
-use bendfield::pipeline::RunRecord;
-use bendfield::Result;
+use crate::io::png;
+use crate::pipeline::inputs;
+use crate::pipeline::run::{self, Preset, RunInputs, Stage};
+use crate::pipeline::RunRecord;
+use crate::spec::{self, Registry};
+use crate::Result;
 use clap::Args;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -20,10 +20,13 @@ pub struct BenchArgs {
     /// Number of runs (medians are reported).
     #[arg(long, default_value_t = 5)]
     repeat: usize,
-    /// Last stage: harmonic, bend2d or bend3d.
-    #[arg(long, default_value = "harmonic")]
+    /// Last stage: cross_field, bend2d or bend3d.
+    #[arg(long, default_value = "cross_field")]
     stop_after: String,
-    /// Override a parameter, KEY=VALUE (as for `run`).
+    /// The energy spec, a TOML file or a built-in name (as for `run`).
+    #[arg(long, value_name = "FILE")]
+    energy: Option<PathBuf>,
+    /// Override a value of the energy spec, KEY=VALUE (as for `run`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Scratch folder for the outputs of the runs.
@@ -41,22 +44,27 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-pub fn run(a: BenchArgs) -> Result<()> {
-    let mut params = RunParams::from_preset(Preset::Default);
-    for s in &a.set {
-        params.set(s)?;
-    }
-    params.stop_after = match a.stop_after.as_str() {
-        "harmonic" => Stage::Harmonic,
+pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
+    let doc = match &a.energy {
+        Some(path) => match spec::builtin::builtin(&path.display().to_string()) {
+            Some(_) if !path.is_file() => spec::load_builtin(&path.display().to_string(), registry)?,
+            _ => spec::load_file(path, registry)?,
+        },
+        None => spec::load_builtin("bendfield", registry)?,
+    };
+    let doc = spec::with_overrides(doc, &a.set, registry)?;
+    let mut params = spec::run_params(&doc, Preset::Default, registry)?;
+    params.stop_after(match a.stop_after.as_str() {
+        "cross_field" => Stage::CrossField,
         "bend2d" => Stage::Bend2d,
         "bend3d" => Stage::Bend3d,
         other => {
-            return Err(bendfield::Error::input(format!(
-                "--stop-after {other}: expected harmonic, bend2d or bend3d"
+            return Err(crate::Error::input(format!(
+                "--stop-after {other}: expected cross_field, bend2d or bend3d"
             )))
         }
-    };
-    bendfield::io::ensure_output_dir(&a.out)?;
+    });
+    crate::io::ensure_output_dir(&a.out)?;
     let mask = inputs::load_mask(&a.mask)?;
     let sketch = png::read_rgb(&a.sketch)?;
     let inputs = RunInputs {
@@ -66,22 +74,21 @@ pub fn run(a: BenchArgs) -> Result<()> {
         theta: None,
         hints: Vec::new(),
     };
-    let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    // Rows in the order the stages ran.
+    let mut samples: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut push = |key: String, v: f64| match samples.iter_mut().find(|(k, _)| *k == key) {
+        Some((_, s)) => s.push(v),
+        None => samples.push((key, vec![v])),
+    };
     for _ in 0..a.repeat.max(1) {
         let t = std::time::Instant::now();
         let record = run::run(&inputs, &params, &a.out, RunRecord::new("bench"))?;
-        samples
-            .entry("wall_total".into())
-            .or_default()
-            .push(t.elapsed().as_secs_f64());
         for stage in &record.stages {
             for (k, v) in &stage.seconds {
-                samples
-                    .entry(format!("{}.{}", stage.name, k))
-                    .or_default()
-                    .push(*v);
+                push(format!("{}.{}", stage.name, k), *v);
             }
         }
+        push("wall_total".into(), t.elapsed().as_secs_f64());
     }
     println!(
         "medians over {} runs of {} ({} threads):",

@@ -2,10 +2,10 @@
 //! (so no file is needed), runs the pipeline on its sketch and mask exactly as `run` would,
 //! and prints where everything went.
 
-use bendfield::pipeline::run::{self, Preset, RunInputs, RunParams};
-use bendfield::pipeline::RunRecord;
-use bendfield::synth::{generate, SceneKind, SceneParams};
-use bendfield::Result;
+use crate::pipeline::run::{self, Preset, RunInputs};
+use crate::pipeline::RunRecord;
+use crate::synth::{generate, SceneKind, SceneParams};
+use crate::Result;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -20,13 +20,13 @@ pub struct DemoArgs {
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
-    bendfield::io::ensure_output_dir(&a.out)?;
+    crate::io::ensure_output_dir(&a.out)?;
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, a.size.0, a.size.1))?;
     let scene_dir = a.out.join("scene");
-    bendfield::io::ensure_output_dir(&scene_dir)?;
+    crate::io::ensure_output_dir(&scene_dir)?;
     scene.write(&scene_dir)?;
     let sketch =
-        bendfield::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?;
+        crate::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?;
     let inputs = RunInputs {
         sketch,
         mask: scene.mask.clone(),
@@ -36,7 +36,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         hints: scene
             .hints
             .iter()
-            .map(|h| bendfield::pipeline::inputs::Hint {
+            .map(|h| crate::pipeline::inputs::Hint {
                 pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
                 lean: h.lean,
             })
@@ -50,7 +50,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     // The ground-truth scenes' clean preset (Sec. 9: sigma_s = 3, w_strokes = 0.1).
     let record = run::run(
         &inputs,
-        &RunParams::from_preset(Preset::Clean),
+        &crate::spec::default_params(Preset::Clean),
         &a.out,
         record,
     )?;

@@ -1,8 +1,8 @@
 //! `bendfield harmonic`: the harmonic vector-field baseline from given stroke angles.
 
-use bendfield::pipeline::{harmonic_baseline, inputs, HarmonicParams, RunRecord};
-use bendfield::solvers::LinearMethod;
-use bendfield::Result;
+use crate::pipeline::{harmonic_baseline, inputs, HarmonicParams, RunRecord};
+use crate::solvers::LinearMethod;
+use crate::Result;
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
@@ -40,19 +40,19 @@ pub struct HarmonicArgs {
 
 pub fn run(a: HarmonicArgs) -> Result<()> {
     if !(a.w_strokes.is_finite() && a.w_strokes > 0.0) {
-        return Err(bendfield::Error::input(format!(
+        return Err(crate::Error::input(format!(
             "--w-strokes {}: must be a positive finite number",
             a.w_strokes
         )));
     }
-    bendfield::io::ensure_output_dir(&a.out)?;
+    crate::io::ensure_output_dir(&a.out)?;
     let mask = inputs::load_mask(&a.mask)?;
     let theta = inputs::load_theta(&a.theta, &mask)?;
     let background: Vec<[f32; 3]> = match &a.sketch {
         Some(p) => {
-            let s = bendfield::io::png::read_rgb(p)?;
+            let s = crate::io::png::read_rgb(p)?;
             if (s.width, s.height) != (mask.width, mask.height) {
-                return Err(bendfield::Error::input(format!(
+                return Err(crate::Error::input(format!(
                     "{}: sketch is {}x{} but the mask {} is {}x{}",
                     p.display(),
                     s.width,

@@ -1,15 +1,21 @@
-//! Subcommands. Each parses its arguments, validates every input before computing, and
-//! writes outputs atomically.
+//! The `bendfield` command line (cargo feature `cli`, on by default). Each subcommand
+//! parses its arguments, validates every input before computing, and writes outputs
+//! atomically.
+//!
+//! [`main_with`] is the whole command line with a registry of the caller's: a binary
+//! that adds its own term kinds in Rust keeps `run`, `replay`, `energies` and `bench`,
+//! and its specs may name the added kinds (`examples/custom_term.rs`).
 
-mod bench;
-mod demo;
-mod energies;
-mod harmonic;
-mod replay;
-mod run;
-mod synth;
+pub mod bench;
+pub mod demo;
+pub mod energies;
+pub mod harmonic;
+pub mod replay;
+pub mod run;
+pub mod synth;
 
-use bendfield::Result;
+use crate::spec::Registry;
+use crate::Result;
 use clap::{Parser, Subcommand};
 
 /// Regularized curvature fields from rough concept sketches (BendFields, TOG 2015).
@@ -46,18 +52,45 @@ pub enum Command {
     Harmonic(harmonic::HarmonicArgs),
 }
 
+/// The `bendfield` binary: the command line with the crate's term kinds.
+pub fn main() -> ! {
+    main_with(Registry::builtin())
+}
+
+/// The whole command line with `registry`'s term kinds: parses the process arguments,
+/// runs the subcommand, prints a failure as one `error:` line and exits (0 ok, 1 bad
+/// input or failed stage, 2 usage).
+pub fn main_with(registry: Registry) -> ! {
+    use clap::Parser;
+    let cli = Cli::parse();
+    let code = match run_with(cli, &registry) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            1
+        }
+    };
+    std::process::exit(code)
+}
+
+/// Runs parsed arguments with the crate's term kinds.
 pub fn run(cli: Cli) -> Result<()> {
+    run_with(cli, &Registry::builtin())
+}
+
+/// Runs parsed arguments with `registry`'s term kinds.
+pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
     // faer's sparse Cholesky is no faster with two threads on this class of machine
     // (STACK.md); factor sequentially and keep rayon's pool for assembly and PCG.
     faer::set_global_parallelism(faer::Par::Seq);
     match cli.command {
         Command::Demo(a) => demo::run(a),
-        Command::Bench(a) => bench::run(a),
+        Command::Bench(a) => bench::run(a, registry),
         Command::Synth(a) => synth::run(a),
         Command::Harmonic(a) => harmonic::run(a),
-        Command::Run(a) => run::run(a),
-        Command::Energies(a) => energies::run(a),
-        Command::Replay(a) => replay::run(a),
+        Command::Run(a) => run::run(a, registry),
+        Command::Energies(a) => energies::run(a, registry),
+        Command::Replay(a) => replay::run(a, registry),
     }
 }
 

@@ -1,10 +1,10 @@
 //! `bendfield replay run.json --out DIR`: reruns a recorded `bendfield run` with the same
 //! input files (refused if any SHA-256 differs from the record), the recorded resolved
-//! spec, preset, --set keys and --stop-after.
+//! spec (its --set overrides applied), preset and --stop-after.
 
 use super::run::{PresetArg, RunArgs, StageArg};
-use bendfield::pipeline::provenance::sha256_file;
-use bendfield::{Error, Result};
+use crate::pipeline::provenance::sha256_file;
+use crate::{Error, Result};
 use clap::{Args, ValueEnum};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -52,15 +52,6 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         .map(|s| StageArg::from_str(&s, true))
         .transpose()
         .map_err(|e| bad(path, format!("replay.stop_after: {e}")))?;
-    let set = replay
-        .get("set")
-        .and_then(Value::as_array)
-        .map(|a| {
-            a.iter()
-                .filter_map(|v| v.as_str().map(str::to_string))
-                .collect()
-        })
-        .unwrap_or_default();
     Ok(RunArgs {
         sketch: list("sketch"),
         mask: list("mask"),
@@ -75,7 +66,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
             format!("{} (spec_toml)", path.display()),
             spec_toml.to_string(),
         )),
-        set,
+        set: Vec::new(),
         stop_after,
         out,
     })
@@ -113,7 +104,7 @@ pub fn check_digests(path: &Path, record: &Value) -> Result<()> {
     Ok(())
 }
 
-pub fn run(a: ReplayArgs) -> Result<()> {
+pub fn run(a: ReplayArgs, registry: &crate::spec::Registry) -> Result<()> {
     let text = std::fs::read_to_string(&a.record).map_err(|e| Error::io(&a.record, e))?;
     let record: Value = serde_json::from_str(&text).map_err(|e| {
         bad(
@@ -123,5 +114,5 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     })?;
     check_digests(&a.record, &record)?;
     let args = args_of(&a.record, &record, a.out)?;
-    super::run::run(args)
+    super::run::run(args, registry)
 }

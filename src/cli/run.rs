@@ -1,11 +1,11 @@
 //! `bendfield run`: sketch + mask to a cross field (and, as the pipeline grows, normals).
 
-use bendfield::io::png;
-use bendfield::pipeline::provenance::{sha256_file, sha256_hex};
-use bendfield::pipeline::run::{self, Preset, RunInputs, RunParams, Stage};
-use bendfield::pipeline::{inputs, RunRecord};
-use bendfield::spec::{self, Registry, SpecDoc};
-use bendfield::{Error, Result};
+use crate::io::png;
+use crate::pipeline::provenance::{sha256_file, sha256_hex};
+use crate::pipeline::run::{self, Preset, RunInputs, RunParams, Stage};
+use crate::pipeline::{inputs, RunRecord};
+use crate::spec::{self, Registry, SpecDoc};
+use crate::{Error, Result};
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
@@ -22,7 +22,8 @@ pub enum PresetArg {
 #[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
 pub enum StageArg {
     /// Stroke constraints and the harmonic cross field (Eq. 5).
-    Harmonic,
+    #[value(name = "cross_field")]
+    CrossField,
     /// The 2D BendField (Eq. 6) and the local 3D lift (Sec. 5.3).
     Bend2d,
     /// The 3D BendField (Eq. 4) and its normals: the whole Algorithm (default).
@@ -63,14 +64,11 @@ pub struct RunArgs {
     /// The spec's TOML text and origin, when it comes from a run record (replay).
     #[arg(skip)]
     pub energy_text: Option<(String, String)>,
-    /// Override a parameter, KEY=VALUE (repeatable). Spec keys STAGE.TERM.PARAM, e.g.
-    /// bend2d.vector_strokes.weight=0.1, bend3d.solver.max_outer=30,
-    /// bend3d.z_harmonic.weight=1 (adds the term); and the two-part keys strokes.sigma_s,
-    /// strokes.sigma_r, strokes.sigma_blur, strokes.threshold, harmonic.w_strokes,
-    /// harmonic.w_beta, harmonic.local_max_updates, harmonic.local_tol,
-    /// harmonic.dipole_radius, harmonic.solver, bend2d.w_strokes, bend2d.eps_h,
-    /// bend2d.iterations, bend2d.solver, bend3d.eps_f, bend3d.max_outer,
-    /// bend3d.branch_newton (off, from_lift, after_relaxation), applied after the spec.
+    /// Override a value of the energy spec, KEY=VALUE (repeatable), the key a path into
+    /// the spec: strokes.KEY (strokes.sigma_s=3), STAGE.solver.KEY
+    /// (bend3d.solver.max_outer=30, bend2d.solver.kind=alternating), STAGE.TERM.weight or
+    /// STAGE.TERM.PARAM (bend2d.cross_harmonic.weight=0.05; a registered kind the stage
+    /// lacks is added: bend3d.z_harmonic.weight=1). `bendfield energies` lists every key.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Image mapped onto the texture parametrization in texture.png (default: a
@@ -85,14 +83,6 @@ pub struct RunArgs {
     /// convergence.svg (layered runs: the composite here, each layer in layer_K/).
     #[arg(long)]
     pub out: PathBuf,
-}
-
-fn stage_index(s: Stage) -> usize {
-    match s {
-        Stage::Harmonic => 0,
-        Stage::Bend2d => 1,
-        Stage::Bend3d => 2,
-    }
 }
 
 /// The energy spec of a run (file, built-in name or replayed text) with the spec
@@ -117,13 +107,7 @@ fn load_spec(a: &RunArgs, registry: &Registry) -> Result<(SpecDoc, String, Strin
         }
     };
     let doc = spec::parse(&text, &origin, registry)?;
-    let spec_sets: Vec<String> = a
-        .set
-        .iter()
-        .filter(|s| spec::overrides::is_spec_key(s))
-        .cloned()
-        .collect();
-    let doc = spec::with_overrides(doc, &spec_sets, registry)?;
+    let doc = spec::with_overrides(doc, &a.set, registry)?;
     Ok((doc, origin, text))
 }
 
@@ -136,18 +120,12 @@ pub fn params_of(a: &RunArgs, registry: &Registry) -> Result<(RunParams, SpecDoc
     };
     let (doc, origin, text) = load_spec(a, registry)?;
     let mut params = spec::run_params(&doc, preset, registry)?;
-    for s in a.set.iter().filter(|s| !spec::overrides::is_spec_key(s)) {
-        params.set(s)?;
-    }
     if let Some(stop) = a.stop_after {
-        let wanted = match stop {
-            StageArg::Harmonic => Stage::Harmonic,
+        params.stop_after(match stop {
+            StageArg::CrossField => Stage::CrossField,
             StageArg::Bend2d => Stage::Bend2d,
             StageArg::Bend3d => Stage::Bend3d,
-        };
-        if stage_index(wanted) < stage_index(params.stop_after) {
-            params.stop_after = wanted;
-        }
+        });
     }
     let resolved = spec::resolved(&doc, &params);
     Ok((params, resolved, origin, text))
@@ -196,23 +174,21 @@ fn provenance(
         "texture": a.texture.as_ref().map(abs),
         "preset": format!("{:?}", a.preset).to_lowercase(),
         "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
-        "set": a.set.iter().filter(|s| !spec::overrides::is_spec_key(s)).collect::<Vec<_>>(),
     }));
     Ok(())
 }
 
 /// Writes convergence.svg beside run.json and lists it in the record (rewriting run.json).
 fn finish(out: &std::path::Path, mut record: RunRecord) -> Result<RunRecord> {
-    if bendfield::render::convergence::write_convergence_svg(out, &record.convergence)? {
+    if crate::render::convergence::write_convergence_svg(out, &record.convergence)? {
         record.outputs.push("convergence.svg".into());
-        bendfield::io::json::write_json(&out.join("run.json"), &record)?;
+        crate::io::json::write_json(&out.join("run.json"), &record)?;
     }
     Ok(record)
 }
 
-pub fn run(a: RunArgs) -> Result<()> {
-    let registry = Registry::builtin();
-    let (mut params, resolved, origin, text) = params_of(&a, &registry)?;
+pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
+    let (mut params, resolved, origin, text) = params_of(&a, registry)?;
     if let Some(t) = &a.texture {
         png::read_rgb(t)?; // refused now rather than after the computation
         params.texture = Some(t.clone());
@@ -257,7 +233,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         }
         loaded.push((sketch, mask));
     }
-    bendfield::io::ensure_output_dir(&a.out)?;
+    crate::io::ensure_output_dir(&a.out)?;
     if loaded.len() > 1 {
         return run_layered(&a, &params, &pairs, loaded, (&resolved, &origin, &text));
     }
@@ -357,14 +333,14 @@ fn run_layered(
     a: &RunArgs,
     params: &RunParams,
     pairs: &[(PathBuf, PathBuf)],
-    loaded: Vec<(png::RgbImage, bendfield::domain::Mask)>,
+    loaded: Vec<(png::RgbImage, crate::domain::Mask)>,
     spec_of: (&SpecDoc, &str, &str),
 ) -> Result<()> {
     let all_hints = match &a.hints {
         Some(h) => {
             // Hints must lie in at least one layer; each layer takes the hints inside it.
             let (w, h_) = (loaded[0].1.width, loaded[0].1.height);
-            let union = bendfield::domain::Mask::new(
+            let union = crate::domain::Mask::new(
                 w,
                 h_,
                 (0..w * h_)

@@ -1,7 +1,7 @@
 //! `bendfield synth`: write a synthetic ground-truth scene.
 
-use bendfield::synth::{generate, SceneKind, SceneParams};
-use bendfield::Result;
+use crate::synth::{generate, SceneKind, SceneParams};
+use crate::Result;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -19,7 +19,7 @@ pub struct SynthArgs {
 }
 
 pub fn run(a: SynthArgs) -> Result<()> {
-    bendfield::io::ensure_output_dir(&a.out)?;
+    crate::io::ensure_output_dir(&a.out)?;
     let scene = generate(&SceneParams::new(a.kind, a.size.0, a.size.1))?;
     scene.write(&a.out)?;
     println!(

@@ -3,9 +3,11 @@
 pub mod lattice;
 pub mod mask;
 pub mod pixel_graph;
+pub mod strokes;
 pub mod triangles;
 
 pub use lattice::Lattice;
 pub use mask::Mask;
 pub use pixel_graph::{EdgeDir, NodeId, PixelGraph, Transition, NONE};
+pub use strokes::StrokeConstraint;
 pub use triangles::{triangles, PixelTriangle, TriangleKind};

@@ -3,15 +3,16 @@
 //! harmonic cross field, with its transition functions held fixed.
 
 use crate::domain::PixelGraph;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::{Model, TermId};
 use crate::pipeline::StageRecord;
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
-use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
+use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
+use crate::term_kind::{StageContext, StageModel};
 use crate::terms::vector_strokes::StrokeConstraint;
-use crate::terms::{Bend2d, Bend2dMode, CrossHarmonic, VectorStrokes};
+use crate::terms::{Bend2d, Bend2dMode};
 use crate::variables::{Block, Variables};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -28,7 +29,7 @@ pub const BEND2D_ITERATIONS: u64 = 10;
 pub const BEND2D_PLATEAU: f64 = 1e-4;
 
 /// How E_vector is minimized (compared in docs/bend2d_solvers.md).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Bend2dSolver {
     /// Iterated quadratic approximation, direction fields frozen.
@@ -36,41 +37,74 @@ pub enum Bend2dSolver {
     /// Iterated quadratic approximation, differentiated fields frozen.
     FrozenDerivatives,
     /// Levenberg-Marquardt on the true bilinear residuals.
+    #[default]
     GaussNewton,
     /// Exact minimization over u with v fixed, then over v with u fixed (the energy is
     /// quadratic in each): two-unknown systems, monotone.
     Alternating,
 }
 
-#[derive(Debug, Clone, Serialize)]
+impl Bend2dSolver {
+    /// The spec's solver kinds, in the order of the variants.
+    pub const WORDS: &'static [&'static str] = &[
+        "frozen_directions",
+        "frozen_derivatives",
+        "gauss_newton",
+        "alternating",
+    ];
+
+    /// The spec's name of this solver.
+    pub fn word(self) -> &'static str {
+        match self {
+            Bend2dSolver::FrozenDirections => "frozen_directions",
+            Bend2dSolver::FrozenDerivatives => "frozen_derivatives",
+            Bend2dSolver::GaussNewton => "gauss_newton",
+            Bend2dSolver::Alternating => "alternating",
+        }
+    }
+}
+
+/// Settings of the bend2d stage: the spec's `solver` table (its `kind` is [`Self::solver`]).
+/// The `Default` impl is the only place their defaults are written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Bend2dParams {
-    /// Weight of E_bend2D (1 in the paper; 0 in the harmonic-only comparison of Fig. 14).
-    pub w_bend: f64,
-    pub w_strokes: f64,
-    pub eps_h: f64,
+    /// The spec's solver kind.
+    #[serde(skip)]
+    pub solver: Bend2dSolver,
+    /// Iterations of the solver (Table I).
     pub iterations: u64,
     /// Relative energy decrease below which the iterations stop ([`BEND2D_PLATEAU`]).
     pub plateau: f64,
-    pub solver: Bend2dSolver,
-    pub linear: LinearMethod,
-    /// Generic terms of an energy spec, added beside the stage's own (src/spec/).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub extra: Vec<crate::spec::ExtraTerm>,
+    /// Linear solver of each step.
+    pub linear: LinearChoice,
+    /// Relative residual tolerance of the iterative linear solvers.
+    pub linear_tol: f64,
+}
+
+impl Default for Bend2dParams {
+    fn default() -> Self {
+        Bend2dParams {
+            solver: Bend2dSolver::GaussNewton,
+            iterations: BEND2D_ITERATIONS,
+            plateau: BEND2D_PLATEAU,
+            linear: LinearChoice::Cholesky,
+            linear_tol: 1e-4,
+        }
+    }
 }
 
 impl Bend2dParams {
-    pub fn new(w_strokes: f64) -> Self {
-        Bend2dParams {
-            w_bend: 1.0,
-            w_strokes,
-            eps_h: EPS_H,
-            iterations: BEND2D_ITERATIONS,
-            plateau: BEND2D_PLATEAU,
-            solver: Bend2dSolver::GaussNewton,
-            linear: LinearMethod::Cholesky,
-            extra: Vec::new(),
-        }
-    }
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[
+        ("iterations", "iterations of the Eq. 6 solver (Table I)"),
+        (
+            "plateau",
+            "stop once an iteration lowers E_vector by less than this fraction",
+        ),
+        ("linear", "linear solver of each step: cholesky, pcg or amg"),
+        ("linear_tol", "relative residual tolerance of pcg and amg"),
+    ];
 }
 
 /// The refined field and what the stage did.
@@ -84,7 +118,8 @@ pub struct Bend2dResult {
 struct Blocks {
     u: Block,
     v: Block,
-    bend: TermId,
+    /// The E_bend2D term, which the frozen solvers replace by its quadratic approximations.
+    bend: Option<TermId>,
 }
 
 fn build(
@@ -92,28 +127,29 @@ fn build(
     constraints: &[StrokeConstraint],
     u0: &[f64],
     v0: &[f64],
-    params: &Bend2dParams,
-) -> Result<(Model, Blocks, Bend2d)> {
+    terms: &StageModel,
+) -> Result<(Model, Blocks)> {
     let mut vars = Variables::new(graph.n_nodes());
     let u = vars.add_block("u", 2);
     let v = vars.add_block("v", 2);
     vars.block_values_mut(u).copy_from_slice(u0);
     vars.block_values_mut(v).copy_from_slice(v0);
-    let bend = Bend2d::new(graph, u, v, Bend2dMode::Bilinear);
     let mut model = Model::new(vars);
-    let id = model.add_term(params.w_bend, bend.clone());
-    model.add_term(params.w_strokes, VectorStrokes::new(u, constraints));
-    model.add_term(params.eps_h, CrossHarmonic::new(graph, u, v));
-    let ctx = crate::spec::StageContext {
+    let ctx = StageContext {
         stage: "bend2d",
+        name: "",
         graph,
         blocks: &[("u", u), ("v", v)],
         constraints,
         u: &[],
         v: &[],
     };
-    crate::spec::registry::add_extra_terms(&mut model, &params.extra, &ctx)?;
-    Ok((model, Blocks { u, v, bend: id }, bend))
+    let built = terms.build_into(&mut model, &ctx)?;
+    let bend = built
+        .iter()
+        .find(|b| b.spec.kind.kind() == crate::terms::bend2d::KIND.kind)
+        .map(|b| b.id);
+    Ok((model, Blocks { u, v, bend }))
 }
 
 fn pairs(values: &[f64]) -> Vec<[f64; 2]> {
@@ -128,19 +164,21 @@ pub fn bend2d(
     u0: &[f64],
     v0: &[f64],
     params: &Bend2dParams,
+    terms: &StageModel,
 ) -> Result<Bend2dResult> {
     let t0 = Instant::now();
-    let (model, blocks, bend) = build(graph, constraints, u0, v0, params)?;
+    let linear = params.linear.method(params.linear_tol);
+    let (model, blocks) = build(graph, constraints, u0, v0, terms)?;
     let energy_before = model.energies();
     let names: Vec<String> = model
         .terms()
         .iter()
-        .map(|t| t.term.name().to_string())
+        .map(|t| t.name.clone())
         .collect();
     let log = EnergyLog::new(names);
     let (problem, report) = match params.solver {
         Bend2dSolver::GaussNewton => {
-            let mut problem = ModelProblem::new(model, params.linear);
+            let mut problem = ModelProblem::new(model, linear);
             // Pixel positions give the Cholesky a nested-dissection ordering.
             let (coords, class) = crate::pipeline::unknown_pixels(
                 graph,
@@ -160,23 +198,30 @@ pub fn bend2d(
             let solver = AlternatingBlocks::new(
                 &mut model,
                 &[vec![blocks.u], vec![blocks.v]],
-                params.linear,
+                linear,
             );
             // The problem's own assembler is unused by this solver: build it on nothing.
             let problem = ModelProblem {
                 assembler: crate::assembler::Assembler::new(&Model::new(Variables::new(0))),
-                linear: crate::solvers::LinearSolver::new(params.linear),
+                linear: crate::solvers::LinearSolver::new(linear),
                 model,
                 timings: Default::default(),
             };
             minimize(problem, solver, params.iterations, Some(log.clone()))?
         }
         frozen => {
-            let refreeze = refreeze_fn(&blocks, &bend, frozen);
-            let mut problem = ModelProblem::new(model, params.linear);
+            let Some(bend_id) = blocks.bend else {
+                return Err(Error::input(format!(
+                    "stage bend2d: solver {} freezes the E_bend2D term, but the stage has no term of kind \"bend2d\"",
+                    frozen.word()
+                )));
+            };
+            let bend = Bend2d::new(graph, blocks.u, blocks.v, Bend2dMode::Bilinear);
+            let refreeze = refreeze_fn(blocks.u, blocks.v, bend_id, &bend, frozen);
+            let mut problem = ModelProblem::new(model, linear);
             // The frozen terms are linear: build the assembler on the frozen model.
             let x = problem.model.vars.values.clone();
-            refreeze_fn(&blocks, &bend, frozen)(&mut problem.model, &x);
+            refreeze_fn(blocks.u, blocks.v, bend_id, &bend, frozen)(&mut problem.model, &x);
             problem.assembler = crate::assembler::Assembler::new(&problem.model);
             minimize(
                 problem,
@@ -189,7 +234,9 @@ pub fn bend2d(
     let timings = problem.timings;
     let mut model = problem.model;
     // Report the true (bilinear) energy of the result.
-    model.replace_term(blocks.bend, bend_bilinear(graph, blocks.u, blocks.v));
+    if let Some(id) = blocks.bend {
+        model.replace_term(id, bend_bilinear(graph, blocks.u, blocks.v));
+    }
     let record = StageRecord {
         name: "bend2d".into(),
         solver: report.solver.clone(),
@@ -222,11 +269,12 @@ fn bend_bilinear(graph: &PixelGraph, u: Block, v: Block) -> Bend2d {
 }
 
 fn refreeze_fn(
-    blocks: &Blocks,
+    ub: Block,
+    vb: Block,
+    id: TermId,
     bend: &Bend2d,
     which: Bend2dSolver,
 ) -> impl FnMut(&mut Model, &[f64]) + Send + 'static {
-    let (ub, vb, id) = (blocks.u, blocks.v, blocks.bend);
     let bend = bend.clone();
     move |m: &mut Model, x: &[f64]| {
         let (u, v) = (pairs(&x[ub.range()]), pairs(&x[vb.range()]));

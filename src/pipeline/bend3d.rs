@@ -14,23 +14,20 @@ use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::hyperbola::{
     minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
 };
-use crate::solvers::{EnergyLog, IterationRecord, LinearMethod};
-use crate::terms::{Bend3d, Orthogonality, SquaredNorm};
+use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
+use crate::term_kind::{StageContext, StageModel};
 use crate::variables::Variables;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// eps_f of Eq. 4 as the paper states it (Sec. 5.3), in units it does not give.
+/// eps_f of Eq. 4 as the paper states it (Sec. 5.3), in units it does not give. The
+/// pipeline's eps_f is the weight of the `foreshortening` term in energies/bendfield.toml,
+/// on the domain scaled to unit area (the layer's graph of A nodes: eps_f / A per pixel),
+/// so the balance with E_bend3D (which is scale invariant) does not depend on the
+/// resolution; the paper's 0.005 read in pixel units pins the result to the local lift.
+/// The value there, 4, was measured over the full pipeline on both ground-truth scenes
+/// and the paper's sketches (docs/bend3d.md).
 pub const EPS_F_PAPER: f64 = 0.005;
-/// eps_f of Eq. 4 as used here: on the domain scaled to unit area (the layer's graph of
-/// A nodes), so the weight per pixel is eps_f / A and the balance with E_bend3D (which is
-/// scale invariant) does not depend on the resolution. The paper's 0.005 read in pixel
-/// units pins the result to the local lift. Measured over the full pipeline on both
-/// ground-truth scenes (estimated and `--theta` constraints) and the paper's sketches
-/// (docs/bend3d.md): 4 gives the lowest normal error; smaller values leave a nearly flat
-/// valley of Eq. 4 in which the minimum wanders away from the truth when the 2D field is
-/// not exact (cylinder 17.6 deg at 0.25 against 4.8 at 4).
-pub const EPS_F: f64 = 4.0;
 /// The eps_f that suits exact 2D input (the projections of the true field): lowest normal
 /// error from exact projections at 120 and 240 px (docs/bend3d.md); with exact input
 /// there is no noise to regularize and the larger [`EPS_F`] only biases (3.3 deg instead
@@ -39,15 +36,19 @@ pub const EPS_F_EXACT_2D: f64 = 0.25;
 /// Target of max |U . V| before normalization (the tolerance).
 pub const ORTHOGONALITY_TOL: f64 = 1e-6;
 
-#[derive(Debug, Clone, Serialize)]
+/// Settings of the bend3d stage: the spec's `solver` table. The `Default` impl is the
+/// only place their defaults are written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Bend3dParams {
-    /// Weight of E_bend3D (1; 0 in the harmonic-only comparison, energies/harmonic.toml).
-    pub w_bend: f64,
-    pub eps_f: f64,
     /// Outer iterations of the augmented Lagrangian.
     pub max_outer: u64,
+    #[serde(skip)]
     pub al: AlParams,
-    pub linear: LinearMethod,
+    /// Linear solver of the inner Levenberg-Marquardt steps.
+    pub linear: LinearChoice,
+    /// Relative residual tolerance of the iterative linear solvers.
+    pub linear_tol: f64,
     /// Lift the unit 2D directions instead of the free-length 2D BendField (see
     /// [`unit_directions`]).
     pub unit_2d: bool,
@@ -55,32 +56,51 @@ pub struct Bend3dParams {
     pub branch_newton: BranchNewtonMode,
     /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over.
     pub branch_switch: f64,
-    /// Generic terms of an energy spec, added beside the stage's own (src/spec/).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub extra: Vec<crate::spec::ExtraTerm>,
 }
 
 impl Default for Bend3dParams {
     fn default() -> Self {
         Bend3dParams {
-            w_bend: 1.0,
-            eps_f: EPS_F,
             max_outer: 20,
             al: AlParams {
                 tol: ORTHOGONALITY_TOL / 10.0,
                 ..Default::default()
             },
-            linear: LinearMethod::Cholesky,
+            linear: LinearChoice::Cholesky,
+            linear_tol: 1e-8,
             unit_2d: false,
             branch_newton: BranchNewtonMode::AfterRelaxation,
             branch_switch: BRANCH_SWITCH_VIOLATION,
-            extra: Vec::new(),
         }
     }
 }
 
+impl Bend3dParams {
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[
+        ("max_outer", "outer iterations of the augmented Lagrangian"),
+        (
+            "linear",
+            "linear solver of the inner Levenberg-Marquardt steps: cholesky, pcg or amg",
+        ),
+        ("linear_tol", "relative residual tolerance of pcg and amg"),
+        (
+            "unit_2d",
+            "lift the unit 2D directions instead of the free-length 2D BendField",
+        ),
+        (
+            "branch_newton",
+            "when Newton along each node's branch of U.V = 0 takes over from the augmented Lagrangian: off (never), from_lift, or after_relaxation (once max |U.V| <= branch_switch)",
+        ),
+        (
+            "branch_switch",
+            "max |U.V| at which after_relaxation hands over to branch Newton",
+        ),
+    ];
+}
+
 /// How the stage combines the augmented Lagrangian with Newton on the feasible branches.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BranchNewtonMode {
     /// The augmented Lagrangian alone, from the lift.
@@ -98,14 +118,8 @@ pub enum BranchNewtonMode {
 }
 
 impl BranchNewtonMode {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "off" => Some(Self::Off),
-            "from_lift" => Some(Self::FromLift),
-            "after_relaxation" => Some(Self::AfterRelaxation),
-            _ => None,
-        }
-    }
+    /// The spec's words.
+    pub const WORDS: &'static [&'static str] = &["off", "from_lift", "after_relaxation"];
 }
 
 /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over to branch Newton.
@@ -197,6 +211,7 @@ pub fn bend3d(
     uu0: &[[f64; 3]],
     vv0: &[[f64; 3]],
     params: &Bend3dParams,
+    terms: &StageModel,
 ) -> Result<Bend3dResult> {
     let t0 = Instant::now();
     let n = graph.n_nodes();
@@ -207,29 +222,31 @@ pub fn bend3d(
         vars.block_values_mut(z)[2 * k + 1] = vv0[k][2];
     }
     let mut model = Model::new(vars);
-    model.add_residual(params.w_bend, Bend3d::new(graph, z, u, v));
-    let eps_per_pixel = params.eps_f / n.max(1) as f64;
-    model.add_term(eps_per_pixel, SquaredNorm::new("foreshortening", z));
-    let ctx = crate::spec::StageContext {
+    let ctx = StageContext {
         stage: "bend3d",
+        name: "",
         graph,
         blocks: &[("z", z)],
         constraints: &[],
         u,
         v,
     };
-    crate::spec::registry::add_extra_terms(&mut model, &params.extra, &ctx)?;
-    model.add_constraint(Orthogonality::new(z, u, v));
+    terms.build_into(&mut model, &ctx)?;
+    if !terms.has_constraint(crate::terms::orthogonality::CONSTRAINT.kind) {
+        return Err(Error::input(
+            "stage bend3d: the augmented Lagrangian of Eq. 4 needs constraints = [\"orthogonality\"]",
+        ));
+    }
     let energy_before = model.energies();
     let log = EnergyLog::new(
         model
             .terms()
             .iter()
-            .map(|t| t.term.name().to_string())
+            .map(|t| t.name.clone())
             .chain([format!("{PENALTY_PREFIX}orthogonality")])
             .collect(),
     );
-    let mut problem = ModelProblem::new(model, params.linear);
+    let mut problem = ModelProblem::new(model, params.linear.method(params.linear_tol));
     let (coords, class) =
         crate::pipeline::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
     problem.linear.cholesky.set_coordinates(coords, class);

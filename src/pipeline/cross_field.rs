@@ -20,6 +20,21 @@ pub struct CrossField {
     pub record: StageRecord,
 }
 
+/// The cross_field stage: the greedy mixed-integer solver on the spec's terms.
+pub fn cross_field(
+    graph: &mut PixelGraph,
+    constraints: &[StrokeConstraint],
+    settings: &GreedyParams,
+    model: &crate::term_kind::StageModel,
+) -> Result<CrossField> {
+    let weight = |kind: &str| model.find(kind).map_or(0.0, |t| t.weight);
+    let smooth = weight("cross_smooth");
+    let mut params = *settings;
+    params.w_strokes = weight("angle_strokes") / smooth;
+    params.w_beta = weight("beta") / smooth;
+    harmonic_cross_field(graph, constraints, &params)
+}
+
 /// Runs the greedy mixed-integer solver on `graph` (its edges receive the transitions).
 pub fn harmonic_cross_field(
     graph: &mut PixelGraph,
@@ -36,7 +51,7 @@ pub fn harmonic_cross_field(
     }
     let singularities = singularities::find(graph);
     let record = StageRecord {
-        name: "harmonic".into(),
+        name: "cross_field".into(),
         solver: "greedy-mixed-integer".into(),
         unknowns: 2 * graph.n_nodes(),
         energy_before: Vec::new(),

@@ -74,10 +74,10 @@ pub fn harmonic_vector_field(
     let rhs: Vec<f64> = assembler.gradient().iter().map(|g| -g).collect();
     let (dx, report) = solver
         .solve(assembler.pattern(), assembler.matrix(), &rhs)
-        .map_err(|e| crate::Error::solver("harmonic", e.to_string()))?;
+        .map_err(|e| crate::Error::solver("vector_harmonic", e.to_string()))?;
     assembler.add_step(&mut model.vars.values, &dx);
     let mut record = StageRecord {
-        name: "harmonic".into(),
+        name: "vector_harmonic".into(),
         solver: params.linear.name().into(),
         unknowns: assembler.n_free(),
         energy_before,
@@ -124,7 +124,7 @@ pub fn run_to_folder(
         .collect();
     let dropped = inputs::unconstrained_patches(&full, &nodes)?;
     for p in &dropped {
-        eprintln!("warning: {p}");
+        crate::progress::note(&format!("warning: {p}"));
         record.warnings.push(p.to_string());
     }
     let graph = if dropped.is_empty() {

@@ -6,14 +6,14 @@ use crate::cross::singularities::Singularity;
 use crate::domain::{Lattice, Mask, PixelGraph, NONE};
 use crate::error::{Error, Result};
 use crate::io::png::{GrayImage, RgbImage};
-use crate::pipeline::bend2d::{self, Bend2dParams, Bend2dSolver};
+use crate::pipeline::bend2d::{self, Bend2dParams};
 use crate::pipeline::bend3d::{self, Bend3dParams};
 use crate::pipeline::{cross_field, inputs, RunRecord};
 use crate::progress::StageProgress;
 use crate::render::hatching::{self, HatchingStyle, SingularityMark};
 use crate::sketch::{self, StrokeParams};
 use crate::solvers::greedy_miq::GreedyParams;
-use crate::solvers::LinearMethod;
+use crate::term_kind::StageModel;
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::{io, memory};
 use serde::Serialize;
@@ -50,243 +50,63 @@ impl Preset {
 }
 
 /// The last stage to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Stage {
     /// Stroke constraints and the harmonic cross field of Eq. 5.
-    Harmonic,
+    CrossField,
     /// The free-length 2D BendField of Eq. 6, then the local 3D lift (Sec. 5.3).
     Bend2d,
     /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm (the default).
     Bend3d,
 }
 
-/// Everything a run needs besides its inputs.
+/// One stage of a run: the settings of its solver and the terms (and constraints) of its
+/// model, as the energy spec lists them.
+#[derive(Debug, Clone, Serialize)]
+pub struct StagePlan<S> {
+    pub settings: S,
+    pub model: StageModel,
+}
+
+/// Everything a run needs besides its inputs: what an energy spec resolves to
+/// ([`crate::spec::run_params`]).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunParams {
     pub preset: Preset,
     pub strokes: StrokeParams,
-    pub harmonic: GreedyParams,
-    /// Eq. 6 (w_strokes from the preset).
-    pub bend2d: Bend2dParams,
-    /// Eq. 4.
-    pub bend3d: Bend3dParams,
-    pub stop_after: Stage,
+    /// Eq. 5.
+    pub cross_field: StagePlan<GreedyParams>,
+    /// Eq. 6; absent when the run stops after the cross field.
+    pub bend2d: Option<StagePlan<Bend2dParams>>,
+    /// Eq. 4; absent when the run stops after the 2D stages and the lift.
+    pub bend3d: Option<StagePlan<Bend3dParams>>,
     /// Image mapped onto the (s, t) parametrization in `texture.png` (a checkerboard when
     /// absent).
     pub texture: Option<std::path::PathBuf>,
 }
 
 impl RunParams {
-    pub fn from_preset(preset: Preset) -> Self {
-        RunParams {
-            preset,
-            strokes: StrokeParams::with_sigma_s(preset.sigma_s()),
-            harmonic: GreedyParams::default(),
-            bend2d: Bend2dParams::new(preset.w_strokes_bend2d()),
-            bend3d: Bend3dParams::default(),
-            stop_after: Stage::Bend3d,
-            texture: None,
+    /// The last stage that runs.
+    pub fn last_stage(&self) -> Stage {
+        if self.bend3d.is_some() {
+            Stage::Bend3d
+        } else if self.bend2d.is_some() {
+            Stage::Bend2d
+        } else {
+            Stage::CrossField
         }
     }
 
-    /// The keys `--set` understands, with what they set.
-    pub const KEYS: &'static [(&'static str, &'static str)] = &[
-        (
-            "strokes.sigma_s",
-            "spatial sigma of the bilateral tensor filter, px (Sec. 4)",
-        ),
-        (
-            "strokes.sigma_r",
-            "range sigma of the bilateral tensor filter (Sec. 4)",
-        ),
-        ("strokes.sigma_blur", "pre-blur of the sketch, px (Sec. 8)"),
-        (
-            "strokes.threshold",
-            "darkness threshold of stroke pixels, (0, 1] (Sec. 8)",
-        ),
-        ("harmonic.w_strokes", "w_strokes of Eq. 5"),
-        ("harmonic.w_beta", "w_beta of Eq. 5"),
-        (
-            "harmonic.local_max_updates",
-            "node updates of the local Gauss-Seidel per activation",
-        ),
-        (
-            "harmonic.local_tol",
-            "local Gauss-Seidel propagation tolerance, rad",
-        ),
-        (
-            "harmonic.coarse_local_tol",
-            "the tolerance after activations cheaper than harmonic.fine_update_cost",
-        ),
-        (
-            "harmonic.fine_update_cost",
-            "activation cost from which harmonic.local_tol applies",
-        ),
-        (
-            "harmonic.dipole_radius",
-            "singularity pairs closer than this (cells) are tried for cancellation",
-        ),
-        (
-            "harmonic.solver",
-            "final linear solver of Eq. 5: cholesky or amg",
-        ),
-        (
-            "bend2d.w_strokes",
-            "w_strokes of Eq. 6 (2D BendField stage)",
-        ),
-        ("bend2d.eps_h", "eps_h of Eq. 6"),
-        ("bend2d.iterations", "iterations of the Eq. 6 solver"),
-        (
-            "bend2d.plateau",
-            "stop Eq. 6 once an iteration lowers the energy by less than this fraction",
-        ),
-        (
-            "bend2d.solver",
-            "frozen_directions, frozen_derivatives, gauss_newton or alternating",
-        ),
-        (
-            "bend2d.linear",
-            "linear solver of each bend2d step: cholesky, pcg or amg",
-        ),
-        (
-            "bend3d.unit_2d",
-            "1: lift the unit 2D directions, 0: the free-length 2D field (default)",
-        ),
-        (
-            "bend3d.branch_newton",
-            "off (augmented Lagrangian alone), from_lift (fastest, keeps the lift's branches) or after_relaxation (default: once max |U.V| <= 0.1)",
-        ),
-        (
-            "bend3d.branch_switch",
-            "max |U.V| at which after_relaxation hands over to branch Newton (0.1)",
-        ),
-        (
-            "bend3d.eps_f",
-            "eps_f of Eq. 4 (foreshortening regularizer)",
-        ),
-        (
-            "bend3d.max_outer",
-            "outer iterations of the augmented Lagrangian of Eq. 4",
-        ),
-    ];
-
-    /// Applies one `KEY=VALUE` override.
-    pub fn set(&mut self, assignment: &str) -> Result<()> {
-        let (key, value) = assignment
-            .split_once('=')
-            .ok_or_else(|| Error::input(format!("--set {assignment:?}: expected KEY=VALUE")))?;
-        let (key, value) = (key.trim(), value.trim());
-        if key == "bend2d.solver" {
-            self.bend2d.solver = match value {
-                "frozen_directions" => Bend2dSolver::FrozenDirections,
-                "frozen_derivatives" => Bend2dSolver::FrozenDerivatives,
-                "gauss_newton" => Bend2dSolver::GaussNewton,
-                "alternating" => Bend2dSolver::Alternating,
-                _ => {
-                    return Err(Error::input(format!(
-                        "--set {key}={value}: expected frozen_directions, frozen_derivatives or gauss_newton"
-                    )))
-                }
-            };
-            return Ok(());
+    /// Drops the stages after `stage`.
+    pub fn stop_after(&mut self, stage: Stage) {
+        if stage < Stage::Bend3d {
+            self.bend3d = None;
         }
-        if key == "bend3d.branch_newton" {
-            self.bend3d.branch_newton = crate::pipeline::bend3d::BranchNewtonMode::parse(value)
-                .ok_or_else(|| {
-                    Error::input(format!(
-                        "--set {key}={value}: expected off, from_lift or after_relaxation"
-                    ))
-                })?;
-            return Ok(());
+        if stage < Stage::Bend2d {
+            self.bend2d = None;
         }
-        if key == "bend2d.linear" {
-            self.bend2d.linear = parse_linear(key, value)?;
-            return Ok(());
-        }
-        if key == "harmonic.solver" {
-            self.harmonic.final_solve = match value {
-                "cholesky" => LinearMethod::Cholesky,
-                "amg" => LinearMethod::AmgPcg {
-                    tol: 1e-8,
-                    max_iters: 500,
-                },
-                _ => {
-                    return Err(Error::input(format!(
-                        "--set {key}={value}: expected cholesky or amg"
-                    )))
-                }
-            };
-            return Ok(());
-        }
-        let num: f64 = value
-            .parse()
-            .map_err(|_| Error::input(format!("--set {key}={value}: {value:?} is not a number")))?;
-        if !num.is_finite() || num < 0.0 {
-            return Err(Error::input(format!(
-                "--set {key}={value}: must be a finite non-negative number"
-            )));
-        }
-        let as_count = || -> Result<usize> {
-            if num.fract() != 0.0 {
-                return Err(Error::input(format!(
-                    "--set {key}={value}: must be a whole number"
-                )));
-            }
-            Ok(num as usize)
-        };
-        match key {
-            "strokes.sigma_s" => self.strokes.sigma_s = num,
-            "strokes.sigma_r" => self.strokes.sigma_r = num,
-            "strokes.sigma_blur" => self.strokes.sigma_blur = num,
-            "strokes.threshold" => self.strokes.darkness_threshold = num,
-            "harmonic.w_strokes" => self.harmonic.w_strokes = num,
-            "harmonic.w_beta" => self.harmonic.w_beta = num,
-            "harmonic.local_max_updates" => self.harmonic.local_max_updates = as_count()?,
-            "harmonic.local_tol" => self.harmonic.local_tol = num,
-            "harmonic.coarse_local_tol" => self.harmonic.coarse_local_tol = num,
-            "harmonic.fine_update_cost" => self.harmonic.fine_update_cost = num,
-            "harmonic.dipole_radius" => self.harmonic.dipole_radius = as_count()?,
-            "bend2d.w_strokes" => self.bend2d.w_strokes = num,
-            "bend2d.eps_h" => self.bend2d.eps_h = num,
-            "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,
-            "bend3d.eps_f" => self.bend3d.eps_f = num,
-            "bend3d.branch_switch" => self.bend3d.branch_switch = num,
-            "bend3d.unit_2d" => self.bend3d.unit_2d = num != 0.0,
-            "bend3d.max_outer" => self.bend3d.max_outer = as_count()? as u64,
-            "bend2d.plateau" => self.bend2d.plateau = num,
-            _ => {
-                let keys: Vec<&str> = Self::KEYS.iter().map(|k| k.0).collect();
-                return Err(Error::input(format!(
-                    "--set {key}: unknown key (known: {})",
-                    keys.join(", ")
-                )));
-            }
-        }
-        if self.harmonic.w_strokes <= 0.0 {
-            return Err(Error::input("harmonic.w_strokes must be positive"));
-        }
-        Ok(())
     }
-}
-
-fn parse_linear(key: &str, value: &str) -> Result<LinearMethod> {
-    Ok(match value {
-        "cholesky" => LinearMethod::Cholesky,
-        "pcg" => LinearMethod::Pcg {
-            tol: 1e-4,
-            max_iters: 2000,
-        },
-        "amg" => LinearMethod::AmgPcg {
-            tol: 1e-4,
-            max_iters: 500,
-        },
-        _ => {
-            return Err(Error::input(format!(
-                "--set {key}={value}: expected cholesky, pcg or amg"
-            )))
-        }
-    })
 }
 
 /// The inputs of one (sketch, mask) layer.
@@ -376,7 +196,7 @@ pub fn run_layers(
     for (k, layer) in layers.iter().enumerate() {
         let dir = out.join(format!("layer_{}", k + 1));
         crate::io::ensure_output_dir(&dir)?;
-        eprintln!("layer {} of {}", k + 1, layers.len());
+        crate::progress::note(&format!("layer {} of {}", k + 1, layers.len()));
         let mut layer_record = RunRecord::new(&record.command);
         layer_record.inputs = record
             .inputs
@@ -509,7 +329,7 @@ fn run_layer(
     let mut excluded = analysis.discontinuity.clone();
     if !dropped.is_empty() {
         for p in &dropped {
-            eprintln!("warning: {p}");
+            crate::progress::note(&format!("warning: {p}"));
             record.warnings.push(p.to_string());
         }
         for (k, &f) in inputs::pixels_of_unconstrained(&full, &constrained)
@@ -524,10 +344,15 @@ fn run_layer(
     record.masked_pixels = inputs.mask.count();
     record.constrained_pixels = constraints.len();
     // (2i) Harmonic cross field.
-    let progress = StageProgress::start("harmonic cross field (greedy mixed-integer)");
-    let field = cross_field::harmonic_cross_field(&mut graph, &constraints, &params.harmonic)?;
+    let progress = StageProgress::start("cross field (Eq. 5, greedy mixed-integer)");
+    let field = cross_field::cross_field(
+        &mut graph,
+        &constraints,
+        &params.cross_field.settings,
+        &params.cross_field.model,
+    )?;
     progress.done(&format!(
-        "harmonic: {} singularities, {:.2} s",
+        "cross_field: {} singularities, {:.2} s",
         field.singularities.len(),
         field.report.seconds.get("total").copied().unwrap_or(0.0)
     ));
@@ -540,10 +365,17 @@ fn run_layer(
     );
     record.singularities = field.singularities.clone();
     let (mut u, mut v) = (field.u, field.v);
-    if params.stop_after != Stage::Harmonic {
+    if let Some(stage) = &params.bend2d {
         // (2ii) 2D BendField.
         let progress = StageProgress::start("2D BendField (Eq. 6)");
-        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &params.bend2d)?;
+        let refined = bend2d::bend2d(
+            &graph,
+            &constraints,
+            &u,
+            &v,
+            &stage.settings,
+            &stage.model,
+        )?;
         progress.done(&format!(
             "bend2d: {} iterations, {:.2} s",
             refined.record.iterations, refined.record.seconds["total"]
@@ -552,7 +384,7 @@ fn run_layer(
         record.convergence.insert("bend2d".into(), refined.history);
         (u, v) = (refined.u, refined.v);
     }
-    let lifted = if params.stop_after == Stage::Harmonic {
+    let lifted = if params.bend2d.is_none() {
         None
     } else {
         // (3i) Local 3D estimate with the labeling of the Appendix.
@@ -567,7 +399,7 @@ fn run_layer(
             node_hints.push(crate::lift::NodeHint { node, lean: h.lean });
         }
         let t = std::time::Instant::now();
-        if params.bend3d.unit_2d {
+        if params.bend3d.as_ref().is_some_and(|b| b.settings.unit_2d) {
             u = bend3d::unit_directions(&u);
             v = bend3d::unit_directions(&v);
         }
@@ -587,10 +419,10 @@ fn run_layer(
             .seconds
             .insert("total".into(), t.elapsed().as_secs_f64());
         record.stages.push(stage);
-        if params.stop_after == Stage::Bend3d {
+        if let Some(stage) = &params.bend3d {
             // (3ii) 3D BendField.
             let progress = StageProgress::start("3D BendField (Eq. 4, augmented Lagrangian)");
-            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &params.bend3d)?;
+            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &stage.settings, &stage.model)?;
             progress.done(&format!(
                 "bend3d: {} outer iterations, max |U.V| = {:.1e}, {:.2} s",
                 refined.record.iterations,
@@ -616,7 +448,7 @@ fn run_layer(
     )?;
     if let Some((uu, vv)) = lifted {
         let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
-        if params.stop_after == Stage::Bend3d {
+        if params.bend3d.is_some() {
             write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)?;
         }
         images.normals = Some(n);

@@ -1,5 +1,6 @@
 //! Pictures of fields for people: glyphs over the sketch.
 
+#[cfg(feature = "cli")]
 pub mod convergence;
 pub mod glyphs;
 pub mod hatching;

@@ -135,8 +135,10 @@ pub enum SketchKind {
     Gray,
 }
 
-/// Parameters of the stroke analysis.
+/// Parameters of the stroke analysis: the spec's `[strokes]` table, on top of the
+/// preset's (which sets `sigma_s`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct StrokeParams {
     /// Spatial sigma of the bilateral filter, px (presets 3 / 13 / 23).
     pub sigma_s: f64,
@@ -145,6 +147,7 @@ pub struct StrokeParams {
     /// Pre-processing blur of the curvature intensity, px.
     pub sigma_blur: f64,
     /// Blurred intensity below which a pixel is a curvature-stroke pixel, in (0, 1].
+    #[serde(rename = "threshold")]
     pub darkness_threshold: f64,
     pub sketch_kind: SketchKind,
 }
@@ -162,6 +165,21 @@ impl Default for StrokeParams {
 }
 
 impl StrokeParams {
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[
+        (
+            "sigma_s",
+            "spatial sigma of the bilateral tensor filter, px (the preset's unless given: clean 3, default 13, sketchy 23)",
+        ),
+        ("sigma_r", "range sigma of the bilateral tensor filter"),
+        ("sigma_blur", "pre-blur of the sketch, px (Sec. 8)"),
+        ("threshold", "darkness threshold of stroke pixels, (0, 1]"),
+        (
+            "sketch_kind",
+            "how colors are read: auto, colored (red = curvature, other dark = discontinuity) or gray (every stroke a curvature line)",
+        ),
+    ];
+
     /// The default parameters with another spatial sigma (e.g. [`SIGMA_S_CLEAN`]).
     pub fn with_sigma_s(sigma_s: f64) -> Self {
         StrokeParams {

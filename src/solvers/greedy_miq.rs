@@ -35,10 +35,14 @@ pub const W_STROKES_ANGLE: f64 = 1.0;
 /// w_beta of Eq. 5: just enough to regularize underdetermined non-orthogonality.
 pub const W_BETA: f64 = 1e-6;
 
-/// Settings of the greedy solver.
-#[derive(Debug, Clone, Copy, Serialize)]
+/// Settings of the greedy solver: the spec's `solver` table of the cross_field stage. The
+/// `Default` impl is the only place their defaults are written.
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct GreedyParams {
+    #[serde(skip)]
     pub w_strokes: f64,
+    #[serde(skip)]
     pub w_beta: f64,
     /// Node updates allowed in the local Gauss-Seidel after one activation.
     pub local_max_updates: usize,
@@ -57,14 +61,64 @@ pub struct GreedyParams {
     /// Edges activated per greedy round before the local update (the paper: 1).
     pub batch: usize,
     /// Solver of the intermediate global solves.
+    #[serde(skip, default = "intermediate_solve")]
     pub intermediate: LinearMethod,
     /// Solver of the final solve(s) with all transitions fixed.
+    #[serde(rename = "linear", with = "crate::solvers::linear::as_word")]
     pub final_solve: LinearMethod,
     /// Maximum polishing rounds after the final solve.
     pub polish_rounds: usize,
     /// Pairs of opposite singularities closer than this (in cells) are tried for
     /// cancellation; 0 disables it.
     pub dipole_radius: usize,
+}
+
+/// The intermediate global solves: Jacobi-PCG to 1e-3, as the released code does.
+fn intermediate_solve() -> LinearMethod {
+    LinearMethod::Pcg {
+        tol: 1e-3,
+        max_iters: 2000,
+    }
+}
+
+impl GreedyParams {
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[
+        (
+            "local_max_updates",
+            "node updates of the local Gauss-Seidel per activation",
+        ),
+        ("local_tol", "local Gauss-Seidel propagation tolerance, rad"),
+        (
+            "coarse_local_tol",
+            "the tolerance after activations cheaper than fine_update_cost",
+        ),
+        (
+            "fine_update_cost",
+            "activation cost from which local_tol applies",
+        ),
+        (
+            "global_cost_budget",
+            "activation costs summed since the last global solve that trigger the next one",
+        ),
+        (
+            "global_solve_fraction",
+            "fraction of the undetermined edges activated before an intermediate global solve may run (1: none)",
+        ),
+        ("batch", "edges activated per greedy round (the paper: 1)"),
+        (
+            "linear",
+            "final linear solve of Eq. 5 with every transition fixed: cholesky, pcg or amg",
+        ),
+        (
+            "polish_rounds",
+            "rounds of switching every p_ij to its best value and re-solving",
+        ),
+        (
+            "dipole_radius",
+            "singularity pairs closer than this (cells) are tried for cancellation; 0: never",
+        ),
+    ];
 }
 
 impl Default for GreedyParams {
@@ -79,10 +133,7 @@ impl Default for GreedyParams {
             global_cost_budget: 1.0,
             global_solve_fraction: 1.0,
             batch: 1,
-            intermediate: LinearMethod::Pcg {
-                tol: 1e-3,
-                max_iters: 2000,
-            },
+            intermediate: intermediate_solve(),
             final_solve: LinearMethod::Cholesky,
             polish_rounds: 8,
             dipole_radius: 24,

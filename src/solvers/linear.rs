@@ -23,6 +23,40 @@ pub enum LinearMethod {
     AmgPcg { tol: f64, max_iters: usize },
 }
 
+/// The linear solver a spec names (`linear = "cholesky" | "pcg" | "amg"`); the stage gives
+/// the tolerance of the iterative ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearChoice {
+    #[default]
+    Cholesky,
+    Pcg,
+    Amg,
+}
+
+impl LinearChoice {
+    /// The words a spec may use.
+    pub const WORDS: &'static [&'static str] = &["cholesky", "pcg", "amg"];
+    /// Iterations allowed to Jacobi-PCG (weakly preconditioned) and to AMG-PCG.
+    pub const PCG_MAX_ITERS: usize = 2000;
+    pub const AMG_MAX_ITERS: usize = 500;
+
+    /// The method with relative residual tolerance `tol` for the iterative solvers.
+    pub fn method(self, tol: f64) -> LinearMethod {
+        match self {
+            LinearChoice::Cholesky => LinearMethod::Cholesky,
+            LinearChoice::Pcg => LinearMethod::Pcg {
+                tol,
+                max_iters: Self::PCG_MAX_ITERS,
+            },
+            LinearChoice::Amg => LinearMethod::AmgPcg {
+                tol,
+                max_iters: Self::AMG_MAX_ITERS,
+            },
+        }
+    }
+}
+
 impl LinearMethod {
     /// Short name for reports: "cholesky", "pcg" or "amg_pcg".
     pub fn name(&self) -> &'static str {
@@ -170,5 +204,28 @@ impl LinearSolver {
         let (dx, report) = self.solve(assembler.pattern(), assembler.matrix(), &rhs)?;
         assembler.add_step(&mut model.vars.values, &dx);
         Ok(report)
+    }
+}
+
+/// Serde of a [`LinearMethod`] as its spec word ([`LinearChoice`]), for settings whose
+/// iterative tolerance is fixed by their stage: relative residual 1e-8 (a final solve).
+pub mod as_word {
+    use super::{LinearChoice, LinearMethod};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    /// Tolerance of the iterative solvers chosen this way.
+    pub const TOL: f64 = 1e-8;
+
+    pub fn serialize<S: Serializer>(m: &LinearMethod, s: S) -> Result<S::Ok, S::Error> {
+        match m {
+            LinearMethod::Cholesky => LinearChoice::Cholesky,
+            LinearMethod::Pcg { .. } => LinearChoice::Pcg,
+            LinearMethod::AmgPcg { .. } => LinearChoice::Amg,
+        }
+        .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<LinearMethod, D::Error> {
+        Ok(LinearChoice::deserialize(d)?.method(TOL))
     }
 }

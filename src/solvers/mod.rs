@@ -11,7 +11,7 @@ pub mod pcg;
 pub use amg::{Amg, AmgHints, AmgParams, AmgStats};
 pub use cholesky::SparseCholesky;
 pub use gauss_newton::{GaussNewton, GaussNewtonReport, ModelProblem};
-pub use linear::{LinearMethod, LinearSolveReport, LinearSolver};
+pub use linear::{LinearChoice, LinearMethod, LinearSolveReport, LinearSolver};
 pub use observer::{EnergyLog, IterationRecord};
 pub use pcg::{Jacobi, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 pub mod alternating;

@@ -2,7 +2,7 @@
 //! (file, line and column, or the `--set` override that wrote it), so every later check
 //! can say where the problem is.
 
-use super::registry::{format_number, Value};
+use crate::term_kind::{format_number, Value};
 use crate::error::{Error, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -50,10 +50,19 @@ impl Weight {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TermSpec {
+    /// Its name in energy reports and `--set` keys; its kind unless given.
+    pub name: Option<Located<String>>,
     pub kind: Located<String>,
     pub weight: Located<Weight>,
     pub params: Vec<(Located<String>, Located<Value>)>,
     pub at: At,
+}
+
+impl TermSpec {
+    /// The term's name: the one given, or its kind.
+    pub fn name(&self) -> &str {
+        self.name.as_ref().map_or(&self.kind.value, |n| &n.value)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -112,6 +121,7 @@ struct RawStage {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawTerm {
+    name: Option<Spanned<String>>,
     kind: Spanned<String>,
     weight: Spanned<toml::Value>,
     params: Option<RawTable>,
@@ -214,6 +224,7 @@ impl SpecDoc {
                 let w = loc.value(t.weight)?;
                 let weight = weight_of(&w.value).map_err(|m| w.at.error(m))?;
                 terms.push(TermSpec {
+                    name: t.name.map(|n| loc.located(n)),
                     kind: loc.located(t.kind),
                     weight: Located::new(weight, w.at),
                     params: loc.table(t.params.unwrap_or_default())?,
@@ -275,8 +286,12 @@ impl SpecDoc {
             }
             s.push_str(&format!("solver = {{ {} }}\n", solver.join(", ")));
             for t in &st.terms {
+                s.push_str("\n[[stage.term]]\n");
+                if let Some(n) = &t.name {
+                    s.push_str(&format!("name = {:?}\n", n.value));
+                }
                 s.push_str(&format!(
-                    "\n[[stage.term]]\nkind = {:?}\nweight = {}\n",
+                    "kind = {:?}\nweight = {}\n",
                     t.kind.value,
                     t.weight.value.to_toml()
                 ));

@@ -1,13 +1,23 @@
-//! The stages a spec may list, in pipeline order, with their variables and solvers
-//! (the Algorithm of Sec. 5.4).
+//! The stages a spec may list, in pipeline order, with their variables, solvers and the
+//! parameter structs their settings deserialize into (the Algorithm of Sec. 5.4).
 
-use super::registry::{ParamInfo, ParamType};
+use super::settings::table_of;
+use crate::pipeline::bend2d::{Bend2dParams, Bend2dSolver};
+use crate::pipeline::bend3d::Bend3dParams;
+use crate::sketch::StrokeParams;
+use crate::solvers::greedy_miq::GreedyParams;
 
-/// One solver a stage may use, with its settings.
+/// One solver a stage may use.
 pub struct SolverInfo {
     pub kind: &'static str,
     pub doc: &'static str,
-    pub settings: &'static [ParamInfo],
+}
+
+/// The settings of a table: one line of doc per key, and the defaults (from the parameter
+/// struct's `Default` impl: the only place a default is written).
+pub struct SettingsInfo {
+    pub docs: &'static [(&'static str, &'static str)],
+    pub defaults: fn() -> toml::Table,
 }
 
 /// One stage of the pipeline.
@@ -17,137 +27,50 @@ pub struct StageInfo {
     /// Its unknowns.
     pub variables: &'static [&'static str],
     pub solvers: &'static [SolverInfo],
-    /// Equality constraints it enforces (always).
-    pub constraints: &'static [&'static str],
+    pub settings: SettingsInfo,
 }
-
-const GREEDY: &[ParamInfo] = &[
-    ParamInfo {
-        name: "linear",
-        kind: ParamType::Choice(&["cholesky", "amg"]),
-        default: "\"cholesky\"",
-        doc: "final linear solve of Eq. 5",
-    },
-    ParamInfo {
-        name: "local_max_updates",
-        kind: ParamType::Count,
-        default: "1024",
-        doc: "node updates of the local Gauss-Seidel per activation",
-    },
-    ParamInfo {
-        name: "local_tol",
-        kind: ParamType::Number,
-        default: "1e-4",
-        doc: "local Gauss-Seidel propagation tolerance, rad",
-    },
-    ParamInfo {
-        name: "coarse_local_tol",
-        kind: ParamType::Number,
-        default: "1e-3",
-        doc: "the tolerance after activations cheaper than fine_update_cost",
-    },
-    ParamInfo {
-        name: "fine_update_cost",
-        kind: ParamType::Number,
-        default: "1e-3",
-        doc: "activation cost from which local_tol applies",
-    },
-    ParamInfo {
-        name: "dipole_radius",
-        kind: ParamType::Count,
-        default: "24",
-        doc: "singularity pairs closer than this (cells) are tried for cancellation",
-    },
-];
-
-const BEND2D: &[ParamInfo] = &[
-    ParamInfo {
-        name: "iterations",
-        kind: ParamType::Count,
-        default: "10",
-        doc: "iterations of the Eq. 6 solver (Table I)",
-    },
-    ParamInfo {
-        name: "plateau",
-        kind: ParamType::Number,
-        default: "1e-4",
-        doc: "stop once an iteration lowers E_vector by less than this fraction",
-    },
-    ParamInfo {
-        name: "linear",
-        kind: ParamType::Choice(&["cholesky", "pcg", "amg"]),
-        default: "\"cholesky\"",
-        doc: "linear solver of each step",
-    },
-];
-
-const BEND3D: &[ParamInfo] = &[
-    ParamInfo {
-        name: "max_outer",
-        kind: ParamType::Count,
-        default: "20",
-        doc: "outer iterations of the augmented Lagrangian",
-    },
-    ParamInfo {
-        name: "linear",
-        kind: ParamType::Choice(&["cholesky", "pcg", "amg"]),
-        default: "\"cholesky\"",
-        doc: "linear solver of the inner Levenberg-Marquardt steps",
-    },
-    ParamInfo {
-        name: "unit_2d",
-        kind: ParamType::Bool,
-        default: "false",
-        doc: "lift the unit 2D directions instead of the free-length 2D BendField",
-    },
-    ParamInfo {
-        name: "branch_newton",
-        kind: ParamType::Choice(&["off", "from_lift", "after_relaxation"]),
-        default: "\"after_relaxation\"",
-        doc: "when Newton along each node's branch of U.V = 0 takes over from the augmented Lagrangian: never, from the lift, or once max |U.V| <= 0.1",
-    },
-];
 
 /// The stages in pipeline order.
 pub const STAGES: &[StageInfo] = &[
     StageInfo {
-        name: "harmonic",
-        doc: "unit-length non-orthogonal harmonic cross field, greedy mixed-integer (Eq. 5, Sec. 6)",
+        name: "cross_field",
+        doc: "unit-length non-orthogonal harmonic cross field with its transitions p_ij, greedy mixed-integer (Eq. 5, Sec. 6)",
         variables: &["alpha", "beta"],
         solvers: &[SolverInfo {
             kind: "greedy_miq",
             doc: "greedy activation of the transitions p_ij with a local Gauss-Seidel / global solve hierarchy (Sec. 6)",
-            settings: GREEDY,
         }],
-        constraints: &[],
+        settings: SettingsInfo {
+            docs: GreedyParams::DOCS,
+            defaults: || table_of(&GreedyParams::default()),
+        },
     },
     StageInfo {
         name: "bend2d",
-        doc: "free-length 2D BendField from the harmonic field, transitions fixed (Eq. 6)",
+        doc: "free-length 2D BendField from the cross field, transitions fixed (Eq. 6)",
         variables: &["u", "v"],
         solvers: &[
             SolverInfo {
                 kind: "gauss_newton",
                 doc: "Levenberg-Marquardt on the bilinear residuals (default)",
-                settings: BEND2D,
             },
             SolverInfo {
                 kind: "frozen_directions",
                 doc: "iterated quadratic approximation, direction fields frozen (Sec. 6)",
-                settings: BEND2D,
             },
             SolverInfo {
                 kind: "frozen_derivatives",
                 doc: "iterated quadratic approximation, differentiated fields frozen",
-                settings: BEND2D,
             },
             SolverInfo {
                 kind: "alternating",
                 doc: "exact minimization over u then v (quadratic in each)",
-                settings: BEND2D,
             },
         ],
-        constraints: &[],
+        settings: SettingsInfo {
+            docs: Bend2dParams::DOCS,
+            defaults: || table_of(&Bend2dParams::default()),
+        },
     },
     StageInfo {
         name: "bend3d",
@@ -155,12 +78,20 @@ pub const STAGES: &[StageInfo] = &[
         variables: &["z"],
         solvers: &[SolverInfo {
             kind: "augmented_lagrangian",
-            doc: "augmented Lagrangian on U . V = 0 with inner Levenberg-Marquardt (Sec. 8)",
-            settings: BEND3D,
+            doc: "augmented Lagrangian on the stage's constraints with inner Levenberg-Marquardt, then Newton on the branches of U.V = 0 (Sec. 8)",
         }],
-        constraints: &["orthogonality"],
+        settings: SettingsInfo {
+            docs: Bend3dParams::DOCS,
+            defaults: || table_of(&Bend3dParams::default()),
+        },
     },
 ];
+
+/// The `[strokes]` table (Sec. 4): [`StrokeParams`] on top of the preset's.
+pub const STROKES: SettingsInfo = SettingsInfo {
+    docs: StrokeParams::DOCS,
+    defaults: || table_of(&StrokeParams::default()),
+};
 
 pub fn stage(name: &str) -> Option<(usize, &'static StageInfo)> {
     STAGES.iter().enumerate().find(|(_, s)| s.name == name)
@@ -170,30 +101,17 @@ pub fn stage_names() -> Vec<&'static str> {
     STAGES.iter().map(|s| s.name).collect()
 }
 
-/// Settings of the stroke analysis (Sec. 4), the `[strokes]` table.
-pub const STROKES: &[ParamInfo] = &[
-    ParamInfo {
-        name: "sigma_s",
-        kind: ParamType::Number,
-        default: "(preset)",
-        doc: "spatial sigma of the bilateral tensor filter, px",
-    },
-    ParamInfo {
-        name: "sigma_r",
-        kind: ParamType::Number,
-        default: "(StrokeParams)",
-        doc: "range sigma of the bilateral tensor filter",
-    },
-    ParamInfo {
-        name: "sigma_blur",
-        kind: ParamType::Number,
-        default: "(StrokeParams)",
-        doc: "pre-blur of the sketch, px (Sec. 8)",
-    },
-    ParamInfo {
-        name: "threshold",
-        kind: ParamType::Number,
-        default: "(StrokeParams)",
-        doc: "darkness threshold of stroke pixels, (0, 1]",
-    },
-];
+/// The bend2d solver of a spec's solver kind (checked by the validation).
+pub fn bend2d_solver(kind: &str) -> Option<Bend2dSolver> {
+    Bend2dSolver::WORDS
+        .iter()
+        .position(|w| *w == kind)
+        .map(|k| {
+            [
+                Bend2dSolver::FrozenDirections,
+                Bend2dSolver::FrozenDerivatives,
+                Bend2dSolver::GaussNewton,
+                Bend2dSolver::Alternating,
+            ][k]
+        })
+}

@@ -1,29 +1,28 @@
-//! Checks a spec before any computation: stage names and order, variables, solvers and
-//! their settings, term kinds, weights (finite, >= 0), parameters, and that every term
-//! reads only variables its stage declares. Every message starts with the place
-//! (file, line, column) of the value at fault.
+//! Checks a spec before any computation: stage names and order, variables, solvers,
+//! term and constraint kinds, term names, weights (finite, >= 0), term parameters
+//! (types, then each kind's own check, e.g. an expression's syntax), that every term
+//! reads only variables its stage declares, and every setting by deserializing it into
+//! its stage's parameter struct. Every message starts with the place (file, line,
+//! column, or the `--set` that wrote the value) of the value at fault.
 
 use super::document::{Located, SpecDoc, Weight};
 use super::registry::{quoted, ParamInfo, Registry, Value};
-use super::stages::{self, STROKES};
+use super::settings::known_list;
+use super::stages;
 use crate::error::Result;
 
-fn check_settings(
+fn check_params(
     what: &str,
     given: &[(Located<String>, Located<Value>)],
     known: &[ParamInfo],
 ) -> Result<()> {
     for (i, (k, v)) in given.iter().enumerate() {
         let Some(info) = known.iter().find(|p| p.name == k.value) else {
-            let names: Vec<&str> = known.iter().map(|p| p.name).collect();
+            let names: Vec<String> = known.iter().map(|p| p.name.to_string()).collect();
             return Err(k.at.error(format!(
-                "{what}: unknown key {:?} (known: {})",
+                "{what}: unknown parameter {:?} ({})",
                 k.value,
-                if names.is_empty() {
-                    "none".to_string()
-                } else {
-                    quoted(&names)
-                }
+                known_list(&k.value, &names)
             )));
         };
         if given[..i].iter().any(|(k2, _)| k2.value == k.value) {
@@ -33,13 +32,20 @@ fn check_settings(
             .check(&v.value)
             .map_err(|m| v.at.error(format!("{what}: {}: {m}", k.value)))?;
     }
+    for p in known.iter().filter(|p| p.required) {
+        if !given.iter().any(|(k, _)| k.value == p.name) {
+            return Err(crate::error::Error::input(format!(
+                "{what}: the parameter {:?} is required ({})",
+                p.name, p.doc
+            )));
+        }
+    }
     Ok(())
 }
 
 /// Checks everything that can be checked without the inputs.
 pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
     let file = super::document::At(format!("{} line 1, column 1", spec.origin));
-    check_settings("[strokes]", &spec.strokes, STROKES)?;
     if spec.stages.is_empty() {
         return Err(file.error(format!(
             "the spec lists no [[stage]]; stages run in the order {}",
@@ -49,10 +55,11 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
     for (k, st) in spec.stages.iter().enumerate() {
         let name = &st.name;
         let Some((index, info)) = stages::stage(&name.value) else {
+            let known: Vec<String> = stages::stage_names().iter().map(|s| s.to_string()).collect();
             return Err(name.at.error(format!(
-                "unknown stage {:?} (known: {})",
+                "unknown stage {:?} ({})",
                 name.value,
-                quoted(&stages::stage_names())
+                known_list(&name.value, &known)
             )));
         };
         if index != k {
@@ -87,45 +94,72 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                     .error(format!("variable {:?} is listed twice", v.value)));
             }
         }
+        let declared: Vec<&str> = st.variables.iter().map(|v| v.value.as_str()).collect();
+        let reads = |vars: Vec<String>, what: &str, at: &super::document::At| -> Result<()> {
+            for var in vars {
+                if !declared.contains(&var.as_str()) {
+                    return Err(at.error(format!(
+                        "{what} reads variable {var:?}, which stage {} does not declare (variables = [{}])",
+                        info.name,
+                        declared.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(", ")
+                    )));
+                }
+            }
+            Ok(())
+        };
         // Constraints.
-        for c in &st.constraints {
-            if !info.constraints.contains(&c.value.as_str()) {
+        for (i, c) in st.constraints.iter().enumerate() {
+            let Some(ck) = registry.get_constraint(&c.value) else {
+                let hint = if registry.get(&c.value).is_some() {
+                    format!("{:?} is a term kind: list it as a [[stage.term]]", c.value)
+                } else {
+                    let known: Vec<String> =
+                        registry.constraint_names().iter().map(|s| s.to_string()).collect();
+                    format!("unknown constraint kind {:?} ({})", c.value, known_list(&c.value, &known))
+                };
+                return Err(c.at.error(hint));
+            };
+            if !ck.stages().contains(&info.name) {
                 return Err(c.at.error(format!(
-                    "stage {} has no constraint {:?} ({})",
-                    info.name,
+                    "constraint {:?} belongs to stage {}, not {}",
                     c.value,
-                    if info.constraints.is_empty() {
-                        "it has none".to_string()
-                    } else {
-                        format!("it always enforces {}", quoted(info.constraints))
-                    }
+                    quoted(ck.stages()),
+                    info.name
                 )));
             }
+            if st.constraints[..i].iter().any(|d| d.value == c.value) {
+                return Err(c.at.error(format!("constraint {:?} is listed twice", c.value)));
+            }
+            reads(ck.variables(), &format!("constraint {}", c.value), &c.at)?;
         }
         // Solver.
         let kind = &st.solver.kind;
-        let Some(solver) = info.solvers.iter().find(|s| s.kind == kind.value) else {
-            let names: Vec<&str> = info.solvers.iter().map(|s| s.kind).collect();
+        if !info.solvers.iter().any(|s| s.kind == kind.value) {
+            let names: Vec<String> = info.solvers.iter().map(|s| s.kind.to_string()).collect();
             return Err(kind.at.error(format!(
-                "stage {}: unknown solver {:?} (known: {})",
+                "stage {}: unknown solver {:?} ({})",
                 info.name,
                 kind.value,
-                quoted(&names)
+                known_list(&kind.value, &names)
             )));
-        };
-        check_settings(
-            &format!("stage {} solver {}", info.name, solver.kind),
-            &st.solver.settings,
-            solver.settings,
-        )?;
+        }
         // Terms.
         for (i, t) in st.terms.iter().enumerate() {
             let Some(tk) = registry.get(&t.kind.value) else {
-                return Err(t.kind.at.error(format!(
-                    "unknown term kind {:?} (known: {})",
-                    t.kind.value,
-                    quoted(&registry.names())
-                )));
+                let msg = if registry.get_constraint(&t.kind.value).is_some() {
+                    format!(
+                        "{:?} is a constraint kind, not a term: list it in the stage's constraints = [{:?}]",
+                        t.kind.value, t.kind.value
+                    )
+                } else {
+                    let known: Vec<String> = registry.names().iter().map(|s| s.to_string()).collect();
+                    format!(
+                        "unknown term kind {:?} ({})",
+                        t.kind.value,
+                        known_list(&t.kind.value, &known)
+                    )
+                };
+                return Err(t.kind.at.error(msg));
             };
             if !tk.stages().contains(&info.name) {
                 return Err(t.kind.at.error(format!(
@@ -135,10 +169,18 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                     info.name
                 )));
             }
-            if st.terms[..i].iter().any(|u| u.kind.value == t.kind.value) {
-                return Err(t.kind.at.error(format!(
-                    "stage {}: term kind {:?} is listed twice",
-                    info.name, t.kind.value
+            let at_name = t.name.as_ref().map_or(&t.kind.at, |n| &n.at);
+            if t.name().is_empty() || t.name().contains(['.', '=', ' ']) {
+                return Err(at_name.error(format!(
+                    "term name {:?}: a name is a non-empty word without dots, spaces or '='",
+                    t.name()
+                )));
+            }
+            if st.terms[..i].iter().any(|u| u.name() == t.name()) {
+                return Err(at_name.error(format!(
+                    "stage {}: two terms are named {:?}; give one of them another name = \"...\"",
+                    info.name,
+                    t.name()
                 )));
             }
             match t.weight.value {
@@ -146,73 +188,78 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                     return Err(t
                         .weight
                         .at
-                        .error(format!("term {}: weight {w} is not finite", t.kind.value)))
+                        .error(format!("term {}: weight {w} is not finite", t.name())))
                 }
                 Weight::Number(w) if w < 0.0 => {
                     return Err(t.weight.at.error(format!(
                         "term {}: weight {w} is negative (weights are >= 0)",
-                        t.kind.value
+                        t.name()
                     )))
                 }
                 Weight::Preset if !(info.name == "bend2d" && t.kind.value == "vector_strokes") => {
                     return Err(t.weight.at.error(format!(
                         "term {}: weight \"preset\" is only for bend2d's vector_strokes",
-                        t.kind.value
+                        t.name()
                     )))
                 }
                 _ => {}
             }
-            check_settings(&format!("term {}", t.kind.value), &t.params, tk.params())?;
+            check_params(&format!("term {}", t.name()), &t.params, tk.params())?;
             let params = t
                 .params
                 .iter()
                 .map(|(k, v)| (k.value.clone(), v.value.clone()))
                 .collect();
-            for var in tk.variables(&params) {
-                if !st.variables.iter().any(|v| v.value == var) {
-                    return Err(t.kind.at.error(format!(
-                        "term {} reads variable {var:?}, which stage {} does not declare (variables = [{}])",
-                        t.kind.value,
-                        info.name,
-                        st.variables
-                            .iter()
-                            .map(|v| format!("{:?}", v.value))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    )));
-                }
+            if let Err(e) = tk.check(&params, &declared) {
+                let at = e
+                    .param
+                    .as_ref()
+                    .and_then(|p| t.params.iter().find(|(k, _)| &k.value == p))
+                    .map_or(&t.kind.at, |(_, v)| &v.at);
+                let place = match e.offset {
+                    Some(o) => format!(" (at character {} of {})", o + 1, e.param.as_deref().unwrap_or("it")),
+                    None => String::new(),
+                };
+                return Err(at.error(format!("term {}{place}: {}", t.name(), e.message)));
             }
+            reads(tk.variables(&params), &format!("term {}", t.name()), &t.kind.at)?;
         }
-        if info.name == "harmonic" {
-            let smooth = st.terms.iter().find(|t| t.kind.value == "cross_smooth");
-            match smooth.map(|t| t.weight.value) {
-                Some(Weight::Number(w)) if w > 0.0 => {}
-                Some(_) => {
-                    return Err(smooth.expect("found").weight.at.error(
-                        "term cross_smooth: the harmonic stage needs a positive E_smooth weight (the greedy solver divides the others by it)",
-                    ))
-                }
-                None => {
-                    return Err(st.at.error(
-                        "stage harmonic: a term of kind \"cross_smooth\" (E_smooth, Eq. 5) is required",
-                    ))
-                }
-            }
-            let strokes = st.terms.iter().find(|t| t.kind.value == "angle_strokes");
-            match strokes.map(|t| t.weight.value) {
-                Some(Weight::Number(w)) if w > 0.0 => {}
-                Some(_) => {
-                    return Err(strokes.expect("found").weight.at.error(
-                        "term angle_strokes: the harmonic stage needs a positive E_strokes weight",
-                    ))
-                }
-                None => {
-                    return Err(st.at.error(
-                        "stage harmonic: a term of kind \"angle_strokes\" (E_strokes, Eq. 5) is required",
-                    ))
-                }
-            }
+        if info.name == "cross_field" {
+            check_cross_field(st)?;
         }
     }
-    Ok(())
+    if spec.stages[0].name.value != "cross_field" {
+        return Err(file.error("the first stage must be cross_field"));
+    }
+    // Settings: deserialized into the stages' parameter structs, as the run will.
+    super::resolve::run_params(spec, crate::pipeline::run::Preset::Default, registry).map(|_| ())
+}
+
+/// The greedy solver of Eq. 5 needs the smoothness term that carries the transitions and
+/// a stroke term to anchor the field.
+fn check_cross_field(st: &super::document::StageSpec) -> Result<()> {
+    let smooth = st.terms.iter().find(|t| t.kind.value == "cross_smooth");
+    match smooth.map(|t| t.weight.value) {
+        Some(Weight::Number(w)) if w > 0.0 => {}
+        Some(_) => {
+            return Err(smooth.expect("found").weight.at.error(
+                "term cross_smooth: the cross_field stage needs a positive E_smooth weight",
+            ))
+        }
+        None => {
+            return Err(st.at.error(
+                "stage cross_field: a term of kind \"cross_smooth\" (E_smooth, Eq. 5) is required: it carries the transitions p_ij the greedy solver chooses",
+            ))
+        }
+    }
+    let strokes = st.terms.iter().find(|t| t.kind.value == "angle_strokes");
+    match strokes.map(|t| t.weight.value) {
+        Some(Weight::Number(w)) if w > 0.0 => Ok(()),
+        Some(_) => Err(strokes.expect("found").weight.at.error(
+            "term angle_strokes: the cross_field stage needs a positive E_strokes weight",
+        )),
+        None => Err(st.at.error(
+            "stage cross_field: a term of kind \"angle_strokes\" (E_strokes, Eq. 5) is required",
+        )),
+    }
 }

@@ -1,6 +1,7 @@
 //! E_strokes of Eq. 5 in angle form: sum_{i in S_c} w_i ((alpha_i + beta_i) - theta_i)^2.
 //! Thanks to the transition functions the constraint always acts on phi_0 = alpha + beta.
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::term::{HandJacobian, Residual, Scalar};
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::variables::Block;
@@ -62,3 +63,20 @@ impl HandJacobian for AngleStrokes {
         jac[1] = self.sqrt_w[e];
     }
 }
+
+/// The spec's `angle_strokes`: E_strokes of Eq. 5.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "angle_strokes",
+    equation: "Eq. 5 (E_strokes)",
+    doc: "w_i ((alpha_i + beta_i) - theta_i)^2 at stroke pixels (the weight is w_strokes)",
+    stages: &["cross_field"],
+    variables: &["alpha", "beta"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        Ok(Box::new(AngleStrokes::new(
+            ctx.block("alpha")?,
+            ctx.block("beta")?,
+            ctx.constraints,
+        )))
+    },
+};

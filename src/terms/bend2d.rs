@@ -15,6 +15,7 @@
 //! iterated quadratic approximation, where either the direction fields (u in grad_u v and
 //! v in grad_v u) or the differentiated fields are frozen at the previous iterate.
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::transition::{into_chart_of, permute};
 use crate::domain::{PixelGraph, NONE};
 use crate::term::{HandJacobian, Residual, Scalar};
@@ -321,3 +322,22 @@ impl HandJacobian for Bend2d {
         }
     }
 }
+
+/// The spec's `bend2d`: E_bend2D of Eq. 3 / Eq. 6 with its true bilinear residuals (the
+/// frozen solvers of the bend2d stage replace it by its quadratic approximations).
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "bend2d",
+    equation: "Eq. 3 / Eq. 6 (E_bend2D)",
+    doc: "|grad_u v|^2 + |grad_v u|^2: u smooth along the streamlines of v and vice versa",
+    stages: &["bend2d"],
+    variables: &["u", "v"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        Ok(Box::new(Bend2d::new(
+            ctx.graph,
+            ctx.block("u")?,
+            ctx.block("v")?,
+            Bend2dMode::Bilinear,
+        )))
+    },
+};

@@ -13,6 +13,8 @@
 //! transition function. The 3D cross transforms like the 2D one: a quarter turn maps
 //! (U, V) to (V, -U).
 
+use crate::term_kind::{SimpleKind, WeightScale};
+use crate::term::AutoDiff;
 use super::bend2d::{quadrants, Quadrant};
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
@@ -126,3 +128,22 @@ impl Residual for Bend3d {
         true
     }
 }
+
+/// The spec's `bend3d`: E_bend3D of Eq. 4 over (u_z, v_z), the image-plane parts fixed;
+/// Jacobian by autodiff (the residuals are affine, so it is assembled once).
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "bend3d",
+    equation: "Eq. 4 (E_bend3D)",
+    doc: "(N . grad_u V)^2 + (N . grad_v U)^2 over (u_z, v_z), image-plane parts fixed",
+    stages: &["bend3d"],
+    variables: &["z"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        Ok(Box::new(AutoDiff(Bend3d::new(
+            ctx.graph,
+            ctx.block("z")?,
+            ctx.u,
+            ctx.v,
+        ))))
+    },
+};

@@ -2,6 +2,7 @@
 //! |T_{p_ij}(u_i, v_i) - (u_j, v_j)|^2, the Frobenius smoothness of Sec. 6 with the
 //! transition functions held fixed. One element per (edge, component) of the 2x2 pair.
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
 use crate::term::{HandJacobian, Residual, Scalar};
@@ -80,3 +81,20 @@ impl HandJacobian for CrossHarmonic {
         jac[1] = -1.0;
     }
 }
+
+/// The spec's `cross_harmonic`: eps_h E_h of Eq. 6.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "cross_harmonic",
+    equation: "Eq. 6 (eps_h E_h)",
+    doc: "weak harmonic regularization |T_p(u_i, v_i) - (u_j, v_j)|^2 across the transitions (the weight is eps_h)",
+    stages: &["bend2d"],
+    variables: &["u", "v"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        Ok(Box::new(CrossHarmonic::new(
+            ctx.graph,
+            ctx.block("u")?,
+            ctx.block("v")?,
+        )))
+    },
+};

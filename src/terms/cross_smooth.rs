@@ -4,6 +4,7 @@
 //! (Sec. 6), with p_ij read from the pixel graph's edges. One element per (edge, part):
 //! part 0 is the alpha residual, part 1 the beta residual, so the two decouple.
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::domain::PixelGraph;
 use crate::term::{HandJacobian, Residual, Scalar};
 use crate::variables::Block;
@@ -136,3 +137,24 @@ impl HandJacobian for CrossSmooth {
         jac[1] = -scale;
     }
 }
+
+/// The spec's `cross_smooth`: E_smooth of Eq. 5 over the cross field stage's (alpha, beta),
+/// the transitions p_ij read from the graph (the greedy solver sets them).
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "cross_smooth",
+    equation: "Eq. 5 (E_smooth)",
+    doc: "harmonic smoothness of the unit cross [alpha, beta] across the transitions p_ij, which the greedy mixed-integer solver chooses",
+    stages: &["cross_field"],
+    variables: &["alpha", "beta"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        let active = vec![true; ctx.graph.n_edges()];
+        Ok(Box::new(CrossSmooth::with_activation(
+            ctx.graph,
+            ctx.block("alpha")?,
+            ctx.block("beta")?,
+            &ctx.graph.transitions(),
+            &active,
+        )))
+    },
+};

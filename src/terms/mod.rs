@@ -27,3 +27,27 @@ pub use param::ParamGradient;
 pub use squared_norm::SquaredNorm;
 pub use vector_strokes::VectorStrokes;
 pub use z_harmonic::ZHarmonic;
+
+use crate::term_kind::{ConstraintKind, TermKind};
+use std::sync::Arc;
+
+/// Every term kind of the crate, in the order `bendfield energies` lists them. A new term
+/// kind of the crate is its file in this folder plus one line here.
+pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
+    vec![
+        Arc::new(cross_smooth::KIND),
+        Arc::new(angle_strokes::KIND),
+        Arc::new(squared_norm::BETA_KIND),
+        Arc::new(bend2d::KIND),
+        Arc::new(vector_strokes::KIND),
+        Arc::new(cross_harmonic::KIND),
+        Arc::new(bend3d::KIND),
+        Arc::new(squared_norm::FORESHORTENING_KIND),
+        Arc::new(z_harmonic::KIND),
+    ]
+}
+
+/// Every constraint kind of the crate.
+pub fn builtin_constraints() -> Vec<Arc<dyn ConstraintKind>> {
+    vec![Arc::new(orthogonality::CONSTRAINT)]
+}

@@ -2,6 +2,7 @@
 //! the image-plane parts (u, v) fixed. Used as an equality constraint of a model (see
 //! [`crate::solvers::augmented_lagrangian`]), one residual per node.
 
+use crate::term_kind::{SimpleConstraint};
 use crate::term::{HandJacobian, Residual, Scalar};
 use crate::variables::Block;
 
@@ -53,3 +54,13 @@ impl HandJacobian for Orthogonality {
         jac[1] = x[0];
     }
 }
+
+/// The spec's constraint `orthogonality`: U . V = 0 at every node (Eq. 4).
+pub const CONSTRAINT: SimpleConstraint = SimpleConstraint {
+    kind: "orthogonality",
+    equation: "Eq. 4 (U . V = 0)",
+    doc: "u . v + u_z v_z = 0 per node: the lifted directions are orthogonal in 3D",
+    stages: &["bend3d"],
+    variables: &["z"],
+    build: |ctx| Ok(Box::new(Orthogonality::new(ctx.block("z")?, ctx.u, ctx.v))),
+};

@@ -1,6 +1,7 @@
 //! Squared norm of a block, sum_i |x_i|^2: the paper's E_beta (Eq. 5, on the beta block)
 //! and the foreshortening regularizer eps_f (u_z^2 + v_z^2) of Eq. 4.
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
@@ -51,3 +52,26 @@ impl HandJacobian for SquaredNorm {
         jac[0] = 1.0;
     }
 }
+
+/// The spec's `beta`: E_beta of Eq. 5.
+pub const BETA_KIND: SimpleKind = SimpleKind {
+    kind: "beta",
+    equation: "Eq. 5 (E_beta)",
+    doc: "sum_i beta_i^2: favours orthogonal crosses (the weight is w_beta; larger for quad meshing, Sec. 6)",
+    stages: &["cross_field"],
+    variables: &["beta"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| Ok(Box::new(SquaredNorm::new("beta", ctx.block("beta")?))),
+};
+
+/// The spec's `foreshortening`: the minimal-foreshortening regularizer of Eq. 4, its weight
+/// eps_f on the domain scaled to unit area (eps_f / A per pixel, docs/bend3d.md).
+pub const FORESHORTENING_KIND: SimpleKind = SimpleKind {
+    kind: "foreshortening",
+    equation: "Eq. 4 (eps_f (u_z^2 + v_z^2))",
+    doc: "minimal foreshortening; the weight is eps_f on the domain scaled to unit area (eps_f / A per pixel, docs/bend3d.md)",
+    stages: &["bend3d"],
+    variables: &["z"],
+    weight: WeightScale::UnitArea,
+    build: |ctx| Ok(Box::new(SquaredNorm::new("foreshortening", ctx.block("z")?))),
+};

@@ -1,16 +1,11 @@
 //! Stroke constraints in vector form (Eq. 6): E_strokes = sum_{i in S_c} w_i |u_i - (cos theta_i, sin theta_i)|^2.
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
 
-/// One constrained pixel: its node, stroke angle theta (rad, x right, y up) and weight w_i.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StrokeConstraint {
-    pub node: u32,
-    pub theta: f64,
-    pub weight: f64,
-}
+pub use crate::domain::StrokeConstraint;
 
 /// Pulls a 2-vector block toward the stroke directions; one element per (constraint,
 /// component), residual sqrt(w_i) (u_i[c] - d_i[c]).
@@ -73,3 +68,14 @@ impl HandJacobian for VectorStrokes {
         jac[0] = self.sqrt_w[e / 2];
     }
 }
+
+/// The spec's `vector_strokes`: E_strokes of Eq. 6 on u.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "vector_strokes",
+    equation: "Eq. 6 (E_strokes)",
+    doc: "w_i |u_i - (cos theta_i, sin theta_i)|^2 at stroke pixels (the weight is w_strokes; weight = \"preset\" takes the --preset value)",
+    stages: &["bend2d"],
+    variables: &["u"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| Ok(Box::new(VectorStrokes::new(ctx.block("u")?, ctx.constraints))),
+};

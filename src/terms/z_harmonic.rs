@@ -5,6 +5,7 @@
 //! like the 2D one (a quarter turn maps (U, V) to (V, -U)), so the transition acts on
 //! (u_z, v_z) as it acts on (u, v).
 
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
 use crate::term::{HandJacobian, Residual, Scalar};
@@ -74,3 +75,15 @@ impl HandJacobian for ZHarmonic {
         jac[1] = -1.0;
     }
 }
+
+/// The spec's `z_harmonic`: E_h on (u_z, v_z), the bend3d stage of the harmonic-only
+/// comparison of Fig. 14.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "z_harmonic",
+    equation: "Eq. 6 (E_h) on the unknowns of Eq. 4",
+    doc: "harmonic smoothness of (u_z, v_z) across transitions; replaces E_bend3D in the harmonic-only comparison of Fig. 14",
+    stages: &["bend3d"],
+    variables: &["z"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| Ok(Box::new(ZHarmonic::new(ctx.graph, ctx.block("z")?))),
+};
