@@ -6,6 +6,7 @@
 //! [`Residual`]) or are written by hand in [`Term::jacobian`]; [`check_jacobian`] compares
 //! a hand version against autodiff, as the tests of every built-in term do.
 
+use crate::cross::energy::CrossFieldTerm;
 use num_dual::{Dual64, DualNum};
 
 /// The number type a [`Residual`] is written for: `f64` for values, a dual number for
@@ -39,6 +40,11 @@ pub trait Term: Send + Sync {
     fn is_linear(&self) -> bool {
         false
     }
+    /// The structure the greedy cross-field solver of Eq. 5 needs, for terms of an energy
+    /// over crosses [alpha, beta] that provide it (opt-in: `None` by default).
+    fn cross_field(&self) -> Option<&dyn CrossFieldTerm> {
+        None
+    }
 }
 
 /// A residual functor in the style of Ceres: written once, generic over the number type,
@@ -53,6 +59,10 @@ pub trait Residual: Send + Sync {
     fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]);
     fn is_linear(&self) -> bool {
         false
+    }
+    /// As [`Term::cross_field`]; the [`Term`] implementations forward it.
+    fn cross_field(&self) -> Option<&dyn CrossFieldTerm> {
+        None
     }
 }
 
@@ -89,6 +99,9 @@ impl<T: HandJacobian> Term for T {
     fn is_linear(&self) -> bool {
         Residual::is_linear(self)
     }
+    fn cross_field(&self) -> Option<&dyn CrossFieldTerm> {
+        Residual::cross_field(self)
+    }
 }
 
 /// Turns a [`Residual`] into a [`Term`] with Jacobians by forward-mode autodiff: one pass
@@ -120,6 +133,9 @@ impl<R: Residual> Term for AutoDiff<R> {
     }
     fn is_linear(&self) -> bool {
         self.0.is_linear()
+    }
+    fn cross_field(&self) -> Option<&dyn CrossFieldTerm> {
+        self.0.cross_field()
     }
 }
 

@@ -1,11 +1,17 @@
 //! The unit-length non-orthogonal cross field of Sec. 6: the closed form of E_smooth^ij,
-//! the two-candidate rule, the greedy mixed-integer solver and singularities.
+//! the two-candidate rule, the greedy mixed-integer solver (on any model whose terms
+//! expose their cross-field structure) and singularities.
 
 use bendfield::cross::{best_transition, singularities, smooth_energy, Cross};
 use bendfield::domain::{Mask, PixelGraph, Transition};
 use bendfield::model::Model;
+use bendfield::pipeline::cross_field::{
+    self, eq5_model, CrossFieldParams, W_BETA, W_STROKES_ANGLE,
+};
+use bendfield::pipeline::unknown_pixels;
 use bendfield::solvers::greedy_miq::{self, GreedyParams};
 use bendfield::synth::{generate, SceneKind, SceneParams};
+use bendfield::term::{Residual, Scalar};
 use bendfield::terms::vector_strokes::StrokeConstraint;
 use bendfield::terms::{AngleStrokes, CrossSmooth, SquaredNorm};
 use bendfield::variables::Variables;
@@ -108,14 +114,22 @@ fn two_candidates_find_the_true_minimizer() {
     assert!((smooth_energy(ci, cj, 0) - smooth_energy(ci, cj, 2)).abs() < 1e-12);
 }
 
+/// The greedy solver on Eq. 5 with the default weights, as the pipeline runs it.
+fn greedy(graph: &mut PixelGraph, c: &[StrokeConstraint]) -> Vec<Cross> {
+    let model = eq5_model(graph, c, 1.0, W_STROKES_ANGLE, W_BETA);
+    let (crosses, _) = greedy_miq::solve(
+        graph,
+        model,
+        &GreedyParams::default(),
+        Some(&unknown_pixels),
+    )
+    .unwrap();
+    crosses
+}
+
 /// Total E_angle after re-solving the continuous variables with the transitions fixed.
-fn resolved_energy(graph: &PixelGraph, c: &[StrokeConstraint], params: &GreedyParams) -> f64 {
-    let mut vars = Variables::new(graph.n_nodes());
-    let (a, b) = (vars.add_block("alpha", 1), vars.add_block("beta", 1));
-    let mut m = Model::new(vars);
-    m.add_term(1.0, CrossSmooth::new(graph, a, b));
-    m.add_term(params.w_strokes, AngleStrokes::new(a, b, c));
-    m.add_term(params.w_beta, SquaredNorm::new("beta", b));
+fn resolved_energy(graph: &PixelGraph, c: &[StrokeConstraint]) -> f64 {
+    let mut m = eq5_model(graph, c, 1.0, W_STROKES_ANGLE, W_BETA);
     let mut asm = bendfield::assembler::Assembler::new(&m);
     bendfield::solvers::LinearSolver::new(bendfield::solvers::LinearMethod::Cholesky)
         .minimize_linear(&mut m, &mut asm)
@@ -142,15 +156,14 @@ fn greedy_result_is_a_local_optimum_in_every_transition() {
         if c.is_empty() {
             continue;
         }
-        let params = GreedyParams::default();
-        greedy_miq::solve(&mut g, &c, &params).unwrap();
-        let e0 = resolved_energy(&g, &c, &params);
+        greedy(&mut g, &c);
+        let e0 = resolved_energy(&g, &c);
         for e in 0..g.n_edges() as u32 {
             let p = g.transition(e).p;
             for q in [p - 2, p - 1, p + 1, p + 2] {
                 let mut h = g.clone();
                 h.set_transition(e, Transition { p: q, fixed: true });
-                let e1 = resolved_energy(&h, &c, &params);
+                let e1 = resolved_energy(&h, &c);
                 assert!(
                     e1 >= e0 - 1e-9,
                     "seed {seed} edge {e}: p {p} -> {q} lowers {e0} to {e1}"
@@ -184,8 +197,8 @@ fn rotating_every_theta_by_a_quarter_turn_rotates_the_field() {
         })
         .collect();
     let (mut g1, mut g2) = (graph.clone(), graph.clone());
-    let (x1, _) = greedy_miq::solve(&mut g1, &c, &GreedyParams::default()).unwrap();
-    let (x2, _) = greedy_miq::solve(&mut g2, &rotated, &GreedyParams::default()).unwrap();
+    let x1 = greedy(&mut g1, &c);
+    let x2 = greedy(&mut g2, &rotated);
     assert_eq!(g1.transitions(), g2.transitions());
     for (a, b) in x1.iter().zip(&x2) {
         // Lines {phi0, phi1} rotated by pi/2 as a set.
@@ -288,7 +301,7 @@ fn triangular_patch_gets_exactly_one_interior_singularity() {
     let (mask, theta) = triangle_scene(160);
     let mut g = PixelGraph::new(&mask);
     let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &theta);
-    greedy_miq::solve(&mut g, &c, &GreedyParams::default()).unwrap();
+    greedy(&mut g, &c);
     let s = singularities::find(&g);
     assert_eq!(s.len(), 1, "{s:?}");
     // Interior: far from the sides (the triangle's centroid is near (46, 41) in pixels).
@@ -312,8 +325,168 @@ fn synthetic_cylinder_and_wave_have_no_singularity() {
         );
         let mut g = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
         let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &scene.theta);
-        greedy_miq::solve(&mut g, &c, &GreedyParams::default()).unwrap();
+        greedy(&mut g, &c);
         let s = singularities::find(&g);
         assert!(s.is_empty(), "{kind}: {s:?}");
     }
+}
+
+/// The wave scene's graph (patches without strokes dropped) and its exact stroke angles.
+fn wave_graph() -> (PixelGraph, Vec<StrokeConstraint>) {
+    let scene = generate(&SceneParams::new(SceneKind::Wave, 80, 64)).unwrap();
+    let base = PixelGraph::new(&scene.mask);
+    let c = bendfield::pipeline::inputs::constraints_from_theta(&base, &scene.theta);
+    let keep = bendfield::pipeline::inputs::pixels_of_unconstrained(
+        &base,
+        &c.iter().map(|k| k.node).collect::<Vec<_>>(),
+    );
+    let graph = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
+    let c = bendfield::pipeline::inputs::constraints_from_theta(&graph, &scene.theta);
+    (graph, c)
+}
+
+/// E_smooth + E_strokes + w_beta E_beta built here from the terms, with the stroke term's
+/// weight `w_strokes` and every constraint weight multiplied by `scale_w_i`.
+fn model_from_terms(
+    graph: &PixelGraph,
+    c: &[StrokeConstraint],
+    w_strokes: f64,
+    scale_w_i: f64,
+) -> Model {
+    let mut vars = Variables::new(graph.n_nodes());
+    let (a, b) = (vars.add_block("alpha", 1), vars.add_block("beta", 1));
+    let scaled: Vec<StrokeConstraint> = c
+        .iter()
+        .map(|k| StrokeConstraint {
+            weight: k.weight * scale_w_i,
+            ..*k
+        })
+        .collect();
+    let mut m = Model::new(vars);
+    m.add_term(1.0, CrossSmooth::new(graph, a, b));
+    m.add_term(w_strokes, AngleStrokes::new(a, b, &scaled));
+    m.add_term(W_BETA, SquaredNorm::new("beta", b));
+    m
+}
+
+#[test]
+fn greedy_solver_takes_its_weights_from_the_model() {
+    let (graph, c) = wave_graph();
+    // The pipeline with w_strokes = 2 ...
+    let mut g_pipeline = graph.clone();
+    let params = CrossFieldParams {
+        w_strokes: 2.0,
+        ..Default::default()
+    };
+    let field = cross_field::harmonic_cross_field(&mut g_pipeline, &c, &params).unwrap();
+    // ... is the same field, bit for bit, as a model built here with stroke weight 2.
+    let mut g_model = graph.clone();
+    let (x_model, report) = greedy_miq::solve(
+        &mut g_model,
+        model_from_terms(&graph, &c, 2.0, 1.0),
+        &params.solver,
+        Some(&unknown_pixels),
+    )
+    .unwrap();
+    assert_eq!(g_model.transitions(), g_pipeline.transitions());
+    assert_eq!(x_model, field.crosses);
+    let strokes = report.energy.iter().find(|e| e.name == "strokes").unwrap();
+    assert_eq!(strokes.weight, 2.0);
+    // The weight moved into the w_i gives the same minimizer up to rounding (sqrt(2 w_i)
+    // enters the assembled system instead of sqrt(w_i)), also without the caller's ordering.
+    let mut g_moved = graph.clone();
+    let (x_moved, _) = greedy_miq::solve(
+        &mut g_moved,
+        model_from_terms(&graph, &c, 1.0, 2.0),
+        &params.solver,
+        None,
+    )
+    .unwrap();
+    assert_eq!(g_moved.transitions(), g_pipeline.transitions());
+    for (a, b) in x_moved.iter().zip(&field.crosses) {
+        assert!(
+            (a.alpha - b.alpha).abs() < 1e-9 && (a.beta - b.beta).abs() < 1e-9,
+            "{a:?} vs {b:?}"
+        );
+    }
+    // A different stroke weight is a different field: the weight is not ignored.
+    let default =
+        cross_field::harmonic_cross_field(&mut graph.clone(), &c, &CrossFieldParams::default())
+            .unwrap();
+    assert_ne!(default.crosses, field.crosses);
+}
+
+/// A term over alpha that does not expose the cross-field structure.
+struct AlphaPin;
+
+impl Residual for AlphaPin {
+    fn name(&self) -> &str {
+        "alpha_pin"
+    }
+    fn n_elements(&self) -> usize {
+        1
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, _e: usize, out: &mut [u32]) {
+        out[0] = 0;
+    }
+    fn eval<D: Scalar>(&self, _e: usize, x: &[D], r: &mut [D]) {
+        r[0] = x[0];
+    }
+}
+
+#[test]
+fn greedy_solver_refuses_a_model_it_cannot_work_on() {
+    let (graph, c) = wave_graph();
+    let refusal = |model: Model| {
+        let mut g = graph.clone();
+        match greedy_miq::solve(&mut g, model, &GreedyParams::default(), None) {
+            Ok(_) => panic!("accepted"),
+            Err(e) => e.to_string(),
+        }
+    };
+    // A term without the structure, named in the message.
+    let mut m = model_from_terms(&graph, &c, 1.0, 1.0);
+    m.add_residual(1.0, AlphaPin);
+    let msg = refusal(m);
+    assert!(
+        msg.contains("\"alpha_pin\"") && msg.contains("cross_field"),
+        "{msg}"
+    );
+    // No term coupling the nodes through transitions.
+    let mut vars = Variables::new(graph.n_nodes());
+    let (a, b) = (vars.add_block("alpha", 1), vars.add_block("beta", 1));
+    let mut m = Model::new(vars);
+    m.add_term(1.0, AngleStrokes::new(a, b, &c));
+    let msg = refusal(m);
+    assert!(msg.contains("transitions"), "{msg}");
+    // Unknowns that are not cross angles.
+    let mut vars = Variables::new(graph.n_nodes());
+    let (a, b) = (vars.add_block("alpha", 1), vars.add_block("beta", 1));
+    vars.add_block("u", 2);
+    let mut m = Model::new(vars);
+    m.add_term(1.0, CrossSmooth::new(&graph, a, b));
+    let msg = refusal(m);
+    assert!(msg.contains("\"u\""), "{msg}");
+}
+
+#[test]
+fn intermediate_global_solves_rebuild_the_coupling_term() {
+    // Global solves during the greedy phase (off by default) rebuild E_smooth in the model,
+    // after which the solver gathers the terms for its local updates again.
+    let (mut g, c) = wave_graph();
+    let params = GreedyParams {
+        global_cost_budget: 0.0,
+        global_solve_fraction: 0.05,
+        ..Default::default()
+    };
+    let model = eq5_model(&g, &c, 1.0, W_STROKES_ANGLE, W_BETA);
+    let (_, report) = greedy_miq::solve(&mut g, model, &params, Some(&unknown_pixels)).unwrap();
+    assert!(report.global_solves > 0, "{report:?}");
+    assert!(singularities::find(&g).is_empty());
 }

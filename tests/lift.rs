@@ -3,8 +3,8 @@
 
 use bendfield::domain::PixelGraph;
 use bendfield::lift::{lift, normal, NodeHint};
-use bendfield::pipeline::{cross_field, inputs};
-use bendfield::solvers::greedy_miq::GreedyParams;
+use bendfield::pipeline::cross_field::{self, CrossFieldParams};
+use bendfield::pipeline::inputs;
 use bendfield::synth::{generate, SceneKind, SceneParams};
 
 fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -30,7 +30,7 @@ fn lift_orients_a_cylinder_with_and_without_hints() {
     let mut graph = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
     let c = inputs::constraints_from_theta(&graph, &scene.theta);
     let field =
-        cross_field::harmonic_cross_field(&mut graph, &c, &GreedyParams::default()).unwrap();
+        cross_field::harmonic_cross_field(&mut graph, &c, &CrossFieldParams::default()).unwrap();
     let hints: Vec<NodeHint> = scene
         .hints
         .iter()

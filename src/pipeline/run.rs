@@ -8,11 +8,11 @@ use crate::error::{Error, Result};
 use crate::io::png::{GrayImage, RgbImage};
 use crate::pipeline::bend2d::{self, Bend2dParams, Bend2dSolver};
 use crate::pipeline::bend3d::{self, Bend3dParams};
-use crate::pipeline::{cross_field, inputs, RunRecord};
+use crate::pipeline::cross_field::{self, CrossFieldParams};
+use crate::pipeline::{inputs, RunRecord};
 use crate::progress::StageProgress;
 use crate::render::hatching::{self, HatchingStyle, SingularityMark};
 use crate::sketch::{self, StrokeParams};
-use crate::solvers::greedy_miq::GreedyParams;
 use crate::solvers::LinearMethod;
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::{io, memory};
@@ -66,7 +66,8 @@ pub enum Stage {
 pub struct RunParams {
     pub preset: Preset,
     pub strokes: StrokeParams,
-    pub harmonic: GreedyParams,
+    /// Eq. 5 and its greedy solver.
+    pub harmonic: CrossFieldParams,
     /// Eq. 6 (w_strokes from the preset).
     pub bend2d: Bend2dParams,
     /// Eq. 4.
@@ -82,7 +83,7 @@ impl RunParams {
         RunParams {
             preset,
             strokes: StrokeParams::with_sigma_s(preset.sigma_s()),
-            harmonic: GreedyParams::default(),
+            harmonic: CrossFieldParams::default(),
             bend2d: Bend2dParams::new(preset.w_strokes_bend2d()),
             bend3d: Bend3dParams::default(),
             stop_after: Stage::Bend3d,
@@ -205,7 +206,7 @@ impl RunParams {
             return Ok(());
         }
         if key == "harmonic.solver" {
-            self.harmonic.final_solve = match value {
+            self.harmonic.solver.final_solve = match value {
                 "cholesky" => LinearMethod::Cholesky,
                 "amg" => LinearMethod::AmgPcg {
                     tol: 1e-8,
@@ -242,11 +243,11 @@ impl RunParams {
             "strokes.threshold" => self.strokes.darkness_threshold = num,
             "harmonic.w_strokes" => self.harmonic.w_strokes = num,
             "harmonic.w_beta" => self.harmonic.w_beta = num,
-            "harmonic.local_max_updates" => self.harmonic.local_max_updates = as_count()?,
-            "harmonic.local_tol" => self.harmonic.local_tol = num,
-            "harmonic.coarse_local_tol" => self.harmonic.coarse_local_tol = num,
-            "harmonic.fine_update_cost" => self.harmonic.fine_update_cost = num,
-            "harmonic.dipole_radius" => self.harmonic.dipole_radius = as_count()?,
+            "harmonic.local_max_updates" => self.harmonic.solver.local_max_updates = as_count()?,
+            "harmonic.local_tol" => self.harmonic.solver.local_tol = num,
+            "harmonic.coarse_local_tol" => self.harmonic.solver.coarse_local_tol = num,
+            "harmonic.fine_update_cost" => self.harmonic.solver.fine_update_cost = num,
+            "harmonic.dipole_radius" => self.harmonic.solver.dipole_radius = as_count()?,
             "bend2d.w_strokes" => self.bend2d.w_strokes = num,
             "bend2d.eps_h" => self.bend2d.eps_h = num,
             "bend2d.iterations" => self.bend2d.iterations = as_count()? as u64,

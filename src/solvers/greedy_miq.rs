@@ -2,12 +2,16 @@
 //!
 //! E_angle = E_smooth + w_strokes E_strokes + w_beta E_beta over alpha, beta per node and the
 //! integer transition p_ij per edge. With the p_ij known, E_angle is a convex quadratic;
-//! the solver fixes them greedily:
+//! the solver fixes them greedily. It works on any model of that shape whose terms expose
+//! their structure ([`crate::cross::energy`]): the node-local quadratics for Gauss-Seidel,
+//! the anchors (stroke constraints), and for E_smooth the activation cost (times the term's
+//! weight) and its rebuild for given transitions.
 //! 1. Forest initialization: every node takes the cross of its nearest constraint
 //!    (multi-source breadth-first search) and p_ij = 0 is fixed between nodes initialized
 //!    from the same constraint (Fig. 11b). This is already the minimizer over those edges.
 //! 2. Greedy activation: the undetermined edge with the smallest activation cost
-//!    A_ij = min_p E_smooth^ij (two candidates, [`crate::cross::best_transition`]) is fixed,
+//!    A_ij = w_smooth min_p E_smooth^ij (two candidates, [`crate::cross::best_transition`])
+//!    is fixed,
 //!    and the solution is updated (Fig. 11c), with the hierarchy of Sec. 8: a local
 //!    Gauss-Seidel sweep around the new edge first; a global solve of the activated system
 //!    (warm-started iterative) whenever enough activations have accumulated.
@@ -16,30 +20,27 @@
 //!    E_angle), so the result is a local optimum in every single p_ij.
 
 use crate::assembler::Assembler;
-use crate::cross::{best_transition, Cross};
+use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling};
+use crate::cross::Cross;
 use crate::domain::{PixelGraph, Transition, NONE};
 use crate::error::{Error, Result};
-use crate::model::{Model, TermEnergy, TermId};
+use crate::model::{Model, TermEnergy, TermId, WeightedTerm};
 use crate::solvers::{LinearMethod, LinearSolver};
-use crate::terms::vector_strokes::StrokeConstraint;
-use crate::terms::{AngleStrokes, CrossSmooth, SquaredNorm};
 use crate::variables::{Block, Variables};
 use serde::Serialize;
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
-use std::f64::consts::FRAC_PI_2;
 use std::time::Instant;
 
-/// w_strokes of Eq. 5: smoothness and stroke constraints balanced equally.
-pub const W_STROKES_ANGLE: f64 = 1.0;
-/// w_beta of Eq. 5: just enough to regularize underdetermined non-orthogonality.
-pub const W_BETA: f64 = 1e-6;
+/// The pixel and class of every free unknown of an assembled system (arguments: the graph,
+/// the model's variables and the free variables), for the nested-dissection ordering of
+/// the final Cholesky solves; supplied by the caller, which knows the pixels.
+pub type UnknownCoordinates<'a> =
+    &'a dyn Fn(&PixelGraph, &Variables, &[u32]) -> (Vec<[f32; 2]>, Vec<u32>);
 
-/// Settings of the greedy solver.
+/// Settings of the greedy solver (the weights of Eq. 5 are the model's).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct GreedyParams {
-    pub w_strokes: f64,
-    pub w_beta: f64,
     /// Node updates allowed in the local Gauss-Seidel after one activation.
     pub local_max_updates: usize,
     /// A local update smaller than this (radians) does not propagate further...
@@ -70,8 +71,6 @@ pub struct GreedyParams {
 impl Default for GreedyParams {
     fn default() -> Self {
         GreedyParams {
-            w_strokes: W_STROKES_ANGLE,
-            w_beta: W_BETA,
             local_max_updates: 1024,
             local_tol: 1e-4,
             coarse_local_tol: 1e-3,
@@ -111,64 +110,85 @@ pub struct GreedyReport {
 /// The activated subgraph and the current crosses during the greedy phase.
 struct State<'a> {
     graph: &'a PixelGraph,
+    alpha: Block,
+    beta: Block,
     crosses: Vec<Cross>,
     active: Vec<bool>,
     p: Vec<i32>,
-    /// w_strokes * w_i and theta_i per node (0 weight where unconstrained).
-    stroke_w: Vec<f64>,
-    stroke_theta: Vec<f64>,
-    w_beta: f64,
     /// Scratch: whether a node waits in the local update queue.
     queued: Vec<bool>,
 }
 
-impl State<'_> {
-    fn cost(&self, e: u32) -> (i32, f64) {
-        let [i, j] = self.graph.edges()[e as usize];
-        best_transition(self.crosses[i as usize], self.crosses[j as usize])
+/// The model's terms as the greedy phase uses them, gathered once rather than per node
+/// update (valid until the model's coupling term is next rebuilt).
+struct LocalTerms<'m> {
+    /// Every term with its weight, in the model's order.
+    terms: Vec<(&'m dyn CrossFieldTerm, f64)>,
+    coupling: &'m dyn TransitionCoupling,
+    coupling_weight: f64,
+}
+
+impl<'m> LocalTerms<'m> {
+    /// Every term exposes the structure: [`cross_field_layout`] checked it.
+    fn of(model: &'m Model, coupling: TermId) -> Self {
+        let structure =
+            |t: &'m WeightedTerm| t.term.cross_field().expect("checked by cross_field_layout");
+        LocalTerms {
+            terms: model
+                .terms()
+                .iter()
+                .map(|t| (structure(t), t.weight))
+                .collect(),
+            coupling: structure(&model.terms()[coupling.0])
+                .coupling()
+                .expect("checked by cross_field_layout"),
+            coupling_weight: model.terms()[coupling.0].weight,
+        }
     }
 
-    /// The minimizer of E_angle over (alpha_k, beta_k) with every other node fixed.
-    fn local_optimum(&self, k: usize) -> Option<Cross> {
-        let (mut n, mut ta, mut tb) = (0.0, 0.0, 0.0);
-        for d in 0..4 {
-            let e = self.graph.node_edges()[k][d];
-            if e == NONE || !self.active[e as usize] {
-                continue;
-            }
-            let [i, j] = self.graph.edges()[e as usize];
-            let p = self.p[e as usize];
-            let s = if p.rem_euclid(2) == 0 { 1.0 } else { -1.0 };
-            let (target_alpha, other) = if i as usize == k {
-                (self.crosses[j as usize].alpha - p as f64 * FRAC_PI_2, j)
-            } else {
-                (self.crosses[i as usize].alpha + p as f64 * FRAC_PI_2, i)
-            };
-            n += 1.0;
-            ta += target_alpha;
-            tb += s * self.crosses[other as usize].beta;
+    /// The weighted activation cost A_ij = w_smooth min_p E_smooth^ij and its p.
+    fn best_transition(&self, ci: Cross, cj: Cross) -> (i32, f64) {
+        let (p, cost) = self.coupling.best_transition(ci, cj);
+        (p, self.coupling_weight * cost)
+    }
+
+    /// The weighted E_smooth^ij for the transition `p`.
+    fn edge_energy(&self, ci: Cross, cj: Cross, p: i32) -> f64 {
+        self.coupling_weight * self.coupling.edge_energy(ci, cj, p)
+    }
+}
+
+impl State<'_> {
+    /// The weighted activation cost of edge `e` and its best transition.
+    fn cost(&self, terms: &LocalTerms, e: u32) -> (i32, f64) {
+        let [i, j] = self.graph.edges()[e as usize];
+        terms.best_transition(self.crosses[i as usize], self.crosses[j as usize])
+    }
+
+    /// The minimizer of the model's energy over (alpha_k, beta_k) with every other node
+    /// fixed: the terms' local quadratics summed in term order.
+    fn local_optimum(&self, terms: &LocalTerms, k: usize) -> Option<Cross> {
+        let state = CrossFieldState {
+            graph: self.graph,
+            alpha: self.alpha,
+            beta: self.beta,
+            crosses: &self.crosses,
+            p: &self.p,
+            active: &self.active,
+        };
+        let mut local = LocalQuadratic::default();
+        for &(term, weight) in &terms.terms {
+            term.add_local(k as u32, &state, weight, &mut local);
         }
-        let (c, th) = (self.stroke_w[k], self.stroke_theta[k]);
-        if n == 0.0 && c == 0.0 {
-            return None;
-        }
-        // d/d(alpha, beta) of 2 sum_edges [...] + c (alpha + beta - theta)^2 + w_beta beta^2 = 0.
-        let (a11, a12, a22) = (2.0 * n + c, c, 2.0 * n + c + self.w_beta);
-        let (b1, b2) = (2.0 * ta + c * th, 2.0 * tb + c * th);
-        let det = a11 * a22 - a12 * a12;
-        if det.abs() < 1e-300 {
-            return None;
-        }
-        Some(Cross {
-            alpha: (b1 * a22 - a12 * b2) / det,
-            beta: (a11 * b2 - a12 * b1) / det,
-        })
+        // A node no term reaches yet (no active edge, no stroke) has a singular system.
+        local.minimizer()
     }
 
     /// Gauss-Seidel from `seeds` outward along activated edges while updates exceed `tol`.
     /// Returns (updates done, whether the cap was hit, nodes changed).
     fn local_update(
         &mut self,
+        terms: &LocalTerms,
         seeds: &[u32],
         cap: usize,
         tol: f64,
@@ -191,7 +211,7 @@ impl State<'_> {
                 return (updates, true);
             }
             updates += 1;
-            let Some(new) = self.local_optimum(k as usize) else {
+            let Some(new) = self.local_optimum(terms, k as usize) else {
                 continue;
             };
             let old = self.crosses[k as usize];
@@ -216,13 +236,86 @@ impl State<'_> {
     }
 }
 
-/// The quadratic system of E_angle on a fixed pattern (every edge, inactive ones with
+/// Where a model keeps the cross field: its alpha and beta blocks and the term that couples
+/// nodes through transitions.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    alpha: Block,
+    beta: Block,
+    coupling: TermId,
+}
+
+/// The model's [`Layout`]; refuses a model the greedy solver cannot work on.
+fn cross_field_layout(model: &Model, n_nodes: usize) -> Result<Layout> {
+    const WHAT: &str = "greedy_miq (Eq. 5)";
+    let block = |name: &str| {
+        model
+            .vars
+            .block(name)
+            .filter(|b| b.dim == 1)
+            .ok_or_else(|| {
+                Error::input(format!("{WHAT}: the model needs a block {name:?} of dim 1"))
+            })
+    };
+    let (alpha, beta) = (block("alpha")?, block("beta")?);
+    if let Some((name, _)) = model
+        .vars
+        .blocks()
+        .find(|(n, _)| !["alpha", "beta"].contains(n))
+    {
+        return Err(Error::input(format!(
+            "{WHAT}: block {name:?} is not a cross angle (only alpha and beta are solved for)"
+        )));
+    }
+    if model.vars.n_nodes() != n_nodes {
+        return Err(Error::input(format!(
+            "{WHAT}: the model has {} nodes, the graph {n_nodes}",
+            model.vars.n_nodes()
+        )));
+    }
+    if !model.constraints().is_empty() {
+        return Err(Error::input(format!(
+            "{WHAT}: equality constraints are not supported"
+        )));
+    }
+    let mut coupling = None;
+    for (k, t) in model.terms().iter().enumerate() {
+        let Some(term) = t.term.cross_field() else {
+            return Err(Error::input(format!(
+                "{WHAT}: term {:?} does not expose the cross-field structure (Term::cross_field) the greedy solver needs",
+                t.term.name()
+            )));
+        };
+        if term.coupling().is_some() {
+            if coupling.is_some() {
+                return Err(Error::input(format!(
+                    "{WHAT}: term {:?} is a second term coupling nodes through transitions; one is supported",
+                    t.term.name()
+                )));
+            }
+            coupling = Some(TermId(k));
+        }
+    }
+    let coupling = coupling.ok_or_else(|| {
+        Error::input(format!(
+            "{WHAT}: no term couples nodes through transitions (such as E_smooth)"
+        ))
+    })?;
+    Ok(Layout {
+        alpha,
+        beta,
+        coupling,
+    })
+}
+
+/// The quadratic system of the model on a fixed pattern (every edge, inactive ones with
 /// a_ij = 0), kept across the global solves so its sparsity pattern and symbolic
 /// factorization are built once.
 struct AngleSystem {
     model: Model,
     assembler: Assembler,
     solver: LinearSolver,
+    /// The term coupling nodes through p_ij (E_smooth), rebuilt for each activation state.
     smooth: TermId,
     alpha: Block,
     beta: Block,
@@ -231,29 +324,27 @@ struct AngleSystem {
 impl AngleSystem {
     fn new(
         graph: &PixelGraph,
-        constraints: &[StrokeConstraint],
+        mut model: Model,
+        layout: Layout,
+        ordering: Option<UnknownCoordinates>,
         params: &GreedyParams,
         p: &[i32],
         active: &[bool],
     ) -> Self {
-        let mut vars = Variables::new(graph.n_nodes());
-        let alpha = vars.add_block("alpha", 1);
-        let beta = vars.add_block("beta", 1);
-        let mut model = Model::new(vars);
-        let smooth = model.add_term(
-            1.0,
-            CrossSmooth::with_activation(graph, alpha, beta, p, active),
-        );
-        model.add_term(
-            params.w_strokes,
-            AngleStrokes::new(alpha, beta, constraints),
-        );
-        model.add_term(params.w_beta, SquaredNorm::new("beta", beta));
+        let Layout {
+            alpha,
+            beta,
+            coupling: smooth,
+        } = layout;
+        // Over every edge from the start, however the caller built it: the pattern is fixed.
+        let activated = Self::coupling_of(&model, smooth).activated(graph, p, active);
+        model.replace_boxed(smooth, activated);
         let assembler = Assembler::new(&model);
         let mut solver = LinearSolver::new(params.final_solve);
-        let (coords, class) =
-            crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
-        solver.cholesky.set_coordinates(coords, class);
+        if let Some(ordering) = ordering {
+            let (coords, class) = ordering(graph, &model.vars, assembler.free_vars());
+            solver.cholesky.set_coordinates(coords, class);
+        }
         AngleSystem {
             model,
             assembler,
@@ -264,7 +355,19 @@ impl AngleSystem {
         }
     }
 
-    /// Minimizes E_angle for the given activation state, starting from `crosses`.
+    fn coupling_of(model: &Model, smooth: TermId) -> &dyn TransitionCoupling {
+        model.terms()[smooth.0]
+            .term
+            .cross_field()
+            .and_then(CrossFieldTerm::coupling)
+            .expect("checked by cross_field_layout")
+    }
+
+    fn local_terms(&self) -> LocalTerms<'_> {
+        LocalTerms::of(&self.model, self.smooth)
+    }
+
+    /// Minimizes the energy for the given activation state, starting from `crosses`.
     fn solve(
         &mut self,
         graph: &PixelGraph,
@@ -273,10 +376,8 @@ impl AngleSystem {
         method: LinearMethod,
         crosses: &mut [Cross],
     ) -> Result<()> {
-        self.model.replace_term(
-            self.smooth,
-            CrossSmooth::with_activation(graph, self.alpha, self.beta, p, active),
-        );
+        let activated = Self::coupling_of(&self.model, self.smooth).activated(graph, p, active);
+        self.model.replace_boxed(self.smooth, activated);
         for (k, c) in crosses.iter().enumerate() {
             self.model.vars.values[self.alpha.index(k as u32, 0) as usize] = c.alpha;
             self.model.vars.values[self.beta.index(k as u32, 0) as usize] = c.beta;
@@ -308,10 +409,11 @@ fn polish(
     let mut total = 0;
     for _ in 0..params.polish_rounds {
         let mut switched = 0;
+        let terms = system.local_terms();
         for (e, &[i, j]) in graph.edges().iter().enumerate() {
             let (ci, cj) = (crosses[i as usize], crosses[j as usize]);
-            let (best, cost) = best_transition(ci, cj);
-            if best != p[e] && cost < crate::cross::smooth_energy(ci, cj, p[e]) - 1e-12 {
+            let (best, cost) = terms.best_transition(ci, cj);
+            if best != p[e] && cost < terms.edge_energy(ci, cj, p[e]) - 1e-12 {
                 p[e] = best;
                 switched += 1;
             }
@@ -540,12 +642,16 @@ fn path_flips(graph: &PixelGraph, path: &[u32], s: i32) -> Vec<(u32, i32)> {
         .collect()
 }
 
-/// Solves Eq. 5 on `graph`, writing the fixed transitions onto its edges. Every connected
-/// component must hold at least one constraint.
+/// Solves an Eq.-5-like `model` on `graph` (blocks "alpha" and "beta" of dim 1, every
+/// term exposing [`crate::term::Term::cross_field`], exactly one of them coupling nodes
+/// through transitions), writing the fixed transitions onto the graph's edges. Every
+/// connected component must hold at least one anchor (stroke constraint). `ordering` gives
+/// the final Cholesky solves their nested-dissection coordinates.
 pub fn solve(
     graph: &mut PixelGraph,
-    constraints: &[StrokeConstraint],
+    model: Model,
     params: &GreedyParams,
+    ordering: Option<UnknownCoordinates>,
 ) -> Result<(Vec<Cross>, GreedyReport)> {
     let t0 = Instant::now();
     let n = graph.n_nodes();
@@ -554,21 +660,23 @@ pub fn solve(
         edges: graph.n_edges(),
         ..Default::default()
     };
-    if constraints.is_empty() {
+    let layout = cross_field_layout(&model, n)?;
+    let anchors: Vec<(u32, f64)> = model
+        .terms()
+        .iter()
+        .filter_map(|t| t.term.cross_field())
+        .flat_map(|t| t.anchors())
+        .collect();
+    if anchors.is_empty() {
         return Err(Error::solver("harmonic", "no stroke constraint"));
     }
-    // 1. Forest: multi-source BFS from the constraints in node order.
+    // 1. Forest: multi-source BFS from the anchors in their order.
     let mut root = vec![NONE; n];
     let mut queue = VecDeque::new();
-    let mut stroke_w = vec![0.0; n];
-    let mut stroke_theta = vec![0.0; n];
-    for (k, c) in constraints.iter().enumerate() {
-        let i = c.node as usize;
-        stroke_w[i] = params.w_strokes * c.weight;
-        stroke_theta[i] = c.theta;
-        if root[i] == NONE {
-            root[i] = k as u32;
-            queue.push_back(c.node);
+    for (k, &(node, _)) in anchors.iter().enumerate() {
+        if root[node as usize] == NONE {
+            root[node as usize] = k as u32;
+            queue.push_back(node);
         }
     }
     while let Some(i) = queue.pop_front() {
@@ -590,18 +698,17 @@ pub fn solve(
     let crosses: Vec<Cross> = root
         .iter()
         .map(|&r| Cross {
-            alpha: constraints[r as usize].theta,
+            alpha: anchors[r as usize].1,
             beta: 0.0,
         })
         .collect();
     let mut state = State {
         graph: graph_ro,
+        alpha: layout.alpha,
+        beta: layout.beta,
         crosses,
         active: vec![false; graph_ro.n_edges()],
         p: vec![0; graph_ro.n_edges()],
-        stroke_w,
-        stroke_theta,
-        w_beta: params.w_beta,
         queued: vec![false; n],
     };
     for (e, &[i, j]) in graph_ro.edges().iter().enumerate() {
@@ -615,10 +722,21 @@ pub fn solve(
         .insert("forest".into(), t0.elapsed().as_secs_f64());
     // 2. Greedy activation.
     let t = Instant::now();
+    let mut system = AngleSystem::new(
+        graph_ro,
+        model,
+        layout,
+        ordering,
+        params,
+        &state.p,
+        &state.active,
+    );
+    // The model's terms for the local updates and activation costs.
+    let mut terms = system.local_terms();
     let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
     for e in 0..graph_ro.n_edges() as u32 {
         if !state.active[e as usize] {
-            heap.push(Reverse((state.cost(e).1.to_bits(), e)));
+            heap.push(Reverse((state.cost(&terms, e).1.to_bits(), e)));
         }
     }
     let undetermined = heap.len();
@@ -626,14 +744,13 @@ pub fn solve(
     let mut next_global = step;
     let mut cost_since_global = 0.0;
     let mut cost_of_batch = 0.0;
-    let mut system = AngleSystem::new(graph_ro, constraints, params, &state.p, &state.active);
     let mut changed = Vec::new();
     let mut batch: Vec<u32> = Vec::with_capacity(params.batch.max(1));
     while let Some(Reverse((bits, e))) = heap.pop() {
         if state.active[e as usize] {
             continue;
         }
-        let (p, cost) = state.cost(e);
+        let (p, cost) = state.cost(&terms, e);
         // Lazy re-evaluation: the cost may have grown since it was queued.
         if cost > f64::from_bits(bits) + 1e-12 {
             if let Some(Reverse((top, _))) = heap.peek() {
@@ -666,7 +783,7 @@ pub fn solve(
         };
         cost_of_batch = 0.0;
         let (updates, capped) =
-            state.local_update(&seeds, params.local_max_updates, tol, &mut changed);
+            state.local_update(&terms, &seeds, params.local_max_updates, tol, &mut changed);
         report.local_updates += updates;
         report.local_cap_hits += capped as usize;
         if report.greedy_activations >= next_global
@@ -682,6 +799,8 @@ pub fn solve(
                 params.intermediate,
                 &mut state.crosses,
             )?;
+            // The solve rebuilt the coupling term.
+            terms = system.local_terms();
             report.global_solves += 1;
             changed.clear();
             changed.extend(0..n as u32);
@@ -690,7 +809,7 @@ pub fn solve(
         for &k in &changed {
             for &e2 in &graph_ro.node_edges()[k as usize] {
                 if e2 != NONE && !state.active[e2 as usize] {
-                    heap.push(Reverse((state.cost(e2).1.to_bits(), e2)));
+                    heap.push(Reverse((state.cost(&terms, e2).1.to_bits(), e2)));
                 }
             }
         }

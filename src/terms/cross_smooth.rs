@@ -4,8 +4,10 @@
 //! (Sec. 6), with p_ij read from the pixel graph's edges. One element per (edge, part):
 //! part 0 is the alpha residual, part 1 the beta residual, so the two decouple.
 
-use crate::domain::PixelGraph;
-use crate::term::{HandJacobian, Residual, Scalar};
+use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling};
+use crate::cross::{self, Cross};
+use crate::domain::{PixelGraph, NONE};
+use crate::term::{HandJacobian, Residual, Scalar, Term};
 use crate::variables::Block;
 use std::f64::consts::{FRAC_PI_2, SQRT_2};
 
@@ -121,6 +123,60 @@ impl Residual for CrossSmooth {
     }
     fn is_linear(&self) -> bool {
         true
+    }
+    fn cross_field(&self) -> Option<&dyn CrossFieldTerm> {
+        Some(self)
+    }
+}
+
+impl CrossFieldTerm for CrossSmooth {
+    /// Over the activated edges of node k, with the other end fixed:
+    /// E_smooth^ij = 2 [(alpha_k - target_alpha)^2 + (beta_k - target_beta)^2], where the
+    /// targets are the neighbour's angles carried across the edge by p_ij.
+    fn add_local(&self, k: u32, state: &CrossFieldState, weight: f64, local: &mut LocalQuadratic) {
+        let (mut n, mut sum_alpha, mut sum_beta) = (0.0, 0.0, 0.0);
+        for &e in &state.graph.node_edges()[k as usize] {
+            if e == NONE || !state.active[e as usize] {
+                continue;
+            }
+            let [i, j] = state.graph.edges()[e as usize];
+            let p = state.p[e as usize];
+            let parity_sign = if p.rem_euclid(2) == 0 { 1.0 } else { -1.0 };
+            let (target_alpha, other) = if i == k {
+                (state.crosses[j as usize].alpha - p as f64 * FRAC_PI_2, j)
+            } else {
+                (state.crosses[i as usize].alpha + p as f64 * FRAC_PI_2, i)
+            };
+            n += 1.0;
+            sum_alpha += target_alpha;
+            sum_beta += parity_sign * state.crosses[other as usize].beta;
+        }
+        // The factor 2 of E_smooth^ij; alpha and beta decouple.
+        let scale = 2.0 * weight;
+        local.a11 += scale * n;
+        local.a22 += scale * n;
+        local.b1 += scale * sum_alpha;
+        local.b2 += scale * sum_beta;
+    }
+
+    fn coupling(&self) -> Option<&dyn TransitionCoupling> {
+        Some(self)
+    }
+}
+
+impl TransitionCoupling for CrossSmooth {
+    fn best_transition(&self, ci: Cross, cj: Cross) -> (i32, f64) {
+        cross::best_transition(ci, cj)
+    }
+
+    fn edge_energy(&self, ci: Cross, cj: Cross, p: i32) -> f64 {
+        cross::smooth_energy(ci, cj, p)
+    }
+
+    fn activated(&self, graph: &PixelGraph, p: &[i32], active: &[bool]) -> Box<dyn Term> {
+        Box::new(Self::with_activation(
+            graph, self.alpha, self.beta, p, active,
+        ))
     }
 }
 

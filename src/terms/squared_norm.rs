@@ -1,6 +1,7 @@
 //! Squared norm of a block, sum_i |x_i|^2: the paper's E_beta (Eq. 5, on the beta block)
 //! and the foreshortening regularizer eps_f (u_z^2 + v_z^2) of Eq. 4.
 
+use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic};
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
 use crate::variables::Block;
@@ -42,6 +43,20 @@ impl Residual for SquaredNorm {
     }
     fn is_linear(&self) -> bool {
         true
+    }
+    fn cross_field(&self) -> Option<&dyn CrossFieldTerm> {
+        Some(self)
+    }
+}
+
+impl CrossFieldTerm for SquaredNorm {
+    /// E_beta = sum beta_i^2 adds beta_k^2 (or alpha_k^2 on the alpha block).
+    fn add_local(&self, _k: u32, state: &CrossFieldState, weight: f64, local: &mut LocalQuadratic) {
+        if self.block == state.beta {
+            local.a22 += weight;
+        } else if self.block == state.alpha {
+            local.a11 += weight;
+        }
     }
 }
 
