@@ -21,7 +21,7 @@ use crate::domain::{triangles, EdgeDir, PixelGraph};
 use crate::error::{Error, Result};
 use crate::io::obj::{write_obj, ObjMesh};
 use crate::model::Model;
-use crate::pipeline::StageRecord;
+use crate::record::StageRecord;
 use crate::solvers::{LinearMethod, LinearSolver};
 use crate::terms::HeightSlope;
 use crate::variables::Variables;
@@ -150,7 +150,7 @@ pub fn integrate_normals(
     let mut report = Default::default();
     if assembler.n_free() > 0 {
         let (coords, class) =
-            crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+            crate::variables::unknown_pixels(graph, &model.vars, assembler.free_vars());
         solver.cholesky.set_coordinates(coords, class);
         report = solver
             .minimize_linear(&mut model, &mut assembler)

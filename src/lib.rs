@@ -24,6 +24,7 @@ pub mod model;
 pub mod param;
 pub mod pipeline;
 pub mod progress;
+pub mod record;
 pub mod reduce;
 pub mod render;
 pub mod sketch;

@@ -3,8 +3,8 @@
 
 use bendfield::domain::PixelGraph;
 use bendfield::lift::{lift, normal, NodeHint};
-use bendfield::pipeline::{cross_field, inputs};
-use bendfield::solvers::greedy_miq::GreedyParams;
+use bendfield::pipeline::cross_field;
+use bendfield::pipeline::inputs;
 use bendfield::synth::{generate, SceneKind, SceneParams};
 
 fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -29,8 +29,8 @@ fn lift_orients_a_cylinder_with_and_without_hints() {
         inputs::pixels_of_unconstrained(&base, &c.iter().map(|k| k.node).collect::<Vec<_>>());
     let mut graph = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
     let c = inputs::constraints_from_theta(&graph, &scene.theta);
-    let field =
-        cross_field::harmonic_cross_field(&mut graph, &c, &GreedyParams::default()).unwrap();
+    let stage = bendfield::spec::default_params(bendfield::pipeline::run::Preset::Default).cross_field;
+    let field = cross_field::cross_field(&mut graph, &c, &stage.settings, &stage.model).unwrap();
     let hints: Vec<NodeHint> = scene
         .hints
         .iter()

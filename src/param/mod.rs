@@ -33,7 +33,7 @@ use crate::assembler::Assembler;
 use crate::domain::{triangles, PixelGraph, PixelTriangle, NONE};
 use crate::error::{Error, Result};
 use crate::model::{squared_residuals, Model, TermEnergy};
-use crate::pipeline::StageRecord;
+use crate::record::StageRecord;
 use crate::solvers::{Amg, AmgHints, AmgParams, LinearMethod, Pcg, SparseCholesky};
 use crate::sparse::Pattern;
 use crate::terms::ParamGradient;
@@ -217,7 +217,7 @@ pub fn parametrize(
     }
     lap("fill", &mut clock);
     let (coords, class) =
-        crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+        crate::variables::unknown_pixels(graph, &model.vars, assembler.free_vars());
     let (steps, iterations) = solve_two(
         params.linear,
         assembler.pattern(),

@@ -5,7 +5,7 @@
 use crate::domain::PixelGraph;
 use crate::error::{Error, Result};
 use crate::model::{Model, TermId};
-use crate::pipeline::StageRecord;
+use crate::record::StageRecord;
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
@@ -180,7 +180,7 @@ pub fn bend2d(
         Bend2dSolver::GaussNewton => {
             let mut problem = ModelProblem::new(model, linear);
             // Pixel positions give the Cholesky a nested-dissection ordering.
-            let (coords, class) = crate::pipeline::unknown_pixels(
+            let (coords, class) = crate::variables::unknown_pixels(
                 graph,
                 &problem.model.vars,
                 problem.assembler.free_vars(),

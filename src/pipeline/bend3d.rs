@@ -6,7 +6,7 @@
 use crate::domain::PixelGraph;
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::pipeline::StageRecord;
+use crate::record::StageRecord;
 use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
@@ -248,7 +248,7 @@ pub fn bend3d(
     );
     let mut problem = ModelProblem::new(model, params.linear.method(params.linear_tol));
     let (coords, class) =
-        crate::pipeline::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
+        crate::variables::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
     problem.linear.cholesky.set_coordinates(coords, class);
     let restoration = || restore_to_lift(z.offset, u, v, uu0, vv0, ORTHOGONALITY_TOL);
     let mut solver_name = Vec::new();

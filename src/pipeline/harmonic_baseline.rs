@@ -6,7 +6,7 @@ use crate::assembler::Assembler;
 use crate::domain::PixelGraph;
 use crate::error::Result;
 use crate::model::Model;
-use crate::pipeline::StageRecord;
+use crate::record::StageRecord;
 use crate::solvers::{LinearMethod, LinearSolver};
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::terms::{Harmonic, VectorStrokes};
@@ -65,7 +65,7 @@ pub fn harmonic_vector_field(
     let pattern_s = t.elapsed().as_secs_f64();
     let mut solver = LinearSolver::new(params.linear);
     let (coords, class) =
-        crate::pipeline::unknown_pixels(graph, &model.vars, assembler.free_vars());
+        crate::variables::unknown_pixels(graph, &model.vars, assembler.free_vars());
     solver.cholesky.set_coordinates(coords, class);
     let t = Instant::now();
     let x = model.vars.values.clone();

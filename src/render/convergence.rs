@@ -1,5 +1,5 @@
 //! `convergence.svg`: energy per term against iteration, one panel per iterative stage
-//! (the data of [`crate::pipeline::RunRecord::convergence`]), drawn with plotters' SVG
+//! (the data of [`crate::record::RunRecord::convergence`]), drawn with plotters' SVG
 //! backend. Energies are on a log axis; zero energies (weight-0 terms) are left out.
 
 use crate::error::{Error, Result};
