@@ -22,6 +22,7 @@ pub mod lift;
 pub mod memory;
 pub mod model;
 pub mod param;
+pub mod prelude;
 pub mod pipeline;
 pub mod progress;
 pub mod record;

@@ -3,7 +3,7 @@
 //! Orthogonality U.V = u.v + u_z v_z = 0 plus minimal foreshortening (u_z = -v_z when
 //! u.v > 0, u_z = v_z otherwise) leave two candidates per pixel, u_z = +-sqrt(|u.v|): the
 //! convex / concave ambiguity. The sign is chosen per pixel by a binary labeling over the
-//! pixel graph (TRW-S, [`crate::solvers::labeling`]) whose pairwise cost is the absolute
+//! pixel graph (TRW-S, [`crate::solvers::trws`]) whose pairwise cost is the absolute
 //! difference of the candidates' z components (U_z and V_z) across each edge, with the
 //! neighbour's cross brought into the pixel's chart by the edge's transition function.
 //! Hints are unary costs (0 for the label whose normal leans toward the hint, 1 for the
@@ -22,7 +22,7 @@
 use crate::cross::transition::{into_chart_of, permute};
 use crate::domain::{PixelGraph, NONE};
 use crate::error::{Error, Result};
-use crate::solvers::labeling::{trws, BinaryMrf, TrwsParams, TrwsReport};
+use crate::solvers::trws::{trws, BinaryMrf, TrwsParams, TrwsReport};
 use crate::term::Residual;
 use crate::terms::Bend3d;
 use crate::variables::Variables;

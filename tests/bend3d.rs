@@ -10,7 +10,7 @@ use bendfield::solvers::augmented_lagrangian::{
     minimize_constrained, minimize_constrained_with, AlParams, AugmentedLagrangian,
 };
 use bendfield::solvers::gauss_newton::ModelProblem;
-use bendfield::solvers::hyperbola::{
+use bendfield::solvers::branch_newton::{
     minimize_on_branches, multipliers, BranchNewtonParams, HyperbolaBranch,
 };
 use bendfield::solvers::LinearMethod;

@@ -11,7 +11,7 @@ use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
 use crate::solvers::gauss_newton::ModelProblem;
-use crate::solvers::hyperbola::{
+use crate::solvers::branch_newton::{
     minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
 };
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
@@ -52,7 +52,7 @@ pub struct Bend3dParams {
     /// Lift the unit 2D directions instead of the free-length 2D BendField (see
     /// [`unit_directions`]).
     pub unit_2d: bool,
-    /// Where Newton on the branches of U.V = 0 ([`crate::solvers::hyperbola`]) takes over.
+    /// Where Newton on the branches of U.V = 0 ([`crate::solvers::branch_newton`]) takes over.
     pub branch_newton: BranchNewtonMode,
     /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over.
     pub branch_switch: f64,

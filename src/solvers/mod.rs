@@ -18,5 +18,5 @@ pub mod alternating;
 pub mod augmented_lagrangian;
 pub mod frozen;
 pub mod greedy_miq;
-pub mod hyperbola;
-pub mod labeling;
+pub mod branch_newton;
+pub mod trws;

@@ -1,6 +1,6 @@
-//! TRW-S binary labeling (src/solvers/labeling.rs) against exhaustive search.
+//! TRW-S binary labeling (src/solvers/trws.rs) against exhaustive search.
 
-use bendfield::solvers::labeling::{
+use bendfield::solvers::trws::{
     brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport,
 };
 use std::time::{Duration, Instant};
