@@ -76,6 +76,27 @@ impl Pattern {
         )
     }
 
+    /// A pattern from both triangles column by column (rows sorted within each column),
+    /// e.g. a matrix built by a solver rather than the assembler; `None` if a diagonal
+    /// entry is missing.
+    pub fn from_symmetric(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> Option<Self> {
+        let diag = (0..n)
+            .map(|c| {
+                let range = col_ptr[c]..col_ptr[c + 1];
+                let q = row_idx[range.clone()].binary_search(&c).ok()?;
+                Some(range.start + q)
+            })
+            .collect::<Option<Vec<_>>>()?;
+        let id = NEXT_PATTERN_ID.fetch_add(1, Ordering::Relaxed);
+        Some(Pattern {
+            n,
+            col_ptr,
+            row_idx,
+            diag,
+            id,
+        })
+    }
+
     pub fn nnz(&self) -> usize {
         self.row_idx.len()
     }

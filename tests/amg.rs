@@ -586,3 +586,56 @@ fn component_labels_keep_aggregates_pure_and_speed_up_coupled_problems() {
     };
     assert!(Amg::with_hints(&pattern, &a, &AmgParams::default(), hints).is_err());
 }
+
+#[test]
+fn the_coarse_solver_follows_the_params_it_is_given() {
+    // 60x50 with strokes and coarse_size above its 6000 rows: the hierarchy is the coarse
+    // solver alone, Cholesky by default; direct_solve_limit 0 forces the Jacobi coarse
+    // "solve", whose sweep count and damping must come from the params too.
+    let graph = PixelGraph::new(&Mask::full(60, 50));
+    let mut vars = Variables::new(graph.n_nodes());
+    let u = vars.add_block("u", 2);
+    let mut m = Model::new(vars);
+    m.add_term(1.0, Harmonic::new(&graph, u));
+    m.add_term(
+        1.0,
+        VectorStrokes::new(u, &strokes(&graph, 10, &mut Lcg(3))),
+    );
+    let (pattern, a, b) = system(&m);
+    let pcg = Pcg {
+        tol: 1e-8,
+        max_iters: 500,
+    };
+    let solve = |params: AmgParams| {
+        let mut amg = Amg::new(&pattern, &a, &params).unwrap();
+        let mut x = vec![0.0; b.len()];
+        let r = amg.solve(&pcg, &pattern, &a, &b, &mut x);
+        assert!(r.converged, "{params:?}: {r:?}");
+        (amg.stats().coarse_solver.clone(), x)
+    };
+    let single_level = AmgParams {
+        coarse_size: 10_000,
+        ..Default::default()
+    };
+    let (kind, _) = solve(single_level);
+    assert_eq!(kind, "cholesky");
+    let jacobi = AmgParams {
+        direct_solve_limit: 0,
+        ..single_level
+    };
+    let (kind, x_30) = solve(jacobi);
+    assert_eq!(kind, "jacobi");
+    let (_, x_3) = solve(AmgParams {
+        coarse_jacobi_sweeps: 3,
+        ..jacobi
+    });
+    let (_, x_damped) = solve(AmgParams {
+        smoother_damping: 1.0,
+        ..jacobi
+    });
+    assert_ne!(x_30, x_3, "coarse_jacobi_sweeps ignored");
+    assert_ne!(
+        x_30, x_damped,
+        "smoother_damping ignored by the coarse solver"
+    );
+}
