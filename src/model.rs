@@ -2,7 +2,9 @@
 //! reports them per term; it does not know how it will be minimized.
 
 use crate::reduce;
-use crate::term::{AutoDiff, Residual, Term, MAX_ARITY};
+use crate::stencil::Stencils;
+use crate::term::{AutoDiff, ClosureTerm, Dual64, ElementContext, Residual, Term, MAX_ARITY};
+use crate::variables::Block;
 use crate::variables::Variables;
 use serde::Serialize;
 use std::sync::Arc;
@@ -59,6 +61,53 @@ impl Model {
     /// Adds a residual functor; its Jacobian comes from forward-mode autodiff.
     pub fn add_residual(&mut self, weight: f64, residual: impl Residual + 'static) -> TermId {
         self.add_term(weight, AutoDiff(residual))
+    }
+
+    /// Adds a term written as a closure over stencil elements, TinyAD style: `f(x, ctx)`
+    /// gets the element's local unknowns (node by node of the element, then block by
+    /// block of `blocks`, then component; see [`crate::term::ClosureTerm`]) and returns
+    /// its M residuals. The arity follows from the stencil width and the blocks' dims;
+    /// Jacobians come from forward-mode autodiff.
+    ///
+    /// ```
+    /// use bendfield::domain::{Mask, PixelGraph};
+    /// use bendfield::model::Model;
+    /// use bendfield::stencil::Stencils;
+    /// use bendfield::term::DualNum;
+    /// use bendfield::variables::Variables;
+    ///
+    /// let graph = PixelGraph::new(&Mask::full(4, 3));
+    /// let mut vars = Variables::new(graph.n_nodes());
+    /// let u = vars.add_block("u", 2);
+    /// let mut model = Model::new(vars);
+    /// // |u_i|^2 = 1 at every node, and u_i = u_j along every edge.
+    /// model.add_elements("unit_length", 1.0, &Stencils::nodes(&graph), &[u], |x, _| {
+    ///     [x[0] * x[0] + x[1] * x[1] - 1.0]
+    /// });
+    /// model.add_elements("smooth", 0.5, &Stencils::edges(&graph), &[u], |x, _| {
+    ///     [x[2] - x[0], x[3] - x[1]]
+    /// });
+    /// // Per-element data by capture; `sqrt`, `sin`, ... from `DualNum`.
+    /// let angle: Vec<f64> = (0..graph.n_nodes()).map(|i| 0.1 * i as f64).collect();
+    /// model.add_elements("direction", 2.0, &Stencils::nodes(&graph), &[u], move |x, ctx| {
+    ///     let (c, s) = (angle[ctx.id as usize].cos(), angle[ctx.id as usize].sin());
+    ///     [x[0] * c + x[1] * s - (x[0] * x[0] + x[1] * x[1]).sqrt()]
+    /// });
+    /// model.vars.values.fill(0.6);
+    /// assert_eq!(model.energies().len(), 3);
+    /// ```
+    pub fn add_elements<F, const M: usize>(
+        &mut self,
+        name: &str,
+        weight: f64,
+        stencils: &Stencils,
+        blocks: &[Block],
+        f: F,
+    ) -> TermId
+    where
+        F: Fn(&[Dual64], ElementContext<'_>) -> [Dual64; M] + Send + Sync + 'static,
+    {
+        self.add_term(weight, ClosureTerm::new(name, stencils.clone(), blocks, f))
     }
 
     /// Adds equality constraints c_e(x_e) = 0, one per residual of `constraint`.

@@ -4,9 +4,15 @@
 //! residual function r_e(x_e). Its energy is `weight * sum_e |r_e(x_e)|^2`. Local
 //! Jacobians come from forward-mode automatic differentiation ([`AutoDiff`] wraps any
 //! [`Residual`]) or are written by hand in [`Term::jacobian`]; [`check_jacobian`] compares
-//! a hand version against autodiff, as the tests of every built-in term do.
+//! a hand version against autodiff, as the tests of every built-in term do. A term can
+//! also be a closure over stencil elements ([`ClosureTerm`], [`crate::model::Model::add_elements`]).
 
-use num_dual::{Dual64, DualNum};
+mod closure;
+
+pub use closure::{ClosureTerm, ElementContext};
+/// The dual number closure terms are written for, and the trait of its functions
+/// (`sin`, `sqrt`, `powi`, ...).
+pub use num_dual::{Dual64, DualNum};
 
 /// The number type a [`Residual`] is written for: `f64` for values, a dual number for
 /// derivatives. Any arithmetic and the usual functions (`sin`, `sqrt`, ...) work on it;
