@@ -18,7 +18,8 @@ use crate::sparse::Pattern;
 
 /// The exact (or last-resort approximate) solve on the coarsest level.
 pub(super) enum CoarseSolver {
-    Cholesky(SparseCholesky),
+    /// Boxed: the factorization's bookkeeping is much larger than the Jacobi variant.
+    Cholesky(Box<SparseCholesky>),
     Jacobi {
         a: Op,
         smoother: Vec<f64>,
@@ -44,7 +45,7 @@ impl CoarseSolver {
                 } else {
                     "cholesky_shifted"
                 };
-                return Ok((CoarseSolver::Cholesky(factor), kind));
+                return Ok((CoarseSolver::Cholesky(Box::new(factor)), kind));
             }
         }
         let rho = spectral_radius(a.view(), &diag, params.power_iterations);
