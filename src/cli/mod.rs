@@ -73,6 +73,19 @@ pub fn main_with(registry: Registry) -> ! {
     std::process::exit(code)
 }
 
+/// Parses `args` (the program name first, as in `std::env::args`) and runs them with
+/// `registry`'s term kinds: the command line in-process, for tests and embedding.
+pub fn run_from<I, T>(args: I, registry: &Registry) -> Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    use clap::Parser;
+    let cli = Cli::try_parse_from(args)
+        .map_err(|e| crate::Error::input(e.to_string().trim().replace('\n', " ")))?;
+    run_with(cli, registry)
+}
+
 /// Runs parsed arguments with the crate's term kinds.
 pub fn run(cli: Cli) -> Result<()> {
     run_with(cli, &Registry::builtin())
