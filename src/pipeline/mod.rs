@@ -7,6 +7,9 @@ pub mod cross_field;
 pub mod gt_error;
 pub mod harmonic_baseline;
 pub mod inputs;
+pub mod layers;
+pub mod outputs;
+pub mod params;
 pub mod provenance;
 pub mod run;
 

@@ -1,0 +1,111 @@
+//! Layered drawings (Sec. 8): each layer solved on its own into `OUT/layer_K`, then
+//! composited into `OUT`, later layers in front.
+
+use super::outputs::write_normal_pictures;
+use super::params::RunParams;
+use super::run::{check_sizes, run, run_layer, LayerImages, RunInputs};
+use crate::error::{Error, Result};
+use crate::io;
+use crate::pipeline::RunRecord;
+use std::path::Path;
+
+/// Runs several (sketch, mask) layers independently (Sec. 8), each into `out/layer_K`
+/// (K from 1), and composites them in order into `out`, later layers in front: a pixel
+/// takes the values of the last layer whose result covers it. All inputs are checked
+/// before any computation starts.
+pub fn run_layers(
+    layers: &[RunInputs],
+    params: &RunParams,
+    out: &Path,
+    mut record: RunRecord,
+) -> Result<RunRecord> {
+    let Some(first) = layers.first() else {
+        return Err(Error::input("no layers given"));
+    };
+    let (w, h) = (first.mask.width, first.mask.height);
+    for (k, layer) in layers.iter().enumerate() {
+        check_sizes(layer, &format!("layer {}", k + 1))?;
+        if (layer.mask.width, layer.mask.height) != (w, h) {
+            return Err(Error::input(format!(
+                "layer {} is {}x{} but layer 1 is {w}x{h}; layers must have the same size",
+                k + 1,
+                layer.mask.width,
+                layer.mask.height
+            )));
+        }
+    }
+    if layers.len() == 1 {
+        return run(first, params, out, record);
+    }
+    let mut composite = LayerImages {
+        u: vec![f32::NAN; w * h * 2],
+        v: vec![f32::NAN; w * h * 2],
+        normals: None,
+        field3d: None,
+    };
+    let mut sketch = vec![[1.0f32; 3]; w * h];
+    for (k, layer) in layers.iter().enumerate() {
+        let dir = out.join(format!("layer_{}", k + 1));
+        crate::io::ensure_output_dir(&dir)?;
+        crate::progress::note(&format!("layer {} of {}", k + 1, layers.len()));
+        let mut layer_record = RunRecord::new(&record.command);
+        layer_record.inputs = record
+            .inputs
+            .iter()
+            .filter(|(key, _)| key.ends_with(&format!("[{}]", k + 1)))
+            .map(|(a, b)| (a.clone(), b.clone()))
+            .collect();
+        let (layer_record, images) = run_layer(layer, params, &dir, layer_record)?;
+        for p in 0..w * h {
+            for (a, b) in sketch[p].iter_mut().zip(layer.sketch.data[p]) {
+                *a = a.min(b);
+            }
+            if !layer.mask.inside[p] {
+                continue;
+            }
+            overwrite(&mut composite.u, &images.u, p, 2);
+            overwrite(&mut composite.v, &images.v, p, 2);
+            if let Some(n) = &images.normals {
+                let c = composite
+                    .normals
+                    .get_or_insert_with(|| vec![f32::NAN; w * h * 3]);
+                overwrite(c, n, p, 3);
+            }
+            if let Some(f) = &images.field3d {
+                let c = composite
+                    .field3d
+                    .get_or_insert_with(|| vec![f32::NAN; w * h * 6]);
+                overwrite(c, f, p, 6);
+            }
+        }
+        record.masked_pixels += layer_record.masked_pixels;
+        record.constrained_pixels += layer_record.constrained_pixels;
+        record.layers.push(layer_record);
+    }
+    record.image_size = [w, h];
+    io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &composite.u)?;
+    io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &composite.v)?;
+    record.outputs = vec!["u.npy".into(), "v.npy".into()];
+    if let Some(n) = &composite.normals {
+        io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], n)?;
+        write_normal_pictures(w, h, n, &sketch, out)?;
+        record
+            .outputs
+            .extend(["normals.npy", "normal_map.png", "shading.png"].map(String::from));
+    }
+    if let Some(f) = &composite.field3d {
+        io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], f)?;
+        record.outputs.push("field3d.npy".into());
+    }
+    record.outputs.push("run.json".into());
+    io::json::write_json(&out.join("run.json"), &record)?;
+    Ok(record)
+}
+
+/// dst[p] = src[p] (dim values) when src has a finite value there.
+fn overwrite(dst: &mut [f32], src: &[f32], p: usize, dim: usize) {
+    let s = &src[p * dim..(p + 1) * dim];
+    if s.iter().all(|x| x.is_finite()) {
+        dst[p * dim..(p + 1) * dim].copy_from_slice(s);
+    }
+}

@@ -1,0 +1,329 @@
+//! The outputs of one layer: the 2D field (u.npy, v.npy, hatching.png, orientation.png),
+//! the lifted and refined 3D cross (normals.npy, field3d.npy, normal_map.png, shading.png)
+//! and the applications of Sec. 8 (depth.npy, surface.obj, st.npy, texture.png).
+//! Discontinuity pixels take values from the nearest node, normals by diffusion.
+
+use super::params::RunParams;
+use super::run::{LayerImages, RunInputs};
+use crate::cross::singularities::Singularity;
+use crate::domain::{Mask, PixelGraph, NONE};
+use crate::error::Result;
+use crate::io;
+use crate::pipeline::RunRecord;
+use crate::progress::StageProgress;
+use crate::render::hatching::{self, HatchingStyle, SingularityMark};
+use crate::sketch;
+use std::collections::VecDeque;
+use std::path::Path;
+
+/// Per-pixel (H, W, dim) array of a node field, with mask pixels that are not nodes
+/// (discontinuity strokes) filled from the nearest node (breadth first over the mask).
+/// Pixels of dropped patches stay NaN.
+pub fn fill_from_nearest_node(
+    graph: &PixelGraph,
+    mask: &Mask,
+    excluded_patches: &[bool],
+    dim: usize,
+    values: &[f64],
+) -> Vec<f32> {
+    let (w, h) = (graph.width, graph.height);
+    let mut out = crate::field::to_image_array(graph, dim, values);
+    let mut source = vec![NONE; w * h];
+    let mut queue = VecDeque::new();
+    for (p, &n) in graph.node_of_pixel().iter().enumerate() {
+        if n != NONE {
+            source[p] = n;
+            queue.push_back(p);
+        }
+    }
+    while let Some(p) = queue.pop_front() {
+        let (c, r) = (p % w, p / w);
+        let nbrs = [
+            (c + 1 < w).then(|| p + 1),
+            (c > 0).then(|| p - 1),
+            (r + 1 < h).then(|| p + w),
+            (r > 0).then(|| p - w),
+        ];
+        for q in nbrs.into_iter().flatten() {
+            if mask.inside[q] && !excluded_patches[q] && source[q] == NONE {
+                source[q] = source[p];
+                for k in 0..dim {
+                    out[q * dim + k] = values[source[p] as usize * dim + k] as f32;
+                }
+                queue.push_back(q);
+            }
+        }
+    }
+    out
+}
+
+/// Mask pixels of patches left out of the solve (neither nodes nor discontinuity pixels):
+/// they stay NaN in the outputs.
+fn dropped_patch_pixels(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    graph: &PixelGraph,
+) -> Vec<bool> {
+    (0..graph.width * graph.height)
+        .map(|p| {
+            inputs.mask.inside[p] && !analysis.discontinuity[p] && graph.node_of_pixel()[p] == NONE
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn write_outputs(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    singularities: &[Singularity],
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<LayerImages> {
+    let (w, h) = (graph.width, graph.height);
+    // Pixels of patches left out stay NaN; discontinuity pixels take the nearest node.
+    let dropped = dropped_patch_pixels(inputs, analysis, graph);
+    let u_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, u);
+    let v_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, v);
+    io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
+    io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &v_img)?;
+    // Normals come from the bend3d stage; until it runs, the view direction stands in.
+    let flat: Vec<f32> = u_img
+        .chunks(2)
+        .flat_map(|c| {
+            if c[0].is_nan() {
+                [f32::NAN; 3]
+            } else {
+                [0.0, 0.0, 1.0]
+            }
+        })
+        .collect();
+    io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &flat)?;
+    record.warnings.push(
+        "normals.npy holds the view direction (0, 0, 1): normals are estimated by the bend3d stage"
+            .into(),
+    );
+    let pairs = |a: &[f32]| -> Vec<[f32; 2]> { a.chunks(2).map(|c| [c[0], c[1]]).collect() };
+    let marks: Vec<SingularityMark> = singularities
+        .iter()
+        .map(|s| SingularityMark {
+            x: s.center[0],
+            y: s.center[1],
+            index: s.index,
+        })
+        .collect();
+    let picture = hatching::hatching(
+        w,
+        h,
+        &inputs.sketch.data,
+        &pairs(&u_img),
+        &pairs(&v_img),
+        &marks,
+        &HatchingStyle::default(),
+    );
+    io::png::write_rgb8(&out.join("hatching.png"), w, h, &picture)?;
+    io::png::write_rgb8(
+        &out.join("orientation.png"),
+        w,
+        h,
+        &sketch::orientation_picture(&inputs.sketch, analysis),
+    )?;
+    record.outputs = [
+        "u.npy",
+        "v.npy",
+        "normals.npy",
+        "hatching.png",
+        "orientation.png",
+        "run.json",
+    ]
+    .map(String::from)
+    .to_vec();
+    Ok(LayerImages {
+        u: u_img,
+        v: v_img,
+        normals: None,
+        field3d: None,
+    })
+}
+
+/// Normals from the lifted cross (N = U x V facing the viewer), `field3d.npy` (U then V),
+/// `normal_map.png` and `shading.png`. Replaces the view-direction placeholder.
+pub(super) fn write_lift_outputs(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    graph: &PixelGraph,
+    uu: &[[f64; 3]],
+    vv: &[[f64; 3]],
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    let (w, h) = (graph.width, graph.height);
+    let dropped = dropped_patch_pixels(inputs, analysis, graph);
+    let normals: Vec<f64> = uu
+        .iter()
+        .zip(vv)
+        .flat_map(|(a, b)| crate::lift::normal(*a, *b))
+        .collect();
+    let unit = |a: &[f64; 3]| {
+        let len = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt().max(1e-300);
+        a.map(|c| c / len)
+    };
+    let field3d: Vec<f64> = uu
+        .iter()
+        .zip(vv)
+        .flat_map(|(a, b)| {
+            let (a, b) = (unit(a), unit(b));
+            [a[0], a[1], a[2], b[0], b[1], b[2]]
+        })
+        .collect();
+    let mut n_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 3, &normals);
+    let f_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 6, &field3d);
+    diffuse_discontinuity_normals(graph, &inputs.mask, &dropped, &mut n_img);
+    io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &n_img)?;
+    io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], &f_img)?;
+    write_normal_pictures(w, h, &n_img, &inputs.sketch.data, out)?;
+    record
+        .warnings
+        .retain(|m| !m.starts_with("normals.npy holds the view direction"));
+    if !record.stages.iter().any(|s| s.name == "bend3d") {
+        record.warnings.push(
+            "normals.npy is the local 3D lift (Sec. 5.3): the run stopped before the 3D BendField (Eq. 4)".into(),
+        );
+    }
+    record
+        .outputs
+        .extend(["field3d.npy", "normal_map.png", "shading.png"].map(String::from));
+    Ok((n_img, f_img))
+}
+
+/// Jacobi sweeps of the normal diffusion on discontinuity pixels (Sec. 8, after
+/// Winnemoeller et al. 2009): mask pixels that are not nodes (and not in a dropped patch)
+/// take the average of their 4-neighbours' normals, renormalized, with the nodes' normals
+/// held fixed. Started from the nearest node's normal, so strokes wider than the sweep
+/// count still get a value.
+pub const DIFFUSION_SWEEPS: usize = 50;
+
+fn diffuse_discontinuity_normals(
+    graph: &PixelGraph,
+    mask: &Mask,
+    dropped: &[bool],
+    n_img: &mut [f32],
+) {
+    let (w, h) = (graph.width, graph.height);
+    let free: Vec<usize> = (0..w * h)
+        .filter(|&p| mask.inside[p] && !dropped[p] && graph.node_of_pixel()[p] == NONE)
+        .collect();
+    if free.is_empty() {
+        return;
+    }
+    let mut next = vec![[0.0f32; 3]; free.len()];
+    for _ in 0..DIFFUSION_SWEEPS {
+        for (slot, &p) in next.iter_mut().zip(&free) {
+            let (c, r) = (p % w, p / w);
+            let mut sum = [0.0f32; 3];
+            for q in [
+                (c + 1 < w).then(|| p + 1),
+                (c > 0).then(|| p - 1),
+                (r + 1 < h).then(|| p + w),
+                (r > 0).then(|| p - w),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                let nq = &n_img[3 * q..3 * q + 3];
+                if mask.inside[q] && nq.iter().all(|x| x.is_finite()) {
+                    sum.iter_mut().zip(nq).for_each(|(a, b)| *a += b);
+                }
+            }
+            let len = (sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]).sqrt();
+            *slot = if len > 1e-12 {
+                sum.map(|x| x / len)
+            } else {
+                [n_img[3 * p], n_img[3 * p + 1], n_img[3 * p + 2]]
+            };
+        }
+        for (slot, &p) in next.iter().zip(&free) {
+            n_img[3 * p..3 * p + 3].copy_from_slice(slot);
+        }
+    }
+}
+
+/// The applications of Sec. 8 on the final 3D cross: the height field integrated from the
+/// normals (Fig. 22: `depth.npy`, `surface.obj`) and the texture parametrization E_param
+/// (Fig. 21: `st.npy`, `texture.png`, a shaded checkerboard).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn write_applications(
+    inputs: &RunInputs,
+    params: &RunParams,
+    graph: &PixelGraph,
+    uu: &[[f64; 3]],
+    vv: &[[f64; 3]],
+    n_img: &[f32],
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<()> {
+    let (w, h) = (graph.width, graph.height);
+    let normals: Vec<[f64; 3]> = uu
+        .iter()
+        .zip(vv)
+        .map(|(a, b)| crate::lift::normal(*a, *b))
+        .collect();
+    let progress = StageProgress::start("height field (Fig. 22)");
+    let height = crate::height::integrate_normals(graph, &normals, &Default::default())?;
+    progress.done("height field");
+    let depth = crate::field::to_image_array(graph, 1, &height.depth);
+    io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
+    crate::height::write_surface_obj(
+        &out.join("surface.obj"),
+        graph,
+        &height.depth,
+        Some(&normals),
+    )?;
+    record.stages.push(height.record);
+    let progress = StageProgress::start("texture parametrization (E_param)");
+    let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
+    let param = crate::param::parametrize(graph, &fu, &fv, &Default::default())?;
+    progress.done("parametrization");
+    crate::param::write_st_npy(&out.join("st.npy"), graph, &param.st)?;
+    let st_img = crate::param::st_image(graph, &param.st);
+    let st_pairs: Vec<[f32; 2]> = st_img.chunks(2).map(|c| [c[0], c[1]]).collect();
+    let n_triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let picture = crate::render::texture::texture(
+        w,
+        h,
+        &st_pairs,
+        &n_triples,
+        &inputs.sketch.data,
+        &Default::default(),
+        &match &params.texture {
+            Some(path) => crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?),
+            None => crate::render::texture::TexturePattern::default(),
+        },
+    );
+    io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
+    record.stages.push(param.record);
+    record
+        .outputs
+        .extend(["depth.npy", "surface.obj", "st.npy", "texture.png"].map(String::from));
+    Ok(())
+}
+
+pub(super) fn write_normal_pictures(
+    w: usize,
+    h: usize,
+    n_img: &[f32],
+    sketch: &[[f32; 3]],
+    out: &Path,
+) -> Result<()> {
+    let triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let shading = crate::render::shading::shading(w, h, &triples, sketch, &Default::default());
+    io::png::write_rgb8(
+        &out.join("normal_map.png"),
+        w,
+        h,
+        &crate::render::shading::normal_map(w, h, &triples),
+    )?;
+    io::png::write_rgb8(&out.join("shading.png"), w, h, &shading)
+}

@@ -1,0 +1,98 @@
+//! The parameters of a run: the presets of Sec. 9, the stages, and what an energy spec
+//! resolves to (each stage's solver settings and the terms of its model).
+
+use crate::pipeline::bend2d::Bend2dParams;
+use crate::pipeline::bend3d::Bend3dParams;
+use crate::sketch::StrokeParams;
+use crate::solvers::greedy_miq::GreedyParams;
+use crate::term_kind::StageModel;
+use serde::Serialize;
+
+/// The presets of Sec. 9: sigma_s of the bilateral filter and w_strokes of the 2D
+/// BendField stage (Eq. 6); Eq. 5 keeps w_strokes = 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// Clean curves (CrossShade comparison, ground-truth scenes): 3 / 0.1.
+    Clean,
+    /// Most sketches: 13 / 0.25.
+    Default,
+    /// Very sketchy drawings (Figs. 3, 17): 23 / 0.25.
+    Sketchy,
+}
+
+impl Preset {
+    pub fn sigma_s(self) -> f64 {
+        match self {
+            Preset::Clean => 3.0,
+            Preset::Default => 13.0,
+            Preset::Sketchy => 23.0,
+        }
+    }
+    pub fn w_strokes_bend2d(self) -> f64 {
+        match self {
+            Preset::Clean => 0.1,
+            Preset::Default | Preset::Sketchy => 0.25,
+        }
+    }
+}
+
+/// The last stage to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Stroke constraints and the harmonic cross field of Eq. 5.
+    CrossField,
+    /// The free-length 2D BendField of Eq. 6, then the local 3D lift (Sec. 5.3).
+    Bend2d,
+    /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm (the default).
+    Bend3d,
+}
+
+/// One stage of a run: the settings of its solver and the terms (and constraints) of its
+/// model, as the energy spec lists them.
+#[derive(Debug, Clone, Serialize)]
+pub struct StagePlan<S> {
+    pub settings: S,
+    pub model: StageModel,
+}
+
+/// Everything a run needs besides its inputs: what an energy spec resolves to
+/// ([`crate::spec::run_params`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunParams {
+    pub preset: Preset,
+    pub strokes: StrokeParams,
+    /// Eq. 5.
+    pub cross_field: StagePlan<GreedyParams>,
+    /// Eq. 6; absent when the run stops after the cross field.
+    pub bend2d: Option<StagePlan<Bend2dParams>>,
+    /// Eq. 4; absent when the run stops after the 2D stages and the lift.
+    pub bend3d: Option<StagePlan<Bend3dParams>>,
+    /// Image mapped onto the (s, t) parametrization in `texture.png` (a checkerboard when
+    /// absent).
+    pub texture: Option<std::path::PathBuf>,
+}
+
+impl RunParams {
+    /// The last stage that runs.
+    pub fn last_stage(&self) -> Stage {
+        if self.bend3d.is_some() {
+            Stage::Bend3d
+        } else if self.bend2d.is_some() {
+            Stage::Bend2d
+        } else {
+            Stage::CrossField
+        }
+    }
+
+    /// Drops the stages after `stage`.
+    pub fn stop_after(&mut self, stage: Stage) {
+        if stage < Stage::Bend3d {
+            self.bend3d = None;
+        }
+        if stage < Stage::Bend2d {
+            self.bend2d = None;
+        }
+    }
+}
