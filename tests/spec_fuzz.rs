@@ -56,7 +56,7 @@ const TOKENS: &[&str] = &[
     "name = ",
     "é",
     "\t",
-    "harmonic",
+    "cross_field",
     "bend2d",
     "bend3d",
     "z_harmonic",
@@ -86,7 +86,7 @@ const TOKENS: &[&str] = &[
 ];
 
 const WORDS: &[&str] = &[
-    "harmonic",
+    "cross_field",
     "bend2d",
     "bend3d",
     "lift",
@@ -112,6 +112,9 @@ const WORDS: &[&str] = &[
     "newton",
     "preset",
     "orthogonality",
+    "name",
+    "expr",
+    "harmonic",
 ];
 
 fn mutate(rng: &mut Rng, text: &str) -> String {
@@ -318,7 +321,10 @@ fn random_overrides_never_panic_and_name_their_set() {
     let keys = [
         "bend2d",
         "bend3d",
-        "harmonic",
+        "cross_field",
+        "strokes",
+        "sigma_s",
+        "foreshortening",
         "x",
         "solver",
         "weight",
