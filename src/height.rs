@@ -17,26 +17,37 @@
 //! offset (Fig. 22 positions the layers by hand).
 
 use crate::assembler::Assembler;
-use crate::domain::{triangles, EdgeDir, PixelGraph};
+use crate::domain::{triangles, PixelGraph};
 use crate::error::{Error, Result};
 use crate::io::obj::{write_obj, ObjMesh};
 use crate::model::Model;
 use crate::record::StageRecord;
 use crate::solvers::{LinearMethod, LinearSolver};
-use crate::terms::HeightSlope;
+use crate::term_kind::{StageContext, StageModel, StageTerm};
 use crate::variables::Variables;
 use std::path::Path;
 use std::time::Instant;
 
-/// Smallest n_z used for a slope: |grad z| <= sqrt(1 - n_z^2) / n_z < 1 / MIN_NORMAL_Z.
-pub const MIN_NORMAL_Z: f64 = 0.05;
+pub use crate::terms::height_slope::{edge_slopes, normal_slope, MIN_NORMAL_Z};
 /// Relative residual at which the default AMG-preconditioned CG stops.
 pub const HEIGHT_PCG_TOL: f64 = 1e-10;
 
-/// How to integrate.
-#[derive(Debug, Clone, Copy)]
+crate::linear_word!(height_linear, super::HEIGHT_PCG_TOL, 2000);
+
+/// How to integrate: the spec's `solver` table of the height stage.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct HeightParams {
+    #[serde(with = "height_linear")]
     pub linear: LinearMethod,
+}
+
+impl HeightParams {
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[(
+        "linear",
+        "linear solver: amg (AMG-preconditioned CG to 1e-10), pcg or cholesky",
+    )];
 }
 
 impl Default for HeightParams {
@@ -62,67 +73,6 @@ pub struct HeightField {
     pub record: StageRecord,
 }
 
-/// The depth gradient a unit normal implies, with n_z clamped to [`MIN_NORMAL_Z`].
-/// Returns the gradient and whether it was clamped; `None` for a non-finite or zero normal.
-pub fn normal_slope(n: [f64; 3]) -> Option<([f64; 2], bool)> {
-    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    if !(len.is_finite() && len > 1e-12) {
-        return None;
-    }
-    let n = n.map(|c| c / len);
-    let clamped = n[2] < MIN_NORMAL_Z;
-    let nz = n[2].max(MIN_NORMAL_Z);
-    // Keep the clamped normal on the unit sphere: shrink its image-plane part so that
-    // |(n_x, n_y)| = sqrt(1 - nz^2); the slope direction is kept.
-    let (mut nx, mut ny) = (n[0], n[1]);
-    if clamped {
-        let planar = (nx * nx + ny * ny).sqrt().max(1e-300);
-        let k = (1.0 - nz * nz).sqrt() / planar;
-        nx *= k;
-        ny *= k;
-    }
-    Some(([-nx / nz, -ny / nz], clamped))
-}
-
-/// g_ij per graph edge: the mean of the two nodes' implied gradients dotted with the edge's
-/// lattice step (a1 for `Right`, a2 for `Up`): the trapezoid rule for int_i^j grad z . dl.
-/// Also returns the number of clamped nodes. Errors on a node without a usable normal.
-pub fn edge_slopes(graph: &PixelGraph, normals: &[[f64; 3]]) -> Result<(Vec<f64>, usize)> {
-    if normals.len() != graph.n_nodes() {
-        return Err(Error::input(format!(
-            "height field: {} normals for {} nodes",
-            normals.len(),
-            graph.n_nodes()
-        )));
-    }
-    let mut grads = Vec::with_capacity(normals.len());
-    let mut clamped = 0;
-    for (k, &n) in normals.iter().enumerate() {
-        let (g, c) = normal_slope(n).ok_or_else(|| {
-            let [col, row] = graph.pixel(k as u32);
-            Error::input(format!(
-                "height field: the normal at pixel [{col}, {row}] is not finite or zero"
-            ))
-        })?;
-        clamped += c as usize;
-        grads.push(g);
-    }
-    let slopes = graph
-        .edges()
-        .iter()
-        .enumerate()
-        .map(|(e, &[i, j])| {
-            let d = match graph.edge_dir(e as u32) {
-                EdgeDir::Right => graph.lattice.a1,
-                EdgeDir::Up => graph.lattice.a2,
-            };
-            let (gi, gj) = (grads[i as usize], grads[j as usize]);
-            0.5 * ((gi[0] + gj[0]) * d[0] + (gi[1] + gj[1]) * d[1])
-        })
-        .collect();
-    Ok((slopes, clamped))
-}
-
 /// Integrates per-node normals (the crate's frame, facing the viewer) into depth per node,
 /// one patch at a time (see the module docs). Errors on a size mismatch or a node without
 /// a finite normal.
@@ -131,10 +81,24 @@ pub fn integrate_normals(
     normals: &[[f64; 3]],
     params: &HeightParams,
 ) -> Result<HeightField> {
+    let terms = StageModel {
+        terms: vec![StageTerm::of(crate::terms::height_slope::KIND, 1.0)],
+        constraints: Vec::new(),
+    };
+    integrate_normals_with(graph, normals, params, &terms)
+}
+
+/// [`integrate_normals`] with the terms of a spec's height stage over the block `depth`.
+pub fn integrate_normals_with(
+    graph: &PixelGraph,
+    normals: &[[f64; 3]],
+    params: &HeightParams,
+    terms: &StageModel,
+) -> Result<HeightField> {
     let t0 = Instant::now();
-    let (slopes, clamped_nodes) = edge_slopes(graph, normals)?;
+    let (_, clamped_nodes) = edge_slopes(graph, normals)?;
     let mut vars = Variables::new(graph.n_nodes());
-    let z = vars.add_block("z", 1);
+    let z = vars.add_block("depth", 1);
     // One fixed node per patch: the first in node order.
     let mut seen = vec![false; graph.n_components()];
     for (node, &c) in graph.components().iter().enumerate() {
@@ -143,7 +107,17 @@ pub fn integrate_normals(
         }
     }
     let mut model = Model::new(vars);
-    model.add_term(1.0, HeightSlope::new(z, graph.edges().to_vec(), slopes));
+    let ctx = StageContext {
+        stage: "height",
+        name: "",
+        graph,
+        blocks: &[("depth", z)],
+        constraints: &[],
+        u: &[],
+        v: &[],
+        normals,
+    };
+    terms.build_into(&mut model, &ctx)?;
     let energy_before = model.energies();
     let mut assembler = Assembler::new(&model);
     let mut solver = LinearSolver::new(params.linear);

@@ -160,9 +160,12 @@ pub struct StageContext<'a> {
     pub graph: &'a PixelGraph,
     pub blocks: &'a [(&'a str, Block)],
     pub constraints: &'a [StrokeConstraint],
-    /// bend3d: image-plane parts (u, v) per node as (x, y) pairs; empty elsewhere.
+    /// bend3d: image-plane parts (u, v) per node as (x, y) pairs; param: the foreshortened
+    /// 2D cross; empty elsewhere.
     pub u: &'a [f64],
     pub v: &'a [f64],
+    /// height: the unit normal per node; empty elsewhere.
+    pub normals: &'a [[f64; 3]],
 }
 
 impl StageContext<'_> {

@@ -143,6 +143,7 @@ fn build(
         constraints,
         u: &[],
         v: &[],
+        normals: &[],
     };
     let built = terms.build_into(&mut model, &ctx)?;
     let bend = built

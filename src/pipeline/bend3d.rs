@@ -230,6 +230,7 @@ pub fn bend3d(
         constraints: &[],
         u,
         v,
+        normals: &[],
     };
     terms.build_into(&mut model, &ctx)?;
     if !terms.has_constraint(crate::terms::orthogonality::CONSTRAINT.kind) {

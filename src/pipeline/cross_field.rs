@@ -65,6 +65,7 @@ pub fn cross_field(
         constraints,
         u: &[],
         v: &[],
+        normals: &[],
     };
     terms.build_into(&mut model, &ctx)?;
     cross_field_of_model(graph, model, settings)

@@ -251,8 +251,8 @@ fn diffuse_discontinuity_normals(
 }
 
 /// The applications of Sec. 8 on the final 3D cross: the height field integrated from the
-/// normals (Fig. 22: `depth.npy`, `surface.obj`) and the texture parametrization E_param
-/// (Fig. 21: `st.npy`, `texture.png`, a shaded checkerboard).
+/// normals (the spec's height stage, Fig. 22: `depth.npy`, `surface.obj`) and the texture
+/// parametrization E_param (Fig. 21: `st.npy`, `texture.png`, a shaded checkerboard).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn write_applications(
     inputs: &RunInputs,
@@ -270,18 +270,24 @@ pub(super) fn write_applications(
         .zip(vv)
         .map(|(a, b)| crate::lift::normal(*a, *b))
         .collect();
-    let progress = StageProgress::start("height field (Fig. 22)");
-    let height = crate::height::integrate_normals(graph, &normals, &Default::default())?;
-    progress.done("height field");
-    let depth = crate::field::to_image_array(graph, 1, &height.depth);
-    io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
-    crate::height::write_surface_obj(
-        &out.join("surface.obj"),
-        graph,
-        &height.depth,
-        Some(&normals),
-    )?;
-    record.stages.push(height.record);
+    if let Some(stage) = &params.height {
+        let progress = StageProgress::start("height field (Fig. 22)");
+        let height =
+            crate::height::integrate_normals_with(graph, &normals, &stage.settings, &stage.model)?;
+        progress.done("height field");
+        let depth = crate::field::to_image_array(graph, 1, &height.depth);
+        io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
+        crate::height::write_surface_obj(
+            &out.join("surface.obj"),
+            graph,
+            &height.depth,
+            Some(&normals),
+        )?;
+        record.stages.push(height.record);
+        record
+            .outputs
+            .extend(["depth.npy", "surface.obj"].map(String::from));
+    }
     let progress = StageProgress::start("texture parametrization (E_param)");
     let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
     let param = crate::param::parametrize(graph, &fu, &fv, &Default::default())?;
@@ -306,7 +312,7 @@ pub(super) fn write_applications(
     record.stages.push(param.record);
     record
         .outputs
-        .extend(["depth.npy", "surface.obj", "st.npy", "texture.png"].map(String::from));
+        .extend(["st.npy", "texture.png"].map(String::from));
     Ok(())
 }
 

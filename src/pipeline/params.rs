@@ -2,6 +2,7 @@
 //! resolves to (each stage's solver settings and the terms of its model).
 
 use crate::pipeline::bend2d::Bend2dParams;
+use crate::height::HeightParams;
 use crate::pipeline::bend3d::Bend3dParams;
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
@@ -45,8 +46,11 @@ pub enum Stage {
     CrossField,
     /// The free-length 2D BendField of Eq. 6, then the local 3D lift (Sec. 5.3).
     Bend2d,
-    /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm (the default).
+    /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm, with the texture
+    /// parametrization.
     Bend3d,
+    /// The height field integrated from the normals (Fig. 22).
+    Height,
 }
 
 /// One stage of a run: the settings of its solver and the terms (and constraints) of its
@@ -69,6 +73,8 @@ pub struct RunParams {
     pub bend2d: Option<StagePlan<Bend2dParams>>,
     /// Eq. 4; absent when the run stops after the 2D stages and the lift.
     pub bend3d: Option<StagePlan<Bend3dParams>>,
+    /// Fig. 22; absent when the spec or --stop-after ends earlier.
+    pub height: Option<StagePlan<HeightParams>>,
     /// Image mapped onto the (s, t) parametrization in `texture.png` (a checkerboard when
     /// absent).
     pub texture: Option<std::path::PathBuf>,
@@ -77,7 +83,9 @@ pub struct RunParams {
 impl RunParams {
     /// The last stage that runs.
     pub fn last_stage(&self) -> Stage {
-        if self.bend3d.is_some() {
+        if self.height.is_some() {
+            Stage::Height
+        } else if self.bend3d.is_some() {
             Stage::Bend3d
         } else if self.bend2d.is_some() {
             Stage::Bend2d
@@ -88,6 +96,9 @@ impl RunParams {
 
     /// Drops the stages after `stage`.
     pub fn stop_after(&mut self, stage: Stage) {
+        if stage < Stage::Height {
+            self.height = None;
+        }
         if stage < Stage::Bend3d {
             self.bend3d = None;
         }

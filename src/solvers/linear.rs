@@ -207,25 +207,46 @@ impl LinearSolver {
     }
 }
 
-/// Serde of a [`LinearMethod`] as its spec word ([`LinearChoice`]), for settings whose
-/// iterative tolerance is fixed by their stage: relative residual 1e-8 (a final solve).
-pub mod as_word {
-    use super::{LinearChoice, LinearMethod};
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+/// Serde of a [`LinearMethod`] as its spec word ([`LinearChoice`]), for a setting whose
+/// iterative tolerance and iteration cap are fixed by its stage:
+/// `linear_word!(name, tol, max_iters)` makes a module for `#[serde(with = "...")]`.
+#[macro_export]
+macro_rules! linear_word {
+    ($name:ident, $tol:expr, $max_iters:expr) => {
+        pub mod $name {
+            use $crate::solvers::linear::{LinearChoice, LinearMethod};
+            use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-    /// Tolerance of the iterative solvers chosen this way.
-    pub const TOL: f64 = 1e-8;
+            pub fn serialize<S: Serializer>(m: &LinearMethod, s: S) -> Result<S::Ok, S::Error> {
+                match m {
+                    LinearMethod::Cholesky => LinearChoice::Cholesky,
+                    LinearMethod::Pcg { .. } => LinearChoice::Pcg,
+                    LinearMethod::AmgPcg { .. } => LinearChoice::Amg,
+                }
+                .serialize(s)
+            }
 
-    pub fn serialize<S: Serializer>(m: &LinearMethod, s: S) -> Result<S::Ok, S::Error> {
-        match m {
-            LinearMethod::Cholesky => LinearChoice::Cholesky,
-            LinearMethod::Pcg { .. } => LinearChoice::Pcg,
-            LinearMethod::AmgPcg { .. } => LinearChoice::Amg,
+            pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<LinearMethod, D::Error> {
+                Ok(match LinearChoice::deserialize(d)? {
+                    LinearChoice::Cholesky => LinearMethod::Cholesky,
+                    LinearChoice::Pcg => LinearMethod::Pcg {
+                        tol: $tol,
+                        max_iters: $max_iters,
+                    },
+                    LinearChoice::Amg => LinearMethod::AmgPcg {
+                        tol: $tol,
+                        max_iters: $max_iters,
+                    },
+                })
+            }
         }
-        .serialize(s)
-    }
+    };
+}
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<LinearMethod, D::Error> {
-        Ok(LinearChoice::deserialize(d)?.method(TOL))
-    }
+/// A final solve's method word: relative residual 1e-8 for the iterative solvers
+/// (the cross_field stage's final solve of Eq. 5).
+pub mod as_word {
+    pub const TOL: f64 = 1e-8;
+    crate::linear_word!(inner, super::TOL, crate::solvers::linear::LinearChoice::AMG_MAX_ITERS);
+    pub use inner::{deserialize, serialize};
 }

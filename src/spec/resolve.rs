@@ -9,6 +9,7 @@ use super::settings::overlay;
 use super::stages;
 use crate::error::Result;
 use crate::pipeline::bend2d::Bend2dParams;
+use crate::height::HeightParams;
 use crate::pipeline::bend3d::Bend3dParams;
 use crate::pipeline::run::{Preset, RunParams, StagePlan};
 use crate::sketch::StrokeParams;
@@ -54,6 +55,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
     let mut cross_field = None;
     let mut bend2d = None;
     let mut bend3d = None;
+    let mut height = None;
     for st in &spec.stages {
         let model = stage_model(st, preset, registry)?;
         let what = format!("stage {} solver {}", st.name.value, st.solver.kind.value);
@@ -77,6 +79,10 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
                 let settings = overlay(&Bend3dParams::default(), given, &what)?;
                 bend3d = Some(StagePlan { settings, model });
             }
+            "height" => {
+                let settings = overlay(&HeightParams::default(), given, &what)?;
+                height = Some(StagePlan { settings, model });
+            }
             other => return Err(st.name.at.error(format!("unknown stage {other:?}"))),
         }
     }
@@ -92,6 +98,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         cross_field,
         bend2d,
         bend3d,
+        height,
         texture: None,
     })
 }

@@ -3,6 +3,7 @@
 
 use super::settings::table_of;
 use crate::pipeline::bend2d::{Bend2dParams, Bend2dSolver};
+use crate::height::HeightParams;
 use crate::pipeline::bend3d::Bend3dParams;
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
@@ -83,6 +84,19 @@ pub const STAGES: &[StageInfo] = &[
         settings: SettingsInfo {
             docs: Bend3dParams::DOCS,
             defaults: || table_of(&Bend3dParams::default()),
+        },
+    },
+    StageInfo {
+        name: "height",
+        doc: "the height field integrated from the final normals, one patch at a time (Fig. 22): depth.npy, surface.obj",
+        variables: &["depth"],
+        solvers: &[SolverInfo {
+            kind: "linear",
+            doc: "one linear least-squares solve (the terms must be affine), the first node of each patch fixed",
+        }],
+        settings: SettingsInfo {
+            docs: HeightParams::DOCS,
+            defaults: || table_of(&HeightParams::default()),
         },
     },
 ];

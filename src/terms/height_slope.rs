@@ -4,9 +4,77 @@
 //! gradient of the depth z(x, y) that the normals imply and g_ij its value along the edge
 //! (see [`crate::height::edge_slopes`]). Affine in z.
 
+use crate::domain::{EdgeDir, PixelGraph};
+use crate::error::{Error, Result};
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
+
+/// Smallest n_z used for a slope: |grad z| <= sqrt(1 - n_z^2) / n_z < 1 / MIN_NORMAL_Z.
+pub const MIN_NORMAL_Z: f64 = 0.05;
+
+/// The depth gradient a unit normal implies, with n_z clamped to [`MIN_NORMAL_Z`].
+/// Returns the gradient and whether it was clamped; `None` for a non-finite or zero normal.
+pub fn normal_slope(n: [f64; 3]) -> Option<([f64; 2], bool)> {
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(len.is_finite() && len > 1e-12) {
+        return None;
+    }
+    let n = n.map(|c| c / len);
+    let clamped = n[2] < MIN_NORMAL_Z;
+    let nz = n[2].max(MIN_NORMAL_Z);
+    // Keep the clamped normal on the unit sphere: shrink its image-plane part so that
+    // |(n_x, n_y)| = sqrt(1 - nz^2); the slope direction is kept.
+    let (mut nx, mut ny) = (n[0], n[1]);
+    if clamped {
+        let planar = (nx * nx + ny * ny).sqrt().max(1e-300);
+        let k = (1.0 - nz * nz).sqrt() / planar;
+        nx *= k;
+        ny *= k;
+    }
+    Some(([-nx / nz, -ny / nz], clamped))
+}
+
+/// g_ij per graph edge: the mean of the two nodes' implied gradients dotted with the edge's
+/// lattice step (a1 for `Right`, a2 for `Up`): the trapezoid rule for int_i^j grad z . dl.
+/// Also returns the number of clamped nodes. Errors on a node without a usable normal.
+pub fn edge_slopes(graph: &PixelGraph, normals: &[[f64; 3]]) -> Result<(Vec<f64>, usize)> {
+    if normals.len() != graph.n_nodes() {
+        return Err(Error::input(format!(
+            "height field: {} normals for {} nodes",
+            normals.len(),
+            graph.n_nodes()
+        )));
+    }
+    let mut grads = Vec::with_capacity(normals.len());
+    let mut clamped = 0;
+    for (k, &n) in normals.iter().enumerate() {
+        let (g, c) = normal_slope(n).ok_or_else(|| {
+            let [col, row] = graph.pixel(k as u32);
+            Error::input(format!(
+                "height field: the normal at pixel [{col}, {row}] is not finite or zero"
+            ))
+        })?;
+        clamped += c as usize;
+        grads.push(g);
+    }
+    let slopes = graph
+        .edges()
+        .iter()
+        .enumerate()
+        .map(|(e, &[i, j])| {
+            let d = match graph.edge_dir(e as u32) {
+                EdgeDir::Right => graph.lattice.a1,
+                EdgeDir::Up => graph.lattice.a2,
+            };
+            let (gi, gj) = (grads[i as usize], grads[j as usize]);
+            0.5 * ((gi[0] + gj[0]) * d[0] + (gi[1] + gj[1]) * d[1])
+        })
+        .collect();
+    Ok((slopes, clamped))
+}
+
 
 /// One element per edge [i, j] (j the right or upper neighbour of i), residual
 /// z_j - z_i - g_ij.
@@ -63,3 +131,21 @@ impl HandJacobian for HeightSlope {
         jac[1] = 1.0;
     }
 }
+
+/// The spec's `height_slope`: E_z of the height field of Fig. 22, slopes from the normals.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "height_slope",
+    equation: "Fig. 22 (E_z, after Nehab et al. 2005)",
+    doc: "(z_j - z_i - g_ij)^2 per edge, g_ij the depth slope the normals imply (n_z clamped at 0.05)",
+    stages: &["height"],
+    variables: &["depth"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        let (slopes, _) = edge_slopes(ctx.graph, ctx.normals)?;
+        Ok(Box::new(HeightSlope::new(
+            ctx.block("depth")?,
+            ctx.graph.edges().to_vec(),
+            slopes,
+        )))
+    },
+};

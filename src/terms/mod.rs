@@ -44,6 +44,7 @@ pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
         Arc::new(bend3d::KIND),
         Arc::new(squared_norm::FORESHORTENING_KIND),
         Arc::new(z_harmonic::KIND),
+        Arc::new(height_slope::KIND),
     ]
 }
 
