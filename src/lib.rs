@@ -8,6 +8,7 @@
 
 pub mod domain;
 pub mod error;
+pub mod expr;
 pub mod io;
 pub mod synth;
 

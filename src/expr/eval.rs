@@ -1,0 +1,227 @@
+//! The compiled form: a flat stack-machine program over all residuals, evaluated for any
+//! [`Scalar`] (f64 for values, dual numbers for autodiff) without allocation.
+
+use crate::term::Scalar;
+
+/// Deepest operand stack a program may need (checked when compiling).
+pub const MAX_STACK: usize = 32;
+
+/// One-argument functions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Func1 {
+    Sin,
+    Cos,
+    Tan,
+    Asin,
+    Acos,
+    Atan,
+    Tanh,
+    Exp,
+    Ln,
+    Sqrt,
+    Abs,
+}
+
+/// Two-argument functions (`pow` becomes [`Op::Powi`] / [`Op::Powf`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Func2 {
+    Atan2,
+    Hypot,
+    Min,
+    Max,
+}
+
+/// One stack-machine instruction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Op {
+    Const(f64),
+    /// Push local unknown k.
+    Var(u16),
+    /// Push per-element constant k.
+    Data(u16),
+    Neg,
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Powi(i32),
+    Powf(f64),
+    Call1(Func1),
+    Call2(Func2),
+    /// Pop into residual k.
+    Store(u16),
+}
+
+/// Compiled residuals: evaluate with [`Program::eval`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Program {
+    pub(super) ops: Vec<Op>,
+    pub(super) n_residuals: usize,
+    /// Per residual: affine in the unknowns (constants and per-element data count as
+    /// fixed).
+    pub(super) affine: Vec<bool>,
+}
+
+impl Program {
+    pub fn n_residuals(&self) -> usize {
+        self.n_residuals
+    }
+
+    /// True when every residual is affine in the unknowns.
+    pub fn is_affine(&self) -> bool {
+        self.affine.iter().all(|&a| a)
+    }
+
+    /// Whether residual `k` is affine in the unknowns.
+    pub fn residual_is_affine(&self, k: usize) -> bool {
+        self.affine[k]
+    }
+
+    /// The instructions (for inspection and tests).
+    pub fn ops(&self) -> &[Op] {
+        &self.ops
+    }
+
+    /// Unknown slots read, sorted, without repeats.
+    pub fn vars_used(&self) -> Vec<usize> {
+        self.slots_used(|op| match op {
+            Op::Var(k) => Some(*k as usize),
+            _ => None,
+        })
+    }
+
+    /// Data slots read, sorted, without repeats.
+    pub fn data_used(&self) -> Vec<usize> {
+        self.slots_used(|op| match op {
+            Op::Data(k) => Some(*k as usize),
+            _ => None,
+        })
+    }
+
+    fn slots_used(&self, pick: impl Fn(&Op) -> Option<usize>) -> Vec<usize> {
+        let mut s: Vec<usize> = self.ops.iter().filter_map(pick).collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    }
+
+    /// Renumbers unknown and data slots densely (in increasing slot order), so `vars` and
+    /// `consts` of [`Self::eval`] hold only what is read. Returns the original slot of each
+    /// new index: (unknowns, data).
+    pub fn compact(&mut self) -> (Vec<usize>, Vec<usize>) {
+        let (vars, data) = (self.vars_used(), self.data_used());
+        let new_index = |list: &[usize], k: u16| list.binary_search(&(k as usize)).unwrap() as u16;
+        for op in &mut self.ops {
+            match op {
+                Op::Var(k) => *k = new_index(&vars, *k),
+                Op::Data(k) => *k = new_index(&data, *k),
+                _ => {}
+            }
+        }
+        (vars, data)
+    }
+
+    /// Evaluates every residual: `vars` are the element's unknowns, `consts` its data,
+    /// both indexed by slot.
+    pub fn eval<D: Scalar>(&self, vars: &[D], consts: &[f64], out: &mut [D]) {
+        let mut stack = [D::from(0.0); MAX_STACK];
+        let mut sp = 0usize;
+        for op in &self.ops {
+            match *op {
+                Op::Const(c) => {
+                    stack[sp] = D::from(c);
+                    sp += 1;
+                }
+                Op::Var(k) => {
+                    stack[sp] = vars[k as usize];
+                    sp += 1;
+                }
+                Op::Data(k) => {
+                    stack[sp] = D::from(consts[k as usize]);
+                    sp += 1;
+                }
+                Op::Neg => stack[sp - 1] = -stack[sp - 1],
+                Op::Powi(n) => stack[sp - 1] = stack[sp - 1].powi(n),
+                Op::Powf(n) => stack[sp - 1] = stack[sp - 1].powf(n),
+                Op::Call1(f) => stack[sp - 1] = call1(f, stack[sp - 1]),
+                Op::Store(k) => {
+                    sp -= 1;
+                    out[k as usize] = stack[sp];
+                }
+                Op::Add | Op::Sub | Op::Mul | Op::Div | Op::Call2(_) => {
+                    sp -= 1;
+                    let (a, b) = (stack[sp - 1], stack[sp]);
+                    stack[sp - 1] = match *op {
+                        Op::Add => a + b,
+                        Op::Sub => a - b,
+                        Op::Mul => a * b,
+                        Op::Div => a / b,
+                        Op::Call2(f) => call2(f, a, b),
+                        _ => unreachable!(),
+                    };
+                }
+            }
+        }
+    }
+}
+
+pub(super) fn call1<D: Scalar>(f: Func1, a: D) -> D {
+    match f {
+        Func1::Sin => a.sin(),
+        Func1::Cos => a.cos(),
+        Func1::Tan => a.tan(),
+        Func1::Asin => a.asin(),
+        Func1::Acos => a.acos(),
+        Func1::Atan => a.atan(),
+        Func1::Tanh => a.tanh(),
+        Func1::Exp => a.exp(),
+        Func1::Ln => a.ln(),
+        Func1::Sqrt => a.sqrt(),
+        Func1::Abs => {
+            if a.re() < 0.0 {
+                -a
+            } else {
+                a
+            }
+        }
+    }
+}
+
+pub(super) fn call2<D: Scalar>(f: Func2, a: D, b: D) -> D {
+    match f {
+        Func2::Atan2 => atan2(a, b),
+        Func2::Hypot => (a * a + b * b).sqrt(),
+        Func2::Min => {
+            if b.re() < a.re() {
+                b
+            } else {
+                a
+            }
+        }
+        Func2::Max => {
+            if b.re() > a.re() {
+                b
+            } else {
+                a
+            }
+        }
+    }
+}
+
+/// atan2(y, x) with derivatives that stay finite wherever (x, y) != 0: num_dual's version
+/// differentiates atan(y / x), which breaks at x = 0. Differentiate atan(y/x) or
+/// -atan(x/y), whichever divides by the larger magnitude, and correct the value by the
+/// constant branch offset.
+fn atan2<D: Scalar>(y: D, x: D) -> D {
+    let (yr, xr) = (y.re(), x.re());
+    let exact = yr.atan2(xr);
+    let branch = if xr.abs() >= yr.abs() {
+        (y / x).atan()
+    } else {
+        -(x / y).atan()
+    };
+    if !(xr != 0.0 || yr != 0.0) {
+        return D::from(exact);
+    }
+    branch + (exact - branch.re())
+}

@@ -1,0 +1,528 @@
+//! A term whose residuals are written as text ([`crate::expr`]) in a spec file, e.g.
+//! `u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y` for E_h of Eq. 6, and
+//! differentiated by forward autodiff ([`crate::term::AutoDiff`]).
+//!
+//! # Elements
+//! - stencil `node`: one element per graph node i;
+//! - stencil `edge`: one element per graph edge (i, j), j the right or upper neighbour of
+//!   i ([`crate::stencil::Stencils::edges`]); i is the *center*.
+//!
+//! # Names
+//! For every variable block of the stage (unknowns) and every fixed block (data):
+//! dim 1: `alpha`; dim 2: `u.x`, `u.y`; dim 3: `.x .y .z`; higher: `.0 .1 ...`. A block
+//! `z` of dim 2 (bend3d's (u_z, v_z)) also answers to `u_z` = `z.x` and `v_z` = `z.y`.
+//! Stroke data of the center node: `theta` (stroke angle, 0 where none), `w_stroke`
+//! (stroke weight, 0 where none), `has_stroke` (1 or 0); when a node is listed twice the
+//! last constraint wins. `pi` is the constant.
+//!
+//! With the `edge` stencil every name has a neighbour twin with `_j` after the block
+//! name (`u_j.x`, `z_j.y`, `u_z_j`, `alpha_j`, `theta_j`), and **neighbour values are
+//! expressed in the center node's chart**: the edge's transition function brought from j
+//! to i, T_q with q = -p_ij ([`crate::cross::transition::into_chart_of`]), exactly as the
+//! built-in terms do:
+//! - blocks `u` and `v` (both of dim 2, both unknowns or both fixed): the pair
+//!   (u_j, v_j) becomes T_q(u_j, v_j) (q mod 4 = 1: (v, -u), 2: (-u, -v), 3: (-v, u));
+//! - block `z` of dim 2: (u_z, v_z)_j is permuted the same way as a pair of scalars;
+//! - block `alpha` of dim 1: alpha_j - p_ij pi/2; block `beta`: (-1)^p_ij beta_j
+//!   (so `alpha - alpha_j` is the alpha residual of E_smooth, Eq. 5, up to sign);
+//! - every other block (a lone `u` vector field, heights, parametrizations) and the
+//!   stroke data are chart-free and read as stored.
+//!
+//! # Variables and weights
+//! An element reads only the unknowns its residuals name (arity = number of distinct
+//! unknown names used), so the sparsity pattern is no wider than the energy. The weight
+//! scale (`none` or `unit_area` = 1 / number of nodes, as the foreshortening term of
+//! Eq. 4) is *not* applied inside the residuals: whoever adds the term multiplies its
+//! weight by [`ExprTerm::weight_scale`].
+
+use crate::cross::transition::{into_chart_of, permute};
+use crate::domain::PixelGraph;
+use crate::expr::{compile, ExprError, Program, Scope, Symbol};
+use crate::term::{AutoDiff, Residual, Scalar};
+use crate::terms::vector_strokes::StrokeConstraint;
+use crate::variables::Block;
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Which elements the term sums over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StencilKind {
+    Node,
+    Edge,
+}
+
+impl StencilKind {
+    /// `"node"` or `"edge"`.
+    pub fn parse(word: &str) -> Option<Self> {
+        match word {
+            "node" => Some(StencilKind::Node),
+            "edge" => Some(StencilKind::Edge),
+            _ => None,
+        }
+    }
+}
+
+/// How the spec weight is scaled ([`ExprTerm::weight_scale`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WeightScale {
+    #[default]
+    None,
+    /// Divided by the number of nodes: the energy is an average per pixel.
+    UnitArea,
+}
+
+impl WeightScale {
+    /// `"none"` or `"unit_area"`.
+    pub fn parse(word: &str) -> Option<Self> {
+        match word {
+            "none" => Some(WeightScale::None),
+            "unit_area" => Some(WeightScale::UnitArea),
+            _ => None,
+        }
+    }
+}
+
+/// Per-node data that is constant for the stage, named like a block (bend3d's fixed
+/// image-plane parts `u`, `v`: `dim` 2, values as (x, y) pairs per node).
+#[derive(Debug, Clone, Copy)]
+pub struct FixedBlock<'a> {
+    pub name: &'a str,
+    pub dim: usize,
+    pub values: &'a [f64],
+}
+
+/// What an expression term is built over: the stage's graph, unknown blocks, fixed data
+/// and stroke constraints.
+#[derive(Debug, Clone, Copy)]
+pub struct ExprContext<'a> {
+    pub graph: &'a PixelGraph,
+    pub blocks: &'a [(&'a str, Block)],
+    pub fixed: &'a [FixedBlock<'a>],
+    pub strokes: &'a [StrokeConstraint],
+}
+
+/// The term's definition as a spec gives it.
+#[derive(Debug, Clone, Copy)]
+pub struct ExprSpec<'a> {
+    pub name: &'a str,
+    pub stencil: StencilKind,
+    /// The residuals, separated by `;` or new lines.
+    pub residuals: &'a str,
+    pub scale: WeightScale,
+}
+
+/// Local arity limit: far above any stencil of the stage blocks (8 for u, v on an edge).
+const MAX_LOCAL: usize = 32;
+
+/// A residual term compiled from text.
+#[derive(Debug, Clone)]
+pub struct ExprTerm {
+    name: String,
+    program: Program,
+    arity: usize,
+    n_data: usize,
+    n_elements: usize,
+    /// Global unknown of each local variable, element-major.
+    vars: Vec<u32>,
+    /// (sign, offset) applied to each local variable (neighbours into the center's chart),
+    /// element-major; empty when all are the identity.
+    affine_maps: Vec<[f64; 2]>,
+    /// Per-element data, element-major, `n_data` per element.
+    data: Vec<f64>,
+    /// [center, neighbour] nodes of each element (neighbour = center for nodes).
+    nodes: Vec<[u32; 2]>,
+    weight_scale: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    Center,
+    Neighbour,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stroke {
+    Theta,
+    Weight,
+    Has,
+}
+
+/// Where a name's value comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Source {
+    Unknown { block: usize, comp: usize },
+    Fixed { block: usize, comp: usize },
+    Stroke(Stroke),
+}
+
+/// How a block transforms from the neighbour's chart into the center's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Chart {
+    Plain,
+    /// One of the (u, v) pair: indices of the u and v blocks in their list.
+    Cross {
+        u: usize,
+        v: usize,
+    },
+    ZPair,
+    Alpha,
+    Beta,
+}
+
+impl ExprTerm {
+    /// Compiles the residuals and lays out the elements. Errors point into
+    /// `spec.residuals`; problems of the context (a name defined twice, too many
+    /// unknowns) span the whole source.
+    pub fn new(spec: &ExprSpec, ctx: &ExprContext) -> Result<Self, ExprError> {
+        let whole = |msg: String| ExprError::new(0, spec.residuals.len(), msg);
+        let graph = ctx.graph;
+        let unknown: Vec<(&str, usize)> = ctx.blocks.iter().map(|(n, b)| (*n, b.dim)).collect();
+        let fixed: Vec<(&str, usize)> = ctx.fixed.iter().map(|f| (f.name, f.dim)).collect();
+        for f in ctx.fixed {
+            if f.values.len() != f.dim * graph.n_nodes() {
+                return Err(whole(format!(
+                    "fixed data `{}` has {} values, expected {} per node",
+                    f.name,
+                    f.values.len(),
+                    f.dim
+                )));
+            }
+        }
+        let pair_member = |list: &[(&str, usize)], name: &str| list.contains(&(name, 2));
+        if (pair_member(&unknown, "u") && pair_member(&fixed, "v"))
+            || (pair_member(&fixed, "u") && pair_member(&unknown, "v"))
+        {
+            // The transition mixes u and v, so half of the pair cannot be data.
+            return Err(whole(
+                "blocks u and v must both be unknowns or both be fixed".to_string(),
+            ));
+        }
+        let (unknown_charts, fixed_charts) = (charts(&unknown), charts(&fixed));
+
+        // Every name the expression may use, each with its source.
+        let sides: &[Side] = match spec.stencil {
+            StencilKind::Node => &[Side::Center],
+            StencilKind::Edge => &[Side::Center, Side::Neighbour],
+        };
+        let mut slots: Vec<(Side, Source)> = Vec::new();
+        let mut names: Vec<(String, usize)> = Vec::new();
+        for &side in sides {
+            let suffix = if side == Side::Center { "" } else { "_j" };
+            let mut add = |names: &mut Vec<(String, usize)>, labels: Vec<String>, src| {
+                slots.push((side, src));
+                for l in labels {
+                    names.push((l, slots.len() - 1));
+                }
+            };
+            for (list, is_unknown) in [(&unknown, true), (&fixed, false)] {
+                for (block, &(name, dim)) in list.iter().enumerate() {
+                    for comp in 0..dim {
+                        let src = if is_unknown {
+                            Source::Unknown { block, comp }
+                        } else {
+                            Source::Fixed { block, comp }
+                        };
+                        add(&mut names, component_names(name, dim, comp, suffix), src);
+                    }
+                }
+            }
+            for (label, s) in [
+                ("theta", Stroke::Theta),
+                ("w_stroke", Stroke::Weight),
+                ("has_stroke", Stroke::Has),
+            ] {
+                add(
+                    &mut names,
+                    vec![format!("{label}{suffix}")],
+                    Source::Stroke(s),
+                );
+            }
+        }
+        let (mut var_slots, mut data_slots) = (Vec::new(), Vec::new());
+        let mut scope = Scope::new();
+        scope.define("pi", Symbol::Const(PI));
+        let mut symbol_of_slot = Vec::with_capacity(slots.len());
+        for (_, src) in &slots {
+            symbol_of_slot.push(if matches!(src, Source::Unknown { .. }) {
+                var_slots.push(symbol_of_slot.len());
+                Symbol::Var(var_slots.len() - 1)
+            } else {
+                data_slots.push(symbol_of_slot.len());
+                Symbol::Data(data_slots.len() - 1)
+            });
+        }
+        for (label, slot) in &names {
+            if scope.get(label).is_some() {
+                return Err(whole(format!("the name `{label}` is defined twice")));
+            }
+            scope.define(label, symbol_of_slot[*slot]);
+        }
+
+        let mut program = compile(spec.residuals, &scope)?;
+        let (used_vars, used_data) = program.compact();
+        let used_vars: Vec<(Side, Source)> =
+            used_vars.iter().map(|&k| slots[var_slots[k]]).collect();
+        let used_data: Vec<(Side, Source)> =
+            used_data.iter().map(|&k| slots[data_slots[k]]).collect();
+        if used_vars.len() > MAX_LOCAL || program.n_residuals() > MAX_LOCAL {
+            return Err(whole(format!(
+                "term {} reads {} unknowns and has {} residuals; at most {MAX_LOCAL} each",
+                spec.name,
+                used_vars.len(),
+                program.n_residuals()
+            )));
+        }
+
+        let nodes: Vec<[u32; 2]> = match spec.stencil {
+            StencilKind::Node => (0..graph.n_nodes() as u32).map(|i| [i, i]).collect(),
+            StencilKind::Edge => graph.edges().to_vec(),
+        };
+        let p: Vec<i32> = match spec.stencil {
+            StencilKind::Node => vec![0; nodes.len()],
+            StencilKind::Edge => graph.transitions(),
+        };
+        let strokes = StrokeData::new(graph.n_nodes(), ctx.strokes);
+
+        let mut vars = Vec::with_capacity(nodes.len() * used_vars.len());
+        let mut affine_maps = Vec::with_capacity(nodes.len() * used_vars.len());
+        let mut data = Vec::with_capacity(nodes.len() * used_data.len());
+        for (e, &[i, j]) in nodes.iter().enumerate() {
+            for &(side, src) in &used_vars {
+                let Source::Unknown { block, comp } = src else {
+                    unreachable!("unknown slots hold unknowns")
+                };
+                let (node, (b, c, sign, offset)) = match side {
+                    Side::Center => (i, (block, comp, 1.0, 0.0)),
+                    Side::Neighbour => {
+                        (j, in_center_chart(unknown_charts[block], block, comp, p[e]))
+                    }
+                };
+                vars.push(ctx.blocks[b].1.index(node, c));
+                affine_maps.push([sign, offset]);
+            }
+            for &(side, src) in &used_data {
+                let node = if side == Side::Center { i } else { j };
+                data.push(match src {
+                    Source::Fixed { block, comp } => {
+                        let (b, c, sign, offset) = match side {
+                            Side::Center => (block, comp, 1.0, 0.0),
+                            Side::Neighbour => {
+                                in_center_chart(fixed_charts[block], block, comp, p[e])
+                            }
+                        };
+                        let f = &ctx.fixed[b];
+                        sign * f.values[node as usize * f.dim + c] + offset
+                    }
+                    Source::Stroke(s) => strokes.get(node, s),
+                    Source::Unknown { .. } => unreachable!("data slots hold data"),
+                });
+            }
+        }
+        if affine_maps.iter().all(|m| *m == [1.0, 0.0]) {
+            affine_maps.clear();
+        }
+        let weight_scale = match spec.scale {
+            WeightScale::None => 1.0,
+            WeightScale::UnitArea => 1.0 / graph.n_nodes().max(1) as f64,
+        };
+        Ok(ExprTerm {
+            name: spec.name.to_string(),
+            arity: used_vars.len(),
+            n_data: used_data.len(),
+            n_elements: nodes.len(),
+            program,
+            vars,
+            affine_maps,
+            data,
+            nodes,
+            weight_scale,
+        })
+    }
+
+    /// Factor the spec weight is multiplied by: 1, or 1 / number of nodes for
+    /// `unit_area`.
+    pub fn weight_scale(&self) -> f64 {
+        self.weight_scale
+    }
+
+    /// The compiled residuals.
+    pub fn program(&self) -> &Program {
+        &self.program
+    }
+
+    /// As a [`crate::term::Term`] with autodiff Jacobians.
+    pub fn into_term(self) -> AutoDiff<ExprTerm> {
+        AutoDiff(self)
+    }
+
+    /// Checks that every residual is finite at `x` (a full variable vector); the error
+    /// names the term, the residual (1 = first) and the pixel [col, row] of the element's
+    /// center node.
+    pub fn check_finite(&self, x: &[f64], graph: &PixelGraph) -> Result<(), String> {
+        let m = self.program.n_residuals();
+        let mut xl = [0.0; MAX_LOCAL];
+        let mut r = [0.0; MAX_LOCAL];
+        for e in 0..self.n_elements {
+            for (l, &v) in xl.iter_mut().zip(self.element_vars(e)) {
+                *l = x[v as usize];
+            }
+            self.eval(e, &xl[..self.arity], &mut r[..m]);
+            if let Some(k) = r[..m].iter().position(|v| !v.is_finite()) {
+                let [i, j] = self.nodes[e];
+                let [c, row] = graph.pixel(i);
+                let edge = if i != j {
+                    let [cj, rj] = graph.pixel(j);
+                    format!(" (edge to [{cj}, {rj}])")
+                } else {
+                    String::new()
+                };
+                let hint = if r[k].is_nan() {
+                    "0/0, or sqrt / ln of a negative number?"
+                } else {
+                    "division by zero?"
+                };
+                return Err(format!(
+                    "term {}: residual {} of {m} is {} at pixel [{c}, {row}]{edge} ({hint})",
+                    self.name,
+                    k + 1,
+                    r[k]
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn element_vars(&self, e: usize) -> &[u32] {
+        &self.vars[e * self.arity..(e + 1) * self.arity]
+    }
+}
+
+impl Residual for ExprTerm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn n_elements(&self) -> usize {
+        self.n_elements
+    }
+    fn arity(&self) -> usize {
+        self.arity
+    }
+    fn n_residuals(&self) -> usize {
+        self.program.n_residuals()
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        out.copy_from_slice(self.element_vars(e));
+    }
+    fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
+        let data = &self.data[e * self.n_data..(e + 1) * self.n_data];
+        if self.affine_maps.is_empty() {
+            return self.program.eval(x, data, r);
+        }
+        let maps = &self.affine_maps[e * self.arity..(e + 1) * self.arity];
+        let mut local = [D::from(0.0); MAX_LOCAL];
+        for ((l, &v), &[sign, offset]) in local.iter_mut().zip(x).zip(maps) {
+            *l = v * sign + offset;
+        }
+        self.program.eval(&local[..self.arity], data, r)
+    }
+    fn is_linear(&self) -> bool {
+        self.program.is_affine()
+    }
+}
+
+/// Names of component `comp` of a block (its aliases included), with `suffix` after the
+/// block name.
+fn component_names(block: &str, dim: usize, comp: usize, suffix: &str) -> Vec<String> {
+    let axis = match (dim, comp) {
+        (1, _) => String::new(),
+        (2 | 3, c) => format!(".{}", ["x", "y", "z"][c]),
+        (_, c) => format!(".{c}"),
+    };
+    let mut out = vec![format!("{block}{suffix}{axis}")];
+    if block == "z" && dim == 2 {
+        out.push(format!("{}_z{suffix}", ["u", "v"][comp]));
+    }
+    out
+}
+
+/// The chart rule of each block of a list (see the module documentation).
+fn charts(list: &[(&str, usize)]) -> Vec<Chart> {
+    let find = |name: &str| list.iter().position(|&(n, d)| n == name && d == 2);
+    let pair = find("u").zip(find("v"));
+    list.iter()
+        .map(|&(name, dim)| match (name, dim, pair) {
+            ("u" | "v", 2, Some((u, v))) => Chart::Cross { u, v },
+            ("z", 2, _) => Chart::ZPair,
+            ("alpha", 1, _) => Chart::Alpha,
+            ("beta", 1, _) => Chart::Beta,
+            _ => Chart::Plain,
+        })
+        .collect()
+}
+
+/// Component `comp` of block `block` at the neighbour j, expressed in the center i's chart
+/// through the edge's transition p (stored i -> j): it is `sign * (block', comp') +
+/// offset` of the stored values at j. Returns (block', comp', sign, offset).
+fn in_center_chart(chart: Chart, block: usize, comp: usize, p: i32) -> (usize, usize, f64, f64) {
+    let q = into_chart_of(true, p);
+    // permute on unit markers: slot 0 = first of the pair, slot 1 = second.
+    let pick = |k: usize| {
+        let (a, b) = permute(q, [1i32, 0], [0i32, 1]);
+        let s = if k == 0 { a } else { b };
+        if s[0] != 0 {
+            (0, s[0] as f64)
+        } else {
+            (1, s[1] as f64)
+        }
+    };
+    match chart {
+        Chart::Plain => (block, comp, 1.0, 0.0),
+        Chart::Cross { u, v } => {
+            let (which, sign) = pick(usize::from(block == v));
+            (if which == 0 { u } else { v }, comp, sign, 0.0)
+        }
+        Chart::ZPair => {
+            let (c, sign) = pick(comp);
+            (block, c, sign, 0.0)
+        }
+        Chart::Alpha => (block, comp, 1.0, q as f64 * FRAC_PI_2),
+        Chart::Beta => (
+            block,
+            comp,
+            if q.rem_euclid(2) == 0 { 1.0 } else { -1.0 },
+            0.0,
+        ),
+    }
+}
+
+/// Stroke angle, weight and presence per node.
+struct StrokeData {
+    theta: Vec<f64>,
+    weight: Vec<f64>,
+    has: Vec<bool>,
+}
+
+impl StrokeData {
+    fn new(n_nodes: usize, strokes: &[StrokeConstraint]) -> Self {
+        let mut d = StrokeData {
+            theta: vec![0.0; n_nodes],
+            weight: vec![0.0; n_nodes],
+            has: vec![false; n_nodes],
+        };
+        for s in strokes {
+            let k = s.node as usize;
+            d.theta[k] = s.theta;
+            d.weight[k] = s.weight;
+            d.has[k] = true;
+        }
+        d
+    }
+
+    fn get(&self, node: u32, what: Stroke) -> f64 {
+        let k = node as usize;
+        match what {
+            Stroke::Theta => self.theta[k],
+            Stroke::Weight => self.weight[k],
+            Stroke::Has => f64::from(u8::from(self.has[k])),
+        }
+    }
+}
