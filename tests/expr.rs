@@ -697,3 +697,60 @@ fn a_residual_that_is_infinite_at_one_node_is_named_by_its_pixel() {
         "{msg}"
     );
 }
+
+/// Rough cost of the interpreted residuals against the hand-written E_h (run with
+/// `--ignored --nocapture`; the machine is shared, so only the ratio means anything).
+#[test]
+#[ignore]
+fn timing_against_cross_harmonic() {
+    let mut graph = PixelGraph::new(&Mask::full(256, 256));
+    for e in 0..graph.n_edges() as u32 {
+        graph.set_transition(
+            e,
+            Transition {
+                p: (e % 4) as i32,
+                fixed: true,
+            },
+        );
+    }
+    let mut vars = Variables::new(graph.n_nodes());
+    let (u, v) = (vars.add_block("u", 2), vars.add_block("v", 2));
+    random_values(&mut vars, &mut Lcg(1));
+    let blocks = [("u", u), ("v", v)];
+    let ctx = ExprContext {
+        graph: &graph,
+        blocks: &blocks,
+        fixed: &[],
+        strokes: &[],
+    };
+    let expr = build(
+        "my_h",
+        StencilKind::Edge,
+        "u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y",
+        WeightScale::None,
+        &ctx,
+    )
+    .into_term();
+    let builtin = CrossHarmonic::new(&graph, u, v);
+    let time = |term: &dyn Term| {
+        let t = std::time::Instant::now();
+        let e = squared_residuals(term, &vars.values);
+        let t_e = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let g = gradient(term, &vars.values);
+        (e + g[0], t_e, t.elapsed().as_secs_f64())
+    };
+    let (_, be, bj) = time(&builtin);
+    let (_, _, aj) = time(&bendfield::term::AutoDiff(builtin.clone()));
+    let (_, ee, ej) = time(&expr);
+    println!(
+        "{} edges: energy builtin {:.2} ms, expr {:.2} ms; jacobians builtin {:.2} ms \
+         (by autodiff {:.2} ms), expr {:.2} ms",
+        graph.n_edges(),
+        be * 1e3,
+        ee * 1e3,
+        bj * 1e3,
+        aj * 1e3,
+        ej * 1e3
+    );
+}

@@ -4,7 +4,7 @@
 use crate::term::Scalar;
 
 /// Deepest operand stack a program may need (checked when compiling).
-pub const MAX_STACK: usize = 32;
+pub const MAX_STACK: usize = 16;
 
 /// One-argument functions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -124,6 +124,13 @@ impl Program {
     /// Evaluates every residual: `vars` are the element's unknowns, `consts` its data,
     /// both indexed by slot.
     pub fn eval<D: Scalar>(&self, vars: &[D], consts: &[f64], out: &mut [D]) {
+        self.eval_with(|k| vars[k], consts, out)
+    }
+
+    /// As [`Self::eval`] with unknown k read as `load(k)`, so a caller can transform its
+    /// variables (a change of chart) without copying them into a buffer first.
+    #[inline]
+    pub fn eval_with<D: Scalar>(&self, load: impl Fn(usize) -> D, consts: &[f64], out: &mut [D]) {
         let mut stack = [D::from(0.0); MAX_STACK];
         let mut sp = 0usize;
         for op in &self.ops {
@@ -133,7 +140,7 @@ impl Program {
                     sp += 1;
                 }
                 Op::Var(k) => {
-                    stack[sp] = vars[k as usize];
+                    stack[sp] = load(k as usize);
                     sp += 1;
                 }
                 Op::Data(k) => {

@@ -35,13 +35,16 @@
 //! Eq. 4) is *not* applied inside the residuals: whoever adds the term multiplies its
 //! weight by [`ExprTerm::weight_scale`].
 
-use crate::cross::transition::{into_chart_of, permute};
+mod chart;
+mod names;
+
 use crate::domain::PixelGraph;
-use crate::expr::{compile, ExprError, Program, Scope, Symbol};
+use crate::expr::{compile, ExprError, Program};
 use crate::term::{AutoDiff, Residual, Scalar};
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::variables::Block;
-use std::f64::consts::{FRAC_PI_2, PI};
+use chart::{charts, in_center_chart};
+use names::{Names, Side, Source, StrokeData};
 
 /// Which elements the term sums over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -133,41 +136,6 @@ pub struct ExprTerm {
     weight_scale: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Side {
-    Center,
-    Neighbour,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Stroke {
-    Theta,
-    Weight,
-    Has,
-}
-
-/// Where a name's value comes from.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Source {
-    Unknown { block: usize, comp: usize },
-    Fixed { block: usize, comp: usize },
-    Stroke(Stroke),
-}
-
-/// How a block transforms from the neighbour's chart into the center's.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Chart {
-    Plain,
-    /// One of the (u, v) pair: indices of the u and v blocks in their list.
-    Cross {
-        u: usize,
-        v: usize,
-    },
-    ZPair,
-    Alpha,
-    Beta,
-}
-
 impl ExprTerm {
     /// Compiles the residuals and lays out the elements. Errors point into
     /// `spec.residuals`; problems of the context (a name defined twice, too many
@@ -198,71 +166,11 @@ impl ExprTerm {
         }
         let (unknown_charts, fixed_charts) = (charts(&unknown), charts(&fixed));
 
-        // Every name the expression may use, each with its source.
-        let sides: &[Side] = match spec.stencil {
-            StencilKind::Node => &[Side::Center],
-            StencilKind::Edge => &[Side::Center, Side::Neighbour],
-        };
-        let mut slots: Vec<(Side, Source)> = Vec::new();
-        let mut names: Vec<(String, usize)> = Vec::new();
-        for &side in sides {
-            let suffix = if side == Side::Center { "" } else { "_j" };
-            let mut add = |names: &mut Vec<(String, usize)>, labels: Vec<String>, src| {
-                slots.push((side, src));
-                for l in labels {
-                    names.push((l, slots.len() - 1));
-                }
-            };
-            for (list, is_unknown) in [(&unknown, true), (&fixed, false)] {
-                for (block, &(name, dim)) in list.iter().enumerate() {
-                    for comp in 0..dim {
-                        let src = if is_unknown {
-                            Source::Unknown { block, comp }
-                        } else {
-                            Source::Fixed { block, comp }
-                        };
-                        add(&mut names, component_names(name, dim, comp, suffix), src);
-                    }
-                }
-            }
-            for (label, s) in [
-                ("theta", Stroke::Theta),
-                ("w_stroke", Stroke::Weight),
-                ("has_stroke", Stroke::Has),
-            ] {
-                add(
-                    &mut names,
-                    vec![format!("{label}{suffix}")],
-                    Source::Stroke(s),
-                );
-            }
-        }
-        let (mut var_slots, mut data_slots) = (Vec::new(), Vec::new());
-        let mut scope = Scope::new();
-        scope.define("pi", Symbol::Const(PI));
-        let mut symbol_of_slot = Vec::with_capacity(slots.len());
-        for (_, src) in &slots {
-            symbol_of_slot.push(if matches!(src, Source::Unknown { .. }) {
-                var_slots.push(symbol_of_slot.len());
-                Symbol::Var(var_slots.len() - 1)
-            } else {
-                data_slots.push(symbol_of_slot.len());
-                Symbol::Data(data_slots.len() - 1)
-            });
-        }
-        for (label, slot) in &names {
-            if scope.get(label).is_some() {
-                return Err(whole(format!("the name `{label}` is defined twice")));
-            }
-            scope.define(label, symbol_of_slot[*slot]);
-        }
-
-        let mut program = compile(spec.residuals, &scope)?;
+        let names = Names::new(spec.stencil, &unknown, &fixed).map_err(whole)?;
+        let mut program = compile(spec.residuals, &names.scope)?;
         let (used_vars, used_data) = program.compact();
-        let used_vars: Vec<(Side, Source)> =
-            used_vars.iter().map(|&k| slots[var_slots[k]]).collect();
-        let used_data: Vec<(Side, Source)> =
-            used_data.iter().map(|&k| slots[data_slots[k]]).collect();
+        let used_vars: Vec<(Side, Source)> = used_vars.iter().map(|&k| names.var(k)).collect();
+        let used_data: Vec<(Side, Source)> = used_data.iter().map(|&k| names.data(k)).collect();
         if used_vars.len() > MAX_LOCAL || program.n_residuals() > MAX_LOCAL {
             return Err(whole(format!(
                 "term {} reads {} unknowns and has {} residuals; at most {MAX_LOCAL} each",
@@ -418,111 +326,16 @@ impl Residual for ExprTerm {
             return self.program.eval(x, data, r);
         }
         let maps = &self.affine_maps[e * self.arity..(e + 1) * self.arity];
-        let mut local = [D::from(0.0); MAX_LOCAL];
-        for ((l, &v), &[sign, offset]) in local.iter_mut().zip(x).zip(maps) {
-            *l = v * sign + offset;
-        }
-        self.program.eval(&local[..self.arity], data, r)
+        self.program.eval_with(
+            |k| {
+                let [sign, offset] = maps[k];
+                x[k] * sign + offset
+            },
+            data,
+            r,
+        )
     }
     fn is_linear(&self) -> bool {
         self.program.is_affine()
-    }
-}
-
-/// Names of component `comp` of a block (its aliases included), with `suffix` after the
-/// block name.
-fn component_names(block: &str, dim: usize, comp: usize, suffix: &str) -> Vec<String> {
-    let axis = match (dim, comp) {
-        (1, _) => String::new(),
-        (2 | 3, c) => format!(".{}", ["x", "y", "z"][c]),
-        (_, c) => format!(".{c}"),
-    };
-    let mut out = vec![format!("{block}{suffix}{axis}")];
-    if block == "z" && dim == 2 {
-        out.push(format!("{}_z{suffix}", ["u", "v"][comp]));
-    }
-    out
-}
-
-/// The chart rule of each block of a list (see the module documentation).
-fn charts(list: &[(&str, usize)]) -> Vec<Chart> {
-    let find = |name: &str| list.iter().position(|&(n, d)| n == name && d == 2);
-    let pair = find("u").zip(find("v"));
-    list.iter()
-        .map(|&(name, dim)| match (name, dim, pair) {
-            ("u" | "v", 2, Some((u, v))) => Chart::Cross { u, v },
-            ("z", 2, _) => Chart::ZPair,
-            ("alpha", 1, _) => Chart::Alpha,
-            ("beta", 1, _) => Chart::Beta,
-            _ => Chart::Plain,
-        })
-        .collect()
-}
-
-/// Component `comp` of block `block` at the neighbour j, expressed in the center i's chart
-/// through the edge's transition p (stored i -> j): it is `sign * (block', comp') +
-/// offset` of the stored values at j. Returns (block', comp', sign, offset).
-fn in_center_chart(chart: Chart, block: usize, comp: usize, p: i32) -> (usize, usize, f64, f64) {
-    let q = into_chart_of(true, p);
-    // permute on unit markers: slot 0 = first of the pair, slot 1 = second.
-    let pick = |k: usize| {
-        let (a, b) = permute(q, [1i32, 0], [0i32, 1]);
-        let s = if k == 0 { a } else { b };
-        if s[0] != 0 {
-            (0, s[0] as f64)
-        } else {
-            (1, s[1] as f64)
-        }
-    };
-    match chart {
-        Chart::Plain => (block, comp, 1.0, 0.0),
-        Chart::Cross { u, v } => {
-            let (which, sign) = pick(usize::from(block == v));
-            (if which == 0 { u } else { v }, comp, sign, 0.0)
-        }
-        Chart::ZPair => {
-            let (c, sign) = pick(comp);
-            (block, c, sign, 0.0)
-        }
-        Chart::Alpha => (block, comp, 1.0, q as f64 * FRAC_PI_2),
-        Chart::Beta => (
-            block,
-            comp,
-            if q.rem_euclid(2) == 0 { 1.0 } else { -1.0 },
-            0.0,
-        ),
-    }
-}
-
-/// Stroke angle, weight and presence per node.
-struct StrokeData {
-    theta: Vec<f64>,
-    weight: Vec<f64>,
-    has: Vec<bool>,
-}
-
-impl StrokeData {
-    fn new(n_nodes: usize, strokes: &[StrokeConstraint]) -> Self {
-        let mut d = StrokeData {
-            theta: vec![0.0; n_nodes],
-            weight: vec![0.0; n_nodes],
-            has: vec![false; n_nodes],
-        };
-        for s in strokes {
-            let k = s.node as usize;
-            d.theta[k] = s.theta;
-            d.weight[k] = s.weight;
-            d.has[k] = true;
-        }
-        d
-    }
-
-    fn get(&self, node: u32, what: Stroke) -> f64 {
-        let k = node as usize;
-        match what {
-            Stroke::Theta => self.theta[k],
-            Stroke::Weight => self.weight[k],
-            Stroke::Has => f64::from(u8::from(self.has[k])),
-        }
     }
 }
