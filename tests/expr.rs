@@ -754,3 +754,88 @@ fn timing_against_cross_harmonic() {
         ej * 1e3
     );
 }
+
+#[test]
+fn functions_of_data_alone_have_no_derivative_part() {
+    let mut scope = Scope::new();
+    scope.define("a", Symbol::Var(0));
+    scope.define("w", Symbol::Data(0));
+    // sqrt(w) at w = 0 on dual numbers would be 0 * inf = NaN in the derivative.
+    let p = compile("sqrt(w) * (a - ln(w + 1))", &scope).unwrap();
+    use num_dual::Dual64;
+    let mut out = [Dual64::new(0.0, 0.0)];
+    p.eval(&[Dual64::new(2.0, 1.0)], &[0.0], &mut out);
+    assert_eq!((out[0].re, out[0].eps), (0.0, 0.0));
+    p.eval(&[Dual64::new(2.0, 1.0)], &[4.0], &mut out);
+    assert_close(out[0].re, 2.0 * (2.0 - 5f64.ln()), 1e-15, "value");
+    assert_close(out[0].eps, 2.0, 1e-15, "derivative");
+}
+
+#[test]
+fn a_model_written_in_expressions_solves_to_the_builtin_optimum() {
+    use bendfield::assembler::Assembler;
+    use bendfield::model::Model;
+    use bendfield::solvers::{LinearMethod, LinearSolver};
+    use bendfield::terms::VectorStrokes;
+    let graph = twisted_graph();
+    let strokes: Vec<StrokeConstraint> = (0..graph.n_nodes() as u32)
+        .step_by(5)
+        .map(|n| StrokeConstraint {
+            node: n,
+            theta: 0.4 * n as f64,
+            weight: 0.3 + 0.05 * n as f64,
+        })
+        .collect();
+    let solve = |with_expr: bool| {
+        let mut vars = Variables::new(graph.n_nodes());
+        let (u, v) = (vars.add_block("u", 2), vars.add_block("v", 2));
+        random_values(&mut vars, &mut Lcg(9));
+        let mut model = Model::new(vars);
+        if with_expr {
+            let blocks = [("u", u), ("v", v)];
+            let ctx = ExprContext {
+                graph: &graph,
+                blocks: &blocks,
+                fixed: &[],
+                strokes: &strokes,
+            };
+            let term = |stencil, src: &str, scale| build("t", stencil, src, scale, &ctx);
+            let h = term(
+                StencilKind::Edge,
+                "u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y",
+                WeightScale::None,
+            );
+            let s = term(
+                StencilKind::Node,
+                "sqrt(w_stroke) * (u.x - cos(theta))\nsqrt(w_stroke) * (u.y - sin(theta))",
+                WeightScale::None,
+            );
+            let t = term(
+                StencilKind::Node,
+                "u.x; u.y; v.x; v.y",
+                WeightScale::UnitArea,
+            );
+            let wt = 0.01 * t.weight_scale();
+            assert!(h.is_linear() && s.is_linear() && t.is_linear());
+            model.add_residual(1.0, h);
+            model.add_residual(0.5, s);
+            model.add_residual(wt, t);
+        } else {
+            model.add_term(1.0, CrossHarmonic::new(&graph, u, v));
+            model.add_term(0.5, VectorStrokes::new(u, &strokes));
+            let wt = 0.01 / graph.n_nodes() as f64;
+            model.add_term(wt, SquaredNorm::new("tikhonov", u));
+            model.add_term(wt, SquaredNorm::new("tikhonov", v));
+        }
+        let mut asm = Assembler::new(&model);
+        LinearSolver::new(LinearMethod::Cholesky)
+            .minimize_linear(&mut model, &mut asm)
+            .unwrap();
+        let e = model.energy_at(&model.vars.values);
+        (model.vars.values, e)
+    };
+    let (x_builtin, e_builtin) = solve(false);
+    let (x_expr, e_expr) = solve(true);
+    assert_close(e_builtin, e_expr, 1e-10, "optimal energy");
+    assert_vectors_close(&x_builtin, &x_expr, 1e-9, "optimum");
+}

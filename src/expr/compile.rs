@@ -1,7 +1,7 @@
 //! Name resolution, constant folding, affinity analysis and code generation: syntax trees
 //! to a [`Program`].
 
-use super::eval::{call1, call2, Func1, Func2, Op, Program, MAX_STACK};
+use super::eval::{call1, call2, Func1, Func2, Instr, Op, Program, MAX_STACK};
 use super::parser::{BinOp, Node, NodeKind};
 use super::{lexer, parser, ExprError};
 
@@ -57,6 +57,7 @@ pub fn compile(src: &str, scope: &Scope) -> Result<Program, ExprError> {
             ops: &mut ops,
             depth: 0,
             max: 0,
+            fixed_depth: 0,
         };
         gen.emit(&ex);
         if gen.max > MAX_STACK {
@@ -296,58 +297,93 @@ fn fold(ex: Ex) -> Ex {
     value.map_or(ex, Ex::Const)
 }
 
-/// Post-order code generation with the stack depth tracked.
+/// Post-order code generation with the depths of both stacks tracked.
 struct Gen<'a> {
     ops: &'a mut Vec<Op>,
     depth: usize,
     max: usize,
+    fixed_depth: usize,
 }
 
 impl Gen<'_> {
-    fn push(&mut self, op: Op) {
-        self.ops.push(op);
-        self.depth += 1;
-        self.max = self.max.max(self.depth);
+    /// Emits `ex` onto the main stack; a subtree that reads no unknown (and is more than
+    /// a single push) runs on the fixed stack and is lifted.
+    fn emit(&mut self, ex: &Ex) {
+        let lifts = ex.class() == Class::Fixed && !matches!(ex, Ex::Const(_) | Ex::Data(_));
+        if lifts {
+            self.fixed_depth = 0;
+            self.code(ex, true);
+            self.ops.push(Op::Lift);
+            self.grow(false, 1);
+        } else {
+            self.code(ex, false);
+        }
     }
 
-    fn emit(&mut self, ex: &Ex) {
+    fn grow(&mut self, fixed: bool, by: isize) {
+        let d = if fixed {
+            &mut self.fixed_depth
+        } else {
+            &mut self.depth
+        };
+        *d = d.checked_add_signed(by).expect("stack depth");
+        self.max = self.max.max(*d);
+    }
+
+    fn put(&mut self, fixed: bool, instr: Instr, by: isize) {
+        self.ops.push(if fixed {
+            Op::Fixed(instr)
+        } else {
+            Op::Run(instr)
+        });
+        self.grow(fixed, by);
+    }
+
+    /// Code for `ex` on one stack; operands of a main-stack node go through [`Self::emit`].
+    fn code(&mut self, ex: &Ex, fixed: bool) {
+        let operand = |g: &mut Self, a: &Ex| {
+            if fixed {
+                g.code(a, true)
+            } else {
+                g.emit(a)
+            }
+        };
         match ex {
-            Ex::Const(v) => self.push(Op::Const(*v)),
-            Ex::Var(k) => self.push(Op::Var(*k)),
-            Ex::Data(k) => self.push(Op::Data(*k)),
+            Ex::Const(v) => self.put(fixed, Instr::Const(*v), 1),
+            Ex::Var(k) => self.put(fixed, Instr::Var(*k), 1),
+            Ex::Data(k) => self.put(fixed, Instr::Data(*k), 1),
             Ex::Neg(a) => {
-                self.emit(a);
-                self.ops.push(Op::Neg);
+                operand(self, a);
+                self.put(fixed, Instr::Neg, 0);
             }
             Ex::Powi(a, n) => {
-                self.emit(a);
-                self.ops.push(Op::Powi(*n));
+                operand(self, a);
+                self.put(fixed, Instr::Powi(*n), 0);
             }
             Ex::Powf(a, n) => {
-                self.emit(a);
-                self.ops.push(Op::Powf(*n));
+                operand(self, a);
+                self.put(fixed, Instr::Powf(*n), 0);
             }
             Ex::F1(f, a) => {
-                self.emit(a);
-                self.ops.push(Op::Call1(*f));
+                operand(self, a);
+                self.put(fixed, Instr::Call1(*f), 0);
             }
             Ex::Bin(op, a, b) => {
-                self.emit(a);
-                self.emit(b);
-                self.depth -= 1;
-                self.ops.push(match op {
-                    BinOp::Add => Op::Add,
-                    BinOp::Sub => Op::Sub,
-                    BinOp::Mul => Op::Mul,
-                    BinOp::Div => Op::Div,
+                operand(self, a);
+                operand(self, b);
+                let instr = match op {
+                    BinOp::Add => Instr::Add,
+                    BinOp::Sub => Instr::Sub,
+                    BinOp::Mul => Instr::Mul,
+                    BinOp::Div => Instr::Div,
                     BinOp::Pow => unreachable!("powers are lowered to Powi / Powf"),
-                });
+                };
+                self.put(fixed, instr, -1);
             }
             Ex::F2(f, a, b) => {
-                self.emit(a);
-                self.emit(b);
-                self.depth -= 1;
-                self.ops.push(Op::Call2(*f));
+                operand(self, a);
+                operand(self, b);
+                self.put(fixed, Instr::Call2(*f), -1);
             }
         }
     }

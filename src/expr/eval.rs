@@ -31,9 +31,9 @@ pub enum Func2 {
     Max,
 }
 
-/// One stack-machine instruction.
+/// One stack-machine instruction, acting on the top of a stack.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Op {
+pub enum Instr {
     Const(f64),
     /// Push local unknown k.
     Var(u16),
@@ -48,7 +48,20 @@ pub enum Op {
     Powf(f64),
     Call1(Func1),
     Call2(Func2),
-    /// Pop into residual k.
+}
+
+/// A program step. Subexpressions that read no unknown run on a separate f64 stack and
+/// are lifted as constants: evaluated on dual numbers, `sqrt(w_stroke)` at w_stroke = 0
+/// would get a NaN derivative part (0 * inf) although it does not depend on the unknowns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Op {
+    /// On the main stack (f64 or dual numbers).
+    Run(Instr),
+    /// On the f64 stack of fixed values.
+    Fixed(Instr),
+    /// Pop the f64 stack, push the value onto the main stack.
+    Lift,
+    /// Pop the main stack into residual k.
     Store(u16),
 }
 
@@ -85,7 +98,7 @@ impl Program {
     /// Unknown slots read, sorted, without repeats.
     pub fn vars_used(&self) -> Vec<usize> {
         self.slots_used(|op| match op {
-            Op::Var(k) => Some(*k as usize),
+            Op::Run(Instr::Var(k)) => Some(*k as usize),
             _ => None,
         })
     }
@@ -93,7 +106,7 @@ impl Program {
     /// Data slots read, sorted, without repeats.
     pub fn data_used(&self) -> Vec<usize> {
         self.slots_used(|op| match op {
-            Op::Data(k) => Some(*k as usize),
+            Op::Run(Instr::Data(k)) | Op::Fixed(Instr::Data(k)) => Some(*k as usize),
             _ => None,
         })
     }
@@ -113,8 +126,8 @@ impl Program {
         let new_index = |list: &[usize], k: u16| list.binary_search(&(k as usize)).unwrap() as u16;
         for op in &mut self.ops {
             match op {
-                Op::Var(k) => *k = new_index(&vars, *k),
-                Op::Data(k) => *k = new_index(&data, *k),
+                Op::Run(Instr::Var(k)) | Op::Fixed(Instr::Var(k)) => *k = new_index(&vars, *k),
+                Op::Run(Instr::Data(k)) | Op::Fixed(Instr::Data(k)) => *k = new_index(&data, *k),
                 _ => {}
             }
         }
@@ -132,42 +145,59 @@ impl Program {
     #[inline]
     pub fn eval_with<D: Scalar>(&self, load: impl Fn(usize) -> D, consts: &[f64], out: &mut [D]) {
         let mut stack = [D::from(0.0); MAX_STACK];
-        let mut sp = 0usize;
+        let mut fixed = [0.0f64; MAX_STACK];
+        let (mut sp, mut fp) = (0usize, 0usize);
+        let no_unknowns = |_| unreachable!("fixed code reads no unknowns");
         for op in &self.ops {
             match *op {
-                Op::Const(c) => {
-                    stack[sp] = D::from(c);
+                Op::Run(i) => step(i, &mut stack, &mut sp, &load, consts),
+                Op::Fixed(i) => step(i, &mut fixed, &mut fp, &no_unknowns, consts),
+                Op::Lift => {
+                    fp -= 1;
+                    stack[sp] = D::from(fixed[fp]);
                     sp += 1;
                 }
-                Op::Var(k) => {
-                    stack[sp] = load(k as usize);
-                    sp += 1;
-                }
-                Op::Data(k) => {
-                    stack[sp] = D::from(consts[k as usize]);
-                    sp += 1;
-                }
-                Op::Neg => stack[sp - 1] = -stack[sp - 1],
-                Op::Powi(n) => stack[sp - 1] = stack[sp - 1].powi(n),
-                Op::Powf(n) => stack[sp - 1] = stack[sp - 1].powf(n),
-                Op::Call1(f) => stack[sp - 1] = call1(f, stack[sp - 1]),
                 Op::Store(k) => {
                     sp -= 1;
                     out[k as usize] = stack[sp];
                 }
-                Op::Add | Op::Sub | Op::Mul | Op::Div | Op::Call2(_) => {
-                    sp -= 1;
-                    let (a, b) = (stack[sp - 1], stack[sp]);
-                    stack[sp - 1] = match *op {
-                        Op::Add => a + b,
-                        Op::Sub => a - b,
-                        Op::Mul => a * b,
-                        Op::Div => a / b,
-                        Op::Call2(f) => call2(f, a, b),
-                        _ => unreachable!(),
-                    };
-                }
             }
+        }
+    }
+}
+
+/// Executes one instruction on `stack` (top at `*sp - 1`).
+#[inline(always)]
+fn step<D: Scalar>(
+    instr: Instr,
+    stack: &mut [D; MAX_STACK],
+    sp: &mut usize,
+    load: &impl Fn(usize) -> D,
+    consts: &[f64],
+) {
+    let push = |stack: &mut [D; MAX_STACK], sp: &mut usize, v: D| {
+        stack[*sp] = v;
+        *sp += 1;
+    };
+    match instr {
+        Instr::Const(c) => push(stack, sp, D::from(c)),
+        Instr::Var(k) => push(stack, sp, load(k as usize)),
+        Instr::Data(k) => push(stack, sp, D::from(consts[k as usize])),
+        Instr::Neg => stack[*sp - 1] = -stack[*sp - 1],
+        Instr::Powi(n) => stack[*sp - 1] = stack[*sp - 1].powi(n),
+        Instr::Powf(n) => stack[*sp - 1] = stack[*sp - 1].powf(n),
+        Instr::Call1(f) => stack[*sp - 1] = call1(f, stack[*sp - 1]),
+        Instr::Add | Instr::Sub | Instr::Mul | Instr::Div | Instr::Call2(_) => {
+            *sp -= 1;
+            let (a, b) = (stack[*sp - 1], stack[*sp]);
+            stack[*sp - 1] = match instr {
+                Instr::Add => a + b,
+                Instr::Sub => a - b,
+                Instr::Mul => a * b,
+                Instr::Div => a / b,
+                Instr::Call2(f) => call2(f, a, b),
+                _ => unreachable!(),
+            };
         }
     }
 }

@@ -37,7 +37,7 @@ mod lexer;
 mod parser;
 
 pub use compile::{compile, Scope, Symbol};
-pub use eval::{Func1, Func2, Op, Program, MAX_STACK};
+pub use eval::{Func1, Func2, Instr, Op, Program, MAX_STACK};
 
 /// An error in an expression: `len` bytes at byte `offset` of the source, and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
