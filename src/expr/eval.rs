@@ -22,7 +22,7 @@ pub enum Func1 {
     Abs,
 }
 
-/// Two-argument functions (`pow` becomes [`Op::Powi`] / [`Op::Powf`]).
+/// Two-argument functions (`pow` becomes [`Instr::Powi`] / [`Instr::Powf`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Func2 {
     Atan2,

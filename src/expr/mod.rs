@@ -28,8 +28,15 @@
 //! subexpressions are folded; a division by a constant zero and a constant that is not
 //! finite are compile errors.
 //!
+//! The compiled [`Program`] is a flat stack-machine list evaluated generically
+//! ([`Program::eval`], `D` = f64 or a dual number) with fixed-size stacks, no allocation.
+//! Subexpressions that read no unknown run in f64 and enter as constants, so functions of
+//! data alone (`sqrt(w_stroke)` at 0) carry no NaN derivative part. [`Program::is_affine`]
+//! tells whether every residual is affine in the unknowns (data count as constants).
+//!
 //! Errors carry the byte offset and length of the offending text in the source and a
-//! one-line message ([`ExprError`]).
+//! one-line message ([`ExprError`]); [`ExprError::line_col`] turns the offset into a
+//! 1-based line and column inside the source.
 
 mod compile;
 mod eval;
