@@ -46,11 +46,23 @@ fn random_values(vars: &mut Variables, rng: &mut Lcg) {
         .for_each(|v| *v = rng.range(-1.0, 1.0));
 }
 
+/// A split term (one element per residual), as a spec would build it.
 fn build(
     name: &str,
     stencil: StencilKind,
     residuals: &str,
     scale: WeightScale,
+    ctx: &ExprContext,
+) -> ExprTerm {
+    build_with(name, stencil, residuals, scale, true, ctx)
+}
+
+fn build_with(
+    name: &str,
+    stencil: StencilKind,
+    residuals: &str,
+    scale: WeightScale,
+    split: bool,
     ctx: &ExprContext,
 ) -> ExprTerm {
     ExprTerm::new(
@@ -59,6 +71,7 @@ fn build(
             stencil,
             residuals,
             scale,
+            split,
         },
         ctx,
     )
@@ -72,6 +85,7 @@ fn error_of(residuals: &str, ctx: &ExprContext, stencil: StencilKind) -> ExprErr
             stencil,
             residuals,
             scale: WeightScale::None,
+            split: true,
         },
         ctx,
     )
@@ -125,29 +139,46 @@ fn cross_harmonic_as_an_edge_expression_has_the_same_energy_and_gradient() {
         fixed: &[],
         strokes: &[],
     };
-    let expr = build(
+    let e_h = "u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y";
+    let joined = build_with(
         "my_h",
         StencilKind::Edge,
-        "u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y",
+        e_h,
         WeightScale::None,
+        false,
         &ctx,
     );
-    assert!(expr.is_linear());
-    assert_eq!(expr.weight_scale(), 1.0);
-    // Reads u and v at both ends of the edge, nothing else.
+    let split = build("my_h", StencilKind::Edge, e_h, WeightScale::None, &ctx);
+    assert!(joined.is_linear() && split.is_linear());
+    assert_eq!(joined.weight_scale(), 1.0);
+    // Joined: one element per edge reading u and v at both ends. Split: one per
+    // (edge, residual) reading two unknowns, the layout of CrossHarmonic.
     assert_eq!(
-        (Residual::arity(&expr), Residual::n_residuals(&expr)),
-        (8, 4)
+        (
+            joined.n_elements(),
+            Residual::arity(&joined),
+            Residual::n_residuals(&joined)
+        ),
+        (graph.n_edges(), 8, 4)
     );
-    let expr = expr.into_term();
+    assert_eq!(
+        (
+            split.n_elements(),
+            Residual::arity(&split),
+            Residual::n_residuals(&split)
+        ),
+        (4 * graph.n_edges(), 2, 1)
+    );
     let builtin = CrossHarmonic::new(&graph, u, v);
     let mut rng = Lcg(11);
-    for _ in 0..3 {
-        random_values(&mut vars, &mut rng);
-        let x = &vars.values;
-        let (a, b) = (squared_residuals(&builtin, x), squared_residuals(&expr, x));
-        assert_close(a, b, 1e-12, "E_h");
-        assert_vectors_close(&gradient(&builtin, x), &gradient(&expr, x), 1e-12, "grad");
+    for expr in [joined.into_term(), split.into_term()] {
+        for _ in 0..3 {
+            random_values(&mut vars, &mut rng);
+            let x = &vars.values;
+            let (a, b) = (squared_residuals(&builtin, x), squared_residuals(&expr, x));
+            assert_close(a, b, 1e-12, "E_h");
+            assert_vectors_close(&gradient(&builtin, x), &gradient(&expr, x), 1e-12, "grad");
+        }
     }
 }
 
@@ -424,12 +455,14 @@ fn autodiff_through_the_program_matches_a_hand_residual_and_finite_differences()
         fixed: &[],
         strokes: &[],
     };
-    let term = build(
+    // Joined, so the hand residual sees both residuals over the same unknowns.
+    let term = build_with(
         "nl",
         StencilKind::Edge,
         "sin(u.x) * u_j.y / (2 + u.y^2) - atan2(u_j.x, u.x) * hypot(u.y, u_j.y)
          exp(u.x - u_j.x) * cos(u.y) + pow(u_j.y / 2, 3)",
         WeightScale::None,
+        false,
         &ctx,
     );
     assert!(!term.is_linear());
@@ -442,8 +475,26 @@ fn autodiff_through_the_program_matches_a_hand_residual_and_finite_differences()
     );
     assert!(worst < 1e-13, "autodiff vs hand: {worst}");
 
-    // Central differences of the residuals against the autodiff Jacobian.
-    let t = term.into_term();
+    assert_jacobian_matches_differences(&term.into_term(), &vars.values);
+
+    // Split, with residuals of different arity (padded) and one that reads no unknown.
+    let split = build(
+        "nl_split",
+        StencilKind::Edge,
+        "u.x * sin(u_j.y); theta + pi; u.y / (3 + u_j.x^2) - u.x",
+        WeightScale::None,
+        &ctx,
+    );
+    assert_eq!(
+        (Residual::arity(&split), split.n_elements()),
+        (3, 3 * graph.n_edges())
+    );
+    assert!(!split.is_linear());
+    assert_jacobian_matches_differences(&split.into_term(), &vars.values);
+}
+
+/// Central differences of every residual against the term's Jacobian.
+fn assert_jacobian_matches_differences(t: &dyn Term, x: &[f64]) {
     let (n, m) = (t.arity(), t.n_residuals());
     let (mut vs, mut xl) = (vec![0u32; n], vec![0.0; n]);
     let (mut r, mut jac) = (vec![0.0; m], vec![0.0; n * m]);
@@ -452,7 +503,7 @@ fn autodiff_through_the_program_matches_a_hand_residual_and_finite_differences()
     for e in 0..t.n_elements() {
         t.variables(e, &mut vs);
         for (l, &v) in xl.iter_mut().zip(&vs) {
-            *l = vars.values[v as usize];
+            *l = x[v as usize];
         }
         t.jacobian(e, &xl, &mut r, &mut jac);
         for k in 0..n {
@@ -465,7 +516,8 @@ fn autodiff_through_the_program_matches_a_hand_residual_and_finite_differences()
                 let fd = (rp[i] - rm[i]) / (2.0 * h);
                 assert!(
                     (fd - jac[i * n + k]).abs() < 1e-6,
-                    "element {e} d r{i} / dx{k}: fd {fd} vs {}",
+                    "{}: element {e} d r{i} / dx{k}: fd {fd} vs {}",
+                    t.name(),
                     jac[i * n + k]
                 );
             }

@@ -122,16 +122,49 @@ impl Program {
     /// `consts` of [`Self::eval`] hold only what is read. Returns the original slot of each
     /// new index: (unknowns, data).
     pub fn compact(&mut self) -> (Vec<usize>, Vec<usize>) {
-        let (vars, data) = (self.vars_used(), self.data_used());
-        let new_index = |list: &[usize], k: u16| list.binary_search(&(k as usize)).unwrap() as u16;
+        (self.compact_vars(), self.compact_data())
+    }
+
+    /// The unknown half of [`Self::compact`].
+    pub fn compact_vars(&mut self) -> Vec<usize> {
+        let used = self.vars_used();
         for op in &mut self.ops {
-            match op {
-                Op::Run(Instr::Var(k)) | Op::Fixed(Instr::Var(k)) => *k = new_index(&vars, *k),
-                Op::Run(Instr::Data(k)) | Op::Fixed(Instr::Data(k)) => *k = new_index(&data, *k),
-                _ => {}
+            if let Op::Run(Instr::Var(k)) | Op::Fixed(Instr::Var(k)) = op {
+                *k = dense_index(&used, *k);
             }
         }
-        (vars, data)
+        used
+    }
+
+    /// The data half of [`Self::compact`].
+    pub fn compact_data(&mut self) -> Vec<usize> {
+        let used = self.data_used();
+        for op in &mut self.ops {
+            if let Op::Run(Instr::Data(k)) | Op::Fixed(Instr::Data(k)) = op {
+                *k = dense_index(&used, *k);
+            }
+        }
+        used
+    }
+
+    /// One program per residual, each storing into residual 0, with the slots of this
+    /// one (compact each to narrow its unknowns to what that residual reads).
+    pub fn split(&self) -> Vec<Program> {
+        let mut out = Vec::with_capacity(self.n_residuals);
+        let mut ops = Vec::new();
+        for op in &self.ops {
+            if let Op::Store(k) = *op {
+                ops.push(Op::Store(0));
+                out.push(Program {
+                    ops: std::mem::take(&mut ops),
+                    n_residuals: 1,
+                    affine: vec![self.affine[k as usize]],
+                });
+            } else {
+                ops.push(*op);
+            }
+        }
+        out
     }
 
     /// Evaluates every residual: `vars` are the element's unknowns, `consts` its data,
@@ -164,6 +197,12 @@ impl Program {
             }
         }
     }
+}
+
+/// Position of `slot` in the sorted list of used slots.
+fn dense_index(used: &[usize], slot: u16) -> u16 {
+    used.binary_search(&(slot as usize))
+        .expect("slot listed as used") as u16
 }
 
 /// Executes one instruction on `stack` (top at `*sp - 1`).

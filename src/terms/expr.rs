@@ -29,8 +29,9 @@
 //!   stroke data are chart-free and read as stored.
 //!
 //! # Variables and weights
-//! An element reads only the unknowns its residuals name (arity = number of distinct
-//! unknown names used), so the sparsity pattern is no wider than the energy. The weight
+//! An element reads only the unknowns its residuals name, so the sparsity pattern is no
+//! wider than the energy; with [`ExprSpec::split`] every residual is its own element
+//! (element = stencil element * residuals + residual) reading only its own unknowns. The weight
 //! scale (`none` or `unit_area` = 1 / number of nodes, as the foreshortening term of
 //! Eq. 4) is *not* applied inside the residuals: whoever adds the term multiplies its
 //! weight by [`ExprTerm::weight_scale`].
@@ -111,6 +112,11 @@ pub struct ExprSpec<'a> {
     /// The residuals, separated by `;` or new lines.
     pub residuals: &'a str,
     pub scale: WeightScale,
+    /// One element per (stencil element, residual), each reading only the unknowns of its
+    /// residual: the sparsity of the built-in terms (CrossHarmonic splits E_h the same
+    /// way), so prefer it. Off: one element per stencil element holding all residuals,
+    /// which couples every unknown any residual reads.
+    pub split: bool,
 }
 
 /// Local arity limit: far above any stencil of the stage blocks (8 for u, v on an edge).
@@ -120,18 +126,23 @@ const MAX_LOCAL: usize = 32;
 #[derive(Debug, Clone)]
 pub struct ExprTerm {
     name: String,
-    program: Program,
+    /// One program per part: per residual when split, else one with all residuals.
+    parts: Vec<Program>,
     arity: usize,
     n_data: usize,
+    /// Residuals written in the source.
+    n_written: usize,
+    /// Element e is part e % parts of stencil element e / parts.
     n_elements: usize,
-    /// Global unknown of each local variable, element-major.
+    /// Global unknown of each local variable, element-major; a part reading fewer than
+    /// `arity` unknowns is padded with repeats (their Jacobian columns are zero).
     vars: Vec<u32>,
     /// (sign, offset) applied to each local variable (neighbours into the center's chart),
     /// element-major; empty when all are the identity.
     affine_maps: Vec<[f64; 2]>,
-    /// Per-element data, element-major, `n_data` per element.
+    /// Per stencil element data, `n_data` each.
     data: Vec<f64>,
-    /// [center, neighbour] nodes of each element (neighbour = center for nodes).
+    /// [center, neighbour] nodes of each stencil element (neighbour = center for nodes).
     nodes: Vec<[u32; 2]>,
     weight_scale: f64,
 }
@@ -168,15 +179,28 @@ impl ExprTerm {
 
         let names = Names::new(spec.stencil, &unknown, &fixed).map_err(whole)?;
         let mut program = compile(spec.residuals, &names.scope)?;
-        let (used_vars, used_data) = program.compact();
-        let used_vars: Vec<(Side, Source)> = used_vars.iter().map(|&k| names.var(k)).collect();
-        let used_data: Vec<(Side, Source)> = used_data.iter().map(|&k| names.data(k)).collect();
-        if used_vars.len() > MAX_LOCAL || program.n_residuals() > MAX_LOCAL {
+        let n_written = program.n_residuals();
+        let used_data: Vec<(Side, Source)> = program
+            .compact_data()
+            .iter()
+            .map(|&k| names.data(k))
+            .collect();
+        let mut parts = if spec.split {
+            program.split()
+        } else {
+            vec![program]
+        };
+        let part_vars: Vec<Vec<(Side, Source)>> = parts
+            .iter_mut()
+            .map(|p| p.compact_vars().iter().map(|&k| names.var(k)).collect())
+            .collect();
+        let arity = part_vars.iter().map(Vec::len).max().unwrap_or(0);
+        if arity > MAX_LOCAL || parts[0].n_residuals() > MAX_LOCAL {
             return Err(whole(format!(
-                "term {} reads {} unknowns and has {} residuals; at most {MAX_LOCAL} each",
+                "term {} reads {arity} unknowns in one element and has {} residuals there; \
+                 at most {MAX_LOCAL} each",
                 spec.name,
-                used_vars.len(),
-                program.n_residuals()
+                parts[0].n_residuals()
             )));
         }
 
@@ -190,11 +214,13 @@ impl ExprTerm {
         };
         let strokes = StrokeData::new(graph.n_nodes(), ctx.strokes);
 
-        let mut vars = Vec::with_capacity(nodes.len() * used_vars.len());
-        let mut affine_maps = Vec::with_capacity(nodes.len() * used_vars.len());
+        let n_local = nodes.len() * parts.len() * arity;
+        let mut vars = Vec::with_capacity(n_local);
+        let mut affine_maps = Vec::with_capacity(n_local);
         let mut data = Vec::with_capacity(nodes.len() * used_data.len());
         for (e, &[i, j]) in nodes.iter().enumerate() {
-            for &(side, src) in &used_vars {
+            // Global unknown and chart map of a name at this element.
+            let unknown_at = |side: Side, src: Source| {
                 let Source::Unknown { block, comp } = src else {
                     unreachable!("unknown slots hold unknowns")
                 };
@@ -204,8 +230,23 @@ impl ExprTerm {
                         (j, in_center_chart(unknown_charts[block], block, comp, p[e]))
                     }
                 };
-                vars.push(ctx.blocks[b].1.index(node, c));
-                affine_maps.push([sign, offset]);
+                (ctx.blocks[b].1.index(node, c), [sign, offset])
+            };
+            let pad = part_vars
+                .iter()
+                .find_map(|l| l.first())
+                .map(|&(side, src)| unknown_at(side, src));
+            for list in &part_vars {
+                for &(side, src) in list {
+                    let (v, map) = unknown_at(side, src);
+                    vars.push(v);
+                    affine_maps.push(map);
+                }
+                for _ in list.len()..arity {
+                    let (v, map) = pad.expect("a part reads an unknown when arity > 0");
+                    vars.push(v);
+                    affine_maps.push(map);
+                }
             }
             for &(side, src) in &used_data {
                 let node = if side == Side::Center { i } else { j };
@@ -234,10 +275,11 @@ impl ExprTerm {
         };
         Ok(ExprTerm {
             name: spec.name.to_string(),
-            arity: used_vars.len(),
+            arity,
             n_data: used_data.len(),
-            n_elements: nodes.len(),
-            program,
+            n_written,
+            n_elements: nodes.len() * parts.len(),
+            parts,
             vars,
             affine_maps,
             data,
@@ -252,9 +294,9 @@ impl ExprTerm {
         self.weight_scale
     }
 
-    /// The compiled residuals.
-    pub fn program(&self) -> &Program {
-        &self.program
+    /// The compiled residuals: one program per residual when split, else one.
+    pub fn programs(&self) -> &[Program] {
+        &self.parts
     }
 
     /// As a [`crate::term::Term`] with autodiff Jacobians.
@@ -266,7 +308,7 @@ impl ExprTerm {
     /// names the term, the residual (1 = first) and the pixel [col, row] of the element's
     /// center node.
     pub fn check_finite(&self, x: &[f64], graph: &PixelGraph) -> Result<(), String> {
-        let m = self.program.n_residuals();
+        let m = Residual::n_residuals(self);
         let mut xl = [0.0; MAX_LOCAL];
         let mut r = [0.0; MAX_LOCAL];
         for e in 0..self.n_elements {
@@ -275,7 +317,9 @@ impl ExprTerm {
             }
             self.eval(e, &xl[..self.arity], &mut r[..m]);
             if let Some(k) = r[..m].iter().position(|v| !v.is_finite()) {
-                let [i, j] = self.nodes[e];
+                let (s, part) = (e / self.parts.len(), e % self.parts.len());
+                let written = if self.parts.len() > 1 { part } else { k };
+                let [i, j] = self.nodes[s];
                 let [c, row] = graph.pixel(i);
                 let edge = if i != j {
                     let [cj, rj] = graph.pixel(j);
@@ -289,9 +333,10 @@ impl ExprTerm {
                     "division by zero?"
                 };
                 return Err(format!(
-                    "term {}: residual {} of {m} is {} at pixel [{c}, {row}]{edge} ({hint})",
+                    "term {}: residual {} of {} is {} at pixel [{c}, {row}]{edge} ({hint})",
                     self.name,
-                    k + 1,
+                    written + 1,
+                    self.n_written,
                     r[k]
                 ));
             }
@@ -315,18 +360,20 @@ impl Residual for ExprTerm {
         self.arity
     }
     fn n_residuals(&self) -> usize {
-        self.program.n_residuals()
+        self.parts[0].n_residuals()
     }
     fn variables(&self, e: usize, out: &mut [u32]) {
         out.copy_from_slice(self.element_vars(e));
     }
     fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
-        let data = &self.data[e * self.n_data..(e + 1) * self.n_data];
+        let (s, part) = (e / self.parts.len(), e % self.parts.len());
+        let program = &self.parts[part];
+        let data = &self.data[s * self.n_data..(s + 1) * self.n_data];
         if self.affine_maps.is_empty() {
-            return self.program.eval(x, data, r);
+            return program.eval(x, data, r);
         }
         let maps = &self.affine_maps[e * self.arity..(e + 1) * self.arity];
-        self.program.eval_with(
+        program.eval_with(
             |k| {
                 let [sign, offset] = maps[k];
                 x[k] * sign + offset
@@ -336,6 +383,6 @@ impl Residual for ExprTerm {
         )
     }
     fn is_linear(&self) -> bool {
-        self.program.is_affine()
+        self.parts.iter().all(Program::is_affine)
     }
 }
