@@ -30,11 +30,12 @@
 //!
 //! # Variables and weights
 //! An element reads only the unknowns its residuals name, so the sparsity pattern is no
-//! wider than the energy; with [`ExprSpec::split`] every residual is its own element
-//! (element = stencil element * residuals + residual) reading only its own unknowns. The weight
-//! scale (`none` or `unit_area` = 1 / number of nodes, as the foreshortening term of
-//! Eq. 4) is *not* applied inside the residuals: whoever adds the term multiplies its
-//! weight by [`ExprTerm::weight_scale`].
+//! wider than the energy. With [`ExprSpec::split`] every residual is its own element
+//! (element = stencil element * residuals + residual) reading only its own unknowns,
+//! padded with repeats to the largest residual's count (zero Jacobian columns, no new
+//! pattern entries). The weight scale (`none`, or `unit_area` = 1 / number of nodes as
+//! the foreshortening term of Eq. 4) is *not* applied inside the residuals: whoever adds
+//! the term multiplies its weight by [`ExprTerm::weight_scale`].
 
 mod chart;
 mod names;
