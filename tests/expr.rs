@@ -490,6 +490,14 @@ fn autodiff_through_the_program_matches_a_hand_residual_and_finite_differences()
         (3, 3 * graph.n_edges())
     );
     assert!(!split.is_linear());
+    // Padding repeats a part's own unknowns: the third part reads u.x, u.y, u_j.x only.
+    let edge = 5;
+    let mut vs = [0u32; 3];
+    let [i, j] = graph.edges()[edge];
+    Residual::variables(&split, 3 * edge, &mut vs);
+    assert_eq!(vs, [u.index(i, 0), u.index(j, 1), u.index(i, 0)]);
+    Residual::variables(&split, 3 * edge + 2, &mut vs);
+    assert_eq!(vs, [u.index(i, 0), u.index(i, 1), u.index(j, 0)]);
     assert_jacobian_matches_differences(&split.into_term(), &vars.values);
 }
 

@@ -243,8 +243,10 @@ impl ExprTerm {
                     vars.push(v);
                     affine_maps.push(map);
                 }
+                // Repeat the part's own first unknown: no pairs the residual lacks.
+                let own = list.first().map(|&(side, src)| unknown_at(side, src));
                 for _ in list.len()..arity {
-                    let (v, map) = pad.expect("a part reads an unknown when arity > 0");
+                    let (v, map) = own.or(pad).expect("a part reads an unknown when arity > 0");
                     vars.push(v);
                     affine_maps.push(map);
                 }
