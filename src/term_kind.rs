@@ -204,6 +204,7 @@ pub trait TermKind: Send + Sync {
     /// expression is parsed here). `stage_variables` are the variables its stage declares.
     fn check(
         &self,
+        _stage: &str,
         _params: &TermParams,
         _stage_variables: &[&str],
     ) -> std::result::Result<(), ParamError> {
@@ -211,7 +212,7 @@ pub trait TermKind: Send + Sync {
     }
     /// The model weight of a spec weight: the spec weight itself, except for terms whose
     /// weight is defined on the domain scaled to unit area (the foreshortening of Eq. 4).
-    fn effective_weight(&self, weight: f64, _ctx: &StageContext) -> f64 {
+    fn effective_weight(&self, weight: f64, _params: &TermParams, _ctx: &StageContext) -> f64 {
         weight
     }
     /// Builds the term.
@@ -220,7 +221,7 @@ pub trait TermKind: Send + Sync {
     /// expression does not divide by zero at some pixel); the message names the pixel.
     fn check_start(
         &self,
-        _term: &dyn Term,
+        _params: &TermParams,
         _ctx: &StageContext,
         _x: &[f64],
     ) -> std::result::Result<(), String> {
@@ -330,9 +331,9 @@ impl StageModel {
             let ctx = StageContext { name: &t.name, ..*ctx };
             let term = t.kind.build(&ctx, &t.params)?;
             t.kind
-                .check_start(term.as_ref(), &ctx, &model.vars.values)
-                .map_err(|m| Error::input(format!("stage {}: term {}: {m}", ctx.stage, t.name)))?;
-            let weight = t.kind.effective_weight(t.weight, &ctx);
+                .check_start(&t.params, &ctx, &model.vars.values)
+                .map_err(|m| Error::input(format!("stage {}: {m}", ctx.stage)))?;
+            let weight = t.kind.effective_weight(t.weight, &t.params, &ctx);
             let id = model.add_named(&t.name, weight, term);
             built.push(BuiltTerm { spec: t, id });
         }
@@ -426,7 +427,7 @@ impl TermKind for SimpleKind {
     fn variables(&self, _params: &TermParams) -> Vec<String> {
         self.variables.iter().map(|s| s.to_string()).collect()
     }
-    fn effective_weight(&self, weight: f64, ctx: &StageContext) -> f64 {
+    fn effective_weight(&self, weight: f64, _params: &TermParams, ctx: &StageContext) -> f64 {
         self.weight.apply(weight, ctx.graph)
     }
     fn build(&self, ctx: &StageContext, _params: &TermParams) -> Result<Box<dyn Term>> {

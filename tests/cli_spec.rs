@@ -230,3 +230,20 @@ fn set_keys_that_do_not_exist_are_refused_with_the_nearest_keys() {
         assert!(!out.exists() || std::fs::read_dir(&out).unwrap().next().is_none());
     }
 }
+
+#[test]
+fn an_expr_term_runs_end_to_end_from_the_plain_binary() {
+    let s = scene("expr");
+    let spec = s.join("expr.toml");
+    let text = include_str!("../energies/bendfield.toml").replace(
+        "[[stage.term]]\nkind = \"cross_harmonic\"    # eps_h E_h\nweight = 0.1",
+        "[[stage.term]]\nname = \"my_h\"\nkind = \"expr\"\nweight = 0.1\nparams = { stencil = \"edge\", residuals = \"u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y\" }",
+    );
+    std::fs::write(&spec, text).unwrap();
+    let out = s.join("o");
+    ok(&mut run(&s, &out, &["--energy", spec.to_str().unwrap()]));
+    let e = stage_energies(&record_of(&out), "bend2d");
+    assert_eq!(e[2].0, "my_h");
+    assert!(e[2].1 > 0.0 && e[2].1.is_finite());
+    assert!(out.join("normals.npy").is_file());
+}

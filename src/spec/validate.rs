@@ -210,7 +210,7 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 .iter()
                 .map(|(k, v)| (k.value.clone(), v.value.clone()))
                 .collect();
-            if let Err(e) = tk.check(&params, &declared) {
+            if let Err(e) = tk.check(info.name, &params, &declared) {
                 let at = e
                     .param
                     .as_ref()

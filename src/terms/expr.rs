@@ -38,7 +38,10 @@
 //! the term multiplies its weight by [`ExprTerm::weight_scale`].
 
 mod chart;
+mod kind;
 mod names;
+
+pub use kind::{ExprKind, EXPR};
 
 use crate::domain::PixelGraph;
 use crate::expr::{compile, ExprError, Program};
