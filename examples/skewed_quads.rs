@@ -76,7 +76,11 @@ fn solved_field(
         &params.cross_field.settings,
         &params.cross_field.model,
     )?;
-    let w_beta = params.cross_field.model.find("beta").map_or(0.0, |t| t.weight);
+    let w_beta = params
+        .cross_field
+        .model
+        .find("beta")
+        .map_or(0.0, |t| t.weight);
     Ok((graph, field.u, field.v, w_beta))
 }
 

@@ -116,6 +116,7 @@ pub fn integrate_normals_with(
         u: &[],
         v: &[],
         normals,
+        param: None,
     };
     terms.build_into(&mut model, &ctx)?;
     let energy_before = model.energies();

@@ -12,7 +12,7 @@ pub use crate::term_kind::{
     SimpleKind, StageContext, StageModel, StageTerm, TermKind, TermParams, WeightScale,
 };
 pub use crate::terms::{
-    AngleStrokes, Bend2d, Bend2dMode, Bend3d, CrossHarmonic, CrossSmooth, Harmonic,
-    Orthogonality, SquaredNorm, VectorStrokes, ZHarmonic,
+    AngleStrokes, Bend2d, Bend2dMode, Bend3d, CrossHarmonic, CrossSmooth, Harmonic, Orthogonality,
+    SquaredNorm, VectorStrokes, ZHarmonic,
 };
 pub use crate::variables::{Block, Variables};

@@ -166,6 +166,18 @@ pub struct StageContext<'a> {
     pub v: &'a [f64],
     /// height: the unit normal per node; empty elsewhere.
     pub normals: &'a [[f64; 3]],
+    /// param: the triangles and combed frames of E_param, and the coordinate (0: s,
+    /// 1: t) the stage solves for; `None` elsewhere.
+    pub param: Option<ParamData<'a>>,
+}
+
+/// What the param stage prepares for E_param (Sec. 8): the triangles of the pixel grid
+/// that no cut crosses, the combed cross per node in texture units, and the coordinate.
+#[derive(Clone, Copy)]
+pub struct ParamData<'a> {
+    pub triangles: &'a [crate::domain::PixelTriangle],
+    pub frames: &'a [([f64; 2], [f64; 2])],
+    pub coordinate: usize,
 }
 
 impl StageContext<'_> {
@@ -328,7 +340,10 @@ impl StageModel {
     ) -> Result<Vec<BuiltTerm<'a>>> {
         let mut built = Vec::with_capacity(self.terms.len());
         for t in &self.terms {
-            let ctx = StageContext { name: &t.name, ..*ctx };
+            let ctx = StageContext {
+                name: &t.name,
+                ..*ctx
+            };
             let term = t.kind.build(&ctx, &t.params)?;
             t.kind
                 .check_start(&t.params, &ctx, &model.vars.values)
@@ -400,6 +415,9 @@ pub enum WeightScale {
     /// The spec weight on the domain scaled to unit area: divided by the node count, so
     /// the balance with scale-invariant terms does not depend on the resolution.
     UnitArea,
+    /// The spec weight times the area of one triangle of the pixel grid (half a lattice
+    /// cell): the dA of an integral over triangles.
+    TriangleArea,
 }
 
 impl WeightScale {
@@ -407,6 +425,7 @@ impl WeightScale {
         match self {
             WeightScale::PerPixel => weight,
             WeightScale::UnitArea => weight / graph.n_nodes().max(1) as f64,
+            WeightScale::TriangleArea => weight * (0.5 * graph.lattice.cell_area()),
         }
     }
 }

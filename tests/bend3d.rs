@@ -9,10 +9,10 @@ use bendfield::pipeline::bend3d::{bend3d, Bend3dParams, BranchNewtonMode, EPS_F_
 use bendfield::solvers::augmented_lagrangian::{
     minimize_constrained, minimize_constrained_with, AlParams, AugmentedLagrangian,
 };
-use bendfield::solvers::gauss_newton::ModelProblem;
 use bendfield::solvers::branch_newton::{
     minimize_on_branches, multipliers, BranchNewtonParams, HyperbolaBranch,
 };
+use bendfield::solvers::gauss_newton::ModelProblem;
 use bendfield::solvers::LinearMethod;
 use bendfield::synth::{generate, SceneKind, SceneParams};
 use bendfield::term::{Residual, Term};

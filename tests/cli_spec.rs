@@ -173,7 +173,12 @@ fn stage_energies(record: &serde_json::Value, stage: &str) -> Vec<(String, f64)>
         .as_array()
         .unwrap()
         .iter()
-        .map(|e| (e["name"].as_str().unwrap().to_string(), e["energy"].as_f64().unwrap()))
+        .map(|e| {
+            (
+                e["name"].as_str().unwrap().to_string(),
+                e["energy"].as_f64().unwrap(),
+            )
+        })
         .collect()
 }
 
@@ -197,8 +202,15 @@ fn a_commented_out_term_changes_the_stage_energy() {
     let (a, b) = (s.join("full"), s.join("no_eh"));
     let stop = ["--stop-after", "bend2d"];
     ok(&mut run(&s, &a, &stop));
-    ok(&mut run(&s, &b, &[&stop[..], &["--energy", spec.to_str().unwrap()]].concat()));
-    let (ea, eb) = (stage_energies(&record_of(&a), "bend2d"), stage_energies(&record_of(&b), "bend2d"));
+    ok(&mut run(
+        &s,
+        &b,
+        &[&stop[..], &["--energy", spec.to_str().unwrap()]].concat(),
+    ));
+    let (ea, eb) = (
+        stage_energies(&record_of(&a), "bend2d"),
+        stage_energies(&record_of(&b), "bend2d"),
+    );
     let names = |e: &[(String, f64)]| e.iter().map(|t| t.0.clone()).collect::<Vec<_>>();
     assert_eq!(names(&ea), ["bend2d", "vector_strokes", "cross_harmonic"]);
     assert_eq!(names(&eb), ["bend2d", "vector_strokes"]);
@@ -220,12 +232,18 @@ fn set_keys_that_do_not_exist_are_refused_with_the_nearest_keys() {
     let s = scene("nearest");
     let out = s.join("o");
     for (key, near) in [
-        ("bend2d.cross_harmonic.wieght=0.1", "bend2d.cross_harmonic.weight"),
+        (
+            "bend2d.cross_harmonic.wieght=0.1",
+            "bend2d.cross_harmonic.weight",
+        ),
         ("bend2d.eps_h=0.1", "bend2d.cross_harmonic.weight"),
         ("harmonic.w_beta=1e-5", "cross_field.beta.weight"),
     ] {
         let err = fails(&mut run(&s, &out, &["--set", key]));
-        assert!(err.contains("unknown key") && err.contains(near), "{key}: {err}");
+        assert!(
+            err.contains("unknown key") && err.contains(near),
+            "{key}: {err}"
+        );
         assert_eq!(err.lines().count(), 1, "{err}");
         assert!(!out.exists() || std::fs::read_dir(&out).unwrap().next().is_none());
     }

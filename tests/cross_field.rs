@@ -28,8 +28,13 @@ fn default_weight(kind: &str) -> f64 {
 }
 
 /// The cross_field stage of the default spec with E_strokes weighted `w_strokes`.
-fn pipeline_field(graph: &mut PixelGraph, c: &[StrokeConstraint], w_strokes: f64) -> cross_field::CrossField {
-    let mut stage = bendfield::spec::default_params(bendfield::pipeline::run::Preset::Default).cross_field;
+fn pipeline_field(
+    graph: &mut PixelGraph,
+    c: &[StrokeConstraint],
+    w_strokes: f64,
+) -> cross_field::CrossField {
+    let mut stage =
+        bendfield::spec::default_params(bendfield::pipeline::run::Preset::Default).cross_field;
     stage.model.set_weight("angle_strokes", w_strokes).unwrap();
     cross_field::cross_field(graph, c, &stage.settings, &stage.model).unwrap()
 }
@@ -131,7 +136,13 @@ fn two_candidates_find_the_true_minimizer() {
 
 /// The greedy solver on Eq. 5 with the default weights, as the pipeline runs it.
 fn greedy(graph: &mut PixelGraph, c: &[StrokeConstraint]) -> Vec<Cross> {
-    let model = eq5_model(graph, c, 1.0, default_weight("angle_strokes"), default_weight("beta"));
+    let model = eq5_model(
+        graph,
+        c,
+        1.0,
+        default_weight("angle_strokes"),
+        default_weight("beta"),
+    );
     let (crosses, _) = greedy_miq::solve(
         graph,
         model,
@@ -144,7 +155,13 @@ fn greedy(graph: &mut PixelGraph, c: &[StrokeConstraint]) -> Vec<Cross> {
 
 /// Total E_angle after re-solving the continuous variables with the transitions fixed.
 fn resolved_energy(graph: &PixelGraph, c: &[StrokeConstraint]) -> f64 {
-    let mut m = eq5_model(graph, c, 1.0, default_weight("angle_strokes"), default_weight("beta"));
+    let mut m = eq5_model(
+        graph,
+        c,
+        1.0,
+        default_weight("angle_strokes"),
+        default_weight("beta"),
+    );
     let mut asm = bendfield::assembler::Assembler::new(&m);
     bendfield::solvers::LinearSolver::new(bendfield::solvers::LinearMethod::Cholesky)
         .minimize_linear(&mut m, &mut asm)
@@ -495,7 +512,13 @@ fn intermediate_global_solves_rebuild_the_coupling_term() {
         global_solve_fraction: 0.05,
         ..Default::default()
     };
-    let model = eq5_model(&g, &c, 1.0, default_weight("angle_strokes"), default_weight("beta"));
+    let model = eq5_model(
+        &g,
+        &c,
+        1.0,
+        default_weight("angle_strokes"),
+        default_weight("beta"),
+    );
     let (_, report) = greedy_miq::solve(&mut g, model, &params, Some(&unknown_pixels)).unwrap();
     assert!(report.global_solves > 0, "{report:?}");
     assert!(singularities::find(&g).is_empty());

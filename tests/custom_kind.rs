@@ -42,14 +42,33 @@ fn a_registered_rust_kind_runs_from_a_spec_through_the_command_line() {
             &registry,
         )
     };
-    run(&["synth", "--kind", "cylinder", "--size", "64x64", "--out", scene.to_str().unwrap()])
-        .unwrap();
+    run(&[
+        "synth",
+        "--kind",
+        "cylinder",
+        "--size",
+        "64x64",
+        "--out",
+        scene.to_str().unwrap(),
+    ])
+    .unwrap();
     let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/unit_length.toml");
     let out = d.join("out");
     let s = |f: &str| scene.join(f).to_str().unwrap().to_string();
     run(&[
-        "run", "--preset", "clean", "--sketch", &s("sketch.png"), "--mask", &s("mask.png"),
-        "--energy", spec, "--stop-after", "bend2d", "--out", out.to_str().unwrap(),
+        "run",
+        "--preset",
+        "clean",
+        "--sketch",
+        &s("sketch.png"),
+        "--mask",
+        &s("mask.png"),
+        "--energy",
+        spec,
+        "--stop-after",
+        "bend2d",
+        "--out",
+        out.to_str().unwrap(),
     ])
     .unwrap();
     let record: serde_json::Value =
@@ -70,11 +89,25 @@ fn a_registered_rust_kind_runs_from_a_spec_through_the_command_line() {
     assert!(unit["energy"].as_f64().unwrap().is_finite());
     // The plain registry does not know the kind: the same spec is refused, located.
     let err = bendfield::cli::run_from(
-        ["bendfield", "run", "--sketch", &s("sketch.png"), "--mask", &s("mask.png"), "--energy", spec, "--out", d.join("o2").to_str().unwrap()],
+        [
+            "bendfield",
+            "run",
+            "--sketch",
+            &s("sketch.png"),
+            "--mask",
+            &s("mask.png"),
+            "--energy",
+            spec,
+            "--out",
+            d.join("o2").to_str().unwrap(),
+        ],
         &Registry::builtin(),
     )
     .unwrap_err()
     .to_string();
-    assert!(err.contains("unit_length.toml line") && err.contains("unknown term kind \"unit_length\""), "{err}");
+    assert!(
+        err.contains("unit_length.toml line") && err.contains("unknown term kind \"unit_length\""),
+        "{err}"
+    );
     assert!(!d.join("o2").exists());
 }

@@ -30,8 +30,12 @@ fn as_expressions() -> String {
 fn inputs(size: usize) -> RunInputs {
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, size, size)).unwrap();
     RunInputs {
-        sketch: bendfield::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)
-            .unwrap(),
+        sketch: bendfield::sketch::rgb_image_from_bytes(
+            scene.width,
+            scene.height,
+            &scene.sketch_rgb,
+        )
+        .unwrap(),
         mask: scene.mask.clone(),
         discontinuities: None,
         theta: None,
@@ -84,7 +88,10 @@ fn e_h_and_foreshortening_as_expressions_match_the_built_in_kinds() {
         let (ea, eb) = (energies(&ra, stage), energies(&rb, stage));
         assert_eq!(ea.len(), eb.len());
         for (x, y) in ea.iter().zip(&eb) {
-            assert!((x - y).abs() <= 1e-12 * x.abs().max(1e-300), "{stage}: {ea:?} vs {eb:?}");
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(1e-300),
+                "{stage}: {ea:?} vs {eb:?}"
+            );
         }
     }
     for f in ["u.npy", "v.npy", "normals.npy", "field3d.npy", "depth.npy"] {
@@ -112,10 +119,16 @@ fn an_expression_dividing_by_zero_at_a_pixel_is_refused_naming_it() {
     let d = tmp("zero");
     let m = run_spec(&text, &d).unwrap_err().to_string();
     assert!(
-        m.contains("stage bend2d") && m.contains("term bad") && m.contains("at pixel [") && m.contains("division by zero"),
+        m.contains("stage bend2d")
+            && m.contains("term bad")
+            && m.contains("at pixel [")
+            && m.contains("division by zero"),
         "{m}"
     );
-    assert!(std::fs::read_dir(&d).unwrap().next().is_none(), "no output written");
+    assert!(
+        std::fs::read_dir(&d).unwrap().next().is_none(),
+        "no output written"
+    );
 }
 
 #[test]
@@ -133,7 +146,10 @@ fn malformed_expressions_are_refused_before_computing_with_the_place() {
             &format!("[[stage.term]]\nname = \"e\"\nkind = \"expr\"\nweight = 1.0\nparams = {{ residuals = \"{residuals}\" }}"),
         );
         let m = spec::parse(&text, "t.toml", &r).unwrap_err().to_string();
-        assert!(m.contains("t.toml line ") && m.contains("term e (at character") && m.contains(what), "{residuals}: {m}");
+        assert!(
+            m.contains("t.toml line ") && m.contains("term e (at character") && m.contains(what),
+            "{residuals}: {m}"
+        );
     }
     // A required parameter left out.
     let text = DEFAULT.replace(E_H, "[[stage.term]]\nkind = \"expr\"\nweight = 1.0");

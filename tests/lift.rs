@@ -29,7 +29,8 @@ fn lift_orients_a_cylinder_with_and_without_hints() {
         inputs::pixels_of_unconstrained(&base, &c.iter().map(|k| k.node).collect::<Vec<_>>());
     let mut graph = PixelGraph::build(&scene.mask, Some(&keep), base.lattice);
     let c = inputs::constraints_from_theta(&graph, &scene.theta);
-    let stage = bendfield::spec::default_params(bendfield::pipeline::run::Preset::Default).cross_field;
+    let stage =
+        bendfield::spec::default_params(bendfield::pipeline::run::Preset::Default).cross_field;
     let field = cross_field::cross_field(&mut graph, &c, &stage.settings, &stage.model).unwrap();
     let hints: Vec<NodeHint> = scene
         .hints

@@ -32,7 +32,10 @@ fn default_spec_settings_are_the_parameter_structs_defaults() {
             json(&p.strokes),
             json(&StrokeParams::with_sigma_s(preset.sigma_s()))
         );
-        assert_eq!(json(&p.cross_field.settings), json(&GreedyParams::default()));
+        assert_eq!(
+            json(&p.cross_field.settings),
+            json(&GreedyParams::default())
+        );
         assert_eq!(
             json(&p.bend2d.as_ref().unwrap().settings),
             json(&Bend2dParams::default())
@@ -41,7 +44,15 @@ fn default_spec_settings_are_the_parameter_structs_defaults() {
             json(&p.bend3d.as_ref().unwrap().settings),
             json(&Bend3dParams::default())
         );
-        assert_eq!(p.last_stage(), Stage::Bend3d);
+        assert_eq!(
+            json(&p.height.as_ref().unwrap().settings),
+            json(&bendfield::height::HeightParams::default())
+        );
+        assert_eq!(
+            json(&p.param.as_ref().unwrap().settings),
+            json(&bendfield::param::ParamParams::default())
+        );
+        assert_eq!(p.last_stage(), Stage::Param);
     }
 }
 
@@ -71,31 +82,53 @@ fn builtin_specs_parse_and_differ_as_documented() {
     let h = spec::load_builtin("harmonic", &r).unwrap();
     let p = spec::run_params(&h, Preset::Clean, &r).unwrap();
     let w = |k: &str, m: &bendfield::term_kind::StageModel| m.find(k).map(|t| t.weight);
-    let (b2, b3) = (&p.bend2d.as_ref().unwrap().model, &p.bend3d.as_ref().unwrap().model);
+    let (b2, b3) = (
+        &p.bend2d.as_ref().unwrap().model,
+        &p.bend3d.as_ref().unwrap().model,
+    );
     assert_eq!(w("bend2d", b2), Some(0.0));
     assert_eq!(w("cross_harmonic", b2), Some(1.0));
-    assert_eq!(w("vector_strokes", b2), Some(0.1), "the clean preset's w_strokes");
+    assert_eq!(
+        w("vector_strokes", b2),
+        Some(0.1),
+        "the clean preset's w_strokes"
+    );
     assert_eq!(w("bend3d", b3), Some(0.0));
     assert_eq!(w("z_harmonic", b3), Some(1.0));
     let q = spec::load_builtin("quadmesh", &r).unwrap();
     let p = spec::run_params(&q, Preset::Default, &r).unwrap();
     assert_eq!(w("beta", &p.cross_field.model), Some(0.1));
-    assert_eq!(p.last_stage(), Stage::Bend3d);
+    assert_eq!(p.last_stage(), Stage::Param);
     // Every stage lists every term the paper's Algorithm uses, in the order of the file.
     let d = spec::default_params(Preset::Default);
     assert_eq!(
         weights(&d.cross_field.model),
-        [("cross_smooth", 1.0), ("angle_strokes", 1.0), ("beta", 1e-6)].map(|(a, b)| (a.to_string(), b))
+        [
+            ("cross_smooth", 1.0),
+            ("angle_strokes", 1.0),
+            ("beta", 1e-6)
+        ]
+        .map(|(a, b)| (a.to_string(), b))
     );
     assert_eq!(
         weights(&d.bend2d.as_ref().unwrap().model),
-        [("bend2d", 1.0), ("vector_strokes", 0.25), ("cross_harmonic", 0.1)].map(|(a, b)| (a.to_string(), b))
+        [
+            ("bend2d", 1.0),
+            ("vector_strokes", 0.25),
+            ("cross_harmonic", 0.1)
+        ]
+        .map(|(a, b)| (a.to_string(), b))
     );
     assert_eq!(
         weights(&d.bend3d.as_ref().unwrap().model),
         [("bend3d", 1.0), ("foreshortening", 4.0)].map(|(a, b)| (a.to_string(), b))
     );
-    assert!(d.bend3d.as_ref().unwrap().model.has_constraint("orthogonality"));
+    assert!(d
+        .bend3d
+        .as_ref()
+        .unwrap()
+        .model
+        .has_constraint("orthogonality"));
 }
 
 #[test]
@@ -109,7 +142,10 @@ fn a_term_line_left_out_is_a_term_left_out() {
     assert_ne!(text, DEFAULT);
     let doc = spec::parse(&text, "t.toml", &reg()).unwrap();
     let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
-    let names: Vec<String> = weights(&p.bend2d.unwrap().model).into_iter().map(|t| t.0).collect();
+    let names: Vec<String> = weights(&p.bend2d.unwrap().model)
+        .into_iter()
+        .map(|t| t.0)
+        .collect();
     assert_eq!(names, ["bend2d", "vector_strokes"]);
 }
 
@@ -120,7 +156,10 @@ fn docs_spec_reference_holds_the_generated_reference() {
     let start = doc
         .find(spec::markdown::BEGIN)
         .expect("docs/spec_reference.md has the generated part");
-    let end = doc[start..].find(spec::markdown::END).expect("its end marker") + start;
+    let end = doc[start..]
+        .find(spec::markdown::END)
+        .expect("its end marker")
+        + start;
     let in_docs = &doc[start..end + spec::markdown::END.len()];
     assert_eq!(
         in_docs.trim(),
@@ -176,9 +215,18 @@ fn unknown_term_kinds_are_rejected() {
     assert!(m.contains("belongs to stage"), "{m}");
     // A constraint kind is not a term, a term kind is not a constraint.
     let m = err(&DEFAULT.replace("kind = \"foreshortening\"", "kind = \"orthogonality\""));
-    assert!(m.contains("is a constraint kind") && m.contains("constraints = ["), "{m}");
-    let m = err(&DEFAULT.replace("constraints = [\"orthogonality\"]", "constraints = [\"bend3d\"]"));
-    assert!(m.contains("is a term kind") && m.contains("line 51, column 16"), "{m}");
+    assert!(
+        m.contains("is a constraint kind") && m.contains("constraints = ["),
+        "{m}"
+    );
+    let m = err(&DEFAULT.replace(
+        "constraints = [\"orthogonality\"]",
+        "constraints = [\"bend3d\"]",
+    ));
+    assert!(
+        m.contains("is a term kind") && m.contains("line 51, column 16"),
+        "{m}"
+    );
     // Misspelt kinds get the nearest names.
     let m = err(&DEFAULT.replace("kind = \"beta\"", "kind = \"betta\""));
     assert!(m.contains("did you mean \"beta\""), "{m}");
@@ -190,7 +238,11 @@ fn duplicated_term_names_are_rejected_and_names_tell_terms_apart() {
         "kind = \"foreshortening\"",
         "kind = \"foreshortening\"\nweight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"",
     );
-    let two = two.replacen("weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0", "weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0", 1);
+    let two = two.replacen(
+        "weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0",
+        "weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0",
+        1,
+    );
     let m = err(&two);
     assert!(m.contains("two terms are named \"foreshortening\""), "{m}");
     let named = two.replacen(
@@ -200,7 +252,10 @@ fn duplicated_term_names_are_rejected_and_names_tell_terms_apart() {
     );
     let doc = spec::parse(&named, "t.toml", &reg()).unwrap();
     let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
-    let names: Vec<String> = weights(&p.bend3d.unwrap().model).into_iter().map(|t| t.0).collect();
+    let names: Vec<String> = weights(&p.bend3d.unwrap().model)
+        .into_iter()
+        .map(|t| t.0)
+        .collect();
     assert_eq!(names, ["bend3d", "tilt", "foreshortening"]);
 }
 
@@ -231,8 +286,14 @@ fn variables_a_stage_does_not_have_are_rejected() {
     assert!(m.contains("reads variable \"v\""), "{m}");
     assert!(m.contains("line 36, column 8"), "{m}");
     // A term on a stage that lacks its variables: beta on a cross field without beta.
-    let m = err(&DEFAULT.replace("variables = [\"alpha\", \"beta\"]", "variables = [\"alpha\"]"));
-    assert!(m.contains("term cross_smooth reads variable \"beta\""), "{m}");
+    let m = err(&DEFAULT.replace(
+        "variables = [\"alpha\", \"beta\"]",
+        "variables = [\"alpha\"]",
+    ));
+    assert!(
+        m.contains("term cross_smooth reads variable \"beta\""),
+        "{m}"
+    );
 }
 
 #[test]
@@ -300,7 +361,10 @@ fn overrides_set_weights_settings_and_add_terms() {
     }
     // Keys that do not exist are answered with the nearest existing ones.
     for (bad, near) in [
-        ("bend2d.cross_harmonic.wieght=1", "bend2d.cross_harmonic.weight"),
+        (
+            "bend2d.cross_harmonic.wieght=1",
+            "bend2d.cross_harmonic.weight",
+        ),
         ("bend3d.solver.max_outr=3", "bend3d.solver.max_outer"),
         ("strokes.sigma_z=3", "strokes.sigma_s"),
         ("bend2d.eps_h=0.1", "bend2d.cross_harmonic.weight"),
@@ -310,7 +374,8 @@ fn overrides_set_weights_settings_and_add_terms() {
             .to_string();
         assert!(m.contains("unknown key") && m.contains(near), "{bad}: {m}");
     }
-    assert!(spec::overrides::keys(&spec::default_spec(), &r).contains(&"bend3d.foreshortening.weight".to_string()));
+    assert!(spec::overrides::keys(&spec::default_spec(), &r)
+        .contains(&"bend3d.foreshortening.weight".to_string()));
 }
 
 #[test]
@@ -348,7 +413,10 @@ fn bend3d_branch_newton_mode_is_read_and_checked() {
     assert_ne!(off, DEFAULT, "the default spec names the mode");
     let doc = spec::parse(&off, "t.toml", &reg()).unwrap();
     let p = spec::run_params(&doc, Preset::Default, &reg()).unwrap();
-    assert_eq!(p.bend3d.unwrap().settings.branch_newton, BranchNewtonMode::Off);
+    assert_eq!(
+        p.bend3d.unwrap().settings.branch_newton,
+        BranchNewtonMode::Off
+    );
     let m = err(&DEFAULT.replace(
         "branch_newton = \"after_relaxation\"",
         "branch_newton = \"sometimes\"",
@@ -362,8 +430,8 @@ fn bend3d_branch_newton_mode_is_read_and_checked() {
 #[test]
 fn every_setting_is_documented_and_every_documented_key_exists() {
     use bendfield::spec::stages::{STAGES, STROKES};
-    for (what, info) in std::iter::once(("[strokes]", &STROKES))
-        .chain(STAGES.iter().map(|s| (s.name, &s.settings)))
+    for (what, info) in
+        std::iter::once(("[strokes]", &STROKES)).chain(STAGES.iter().map(|s| (s.name, &s.settings)))
     {
         let mut keys: Vec<String> = (info.defaults)().keys().cloned().collect();
         let mut docs: Vec<String> = info.docs.iter().map(|d| d.0.to_string()).collect();

@@ -1,8 +1,6 @@
 //! TRW-S binary labeling (src/solvers/trws.rs) against exhaustive search.
 
-use bendfield::solvers::trws::{
-    brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport,
-};
+use bendfield::solvers::trws::{brute_force, trws, BinaryMrf, Pairwise, TrwsParams, TrwsReport};
 use std::time::{Duration, Instant};
 
 /// Relative tolerance when comparing energies computed in different orders.

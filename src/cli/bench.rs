@@ -47,7 +47,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
     let doc = match &a.energy {
         Some(path) => match spec::builtin::builtin(&path.display().to_string()) {
-            Some(_) if !path.is_file() => spec::load_builtin(&path.display().to_string(), registry)?,
+            Some(_) if !path.is_file() => {
+                spec::load_builtin(&path.display().to_string(), registry)?
+            }
             _ => spec::load_file(path, registry)?,
         },
         None => spec::load_builtin("bendfield", registry)?,

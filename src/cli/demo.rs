@@ -25,8 +25,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let scene_dir = a.out.join("scene");
     crate::io::ensure_output_dir(&scene_dir)?;
     scene.write(&scene_dir)?;
-    let sketch =
-        crate::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?;
+    let sketch = crate::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?;
     let inputs = RunInputs {
         sketch,
         mask: scene.mask.clone(),

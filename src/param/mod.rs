@@ -32,11 +32,11 @@ pub use quads::{extract_quads, quad_edge_alignment, QuadMesh, QuadReport};
 use crate::assembler::Assembler;
 use crate::domain::{triangles, PixelGraph, PixelTriangle, NONE};
 use crate::error::{Error, Result};
-use crate::model::{squared_residuals, Model, TermEnergy};
+use crate::model::{Model, TermEnergy, TermId};
 use crate::record::StageRecord;
 use crate::solvers::{Amg, AmgHints, AmgParams, LinearMethod, Pcg, SparseCholesky};
 use crate::sparse::Pattern;
-use crate::terms::ParamGradient;
+use crate::term_kind::{ParamData, StageContext, StageModel, StageTerm};
 use crate::variables::Variables;
 use petgraph::unionfind::UnionFind;
 use std::collections::VecDeque;
@@ -52,12 +52,30 @@ pub const PARAM_PCG_TOL: f64 = 1e-9;
 /// step when filling nodes outside every triangle.
 pub const MIN_FRAME_DET: f64 = 1e-9;
 
-/// Settings of the parametrization.
-#[derive(Debug, Clone, Copy)]
+crate::linear_word!(param_linear, super::PARAM_PCG_TOL, 2000);
+
+/// Settings of the parametrization: the spec's `solver` table of the param stage.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ParamParams {
     /// Pixels per texture unit for a field vector of unit length (see the module docs).
     pub cell_px: f64,
+    #[serde(with = "param_linear")]
     pub linear: LinearMethod,
+}
+
+impl ParamParams {
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[
+        (
+            "cell_px",
+            "pixels of texture per texture unit for a field vector of unit 3D length",
+        ),
+        (
+            "linear",
+            "linear solver of the one matrix shared by s and t: cholesky, pcg or amg (CG to 1e-9)",
+        ),
+    ];
 }
 
 impl Default for ParamParams {
@@ -146,6 +164,23 @@ pub fn parametrize(
     v: &[f64],
     params: &ParamParams,
 ) -> Result<Parametrization> {
+    let terms = StageModel {
+        terms: vec![StageTerm::of(crate::terms::param::KIND, 1.0)],
+        constraints: Vec::new(),
+    };
+    parametrize_with(graph, u, v, params, &terms)
+}
+
+/// [`parametrize`] with the terms of a spec's param stage over the block `st`: each term
+/// is built once per texture coordinate (its kind reads [`ParamData::coordinate`]); the
+/// terms must give s and t the same normal matrix, which is factored once.
+pub fn parametrize_with(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    params: &ParamParams,
+    terms: &StageModel,
+) -> Result<Parametrization> {
     let t0 = Instant::now();
     check_inputs(graph, u, v, params)?;
     let n = graph.n_nodes();
@@ -172,7 +207,7 @@ pub fn parametrize(
     // normal matrix, so it is assembled and factored once and solved for two right-hand
     // sides.
     let mut vars = Variables::new(n);
-    let f = vars.add_block("f", 1);
+    let f = vars.add_block("st", 1);
     let mut chart_of_root = vec![NONE; n];
     let mut chart_of_node = vec![NONE; n];
     let mut charts = 0;
@@ -193,11 +228,28 @@ pub fn parametrize(
             vars.set_fixed(f.index(k as u32, 0), true);
         }
     }
-    let weight = 0.5 * graph.lattice.cell_area(); // dA of one triangle
-    let grad = graph.lattice.gradient_matrix();
-    let terms = [0, 1].map(|c| ParamGradient::new(f, c, &kept, &frames, grad));
     let mut model = Model::new(vars);
-    let id = model.add_term(weight, terms[0].clone());
+    let blocks = [("st", f)];
+    let ctx = |coordinate: usize| StageContext {
+        stage: "param",
+        name: "",
+        graph,
+        blocks: &blocks,
+        constraints: &[],
+        u: &[],
+        v: &[],
+        normals: &[],
+        param: Some(ParamData {
+            triangles: &kept,
+            frames: &frames,
+            coordinate,
+        }),
+    };
+    let ids: Vec<TermId> = terms
+        .build_into(&mut model, &ctx(0))?
+        .iter()
+        .map(|b| b.id)
+        .collect();
     let mut seconds = std::collections::BTreeMap::new();
     let mut lap = |name: &str, t: &mut Instant| {
         seconds.insert(name.to_string(), t.elapsed().as_secs_f64());
@@ -206,11 +258,22 @@ pub fn parametrize(
     let mut clock = Instant::now();
     let mut assembler = Assembler::new(&model);
     lap("pattern", &mut clock);
+    // The terms for coordinate c (their data, not their pattern, depends on c).
+    let rebuild = |model: &mut Model, c: usize| -> Result<()> {
+        for (t, &id) in terms.terms.iter().zip(&ids) {
+            let ctx = StageContext {
+                name: &t.name,
+                ..ctx(c)
+            };
+            model.replace_boxed(id, t.kind.build(&ctx, &t.params)?);
+        }
+        Ok(())
+    };
     let zero = model.vars.values.clone();
     let mut rhs = [Vec::new(), Vec::new()];
     for c in 0..2 {
         if c == 1 {
-            model.replace_term(id, terms[1].clone());
+            rebuild(&mut model, 1)?;
         }
         assembler.assemble(&model, &zero);
         rhs[c] = assembler.gradient().iter().map(|g| -g).collect();
@@ -231,13 +294,13 @@ pub fn parametrize(
     for c in 0..2 {
         let mut x = zero.clone();
         assembler.add_step(&mut x, &steps[c]);
-        let energy = |x: &[f64]| TermEnergy {
-            name: crate::term::Term::name(&terms[c]).to_string(),
-            weight,
-            energy: weight * squared_residuals(&terms[c], x),
+        rebuild(&mut model, c)?;
+        let named = |e: TermEnergy| TermEnergy {
+            name: format!("{}_{}", e.name, ["s", "t"][c]),
+            ..e
         };
-        energy_before.push(energy(&zero));
-        energy_after.push(energy(&x));
+        energy_before.extend(model.energies_at(&zero).into_iter().map(named));
+        energy_after.extend(model.energies_at(&x).into_iter().map(named));
         for k in 0..n {
             values[2 * k + c] = x[k];
         }

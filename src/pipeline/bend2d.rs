@@ -144,6 +144,7 @@ fn build(
         u: &[],
         v: &[],
         normals: &[],
+        param: None,
     };
     let built = terms.build_into(&mut model, &ctx)?;
     let bend = built
@@ -171,11 +172,7 @@ pub fn bend2d(
     let linear = params.linear.method(params.linear_tol);
     let (model, blocks) = build(graph, constraints, u0, v0, terms)?;
     let energy_before = model.energies();
-    let names: Vec<String> = model
-        .terms()
-        .iter()
-        .map(|t| t.name.clone())
-        .collect();
+    let names: Vec<String> = model.terms().iter().map(|t| t.name.clone()).collect();
     let log = EnergyLog::new(names);
     let (problem, report) = match params.solver {
         Bend2dSolver::GaussNewton => {
@@ -196,11 +193,8 @@ pub fn bend2d(
         }
         Bend2dSolver::Alternating => {
             let mut model = model;
-            let solver = AlternatingBlocks::new(
-                &mut model,
-                &[vec![blocks.u], vec![blocks.v]],
-                linear,
-            );
+            let solver =
+                AlternatingBlocks::new(&mut model, &[vec![blocks.u], vec![blocks.v]], linear);
             // The problem's own assembler is unused by this solver: build it on nothing.
             let problem = ModelProblem {
                 assembler: crate::assembler::Assembler::new(&Model::new(Variables::new(0))),

@@ -10,10 +10,10 @@ use crate::record::StageRecord;
 use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
-use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::branch_newton::{
     minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
 };
+use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::variables::Variables;
@@ -231,6 +231,7 @@ pub fn bend3d(
         u,
         v,
         normals: &[],
+        param: None,
     };
     terms.build_into(&mut model, &ctx)?;
     if !terms.has_constraint(crate::terms::orthogonality::CONSTRAINT.kind) {

@@ -8,9 +8,9 @@ use crate::error::Result;
 use crate::model::Model;
 use crate::record::StageRecord;
 use crate::solvers::greedy_miq::{self, GreedyParams, GreedyReport};
+use crate::term_kind::{StageContext, StageModel};
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::terms::{AngleStrokes, CrossSmooth, SquaredNorm};
-use crate::term_kind::{StageContext, StageModel};
 use crate::variables::Variables;
 
 /// E_angle of Eq. 5 over the blocks alpha and beta of `graph`'s nodes:
@@ -66,6 +66,7 @@ pub fn cross_field(
         u: &[],
         v: &[],
         normals: &[],
+        param: None,
     };
     terms.build_into(&mut model, &ctx)?;
     cross_field_of_model(graph, model, settings)

@@ -13,7 +13,6 @@ pub mod params;
 pub mod provenance;
 pub mod run;
 
-pub use harmonic_baseline::{harmonic_vector_field, HarmonicBaseline, HarmonicParams};
 pub use crate::record::{self, RunRecord, StageRecord};
 pub use crate::variables::unknown_pixels;
-
+pub use harmonic_baseline::{harmonic_vector_field, HarmonicBaseline, HarmonicParams};

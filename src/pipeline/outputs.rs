@@ -288,31 +288,35 @@ pub(super) fn write_applications(
             .outputs
             .extend(["depth.npy", "surface.obj"].map(String::from));
     }
-    let progress = StageProgress::start("texture parametrization (E_param)");
-    let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
-    let param = crate::param::parametrize(graph, &fu, &fv, &Default::default())?;
-    progress.done("parametrization");
-    crate::param::write_st_npy(&out.join("st.npy"), graph, &param.st)?;
-    let st_img = crate::param::st_image(graph, &param.st);
-    let st_pairs: Vec<[f32; 2]> = st_img.chunks(2).map(|c| [c[0], c[1]]).collect();
-    let n_triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let picture = crate::render::texture::texture(
-        w,
-        h,
-        &st_pairs,
-        &n_triples,
-        &inputs.sketch.data,
-        &Default::default(),
-        &match &params.texture {
-            Some(path) => crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?),
-            None => crate::render::texture::TexturePattern::default(),
-        },
-    );
-    io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
-    record.stages.push(param.record);
-    record
-        .outputs
-        .extend(["st.npy", "texture.png"].map(String::from));
+    if let Some(stage) = &params.param {
+        let progress = StageProgress::start("texture parametrization (E_param)");
+        let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
+        let param = crate::param::parametrize_with(graph, &fu, &fv, &stage.settings, &stage.model)?;
+        progress.done("parametrization");
+        crate::param::write_st_npy(&out.join("st.npy"), graph, &param.st)?;
+        let st_img = crate::param::st_image(graph, &param.st);
+        let st_pairs: Vec<[f32; 2]> = st_img.chunks(2).map(|c| [c[0], c[1]]).collect();
+        let n_triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let picture = crate::render::texture::texture(
+            w,
+            h,
+            &st_pairs,
+            &n_triples,
+            &inputs.sketch.data,
+            &Default::default(),
+            &match &params.texture {
+                Some(path) => {
+                    crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?)
+                }
+                None => crate::render::texture::TexturePattern::default(),
+            },
+        );
+        io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
+        record.stages.push(param.record);
+        record
+            .outputs
+            .extend(["st.npy", "texture.png"].map(String::from));
+    }
     Ok(())
 }
 

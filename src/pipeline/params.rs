@@ -1,8 +1,9 @@
 //! The parameters of a run: the presets of Sec. 9, the stages, and what an energy spec
 //! resolves to (each stage's solver settings and the terms of its model).
 
-use crate::pipeline::bend2d::Bend2dParams;
 use crate::height::HeightParams;
+use crate::param::ParamParams;
+use crate::pipeline::bend2d::Bend2dParams;
 use crate::pipeline::bend3d::Bend3dParams;
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
@@ -46,11 +47,12 @@ pub enum Stage {
     CrossField,
     /// The free-length 2D BendField of Eq. 6, then the local 3D lift (Sec. 5.3).
     Bend2d,
-    /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm, with the texture
-    /// parametrization.
+    /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm.
     Bend3d,
     /// The height field integrated from the normals (Fig. 22).
     Height,
+    /// The texture parametrization (Sec. 8, Fig. 21).
+    Param,
 }
 
 /// One stage of a run: the settings of its solver and the terms (and constraints) of its
@@ -75,6 +77,8 @@ pub struct RunParams {
     pub bend3d: Option<StagePlan<Bend3dParams>>,
     /// Fig. 22; absent when the spec or --stop-after ends earlier.
     pub height: Option<StagePlan<HeightParams>>,
+    /// Sec. 8 E_param; absent when the spec or --stop-after ends earlier.
+    pub param: Option<StagePlan<ParamParams>>,
     /// Image mapped onto the (s, t) parametrization in `texture.png` (a checkerboard when
     /// absent).
     pub texture: Option<std::path::PathBuf>,
@@ -83,7 +87,9 @@ pub struct RunParams {
 impl RunParams {
     /// The last stage that runs.
     pub fn last_stage(&self) -> Stage {
-        if self.height.is_some() {
+        if self.param.is_some() {
+            Stage::Param
+        } else if self.height.is_some() {
             Stage::Height
         } else if self.bend3d.is_some() {
             Stage::Bend3d
@@ -96,6 +102,9 @@ impl RunParams {
 
     /// Drops the stages after `stage`.
     pub fn stop_after(&mut self, stage: Stage) {
+        if stage < Stage::Param {
+            self.param = None;
+        }
         if stage < Stage::Height {
             self.height = None;
         }

@@ -6,8 +6,8 @@
 
 pub use super::layers::run_layers;
 pub use super::outputs::{fill_from_nearest_node, DIFFUSION_SWEEPS};
-pub use super::params::{Preset, RunParams, Stage, StagePlan};
 use super::outputs::{write_applications, write_lift_outputs, write_outputs};
+pub use super::params::{Preset, RunParams, Stage, StagePlan};
 
 use crate::domain::{Lattice, Mask, PixelGraph};
 use crate::error::{Error, Result};
@@ -162,14 +162,7 @@ pub(super) fn run_layer(
     if let Some(stage) = &params.bend2d {
         // (2ii) 2D BendField.
         let progress = StageProgress::start("2D BendField (Eq. 6)");
-        let refined = bend2d::bend2d(
-            &graph,
-            &constraints,
-            &u,
-            &v,
-            &stage.settings,
-            &stage.model,
-        )?;
+        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &stage.settings, &stage.model)?;
         progress.done(&format!(
             "bend2d: {} iterations, {:.2} s",
             refined.record.iterations, refined.record.seconds["total"]
@@ -279,4 +272,3 @@ fn constraints_at(graph: &PixelGraph, theta: &[f64], weight: &[f64]) -> Vec<Stro
         })
         .collect()
 }
-

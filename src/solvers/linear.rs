@@ -214,8 +214,8 @@ impl LinearSolver {
 macro_rules! linear_word {
     ($name:ident, $tol:expr, $max_iters:expr) => {
         pub mod $name {
-            use $crate::solvers::linear::{LinearChoice, LinearMethod};
             use serde::{Deserialize, Deserializer, Serialize, Serializer};
+            use $crate::solvers::linear::{LinearChoice, LinearMethod};
 
             pub fn serialize<S: Serializer>(m: &LinearMethod, s: S) -> Result<S::Ok, S::Error> {
                 match m {
@@ -247,6 +247,10 @@ macro_rules! linear_word {
 /// (the cross_field stage's final solve of Eq. 5).
 pub mod as_word {
     pub const TOL: f64 = 1e-8;
-    crate::linear_word!(inner, super::TOL, crate::solvers::linear::LinearChoice::AMG_MAX_ITERS);
+    crate::linear_word!(
+        inner,
+        super::TOL,
+        crate::solvers::linear::LinearChoice::AMG_MAX_ITERS
+    );
     pub use inner::{deserialize, serialize};
 }

@@ -16,7 +16,7 @@ pub use observer::{EnergyLog, IterationRecord};
 pub use pcg::{Jacobi, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 pub mod alternating;
 pub mod augmented_lagrangian;
+pub mod branch_newton;
 pub mod frozen;
 pub mod greedy_miq;
-pub mod branch_newton;
 pub mod trws;

@@ -2,8 +2,8 @@
 //! (file, line and column, or the `--set` override that wrote it), so every later check
 //! can say where the problem is.
 
-use crate::term_kind::{format_number, Value};
 use crate::error::{Error, Result};
+use crate::term_kind::{format_number, Value};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use toml::Spanned;

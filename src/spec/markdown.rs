@@ -63,7 +63,11 @@ pub fn markdown(registry: &Registry) -> String {
             k.doc()
         ));
     }
-    let with_params: Vec<_> = registry.kinds().iter().filter(|k| !k.params().is_empty()).collect();
+    let with_params: Vec<_> = registry
+        .kinds()
+        .iter()
+        .filter(|k| !k.params().is_empty())
+        .collect();
     if !with_params.is_empty() {
         s.push_str("\nTerm parameters (`params = { ... }`):\n\n| kind | parameter | accepts | required | what it sets |\n|---|---|---|---|---|\n");
         for k in with_params {
@@ -132,7 +136,9 @@ pub fn text(registry: &Registry) -> String {
         s.push_str("    settings:\n");
         settings_text(&st.settings, "      ", &mut s);
     }
-    s.push_str("\nTerm kinds ([[stage.term]] kind = ..., name = ..., weight = ..., params = { ... }):\n");
+    s.push_str(
+        "\nTerm kinds ([[stage.term]] kind = ..., name = ..., weight = ..., params = { ... }):\n",
+    );
     for k in registry.kinds() {
         s.push_str(&format!(
             "  {} [{}] {}\n    {}\n    variables: {}\n",

@@ -35,7 +35,11 @@ pub fn keys(spec: &SpecDoc, registry: &Registry) -> Vec<String> {
             continue;
         };
         keys.push(format!("{name}.solver.kind"));
-        keys.extend((info.settings.defaults)().keys().map(|k| format!("{name}.solver.{k}")));
+        keys.extend(
+            (info.settings.defaults)()
+                .keys()
+                .map(|k| format!("{name}.solver.{k}")),
+        );
         for t in &st.terms {
             keys.push(format!("{name}.{}.weight", t.name()));
             if let Some(kind) = registry.get(&t.kind.value) {
@@ -75,7 +79,10 @@ fn unknown(at: &At, key: &str, spec: &SpecDoc, registry: &Registry) -> Error {
             all.iter().filter_map(|k| k.split_once('.').map(|(_, r)| r)),
         );
         for r in rest_near {
-            if let Some(full) = all.iter().find(|k| k.ends_with(&format!(".{r}")) && !k.starts_with(old_stage)) {
+            if let Some(full) = all
+                .iter()
+                .find(|k| k.ends_with(&format!(".{r}")) && !k.starts_with(old_stage))
+            {
                 if !near.contains(&full.as_str()) {
                     near.push(full);
                 }
@@ -83,7 +90,10 @@ fn unknown(at: &At, key: &str, spec: &SpecDoc, registry: &Registry) -> Error {
         }
         // Same stage, any of its keys with a close last part.
         let last = key.rsplit('.').next().unwrap_or(key);
-        for k in all.iter().filter(|k| k.starts_with(&format!("{old_stage}."))) {
+        for k in all
+            .iter()
+            .filter(|k| k.starts_with(&format!("{old_stage}.")))
+        {
             let kl = k.rsplit('.').next().unwrap_or(k);
             if super::settings::edit_distance(last, kl) <= 1 && !near.contains(&k.as_str()) {
                 near.push(k);
@@ -143,7 +153,9 @@ pub fn apply(spec: &mut SpecDoc, assignment: &str, registry: &Registry) -> Resul
             let position = spec.stages[k].terms.iter().position(|t| t.name() == term);
             let kind = match position {
                 Some(p) => registry.get(&spec.stages[k].terms[p].kind.value),
-                None => registry.get(term).filter(|kind| kind.stages().contains(&stage)),
+                None => registry
+                    .get(term)
+                    .filter(|kind| kind.stages().contains(&stage)),
             };
             let Some(kind) = kind else {
                 return Err(unknown(&at, key, spec, registry));

@@ -8,8 +8,9 @@ use super::registry::{Registry, StageConstraint, StageModel, StageTerm};
 use super::settings::overlay;
 use super::stages;
 use crate::error::Result;
-use crate::pipeline::bend2d::Bend2dParams;
 use crate::height::HeightParams;
+use crate::param::ParamParams;
+use crate::pipeline::bend2d::Bend2dParams;
 use crate::pipeline::bend3d::Bend3dParams;
 use crate::pipeline::run::{Preset, RunParams, StagePlan};
 use crate::sketch::StrokeParams;
@@ -19,9 +20,11 @@ use crate::solvers::greedy_miq::GreedyParams;
 fn stage_model(st: &StageSpec, preset: Preset, registry: &Registry) -> Result<StageModel> {
     let mut model = StageModel::default();
     for t in &st.terms {
-        let kind = registry
-            .get(&t.kind.value)
-            .ok_or_else(|| t.kind.at.error(format!("unknown term kind {:?}", t.kind.value)))?;
+        let kind = registry.get(&t.kind.value).ok_or_else(|| {
+            t.kind
+                .at
+                .error(format!("unknown term kind {:?}", t.kind.value))
+        })?;
         model.terms.push(StageTerm {
             name: t.name().to_string(),
             kind,
@@ -56,6 +59,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
     let mut bend2d = None;
     let mut bend3d = None;
     let mut height = None;
+    let mut param = None;
     for st in &spec.stages {
         let model = stage_model(st, preset, registry)?;
         let what = format!("stage {} solver {}", st.name.value, st.solver.kind.value);
@@ -67,12 +71,13 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
             }
             "bend2d" => {
                 let mut settings = overlay(&Bend2dParams::default(), given, &what)?;
-                settings.solver = stages::bend2d_solver(&st.solver.kind.value).ok_or_else(|| {
-                    st.solver
-                        .kind
-                        .at
-                        .error(format!("unknown bend2d solver {:?}", st.solver.kind.value))
-                })?;
+                settings.solver =
+                    stages::bend2d_solver(&st.solver.kind.value).ok_or_else(|| {
+                        st.solver
+                            .kind
+                            .at
+                            .error(format!("unknown bend2d solver {:?}", st.solver.kind.value))
+                    })?;
                 bend2d = Some(StagePlan { settings, model });
             }
             "bend3d" => {
@@ -82,6 +87,10 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
             "height" => {
                 let settings = overlay(&HeightParams::default(), given, &what)?;
                 height = Some(StagePlan { settings, model });
+            }
+            "param" => {
+                let settings = overlay(&ParamParams::default(), given, &what)?;
+                param = Some(StagePlan { settings, model });
             }
             other => return Err(st.name.at.error(format!("unknown stage {other:?}"))),
         }
@@ -99,6 +108,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         bend2d,
         bend3d,
         height,
+        param,
         texture: None,
     })
 }

@@ -81,13 +81,7 @@ fn typed_like(old: &toml::Value, v: &Value) -> std::result::Result<toml::Value, 
         }
         (toml::Value::Boolean(_), Value::Bool(b)) => toml::Value::Boolean(*b),
         (toml::Value::String(_), Value::Text(s)) => toml::Value::String(s.clone()),
-        (old, v) => {
-            return Err(format!(
-                "expected {}, found {}",
-                describe(old),
-                v.to_toml()
-            ))
-        }
+        (old, v) => return Err(format!("expected {}, found {}", describe(old), v.to_toml())),
     })
 }
 

@@ -2,8 +2,9 @@
 //! parameter structs their settings deserialize into (the Algorithm of Sec. 5.4).
 
 use super::settings::table_of;
-use crate::pipeline::bend2d::{Bend2dParams, Bend2dSolver};
 use crate::height::HeightParams;
+use crate::param::ParamParams;
+use crate::pipeline::bend2d::{Bend2dParams, Bend2dSolver};
 use crate::pipeline::bend3d::Bend3dParams;
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
@@ -97,6 +98,19 @@ pub const STAGES: &[StageInfo] = &[
         settings: SettingsInfo {
             docs: HeightParams::DOCS,
             defaults: || table_of(&HeightParams::default()),
+        },
+    },
+    StageInfo {
+        name: "param",
+        doc: "the texture parametrization (s, t) of the foreshortened cross, combed and cut at its singularities (Sec. 8, Fig. 21): st.npy, texture.png",
+        variables: &["st"],
+        solvers: &[SolverInfo {
+            kind: "linear",
+            doc: "one linear least-squares solve per coordinate on one shared matrix (the terms must be affine and give s and t the same matrix), the first node of each chart fixed",
+        }],
+        settings: SettingsInfo {
+            docs: ParamParams::DOCS,
+            defaults: || table_of(&ParamParams::default()),
         },
     },
 ];

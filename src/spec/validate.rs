@@ -55,7 +55,10 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
     for (k, st) in spec.stages.iter().enumerate() {
         let name = &st.name;
         let Some((index, info)) = stages::stage(&name.value) else {
-            let known: Vec<String> = stages::stage_names().iter().map(|s| s.to_string()).collect();
+            let known: Vec<String> = stages::stage_names()
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
             return Err(name.at.error(format!(
                 "unknown stage {:?} ({})",
                 name.value,
@@ -113,9 +116,16 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 let hint = if registry.get(&c.value).is_some() {
                     format!("{:?} is a term kind: list it as a [[stage.term]]", c.value)
                 } else {
-                    let known: Vec<String> =
-                        registry.constraint_names().iter().map(|s| s.to_string()).collect();
-                    format!("unknown constraint kind {:?} ({})", c.value, known_list(&c.value, &known))
+                    let known: Vec<String> = registry
+                        .constraint_names()
+                        .iter()
+                        .map(|s| s.to_string())
+                        .collect();
+                    format!(
+                        "unknown constraint kind {:?} ({})",
+                        c.value,
+                        known_list(&c.value, &known)
+                    )
                 };
                 return Err(c.at.error(hint));
             };
@@ -128,7 +138,9 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 )));
             }
             if st.constraints[..i].iter().any(|d| d.value == c.value) {
-                return Err(c.at.error(format!("constraint {:?} is listed twice", c.value)));
+                return Err(c
+                    .at
+                    .error(format!("constraint {:?} is listed twice", c.value)));
             }
             reads(ck.variables(), &format!("constraint {}", c.value), &c.at)?;
         }
@@ -152,7 +164,8 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                         t.kind.value, t.kind.value
                     )
                 } else {
-                    let known: Vec<String> = registry.names().iter().map(|s| s.to_string()).collect();
+                    let known: Vec<String> =
+                        registry.names().iter().map(|s| s.to_string()).collect();
                     format!(
                         "unknown term kind {:?} ({})",
                         t.kind.value,
@@ -217,12 +230,20 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                     .and_then(|p| t.params.iter().find(|(k, _)| &k.value == p))
                     .map_or(&t.kind.at, |(_, v)| &v.at);
                 let place = match e.offset {
-                    Some(o) => format!(" (at character {} of {})", o + 1, e.param.as_deref().unwrap_or("it")),
+                    Some(o) => format!(
+                        " (at character {} of {})",
+                        o + 1,
+                        e.param.as_deref().unwrap_or("it")
+                    ),
                     None => String::new(),
                 };
                 return Err(at.error(format!("term {}{place}: {}", t.name(), e.message)));
             }
-            reads(tk.variables(&params), &format!("term {}", t.name()), &t.kind.at)?;
+            reads(
+                tk.variables(&params),
+                &format!("term {}", t.name()),
+                &t.kind.at,
+            )?;
         }
         if info.name == "cross_field" {
             check_cross_field(st)?;
@@ -255,9 +276,11 @@ fn check_cross_field(st: &super::document::StageSpec) -> Result<()> {
     let strokes = st.terms.iter().find(|t| t.kind.value == "angle_strokes");
     match strokes.map(|t| t.weight.value) {
         Some(Weight::Number(w)) if w > 0.0 => Ok(()),
-        Some(_) => Err(strokes.expect("found").weight.at.error(
-            "term angle_strokes: the cross_field stage needs a positive E_strokes weight",
-        )),
+        Some(_) => {
+            Err(strokes.expect("found").weight.at.error(
+                "term angle_strokes: the cross_field stage needs a positive E_strokes weight",
+            ))
+        }
         None => Err(st.at.error(
             "stage cross_field: a term of kind \"angle_strokes\" (E_strokes, Eq. 5) is required",
         )),

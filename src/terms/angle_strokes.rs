@@ -1,9 +1,9 @@
 //! E_strokes of Eq. 5 in angle form: sum_{i in S_c} w_i ((alpha_i + beta_i) - theta_i)^2.
 //! Thanks to the transition functions the constraint always acts on phi_0 = alpha + beta.
 
-use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic};
 use crate::term::{HandJacobian, Residual, Scalar};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::variables::Block;
 

@@ -15,10 +15,10 @@
 //! iterated quadratic approximation, where either the direction fields (u in grad_u v and
 //! v in grad_v u) or the differentiated fields are frozen at the previous iterate.
 
-use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::transition::{into_chart_of, permute};
 use crate::domain::{PixelGraph, NONE};
 use crate::term::{HandJacobian, Residual, Scalar};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
 
 /// Which factor of the bilinear residual is a constant.

@@ -13,12 +13,12 @@
 //! transition function. The 3D cross transforms like the 2D one: a quarter turn maps
 //! (U, V) to (V, -U).
 
-use crate::term_kind::{SimpleKind, WeightScale};
-use crate::term::AutoDiff;
 use super::bend2d::{quadrants, Quadrant};
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
+use crate::term::AutoDiff;
 use crate::term::{Residual, Scalar};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
 
 /// The 3D BendField energy over a block `z` of 2 components per node: (u_z, v_z).

@@ -2,10 +2,10 @@
 //! |T_{p_ij}(u_i, v_i) - (u_j, v_j)|^2, the Frobenius smoothness of Sec. 6 with the
 //! transition functions held fixed. One element per (edge, component) of the 2x2 pair.
 
-use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
 use crate::term::{HandJacobian, Residual, Scalar};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
 
 /// Harmonic smoothness of a (u, v) cross field across transitions.

@@ -75,7 +75,6 @@ pub fn edge_slopes(graph: &PixelGraph, normals: &[[f64; 3]]) -> Result<(Vec<f64>
     Ok((slopes, clamped))
 }
 
-
 /// One element per edge [i, j] (j the right or upper neighbour of i), residual
 /// z_j - z_i - g_ij.
 #[derive(Debug, Clone)]

@@ -47,6 +47,7 @@ pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
         Arc::new(squared_norm::FORESHORTENING_KIND),
         Arc::new(z_harmonic::KIND),
         Arc::new(height_slope::KIND),
+        Arc::new(param::KIND),
         Arc::new(expr::EXPR),
     ]
 }

@@ -2,8 +2,8 @@
 //! the image-plane parts (u, v) fixed. Used as an equality constraint of a model (see
 //! [`crate::solvers::augmented_lagrangian`]), one residual per node.
 
-use crate::term_kind::{SimpleConstraint};
 use crate::term::{HandJacobian, Residual, Scalar};
+use crate::term_kind::SimpleConstraint;
 use crate::variables::Block;
 
 #[derive(Debug, Clone)]

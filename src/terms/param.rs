@@ -19,8 +19,10 @@
 //! is half a cell).
 
 use crate::domain::PixelTriangle;
+use crate::error::Error;
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
 
 /// The part of E_param that reads texture coordinate `coordinate` (0: s, 1: t) over a
@@ -136,3 +138,26 @@ impl HandJacobian for ParamGradient {
         jac[..6].copy_from_slice(b);
     }
 }
+
+/// The spec's `param`: E_param of Sec. 8 for the coordinate the param stage solves for, its
+/// weight times the triangle area dA.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "param",
+    equation: "Sec. 8 (E_param, after Bommes et al. 2009)",
+    doc: "|[grad s, grad t]^T [u, v] - I|^2 dA on the grid's triangles: the texture coordinates follow the foreshortened cross",
+    stages: &["param"],
+    variables: &["st"],
+    weight: WeightScale::TriangleArea,
+    build: |ctx| {
+        let data = ctx.param.ok_or_else(|| {
+            Error::input(format!("term {}: E_param needs the param stage's triangles", ctx.name))
+        })?;
+        Ok(Box::new(ParamGradient::new(
+            ctx.block("st")?,
+            data.coordinate,
+            data.triangles,
+            data.frames,
+            ctx.graph.lattice.gradient_matrix(),
+        )))
+    },
+};

@@ -1,8 +1,8 @@
 //! Stroke constraints in vector form (Eq. 6): E_strokes = sum_{i in S_c} w_i |u_i - (cos theta_i, sin theta_i)|^2.
 
-use crate::term_kind::{SimpleKind, WeightScale};
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
 
 pub use crate::domain::StrokeConstraint;

@@ -5,10 +5,10 @@
 //! like the 2D one (a quarter turn maps (U, V) to (V, -U)), so the transition acts on
 //! (u_z, v_z) as it acts on (u, v).
 
-use crate::term_kind::{SimpleKind, WeightScale};
 use crate::cross::transition::permute;
 use crate::domain::PixelGraph;
 use crate::term::{HandJacobian, Residual, Scalar};
+use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;
 
 /// Harmonic smoothness of a block `z` holding (u_z, v_z) per node, across transitions.

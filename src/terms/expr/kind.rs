@@ -84,8 +84,16 @@ fn term_of(ctx: &StageContext, params: &TermParams) -> Result<ExprTerm> {
     let spec = spec_of(ctx.name, params);
     let fixed: Vec<FixedBlock> = if ctx.stage == "bend3d" {
         vec![
-            FixedBlock { name: "u", dim: 2, values: ctx.u },
-            FixedBlock { name: "v", dim: 2, values: ctx.v },
+            FixedBlock {
+                name: "u",
+                dim: 2,
+                values: ctx.u,
+            },
+            FixedBlock {
+                name: "v",
+                dim: 2,
+                values: ctx.v,
+            },
         ]
     } else {
         Vec::new()
@@ -146,7 +154,9 @@ impl TermKind for ExprKind {
     fn effective_weight(&self, weight: f64, params: &TermParams, ctx: &StageContext) -> f64 {
         match spec_of("", params).scale {
             WeightScale::None => weight,
-            WeightScale::UnitArea => crate::term_kind::WeightScale::UnitArea.apply(weight, ctx.graph),
+            WeightScale::UnitArea => {
+                crate::term_kind::WeightScale::UnitArea.apply(weight, ctx.graph)
+            }
         }
     }
     fn build(&self, ctx: &StageContext, params: &TermParams) -> Result<Box<dyn Term>> {
