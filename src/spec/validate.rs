@@ -13,6 +13,7 @@ use crate::error::Result;
 
 fn check_params(
     what: &str,
+    at: &super::document::At,
     given: &[(Located<String>, Located<Value>)],
     known: &[ParamInfo],
 ) -> Result<()> {
@@ -34,7 +35,7 @@ fn check_params(
     }
     for p in known.iter().filter(|p| p.required) {
         if !given.iter().any(|(k, _)| k.value == p.name) {
-            return Err(crate::error::Error::input(format!(
+            return Err(at.error(format!(
                 "{what}: the parameter {:?} is required ({})",
                 p.name, p.doc
             )));
@@ -217,7 +218,7 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 }
                 _ => {}
             }
-            check_params(&format!("term {}", t.name()), &t.params, tk.params())?;
+            check_params(&format!("term {}", t.name()), &t.kind.at, &t.params, tk.params())?;
             let params = t
                 .params
                 .iter()
