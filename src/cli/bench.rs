@@ -20,7 +20,7 @@ pub struct BenchArgs {
     /// Number of runs (medians are reported).
     #[arg(long, default_value_t = 5)]
     repeat: usize,
-    /// Last stage: cross_field, bend2d or bend3d.
+    /// Last stage: cross_field, bend2d, bend3d, height or param.
     #[arg(long, default_value = "cross_field")]
     stop_after: String,
     /// The energy spec, a TOML file or a built-in name (as for `run`).
@@ -60,9 +60,11 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
         "cross_field" => Stage::CrossField,
         "bend2d" => Stage::Bend2d,
         "bend3d" => Stage::Bend3d,
+        "height" => Stage::Height,
+        "param" => Stage::Param,
         other => {
             return Err(crate::Error::input(format!(
-                "--stop-after {other}: expected cross_field, bend2d or bend3d"
+                "--stop-after {other}: expected cross_field, bend2d, bend3d, height or param"
             )))
         }
     });

@@ -26,8 +26,13 @@ pub enum StageArg {
     CrossField,
     /// The 2D BendField (Eq. 6) and the local 3D lift (Sec. 5.3).
     Bend2d,
-    /// The 3D BendField (Eq. 4) and its normals: the whole Algorithm (default).
+    /// The 3D BendField (Eq. 4) and its normals: the whole Algorithm.
     Bend3d,
+    /// The height field (Fig. 22): depth.npy, surface.obj.
+    Height,
+    /// The texture parametrization (Sec. 8): st.npy, texture.png (the default spec's last
+    /// stage).
+    Param,
 }
 
 #[derive(Args, Debug)]
@@ -125,6 +130,8 @@ pub fn params_of(a: &RunArgs, registry: &Registry) -> Result<(RunParams, SpecDoc
             StageArg::CrossField => Stage::CrossField,
             StageArg::Bend2d => Stage::Bend2d,
             StageArg::Bend3d => Stage::Bend3d,
+            StageArg::Height => Stage::Height,
+            StageArg::Param => Stage::Param,
         });
     }
     let resolved = spec::resolved(&doc, &params);
