@@ -1,6 +1,6 @@
 //! `bendfield harmonic`: the harmonic vector-field baseline from given stroke angles.
 
-use crate::pipeline::{harmonic_baseline, inputs, HarmonicParams, RunRecord};
+use crate::pipeline::{vector_harmonic, inputs, HarmonicParams, RunRecord};
 use crate::solvers::LinearMethod;
 use crate::Result;
 use clap::{Args, ValueEnum};
@@ -28,7 +28,7 @@ pub struct HarmonicArgs {
     #[arg(long)]
     sketch: Option<PathBuf>,
     /// Weight of E_strokes relative to E_h.
-    #[arg(long, default_value_t = harmonic_baseline::W_STROKES_HARMONIC)]
+    #[arg(long, default_value_t = vector_harmonic::W_STROKES_HARMONIC)]
     w_strokes: f64,
     /// Linear solver.
     #[arg(long, value_enum, default_value = "amg")]
@@ -89,7 +89,7 @@ pub fn run(a: HarmonicArgs) -> Result<()> {
         .inputs
         .insert("theta".into(), a.theta.display().to_string());
     let record =
-        harmonic_baseline::run_to_folder(&mask, &theta, &background, &params, &a.out, record)?;
+        vector_harmonic::run_to_folder(&mask, &theta, &background, &params, &a.out, record)?;
     println!(
         "harmonic baseline: {} pixels, {} constrained; wrote u.npy, field.png, run.json to {}",
         record.masked_pixels,

@@ -5,7 +5,7 @@ pub mod bend2d;
 pub mod bend3d;
 pub mod cross_field;
 pub mod gt_error;
-pub mod harmonic_baseline;
+pub mod vector_harmonic;
 pub mod inputs;
 pub mod layers;
 pub mod outputs;
@@ -15,4 +15,4 @@ pub mod run;
 
 pub use crate::record::{self, RunRecord, StageRecord};
 pub use crate::variables::unknown_pixels;
-pub use harmonic_baseline::{harmonic_vector_field, HarmonicBaseline, HarmonicParams};
+pub use vector_harmonic::{harmonic_vector_field, HarmonicBaseline, HarmonicParams};

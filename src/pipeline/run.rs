@@ -154,7 +154,7 @@ pub(super) fn run_layer(
     stage.seconds.insert("stroke_analysis".into(), strokes_s);
     record.stages.push(stage);
     record.parameters.insert(
-        "harmonic_report".into(),
+        "cross_field_report".into(),
         serde_json::to_value(&field.report).unwrap_or_default(),
     );
     record.singularities = field.singularities.clone();

@@ -718,7 +718,7 @@ pub fn solve(
         .flat_map(|t| t.anchors())
         .collect();
     if anchors.is_empty() {
-        return Err(Error::solver("harmonic", "no stroke constraint"));
+        return Err(Error::solver("cross_field", "no stroke constraint"));
     }
     // 1. Forest: multi-source BFS from the anchors in their order.
     let mut root = vec![NONE; n];
@@ -740,7 +740,7 @@ pub fn solve(
     if let Some(orphan) = root.iter().position(|&r| r == NONE) {
         let [col, row] = graph.pixel(orphan as u32);
         return Err(Error::solver(
-            "harmonic",
+            "cross_field",
             format!("pixel [{col}, {row}] is in a patch without any stroke constraint"),
         ));
     }
