@@ -28,26 +28,8 @@ fn as_expressions() -> String {
 }
 
 fn inputs(size: usize) -> RunInputs {
-    let scene = generate(&SceneParams::new(SceneKind::Cylinder, size, size)).unwrap();
-    RunInputs {
-        sketch: bendfield::sketch::rgb_image_from_bytes(
-            scene.width,
-            scene.height,
-            &scene.sketch_rgb,
-        )
-        .unwrap(),
-        mask: scene.mask.clone(),
-        discontinuities: None,
-        theta: None,
-        hints: scene
-            .hints
-            .iter()
-            .map(|h| bendfield::pipeline::inputs::Hint {
-                pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
-                lean: h.lean,
-            })
-            .collect(),
-    }
+    RunInputs::from_scene(&generate(&SceneParams::new(SceneKind::Cylinder, size, size)).unwrap())
+        .unwrap()
 }
 
 fn tmp(name: &str) -> std::path::PathBuf {

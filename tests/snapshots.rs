@@ -56,23 +56,8 @@ struct Snapshot {
 
 fn inputs(scene: &SyntheticScene) -> RunInputs {
     RunInputs {
-        sketch: bendfield::sketch::rgb_image_from_bytes(
-            scene.width,
-            scene.height,
-            &scene.sketch_rgb,
-        )
-        .unwrap(),
-        mask: scene.mask.clone(),
-        discontinuities: None,
         theta: Some(scene.theta.clone()),
-        hints: scene
-            .hints
-            .iter()
-            .map(|h| bendfield::pipeline::inputs::Hint {
-                pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
-                lean: h.lean,
-            })
-            .collect(),
+        ..RunInputs::from_scene(scene).unwrap()
     }
 }
 

@@ -25,22 +25,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let scene_dir = a.out.join("scene");
     crate::io::ensure_output_dir(&scene_dir)?;
     scene.write(&scene_dir)?;
-    let sketch = crate::sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?;
-    let inputs = RunInputs {
-        sketch,
-        mask: scene.mask.clone(),
-        discontinuities: None,
-        theta: None,
-        // The scene's own convex / concave hints, as a user would click them.
-        hints: scene
-            .hints
-            .iter()
-            .map(|h| crate::pipeline::inputs::Hint {
-                pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
-                lean: h.lean,
-            })
-            .collect(),
-    };
+    // The scene's own convex / concave hints, as a user would click them.
+    let inputs = RunInputs::from_scene(&scene)?;
     let mut record = RunRecord::new("demo");
     record.inputs.insert(
         "scene".into(),

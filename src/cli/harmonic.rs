@@ -1,6 +1,6 @@
 //! `bendfield harmonic`: the harmonic vector-field baseline from given stroke angles.
 
-use crate::pipeline::{vector_harmonic, inputs, HarmonicParams, RunRecord};
+use crate::pipeline::{inputs, vector_harmonic, HarmonicParams, RunRecord};
 use crate::solvers::LinearMethod;
 use crate::Result;
 use clap::{Args, ValueEnum};

@@ -5,13 +5,13 @@ pub mod bend2d;
 pub mod bend3d;
 pub mod cross_field;
 pub mod gt_error;
-pub mod vector_harmonic;
 pub mod inputs;
 pub mod layers;
 pub mod outputs;
 pub mod params;
 pub mod provenance;
 pub mod run;
+pub mod vector_harmonic;
 
 pub use crate::record::{self, RunRecord, StageRecord};
 pub use crate::variables::unknown_pixels;

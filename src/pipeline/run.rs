@@ -33,6 +33,27 @@ pub struct RunInputs {
     pub hints: Vec<inputs::Hint>,
 }
 
+impl RunInputs {
+    /// A synthetic scene's sketch, mask and convex / concave hints (as a user would click
+    /// them), with the stroke angles estimated from the sketch.
+    pub fn from_scene(scene: &crate::synth::SyntheticScene) -> Result<Self> {
+        Ok(RunInputs {
+            sketch: sketch::rgb_image_from_bytes(scene.width, scene.height, &scene.sketch_rgb)?,
+            mask: scene.mask.clone(),
+            discontinuities: None,
+            theta: None,
+            hints: scene
+                .hints
+                .iter()
+                .map(|h| inputs::Hint {
+                    pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
+                    lean: h.lean,
+                })
+                .collect(),
+        })
+    }
+}
+
 /// Bytes a run needs per masked pixel (stroke analysis buffers, graph, greedy state, the
 /// angle system with its Cholesky factor, outputs), doubled for headroom.
 pub const RUN_BYTES_PER_PIXEL: u64 = 4_000;

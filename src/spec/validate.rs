@@ -218,7 +218,12 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 }
                 _ => {}
             }
-            check_params(&format!("term {}", t.name()), &t.kind.at, &t.params, tk.params())?;
+            check_params(
+                &format!("term {}", t.name()),
+                &t.kind.at,
+                &t.params,
+                tk.params(),
+            )?;
             let params = t
                 .params
                 .iter()
