@@ -7,8 +7,10 @@
 //! a hand version against autodiff, as the tests of every built-in term do. A term can
 //! also be a closure over stencil elements ([`ClosureTerm`], [`crate::model::Model::add_elements`]).
 
-use crate::cross::energy::CrossFieldTerm;
 mod closure;
+pub mod cross_field;
+
+use cross_field::CrossFieldTerm;
 
 pub use closure::{ClosureTerm, ElementContext};
 /// The dual number closure terms are written for, and the trait of its functions

@@ -238,11 +238,6 @@ fn duplicated_term_names_are_rejected_and_names_tell_terms_apart() {
         "kind = \"foreshortening\"",
         "kind = \"foreshortening\"\nweight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"",
     );
-    let two = two.replacen(
-        "weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0",
-        "weight = 1.0\n\n[[stage.term]]\nkind = \"foreshortening\"\nweight = 4.0",
-        1,
-    );
     let m = err(&two);
     assert!(m.contains("two terms are named \"foreshortening\""), "{m}");
     let named = two.replacen(

@@ -3,7 +3,7 @@
 //! E_angle = E_smooth + w_strokes E_strokes + w_beta E_beta over alpha, beta per node and the
 //! integer transition p_ij per edge. With the p_ij known, E_angle is a convex quadratic;
 //! the solver fixes them greedily. It works on any model of that shape whose terms expose
-//! their structure ([`crate::cross::energy`]): the node-local quadratics for Gauss-Seidel,
+//! their structure ([`crate::term::cross_field`]): the node-local quadratics for Gauss-Seidel,
 //! the anchors (stroke constraints), and for E_smooth the activation cost (times the term's
 //! weight) and its rebuild for given transitions.
 //! 1. Forest initialization: every node takes the cross of its nearest constraint
@@ -20,12 +20,14 @@
 //!    E_angle), so the result is a local optimum in every single p_ij.
 
 use crate::assembler::Assembler;
-use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling};
 use crate::cross::Cross;
 use crate::domain::{PixelGraph, Transition, NONE};
 use crate::error::{Error, Result};
 use crate::model::{Model, TermEnergy, TermId, WeightedTerm};
 use crate::solvers::{LinearMethod, LinearSolver};
+use crate::term::cross_field::{
+    CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling,
+};
 use crate::variables::{Block, Variables};
 use serde::Serialize;
 use std::cmp::Reverse;

@@ -1,7 +1,7 @@
 //! E_strokes of Eq. 5 in angle form: sum_{i in S_c} w_i ((alpha_i + beta_i) - theta_i)^2.
 //! Thanks to the transition functions the constraint always acts on phi_0 = alpha + beta.
 
-use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic};
+use crate::term::cross_field::{CrossFieldState, CrossFieldTerm, LocalQuadratic};
 use crate::term::{HandJacobian, Residual, Scalar};
 use crate::term_kind::{SimpleKind, WeightScale};
 use crate::terms::vector_strokes::StrokeConstraint;

@@ -4,9 +4,11 @@
 //! (Sec. 6), with p_ij read from the pixel graph's edges. One element per (edge, part):
 //! part 0 is the alpha residual, part 1 the beta residual, so the two decouple.
 
-use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling};
 use crate::cross::{self, Cross};
 use crate::domain::{PixelGraph, NONE};
+use crate::term::cross_field::{
+    CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling,
+};
 use crate::term::{HandJacobian, Residual, Scalar, Term};
 use crate::term_kind::{SimpleKind, WeightScale};
 use crate::variables::Block;

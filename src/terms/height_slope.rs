@@ -2,7 +2,7 @@
 //! E_z = sum over graph edges (i, j) of (z_j - z_i - g_ij)^2, the 4-neighbour least-squares
 //! discretization of int |grad z - g|^2 dA, where g = (-n_x / n_z, -n_y / n_z) is the
 //! gradient of the depth z(x, y) that the normals imply and g_ij its value along the edge
-//! (see [`crate::height::edge_slopes`]). Affine in z.
+//! (see [`edge_slopes`]). Affine in z.
 
 use crate::domain::{EdgeDir, PixelGraph};
 use crate::error::{Error, Result};

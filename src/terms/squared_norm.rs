@@ -1,7 +1,7 @@
 //! Squared norm of a block, sum_i |x_i|^2: the paper's E_beta (Eq. 5, on the beta block)
 //! and the foreshortening regularizer eps_f (u_z^2 + v_z^2) of Eq. 4.
 
-use crate::cross::energy::{CrossFieldState, CrossFieldTerm, LocalQuadratic};
+use crate::term::cross_field::{CrossFieldState, CrossFieldTerm, LocalQuadratic};
 use crate::term::Scalar;
 use crate::term::{HandJacobian, Residual};
 use crate::term_kind::{SimpleKind, WeightScale};
