@@ -398,3 +398,60 @@ fn bend3d_recovers_synthetic_normals_from_exact_projections() {
         );
     }
 }
+
+#[test]
+fn a_hint_the_3d_stages_turn_over_is_reported_and_kept_hints_are_not() {
+    use bendfield::pipeline::run::{run, Preset, RunInputs};
+    let scene = generate(&SceneParams::new(SceneKind::Cylinder, 96, 96)).unwrap();
+    let params = bendfield::spec::default_params(Preset::Clean);
+    let dir = std::env::temp_dir().join(format!("bendfield-hints-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let inputs = RunInputs::from_scene(&scene).unwrap();
+    let kept = run(
+        &inputs,
+        &params,
+        &dir,
+        bendfield::pipeline::RunRecord::new("t"),
+    )
+    .unwrap();
+    assert!(
+        !kept.warnings.iter().any(|w| w.starts_with("hint ")),
+        "{:?}",
+        kept.warnings
+    );
+    // The check itself: a normal leaning against a hint, or 60 deg off it, is reported with
+    // the hint, its pixel and the angle; one within 45 deg is not.
+    use bendfield::pipeline::hint_check::lean_warnings;
+    use bendfield::pipeline::inputs::Hint;
+    let graph = PixelGraph::new(&bendfield::domain::Mask::full(4, 3));
+    let n = graph.n_nodes();
+    // U = (1, 0, 0.5), V = (0, 1, 0): N = U x V = (-0.5, 0, 1) / |.|, leaning to -x.
+    let (uu, vv) = (vec![[1.0, 0.0, 0.5]; n], vec![[0.0, 1.0, 0.0]; n]);
+    let at = |lean: [f64; 2]| Hint {
+        pixel: [1, 1],
+        lean,
+    };
+    let angle = |deg: f64| {
+        let r = (180.0f64 - deg).to_radians();
+        [r.cos(), r.sin()]
+    };
+    assert!(lean_warnings(&graph, &[at(angle(0.0)), at(angle(40.0))], &uu, &vv).is_empty());
+    let w = lean_warnings(
+        &graph,
+        &[at(angle(0.0)), at(angle(60.0)), at([1.0, 0.0])],
+        &uu,
+        &vv,
+    );
+    assert_eq!(w.len(), 2, "{w:?}");
+    assert!(
+        w[0].starts_with("hint 1 at pixel [1, 1]") && w[0].contains("60.0 deg"),
+        "{}",
+        w[0]
+    );
+    assert!(
+        w[1].starts_with("hint 2 at pixel [1, 1]") && w[1].contains("180.0 deg"),
+        "{}",
+        w[1]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -5,6 +5,7 @@ pub mod bend2d;
 pub mod bend3d;
 pub mod cross_field;
 pub mod gt_error;
+pub mod hint_check;
 pub mod inputs;
 pub mod layers;
 pub mod outputs;

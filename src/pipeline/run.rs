@@ -255,6 +255,10 @@ pub(super) fn run_layer(
         &mut record,
     )?;
     if let Some((uu, vv)) = lifted {
+        for w in super::hint_check::lean_warnings(&graph, &inputs.hints, &uu, &vv) {
+            crate::progress::note(&format!("warning: {w}"));
+            record.warnings.push(w);
+        }
         let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
         if params.bend3d.is_some() {
             write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)?;
