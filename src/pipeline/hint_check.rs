@@ -36,7 +36,7 @@ pub fn lean_warnings(
         let angle = cos.clamp(-1.0, 1.0).acos().to_degrees();
         if angle > MAX_HINT_LEAN_DEG {
             out.push(format!(
-                "hint {k} at pixel [{c}, {r}] leans ({:.2}, {:.2}) but the final normal there leans {angle:.1} deg away from it (more than {MAX_HINT_LEAN_DEG} deg): the 3D stages turned its patch over",
+                "hint {k} at pixel [{c}, {r}] leans ({:.2}, {:.2}) but the final normal there leans {angle:.1} deg away from it (more than {MAX_HINT_LEAN_DEG} deg): the 3D stages did not keep it",
                 h.lean[0], h.lean[1]
             ));
         }
