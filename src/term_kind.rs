@@ -160,8 +160,7 @@ pub struct StageContext<'a> {
     pub graph: &'a PixelGraph,
     pub blocks: &'a [(&'a str, Block)],
     pub constraints: &'a [StrokeConstraint],
-    /// bend3d: image-plane parts (u, v) per node as (x, y) pairs; param: the foreshortened
-    /// 2D cross; empty elsewhere.
+    /// bend3d: image-plane parts (u, v) per node as (x, y) pairs; empty elsewhere.
     pub u: &'a [f64],
     pub v: &'a [f64],
     /// height: the unit normal per node; empty elsewhere.
@@ -229,8 +228,9 @@ pub trait TermKind: Send + Sync {
     }
     /// Builds the term.
     fn build(&self, ctx: &StageContext, params: &TermParams) -> Result<Box<dyn Term>>;
-    /// Checks the built term's residuals at the stage's starting point (e.g. that an
-    /// expression does not divide by zero at some pixel); the message names the pixel.
+    /// Checks the term's residuals at the stage's starting point `x` before the stage
+    /// computes (e.g. that an expression does not divide by zero at some pixel); the
+    /// message names the term and the pixel.
     fn check_start(
         &self,
         _params: &TermParams,
