@@ -796,3 +796,41 @@ fn a_hint_on_a_discontinuity_stroke_is_refused() {
     assert!(e.contains("discontinuity"), "{e}");
     no_outputs(&o);
 }
+
+#[test]
+fn synth_takes_view_angles_and_refuses_empty_views_in_one_line() {
+    let d = tmp("synth-view");
+    let o = bin()
+        .args([
+            "synth", "--kind", "arch", "--size", "48x48", "--pitch", "45",
+        ])
+        .args(["--yaw", "-20", "--roll", "10", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let meta: serde_json::Value = bendfield::io::json::read_json(&d.join("scene.json")).unwrap();
+    assert_eq!(meta["view"]["pitch_deg"].as_f64().unwrap(), 45.0);
+    assert_eq!(meta["view"]["yaw_deg"].as_f64().unwrap(), -20.0);
+    assert_eq!(meta["surface"]["kind"], "arch");
+    // Straight down the tube's axis: nothing front-facing, refused before writing.
+    let bad = tmp("synth-view-bad");
+    let err = fails(&[
+        "synth",
+        "--yaw",
+        "0",
+        "--pitch",
+        "90",
+        "--size",
+        "48x48",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("front-facing pixels") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+    assert!(!bad.join("scene.json").exists());
+    let err = fails(&["synth", "--pitch", "inf", "--out", bad.to_str().unwrap()]);
+    assert!(err.contains("not finite"), "{err}");
+}

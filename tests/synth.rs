@@ -5,7 +5,7 @@ use bendfield::io::npy::read_f32;
 use bendfield::synth::{generate, SceneKind, SceneParams, SyntheticScene};
 use std::path::PathBuf;
 
-const KINDS: [SceneKind; 2] = [SceneKind::Cylinder, SceneKind::Wave];
+const KINDS: [SceneKind; 3] = SceneKind::ALL;
 
 fn scene(kind: SceneKind, w: usize, h: usize) -> SyntheticScene {
     generate(&SceneParams::new(kind, w, h)).expect("scene generates")
@@ -199,6 +199,83 @@ fn other_views_keep_the_invariants() {
 }
 
 #[test]
+fn arch_hits_lie_on_the_parabola_and_both_sides_are_drawn() {
+    // Independent of the caster's algebra: back-project every pixel's depth to the object
+    // frame and check it lies on z = h (1 - (x / a)^2) within the patch.
+    use bendfield::synth::surface::{ARCH_HALF_WIDTH, ARCH_HEIGHT, ARCH_T_RANGE};
+    let s = scene(SceneKind::Arch, 128, 96);
+    assert_eq!(s.info.back_facing_pixels, 0, "the arch is two-sided");
+    let rt = s.view.rotation.transpose();
+    let mut checked = 0;
+    for i in 0..s.width * s.height {
+        if !s.mask.inside[i] {
+            continue;
+        }
+        let [x, y] = s
+            .view
+            .from_pixel((i % s.width) as f64, (i / s.width) as f64);
+        let p = rt * nalgebra::Vector3::new(x, y, s.depth[i]);
+        let on_parabola = ARCH_HEIGHT * (1.0 - (p.x / ARCH_HALF_WIDTH).powi(2));
+        assert!((p.z - on_parabola).abs() < 1e-9, "pixel {i}: {p:?}");
+        assert!(p.x.abs() <= ARCH_HALF_WIDTH + 1e-12);
+        assert!(p.y >= ARCH_T_RANGE[0] - 1e-12 && p.y <= ARCH_T_RANGE[1] + 1e-12);
+        checked += 1;
+    }
+    assert!(checked > 2000, "{checked}");
+    let meta = s.description();
+    assert_eq!(meta["surface"]["kind"], "arch");
+    assert_eq!(meta["surface"]["h"].as_f64().unwrap(), ARCH_HEIGHT);
+}
+
+#[test]
+fn cylinder_and_arch_pitched_toward_the_viewer_are_valid_scenes() {
+    // Positive pitch tilts the object's +y end toward the viewer (see SceneParams::yaw_deg);
+    // 60 deg leaves the rulings strongly foreshortened.
+    for kind in [SceneKind::Cylinder, SceneKind::Arch] {
+        for pitch in [30.0, 45.0, 60.0] {
+            let mut p = SceneParams::new(kind, 120, 120);
+            p.pitch_deg = pitch;
+            let s = generate(&p).unwrap_or_else(|e| panic!("{kind} at pitch {pitch}: {e}"));
+            let inside = s.mask.count();
+            assert!(inside > 1000, "{kind} at pitch {pitch}: {inside} pixels");
+            for i in 0..s.width * s.height {
+                if !s.mask.inside[i] {
+                    assert!(s.theta[i].is_nan() && s.normals[i][2].is_nan());
+                    continue;
+                }
+                let (n, u, v) = (s.normals[i], s.u3[i], s.v3[i]);
+                assert!(n[2] > 0.0, "{kind} at pitch {pitch}: normal faces away");
+                assert!((u[0] * v[0] + u[1] * v[1] + u[2] * v[2]).abs() < 1e-12);
+            }
+            assert!(!s.hints.is_empty(), "{kind} at pitch {pitch}: no hints");
+            for hint in &s.hints {
+                let i = hint.pixel[1] as usize * s.width + hint.pixel[0] as usize;
+                assert!(
+                    s.mask.inside[i],
+                    "{kind} at pitch {pitch}: hint off the mask"
+                );
+            }
+            assert!(
+                s.info.visible_lines[0] > 0 && s.info.visible_lines[1] > 0,
+                "{kind} at pitch {pitch}"
+            );
+            assert!(s.info.stroke_pixels > 100, "{kind} at pitch {pitch}");
+        }
+    }
+}
+
+#[test]
+fn a_view_with_too_few_visible_pixels_is_refused() {
+    let mut p = SceneParams::new(SceneKind::Cylinder, 64, 64);
+    (p.yaw_deg, p.pitch_deg) = (0.0, 90.0);
+    let err = generate(&p).unwrap_err().to_string();
+    assert!(
+        err.contains("front-facing pixels") && !err.contains('\n'),
+        "{err}"
+    );
+}
+
+#[test]
 fn generation_is_deterministic() {
     for kind in KINDS {
         let p = SceneParams::new(kind, 128, 96);
@@ -268,7 +345,11 @@ fn scene_kind_parses_and_displays() {
     }
     assert_eq!("Wave".parse::<SceneKind>().unwrap(), SceneKind::Wave);
     let err = "sphere".parse::<SceneKind>().unwrap_err().to_string();
-    assert!(err.contains("cylinder") && err.contains("wave"), "{err}");
+    assert!(
+        err.contains("cylinder") && err.contains("wave") && err.contains("arch"),
+        "{err}"
+    );
+    assert_eq!("arch".parse::<SceneKind>().unwrap(), SceneKind::Arch);
 }
 
 #[test]

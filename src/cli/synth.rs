@@ -1,26 +1,41 @@
 //! `bendfield synth`: write a synthetic ground-truth scene.
 
-use crate::synth::{generate, SceneKind, SceneParams};
+use crate::synth::{
+    generate, SceneKind, SceneParams, DEFAULT_PITCH_DEG, DEFAULT_ROLL_DEG, DEFAULT_YAW_DEG,
+};
 use crate::Result;
 use clap::Args;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct SynthArgs {
-    /// Surface: cylinder (an open tube) or wave (an extruded sine profile).
+    /// Surface: cylinder (an open tube), wave (an extruded sine profile) or arch (an
+    /// extruded parabola).
     #[arg(long, default_value = "cylinder", value_parser = parse_kind)]
     kind: SceneKind,
     /// Image size WxH in pixels.
     #[arg(long, default_value = "400x400", value_parser = super::parse_size)]
     size: (usize, usize),
+    /// View yaw in degrees: turn about the object z axis, applied first.
+    #[arg(long, default_value_t = DEFAULT_YAW_DEG, allow_negative_numbers = true)]
+    yaw: f64,
+    /// View pitch in degrees: turn about the image x axis. Positive tilts the object's +y
+    /// end toward the viewer, negative (the default) away; 0 shows the sheets face-on.
+    #[arg(long, default_value_t = DEFAULT_PITCH_DEG, allow_negative_numbers = true)]
+    pitch: f64,
+    /// View roll in degrees: turn about the viewing direction, applied last.
+    #[arg(long, default_value_t = DEFAULT_ROLL_DEG, allow_negative_numbers = true)]
+    roll: f64,
     /// Output folder: sketch.png, mask.png, hints.json, scene.json, gt/*.npy.
     #[arg(long)]
     out: PathBuf,
 }
 
 pub fn run(a: SynthArgs) -> Result<()> {
-    crate::io::ensure_output_dir(&a.out)?;
-    let scene = generate(&SceneParams::new(a.kind, a.size.0, a.size.1))?;
+    let mut params = SceneParams::new(a.kind, a.size.0, a.size.1);
+    (params.yaw_deg, params.pitch_deg, params.roll_deg) = (a.yaw, a.pitch, a.roll);
+    // Generate before creating the folder, so that a refused view writes nothing.
+    let scene = generate(&params)?;
     scene.write(&a.out)?;
     println!(
         "wrote {} scene ({}x{}, {} masked pixels) to {}",

@@ -1,9 +1,9 @@
 //! Synthetic ground-truth scenes, generated in Rust so that tests never depend on files
 //! outside the repository.
 //!
-//! A scene is an extrusion of a planar profile (an open tube, or a sine-wave sheet) seen
-//! under parallel projection after the rotation `R = Rz(roll) Rx(pitch) Rz(yaw)`. Its
-//! profile curves and rulings are the lines of curvature, so the exact per-pixel ground
+//! A scene is an extrusion of a planar profile (an open tube, a sine-wave sheet or a
+//! parabolic arch) seen under parallel projection after the rotation
+//! `R = Rz(roll) Rx(pitch) Rz(yaw)`. Its profile curves and rulings are the lines of curvature, so the exact per-pixel ground
 //! truth (principal directions `U`, `V`, normal, depth) follows from ray casting
 //! ([`surface`]). The sketch draws a few of those lines in red and the outline and visible
 //! rims in black, anti-aliased ([`curves`], [`raster`], [`contour`]); [`scene`] assembles
@@ -37,6 +37,9 @@ pub const MAX_SIZE: usize = 8192;
 pub const DEFAULT_YAW_DEG: f64 = 30.0;
 pub const DEFAULT_PITCH_DEG: f64 = -35.0;
 pub const DEFAULT_ROLL_DEG: f64 = 0.0;
+/// Fewest front-facing pixels a view must leave: below this a scene has no interior for
+/// hints and no room for strokes, so the view is refused.
+pub const MIN_VISIBLE_PIXELS: usize = 64;
 /// Default width of the red curvature strokes, in pixels.
 pub const DEFAULT_RED_WIDTH_PX: f64 = 2.5;
 /// Default width of the black outline strokes, in pixels.
@@ -54,17 +57,20 @@ pub enum SceneKind {
     Cylinder,
     /// The sheet z = 0.28 sin(pi x), x in [-1.6, 1.6], t in [-1.2, 1.2].
     Wave,
+    /// The parabolic vault z = 0.9 (1 - (x / 1.2)^2), x in [-1.2, 1.2], t in [-1.2, 1.2].
+    Arch,
 }
 
 impl SceneKind {
     /// All kinds, in the order they are listed to users.
-    pub const ALL: [SceneKind; 2] = [SceneKind::Cylinder, SceneKind::Wave];
+    pub const ALL: [SceneKind; 3] = [SceneKind::Cylinder, SceneKind::Wave, SceneKind::Arch];
 
     /// The lowercase name used on the command line and in `scene.json`.
     pub fn name(self) -> &'static str {
         match self {
             SceneKind::Cylinder => "cylinder",
             SceneKind::Wave => "wave",
+            SceneKind::Arch => "arch",
         }
     }
 
@@ -72,7 +78,7 @@ impl SceneKind {
     pub fn default_lines(self) -> (usize, usize) {
         match self {
             SceneKind::Cylinder => (6, 12),
-            SceneKind::Wave => (6, 7),
+            SceneKind::Wave | SceneKind::Arch => (6, 7),
         }
     }
 }
@@ -109,7 +115,12 @@ pub struct SceneParams {
     pub width: usize,
     /// Image height in pixels.
     pub height: usize,
-    /// View rotation `R = Rz(roll) Rx(pitch) Rz(yaw)`, degrees.
+    /// View rotation `R = Rz(roll) Rx(pitch) Rz(yaw)`, degrees. At yaw = pitch = roll = 0
+    /// the object z axis points at the viewer (the sheets are seen face-on, the tube from
+    /// its side). Pitch turns about the image x axis: `Rx(p)` sends the (yawed) object y to
+    /// `(0, cos p, sin p)` and object z to `(0, -sin p, cos p)`, so a positive pitch
+    /// tilts the object's +y end (the image top at pitch 0) toward the viewer, and the
+    /// default negative pitch tilts it away.
     pub yaw_deg: f64,
     pub pitch_deg: f64,
     pub roll_deg: f64,

@@ -7,7 +7,7 @@ use super::hints::choose_hints;
 use super::raster::DistanceField;
 use super::surface::{Curve, Hit, Surface};
 use super::view::{rotation_from_angles, View};
-use super::{SceneInfo, SceneParams, SyntheticScene};
+use super::{SceneInfo, SceneParams, SyntheticScene, MIN_VISIBLE_PIXELS};
 use crate::domain::Mask;
 use crate::error::{Error, Result};
 use crate::io::png::to_u8;
@@ -22,7 +22,8 @@ pub const THETA_MAX_BLACK_COVERAGE: f64 = 0.0;
 const NAN3: [f64; 3] = [f64::NAN; 3];
 
 /// Generates the scene described by `params`. Errors (never panics) on out-of-range
-/// parameters and on views where no front-facing surface covers a pixel centre.
+/// parameters and on views where fewer than [`MIN_VISIBLE_PIXELS`] pixel centres see the
+/// front of the surface.
 pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
     params.validate()?;
     let (w, h) = (params.width, params.height);
@@ -54,10 +55,14 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         .filter(|h| h.is_some_and(|h| !h.front_facing))
         .count();
     let mask = Mask::new(w, h, inside);
-    if mask.count() == 0 {
+    if mask.count() < MIN_VISIBLE_PIXELS {
         return Err(Error::input(format!(
-            "synthetic {} scene: no front-facing surface is visible at yaw {}, pitch {}, roll {}",
-            params.kind, params.yaw_deg, params.pitch_deg, params.roll_deg
+            "synthetic {} scene: only {} front-facing pixels are visible at yaw {}, pitch {}, roll {} (at least {MIN_VISIBLE_PIXELS} needed); choose another view",
+            params.kind,
+            mask.count(),
+            params.yaw_deg,
+            params.pitch_deg,
+            params.roll_deg
         )));
     }
     let (mut normals, mut u3, mut v3) = (vec![NAN3; w * h], vec![NAN3; w * h], vec![NAN3; w * h]);

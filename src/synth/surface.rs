@@ -1,4 +1,4 @@
-//! The two extrusion surfaces and exact ray casting against them.
+//! The extrusion surfaces and exact ray casting against them.
 //!
 //! Both are `P(a, t) = (p_x(a), t, p_z(a))` in object coordinates: a planar profile curve in
 //! the object xz plane (parameter `a`), extruded along the object y axis (parameter `t`).
@@ -25,6 +25,14 @@ pub const WAVE_WAVELENGTH: f64 = 2.0;
 pub const WAVE_X_RANGE: [f64; 2] = [-1.6, 1.6];
 /// Extrusion extent of the reference wave.
 pub const WAVE_T_RANGE: [f64; 2] = [-1.2, 1.2];
+/// Apex height of the reference arch.
+pub const ARCH_HEIGHT: f64 = 0.9;
+/// Half the span of the reference arch: its feet are at object x = +-half width. The
+/// profile slope at the feet is `2 h / a` = 1.5 (56 deg), so the sides are steep but not
+/// vertical.
+pub const ARCH_HALF_WIDTH: f64 = 1.2;
+/// Extrusion extent of the reference arch.
+pub const ARCH_T_RANGE: [f64; 2] = [-1.2, 1.2];
 
 /// Profile samples used for the view-plane bounding box. Extremes of a linear function over
 /// an extrusion lie on the end profiles, so sampling those is enough; the error is of order
@@ -49,6 +57,16 @@ pub enum Surface {
         amplitude: f64,
         wavelength: f64,
         x_range: [f64; 2],
+        t_range: [f64; 2],
+    },
+    /// Parabolic arch `(a, t, h (1 - (a / w)^2))`, `a` in [-w, w] (w the half width), seen
+    /// from either side. The profile is a parabola, whose curvature `2 h / w^2 /
+    /// (1 + p'^2)^(3/2)` never vanishes, so the arch bends one way everywhere (a barrel
+    /// vault); as for every extrusion its lines of curvature are the profile curves and
+    /// the rulings.
+    Arch {
+        height: f64,
+        half_width: f64,
         t_range: [f64; 2],
     },
 }
@@ -95,6 +113,11 @@ impl Surface {
                 x_range: WAVE_X_RANGE,
                 t_range: WAVE_T_RANGE,
             },
+            super::SceneKind::Arch => Surface::Arch {
+                height: ARCH_HEIGHT,
+                half_width: ARCH_HALF_WIDTH,
+                t_range: ARCH_T_RANGE,
+            },
         }
     }
 
@@ -103,13 +126,16 @@ impl Surface {
         match *self {
             Surface::Cylinder { .. } => [0.0, TAU],
             Surface::Wave { x_range, .. } => x_range,
+            Surface::Arch { half_width, .. } => [-half_width, half_width],
         }
     }
 
     /// Range of the extrusion parameter `t`.
     pub fn extrusion_range(&self) -> [f64; 2] {
         match *self {
-            Surface::Cylinder { t_range, .. } | Surface::Wave { t_range, .. } => t_range,
+            Surface::Cylinder { t_range, .. }
+            | Surface::Wave { t_range, .. }
+            | Surface::Arch { t_range, .. } => t_range,
         }
     }
 
@@ -121,7 +147,7 @@ impl Surface {
     /// Whether both sides of the surface are drawn; a one-sided surface (the tube) drops
     /// pixels that see its inside.
     pub fn two_sided(&self) -> bool {
-        matches!(self, Surface::Wave { .. })
+        matches!(self, Surface::Wave { .. } | Surface::Arch { .. })
     }
 
     /// Profile point `(p_x(a), p_z(a))` and its derivative with respect to `a`.
@@ -140,6 +166,12 @@ impl Surface {
                 let (s, c) = (k * a).sin_cos();
                 ([a, amplitude * s], [1.0, amplitude * k * c])
             }
+            Surface::Arch {
+                height, half_width, ..
+            } => {
+                let k = height / (half_width * half_width);
+                ([a, height - k * a * a], [1.0, -2.0 * k * a])
+            }
         }
     }
 
@@ -151,11 +183,12 @@ impl Surface {
 
     /// Sign that orients the profile tangent so that `U x V` is the outer normal: the
     /// cylinder's profile runs counter-clockwise in `a`, so its `U` runs against `a` (as in
-    /// the reference scenes); the wave's `U` runs with `a`, and `U x V` points up (+z).
+    /// the reference scenes); the wave's and the arch's `U` run with `a`, and `U x V`
+    /// points up (+z; for the arch, out of its convex side).
     fn tangent_sign(&self) -> f64 {
         match self {
             Surface::Cylinder { .. } => -1.0,
-            Surface::Wave { .. } => 1.0,
+            Surface::Wave { .. } | Surface::Arch { .. } => 1.0,
         }
     }
 
@@ -190,7 +223,7 @@ impl Surface {
             Surface::Cylinder { .. } => (0..n)
                 .map(|i| (CYLINDER_RULING_PHASE + TAU * i as f64 / n as f64).rem_euclid(TAU))
                 .collect(),
-            Surface::Wave { x_range, .. } => cell_centres(x_range, n),
+            Surface::Wave { .. } | Surface::Arch { .. } => cell_centres(self.profile_range(), n),
         };
         params.into_iter().map(|a| Curve::Ruling { a }).collect()
     }
@@ -240,6 +273,11 @@ impl Surface {
                 x_range,
                 t_range,
             } => cast_wave(amplitude, wavelength, x_range, t_range, &base, &dir)?,
+            Surface::Arch {
+                height,
+                half_width,
+                t_range,
+            } => cast_arch(height, half_width, t_range, &base, &dir)?,
         };
         let front_facing = self.two_sided() || (rotation * self.outward_normal(a)).z > 0.0;
         Some(Hit {
@@ -281,6 +319,53 @@ fn cast_cylinder(
         let p = base + z * dir;
         if p.y >= t_range[0] && p.y <= t_range[1] {
             return Some((z, p.z.atan2(p.x).rem_euclid(TAU), p.y));
+        }
+    }
+    None
+}
+
+/// Nearest hit of `P(z) = base + z dir` on the arch `z_obj = h - k x_obj^2`
+/// (`k = h / w^2`), `x_obj` in [-w, w], `y_obj` in `t_range`. Substituting the ray gives
+/// the quadratic
+///
+/// `k dir_x^2 z^2 + (2 k base_x dir_x + dir_z) z + (k base_x^2 + base_z - h) = 0`,
+///
+/// and the hit is its larger root (nearer the viewer) whose point lies on the patch. When
+/// the ray has no object-x component (`dir_x = 0`) the equation is linear: the stable root formula then gives the single root as `qc / q` and an infinite
+/// `q / qa`, which is rejected.
+fn cast_arch(
+    height: f64,
+    half_width: f64,
+    t_range: [f64; 2],
+    base: &Vector3<f64>,
+    dir: &Vector3<f64>,
+) -> Option<(f64, f64, f64)> {
+    let k = height / (half_width * half_width);
+    let qa = k * dir.x * dir.x;
+    let qb = 2.0 * k * base.x * dir.x + dir.z;
+    let qc = k * base.x * base.x + base.z - height;
+    let disc = qb * qb - 4.0 * qa * qc;
+    if disc < 0.0 {
+        return None;
+    }
+    let q = -0.5 * (qb + qb.signum() * disc.sqrt());
+    // q = 0 needs qb = 0 and qa qc = 0: a double root at z = 0 when qa != 0, no equation
+    // at all when the ray runs along the extrusion axis (qa = qb = 0).
+    let (r1, r2) = if q != 0.0 {
+        (q / qa, qc / q)
+    } else if qa != 0.0 {
+        (0.0, 0.0)
+    } else {
+        return None;
+    };
+    let (near, far) = if r1 >= r2 { (r1, r2) } else { (r2, r1) };
+    for z in [near, far] {
+        if !z.is_finite() {
+            continue;
+        }
+        let p = base + z * dir;
+        if p.x >= -half_width && p.x <= half_width && p.y >= t_range[0] && p.y <= t_range[1] {
+            return Some((z, p.x, p.y));
         }
     }
     None
@@ -378,11 +463,8 @@ mod tests {
     use crate::synth::view::rotation_from_angles;
     use crate::synth::SceneKind;
 
-    fn surfaces() -> [Surface; 2] {
-        [
-            Surface::reference(SceneKind::Cylinder),
-            Surface::reference(SceneKind::Wave),
-        ]
+    fn surfaces() -> [Surface; 3] {
+        SceneKind::ALL.map(Surface::reference)
     }
 
     #[test]

@@ -62,6 +62,15 @@ impl SyntheticScene {
                 "kind": "wave", "A": amplitude, "wavelength": wavelength, "x": x_range, "t": t_range,
                 "profile_plane": "object xz", "extrusion_axis": "object y",
             }),
+            Surface::Arch {
+                height,
+                half_width,
+                t_range,
+            } => json!({
+                "kind": "arch", "profile": "z = h (1 - (x / a)^2)", "h": height, "a": half_width,
+                "x": [-half_width, half_width], "t": t_range,
+                "profile_plane": "object xz", "extrusion_axis": "object y",
+            }),
         };
         let r = &self.view.rotation;
         let rows: Vec<[f64; 3]> = (0..3).map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]]).collect();
