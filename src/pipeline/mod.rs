@@ -10,6 +10,7 @@ pub mod layers;
 pub mod outputs;
 pub mod params;
 pub mod provenance;
+pub mod refine3d;
 pub mod run;
 pub mod vector_harmonic;
 

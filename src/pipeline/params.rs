@@ -5,6 +5,7 @@ use crate::height::HeightParams;
 use crate::param::ParamParams;
 use crate::pipeline::bend2d::Bend2dParams;
 use crate::pipeline::bend3d::Bend3dParams;
+use crate::pipeline::refine3d::Refine3dParams;
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
 use crate::term_kind::StageModel;
@@ -49,6 +50,8 @@ pub enum Stage {
     Bend2d,
     /// The 3D BendField of Eq. 4 and the normals: the whole Algorithm.
     Bend3d,
+    /// The full 3D refinement of the cross after Eq. 4 (optional, issue 13).
+    Refine3d,
     /// The height field integrated from the normals (Fig. 22).
     Height,
     /// The texture parametrization (Sec. 8, Fig. 21).
@@ -75,6 +78,10 @@ pub struct RunParams {
     pub bend2d: Option<StagePlan<Bend2dParams>>,
     /// Eq. 4; absent when the run stops after the 2D stages and the lift.
     pub bend3d: Option<StagePlan<Bend3dParams>>,
+    /// The full 3D refinement after Eq. 4 (all six components of U, V); absent unless the
+    /// spec lists it. Its normals replace bend3d's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refine3d: Option<StagePlan<Refine3dParams>>,
     /// Fig. 22; absent when the spec or --stop-after ends earlier.
     pub height: Option<StagePlan<HeightParams>>,
     /// Sec. 8 E_param; absent when the spec or --stop-after ends earlier.
@@ -91,6 +98,8 @@ impl RunParams {
             Stage::Param
         } else if self.height.is_some() {
             Stage::Height
+        } else if self.refine3d.is_some() {
+            Stage::Refine3d
         } else if self.bend3d.is_some() {
             Stage::Bend3d
         } else if self.bend2d.is_some() {
@@ -107,6 +116,9 @@ impl RunParams {
         }
         if stage < Stage::Height {
             self.height = None;
+        }
+        if stage < Stage::Refine3d {
+            self.refine3d = None;
         }
         if stage < Stage::Bend3d {
             self.bend3d = None;

@@ -15,6 +15,7 @@ use crate::io::png::{GrayImage, RgbImage};
 use crate::pipeline::bend2d;
 use crate::pipeline::bend3d;
 use crate::pipeline::cross_field;
+use crate::pipeline::refine3d;
 use crate::pipeline::{inputs, RunRecord};
 use crate::progress::StageProgress;
 use crate::sketch;
@@ -239,7 +240,31 @@ pub(super) fn run_layer(
             ));
             record.stages.push(refined.record);
             record.convergence.insert("bend3d".into(), refined.history);
-            Some((refined.uu, refined.vv))
+            match &params.refine3d {
+                // (3ii') The full 3D refinement (issue 13): its cross replaces bend3d's.
+                Some(stage) => {
+                    let progress =
+                        StageProgress::start("full 3D refinement (Sec. 5.2, augmented Lagrangian)");
+                    let full = refine3d::refine3d(
+                        &graph,
+                        &constraints,
+                        &refined.uu,
+                        &refined.vv,
+                        &stage.settings,
+                        &stage.model,
+                    )?;
+                    progress.done(&format!(
+                        "refine3d: {} outer iterations, max |c| = {:.1e}, {:.2} s",
+                        full.record.iterations,
+                        full.report.max_violation,
+                        full.record.seconds["total"]
+                    ));
+                    record.stages.push(full.record);
+                    record.convergence.insert("refine3d".into(), full.history);
+                    Some((full.uu, full.vv))
+                }
+                None => Some((refined.uu, refined.vv)),
+            }
         } else {
             Some((uu, vv))
         }

@@ -12,6 +12,7 @@ use crate::height::HeightParams;
 use crate::param::ParamParams;
 use crate::pipeline::bend2d::Bend2dParams;
 use crate::pipeline::bend3d::Bend3dParams;
+use crate::pipeline::refine3d::Refine3dParams;
 use crate::pipeline::run::{Preset, RunParams, StagePlan};
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
@@ -58,6 +59,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
     let mut cross_field = None;
     let mut bend2d = None;
     let mut bend3d = None;
+    let mut refine3d = None;
     let mut height = None;
     let mut param = None;
     for st in &spec.stages {
@@ -84,6 +86,10 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
                 let settings = overlay(&Bend3dParams::default(), given, &what)?;
                 bend3d = Some(StagePlan { settings, model });
             }
+            "refine3d" => {
+                let settings = overlay(&Refine3dParams::default(), given, &what)?;
+                refine3d = Some(StagePlan { settings, model });
+            }
             "height" => {
                 let settings = overlay(&HeightParams::default(), given, &what)?;
                 height = Some(StagePlan { settings, model });
@@ -107,6 +113,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         cross_field,
         bend2d,
         bend3d,
+        refine3d,
         height,
         param,
         texture: None,

@@ -6,6 +6,7 @@ use crate::height::HeightParams;
 use crate::param::ParamParams;
 use crate::pipeline::bend2d::{Bend2dParams, Bend2dSolver};
 use crate::pipeline::bend3d::Bend3dParams;
+use crate::pipeline::refine3d::Refine3dParams;
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
 
@@ -30,6 +31,8 @@ pub struct StageInfo {
     pub variables: &'static [&'static str],
     pub solvers: &'static [SolverInfo],
     pub settings: SettingsInfo,
+    /// Whether a spec may leave it out and still list the stages after it.
+    pub optional: bool,
 }
 
 /// The stages in pipeline order.
@@ -46,6 +49,7 @@ pub const STAGES: &[StageInfo] = &[
             docs: GreedyParams::DOCS,
             defaults: || table_of(&GreedyParams::default()),
         },
+        optional: false,
     },
     StageInfo {
         name: "bend2d",
@@ -73,6 +77,7 @@ pub const STAGES: &[StageInfo] = &[
             docs: Bend2dParams::DOCS,
             defaults: || table_of(&Bend2dParams::default()),
         },
+        optional: false,
     },
     StageInfo {
         name: "bend3d",
@@ -86,6 +91,21 @@ pub const STAGES: &[StageInfo] = &[
             docs: Bend3dParams::DOCS,
             defaults: || table_of(&Bend3dParams::default()),
         },
+        optional: false,
+    },
+    StageInfo {
+        name: "refine3d",
+        doc: "optional: the full 3D cross (all six components of U, V) refined by the 3D bend energy s.t. |U| = |V| = 1, U . V = 0 and the strokes' alignment with the projections (Sec. 5.2, issue 13); its normals replace bend3d's",
+        variables: &["U", "V"],
+        solvers: &[SolverInfo {
+            kind: "augmented_lagrangian",
+            doc: "augmented Lagrangian on the unit-length and orthogonality constraints with inner Levenberg-Marquardt",
+        }],
+        settings: SettingsInfo {
+            docs: Refine3dParams::DOCS,
+            defaults: || table_of(&Refine3dParams::default()),
+        },
+        optional: true,
     },
     StageInfo {
         name: "height",
@@ -99,6 +119,7 @@ pub const STAGES: &[StageInfo] = &[
             docs: HeightParams::DOCS,
             defaults: || table_of(&HeightParams::default()),
         },
+        optional: false,
     },
     StageInfo {
         name: "param",
@@ -112,6 +133,7 @@ pub const STAGES: &[StageInfo] = &[
             docs: ParamParams::DOCS,
             defaults: || table_of(&ParamParams::default()),
         },
+        optional: false,
     },
 ];
 

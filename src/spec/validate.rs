@@ -66,13 +66,20 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 known_list(&name.value, &known)
             )));
         };
-        if index != k {
+        // Optional stages (refine3d) count only where the spec lists them.
+        let order: Vec<&str> = stages::STAGES
+            .iter()
+            .filter(|s| !s.optional || spec.stages.iter().any(|t| t.name.value == s.name))
+            .map(|s| s.name)
+            .collect();
+        let position = order.iter().position(|s| *s == info.name).unwrap_or(index);
+        if position != k {
             return Err(name.at.error(format!(
                 "stage {:?} is stage {} of the pipeline but listed as stage {}: stages run in the order {} and each needs the one before it",
                 name.value,
-                index + 1,
+                position + 1,
                 k + 1,
-                quoted(&stages::stage_names())
+                quoted(&order)
             )));
         }
         // Variables.

@@ -5,13 +5,16 @@
 pub mod angle_strokes;
 pub mod bend2d;
 pub mod bend3d;
+pub mod bend3d_full;
 pub mod cross_harmonic;
 pub mod cross_smooth;
 pub mod expr;
 pub mod harmonic;
 pub mod height_slope;
 pub mod orthogonality;
+pub mod orthonormal_frame;
 pub mod param;
+pub mod projected_alignment;
 pub mod squared_norm;
 pub mod vector_strokes;
 pub mod z_harmonic;
@@ -19,13 +22,16 @@ pub mod z_harmonic;
 pub use angle_strokes::AngleStrokes;
 pub use bend2d::{Bend2d, Bend2dMode};
 pub use bend3d::Bend3d;
+pub use bend3d_full::Bend3dFull;
 pub use cross_harmonic::CrossHarmonic;
 pub use cross_smooth::CrossSmooth;
 pub use expr::ExprTerm;
 pub use harmonic::Harmonic;
 pub use height_slope::HeightSlope;
 pub use orthogonality::Orthogonality;
+pub use orthonormal_frame::{FrameCondition, FrameConstraint};
 pub use param::ParamGradient;
+pub use projected_alignment::{ProjectedAlignment, ProjectedTarget};
 pub use squared_norm::SquaredNorm;
 pub use vector_strokes::VectorStrokes;
 pub use z_harmonic::ZHarmonic;
@@ -46,6 +52,9 @@ pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
         Arc::new(bend3d::KIND),
         Arc::new(squared_norm::FORESHORTENING_KIND),
         Arc::new(z_harmonic::KIND),
+        Arc::new(bend3d_full::KIND),
+        Arc::new(projected_alignment::STROKES_KIND),
+        Arc::new(projected_alignment::DIRECTIONS_KIND),
         Arc::new(height_slope::KIND),
         Arc::new(param::KIND),
         Arc::new(expr::EXPR),
@@ -54,5 +63,9 @@ pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
 
 /// Every constraint kind of the crate.
 pub fn builtin_constraints() -> Vec<Arc<dyn ConstraintKind>> {
-    vec![Arc::new(orthogonality::CONSTRAINT)]
+    vec![
+        Arc::new(orthogonality::CONSTRAINT),
+        Arc::new(orthonormal_frame::UNIT_LENGTH),
+        Arc::new(orthonormal_frame::ORTHOGONALITY),
+    ]
 }

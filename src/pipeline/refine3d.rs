@@ -1,0 +1,225 @@
+//! The full 3D refinement (issue 13): after Eq. 4, minimize the 3D bend energy over all
+//! six components of the cross (Sec. 5.2: "a minimizer of E_alpha(U, V) subject to
+//! |U| = |V| = 1, U . V = 0 ... where the 2D strokes locally align to the 2D projection
+//! of U or V"), started from the normalized bend3d result. Eq. 4 fixes the image-plane
+//! parts (u, v), so the angle error of the 2D field becomes tilt error; here they are
+//! free, held only by the strokes and a weak pull toward the 2D BendField.
+//!
+//! Unknowns: blocks `U` and `V` of dimension 3 per node, in each node's chart. The
+//! constraints (`unit_length`, `frame_orthogonality`) go to the augmented Lagrangian with
+//! its inner Levenberg-Marquardt, as in bend3d; a parametrization by a rotation per pixel
+//! would make them exact but needs a retraction step the DSL's solvers do not have.
+
+use crate::domain::{PixelGraph, StrokeConstraint};
+use crate::error::{Error, Result};
+use crate::model::{residual_values, Model};
+use crate::record::StageRecord;
+use crate::solvers::augmented_lagrangian::{
+    minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
+};
+use crate::solvers::gauss_newton::ModelProblem;
+use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
+use crate::term_kind::{StageContext, StageModel};
+use crate::variables::Variables;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// max |c| the stage must reach over its constraints (the issue's tolerance).
+pub const FRAME_TOL: f64 = 1e-6;
+
+/// Settings of the refine3d stage: the spec's `solver` table. The `Default` impl is the
+/// only place their defaults are written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Refine3dParams {
+    /// Outer iterations of the augmented Lagrangian.
+    pub max_outer: u64,
+    /// Levenberg-Marquardt iterations per outer iteration.
+    pub inner_iters: u64,
+    /// Linear solver of the inner Levenberg-Marquardt steps.
+    pub linear: LinearChoice,
+    /// Relative residual tolerance of the iterative linear solvers.
+    pub linear_tol: f64,
+}
+
+impl Default for Refine3dParams {
+    fn default() -> Self {
+        Refine3dParams {
+            max_outer: 30,
+            inner_iters: 10,
+            linear: LinearChoice::Cholesky,
+            linear_tol: 1e-8,
+        }
+    }
+}
+
+impl Refine3dParams {
+    /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
+    pub const DOCS: &'static [(&'static str, &'static str)] = &[
+        ("max_outer", "outer iterations of the augmented Lagrangian"),
+        (
+            "inner_iters",
+            "Levenberg-Marquardt iterations per outer iteration",
+        ),
+        (
+            "linear",
+            "linear solver of the inner Levenberg-Marquardt steps: cholesky, pcg or amg",
+        ),
+        ("linear_tol", "relative residual tolerance of pcg and amg"),
+    ];
+
+    fn al(&self) -> AlParams {
+        AlParams {
+            tol: FRAME_TOL / 10.0,
+            inner_iters: self.inner_iters,
+            ..Default::default()
+        }
+    }
+}
+
+/// The refined unit 3D cross per node (in each node's chart) and what the stage did.
+pub struct Refine3dResult {
+    pub uu: Vec<[f64; 3]>,
+    pub vv: Vec<[f64; 3]>,
+    pub record: StageRecord,
+    pub history: Vec<IterationRecord>,
+    pub report: AlReport,
+}
+
+fn unit(a: [f64; 3]) -> [f64; 3] {
+    let len = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    if len > 1e-300 {
+        a.map(|c| c / len)
+    } else {
+        a
+    }
+}
+
+/// Refines the 3D cross (`uu0`, `vv0`, e.g. bend3d's result, normalized here) over all six
+/// components (each node's cross in its chart); `constraints`: the stroke constraints.
+/// The data of `projected_directions` is the start's projections (`StageContext::u`, `v`).
+pub fn refine3d(
+    graph: &PixelGraph,
+    constraints: &[StrokeConstraint],
+    uu0: &[[f64; 3]],
+    vv0: &[[f64; 3]],
+    params: &Refine3dParams,
+    terms: &StageModel,
+) -> Result<Refine3dResult> {
+    let t0 = Instant::now();
+    let n = graph.n_nodes();
+    let mut vars = Variables::new(n);
+    let ub = vars.add_block("U", 3);
+    let vb = vars.add_block("V", 3);
+    for k in 0..n {
+        vars.block_values_mut(ub)[3 * k..3 * k + 3].copy_from_slice(&unit(uu0[k]));
+        vars.block_values_mut(vb)[3 * k..3 * k + 3].copy_from_slice(&unit(vv0[k]));
+    }
+    let projection = |b: crate::variables::Block, vars: &Variables| -> Vec<f64> {
+        vars.block_values(b)
+            .chunks(3)
+            .flat_map(|c| [c[0], c[1]])
+            .collect()
+    };
+    let (u, v) = (projection(ub, &vars), projection(vb, &vars));
+    let mut model = Model::new(vars);
+    let ctx = StageContext {
+        stage: "refine3d",
+        name: "",
+        graph,
+        blocks: &[("U", ub), ("V", vb)],
+        constraints,
+        u: &u,
+        v: &v,
+        normals: &[],
+        param: None,
+    };
+    terms.build_into(&mut model, &ctx)?;
+    for needed in [
+        crate::terms::orthonormal_frame::UNIT_LENGTH.kind,
+        crate::terms::orthonormal_frame::ORTHOGONALITY.kind,
+    ] {
+        if !terms.has_constraint(needed) {
+            return Err(Error::input(format!(
+                "stage refine3d: the 3D cross must stay an orthonormal frame: add {needed:?} to its constraints = [\"unit_length\", \"frame_orthogonality\"]"
+            )));
+        }
+    }
+    let energy_before = model.energies();
+    let log = EnergyLog::new(
+        model
+            .terms()
+            .iter()
+            .map(|t| t.name.clone())
+            .chain(
+                model
+                    .constraints()
+                    .iter()
+                    .map(|c| format!("{PENALTY_PREFIX}{}", c.name())),
+            )
+            .collect(),
+    );
+    let mut problem = ModelProblem::new(model, params.linear.method(params.linear_tol));
+    let (coords, class) =
+        crate::variables::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
+    problem.linear.cholesky.set_coordinates(coords, class);
+    let solver = AugmentedLagrangian::new(params.al());
+    let (problem, report) =
+        minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
+    let x = problem.model.vars.values.clone();
+    if !(report.max_violation <= FRAME_TOL) {
+        // The worst node over every constraint term (each has its residuals per node).
+        let mut worst = (0usize, 0.0f64, "");
+        for c in problem.model.constraints() {
+            let m = c.n_residuals();
+            for (i, r) in residual_values(c.as_ref(), &x).iter().enumerate() {
+                if r.abs() > worst.1 || r.is_nan() {
+                    worst = (i / m, r.abs(), c.name());
+                }
+            }
+        }
+        return Err(Error::solver(
+            "refine3d",
+            format!(
+                "the augmented Lagrangian stopped after outer iteration {} ({}) with max |c| = {:.3e} ({} at pixel {:?}), above the tolerance {FRAME_TOL:e}; no normals were written",
+                report.outer_iterations,
+                report.termination,
+                report.max_violation,
+                worst.2,
+                graph.pixel(worst.0 as u32)
+            ),
+        ));
+    }
+    let at = |b: crate::variables::Block, k: usize| {
+        let s = &problem.model.vars.block_values(b)[3 * k..3 * k + 3];
+        unit([s[0], s[1], s[2]])
+    };
+    let uu = (0..n).map(|k| at(ub, k)).collect();
+    let vv = (0..n).map(|k| at(vb, k)).collect();
+    let energy_after = problem
+        .model
+        .energies()
+        .into_iter()
+        .filter(|e| !e.name.starts_with(PENALTY_PREFIX))
+        .collect();
+    let record = StageRecord {
+        name: "refine3d".into(),
+        solver: format!(
+            "augmented-lagrangian ({} outer iterations, {}) + levenberg-marquardt",
+            report.outer_iterations, report.termination
+        ),
+        unknowns: 6 * n,
+        energy_before,
+        energy_after,
+        iterations: report.outer_iterations,
+        max_constraint_violation: Some(report.max_violation),
+        seconds: [("total".to_string(), t0.elapsed().as_secs_f64())].into(),
+    };
+    Ok(Refine3dResult {
+        uu,
+        vv,
+        record,
+        history: log.snapshot(),
+        report,
+    })
+}

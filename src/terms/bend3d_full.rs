@@ -1,0 +1,148 @@
+//! The 3D bend energy of Eq. 2 with alpha = 0 over the whole 3D cross, the energy of the
+//! refine3d stage: int (N . grad_U V)^2 + (N . grad_V U)^2 dA, N = U x V, with all six
+//! components of U and V unknown (Eq. 4 fixes their image-plane parts).
+//!
+//! Why alpha = 0: with unit, orthogonal U and V, N . grad_U V is the geodesic torsion of
+//! the streamlines of U (and -N . grad_V U that of V), which vanishes exactly on the
+//! curvature lines of any surface (Sec. 5.2), so the true field is a zero of the energy
+//! whatever its scene. The alpha terms (geodesic curvature) do not vanish there: on a
+//! wave the curvature lines are not geodesics, so alpha > 0 would pull the truth away.
+//! The regularization alpha plays in isotropic regions is left to the stroke and data
+//! terms of the stage (`projected_strokes`, `projected_directions`).
+//!
+//! The derivative along U is taken in the image, as in Eq. 4: grad_U V = [dV/dx dV/dy] u
+//! with u = (U_x, U_y), U's own projection (not a fixed 2D field). For a surface seen as a
+//! height field over the image this is the exact 3D directional derivative: moving along
+//! the tangent U moves by u in the image.
+//!
+//! Discretization as in [`super::bend2d`] and [`super::bend3d`]: four quadrant stencils per
+//! node, one-sided lattice differences, weight 1/4 each, neighbours brought into the
+//! node's chart by the edges' transitions, which permute and negate (U, V) exactly as
+//! (u, v).
+
+use super::bend2d::{quadrants, Quadrant};
+use crate::cross::transition::permute;
+use crate::domain::PixelGraph;
+use crate::term::{AutoDiff, Residual, Scalar};
+use crate::term_kind::{SimpleKind, WeightScale};
+use crate::variables::Block;
+
+/// E_alpha=0 of Eq. 2 over blocks `uu`, `vv` (3 components each per node).
+#[derive(Debug, Clone)]
+pub struct Bend3dFull {
+    uu: Block,
+    vv: Block,
+    quads: Vec<Quadrant>,
+    /// Lattice gradient matrix G (grad f = G (d1, d2)).
+    grad: [[f64; 2]; 2],
+    /// sqrt(cell area / 4): the quadrant weight inside the residual.
+    scale: f64,
+}
+
+impl Bend3dFull {
+    pub fn new(graph: &PixelGraph, uu: Block, vv: Block) -> Self {
+        assert!(
+            uu.dim == 3 && vv.dim == 3,
+            "the full 3D cross has 3D blocks"
+        );
+        Bend3dFull {
+            uu,
+            vv,
+            quads: quadrants(graph),
+            grad: graph.lattice.gradient_matrix(),
+            scale: (graph.lattice.cell_area() / 4.0).sqrt(),
+        }
+    }
+
+    /// Derivative of the 3D field f (node, n1, n2 in the node's chart) along the image
+    /// direction d.
+    fn along<D: Scalar>(&self, q: &Quadrant, f: [[D; 3]; 3], d: [D; 2]) -> [D; 3] {
+        let g = self.grad;
+        let mut out = [D::from(0.0); 3];
+        for k in 0..3 {
+            let d1 = (f[1][k] - f[0][k]) * q.s1;
+            let d2 = (f[2][k] - f[0][k]) * q.s2;
+            let gx = d1 * g[0][0] + d2 * g[0][1];
+            let gy = d1 * g[1][0] + d2 * g[1][1];
+            out[k] = gx * d[0] + gy * d[1];
+        }
+        out
+    }
+}
+
+pub(crate) fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+pub(crate) fn dot<D: Scalar>(a: [D; 3], b: [D; 3]) -> D {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl Residual for Bend3dFull {
+    fn name(&self) -> &str {
+        "bend3d_full"
+    }
+    fn n_elements(&self) -> usize {
+        self.quads.len()
+    }
+    fn arity(&self) -> usize {
+        18
+    }
+    fn n_residuals(&self) -> usize {
+        2
+    }
+    /// U then V at node, n1, n2: [U0 V0 U1 V1 U2 V2], 3 components each.
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        let q = &self.quads[e];
+        for (k, n) in [q.node, q.n1, q.n2].into_iter().enumerate() {
+            for c in 0..3 {
+                out[6 * k + c] = self.uu.index(n, c);
+                out[6 * k + 3 + c] = self.vv.index(n, c);
+            }
+        }
+    }
+    /// r = sqrt(A/4) (N . grad_U V, N . grad_V U) at the node, from one quadrant.
+    fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
+        let q = &self.quads[e];
+        let at = |k: usize| {
+            let b = 6 * k;
+            ([x[b], x[b + 1], x[b + 2]], [x[b + 3], x[b + 4], x[b + 5]])
+        };
+        let (u0, v0) = at(0);
+        let (u1, v1) = {
+            let (a, b) = at(1);
+            permute(q.q1, a, b)
+        };
+        let (u2, v2) = {
+            let (a, b) = at(2);
+            permute(q.q2, a, b)
+        };
+        let n0 = cross(u0, v0);
+        let dv_du = self.along(q, [v0, v1, v2], [u0[0], u0[1]]);
+        let du_dv = self.along(q, [u0, u1, u2], [v0[0], v0[1]]);
+        r[0] = dot(n0, dv_du) * self.scale;
+        r[1] = dot(n0, du_dv) * self.scale;
+    }
+}
+
+/// The spec's `bend3d_full`: Eq. 2 with alpha = 0 over all six components of (U, V);
+/// Jacobian by autodiff.
+pub const KIND: SimpleKind = SimpleKind {
+    kind: "bend3d_full",
+    equation: "Eq. 2, alpha = 0 (geodesic torsion of both families)",
+    doc: "(N . grad_U V)^2 + (N . grad_V U)^2 over all six components of U and V, N = U x V, derivatives along the projections (u, v)",
+    stages: &["refine3d"],
+    variables: &["U", "V"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        Ok(Box::new(AutoDiff(Bend3dFull::new(
+            ctx.graph,
+            ctx.block("U")?,
+            ctx.block("V")?,
+        ))))
+    },
+};
