@@ -97,7 +97,7 @@ fn bend3d_full_equals_eq4_where_the_image_plane_parts_agree() {
     let (graph, uu, vv) = random_setup(9);
     let n = graph.n_nodes();
     let (vars, ub, vb) = blocks(n);
-    let full = Bend3dFull::new(&graph, ub, vb);
+    let full = Bend3dFull::new(&graph, ub, vb).with_image_area();
     let x: Vec<f64> = uu.iter().chain(&vv).copied().collect();
     let (u, v): (Vec<f64>, Vec<f64>) = (
         (0..n).flat_map(|k| [uu[3 * k], uu[3 * k + 1]]).collect(),

@@ -15,6 +15,9 @@
 //! height field over the image this is the exact 3D directional derivative: moving along
 //! the tangent U moves by u in the image.
 //!
+//! The integral is over the surface, as Eq. 2 states: dA = dA_image / |N_z| (clamped at
+//! [`MIN_NZ`]); [`Bend3dFull::with_image_area`] gives Eq. 4's image-domain measure.
+//!
 //! Discretization as in [`super::bend2d`] and [`super::bend3d`]: four quadrant stencils per
 //! node, one-sided lattice differences, weight 1/4 each, neighbours brought into the
 //! node's chart by the edges' transitions, which permute and negate (U, V) exactly as
@@ -37,7 +40,13 @@ pub struct Bend3dFull {
     grad: [[f64; 2]; 2],
     /// sqrt(cell area / 4): the quadrant weight inside the residual.
     scale: f64,
+    /// Integrate over the surface (dA = dA_image / |N_z|) rather than the image.
+    surface_area: bool,
 }
+
+/// Smallest |N_z| the surface area element divides by (tilt below ~87 deg): silhouette
+/// pixels would otherwise dominate the energy.
+pub const MIN_NZ: f64 = 0.05;
 
 impl Bend3dFull {
     pub fn new(graph: &PixelGraph, uu: Block, vv: Block) -> Self {
@@ -51,6 +60,15 @@ impl Bend3dFull {
             quads: quadrants(graph),
             grad: graph.lattice.gradient_matrix(),
             scale: (graph.lattice.cell_area() / 4.0).sqrt(),
+            surface_area: true,
+        }
+    }
+
+    /// The same energy over the image domain, Eq. 4's dA (for comparison with it).
+    pub fn with_image_area(self) -> Self {
+        Bend3dFull {
+            surface_area: false,
+            ..self
         }
     }
 
@@ -124,8 +142,22 @@ impl Residual for Bend3dFull {
         let n0 = cross(u0, v0);
         let dv_du = self.along(q, [v0, v1, v2], [u0[0], u0[1]]);
         let du_dv = self.along(q, [u0, u1, u2], [v0[0], v0[1]]);
-        r[0] = dot(n0, dv_du) * self.scale;
-        r[1] = dot(n0, du_dv) * self.scale;
+        let mut w = D::from(self.scale);
+        if self.surface_area {
+            // dA over S = dA_image / |N_z|: without it, shrinking both projections (tilting
+            // the frame away from the viewer) shrinks every residual, a bias toward
+            // foreshortening (measured in docs/refine3d.md); with it a uniform shrink of
+            // (u, v) by s scales r^2 and |N_z| = |u x v| alike, by s^2.
+            let nz = if n0[2].re() < 0.0 { -n0[2] } else { n0[2] };
+            let nz = if nz.re() < MIN_NZ {
+                D::from(MIN_NZ)
+            } else {
+                nz
+            };
+            w = w / nz.sqrt();
+        }
+        r[0] = dot(n0, dv_du) * w;
+        r[1] = dot(n0, du_dv) * w;
     }
 }
 
