@@ -86,8 +86,10 @@ fn bend3d_full_jacobian_matches_finite_differences() {
     let term = Bend3dFull::new(&graph, ub, vb);
     let x: Vec<f64> = uu.iter().chain(&vv).copied().collect();
     assert_eq!(x.len(), vars.len());
-    let err = finite_difference_error(&term, &x);
-    assert!(err < 1e-7, "autodiff vs central differences: {err}");
+    for term in [term.clone(), term.with_surface_area()] {
+        let err = finite_difference_error(&term, &x);
+        assert!(err < 1e-7, "autodiff vs central differences: {err}");
+    }
 }
 
 #[test]
@@ -97,7 +99,7 @@ fn bend3d_full_equals_eq4_where_the_image_plane_parts_agree() {
     let (graph, uu, vv) = random_setup(9);
     let n = graph.n_nodes();
     let (vars, ub, vb) = blocks(n);
-    let full = Bend3dFull::new(&graph, ub, vb).with_image_area();
+    let full = Bend3dFull::new(&graph, ub, vb);
     let x: Vec<f64> = uu.iter().chain(&vv).copied().collect();
     let (u, v): (Vec<f64>, Vec<f64>) = (
         (0..n).flat_map(|k| [uu[3 * k], uu[3 * k + 1]]).collect(),
@@ -264,7 +266,7 @@ fn refine3d_stays_at_the_exact_field() {
         );
         assert!(r.report.max_violation <= 1e-6);
         assert!(max_dot(&r.uu, &r.vv) <= 1e-6);
-        // Measured at 120 px: cylinder 0.16 deg mean (4.8 max), wave below; the issue's
+        // Measured at 120 px: cylinder 0.16 deg mean (4.8 max), wave 0.16 (0.80); the issue's
         // 0.05 is not reached: the quadrant differences' error at the truth is balanced
         // only by the data term (docs/refine3d.md).
         assert!(mean < 0.25, "{kind:?}: the exact field moved by {mean} deg");

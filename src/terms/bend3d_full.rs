@@ -15,8 +15,9 @@
 //! height field over the image this is the exact 3D directional derivative: moving along
 //! the tangent U moves by u in the image.
 //!
-//! The integral is over the surface, as Eq. 2 states: dA = dA_image / |N_z| (clamped at
-//! [`MIN_NZ`]); [`Bend3dFull::with_image_area`] gives Eq. 4's image-domain measure.
+//! The integral is over the image domain, as Eq. 4's; [`Bend3dFull::with_surface_area`]
+//! integrates over the surface as Eq. 2 states (dA = dA_image / |N_z|, clamped at
+//! [`MIN_NZ`]), which measured worse on the ground-truth cylinder (docs/refine3d.md).
 //!
 //! Discretization as in [`super::bend2d`] and [`super::bend3d`]: four quadrant stencils per
 //! node, one-sided lattice differences, weight 1/4 each, neighbours brought into the
@@ -60,14 +61,15 @@ impl Bend3dFull {
             quads: quadrants(graph),
             grad: graph.lattice.gradient_matrix(),
             scale: (graph.lattice.cell_area() / 4.0).sqrt(),
-            surface_area: true,
+            surface_area: false,
         }
     }
 
-    /// The same energy over the image domain, Eq. 4's dA (for comparison with it).
-    pub fn with_image_area(self) -> Self {
+    /// The same energy over the surface, Eq. 2's dA = dA_image / |N_z| (an option: it
+    /// measured worse on the ground-truth cylinder, docs/refine3d.md).
+    pub fn with_surface_area(self) -> Self {
         Bend3dFull {
-            surface_area: false,
+            surface_area: true,
             ..self
         }
     }
@@ -144,10 +146,9 @@ impl Residual for Bend3dFull {
         let du_dv = self.along(q, [u0, u1, u2], [v0[0], v0[1]]);
         let mut w = D::from(self.scale);
         if self.surface_area {
-            // dA over S = dA_image / |N_z|: without it, shrinking both projections (tilting
-            // the frame away from the viewer) shrinks every residual, a bias toward
-            // foreshortening (measured in docs/refine3d.md); with it a uniform shrink of
-            // (u, v) by s scales r^2 and |N_z| = |u x v| alike, by s^2.
+            // dA over S = dA_image / |N_z|: over the image, shrinking both projections
+            // (tilting the frame away from the viewer) shrinks every residual; over S a
+            // uniform shrink of (u, v) by s scales r^2 and |N_z| = |u x v| alike, by s^2.
             let nz = if n0[2].re() < 0.0 { -n0[2] } else { n0[2] };
             let nz = if nz.re() < MIN_NZ {
                 D::from(MIN_NZ)
