@@ -355,3 +355,32 @@ fn refine3d_is_an_optional_stage_after_bend3d() {
         .to_string();
     assert!(err.contains("stages run in the order"), "{err}");
 }
+
+#[test]
+fn frame_foreshortening_sums_the_z_components() {
+    use bendfield::term_kind::{StageContext, TermKind};
+    let (graph, uu, vv) = random_setup(21);
+    let (_, ub, vb) = blocks(graph.n_nodes());
+    let x: Vec<f64> = uu.iter().chain(&vv).copied().collect();
+    let ctx = StageContext {
+        stage: "refine3d",
+        name: "frame_foreshortening",
+        graph: &graph,
+        blocks: &[("U", ub), ("V", vb)],
+        constraints: &[],
+        u: &[],
+        v: &[],
+        normals: &[],
+        param: None,
+    };
+    let kind = bendfield::terms::squared_norm::FRAME_FORESHORTENING_KIND;
+    let term = kind.build(&ctx, &Default::default()).unwrap();
+    let expected: f64 = (0..graph.n_nodes())
+        .map(|k| uu[3 * k + 2].powi(2) + vv[3 * k + 2].powi(2))
+        .sum();
+    let got = bendfield::model::squared_residuals(term.as_ref(), &x);
+    assert!(
+        (got - expected).abs() < 1e-12 * expected,
+        "{got} vs {expected}"
+    );
+}

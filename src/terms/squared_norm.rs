@@ -90,3 +90,25 @@ pub const FORESHORTENING_KIND: SimpleKind = SimpleKind {
     weight: WeightScale::UnitArea,
     build: |ctx| Ok(Box::new(SquaredNorm::new("foreshortening", ctx.block("z")?))),
 };
+
+/// The spec's `frame_foreshortening`: eps_f (U_z^2 + V_z^2) of Eq. 4 on the full 3D cross
+/// of the refine3d stage (the z components of the unit vectors: minimal foreshortening),
+/// its weight on the domain scaled to unit area as bend3d's.
+pub const FRAME_FORESHORTENING_KIND: SimpleKind = SimpleKind {
+    kind: "frame_foreshortening",
+    equation: "Eq. 4 (eps_f (U_z^2 + V_z^2)) on the full cross",
+    doc: "minimal foreshortening of the unit U, V; the weight is eps_f on the domain scaled to unit area",
+    stages: &["refine3d"],
+    variables: &["U", "V"],
+    weight: WeightScale::UnitArea,
+    build: |ctx| {
+        let stencils = crate::stencil::Stencils::nodes(ctx.graph);
+        let blocks = [ctx.block("U")?, ctx.block("V")?];
+        Ok(Box::new(crate::term::ClosureTerm::new(
+            "frame_foreshortening",
+            stencils,
+            &blocks,
+            |x, _| [x[2], x[5]],
+        )))
+    },
+};
