@@ -228,6 +228,10 @@ fn refine3d_model() -> (Refine3dParams, StageModel) {
         .refine3d
         .expect("the refine3d spec lists the stage");
     let mut model = plan.model;
+    // Exact input needs less of the minimal-foreshortening prior (as bend3d's tests).
+    model
+        .set_weight("frame_foreshortening", EPS_F_EXACT_2D)
+        .unwrap();
     if let Ok(w) = std::env::var("REFINE3D_W") {
         model
             .set_weight("projected_directions", w.parse().unwrap())
@@ -266,10 +270,11 @@ fn refine3d_stays_at_the_exact_field() {
         );
         assert!(r.report.max_violation <= 1e-6);
         assert!(max_dot(&r.uu, &r.vv) <= 1e-6);
-        // Measured at 120 px: cylinder 0.16 deg mean (4.8 max), wave 0.16 (0.80); the issue's
+        // Measured at 120 px (eps_f 0.25): cylinder 0.25 deg mean (4.8 max), wave 0.21
+        // (0.84); without frame_foreshortening 0.16 and 0.16. The issue's
         // 0.05 is not reached: the quadrant differences' error at the truth is balanced
         // only by the data term (docs/refine3d.md).
-        assert!(mean < 0.25, "{kind:?}: the exact field moved by {mean} deg");
+        assert!(mean < 0.3, "{kind:?}: the exact field moved by {mean} deg");
     }
 }
 
@@ -293,7 +298,8 @@ fn perturbed(f: &[f64], graph: &PixelGraph, deg: f64, seed: u64, size: usize) ->
         .collect()
 }
 
-/// Measured at 120 px (data weight 100): cylinder 1.30 -> 1.22 deg, wave 1.02 -> 0.79 deg.
+/// Measured at 120 px (data weight 100, eps_f 0.25): cylinder 1.30 -> 1.27 deg, wave
+/// 1.02 -> 0.82 deg (1.22 and 0.79 without frame_foreshortening).
 #[test]
 fn refine3d_moves_toward_the_truth_from_a_perturbed_2d_field() {
     let (params, model) = refine3d_model();
