@@ -48,7 +48,12 @@ fn main() -> bendfield::Result<()> {
             let params = spec::run_params(&doc, Preset::Clean, &registry)?;
             let out = root.join(format!("{}_{}", kind.name(), doc.name));
             bendfield::io::ensure_output_dir(&out)?;
-            run::run(&RunInputs::from_scene(&scene)?, &params, &out, RunRecord::new("error_maps"))?;
+            run::run(
+                &RunInputs::from_scene(&scene)?,
+                &params,
+                &out,
+                RunRecord::new("error_maps"),
+            )?;
             let normals = bendfield::io::npy::read_f32(&out.join("normals.npy"))?.data;
             let errors = normal_errors(&scene, &normals);
             let (mean, median, interior) = statistics(&scene, &errors);
@@ -58,7 +63,12 @@ fn main() -> bendfield::Result<()> {
                 doc.name
             );
             let file = images.join(format!("error_{}_{}.png", kind.name(), doc.name));
-            bendfield::io::png::write_rgb8(&file, scene.width, scene.height, &picture(&scene, &errors))?;
+            bendfield::io::png::write_rgb8(
+                &file,
+                scene.width,
+                scene.height,
+                &picture(&scene, &errors),
+            )?;
         }
     }
     Ok(())
@@ -119,7 +129,11 @@ fn statistics(scene: &SyntheticScene, errors: &[f64]) -> (f64, f64, f64) {
         .collect();
     all.sort_by(f64::total_cmp);
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    (mean(&all), all.get(all.len() / 2).copied().unwrap_or(f64::NAN), mean(&inner))
+    (
+        mean(&all),
+        all.get(all.len() / 2).copied().unwrap_or(f64::NAN),
+        mean(&inner),
+    )
 }
 
 /// White (0 deg) to red (SATURATION_DEG and more) over the faded sketch; gray outside.

@@ -6,7 +6,7 @@ use bendfield::prelude::*;
 use bendfield::term::ClosureTerm;
 
 const UNIT_LENGTH: SimpleKind = SimpleKind {
-    kind: "unit_length",
+    kind: "unit_v",
     equation: "test",
     doc: "(|v_i|^2 - 1)^2 per node",
     stages: &["bend2d"],
@@ -15,7 +15,7 @@ const UNIT_LENGTH: SimpleKind = SimpleKind {
     build: |ctx| {
         let v = ctx.block("v")?;
         Ok(Box::new(ClosureTerm::new(
-            "unit_length",
+            "unit_v",
             Stencils::nodes(ctx.graph),
             &[v],
             |x, _| [x[0] * x[0] + x[1] * x[1] - 1.0],
@@ -52,7 +52,7 @@ fn a_registered_rust_kind_runs_from_a_spec_through_the_command_line() {
         scene.to_str().unwrap(),
     ])
     .unwrap();
-    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/unit_length.toml");
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/unit_v.toml");
     let out = d.join("out");
     let s = |f: &str| scene.join(f).to_str().unwrap().to_string();
     run(&[
@@ -83,7 +83,7 @@ fn a_registered_rust_kind_runs_from_a_spec_through_the_command_line() {
         .as_array()
         .unwrap()
         .iter()
-        .find(|e| e["name"] == "unit_length")
+        .find(|e| e["name"] == "unit_v")
         .expect("the Rust kind is in the stage's model");
     assert_eq!(unit["weight"], 0.5);
     assert!(unit["energy"].as_f64().unwrap().is_finite());
@@ -106,7 +106,7 @@ fn a_registered_rust_kind_runs_from_a_spec_through_the_command_line() {
     .unwrap_err()
     .to_string();
     assert!(
-        err.contains("unit_length.toml line") && err.contains("unknown term kind \"unit_length\""),
+        err.contains("unit_v.toml line") && err.contains("unknown term kind \"unit_v\""),
         "{err}"
     );
     assert!(!d.join("o2").exists());
