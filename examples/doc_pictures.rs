@@ -65,20 +65,7 @@ fn pipeline_strip(out: &Path) -> bendfield::Result<()> {
     use bendfield::pipeline::run::{run, Preset, RunInputs};
     let (w, h) = (320, 320);
     let scene = generate(&SceneParams::new(SceneKind::Wave, w, h))?;
-    let inputs = RunInputs {
-        sketch: bendfield::sketch::rgb_image_from_bytes(w, h, &scene.sketch_rgb)?,
-        mask: scene.mask.clone(),
-        discontinuities: None,
-        theta: None,
-        hints: scene
-            .hints
-            .iter()
-            .map(|h| inputs::Hint {
-                pixel: [h.pixel[0] as i64, h.pixel[1] as i64],
-                lean: h.lean,
-            })
-            .collect(),
-    };
+    let inputs = RunInputs::from_scene(&scene)?;
     let dir = std::env::temp_dir().join("bendfield-doc-pictures");
     bendfield::io::ensure_output_dir(&dir)?;
     run(
