@@ -95,6 +95,18 @@ pub fn integrate_normals_with(
     params: &HeightParams,
     terms: &StageModel,
 ) -> Result<HeightField> {
+    integrate_normals_in_stage(graph, normals, params, terms, "height")
+}
+
+/// [`integrate_normals_with`] for the spec stage `stage` (its name goes to the terms'
+/// context, the errors and the record): `height` or `integrate`.
+pub fn integrate_normals_in_stage(
+    graph: &PixelGraph,
+    normals: &[[f64; 3]],
+    params: &HeightParams,
+    terms: &StageModel,
+    stage: &'static str,
+) -> Result<HeightField> {
     let t0 = Instant::now();
     let (_, clamped_nodes) = edge_slopes(graph, normals)?;
     let mut vars = Variables::new(graph.n_nodes());
@@ -108,7 +120,7 @@ pub fn integrate_normals_with(
     }
     let mut model = Model::new(vars);
     let ctx = StageContext {
-        stage: "height",
+        stage,
         name: "",
         graph,
         blocks: &[("depth", z)],
@@ -129,10 +141,10 @@ pub fn integrate_normals_with(
         solver.cholesky.set_coordinates(coords, class);
         report = solver
             .minimize_linear(&mut model, &mut assembler)
-            .map_err(|e| Error::solver("height", e.to_string()))?;
+            .map_err(|e| Error::solver(stage, e.to_string()))?;
     }
     let mut record = StageRecord {
-        name: "height".into(),
+        name: stage.into(),
         solver: params.linear.name().into(),
         unknowns: assembler.n_free(),
         energy_before,

@@ -19,6 +19,7 @@ pub mod cli;
 pub mod cross;
 pub mod field;
 pub mod height;
+pub mod integrate;
 pub mod lift;
 pub mod memory;
 pub mod model;

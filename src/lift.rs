@@ -102,6 +102,29 @@ pub fn lift(
     v: &[f64],
     hints: &[NodeHint],
 ) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>, LiftReport)> {
+    lift_with(graph, u, v, hints, &LiftOptions::default())
+}
+
+/// How the lift labels its candidates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LiftOptions {
+    /// Give one node of every sign region of u.v without a hint (the one with the largest
+    /// |u.v|) a unary cost on one label. The pairwise costs are symmetric under flipping
+    /// all labels and nearly vanish across region borders, so without it TRW-S's messages
+    /// tie and its decoding leaves scan-order seams (the labeling's energy stays well
+    /// above its lower bound); with it the labeling reaches the bound. The orientation of
+    /// each region is then left to the region flips and the convex default.
+    pub anchor_sign_regions: bool,
+}
+
+/// [`lift`] with options.
+pub fn lift_with(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    hints: &[NodeHint],
+    options: &LiftOptions,
+) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>, LiftReport)> {
     let n = graph.n_nodes();
     let uv = |k: usize| ([u[2 * k], u[2 * k + 1]], [v[2 * k], v[2 * k + 1]]);
     let mut mrf = BinaryMrf::new(n);
@@ -139,6 +162,26 @@ pub fn lift(
         mrf.set_unary(k, unary);
         hinted[graph.components()[k] as usize] = true;
     }
+    // Every pairwise cost is symmetric under flipping all labels, and across the border of
+    // two sign regions of u.v both candidates have |u_z| = |v_z| -> 0, so the regions are
+    // all but decoupled. Without a unary term TRW-S's messages then carry nothing (both
+    // labels tie) and its decoding is a greedy scan that leaves axis-aligned seams.
+    // Anchoring one node of each region without a hint (the one with the largest |u.v|,
+    // whose lift is surest) breaks the symmetry without choosing anything: each region's
+    // orientation is decided afterwards (hints, region flips, convex default).
+    let (region, n_regions) = sign_regions(graph, u, v);
+    if options.anchor_sign_regions {
+        let mut region_hinted = vec![false; n_regions];
+        for h in hints {
+            region_hinted[region[h.node as usize] as usize] = true;
+        }
+        for k in symmetry_anchors(u, v, &region, &region_hinted)
+            .into_iter()
+            .flatten()
+        {
+            mrf.set_unary(k, [0.0, HINT_COST]);
+        }
+    }
     let (mut labels, report) = trws(
         &mrf,
         &TrwsParams {
@@ -146,7 +189,6 @@ pub fn lift(
             ..Default::default()
         },
     )?;
-    let (region, n_regions) = sign_regions(graph, u, v);
     let anchored = enforce_hints(graph, u, v, hints, &region, n_regions, &mut labels)?;
     let regions_flipped = flip_regions(graph, u, v, &region, n_regions, &anchored, &mut labels);
     // Convex default for patches without a hint.
@@ -166,6 +208,23 @@ pub fn lift(
         patches_with_hints: hinted.iter().filter(|h| **h).count(),
     };
     Ok((uu, vv, lift_report))
+}
+
+/// Per sign region without a hint, the node with the largest |u.v| (the first such in
+/// node order); `None` for hinted regions.
+fn symmetry_anchors(u: &[f64], v: &[f64], region: &[u32], hinted: &[bool]) -> Vec<Option<usize>> {
+    let mut best: Vec<Option<(usize, f64)>> = vec![None; hinted.len()];
+    for (k, &r) in region.iter().enumerate() {
+        if hinted[r as usize] {
+            continue;
+        }
+        let d = (u[2 * k] * v[2 * k] + u[2 * k + 1] * v[2 * k + 1]).abs();
+        let slot = &mut best[r as usize];
+        if slot.map_or(true, |(_, b)| d > b) {
+            *slot = Some((k, d));
+        }
+    }
+    best.into_iter().map(|b| b.map(|(k, _)| k)).collect()
 }
 
 /// Flips every unhinted patch whose border normals lean inward on balance; returns how

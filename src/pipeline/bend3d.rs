@@ -56,6 +56,8 @@ pub struct Bend3dParams {
     pub branch_newton: BranchNewtonMode,
     /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over.
     pub branch_switch: f64,
+    /// Anchor every sign region in the lift's labeling ([`crate::lift::LiftOptions`]).
+    pub anchor_sign_regions: bool,
 }
 
 impl Default for Bend3dParams {
@@ -71,6 +73,7 @@ impl Default for Bend3dParams {
             unit_2d: false,
             branch_newton: BranchNewtonMode::AfterRelaxation,
             branch_switch: BRANCH_SWITCH_VIOLATION,
+            anchor_sign_regions: false,
         }
     }
 }
@@ -95,6 +98,10 @@ impl Bend3dParams {
         (
             "branch_switch",
             "max |U.V| at which after_relaxation hands over to branch Newton",
+        ),
+        (
+            "anchor_sign_regions",
+            "anchor one node of every sign region of u.v in the lift's TRW-S labeling: the labeling becomes a certified optimum without scan-order seams, but the regions' orientations are then left to the region flips and the convex default, which choose worse on some sketches (docs/bend3d.md); off by default",
         ),
     ];
 }

@@ -52,6 +52,8 @@ pub enum Stage {
     Bend3d,
     /// The full 3D refinement of the cross after Eq. 4 (optional, issue 13).
     Refine3d,
+    /// The frame turned onto the normals of the nearest integrable surface (optional).
+    Integrate,
     /// The height field integrated from the normals (Fig. 22).
     Height,
     /// The texture parametrization (Sec. 8, Fig. 21).
@@ -82,6 +84,10 @@ pub struct RunParams {
     /// spec lists it. Its normals replace bend3d's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refine3d: Option<StagePlan<Refine3dParams>>,
+    /// The frame turned onto the normals of the weighted least-squares height field of the
+    /// normals (`crate::integrate`); absent unless the spec lists it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integrate: Option<StagePlan<crate::integrate::IntegrateParams>>,
     /// Fig. 22; absent when the spec or --stop-after ends earlier.
     pub height: Option<StagePlan<HeightParams>>,
     /// Sec. 8 E_param; absent when the spec or --stop-after ends earlier.
@@ -98,6 +104,8 @@ impl RunParams {
             Stage::Param
         } else if self.height.is_some() {
             Stage::Height
+        } else if self.integrate.is_some() {
+            Stage::Integrate
         } else if self.refine3d.is_some() {
             Stage::Refine3d
         } else if self.bend3d.is_some() {
@@ -116,6 +124,9 @@ impl RunParams {
         }
         if stage < Stage::Height {
             self.height = None;
+        }
+        if stage < Stage::Integrate {
+            self.integrate = None;
         }
         if stage < Stage::Refine3d {
             self.refine3d = None;

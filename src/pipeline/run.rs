@@ -212,7 +212,13 @@ pub(super) fn run_layer(
             u = bend3d::unit_directions(&u);
             v = bend3d::unit_directions(&v);
         }
-        let (uu, vv, report) = crate::lift::lift(&graph, &u, &v, &node_hints)?;
+        let lift_options = crate::lift::LiftOptions {
+            anchor_sign_regions: params
+                .bend3d
+                .as_ref()
+                .is_some_and(|b| b.settings.anchor_sign_regions),
+        };
+        let (uu, vv, report) = crate::lift::lift_with(&graph, &u, &v, &node_hints, &lift_options)?;
         record.parameters.insert(
             "lift_report".into(),
             serde_json::to_value(&report).unwrap_or_default(),
@@ -240,7 +246,7 @@ pub(super) fn run_layer(
             ));
             record.stages.push(refined.record);
             record.convergence.insert("bend3d".into(), refined.history);
-            match &params.refine3d {
+            let chosen = match &params.refine3d {
                 // (3ii') The full 3D refinement (issue 13): its cross replaces bend3d's.
                 Some(stage) => {
                     let progress =
@@ -264,7 +270,30 @@ pub(super) fn run_layer(
                     Some((full.uu, full.vv))
                 }
                 None => Some((refined.uu, refined.vv)),
-            }
+            };
+            chosen
+                .map(|(uu, vv)| match &params.integrate {
+                    // The normals of the nearest integrable surface replace the estimated ones.
+                    Some(stage) => {
+                        let progress =
+                            StageProgress::start("integrable normals (weighted height fit)");
+                        let fit = crate::integrate::integrate_frame(
+                            &graph,
+                            &uu,
+                            &vv,
+                            &stage.settings,
+                            &stage.model,
+                        )?;
+                        progress.done(&format!(
+                            "integrate: normals turned {:.2} deg mean, {:.1} deg max",
+                            fit.mean_turn_deg, fit.max_turn_deg
+                        ));
+                        record.stages.push(fit.record);
+                        Ok((fit.uu, fit.vv))
+                    }
+                    None => Ok((uu, vv)),
+                })
+                .transpose()?
         } else {
             Some((uu, vv))
         }

@@ -18,13 +18,18 @@ pub const BUILTIN: &[(&str, &str, &str)] = &[
         include_str!("../../energies/refine3d.toml"),
     ),
     (
+        "integrable",
+        "energies/integrable.toml",
+        include_str!("../../energies/integrable.toml"),
+    ),
+    (
         "quadmesh",
         "energies/quadmesh.toml",
         include_str!("../../energies/quadmesh.toml"),
     ),
 ];
 
-/// The text of a built-in spec by name (`bendfield`, `harmonic`, `refine3d`, `quadmesh`) or file name.
+/// The text of a built-in spec by name (`bendfield`, `harmonic`, `refine3d`, `integrable`, `quadmesh`) or file name.
 pub fn builtin(name: &str) -> Option<(&'static str, &'static str)> {
     BUILTIN
         .iter()

@@ -60,6 +60,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
     let mut bend2d = None;
     let mut bend3d = None;
     let mut refine3d = None;
+    let mut integrate = None;
     let mut height = None;
     let mut param = None;
     for st in &spec.stages {
@@ -90,6 +91,10 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
                 let settings = overlay(&Refine3dParams::default(), given, &what)?;
                 refine3d = Some(StagePlan { settings, model });
             }
+            "integrate" => {
+                let settings = overlay(&HeightParams::default(), given, &what)?;
+                integrate = Some(StagePlan { settings, model });
+            }
             "height" => {
                 let settings = overlay(&HeightParams::default(), given, &what)?;
                 height = Some(StagePlan { settings, model });
@@ -114,6 +119,7 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         bend2d,
         bend3d,
         refine3d,
+        integrate,
         height,
         param,
         texture: None,

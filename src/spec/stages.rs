@@ -108,6 +108,20 @@ pub const STAGES: &[StageInfo] = &[
         optional: true,
     },
     StageInfo {
+        name: "integrate",
+        doc: "optional: the frame turned by the smallest rotation onto the normals of the height field fitted to its normals (weighted least squares, one patch at a time), so the normals belong to one surface (issue 13); u.npy, v.npy keep the 2D field",
+        variables: &["depth"],
+        solvers: &[SolverInfo {
+            kind: "linear",
+            doc: "one linear least-squares solve (the terms must be affine), the first node of each patch fixed",
+        }],
+        settings: SettingsInfo {
+            docs: HeightParams::DOCS,
+            defaults: || table_of(&HeightParams::default()),
+        },
+        optional: true,
+    },
+    StageInfo {
         name: "height",
         doc: "the height field integrated from the final normals, one patch at a time (Fig. 22): depth.npy, surface.obj",
         variables: &["depth"],

@@ -82,6 +82,8 @@ pub struct HeightSlope {
     block: Block,
     edges: Vec<[u32; 2]>,
     slopes: Vec<f64>,
+    /// Per-edge factor on the residual (empty: 1 for every edge).
+    confidence: Vec<f64>,
 }
 
 impl HeightSlope {
@@ -93,8 +95,43 @@ impl HeightSlope {
             block,
             edges,
             slopes,
+            confidence: Vec::new(),
         }
     }
+
+    /// Multiplies each element's residual by `confidence[e]` (one entry per element).
+    pub fn with_confidence(mut self, confidence: Vec<f64>) -> Self {
+        debug_assert_eq!(confidence.len(), self.edges.len());
+        self.confidence = confidence;
+        self
+    }
+
+    fn factor(&self, e: usize) -> f64 {
+        self.confidence.get(e).copied().unwrap_or(1.0)
+    }
+}
+
+/// The confidence of each edge's slope: the mean n_z^2 of its two normals (n_z clamped at
+/// [`MIN_NORMAL_Z`]). The slope g = -n_xy / n_z moves by about |dn| / n_z^2 under a normal
+/// error dn, so n_z^2 is the inverse of its standard deviation: the weighted least squares
+/// trusts the slopes of frontal normals and lets grazing ones follow their neighbours.
+pub fn slope_confidence(graph: &PixelGraph, normals: &[[f64; 3]]) -> Vec<f64> {
+    let nz = |n: [f64; 3]| {
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        if len.is_finite() && len > 1e-12 {
+            (n[2] / len).max(MIN_NORMAL_Z)
+        } else {
+            MIN_NORMAL_Z
+        }
+    };
+    graph
+        .edges()
+        .iter()
+        .map(|&[i, j]| {
+            let m = 0.5 * (nz(normals[i as usize]) + nz(normals[j as usize]));
+            m * m
+        })
+        .collect()
 }
 
 impl Residual for HeightSlope {
@@ -116,7 +153,7 @@ impl Residual for HeightSlope {
         out[1] = self.block.index(j, 0);
     }
     fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {
-        r[0] = x[1] - x[0] - self.slopes[e];
+        r[0] = (x[1] - x[0] - self.slopes[e]) * self.factor(e);
     }
     fn is_linear(&self) -> bool {
         true
@@ -125,9 +162,10 @@ impl Residual for HeightSlope {
 
 impl HandJacobian for HeightSlope {
     fn hand_jacobian(&self, e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
-        r[0] = x[1] - x[0] - self.slopes[e];
-        jac[0] = -1.0;
-        jac[1] = 1.0;
+        let c = self.factor(e);
+        r[0] = (x[1] - x[0] - self.slopes[e]) * c;
+        jac[0] = -c;
+        jac[1] = c;
     }
 }
 
@@ -136,7 +174,7 @@ pub const KIND: SimpleKind = SimpleKind {
     kind: "height_slope",
     equation: "Fig. 22 (E_z, after Nehab et al. 2005)",
     doc: "(z_j - z_i - g_ij)^2 per edge, g_ij the depth slope the normals imply (n_z clamped at 0.05)",
-    stages: &["height"],
+    stages: &["height", "integrate"],
     variables: &["depth"],
     weight: WeightScale::PerPixel,
     build: |ctx| {
@@ -146,5 +184,24 @@ pub const KIND: SimpleKind = SimpleKind {
             ctx.graph.edges().to_vec(),
             slopes,
         )))
+    },
+};
+
+/// The spec's `confident_slope`: E_z with each edge's residual times its slope's
+/// confidence ([`slope_confidence`], the mean n_z^2): the integrable surface closest to the
+/// normals where they are reliable (the `integrate` stage).
+pub const CONFIDENT_KIND: SimpleKind = SimpleKind {
+    kind: "confident_slope",
+    equation: "Fig. 22 (E_z) weighted by the slope's confidence",
+    doc: "(n_z^2 (z_j - z_i - g_ij))^2 per edge, n_z^2 the mean of the edge's two normals (clamped at 0.05): inverse-variance weights, since a normal error dn moves the slope by about dn / n_z^2",
+    stages: &["height", "integrate"],
+    variables: &["depth"],
+    weight: WeightScale::PerPixel,
+    build: |ctx| {
+        let (slopes, _) = edge_slopes(ctx.graph, ctx.normals)?;
+        Ok(Box::new(
+            HeightSlope::new(ctx.block("depth")?, ctx.graph.edges().to_vec(), slopes)
+                .with_confidence(slope_confidence(ctx.graph, ctx.normals)),
+        ))
     },
 };

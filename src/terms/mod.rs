@@ -57,6 +57,7 @@ pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
         Arc::new(projected_alignment::DIRECTIONS_KIND),
         Arc::new(squared_norm::FRAME_FORESHORTENING_KIND),
         Arc::new(height_slope::KIND),
+        Arc::new(height_slope::CONFIDENT_KIND),
         Arc::new(param::KIND),
         Arc::new(expr::EXPR),
     ]
