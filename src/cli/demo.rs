@@ -17,14 +17,16 @@ pub struct DemoArgs {
     /// Size of the built-in scene, WxH.
     #[arg(long, default_value = "300x300", value_parser = super::parse_size)]
     size: (usize, usize),
+    /// Replace OUT even if it exists and was not written by bendfield.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
-    crate::io::ensure_output_dir(&a.out)?;
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, a.size.0, a.size.1))?;
+    let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
+    scene.write(&dir.path().join("scene"))?;
     let scene_dir = a.out.join("scene");
-    crate::io::ensure_output_dir(&scene_dir)?;
-    scene.write(&scene_dir)?;
     // The scene's own convex / concave hints, as a user would click them.
     let inputs = RunInputs::from_scene(&scene)?;
     let mut record = RunRecord::new("demo");
@@ -36,9 +38,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let record = run::run(
         &inputs,
         &crate::spec::default_params(Preset::Clean),
-        &a.out,
+        dir.path(),
         record,
     )?;
+    dir.commit()?;
     println!(
         "bendfield demo: synthetic cylinder {}x{}, {} masked pixels, {} singularities",
         a.size.0,

@@ -36,6 +36,10 @@ pub struct HarmonicArgs {
     /// Output folder: u.npy, field.png, run.json.
     #[arg(long)]
     out: PathBuf,
+    /// Replace OUT even if it exists and was not written by bendfield (an earlier bendfield
+    /// result is replaced whole when the command completes, and kept when it fails).
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(a: HarmonicArgs) -> Result<()> {
@@ -45,7 +49,6 @@ pub fn run(a: HarmonicArgs) -> Result<()> {
             a.w_strokes
         )));
     }
-    crate::io::ensure_output_dir(&a.out)?;
     let mask = inputs::load_mask(&a.mask)?;
     let theta = inputs::load_theta(&a.theta, &mask)?;
     let background: Vec<[f32; 3]> = match &a.sketch {
@@ -88,8 +91,16 @@ pub fn run(a: HarmonicArgs) -> Result<()> {
     record
         .inputs
         .insert("theta".into(), a.theta.display().to_string());
+    let mut inputs: Vec<(&str, &std::path::Path)> =
+        vec![("mask", &a.mask), ("theta file", &a.theta)];
+    if let Some(s) = &a.sketch {
+        inputs.push(("sketch", s));
+    }
+    crate::io::output_dir::refuse_inputs_inside(&a.out, &inputs)?;
+    let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
     let record =
-        vector_harmonic::run_to_folder(&mask, &theta, &background, &params, &a.out, record)?;
+        vector_harmonic::run_to_folder(&mask, &theta, &background, &params, dir.path(), record)?;
+    dir.commit()?;
     println!(
         "harmonic baseline: {} pixels, {} constrained; wrote u.npy, field.png, run.json to {}",
         record.masked_pixels,

@@ -69,6 +69,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         set: Vec::new(),
         stop_after,
         out,
+        force: false,
     })
 }
 

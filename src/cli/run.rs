@@ -88,6 +88,11 @@ pub struct RunArgs {
     /// convergence.svg (layered runs: the composite here, each layer in layer_K/).
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace OUT even if it exists and was not written by bendfield. Without it such a
+    /// folder is refused; a folder holding an earlier bendfield result is replaced whole
+    /// (never mixed) when the run completes, and left as it was when it fails.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The energy spec of a run (file, built-in name or replayed text) with the spec
@@ -185,6 +190,28 @@ fn provenance(
     Ok(())
 }
 
+/// Refuses any input (file or folder) that lies inside the output folder.
+fn refuse_inputs_inside(a: &RunArgs, pairs: &[(PathBuf, PathBuf)]) -> Result<()> {
+    let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
+    for (s, m) in pairs {
+        inputs.push(("sketch", s));
+        inputs.push(("mask", m));
+    }
+    for (what, p) in [
+        ("layers folder", &a.layers),
+        ("hints file", &a.hints),
+        ("theta file", &a.theta),
+        ("discontinuities file", &a.discontinuities),
+        ("texture", &a.texture),
+        ("energy spec", &a.energy),
+    ] {
+        if let Some(p) = p {
+            inputs.push((what, p));
+        }
+    }
+    crate::io::output_dir::refuse_inputs_inside(&a.out, &inputs)
+}
+
 /// Writes convergence.svg beside run.json and lists it in the record (rewriting run.json).
 fn finish(out: &std::path::Path, mut record: RunRecord) -> Result<RunRecord> {
     if crate::render::convergence::write_convergence_svg(out, &record.convergence)? {
@@ -240,9 +267,17 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         }
         loaded.push((sketch, mask));
     }
-    crate::io::ensure_output_dir(&a.out)?;
+    refuse_inputs_inside(&a, &pairs)?;
+    let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
     if loaded.len() > 1 {
-        return run_layered(&a, &params, &pairs, loaded, (&resolved, &origin, &text));
+        return run_layered(
+            &a,
+            &params,
+            &pairs,
+            loaded,
+            (&resolved, &origin, &text),
+            dir,
+        );
     }
     let (sketch, mask) = loaded.pop().expect("one layer");
     let discontinuities = a
@@ -284,7 +319,8 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         theta,
         hints,
     };
-    let record = finish(&a.out, run::run(&inputs, &params, &a.out, record)?)?;
+    let record = finish(dir.path(), run::run(&inputs, &params, dir.path(), record)?)?;
+    dir.commit()?;
     println!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",
         record.masked_pixels,
@@ -342,6 +378,7 @@ fn run_layered(
     pairs: &[(PathBuf, PathBuf)],
     loaded: Vec<(png::RgbImage, crate::domain::Mask)>,
     spec_of: (&SpecDoc, &str, &str),
+    dir: crate::io::OutputDir,
 ) -> Result<()> {
     let all_hints = match &a.hints {
         Some(h) => {
@@ -397,7 +434,11 @@ fn run_layered(
             }
         })
         .collect();
-    let record = finish(&a.out, run::run_layers(&layers, params, &a.out, record)?)?;
+    let record = finish(
+        dir.path(),
+        run::run_layers(&layers, params, dir.path(), record)?,
+    )?;
+    dir.commit()?;
     println!(
         "bendfield run: {} layers, {} masked pixels, {} constrained; outputs in {}",
         layers.len(),

@@ -29,6 +29,10 @@ pub struct SynthArgs {
     /// Output folder: sketch.png, mask.png, hints.json, scene.json, gt/*.npy.
     #[arg(long)]
     out: PathBuf,
+    /// Replace OUT even if it exists and was not written by bendfield (an earlier bendfield
+    /// result is replaced whole when the command completes, and kept when it fails).
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(a: SynthArgs) -> Result<()> {
@@ -36,7 +40,9 @@ pub fn run(a: SynthArgs) -> Result<()> {
     (params.yaw_deg, params.pitch_deg, params.roll_deg) = (a.yaw, a.pitch, a.roll);
     // Generate before creating the folder, so that a refused view writes nothing.
     let scene = generate(&params)?;
-    scene.write(&a.out)?;
+    let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
+    scene.write(dir.path())?;
+    dir.commit()?;
     println!(
         "wrote {} scene ({}x{}, {} masked pixels) to {}",
         a.kind,

@@ -5,6 +5,8 @@ pub mod atomic;
 pub mod json;
 pub mod npy;
 pub mod obj;
+pub mod output_dir;
 pub mod png;
 
 pub use atomic::{ensure_output_dir, write_atomic};
+pub use output_dir::OutputDir;
