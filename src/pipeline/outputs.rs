@@ -54,7 +54,52 @@ pub fn fill_from_nearest_node(
             }
         }
     }
+    // Pixels that touch the rest of the mask only diagonally (a stroke pixel in a corner):
+    // a second pass over the 8-neighbourhood, so that the first pass's values, and with
+    // them the outputs of every other pixel, stay as they are.
+    let mut queue: VecDeque<usize> = (0..w * h).filter(|&p| source[p] != NONE).collect();
+    while let Some(p) = queue.pop_front() {
+        let (c, r) = ((p % w) as isize, (p / w) as isize);
+        for (dc, dr) in [
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+        ] {
+            let (cc, rr) = (c + dc, r + dr);
+            if cc < 0 || rr < 0 || cc >= w as isize || rr >= h as isize {
+                continue;
+            }
+            let q = rr as usize * w + cc as usize;
+            if mask.inside[q] && !excluded_patches[q] && source[q] == NONE {
+                source[q] = source[p];
+                for k in 0..dim {
+                    out[q * dim + k] = values[source[p] as usize * dim + k] as f32;
+                }
+                queue.push_back(q);
+            }
+        }
+    }
     out
+}
+
+/// Mask pixels outside dropped patches that still hold NaN in a (H, W, dim) array: their
+/// count and the first one ([col, row]).
+pub fn unfilled_pixels(
+    mask: &Mask,
+    dropped: &[bool],
+    dim: usize,
+    values: &[f32],
+) -> Option<(usize, [usize; 2])> {
+    let w = mask.width;
+    let bad: Vec<usize> = (0..mask.inside.len())
+        .filter(|&p| mask.inside[p] && !dropped[p] && values[p * dim].is_nan())
+        .collect();
+    bad.first().map(|&p| (bad.len(), [p % w, p / w]))
 }
 
 /// Mask pixels of patches left out of the solve (neither nodes nor discontinuity pixels):
@@ -87,6 +132,13 @@ pub(super) fn write_outputs(
     let dropped = dropped_patch_pixels(inputs, analysis, graph);
     let u_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, u);
     let v_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, v);
+    if let Some((count, [c, r])) = unfilled_pixels(&inputs.mask, &dropped, 2, &u_img) {
+        let w = format!(
+            "{count} mask pixels have no value (NaN in the outputs), first at pixel [{c}, {r}]: they touch no solved pixel"
+        );
+        crate::progress::note(&format!("warning: {w}"));
+        record.warnings.push(w);
+    }
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
     io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &v_img)?;
     // Normals come from the bend3d stage; until it runs, the view direction stands in.
