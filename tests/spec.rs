@@ -435,3 +435,26 @@ fn every_setting_is_documented_and_every_documented_key_exists() {
         assert_eq!(keys, docs, "{what}: settings and their docs differ");
     }
 }
+
+/// Weights and number settings far outside what the solvers can resolve (subnormal ones
+/// once hung the convergence plot) are refused before computing, naming the value.
+#[test]
+fn extreme_weights_and_settings_are_refused() {
+    for (from, to) in [
+        ("weight = 0.1\n", "weight = 1e-310\n"),
+        ("weight = 0.1\n", "weight = 1e13\n"),
+        ("plateau = 1e-4", "plateau = 1e-200"),
+    ] {
+        assert!(DEFAULT.contains(from), "{from}");
+        let text = DEFAULT.replacen(from, to, 1);
+        let err = spec::parse(&text, "t.toml", &reg())
+            .and_then(|doc| spec::run_params(&doc, Preset::Default, &reg()))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("is outside"), "{to}: {err}");
+        assert!(err.starts_with("t.toml line"), "{err}");
+    }
+    // Zero switches a term off and stays allowed.
+    let text = DEFAULT.replacen("weight = 0.1\n", "weight = 0\n", 1);
+    spec::parse(&text, "t.toml", &reg()).unwrap();
+}

@@ -7,6 +7,12 @@ use crate::solvers::IterationRecord;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 
+/// The energies drawn, clamped into [PLOT_MIN, PLOT_MAX]: plotters' log axis loops forever
+/// on subnormal bounds (a weight of 1e-310 gives such energies), and nothing outside this
+/// range is worth a tick.
+pub const PLOT_MIN: f64 = 1e-100;
+pub const PLOT_MAX: f64 = 1e100;
+
 /// Width of the picture and height of one panel, px.
 pub const WIDTH: u32 = 720;
 pub const PANEL_HEIGHT: u32 = 320;
@@ -60,7 +66,7 @@ fn draw_stage(
                 }
             };
             if e.is_finite() && e > 0.0 {
-                series[k].1.push((rec.iter as f64, e));
+                series[k].1.push((rec.iter as f64, e.clamp(PLOT_MIN, PLOT_MAX)));
             }
         }
     }
@@ -70,7 +76,9 @@ fn draw_stage(
     for &(x, y) in all {
         lo = lo.min(y);
         hi = hi.max(y);
-        xmax = xmax.max(x);
+        if x.is_finite() {
+            xmax = xmax.max(x);
+        }
     }
     if !lo.is_finite() {
         (lo, hi) = (1e-12, 1.0);
@@ -132,4 +140,39 @@ pub fn write_convergence_svg(
     let path = dir.join("convergence.svg");
     crate::io::write_atomic(&path, |w| w.write_all(svg.as_bytes()))?;
     Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Subnormal and huge energies (a weight of 1e-310 once gave them) are clamped: the plot
+    /// is drawn, in bounded time.
+    #[test]
+    fn extreme_energies_do_not_hang_the_plot() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut c = BTreeMap::new();
+            c.insert(
+                "bend2d".to_string(),
+                (0..4)
+                    .map(|i| IterationRecord {
+                        iter: i,
+                        total: 1e-310 / (i + 1) as f64,
+                        terms: vec![
+                            ("tiny".into(), 5e-324),
+                            ("huge".into(), 1e300),
+                            ("nan".into(), f64::NAN),
+                        ],
+                        lambda: 0.0,
+                    })
+                    .collect(),
+            );
+            tx.send(convergence_svg(&c).map(|s| s.is_some())).unwrap();
+        });
+        let drawn = rx
+            .recv_timeout(std::time::Duration::from_secs(30))
+            .expect("the plot finished");
+        assert!(drawn.unwrap());
+    }
 }

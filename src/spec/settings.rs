@@ -57,6 +57,12 @@ pub fn overlay<T: Serialize + DeserializeOwned>(
     })
 }
 
+/// The smallest nonzero value of a number setting (tolerances, sizes): subnormal values
+/// make iterative loops and plots misbehave.
+pub const MIN_SETTING: f64 = 1e-100;
+/// The largest value of a number setting.
+pub const MAX_SETTING: f64 = 1e100;
+
 /// A spec value as the TOML type of the setting it replaces: whole numbers for counts,
 /// and every number finite and >= 0 (all settings are sizes, tolerances or counts).
 fn typed_like(old: &toml::Value, v: &Value) -> std::result::Result<toml::Value, String> {
@@ -75,6 +81,11 @@ fn typed_like(old: &toml::Value, v: &Value) -> std::result::Result<toml::Value, 
                 return Err(format!(
                     "expected a finite number >= 0, found {}",
                     v.to_toml()
+                ));
+            }
+            if *x != 0.0 && !(MIN_SETTING..=MAX_SETTING).contains(x) {
+                return Err(format!(
+                    "{x:.3e} is outside [{MIN_SETTING:e}, {MAX_SETTING:e}] (or 0)"
                 ));
             }
             toml::Value::Float(*x)

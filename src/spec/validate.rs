@@ -5,6 +5,12 @@
 //! its stage's parameter struct. Every message starts with the place (file, line,
 //! column, or the `--set` that wrote the value) of the value at fault.
 
+/// The smallest nonzero term weight: below it a term's energy is lost in the rounding of
+/// the others (and subnormal weights once hung the convergence plot).
+pub const MIN_WEIGHT: f64 = 1e-12;
+/// The largest term weight.
+pub const MAX_WEIGHT: f64 = 1e12;
+
 use super::document::{Located, SpecDoc, Weight};
 use super::registry::{quoted, ParamInfo, Registry, Value};
 use super::settings::known_list;
@@ -214,6 +220,12 @@ pub fn validate(spec: &SpecDoc, registry: &Registry) -> Result<()> {
                 Weight::Number(w) if w < 0.0 => {
                     return Err(t.weight.at.error(format!(
                         "term {}: weight {w} is negative (weights are >= 0)",
+                        t.name()
+                    )))
+                }
+                Weight::Number(w) if w != 0.0 && !(MIN_WEIGHT..=MAX_WEIGHT).contains(&w) => {
+                    return Err(t.weight.at.error(format!(
+                        "term {}: weight {w:.3e} is outside [{MIN_WEIGHT:e}, {MAX_WEIGHT:e}] (or 0 to switch the term off): energies that far apart are below the solvers' rounding",
                         t.name()
                     )))
                 }
