@@ -11,15 +11,18 @@ pub const HARMONIC_BYTES_PER_PIXEL: u64 = 3_200;
 pub const DECODE_BYTES_PER_PIXEL: u64 = 32;
 
 /// Memory available to this process: MemAvailable from /proc/meminfo where readable,
-/// otherwise 8 GiB. `BENDFIELD_MAX_MEMORY` (bytes) overrides it.
-pub fn available_bytes() -> u64 {
-    if let Some(v) = std::env::var("BENDFIELD_MAX_MEMORY")
-        .ok()
-        .and_then(|s| s.parse().ok())
-    {
-        return v;
+/// otherwise 8 GiB. `BENDFIELD_MAX_MEMORY` (bytes, a positive whole number) overrides it;
+/// any other value of it is an error.
+pub fn available_bytes() -> Result<u64> {
+    if let Ok(s) = std::env::var("BENDFIELD_MAX_MEMORY") {
+        return match s.trim().parse::<u64>() {
+            Ok(v) if v > 0 => Ok(v),
+            _ => Err(Error::input(format!(
+                "BENDFIELD_MAX_MEMORY={s:?}: expected a positive whole number of bytes"
+            ))),
+        };
     }
-    std::fs::read_to_string("/proc/meminfo")
+    Ok(std::fs::read_to_string("/proc/meminfo")
         .ok()
         .and_then(|s| {
             s.lines()
@@ -28,17 +31,33 @@ pub fn available_bytes() -> u64 {
                 .and_then(|kb| kb.parse::<u64>().ok())
         })
         .map(|kb| kb * 1024)
-        .unwrap_or(8 << 30)
+        .unwrap_or(8 << 30))
+}
+
+/// Bytes in short form with two significant digits: 850 B, 12 kB, 1.3 MB, 4.2 GiB.
+pub fn human_bytes(b: u64) -> String {
+    let units = [("GiB", 1u64 << 30), ("MiB", 1 << 20), ("kiB", 1 << 10)];
+    for (name, size) in units {
+        if b >= size {
+            let x = b as f64 / size as f64;
+            return if x >= 10.0 {
+                format!("{x:.0} {name}")
+            } else {
+                format!("{x:.1} {name}")
+            };
+        }
+    }
+    format!("{b} B")
 }
 
 /// Refuses `what` when `needed` bytes exceed what is available.
 pub fn check(what: &str, needed: u64) -> Result<()> {
-    let avail = available_bytes();
+    let avail = available_bytes()?;
     if needed > avail {
         return Err(Error::TooLarge(format!(
-            "{what}: needs about {:.1} GiB of memory, {:.1} GiB available; refused before starting",
-            needed as f64 / (1u64 << 30) as f64,
-            avail as f64 / (1u64 << 30) as f64
+            "{what}: needs about {} of memory, {} available; refused before starting",
+            human_bytes(needed),
+            human_bytes(avail)
         )));
     }
     Ok(())

@@ -51,6 +51,11 @@ pub struct RunRecord {
     /// The command-line arguments that `bendfield replay` needs to rerun the run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replay: Option<serde_json::Value>,
+    /// SHA-256 of everything `bendfield replay` uses (`replay`, `spec_toml`, `inputs`,
+    /// `input_sha256`; [`crate::pipeline::provenance::replay_digest`]): an edited record is
+    /// refused.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay_sha256: Option<String>,
     /// The records of the layers of a layered run (Sec. 8), in compositing order.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub layers: Vec<RunRecord>,

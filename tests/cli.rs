@@ -316,7 +316,7 @@ fn run_too_large_for_memory_is_refused_with_the_estimate() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
     assert!(
-        err.contains("harmonic stage") && err.contains("GiB"),
+        err.contains("harmonic stage") && err.contains("MiB of memory, 1.9 MiB available"),
         "{err}"
     );
     no_outputs(&s.join("o"));
@@ -833,4 +833,186 @@ fn synth_takes_view_angles_and_refuses_empty_views_in_one_line() {
     assert!(!bad.join("scene.json").exists());
     let err = fails(&["synth", "--pitch", "inf", "--out", bad.to_str().unwrap()]);
     assert!(err.contains("not finite"), "{err}");
+}
+
+/// Bounded inputs (issue 16): devices, folders and pipes are refused before reading, a file
+/// over the memory-derived limit is refused with its size, and BENDFIELD_MAX_MEMORY must be
+/// a positive number of bytes.
+#[test]
+fn inputs_are_bounded_before_reading() {
+    let d = tmp("bounded");
+    let scene = d.join("scene");
+    let ok = bin()
+        .args(["synth", "--kind", "cylinder", "--size", "48x48", "--out"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(ok.status.success());
+    let (sketch, mask) = (scene.join("sketch.png"), scene.join("mask.png"));
+    let out = d.join("out");
+    let s = |p: &Path| p.display().to_string();
+    if Path::new("/dev/zero").exists() {
+        let err = fails(&[
+            "run",
+            "--sketch",
+            "/dev/zero",
+            "--mask",
+            &s(&mask),
+            "--out",
+            &s(&out),
+        ]);
+        assert!(err.contains("/dev/zero: not a regular file"), "{err}");
+    }
+    let err = fails(&[
+        "run",
+        "--sketch",
+        &s(&scene),
+        "--mask",
+        &s(&mask),
+        "--out",
+        &s(&out),
+    ]);
+    assert!(err.contains("not a regular file"), "{err}");
+    let run_with_memory = |value: &str| {
+        let r = bin()
+            .env("BENDFIELD_MAX_MEMORY", value)
+            .args([
+                "run",
+                "--sketch",
+                &s(&sketch),
+                "--mask",
+                &s(&mask),
+                "--out",
+                &s(&out),
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(r.status.code(), Some(1));
+        String::from_utf8_lossy(&r.stderr).to_string()
+    };
+    let err = run_with_memory("100");
+    assert!(err.contains("is over the input limit of 25 B"), "{err}");
+    for bad in ["abc", "0", "-5", "1.5"] {
+        let err = run_with_memory(bad);
+        assert!(err.contains("BENDFIELD_MAX_MEMORY"), "{bad}: {err}");
+    }
+    assert!(!out.exists());
+}
+
+/// Small drawings (issue 16): the synthetic scenes place their hints off the black strokes,
+/// so a run on a small scene with its own hints is not refused for a hint on a
+/// discontinuity; the demo refuses sizes below its minimum with the minimum.
+#[test]
+fn small_scenes_keep_their_hints_valid_and_the_demo_names_its_minimum() {
+    let d = tmp("small");
+    let s = |p: &Path| p.display().to_string();
+    for (kind, size) in [("cylinder", "24x24"), ("arch", "16x16"), ("wave", "24x24")] {
+        let scene = d.join(format!("{kind}-{size}"));
+        let ok = bin()
+            .args(["synth", "--kind", kind, "--size", size, "--out", &s(&scene)])
+            .output()
+            .unwrap();
+        assert!(ok.status.success(), "{kind} {size}");
+        let run = bin()
+            .args(["run", "--sketch", &s(&scene.join("sketch.png")), "--mask"])
+            .arg(scene.join("mask.png"))
+            .arg("--hints")
+            .arg(scene.join("hints.json"))
+            .arg("--out")
+            .arg(d.join(format!("out-{kind}-{size}")))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{kind} {size}: {err}");
+        assert!(!err.contains("discontinuity"), "{err}");
+    }
+    let err = fails(&["demo", "--size", "16x16", "--out", &s(&d.join("demo"))]);
+    assert!(err.contains("at least 40x40"), "{err}");
+    assert!(!d.join("demo").exists());
+}
+
+/// Replay verifies its record (issue 16): an edited value, a missing field, a field of the
+/// wrong type or an unknown field is refused naming it; the untouched record replays.
+#[test]
+fn replay_refuses_edited_or_malformed_records() {
+    let d = tmp("replay-verify");
+    let s = |p: &Path| p.display().to_string();
+    let scene = d.join("scene");
+    assert!(bin()
+        .args([
+            "synth",
+            "--kind",
+            "cylinder",
+            "--size",
+            "48x48",
+            "--out",
+            &s(&scene)
+        ])
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let first = d.join("first");
+    assert!(bin()
+        .args(["run", "--sketch", &s(&scene.join("sketch.png")), "--mask"])
+        .arg(scene.join("mask.png"))
+        .arg("--out")
+        .arg(&first)
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(first.join("run.json")).unwrap()).unwrap();
+    let replay_with = |edit: &dyn Fn(&mut serde_json::Value)| -> String {
+        let mut r = record.clone();
+        edit(&mut r);
+        let path = d.join("edited.json");
+        std::fs::write(&path, serde_json::to_vec(&r).unwrap()).unwrap();
+        fails(&["replay", &s(&path), "--out", &s(&d.join("again"))])
+    };
+    let err = replay_with(&|r| r["replay"]["preset"] = "clean".into());
+    assert!(err.contains("the record was edited"), "{err}");
+    let err = replay_with(&|r| {
+        r["spec_toml"] = r["spec_toml"]
+            .as_str()
+            .unwrap()
+            .replace("weight = 0.1", "weight = 0.2")
+            .into()
+    });
+    assert!(err.contains("the record was edited"), "{err}");
+    let err = replay_with(&|r| {
+        r["replay"].as_object_mut().unwrap().remove("hints");
+    });
+    assert!(err.contains("replay.hints is missing"), "{err}");
+    let err = replay_with(&|r| r["replay"]["sketch"] = "x.png".into());
+    assert!(
+        err.contains("replay.sketch must be a list of paths"),
+        "{err}"
+    );
+    let err = replay_with(&|r| r["replay"]["set"] = "a=b".into());
+    assert!(err.contains("replay.set is not a field"), "{err}");
+    let err = replay_with(&|r| {
+        r.as_object_mut().unwrap().remove("replay_sha256");
+    });
+    assert!(err.contains("replay_sha256"), "{err}");
+    let again = bin()
+        .arg("replay")
+        .arg(first.join("run.json"))
+        .arg("--out")
+        .arg(d.join("again"))
+        .output()
+        .unwrap();
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    for f in ["normals.npy", "u.npy", "v.npy"] {
+        assert_eq!(
+            std::fs::read(first.join(f)).unwrap(),
+            std::fs::read(d.join("again").join(f)).unwrap(),
+            "{f}"
+        );
+    }
 }

@@ -103,7 +103,7 @@ fn load_spec(a: &RunArgs, registry: &Registry) -> Result<(SpecDoc, String, Strin
         (None, Some(path))
             if path.is_file() || spec::builtin::builtin(&path.display().to_string()).is_none() =>
         {
-            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+            let text = crate::io::input::read_input_text(path)?;
             (path.display().to_string(), text)
         }
         (None, Some(name)) => {
@@ -187,6 +187,12 @@ fn provenance(
         "preset": format!("{:?}", a.preset).to_lowercase(),
         "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
     }));
+    record.replay_sha256 = Some(crate::pipeline::provenance::replay_digest(
+        record.replay.as_ref().expect("just set"),
+        record.spec_toml.as_deref().unwrap_or_default(),
+        &serde_json::to_value(&record.inputs).unwrap_or_default(),
+        &serde_json::to_value(&record.input_sha256).unwrap_or_default(),
+    ));
     Ok(())
 }
 

@@ -2,6 +2,7 @@
 //! through [`atomic`], so a failed run never leaves a half-written output file.
 
 pub mod atomic;
+pub mod input;
 pub mod json;
 pub mod npy;
 pub mod obj;

@@ -38,7 +38,7 @@ pub fn write_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
 /// Reads a float32 or float64 `.npy` array (any byte order, C order). Other dtypes and
 /// Fortran-ordered arrays are refused with a message naming the file.
 pub fn read_f32(path: &Path) -> Result<NpyArray> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = super::input::read_input(path)?;
     let npy = npyz::NpyFile::new(&bytes[..])
         .map_err(|e| Error::bad_file(path, format!("not a .npy array ({e})")))?;
     if npy.order() != npyz::Order::C {

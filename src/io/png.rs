@@ -21,7 +21,7 @@ pub struct GrayImage {
 }
 
 fn open(path: &Path) -> Result<image::DynamicImage> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = super::input::read_input(path)?;
     // Read the header first: an image too large to decode is refused before decoding.
     let (w, h) = image::ImageReader::new(std::io::Cursor::new(&bytes))
         .with_guessed_format()

@@ -18,3 +18,20 @@ pub fn sha256_file(path: &Path) -> Result<String> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     Ok(sha256_hex(&bytes))
 }
+
+/// SHA-256 of the parts of a run record that `bendfield replay` reads, as canonical JSON
+/// (keys sorted): `{"input_sha256", "inputs", "replay", "spec_toml"}`.
+pub fn replay_digest(
+    replay: &serde_json::Value,
+    spec_toml: &str,
+    inputs: &serde_json::Value,
+    input_sha256: &serde_json::Value,
+) -> String {
+    let canonical = serde_json::json!({
+        "input_sha256": input_sha256,
+        "inputs": inputs,
+        "replay": replay,
+        "spec_toml": spec_toml,
+    });
+    sha256_hex(canonical.to_string().as_bytes())
+}

@@ -66,7 +66,9 @@ fn draw_stage(
                 }
             };
             if e.is_finite() && e > 0.0 {
-                series[k].1.push((rec.iter as f64, e.clamp(PLOT_MIN, PLOT_MAX)));
+                series[k]
+                    .1
+                    .push((rec.iter as f64, e.clamp(PLOT_MIN, PLOT_MAX)));
             }
         }
     }

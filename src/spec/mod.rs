@@ -36,7 +36,7 @@ pub fn parse(text: &str, origin: &str, registry: &Registry) -> Result<SpecDoc> {
 
 /// Reads and checks a spec file.
 pub fn load_file(path: &Path, registry: &Registry) -> Result<SpecDoc> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::input::read_input_text(path)?;
     parse(&text, &path.display().to_string(), registry)
 }
 

@@ -84,8 +84,16 @@ pub fn interior_distance(mask: &[bool], width: usize, height: usize) -> Vec<f64>
 }
 
 /// Picks the hints: the deepest-enough pixel with the largest image-plane normal, then the
-/// best one leaning against it (or, if none does, the best one far from it).
-pub fn choose_hints(mask: &[bool], normals: &[[f64; 3]], width: usize, height: usize) -> Vec<Hint> {
+/// best one leaning against it (or, if none does, the best one far from it). Only pixels
+/// where `clear` holds are candidates: a hint on a black outline or rim stroke lies on a
+/// discontinuity, which the pipeline refuses (at small sizes the deepest pixels are there).
+pub fn choose_hints(
+    mask: &[bool],
+    clear: &[bool],
+    normals: &[[f64; 3]],
+    width: usize,
+    height: usize,
+) -> Vec<Hint> {
     let depth = interior_distance(mask, width, height);
     let deepest = depth
         .iter()
@@ -98,7 +106,7 @@ pub fn choose_hints(mask: &[bool], normals: &[[f64; 3]], width: usize, height: u
     let lean = |i: usize| -> Option<([f64; 2], f64)> {
         let n = normals[i];
         let len = n[0].hypot(n[1]);
-        (mask[i] && depth[i] >= threshold && len > MIN_LEAN)
+        (mask[i] && clear[i] && depth[i] >= threshold && len > MIN_LEAN)
             .then(|| ([n[0] / len, n[1] / len], len))
     };
     let best = |accept: &dyn Fn(usize, [f64; 2]) -> bool| -> Option<usize> {

@@ -130,9 +130,12 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
     // Compose the sketch and read the stroke angles off the nearest red curve.
     let mut sketch_rgb = vec![0u8; 3 * w * h];
     let mut theta = vec![f64::NAN; w * h];
+    // Pixels no black stroke touches, where hints may go.
+    let mut clear = vec![false; w * h];
     for i in 0..w * h {
         let cr = red.coverage_at(i, params.red_width_px);
         let cb = black.coverage_at(i, params.black_width_px);
+        clear[i] = mask.inside[i] && cb <= 0.0;
         let keep = 1.0 - cb;
         let rgb = [keep, (1.0 - cr) * keep, (1.0 - cr) * keep];
         for (k, v) in rgb.into_iter().enumerate() {
@@ -150,7 +153,7 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         }
     }
     let stroke_pixels = theta.iter().filter(|t| !t.is_nan()).count();
-    let hints = choose_hints(&mask.inside, &normals, w, h);
+    let hints = choose_hints(&mask.inside, &clear, &normals, w, h);
 
     Ok(SyntheticScene {
         params: params.clone(),
