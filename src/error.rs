@@ -37,18 +37,31 @@ impl Error {
     pub fn bad_file(path: impl AsRef<Path>, msg: impl Into<String>) -> Self {
         Error::BadFile {
             path: path.as_ref().to_path_buf(),
-            msg: msg.into(),
+            msg: one_line(msg.into()),
         }
     }
     pub fn input(msg: impl Into<String>) -> Self {
-        Error::Input(msg.into())
+        Error::Input(one_line(msg.into()))
     }
     pub fn solver(stage: impl Into<String>, msg: impl Into<String>) -> Self {
         Error::Solver {
             stage: stage.into(),
-            msg: msg.into(),
+            msg: one_line(msg.into()),
         }
     }
+}
+
+/// A message on one line: line breaks of wrapped library messages (a .npy parser's, say)
+/// become single spaces.
+fn one_line(msg: String) -> String {
+    if !msg.contains(['\n', '\r']) {
+        return msg;
+    }
+    msg.split(['\n', '\r'])
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1016,3 +1016,102 @@ fn replay_refuses_edited_or_malformed_records() {
         );
     }
 }
+
+/// Messages (issue 16): a malformed hints file names the hint and the field, a blank sketch
+/// names its file, and a layered run's composite run.json carries its layers' warnings.
+#[test]
+fn messages_name_the_file_and_the_field() {
+    let d = tmp("messages");
+    let s = |p: &Path| p.display().to_string();
+    let scene = d.join("scene");
+    assert!(bin()
+        .args([
+            "synth",
+            "--kind",
+            "wave",
+            "--size",
+            "32x32",
+            "--out",
+            &s(&scene)
+        ])
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let (sketch, mask) = (s(&scene.join("sketch.png")), s(&scene.join("mask.png")));
+    let out = s(&d.join("out"));
+    let hints = d.join("hints.json");
+    for (text, want) in [
+        (
+            r#"{"hints":[{"pixel":[10,10],"lean":[1,0,0]}]}"#,
+            "hint 0: lean must be two numbers [dx, dy], found [1,0,0]",
+        ),
+        (
+            r#"{"hints":[{"pixel":[10.5,10],"lean":[1,0]}]}"#,
+            "hint 0: pixel must be whole numbers",
+        ),
+        (r#"{"hint":[]}"#, "unknown field \"hint\""),
+        (r#"{"hints":[{"pixel":[10,10]}]}"#, "hint 0: no lean"),
+    ] {
+        std::fs::write(&hints, text).unwrap();
+        let err = fails(&[
+            "run",
+            "--sketch",
+            &sketch,
+            "--mask",
+            &mask,
+            "--hints",
+            &s(&hints),
+            "--out",
+            &out,
+        ]);
+        assert!(
+            err.contains("hints.json: ") && err.contains(want),
+            "{text}: {err}"
+        );
+    }
+    // A white sketch of the right size.
+    let blank = d.join("blank.png");
+    let white = vec![255u8; 32 * 32 * 3];
+    image::save_buffer(&blank, &white, 32, 32, image::ExtendedColorType::Rgb8).unwrap();
+    let err = fails(&[
+        "run",
+        "--sketch",
+        &s(&blank),
+        "--mask",
+        &mask,
+        "--out",
+        &out,
+    ]);
+    assert!(err.contains("blank.png: the sketch is blank"), "{err}");
+    // Two layers whose masks have an isolated pixel in a corner (a patch without strokes,
+    // left out with a warning): each layer warns, and so does the composite.
+    let layers = d.join("layers");
+    std::fs::create_dir_all(&layers).unwrap();
+    let mut m = image::open(scene.join("mask.png")).unwrap().to_luma8();
+    assert_eq!(m.get_pixel(0, 0).0[0], 0);
+    m.put_pixel(0, 0, image::Luma([255]));
+    for k in 1..=2 {
+        std::fs::copy(scene.join("sketch.png"), layers.join(format!("l{k}.png"))).unwrap();
+        m.save(layers.join(format!("l{k}_mask.png"))).unwrap();
+    }
+    let run = bin()
+        .args(["run", "--layers", &s(&layers), "--out", &out])
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("out/run.json")).unwrap()).unwrap();
+    let layer_warnings: usize = record["layers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["warnings"].as_array().unwrap().len())
+        .sum();
+    let top = record["warnings"].as_array().unwrap();
+    assert!(layer_warnings >= 2, "{record}");
+    assert_eq!(top.len(), layer_warnings);
+    assert!(top
+        .iter()
+        .all(|w| w.as_str().unwrap().starts_with("layer ")));
+}

@@ -260,6 +260,12 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
     for (sketch_path, mask_path) in &pairs {
         let mask = inputs::load_mask(mask_path)?;
         let sketch = png::read_rgb(sketch_path)?;
+        if crate::sketch::is_blank(&sketch) {
+            return Err(Error::bad_file(
+                sketch_path,
+                "the sketch is blank (all white): there are no strokes to analyse",
+            ));
+        }
         if (sketch.width, sketch.height) != (mask.width, mask.height) {
             return Err(Error::input(format!(
                 "{}: sketch is {}x{} but the mask {} is {}x{}",

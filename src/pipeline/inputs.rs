@@ -145,16 +145,70 @@ pub struct Hint {
     pub lean: [f64; 2],
 }
 
-#[derive(Debug, Clone, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 struct HintsFile {
     hints: Vec<Hint>,
+}
+
+/// The hints of a parsed `hints.json`, or what is wrong with it in user words (the field
+/// at fault named: `hint 2: lean must be two numbers [dx, dy], found [1,0,0]`).
+fn hints_of(v: &serde_json::Value) -> std::result::Result<HintsFile, String> {
+    const FORMAT: &str = r#"expected {"hints": [{"pixel": [col, row], "lean": [dx, dy]}, ...]}"#;
+    let top = v
+        .as_object()
+        .ok_or_else(|| format!("not a hints file: {FORMAT}"))?;
+    if let Some(k) = top.keys().find(|k| *k != "hints") {
+        return Err(format!("unknown field {k:?}: {FORMAT}"));
+    }
+    let list = top
+        .get("hints")
+        .ok_or_else(|| format!("no \"hints\" list: {FORMAT}"))?
+        .as_array()
+        .ok_or_else(|| format!("\"hints\" must be a list: {FORMAT}"))?;
+    let mut hints = Vec::with_capacity(list.len());
+    for (k, h) in list.iter().enumerate() {
+        let h = h.as_object().ok_or_else(|| {
+            format!("hint {k} must be an object {{\"pixel\": [col, row], \"lean\": [dx, dy]}}")
+        })?;
+        if let Some(f) = h.keys().find(|f| *f != "pixel" && *f != "lean") {
+            return Err(format!(
+                "hint {k}: unknown field {f:?} (a hint has pixel and lean)"
+            ));
+        }
+        let pair = |name: &str, what: &str| -> std::result::Result<Vec<f64>, String> {
+            let field = h
+                .get(name)
+                .ok_or_else(|| format!("hint {k}: no {name} {what}"))?;
+            match field.as_array() {
+                Some(a) if a.len() == 2 && a.iter().all(serde_json::Value::is_number) => {
+                    Ok(a.iter().filter_map(serde_json::Value::as_f64).collect())
+                }
+                _ => Err(format!(
+                    "hint {k}: {name} must be two numbers {what}, found {field}"
+                )),
+            }
+        };
+        let pixel = pair("pixel", "[col, row]")?;
+        if pixel.iter().any(|x| x.fract() != 0.0 || x.abs() > 1e9) {
+            return Err(format!(
+                "hint {k}: pixel must be whole numbers [col, row], found {}",
+                h["pixel"]
+            ));
+        }
+        let lean = pair("lean", "[dx, dy]")?;
+        hints.push(Hint {
+            pixel: [pixel[0] as i64, pixel[1] as i64],
+            lean: [lean[0], lean[1]],
+        });
+    }
+    Ok(HintsFile { hints })
 }
 
 /// Reads `hints.json` and refuses malformed files, hints outside the image or the mask,
 /// and lean vectors that are zero or not finite.
 pub fn load_hints(path: &Path, mask: &Mask) -> Result<Vec<Hint>> {
-    let file: HintsFile = io::json::read_json(path)?;
+    let value: serde_json::Value = io::json::read_json(path)?;
+    let file = hints_of(&value).map_err(|m| Error::bad_file(path, m))?;
     for (k, h) in file.hints.iter().enumerate() {
         let [c, r] = h.pixel;
         if c < 0 || r < 0 || c as usize >= mask.width || r as usize >= mask.height {

@@ -80,6 +80,14 @@ pub fn run_layers(
         }
         record.masked_pixels += layer_record.masked_pixels;
         record.constrained_pixels += layer_record.constrained_pixels;
+        // The composite record carries every layer's warnings, so a reader of the top
+        // run.json sees them.
+        record.warnings.extend(
+            layer_record
+                .warnings
+                .iter()
+                .map(|w| format!("layer {}: {w}", k + 1)),
+        );
         record.layers.push(layer_record);
     }
     record.image_size = [w, h];

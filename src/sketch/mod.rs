@@ -287,11 +287,7 @@ pub fn analyze_with_filter(
     if sketch.data.iter().any(|p| p.iter().any(|c| !c.is_finite())) {
         return Err(Error::input("the sketch has non-finite pixel values"));
     }
-    if sketch
-        .data
-        .iter()
-        .all(|p| split::luminance(p) > 1.0 - BLANK_TOLERANCE)
-    {
+    if is_blank(sketch) {
         return Err(Error::input(
             "the sketch is blank (all white): there are no strokes to analyse",
         ));
@@ -479,4 +475,12 @@ pub fn rgb_image_from_bytes(width: usize, height: usize, bytes: &[u8]) -> Result
             .map(|p| [0, 1, 2].map(|k| p[k] as f32 / 255.0))
             .collect(),
     })
+}
+
+/// Whether a sketch has no stroke at all (every pixel white within the blank tolerance).
+pub fn is_blank(sketch: &crate::io::png::RgbImage) -> bool {
+    sketch
+        .data
+        .iter()
+        .all(|p| split::luminance(p) > 1.0 - BLANK_TOLERANCE)
 }
