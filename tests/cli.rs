@@ -1115,3 +1115,38 @@ fn messages_name_the_file_and_the_field() {
         .iter()
         .all(|w| w.as_str().unwrap().starts_with("layer ")));
 }
+
+/// Unknowns no term determines (issue 16): the error names the pixel, not a pivot index.
+#[test]
+fn undetermined_unknowns_are_named_by_pixel() {
+    let d = tmp("undetermined");
+    let s = |p: &Path| p.display().to_string();
+    let (w, h) = (32u32, 32u32);
+    let mut sketch = vec![255u8; (w * h * 3) as usize];
+    // A red stroke down column 10 and black rows elsewhere: the one mask pixel is a
+    // stroke pixel, a patch of its own whose cross the strokes alone do not determine.
+    for y in 0..h {
+        let i = ((y * w + 10) * 3) as usize;
+        sketch[i..i + 3].copy_from_slice(&[255, 0, 0]);
+    }
+    for x in 0..w {
+        let i = ((4 * w + x) * 3) as usize;
+        sketch[i..i + 3].copy_from_slice(&[0, 0, 0]);
+    }
+    let mut mask = vec![0u8; (w * h) as usize];
+    mask[(10 * w + 10) as usize] = 255;
+    let (sp, mp) = (d.join("sketch.png"), d.join("mask.png"));
+    image::save_buffer(&sp, &sketch, w, h, image::ExtendedColorType::Rgb8).unwrap();
+    image::save_buffer(&mp, &mask, w, h, image::ExtendedColorType::L8).unwrap();
+    let err = fails(&[
+        "run",
+        "--sketch",
+        &s(&sp),
+        "--mask",
+        &s(&mp),
+        "--out",
+        &s(&d.join("o")),
+    ]);
+    assert!(err.contains("the unknown at pixel [10, 10]"), "{err}");
+    assert!(!err.contains("NonPositivePivot"), "{err}");
+}

@@ -106,9 +106,26 @@ impl SparseCholesky {
                 Default::default(),
             )
             .map_err(|e| {
+                let faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } = e;
+                // The pivot is in the ordering's numbering: back to the unknown, then to
+                // its pixel when the caller gave positions.
+                let unknown = symbolic
+                    .perm()
+                    .map(|p| p.arrays().0[index.min(pattern.n.saturating_sub(1))])
+                    .unwrap_or(index);
+                let place = match &self.coordinates {
+                    Some((coords, _)) if unknown < coords.len() => {
+                        let [c, r] = coords[unknown];
+                        format!("the unknown at pixel [{c}, {r}]")
+                    }
+                    _ => format!("unknown {unknown}"),
+                };
                 Error::solver(
                     "cholesky",
-                    format!("matrix is not positive definite ({e:?}): some unknowns are not constrained by any term"),
+                    format!(
+                        "{place} (of {}) is not determined by any term: its patch needs a stroke constraint, or a term that fixes it (the system is not positive definite)",
+                        pattern.n
+                    ),
                 )
             })?;
         self.factored = true;
