@@ -34,6 +34,20 @@ pub fn available_bytes() -> Result<u64> {
         .unwrap_or(8 << 30))
 }
 
+/// The peak resident memory of this process so far (VmHWM of /proc/self/status), where
+/// the system reports it.
+pub fn peak_resident_bytes() -> Option<u64> {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()?
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse::<u64>()
+        .ok()
+        .map(|kb| kb * 1024)
+}
+
 /// Bytes in short form with two significant digits: 850 B, 12 kB, 1.3 MB, 4.2 GiB.
 pub fn human_bytes(b: u64) -> String {
     let units = [("GiB", 1u64 << 30), ("MiB", 1 << 20), ("kiB", 1 << 10)];

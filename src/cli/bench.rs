@@ -108,5 +108,20 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
             v.iter().cloned().fold(0.0, f64::max)
         );
     }
+    // The memory guard against what the runs really used.
+    let estimate = inputs.mask.count() as u64 * run::RUN_BYTES_PER_PIXEL;
+    match crate::memory::peak_resident_bytes() {
+        Some(peak) => println!(
+            "  peak resident memory {} ({} bytes); the memory guard's estimate {} ({:+.0}%)",
+            crate::memory::human_bytes(peak),
+            peak,
+            crate::memory::human_bytes(estimate),
+            100.0 * (estimate as f64 / peak as f64 - 1.0)
+        ),
+        None => println!(
+            "  peak resident memory: not reported by this system; the memory guard's estimate {}",
+            crate::memory::human_bytes(estimate)
+        ),
+    }
     Ok(())
 }
