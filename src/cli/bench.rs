@@ -68,9 +68,14 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
             )))
         }
     });
-    crate::io::ensure_output_dir(&a.out)?;
     let mask = inputs::load_mask(&a.mask)?;
     let sketch = png::read_rgb(&a.sketch)?;
+    crate::io::output_dir::refuse_inputs_inside(
+        &a.out,
+        &[("sketch", a.sketch.as_path()), ("mask", a.mask.as_path())],
+    )?;
+    // Like `run`: the scratch folder is replaced whole when the benchmark completes.
+    let dir = crate::io::OutputDir::begin(&a.out, false)?;
     let inputs = RunInputs {
         sketch,
         mask,
@@ -86,7 +91,7 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
     };
     for _ in 0..a.repeat.max(1) {
         let t = std::time::Instant::now();
-        let record = run::run(&inputs, &params, &a.out, RunRecord::new("bench"))?;
+        let record = run::run(&inputs, &params, dir.path(), RunRecord::new("bench"))?;
         for stage in &record.stages {
             for (k, v) in &stage.seconds {
                 push(format!("{}.{}", stage.name, k), *v);
@@ -108,6 +113,7 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
             v.iter().cloned().fold(0.0, f64::max)
         );
     }
+    dir.commit()?;
     // The memory guard against what the runs really used.
     let estimate = inputs.mask.count() as u64 * run::RUN_BYTES_PER_PIXEL;
     match crate::memory::peak_resident_bytes() {

@@ -196,6 +196,15 @@ fn provenance(
     Ok(())
 }
 
+/// Errors about the hints that the pipeline finds (two hints contradicting each other, a
+/// hint on a discontinuity) name the hints file, as every input error does.
+fn name_the_hints_file(e: Error, hints: &Option<PathBuf>) -> Error {
+    match (e, hints) {
+        (Error::Input(m), Some(path)) if m.starts_with("hint") => Error::bad_file(path, m),
+        (e, _) => e,
+    }
+}
+
 /// Refuses any input (file or folder) that lies inside the output folder.
 fn refuse_inputs_inside(a: &RunArgs, pairs: &[(PathBuf, PathBuf)]) -> Result<()> {
     let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
@@ -331,7 +340,11 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         theta,
         hints,
     };
-    let record = finish(dir.path(), run::run(&inputs, &params, dir.path(), record)?)?;
+    let result = run::run(&inputs, &params, dir.path(), record);
+    let record = finish(
+        dir.path(),
+        result.map_err(|e| name_the_hints_file(e, &a.hints))?,
+    )?;
     dir.commit()?;
     println!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",
@@ -446,9 +459,10 @@ fn run_layered(
             }
         })
         .collect();
+    let result = run::run_layers(&layers, params, dir.path(), record);
     let record = finish(
         dir.path(),
-        run::run_layers(&layers, params, dir.path(), record)?,
+        result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
     println!(

@@ -58,6 +58,21 @@ pub fn read_f32(path: &Path) -> Result<NpyArray> {
             ))
         }
     };
+    // The header's shape against the file's size before any allocation: a header may
+    // claim more elements than the file holds.
+    let item = if descr.ends_with("f8") { 8u64 } else { 4 };
+    let needed = shape
+        .iter()
+        .try_fold(item, |acc, &d| acc.checked_mul(d as u64));
+    if needed.is_none_or(|n| n > bytes.len() as u64) {
+        return Err(Error::bad_file(
+            path,
+            format!(
+                "the header's shape {shape:?} needs more data than the file's {} bytes",
+                bytes.len()
+            ),
+        ));
+    }
     let data: Vec<f32> = if descr.ends_with("f4") {
         npy.into_vec::<f32>()
             .map_err(|e| Error::bad_file(path, format!("corrupt data ({e})")))?

@@ -147,12 +147,32 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
 struct Locator<'a> {
     origin: &'a str,
     text: &'a str,
+    /// Byte offset of the start of every line: each location is a binary search, not a
+    /// scan from the top (a spec of 20,000 terms took 30 s to locate its values).
+    line_starts: Vec<usize>,
 }
 
-impl Locator<'_> {
+impl<'a> Locator<'a> {
+    fn new(origin: &'a str, text: &'a str) -> Self {
+        let line_starts = std::iter::once(0)
+            .chain(text.match_indices('\n').map(|(k, _)| k + 1))
+            .collect();
+        Locator {
+            origin,
+            text,
+            line_starts,
+        }
+    }
+
     fn at(&self, span: std::ops::Range<usize>) -> At {
-        let (l, c) = line_column(self.text, span.start);
-        At(format!("{} line {l}, column {c}", self.origin))
+        let mut offset = span.start.min(self.text.len());
+        while !self.text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let line = self.line_starts.partition_point(|&s| s <= offset);
+        let start = self.line_starts[line - 1];
+        let c = self.text[start..offset].chars().count() + 1;
+        At(format!("{} line {line}, column {c}", self.origin))
     }
     fn located<T>(&self, s: Spanned<T>) -> Located<T> {
         let at = self.at(s.span());
@@ -197,7 +217,7 @@ impl SpecDoc {
     /// Reads a spec from TOML text; `origin` names it in messages. Syntax, types and unknown
     /// keys are checked here; [`super::validate`] checks the rest.
     pub fn parse(text: &str, origin: &str) -> Result<SpecDoc> {
-        let loc = Locator { origin, text };
+        let loc = Locator::new(origin, text);
         let raw: RawSpec = toml::from_str(text).map_err(|e| {
             let at = loc.at(e.span().unwrap_or(0..0));
             at.error(e.message().trim().replace('\n', " "))
