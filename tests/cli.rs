@@ -899,14 +899,19 @@ fn inputs_are_bounded_before_reading() {
     assert!(!out.exists());
 }
 
-/// Small drawings (issue 16): the synthetic scenes place their hints off the black strokes,
-/// so a run on a small scene with its own hints is not refused for a hint on a
-/// discontinuity; the demo refuses sizes below its minimum with the minimum.
+/// Small drawings (issue 16): the synthetic scenes place their hints off the black strokes
+/// (one hint below 40 px), so a run on a small scene with its own hints is not refused; the
+/// demo runs from 16x16 and refuses smaller sizes with the minimum.
 #[test]
 fn small_scenes_keep_their_hints_valid_and_the_demo_names_its_minimum() {
     let d = tmp("small");
     let s = |p: &Path| p.display().to_string();
-    for (kind, size) in [("cylinder", "24x24"), ("arch", "16x16"), ("wave", "24x24")] {
+    for (kind, size) in [
+        ("cylinder", "16x16"),
+        ("cylinder", "32x32"),
+        ("arch", "16x16"),
+        ("wave", "24x24"),
+    ] {
         let scene = d.join(format!("{kind}-{size}"));
         let ok = bin()
             .args(["synth", "--kind", kind, "--size", size, "--out", &s(&scene)])
@@ -926,8 +931,26 @@ fn small_scenes_keep_their_hints_valid_and_the_demo_names_its_minimum() {
         assert!(run.status.success(), "{kind} {size}: {err}");
         assert!(!err.contains("discontinuity"), "{err}");
     }
-    let err = fails(&["demo", "--size", "16x16", "--out", &s(&d.join("demo"))]);
-    assert!(err.contains("at least 40x40"), "{err}");
+    // The demo from its smallest size up; below it a clear minimum, nothing written.
+    for size in ["16x16", "20x20", "32x32"] {
+        let demo = bin()
+            .args([
+                "demo",
+                "--size",
+                size,
+                "--out",
+                &s(&d.join(format!("demo{size}"))),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            demo.status.success(),
+            "{size}: {}",
+            String::from_utf8_lossy(&demo.stderr)
+        );
+    }
+    let err = fails(&["demo", "--size", "12x12", "--out", &s(&d.join("demo"))]);
+    assert!(err.contains("out of range (16 to 8192 pixels)"), "{err}");
     assert!(!d.join("demo").exists());
 }
 

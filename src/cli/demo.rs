@@ -14,7 +14,7 @@ pub struct DemoArgs {
     /// Output folder.
     #[arg(long, default_value = "bendfield-demo")]
     out: PathBuf,
-    /// Size of the built-in scene, WxH (each side at least 40).
+    /// Size of the built-in scene, WxH (each side 16 to 8192).
     #[arg(long, default_value = "300x300", value_parser = super::parse_size)]
     size: (usize, usize),
     /// Replace OUT even if it exists and was not written by bendfield.
@@ -22,18 +22,7 @@ pub struct DemoArgs {
     force: bool,
 }
 
-/// The smallest side of the demo scene: below it the cylinder's two hints can land in one
-/// sign region of an estimated field too coarse to agree with them (measured: 16, 20 and
-/// 32 px fail that way; 40 to 300 px run).
-pub const MIN_DEMO_SIDE: usize = 40;
-
 pub fn run(a: DemoArgs) -> Result<()> {
-    if a.size.0.min(a.size.1) < MIN_DEMO_SIDE {
-        return Err(crate::Error::input(format!(
-            "--size {}x{}: the demo scene needs at least {MIN_DEMO_SIDE}x{MIN_DEMO_SIDE} pixels (use `bendfield synth` for smaller scenes)",
-            a.size.0, a.size.1
-        )));
-    }
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, a.size.0, a.size.1))?;
     let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
     scene.write(&dir.path().join("scene"))?;

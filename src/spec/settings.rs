@@ -62,6 +62,9 @@ pub fn overlay<T: Serialize + DeserializeOwned>(
 pub const MIN_SETTING: f64 = 1e-100;
 /// The largest value of a number setting.
 pub const MAX_SETTING: f64 = 1e100;
+/// The largest whole-number setting (iteration counts and the like): more would not end
+/// in any useful time.
+pub const MAX_COUNT: u64 = 1_000_000;
 
 /// A spec value as the TOML type of the setting it replaces: whole numbers for counts,
 /// and every number finite and >= 0 (all settings are sizes, tolerances or counts).
@@ -72,6 +75,11 @@ fn typed_like(old: &toml::Value, v: &Value) -> std::result::Result<toml::Value, 
                 return Err(format!(
                     "expected a whole number >= 0, found {}",
                     v.to_toml()
+                ));
+            }
+            if *x > MAX_COUNT as f64 {
+                return Err(format!(
+                    "{x:.3e} is over {MAX_COUNT} (counts of iterations, sweeps or passes)"
                 ));
             }
             toml::Value::Integer(*x as i64)

@@ -10,6 +10,10 @@ pub const HINT_INTERIOR_FRACTION: f64 = 0.06;
 /// When no pixel leans against the first hint, the second hint lies at least this fraction
 /// of the smaller image side away from the first.
 pub const HINT_SEPARATION_FRACTION: f64 = 0.25;
+/// Scenes whose smaller side is below this get one hint only: on so few pixels the
+/// estimated field can put both hints in one sign region of u.v with opposite leans, and
+/// the run refuses them as contradicting (seen at 16 and 32 px); one hint cannot contradict.
+pub const SMALL_SCENE_SIDE: usize = 40;
 /// Image-plane normal lengths below this give no usable lean direction.
 const MIN_LEAN: f64 = 1e-6;
 /// Squared distance standing for "infinitely far" in the distance transform.
@@ -127,6 +131,9 @@ pub fn choose_hints(
     let Some(first) = best(&|_, _| true) else {
         return Vec::new();
     };
+    if width.min(height) < SMALL_SCENE_SIDE {
+        return vec![hint(first)];
+    }
     let l1 = lean(first).expect("eligible").0;
     let (c1, r1) = ((first % width) as f64, (first / width) as f64);
     let separation = HINT_SEPARATION_FRACTION * min_side;
