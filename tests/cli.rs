@@ -1170,6 +1170,9 @@ fn undetermined_unknowns_are_named_by_pixel() {
         "--out",
         &s(&d.join("o")),
     ]);
-    assert!(err.contains("the unknown at pixel [10, 10]"), "{err}");
+    assert!(
+        err.contains("the unknown at pixel [10, 10]") && err.contains("in patch 0"),
+        "{err}"
+    );
     assert!(!err.contains("NonPositivePivot"), "{err}");
 }

@@ -171,7 +171,8 @@ pub(super) fn run_layer(
         &constraints,
         &params.cross_field.settings,
         &params.cross_field.model,
-    )?;
+    )
+    .map_err(|e| in_patch(e, &graph))?;
     progress.done(&format!(
         "cross_field: {} singularities, {:.2} s",
         field.singularities.len(),
@@ -189,7 +190,8 @@ pub(super) fn run_layer(
     if let Some(stage) = &params.bend2d {
         // (2ii) 2D BendField.
         let progress = StageProgress::start("2D BendField (Eq. 6)");
-        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &stage.settings, &stage.model)?;
+        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &stage.settings, &stage.model)
+            .map_err(|e| in_patch(e, &graph))?;
         progress.done(&format!(
             "bend2d: {} iterations, {:.2} s",
             refined.record.iterations, refined.record.seconds["total"]
@@ -242,7 +244,8 @@ pub(super) fn run_layer(
         if let Some(stage) = &params.bend3d {
             // (3ii) 3D BendField.
             let progress = StageProgress::start("3D BendField (Eq. 4, augmented Lagrangian)");
-            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &stage.settings, &stage.model)?;
+            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &stage.settings, &stage.model)
+                .map_err(|e| in_patch(e, &graph))?;
             progress.done(&format!(
                 "bend3d: {} outer iterations, max |U.V| = {:.1e}, {:.2} s",
                 refined.record.iterations,
@@ -320,7 +323,8 @@ pub(super) fn run_layer(
         }
         let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
         if params.bend3d.is_some() {
-            write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)?;
+            write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)
+                .map_err(|e| in_patch(e, &graph))?;
         }
         images.normals = Some(n);
         images.field3d = Some(f);
@@ -355,4 +359,32 @@ fn constraints_at(graph: &PixelGraph, theta: &[f64], weight: &[f64]) -> Vec<Stro
             }
         })
         .collect()
+}
+
+/// Adds the patch to a solver error that names an unknown's pixel (`... at pixel [c, r]
+/// ...`): its connected component of the pixel graph and that component's size.
+fn in_patch(e: Error, graph: &PixelGraph) -> Error {
+    let Error::Solver { stage, msg } = &e else {
+        return e;
+    };
+    let pixel = msg.split("at pixel [").nth(1).and_then(|rest| {
+        let (c, rest) = rest.split_once(", ")?;
+        let (r, _) = rest.split_once(']')?;
+        Some((
+            c.trim().parse::<usize>().ok()?,
+            r.trim().parse::<usize>().ok()?,
+        ))
+    });
+    let Some(node) = pixel.and_then(|(c, r)| graph.node_at(c, r)) else {
+        return e;
+    };
+    let patch = graph.components()[node as usize] as usize;
+    Error::solver(
+        stage.clone(),
+        format!(
+            "{msg}; the pixel is in patch {patch} ({} pixels) of {} patches",
+            graph.component_sizes()[patch],
+            graph.n_components()
+        ),
+    )
 }
