@@ -69,6 +69,20 @@ fn scene(name: &str) -> PathBuf {
     d
 }
 
+/// `bendfield synth --kind KIND --size SIZE --out DIR`, which must succeed.
+fn synth_into(dir: &Path, kind: &str, size: &str) {
+    let out = bin()
+        .args(["synth", "--kind", kind, "--size", size, "--out"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) {
     bendfield::io::npy::write_f32(path, shape, data).unwrap();
 }
@@ -842,12 +856,7 @@ fn synth_takes_view_angles_and_refuses_empty_views_in_one_line() {
 fn inputs_are_bounded_before_reading() {
     let d = tmp("bounded");
     let scene = d.join("scene");
-    let ok = bin()
-        .args(["synth", "--kind", "cylinder", "--size", "48x48", "--out"])
-        .arg(&scene)
-        .output()
-        .unwrap();
-    assert!(ok.status.success());
+    synth_into(&scene, "cylinder", "48x48");
     let (sketch, mask) = (scene.join("sketch.png"), scene.join("mask.png"));
     let out = d.join("out");
     let s = |p: &Path| p.display().to_string();
@@ -913,11 +922,7 @@ fn small_scenes_keep_their_hints_valid_and_the_demo_names_its_minimum() {
         ("wave", "24x24"),
     ] {
         let scene = d.join(format!("{kind}-{size}"));
-        let ok = bin()
-            .args(["synth", "--kind", kind, "--size", size, "--out", &s(&scene)])
-            .output()
-            .unwrap();
-        assert!(ok.status.success(), "{kind} {size}");
+        synth_into(&scene, kind, size);
         let run = bin()
             .args(["run", "--sketch", &s(&scene.join("sketch.png")), "--mask"])
             .arg(scene.join("mask.png"))
@@ -961,20 +966,7 @@ fn replay_refuses_edited_or_malformed_records() {
     let d = tmp("replay-verify");
     let s = |p: &Path| p.display().to_string();
     let scene = d.join("scene");
-    assert!(bin()
-        .args([
-            "synth",
-            "--kind",
-            "cylinder",
-            "--size",
-            "48x48",
-            "--out",
-            &s(&scene)
-        ])
-        .output()
-        .unwrap()
-        .status
-        .success());
+    synth_into(&scene, "cylinder", "48x48");
     let first = d.join("first");
     assert!(bin()
         .args(["run", "--sketch", &s(&scene.join("sketch.png")), "--mask"])
@@ -1047,20 +1039,7 @@ fn messages_name_the_file_and_the_field() {
     let d = tmp("messages");
     let s = |p: &Path| p.display().to_string();
     let scene = d.join("scene");
-    assert!(bin()
-        .args([
-            "synth",
-            "--kind",
-            "wave",
-            "--size",
-            "32x32",
-            "--out",
-            &s(&scene)
-        ])
-        .output()
-        .unwrap()
-        .status
-        .success());
+    synth_into(&scene, "wave", "32x32");
     let (sketch, mask) = (s(&scene.join("sketch.png")), s(&scene.join("mask.png")));
     let out = s(&d.join("out"));
     let hints = d.join("hints.json");
