@@ -48,16 +48,19 @@ pub fn peak_resident_bytes() -> Option<u64> {
         .map(|kb| kb * 1024)
 }
 
-/// Bytes in short form with two significant digits: 850 B, 12 kB, 1.3 MB, 4.2 GiB.
+/// Bytes in short form, two significant digits, in the largest unit that keeps at least
+/// 0.1 of it: 25 B, 0.19 MiB, 2.4 MiB, 0.88 GiB, 4.2 GiB.
 pub fn human_bytes(b: u64) -> String {
     let units = [("GiB", 1u64 << 30), ("MiB", 1 << 20), ("kiB", 1 << 10)];
     for (name, size) in units {
-        if b >= size {
-            let x = b as f64 / size as f64;
+        let x = b as f64 / size as f64;
+        if x >= 0.1 {
             return if x >= 10.0 {
                 format!("{x:.0} {name}")
-            } else {
+            } else if x >= 1.0 {
                 format!("{x:.1} {name}")
+            } else {
+                format!("{x:.2} {name}")
             };
         }
     }
@@ -75,4 +78,18 @@ pub fn check(what: &str, needed: u64) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::human_bytes;
+
+    #[test]
+    fn sizes_print_with_two_significant_digits() {
+        assert_eq!(human_bytes(25), "25 B");
+        assert_eq!(human_bytes(200_000), "0.19 MiB");
+        assert_eq!(human_bytes(2_500_000), "2.4 MiB");
+        assert_eq!(human_bytes(950_000_000), "0.88 GiB");
+        assert_eq!(human_bytes(24 << 30), "24 GiB");
+    }
 }
