@@ -1155,3 +1155,49 @@ fn undetermined_unknowns_are_named_by_pixel() {
     );
     assert!(!err.contains("NonPositivePivot"), "{err}");
 }
+
+/// `bench --json`: one JSON object with the rows in stage order, the peak memory and the
+/// memory guard's estimate (issue 12).
+#[test]
+fn bench_json_reports_rows_in_stage_order_and_memory() {
+    let d = tmp("bench-json");
+    let scene = d.join("scene");
+    synth_into(&scene, "cylinder", "40x40");
+    let out = bin()
+        .args([
+            "bench",
+            "--repeat",
+            "2",
+            "--stop-after",
+            "param",
+            "--json",
+            "--sketch",
+        ])
+        .arg(scene.join("sketch.png"))
+        .arg("--mask")
+        .arg(scene.join("mask.png"))
+        .arg("--out")
+        .arg(d.join("scratch"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["runs"], 2);
+    let rows: Vec<&str> = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["row"].as_str().unwrap())
+        .collect();
+    let pos = |prefix: &str| rows.iter().position(|r| r.starts_with(prefix)).unwrap();
+    assert!(pos("cross_field.") < pos("bend2d.") && pos("bend2d.") < pos("bend3d."));
+    assert_eq!(*rows.last().unwrap(), "wall_total");
+    assert!(v["memory_estimate_bytes"].as_u64().unwrap() > 0);
+    if cfg!(target_os = "linux") {
+        assert!(v["peak_resident_bytes"].as_u64().unwrap() > 0);
+    }
+}

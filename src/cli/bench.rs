@@ -32,6 +32,11 @@ pub struct BenchArgs {
     /// Scratch folder for the outputs of the runs.
     #[arg(long, default_value = "bendfield-bench")]
     out: PathBuf,
+    /// Print one JSON object (runs, threads, input, rows in stage order with median / min /
+    /// max seconds, peak resident memory and the memory guard's estimate) instead of the
+    /// table, for scripts.
+    #[arg(long)]
+    json: bool,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -99,6 +104,32 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
         }
         push("wall_total".into(), t.elapsed().as_secs_f64());
     }
+    dir.commit()?;
+    let estimate = inputs.mask.count() as u64 * run::RUN_BYTES_PER_PIXEL;
+    let peak = crate::memory::peak_resident_bytes();
+    let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+    let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
+    if a.json {
+        let rows: Vec<serde_json::Value> = samples
+            .iter()
+            .map(|(k, v)| {
+                serde_json::json!({
+                    "row": k, "median_s": median(v.clone()), "min_s": min(v), "max_s": max(v),
+                })
+            })
+            .collect();
+        let report = serde_json::json!({
+            "runs": a.repeat.max(1),
+            "threads": rayon::current_num_threads(),
+            "sketch": a.sketch.display().to_string(),
+            "masked_pixels": inputs.mask.count(),
+            "rows": rows,
+            "peak_resident_bytes": peak,
+            "memory_estimate_bytes": estimate,
+        });
+        println!("{report}");
+        return Ok(());
+    }
     println!(
         "medians over {} runs of {} ({} threads):",
         a.repeat.max(1),
@@ -113,10 +144,8 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
             v.iter().cloned().fold(0.0, f64::max)
         );
     }
-    dir.commit()?;
     // The memory guard against what the runs really used.
-    let estimate = inputs.mask.count() as u64 * run::RUN_BYTES_PER_PIXEL;
-    match crate::memory::peak_resident_bytes() {
+    match peak {
         Some(peak) => println!(
             "  peak resident memory {} ({} bytes); the memory guard's estimate {} ({:+.0}%)",
             crate::memory::human_bytes(peak),
