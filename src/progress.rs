@@ -8,6 +8,17 @@ use indicatif::{ProgressBar, ProgressStyle};
 #[cfg(feature = "cli")]
 use std::time::Duration;
 
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Silences progress and notes (`--quiet`); errors are the caller's to print.
+pub fn set_quiet(quiet: bool) {
+    QUIET.store(quiet, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn quiet() -> bool {
+    QUIET.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// A running stage; finish it with [`StageProgress::done`].
 pub struct StageProgress {
     #[cfg(feature = "cli")]
@@ -18,6 +29,11 @@ impl StageProgress {
     pub fn start(_name: &str) -> Self {
         #[cfg(feature = "cli")]
         {
+            if quiet() {
+                return StageProgress {
+                    bar: ProgressBar::hidden(),
+                };
+            }
             let bar = ProgressBar::new_spinner();
             bar.set_style(
                 ProgressStyle::with_template("{spinner} {msg} [{elapsed_precise}]")
@@ -41,5 +57,7 @@ impl StageProgress {
 /// feature, nowhere without it (warnings are also kept in the run record).
 pub fn note(_line: &str) {
     #[cfg(feature = "cli")]
-    eprintln!("{_line}");
+    if !quiet() {
+        eprintln!("{_line}");
+    }
 }

@@ -1201,3 +1201,52 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
         assert!(v["peak_resident_bytes"].as_u64().unwrap() > 0);
     }
 }
+
+/// `--quiet` leaves stderr empty on a run that would warn; `--threads` takes 1 to 1024 and
+/// gives the same outputs (issue 14).
+#[test]
+fn quiet_and_threads() {
+    let d = tmp("quiet");
+    let scene = d.join("scene");
+    synth_into(&scene, "wave", "32x32");
+    // A mask with an isolated corner pixel: the run warns about the left-out patch.
+    let mut m = image::open(scene.join("mask.png")).unwrap().to_luma8();
+    m.put_pixel(0, 0, image::Luma([255]));
+    m.save(scene.join("mask.png")).unwrap();
+    let run = |extra: &[&str], out: &str| {
+        bin()
+            .args(extra)
+            .arg("run")
+            .arg("--sketch")
+            .arg(scene.join("sketch.png"))
+            .arg("--mask")
+            .arg(scene.join("mask.png"))
+            .arg("--out")
+            .arg(d.join(out))
+            .output()
+            .unwrap()
+    };
+    let loud = run(&[], "loud");
+    assert!(String::from_utf8_lossy(&loud.stderr).contains("warning"));
+    let quiet = run(&["--quiet", "--threads", "1"], "quiet");
+    assert!(quiet.status.success());
+    assert!(
+        quiet.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&quiet.stderr)
+    );
+    for f in ["u.npy", "normals.npy"] {
+        assert_eq!(
+            std::fs::read(d.join("loud").join(f)).unwrap(),
+            std::fs::read(d.join("quiet").join(f)).unwrap()
+        );
+    }
+    let err = fails(&[
+        "--threads",
+        "0",
+        "demo",
+        "--out",
+        d.join("x").to_str().unwrap(),
+    ]);
+    assert!(err.contains("--threads 0"), "{err}");
+}

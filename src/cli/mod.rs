@@ -28,6 +28,14 @@ use clap::{Parser, Subcommand};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Print nothing but errors and the final summary line: no progress and no notes or
+    /// warnings on stderr (warnings stay in run.json).
+    #[arg(long, global = true)]
+    pub quiet: bool,
+    /// Threads of the parallel kernels (assembly, PCG); default: RAYON_NUM_THREADS, else
+    /// every core. The outputs are the same for any count.
+    #[arg(long, global = true, value_name = "N")]
+    pub threads: Option<usize>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -96,6 +104,19 @@ pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
     // faer's sparse Cholesky is no faster with two threads on this class of machine
     // (STACK.md); factor sequentially and keep rayon's pool for assembly and PCG.
     faer::set_global_parallelism(faer::Par::Seq);
+    crate::progress::set_quiet(cli.quiet);
+    if let Some(n) = cli.threads {
+        if n == 0 || n > 1024 {
+            return Err(crate::Error::input(format!(
+                "--threads {n}: expected 1 to 1024 threads"
+            )));
+        }
+        // Fails only when the pool already exists (a second command in one process, as in
+        // the tests): the first count stays.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global();
+    }
     match cli.command {
         Command::Demo(a) => demo::run(a),
         Command::Bench(a) => bench::run(a, registry),
