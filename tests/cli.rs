@@ -61,12 +61,17 @@ fn scene(name: &str) -> PathBuf {
         .arg(&d)
         .output()
         .unwrap();
+    assert_ok(&out);
+    d
+}
+
+/// Asserts that a command succeeded, showing its stderr otherwise.
+fn assert_ok(out: &std::process::Output) {
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    d
 }
 
 /// `bendfield synth --kind KIND --size SIZE --out DIR`, which must succeed.
@@ -76,11 +81,7 @@ fn synth_into(dir: &Path, kind: &str, size: &str) {
         .arg(dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
 }
 
 fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) {
@@ -102,7 +103,7 @@ fn harmonic_runs_on_a_synthetic_scene() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     let u = bendfield::io::npy::read_f32(&out.join("u.npy")).unwrap();
     assert_eq!(u.shape, vec![48, 64, 2]);
     let mask = bendfield::io::png::read_mask(&s.join("mask.png")).unwrap();
@@ -424,11 +425,7 @@ fn demo_writes_its_outputs_and_says_where() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     for f in [
         "u.npy",
         "v.npy",
@@ -466,7 +463,7 @@ fn run_writes_the_cross_field_and_its_pictures() {
         .args(run_args(&s, &out, &["--stop-after", "cross_field"]))
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     for f in [
         "u.npy",
         "v.npy",
@@ -496,7 +493,7 @@ fn run_writes_the_cross_field_and_its_pictures() {
         ))
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
 }
 
 #[test]
@@ -756,11 +753,7 @@ fn texture_image_is_mapped_and_a_bad_one_is_refused_up_front() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        ok.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
+    assert_ok(&ok);
     for f in ["texture.png", "st.npy", "depth.npy", "surface.obj"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
@@ -822,7 +815,7 @@ fn synth_takes_view_angles_and_refuses_empty_views_in_one_line() {
         .arg(&d)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o);
     let meta: serde_json::Value = bendfield::io::json::read_json(&d.join("scene.json")).unwrap();
     assert_eq!(meta["view"]["pitch_deg"].as_f64().unwrap(), 45.0);
     assert_eq!(meta["view"]["yaw_deg"].as_f64().unwrap(), -20.0);
@@ -1018,11 +1011,7 @@ fn replay_refuses_edited_or_malformed_records() {
         .arg(d.join("again"))
         .output()
         .unwrap();
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
+    assert_ok(&again);
     for f in ["normals.npy", "u.npy", "v.npy"] {
         assert_eq!(
             std::fs::read(first.join(f)).unwrap(),
@@ -1180,11 +1169,7 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
         .arg(d.join("scratch"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["runs"], 2);
     let rows: Vec<&str> = v["rows"]

@@ -23,19 +23,8 @@ fn cases() -> usize {
         .unwrap_or(FUZZ_CASES)
 }
 
-/// xorshift64*: deterministic, no dependency.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
+mod common;
+use common::Xorshift as Rng;
 
 /// A mutation of `seed`: byte flips, insertions, deletions, truncation, splices of
 /// `tokens`.

@@ -1,8 +1,10 @@
 //! Helpers shared by the integration tests.
 
 /// A deterministic pseudo-random sequence (tests need no RNG crate).
+#[allow(dead_code)]
 pub struct Lcg(pub u64);
 
+#[allow(dead_code)]
 impl Lcg {
     pub fn next(&mut self) -> f64 {
         self.0 = self
@@ -13,5 +15,26 @@ impl Lcg {
     }
     pub fn range(&mut self, a: f64, b: f64) -> f64 {
         a + (b - a) * self.next()
+    }
+}
+
+/// xorshift64*: the seeded generator of the fuzz tests (deterministic, no dependency).
+#[allow(dead_code)]
+pub struct Xorshift(pub u64);
+
+#[allow(dead_code)]
+impl Xorshift {
+    pub fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+    /// Uniform in 0..n (0 when n is 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+    pub fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
+        &items[self.below(items.len())]
     }
 }
