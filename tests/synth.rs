@@ -5,7 +5,7 @@ use bendfield::io::npy::read_f32;
 use bendfield::synth::{generate, SceneKind, SceneParams, SyntheticScene};
 use std::path::PathBuf;
 
-const KINDS: [SceneKind; 3] = SceneKind::ALL;
+const KINDS: [SceneKind; 4] = SceneKind::ALL;
 
 fn scene(kind: SceneKind, w: usize, h: usize) -> SyntheticScene {
     generate(&SceneParams::new(kind, w, h)).expect("scene generates")

@@ -1,31 +1,32 @@
 //! `bendfield synth`: write a synthetic ground-truth scene.
 
-use crate::synth::{
-    generate, SceneKind, SceneParams, DEFAULT_PITCH_DEG, DEFAULT_ROLL_DEG, DEFAULT_YAW_DEG,
-};
+use crate::synth::{generate, SceneKind, SceneParams};
 use crate::Result;
 use clap::Args;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct SynthArgs {
-    /// Surface: cylinder (an open tube), wave (an extruded sine profile) or arch (an
-    /// extruded parabola).
+    /// Surface: cylinder (an open tube), wave (an extruded sine profile), arch (an
+    /// extruded parabola) or skewed_cube (a cube seen obliquely: three parallelogram faces,
+    /// Fig. 23).
     #[arg(long, default_value = "cylinder", value_parser = parse_kind)]
     kind: SceneKind,
     /// Image size WxH in pixels.
     #[arg(long, default_value = "400x400", value_parser = super::parse_size)]
     size: (usize, usize),
-    /// View yaw in degrees: turn about the object z axis, applied first.
-    #[arg(long, default_value_t = DEFAULT_YAW_DEG, allow_negative_numbers = true)]
-    yaw: f64,
+    /// View yaw in degrees: turn about the object z axis, applied first [default: 30;
+    /// skewed_cube: 38].
+    #[arg(long, allow_negative_numbers = true)]
+    yaw: Option<f64>,
     /// View pitch in degrees: turn about the image x axis. Positive tilts the object's +y
-    /// end toward the viewer, negative (the default) away; 0 shows the sheets face-on.
-    #[arg(long, default_value_t = DEFAULT_PITCH_DEG, allow_negative_numbers = true)]
-    pitch: f64,
-    /// View roll in degrees: turn about the viewing direction, applied last.
-    #[arg(long, default_value_t = DEFAULT_ROLL_DEG, allow_negative_numbers = true)]
-    roll: f64,
+    /// end toward the viewer, negative (the default) away; 0 shows the sheets face-on
+    /// [default: -35; skewed_cube: -58].
+    #[arg(long, allow_negative_numbers = true)]
+    pitch: Option<f64>,
+    /// View roll in degrees: turn about the viewing direction, applied last [default: 0].
+    #[arg(long, allow_negative_numbers = true)]
+    roll: Option<f64>,
     /// Output folder: sketch.png, mask.png, hints.json, scene.json, gt/*.npy.
     #[arg(long)]
     out: PathBuf,
@@ -37,7 +38,9 @@ pub struct SynthArgs {
 
 pub fn run(a: SynthArgs) -> Result<()> {
     let mut params = SceneParams::new(a.kind, a.size.0, a.size.1);
-    (params.yaw_deg, params.pitch_deg, params.roll_deg) = (a.yaw, a.pitch, a.roll);
+    params.yaw_deg = a.yaw.unwrap_or(params.yaw_deg);
+    params.pitch_deg = a.pitch.unwrap_or(params.pitch_deg);
+    params.roll_deg = a.roll.unwrap_or(params.roll_deg);
     // Generate before creating the folder, so that a refused view writes nothing.
     let scene = generate(&params)?;
     let dir = crate::io::OutputDir::begin(&a.out, a.force)?;

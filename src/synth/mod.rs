@@ -2,7 +2,8 @@
 //! outside the repository.
 //!
 //! A scene is an extrusion of a planar profile (an open tube, a sine-wave sheet or a
-//! parabolic arch) seen under parallel projection after the rotation
+//! parabolic arch), or a cube seen obliquely ([`cube`], Fig. 23's skewed faces), seen under
+//! parallel projection after the rotation
 //! `R = Rz(roll) Rx(pitch) Rz(yaw)`. Its profile curves and rulings are the lines of curvature, so the exact per-pixel ground
 //! truth (principal directions `U`, `V`, normal, depth) follows from ray casting
 //! ([`surface`]). The sketch draws a few of those lines in red and the outline and visible
@@ -14,6 +15,7 @@
 //! Everything is deterministic: the same [`SceneParams`] give byte-identical outputs.
 
 pub mod contour;
+pub mod cube;
 pub mod curves;
 pub mod hints;
 pub mod raster;
@@ -59,11 +61,22 @@ pub enum SceneKind {
     Wave,
     /// The parabolic vault z = 0.9 (1 - (x / 1.2)^2), x in [-1.2, 1.2], t in [-1.2, 1.2].
     Arch,
+    /// The cube [-1, 1]^3 seen obliquely ([`cube`]): three visible faces that are
+    /// parallelograms in the image (Fig. 23), flat, with straight strokes along their edges.
+    #[serde(rename = "skewed_cube")]
+    SkewedCube,
 }
 
 impl SceneKind {
     /// All kinds, in the order they are listed to users.
-    pub const ALL: [SceneKind; 3] = [SceneKind::Cylinder, SceneKind::Wave, SceneKind::Arch];
+    pub const ALL: [SceneKind; 4] = [
+        SceneKind::Cylinder,
+        SceneKind::Wave,
+        SceneKind::Arch,
+        SceneKind::SkewedCube,
+    ];
+    /// The kinds that extrude a profile ([`surface::Surface`]).
+    pub const EXTRUSIONS: [SceneKind; 3] = [SceneKind::Cylinder, SceneKind::Wave, SceneKind::Arch];
 
     /// The lowercase name used on the command line and in `scene.json`.
     pub fn name(self) -> &'static str {
@@ -71,14 +84,26 @@ impl SceneKind {
             SceneKind::Cylinder => "cylinder",
             SceneKind::Wave => "wave",
             SceneKind::Arch => "arch",
+            SceneKind::SkewedCube => "skewed_cube",
         }
     }
 
-    /// Profile curves and rulings drawn by default, as in the reference scenes.
+    /// Profile curves and rulings drawn by default, as in the reference scenes (for the
+    /// cube: lines along each visible face's first and second edge direction).
     pub fn default_lines(self) -> (usize, usize) {
         match self {
             SceneKind::Cylinder => (6, 12),
             SceneKind::Wave | SceneKind::Arch => (6, 7),
+            SceneKind::SkewedCube => (cube::CUBE_LINES_PER_FAMILY, cube::CUBE_LINES_PER_FAMILY),
+        }
+    }
+
+    /// The default view (yaw, pitch, roll), degrees: the reference scenes' for the
+    /// extrusions, [`cube::CUBE_VIEW_DEG`] for the cube.
+    pub fn default_view(self) -> (f64, f64, f64) {
+        match self {
+            SceneKind::SkewedCube => cube::CUBE_VIEW_DEG,
+            _ => (DEFAULT_YAW_DEG, DEFAULT_PITCH_DEG, DEFAULT_ROLL_DEG),
         }
     }
 }
@@ -139,13 +164,14 @@ impl SceneParams {
     /// requested image size.
     pub fn new(kind: SceneKind, width: usize, height: usize) -> Self {
         let (profile_lines, ruling_lines) = kind.default_lines();
+        let (yaw_deg, pitch_deg, roll_deg) = kind.default_view();
         SceneParams {
             kind,
             width,
             height,
-            yaw_deg: DEFAULT_YAW_DEG,
-            pitch_deg: DEFAULT_PITCH_DEG,
-            roll_deg: DEFAULT_ROLL_DEG,
+            yaw_deg,
+            pitch_deg,
+            roll_deg,
             red_width_px: DEFAULT_RED_WIDTH_PX,
             black_width_px: DEFAULT_BLACK_WIDTH_PX,
             profile_lines,
@@ -213,6 +239,9 @@ pub struct SceneInfo {
     pub stroke_pixels: usize,
     /// Largest |U . V| inside the mask.
     pub max_abs_u_dot_v: f64,
+    /// The cube's visible faces with their exact image-space edge directions (empty for
+    /// the extrusions).
+    pub faces: Vec<cube::FaceTruth>,
 }
 
 /// A generated scene: the sketch, its mask and the exact ground truth. Per-pixel arrays are

@@ -4,7 +4,7 @@
 use super::contour;
 use super::curves::{visible_runs, Visibility};
 use super::hints::choose_hints;
-use super::raster::DistanceField;
+use super::raster::{DistanceField, Nearest};
 use super::surface::{Curve, Hit, Surface};
 use super::view::{rotation_from_angles, View};
 use super::{SceneInfo, SceneParams, SyntheticScene, MIN_VISIBLE_PIXELS};
@@ -26,8 +26,10 @@ const NAN3: [f64; 3] = [f64::NAN; 3];
 /// front of the surface.
 pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
     params.validate()?;
+    let Some(surface) = Surface::reference(params.kind) else {
+        return super::cube::generate(params);
+    };
     let (w, h) = (params.width, params.height);
-    let surface = Surface::reference(params.kind);
     let rotation = rotation_from_angles(params.yaw_deg, params.pitch_deg, params.roll_deg);
     let view = View::fit(rotation, surface.view_bbox(&rotation), w, h).ok_or_else(|| {
         Error::input(format!(
@@ -128,30 +130,10 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         .count();
 
     // Compose the sketch and read the stroke angles off the nearest red curve.
-    let mut sketch_rgb = vec![0u8; 3 * w * h];
-    let mut theta = vec![f64::NAN; w * h];
-    // Pixels no black stroke touches, where hints may go.
-    let mut clear = vec![false; w * h];
-    for i in 0..w * h {
-        let cr = red.coverage_at(i, params.red_width_px);
-        let cb = black.coverage_at(i, params.black_width_px);
-        clear[i] = mask.inside[i] && cb <= 0.0;
-        let keep = 1.0 - cb;
-        let rgb = [keep, (1.0 - cr) * keep, (1.0 - cr) * keep];
-        for (k, v) in rgb.into_iter().enumerate() {
-            sketch_rgb[3 * i + k] = to_u8(v as f32);
-        }
-        if mask.inside[i] && cr >= THETA_MIN_RED_COVERAGE && cb <= THETA_MAX_BLACK_COVERAGE {
-            if let Some(near) = red.nearest[i] {
-                let t = rotation * strokes[near.curve].tangent(&surface, near.param);
-                let mut a = t.y.atan2(t.x).rem_euclid(PI);
-                if a >= PI {
-                    a -= PI;
-                }
-                theta[i] = a;
-            }
-        }
-    }
+    let (sketch_rgb, theta, clear) = compose_sketch(&red, &black, &mask, params, |near| {
+        let t = rotation * strokes[near.curve].tangent(&surface, near.param);
+        t.y.atan2(t.x)
+    });
     let stroke_pixels = theta.iter().filter(|t| !t.is_nan()).count();
     let hints = choose_hints(&mask.inside, &clear, &normals, w, h);
 
@@ -173,6 +155,45 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
             back_facing_pixels,
             stroke_pixels,
             max_abs_u_dot_v,
+            faces: Vec::new(),
         },
     })
+}
+
+/// The sketch (red strokes under black ones, anti-aliased, on white), the stroke angle
+/// theta in [0, pi) at mask pixels the red covers by [`THETA_MIN_RED_COVERAGE`] and the
+/// black by no more than [`THETA_MAX_BLACK_COVERAGE`] (`angle_of` gives the image-plane
+/// angle of the nearest red curve, any branch), and the mask pixels no black touches
+/// (where hints may go).
+pub fn compose_sketch(
+    red: &DistanceField,
+    black: &DistanceField,
+    mask: &Mask,
+    params: &SceneParams,
+    angle_of: impl Fn(Nearest) -> f64,
+) -> (Vec<u8>, Vec<f64>, Vec<bool>) {
+    let n = mask.width * mask.height;
+    let mut sketch_rgb = vec![0u8; 3 * n];
+    let mut theta = vec![f64::NAN; n];
+    let mut clear = vec![false; n];
+    for i in 0..n {
+        let cr = red.coverage_at(i, params.red_width_px);
+        let cb = black.coverage_at(i, params.black_width_px);
+        clear[i] = mask.inside[i] && cb <= 0.0;
+        let keep = 1.0 - cb;
+        let rgb = [keep, (1.0 - cr) * keep, (1.0 - cr) * keep];
+        for (k, v) in rgb.into_iter().enumerate() {
+            sketch_rgb[3 * i + k] = to_u8(v as f32);
+        }
+        if mask.inside[i] && cr >= THETA_MIN_RED_COVERAGE && cb <= THETA_MAX_BLACK_COVERAGE {
+            if let Some(near) = red.nearest[i] {
+                let mut a = angle_of(near).rem_euclid(PI);
+                if a >= PI {
+                    a -= PI;
+                }
+                theta[i] = a;
+            }
+        }
+    }
+    (sketch_rgb, theta, clear)
 }

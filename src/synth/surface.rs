@@ -100,9 +100,11 @@ fn cell_centres(range: [f64; 2], n: usize) -> Vec<f64> {
 }
 
 impl Surface {
-    /// The reference surface of a scene kind.
-    pub fn reference(kind: super::SceneKind) -> Surface {
-        match kind {
+    /// The reference surface of a scene kind; `None` for the cube, which is no extrusion
+    /// ([`super::cube`]).
+    pub fn reference(kind: super::SceneKind) -> Option<Surface> {
+        Some(match kind {
+            super::SceneKind::SkewedCube => return None,
             super::SceneKind::Cylinder => Surface::Cylinder {
                 radius: CYLINDER_RADIUS,
                 t_range: CYLINDER_T_RANGE,
@@ -118,7 +120,7 @@ impl Surface {
                 half_width: ARCH_HALF_WIDTH,
                 t_range: ARCH_T_RANGE,
             },
-        }
+        })
     }
 
     /// Range of the profile parameter `a`.
@@ -464,7 +466,7 @@ mod tests {
     use crate::synth::SceneKind;
 
     fn surfaces() -> [Surface; 3] {
-        SceneKind::ALL.map(Surface::reference)
+        SceneKind::EXTRUSIONS.map(|k| Surface::reference(k).expect("an extrusion"))
     }
 
     #[test]
@@ -479,7 +481,7 @@ mod tests {
             }
         }
         // The cylinder's outer normal points away from the axis.
-        let c = Surface::reference(SceneKind::Cylinder);
+        let c = Surface::reference(SceneKind::Cylinder).expect("an extrusion");
         let n = c.outward_normal(0.4);
         assert!((n - Vector3::new(0.4f64.cos(), 0.0, 0.4f64.sin())).norm() < 1e-15);
     }

@@ -49,24 +49,25 @@ impl SyntheticScene {
     pub fn description(&self) -> serde_json::Value {
         let p = &self.params;
         let surface = match Surface::reference(p.kind) {
-            Surface::Cylinder { radius, t_range } => json!({
+            None => super::cube::description(&self.info.faces),
+            Some(Surface::Cylinder { radius, t_range }) => json!({
                 "kind": "cylinder", "r": radius, "t": t_range,
                 "profile_plane": "object xz", "extrusion_axis": "object y",
             }),
-            Surface::Wave {
+            Some(Surface::Wave {
                 amplitude,
                 wavelength,
                 x_range,
                 t_range,
-            } => json!({
+            }) => json!({
                 "kind": "wave", "A": amplitude, "wavelength": wavelength, "x": x_range, "t": t_range,
                 "profile_plane": "object xz", "extrusion_axis": "object y",
             }),
-            Surface::Arch {
+            Some(Surface::Arch {
                 height,
                 half_width,
                 t_range,
-            } => json!({
+            }) => json!({
                 "kind": "arch", "profile": "z = h (1 - (x / a)^2)", "h": height, "a": half_width,
                 "x": [-half_width, half_width], "t": t_range,
                 "profile_plane": "object xz", "extrusion_axis": "object y",
@@ -99,7 +100,11 @@ impl SyntheticScene {
                 "sketchy": false,
                 "red_width_px": p.red_width_px,
                 "black_width_px": p.black_width_px,
-                "black_lines": "mask boundary + visible rims of the patch",
+                "black_lines": if p.kind == super::SceneKind::SkewedCube {
+                    "the edges of the visible faces"
+                } else {
+                    "mask boundary + visible rims of the patch"
+                },
                 "stroke_pixels": self.info.stroke_pixels,
             },
             "suggested_params": { "sigma_s": SUGGESTED_SIGMA_S, "w_strokes": SUGGESTED_W_STROKES },
