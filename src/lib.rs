@@ -27,6 +27,7 @@ pub mod param;
 pub mod pipeline;
 pub mod prelude;
 pub mod progress;
+pub mod quadmesh;
 pub mod record;
 pub mod reduce;
 pub mod render;

@@ -10,6 +10,7 @@ pub mod bench;
 pub mod demo;
 pub mod energies;
 pub mod harmonic;
+pub mod quads;
 pub mod replay;
 pub mod run;
 pub mod synth;
@@ -58,6 +59,10 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     /// Harmonic vector-field baseline: minimize E_h + w E_strokes from given stroke angles.
     Harmonic(harmonic::HarmonicArgs),
+    /// Quad mesh from a run's parametrization (Fig. 23): integer iso-lines of st.npy (or
+    /// E_param re-solved at --spacing), non-orthogonal, or --orthogonal for the comparison;
+    /// quads.obj, quads.png and quads.json (corner angles, flowline smoothness, skewness).
+    Quads(quads::QuadsArgs),
 }
 
 /// The `bendfield` binary: the command line with the crate's term kinds.
@@ -125,6 +130,7 @@ pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
         Command::Run(a) => run::run(a, registry),
         Command::Energies(a) => energies::run(a, registry),
         Command::Replay(a) => replay::run(a, registry),
+        Command::Quads(a) => quads::run(a),
     }
 }
 

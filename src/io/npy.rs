@@ -93,3 +93,51 @@ pub fn read_f32(path: &Path) -> Result<NpyArray> {
     }
     Ok(NpyArray { shape, data })
 }
+
+/// A dense int8 array read from a `.npy` file, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyI8 {
+    pub shape: Vec<usize>,
+    pub data: Vec<i8>,
+}
+
+/// Reads an int8 (`|i1`) C-order `.npy` array (a run's `transitions.npy`). Other dtypes
+/// and Fortran order are refused with a message naming the file.
+pub fn read_i8(path: &Path) -> Result<NpyI8> {
+    let bytes = super::input::read_input(path)?;
+    let npy = npyz::NpyFile::new(&bytes[..])
+        .map_err(|e| Error::bad_file(path, format!("not a .npy array ({e})")))?;
+    if npy.order() != npyz::Order::C {
+        return Err(Error::bad_file(
+            path,
+            "Fortran-ordered array; save it in C order",
+        ));
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    match npy.dtype() {
+        npyz::DType::Plain(t) if t.to_string().ends_with("i1") => {}
+        other => {
+            return Err(Error::bad_file(
+                path,
+                format!("dtype {other:?} is not int8"),
+            ))
+        }
+    }
+    let needed = shape.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d as u64));
+    if needed.is_none_or(|n| n > bytes.len() as u64) {
+        return Err(Error::bad_file(
+            path,
+            format!(
+                "the header's shape {shape:?} needs more data than the file's {} bytes",
+                bytes.len()
+            ),
+        ));
+    }
+    let data = npy
+        .into_vec::<i8>()
+        .map_err(|e| Error::bad_file(path, format!("corrupt data ({e})")))?;
+    if data.len() != shape.iter().product::<usize>() {
+        return Err(Error::bad_file(path, "truncated array data"));
+    }
+    Ok(NpyI8 { shape, data })
+}

@@ -77,3 +77,43 @@ pub fn write_obj(path: &Path, mesh: &ObjMesh, comment: &[String]) -> Result<()> 
         Ok(())
     })
 }
+
+/// Writes `mesh` with one texture coordinate per vertex (`vt`, `uv[k]` for vertex k) and
+/// faces `f a/a b/b ...`: what mesh libraries load as a textured polygon mesh (trimesh's
+/// `visual.uv`, meshio's point data "obj:vt"). Normals, if any, are not written.
+pub fn write_obj_with_uv(
+    path: &Path,
+    mesh: &ObjMesh,
+    uv: &[[f64; 2]],
+    comment: &[String],
+) -> Result<()> {
+    mesh.validate()
+        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?;
+    if uv.len() != mesh.vertices.len() || uv.iter().flatten().any(|c| !c.is_finite()) {
+        return Err(Error::input(format!(
+            "{}: {} texture coordinates for {} vertices (or one is not finite)",
+            path.display(),
+            uv.len(),
+            mesh.vertices.len()
+        )));
+    }
+    super::write_atomic(path, |w| {
+        for c in comment {
+            writeln!(w, "# {c}")?;
+        }
+        for v in &mesh.vertices {
+            writeln!(w, "v {} {} {}", v[0], v[1], v[2])?;
+        }
+        for t in uv {
+            writeln!(w, "vt {} {}", t[0], t[1])?;
+        }
+        for f in &mesh.faces {
+            w.write_all(b"f")?;
+            for &v in f {
+                write!(w, " {0}/{0}", v + 1)?;
+            }
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    })
+}

@@ -14,8 +14,8 @@
 //!   is there, the next run puts it back before anything else: the previous result is not
 //!   lost.
 //! - **Only our folders are replaced.** An existing, non-empty OUT without a run record of
-//!   ours (`run.json` with `crate_version` and `command`, or a scene's `scene.json`) is
-//!   refused unless the caller forces it.
+//!   ours (`run.json` with `crate_version` and `command`, a scene's `scene.json`, or the
+//!   `quads.json` of `bendfield quads`) is refused unless the caller forces it.
 
 use crate::error::{Error, Result};
 use std::fs::{self, File};
@@ -218,8 +218,9 @@ fn leftovers(parent: &Path, name: &str) -> Result<Vec<(&'static str, PathBuf)>> 
     Ok(found)
 }
 
-/// Whether `dir` holds a run record of ours (`run.json` with `crate_version` and `command`)
-/// or a synthetic scene of ours (`scene.json` with `checks`).
+/// Whether `dir` holds a run record of ours (`run.json` with `crate_version` and `command`),
+/// a synthetic scene of ours (`scene.json` with `checks`) or a quad mesh of ours
+/// (`quads.json` with `crate_version` and `command`).
 pub fn written_by_bendfield(dir: &Path) -> bool {
     let has = |file: &str, keys: &[&str]| {
         fs::read(dir.join(file))
@@ -227,7 +228,9 @@ pub fn written_by_bendfield(dir: &Path) -> bool {
             .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
             .is_some_and(|v| keys.iter().all(|k| v.get(k).is_some()))
     };
-    has("run.json", &["crate_version", "command"]) || has("scene.json", &["surface", "checks"])
+    has("run.json", &["crate_version", "command"])
+        || has("scene.json", &["surface", "checks"])
+        || has("quads.json", &["crate_version", "command"])
 }
 
 /// Refuses an input file or folder inside the output folder `target`: replacing the folder

@@ -50,7 +50,7 @@ pub struct QuadReport {
 }
 
 /// Node nearest to a position of the field's frame, if that pixel is a node.
-fn node_near(graph: &PixelGraph, p: [f64; 2]) -> Option<u32> {
+pub fn node_near(graph: &PixelGraph, p: [f64; 2]) -> Option<u32> {
     let [a, c] = graph.lattice.a1; // A = [[a, b], [c, d]], columns a1, a2
     let [b, d] = graph.lattice.a2;
     let det = a * d - b * c;

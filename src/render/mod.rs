@@ -4,5 +4,6 @@
 pub mod convergence;
 pub mod glyphs;
 pub mod hatching;
+pub mod quads;
 pub mod shading;
 pub mod texture;

@@ -94,7 +94,7 @@ impl Face {
 }
 
 /// The angle between two image lines, degrees in [0, 90].
-pub fn line_angle_deg(a: [f64; 2], b: [f64; 2]) -> f64 {
+fn line_angle_deg(a: [f64; 2], b: [f64; 2]) -> f64 {
     let c = (a[0] * b[0] + a[1] * b[1]).abs() / (a[0].hypot(a[1]) * b[0].hypot(b[1]));
     c.clamp(0.0, 1.0).acos().to_degrees()
 }
