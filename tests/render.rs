@@ -3,7 +3,8 @@
 
 use bendfield::render::glyphs::faded_background;
 use bendfield::render::hatching::{
-    hatching, trace_strokes, HatchingStyle, SingularityMark, Stroke, MAX_TURN_DEG, STEP,
+    hatching, trace_strokes, HatchingStyle, SingularityMark, Stroke, MAX_TURN_DEG, SEED_SEPARATION,
+    STEP,
 };
 use bendfield::render::shading::{normal_map, shading, Light};
 
@@ -102,13 +103,39 @@ fn constant_field_gives_axis_aligned_lines_only() {
             "family {} bends",
             s.family
         );
-        let len = (s.points.len() - 1) as f64 * STEP;
-        assert!(len <= style.length + 1e-9);
     }
-    // Full-length strokes away from the border.
-    assert!(strokes
-        .iter()
-        .any(|s| (s.points.len() - 1) as f64 * STEP > 0.9 * style.length));
+    // Long lines (Jobard-Lefer): on a constant field every line spans the image, border to
+    // border, less the steps lost at the ends.
+    for s in &strokes {
+        let len = (s.points.len() - 1) as f64 * STEP;
+        let span = if s.family == 0 { w } else { h } as f64;
+        assert!(len > span - 3.0, "a line of {len} px on a {span} px span");
+    }
+    // Evenly spaced: neighbouring parallel lines one spacing apart (within the jitter).
+    for family in 0..2 {
+        let axis = if family == 0 { 1 } else { 0 };
+        let mut at: Vec<f64> = strokes
+            .iter()
+            .filter(|s| s.family == family)
+            .map(|s| s.points[0][axis])
+            .collect();
+        at.sort_by(f64::total_cmp);
+        for gap in at.windows(2).map(|p| p[1] - p[0]) {
+            assert!(
+                gap > SEED_SEPARATION * style.spacing - 1e-9 && gap < 1.6 * style.spacing,
+                "family {family}: lines {gap:.2} px apart at spacing {}",
+                style.spacing
+            );
+        }
+    }
+    // A length limit still holds when asked for.
+    let short = HatchingStyle {
+        length: 20.0,
+        ..style.clone()
+    };
+    for s in trace_strokes(w, h, &u, &v, &short) {
+        assert!((s.points.len() - 1) as f64 * STEP <= 20.0 + 1e-9);
+    }
 
     let sketch = white(w * h);
     let out = hatching(w, h, &sketch, &u, &v, &[], &style);
@@ -204,7 +231,17 @@ fn quarter_singularity_renders_without_jumps() {
     let (u, v) = quarter_field(w, h, cx, cy);
     let style = HatchingStyle::default();
     let strokes = trace_strokes(w, h, &u, &v, &style);
-    assert!(strokes.len() > 100, "{} strokes", strokes.len());
+    // Long lines covering the picture: two families of lines one spacing apart make
+    // about 2 w h / spacing pixels of line in all.
+    let total: f64 = strokes
+        .iter()
+        .map(|s| (s.points.len() - 1) as f64 * STEP)
+        .sum();
+    let full = 2.0 * (w * h) as f64 / style.spacing;
+    assert!(
+        total > 0.6 * full,
+        "{total:.0} px of lines, {full:.0} expected"
+    );
     assert_no_jumps(&strokes);
     // Lines cross the permutation (the branch cut left of the centre) smoothly.
     let crossing = strokes.iter().any(|s| {
@@ -472,4 +509,62 @@ fn write_pictures() {
     write_rgb8(Path::new("/tmp/bendfield_shading_sphere.png"), w, h, &out).unwrap();
     let out = normal_map(w, h, &normals);
     write_rgb8(Path::new("/tmp/bendfield_normals_sphere.png"), w, h, &out).unwrap();
+}
+
+/// Transitions of a full `w` x `h` grid, every edge present (p' = 0) except those crossing
+/// the column boundary between `wall` and `wall + 1`.
+fn transitions_with_wall(w: usize, h: usize, wall: usize) -> Vec<i8> {
+    let mut t = vec![0i8; w * h * 2];
+    for r in 0..h {
+        t[2 * (r * w + w - 1)] = -1; // no right neighbour
+        t[2 * (r * w + wall)] = -1;
+    }
+    for c in 0..w {
+        t[2 * c + 1] = -1; // row 0 has no upper neighbour
+    }
+    t
+}
+
+#[test]
+fn lines_stop_at_discontinuities_and_singularities() {
+    use bendfield::render::hatching::{trace_field, HatchingField, SINGULARITY_STOP};
+    let (w, h) = (80, 60);
+    let (u, v) = constant_field(w * h);
+    let style = HatchingStyle::default();
+    let t = transitions_with_wall(w, h, 40);
+    let marks = [SingularityMark {
+        x: 20.0,
+        y: 30.0,
+        index: 0.25,
+    }];
+    let field = HatchingField {
+        width: w,
+        height: h,
+        u: &u,
+        v: &v,
+        transitions: Some(&t),
+        singularities: &marks,
+    };
+    let strokes = trace_field(&field, &style);
+    assert!(strokes.iter().any(|s| s.family == 0));
+    for s in &strokes {
+        let xs: Vec<f64> = s.points.iter().map(|p| p[0].round()).collect();
+        let crosses = xs.iter().any(|&x| x <= 40.0) && xs.iter().any(|&x| x >= 41.0);
+        assert!(
+            !crosses,
+            "a line crosses the discontinuity between columns 40 and 41"
+        );
+        for p in &s.points {
+            let d = ((p[0] - 20.0).powi(2) + (p[1] - 30.0).powi(2)).sqrt();
+            assert!(
+                d >= SINGULARITY_STOP * style.spacing - 1e-9,
+                "a line passes {d:.2} px from the singularity"
+            );
+        }
+    }
+    // Without transitions the same lines run through the wall.
+    let free = trace_strokes(w, h, &u, &v, &style);
+    assert!(free
+        .iter()
+        .any(|s| { s.points.iter().any(|p| p[0] < 39.0) && s.points.iter().any(|p| p[0] > 42.0) }));
 }

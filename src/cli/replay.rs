@@ -34,6 +34,8 @@ enum FieldType {
     Word,
     /// A word or null.
     OptionalWord,
+    /// A number, null or absent (records of versions before the field).
+    OptionalNumber,
 }
 
 /// Every field of the `replay` section, all required (null where unused).
@@ -45,6 +47,7 @@ const REPLAY_FIELDS: &[(&str, FieldType)] = &[
     ("hints", FieldType::OptionalPath),
     ("theta", FieldType::OptionalPath),
     ("texture", FieldType::OptionalPath),
+    ("hatching_spacing", FieldType::OptionalNumber),
     ("preset", FieldType::Word),
     ("stop_after", FieldType::OptionalWord),
 ];
@@ -55,6 +58,7 @@ fn type_name(t: FieldType) -> &'static str {
         FieldType::OptionalPath => "a path or null",
         FieldType::Word => "a word",
         FieldType::OptionalWord => "a word or null",
+        FieldType::OptionalNumber => "a number or null",
     }
 }
 
@@ -63,6 +67,7 @@ fn has_type(v: &Value, t: FieldType) -> bool {
         FieldType::Paths => v.as_array().is_some_and(|a| a.iter().all(Value::is_string)),
         FieldType::OptionalPath | FieldType::OptionalWord => v.is_null() || v.is_string(),
         FieldType::Word => v.is_string(),
+        FieldType::OptionalNumber => v.is_null() || v.is_number(),
     }
 }
 
@@ -83,6 +88,7 @@ pub fn verify(path: &Path, record: &Value) -> Result<()> {
     };
     for (name, t) in REPLAY_FIELDS {
         match fields.get(*name) {
+            None if *t == FieldType::OptionalNumber => {}
             None => {
                 return Err(bad(path, format!("replay.{name} is missing")));
             }
@@ -182,6 +188,10 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         hints: text("hints").map(PathBuf::from),
         theta: text("theta").map(PathBuf::from),
         texture: text("texture").map(PathBuf::from),
+        hatching_spacing: replay
+            .get("hatching_spacing")
+            .and_then(Value::as_f64)
+            .unwrap_or(crate::render::hatching::SPACING),
         preset,
         energy: None,
         energy_text: Some((

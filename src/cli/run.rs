@@ -80,6 +80,10 @@ pub struct RunArgs {
     /// checkerboard), Fig. 21.
     #[arg(long)]
     pub texture: Option<PathBuf>,
+    /// Distance between the streamlines of hatching.png, in pixels (Jobard-Lefer evenly
+    /// spaced lines, one colour per family of the combed field).
+    #[arg(long, value_name = "PX", default_value_t = crate::render::hatching::SPACING)]
+    pub hatching_spacing: f64,
     /// Last stage to run.
     #[arg(long, value_enum)]
     pub stop_after: Option<StageArg>,
@@ -184,6 +188,7 @@ fn provenance(
         "hints": a.hints.as_ref().map(abs),
         "theta": a.theta.as_ref().map(abs),
         "texture": a.texture.as_ref().map(abs),
+        "hatching_spacing": a.hatching_spacing,
         "preset": format!("{:?}", a.preset).to_lowercase(),
         "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
     }));
@@ -236,8 +241,26 @@ fn finish(out: &std::path::Path, mut record: RunRecord) -> Result<RunRecord> {
     Ok(record)
 }
 
+/// The spacing of hatching.png: at least 2 pixels (closer lines merge into gray) and at
+/// most [`MAX_HATCHING_SPACING`].
+fn hatching_spacing(px: f64) -> Result<f64> {
+    if px.is_finite() && (MIN_HATCHING_SPACING..=MAX_HATCHING_SPACING).contains(&px) {
+        Ok(px)
+    } else {
+        Err(Error::input(format!(
+            "--hatching-spacing {px}: expected {MIN_HATCHING_SPACING} to {MAX_HATCHING_SPACING} pixels"
+        )))
+    }
+}
+
+/// Closest hatching lines accepted, pixels.
+pub const MIN_HATCHING_SPACING: f64 = 2.0;
+/// Widest hatching spacing accepted, pixels.
+pub const MAX_HATCHING_SPACING: f64 = 10_000.0;
+
 pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
     let (mut params, resolved, origin, text) = params_of(&a, registry)?;
+    params.hatching_spacing = hatching_spacing(a.hatching_spacing)?;
     if let Some(t) = &a.texture {
         png::read_rgb(t)?; // refused now rather than after the computation
         params.texture = Some(t.clone());

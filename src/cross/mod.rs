@@ -5,6 +5,7 @@
 //! w1 = dir(alpha - beta + pi/2); alpha is the closest orthogonal cross, beta the deviation
 //! from orthogonality (Fig. 10). Transition functions permute the four vectors (Fig. 9).
 
+pub mod export;
 pub mod singularities;
 pub mod transition;
 

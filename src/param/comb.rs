@@ -87,3 +87,33 @@ pub fn combed_frames(combing: &Combing, u: &[f64], v: &[f64]) -> Vec<([f64; 2], 
         .map(|(k, &r)| permute(r as i32, [u[2 * k], u[2 * k + 1]], [v[2 * k], v[2 * k + 1]]))
         .collect()
 }
+
+/// Combs `graph` ([`comb`]) and rewrites its transitions for the combed crosses:
+/// p'_ij = p_ij + r_j - r_i, kept as the exact integer (not mod 4) so that the loop sums
+/// of [`crate::cross::singularities::find`] and with them the singularities are unchanged.
+/// Afterwards a second [`comb`] finds every rotation 0 and the same cut.
+///
+/// Apply the returned rotations to the node frames with [`rotate_frames`]: graph and
+/// frames must be combed together, or the transitions no longer describe the field.
+pub fn comb_in_place(graph: &mut PixelGraph) -> Combing {
+    let combing = comb(graph);
+    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
+        let mut t = graph.transition(e as u32);
+        t.p += combing.rotation[j as usize] as i32 - combing.rotation[i as usize] as i32;
+        graph.set_transition(e as u32, t);
+    }
+    combing
+}
+
+/// Replaces every node frame (u_k, v_k) by T_{r_k} (u_k, v_k): `u`, `v` hold `N`
+/// components per node (2 for the 2D cross, 3 for the lifted one).
+pub fn rotate_frames<const N: usize>(rotation: &[u8], u: &mut [f64], v: &mut [f64]) {
+    for (k, &r) in rotation.iter().enumerate() {
+        let range = N * k..N * k + N;
+        let a: [f64; N] = u[range.clone()].try_into().expect("N components per node");
+        let b: [f64; N] = v[range.clone()].try_into().expect("N components per node");
+        let (a, b) = permute(r as i32, a, b);
+        u[range.clone()].copy_from_slice(&a);
+        v[range].copy_from_slice(&b);
+    }
+}

@@ -42,7 +42,13 @@ pub fn run_layers(
         v: vec![f32::NAN; w * h * 2],
         normals: None,
         field3d: None,
+        transitions: vec![crate::cross::export::NO_EDGE; w * h * 2],
+        singularities: Vec::new(),
     };
+    // The layer whose values each pixel shows (0: none): edges are kept only between two
+    // pixels of one layer, so a line family never continues into another layer.
+    let mut owner = vec![0usize; w * h];
+    let mut layer_transitions = Vec::with_capacity(layers.len());
     let mut sketch = vec![[1.0f32; 3]; w * h];
     for (k, layer) in layers.iter().enumerate() {
         let dir = out.join(format!("layer_{}", k + 1));
@@ -63,6 +69,9 @@ pub fn run_layers(
             if !layer.mask.inside[p] {
                 continue;
             }
+            if images.u[2 * p].is_finite() {
+                owner[p] = k + 1;
+            }
             overwrite(&mut composite.u, &images.u, p, 2);
             overwrite(&mut composite.v, &images.v, p, 2);
             if let Some(n) = &images.normals {
@@ -78,6 +87,14 @@ pub fn run_layers(
                 overwrite(c, f, p, 6);
             }
         }
+        composite
+            .singularities
+            .extend(images.singularities.iter().map(|e| {
+                let mut e = *e;
+                e.layer = Some(k + 1);
+                e
+            }));
+        layer_transitions.push(images.transitions);
         record.masked_pixels += layer_record.masked_pixels;
         record.constrained_pixels += layer_record.constrained_pixels;
         // The composite record carries every layer's warnings, so a reader of the top
@@ -93,7 +110,32 @@ pub fn run_layers(
     record.image_size = [w, h];
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &composite.u)?;
     io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &composite.v)?;
-    record.outputs = vec!["u.npy".into(), "v.npy".into()];
+    for p in 0..w * h {
+        let k = owner[p];
+        if k == 0 {
+            continue;
+        }
+        let (c, r) = (p % w, p / w);
+        for (slot, q) in [(0, (c + 1 < w).then(|| p + 1)), (1, (r > 0).then(|| p - w))] {
+            if q.is_some_and(|q| owner[q] == k) {
+                composite.transitions[2 * p + slot] = layer_transitions[k - 1][2 * p + slot];
+            }
+        }
+    }
+    // A singularity shows only where its layer is in front.
+    composite.singularities.retain(|e| {
+        let [c, r] = e.pixel.map(|x| x as usize);
+        e.layer.is_some_and(|k| owner[r * w + c] == k)
+    });
+    io::npy::write_i8(
+        &out.join("transitions.npy"),
+        &[h, w, 2],
+        &composite.transitions,
+    )?;
+    io::json::write_json(&out.join("singularities.json"), &composite.singularities)?;
+    record.outputs = ["u.npy", "v.npy", "transitions.npy", "singularities.json"]
+        .map(String::from)
+        .to_vec();
     if let Some(n) = &composite.normals {
         io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], n)?;
         write_normal_pictures(w, h, n, &sketch, out)?;

@@ -5,6 +5,7 @@
 
 use super::params::RunParams;
 use super::run::{LayerImages, RunInputs};
+use crate::cross::export::SingularityEntry;
 use crate::cross::singularities::Singularity;
 use crate::domain::{Mask, PixelGraph, NONE};
 use crate::error::Result;
@@ -124,6 +125,7 @@ pub(super) fn write_outputs(
     u: &[f64],
     v: &[f64],
     singularities: &[Singularity],
+    hatching_spacing: f64,
     out: &Path,
     record: &mut RunRecord,
 ) -> Result<LayerImages> {
@@ -141,6 +143,13 @@ pub(super) fn write_outputs(
     }
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
     io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &v_img)?;
+    let transitions = crate::cross::export::transitions_image(graph);
+    io::npy::write_i8(&out.join("transitions.npy"), &[h, w, 2], &transitions)?;
+    let entries: Vec<SingularityEntry> = singularities
+        .iter()
+        .map(|s| SingularityEntry::new(s, None))
+        .collect();
+    io::json::write_json(&out.join("singularities.json"), &entries)?;
     // Normals come from the bend3d stage; until it runs, the view direction stands in.
     let flat: Vec<f32> = u_img
         .chunks(2)
@@ -166,16 +175,29 @@ pub(super) fn write_outputs(
             index: s.index,
         })
         .collect();
-    let picture = hatching::hatching(
-        w,
-        h,
+    let (u_pairs, v_pairs) = (pairs(&u_img), pairs(&v_img));
+    let picture = hatching::hatching_field(
         &inputs.sketch.data,
-        &pairs(&u_img),
-        &pairs(&v_img),
-        &marks,
-        &HatchingStyle::default(),
+        &hatching::HatchingField {
+            width: w,
+            height: h,
+            u: &u_pairs,
+            v: &v_pairs,
+            transitions: Some(&transitions),
+            singularities: &marks,
+        },
+        &HatchingStyle {
+            spacing: hatching_spacing,
+            ..HatchingStyle::default()
+        },
     );
     io::png::write_rgb8(&out.join("hatching.png"), w, h, &picture)?;
+    io::png::write_rgb8(
+        &out.join("cuts.png"),
+        w,
+        h,
+        &crate::render::cuts::cuts_picture(w, h, &inputs.sketch.data, &transitions, &marks),
+    )?;
     io::png::write_rgb8(
         &out.join("orientation.png"),
         w,
@@ -185,8 +207,11 @@ pub(super) fn write_outputs(
     record.outputs = [
         "u.npy",
         "v.npy",
+        "transitions.npy",
+        "singularities.json",
         "normals.npy",
         "hatching.png",
+        "cuts.png",
         "orientation.png",
         "run.json",
     ]
@@ -197,6 +222,8 @@ pub(super) fn write_outputs(
         v: v_img,
         normals: None,
         field3d: None,
+        transitions,
+        singularities: entries,
     })
 }
 

@@ -95,6 +95,8 @@ pub struct RunParams {
     /// Image mapped onto the (s, t) parametrization in `texture.png` (a checkerboard when
     /// absent).
     pub texture: Option<std::path::PathBuf>,
+    /// Distance between the streamlines of hatching.png, pixels.
+    pub hatching_spacing: f64,
 }
 
 impl RunParams {

@@ -74,6 +74,9 @@ pub struct LayerImages {
     pub normals: Option<Vec<f32>>,
     /// (H, W, 6) unit U then V.
     pub field3d: Option<Vec<f32>>,
+    /// (H, W, 2) transitions of the right and upper edges, as in `transitions.npy`.
+    pub transitions: Vec<i8>,
+    pub singularities: Vec<crate::cross::export::SingularityEntry>,
 }
 
 /// Runs the pipeline on one layer and writes its outputs into `out` (an existing,
@@ -306,6 +309,17 @@ pub(super) fn run_layer(
             Some((uu, vv))
         }
     };
+    // Comb once every stage that reads the labels has run: the written fields then keep
+    // one label and sign within each cut patch, and the graph's transitions (written as
+    // transitions.npy) describe the combed field.
+    let combing = crate::param::comb::comb_in_place(&mut graph);
+    crate::param::comb::rotate_frames::<2>(&combing.rotation, &mut u, &mut v);
+    let lifted = lifted.map(|(mut uu, mut vv)| {
+        for ((a, b), &r) in uu.iter_mut().zip(vv.iter_mut()).zip(&combing.rotation) {
+            (*a, *b) = crate::cross::transition::permute(r as i32, *a, *b);
+        }
+        (uu, vv)
+    });
     let mut images = write_outputs(
         inputs,
         &analysis,
@@ -313,6 +327,7 @@ pub(super) fn run_layer(
         &u,
         &v,
         &field.singularities,
+        params.hatching_spacing,
         out,
         &mut record,
     )?;

@@ -19,30 +19,35 @@
 //! jump. Bilinear sampling applies the same rule at each of the four pixels around the
 //! sample before averaging, so the average never mixes opposite or crossing directions.
 //!
-//! # Algorithm
+//! # Algorithm (evenly spaced streamlines, Jobard and Lefer 1997)
 //!
-//! 1. Seeds: one per cell of a regular grid of [`HatchingStyle::spacing`] pixels and per
-//!    family, jittered inside its cell by a fixed-seed hash (deterministic, no lattice look).
-//!    The jitter is mostly *along* the family's direction at the cell and small across it,
-//!    so parallel strokes stay evenly spaced while their ends do not line up. A seed whose
-//!    pixel is outside the mask is dropped.
-//! 2. From each seed, trace half of [`HatchingStyle::length`] forward and half backward,
-//!    with midpoint (RK2) steps of [`STEP`] pixels. A line stops at the image or mask border,
-//!    at a NaN, or when the chosen direction turns by more than [`MAX_TURN_DEG`] degrees in
-//!    one step (near a singularity, where the cross rotates too fast to follow).
-//! 3. Even spacing (after Jobard and Lefer's evenly spaced streamlines): a seed closer than
-//!    [`SEED_SEPARATION`] x spacing to an accepted stroke *parallel* to it (tangents within
-//!    [`PARALLEL_DEG`], either sign, so the test ignores the u/v labels) is dropped, and a
-//!    stroke stops before coming closer than [`STOP_SEPARATION`] x spacing to one. Without
-//!    this, strokes 1.5-2 x spacing long seeded one per cell overlap their neighbours along
-//!    the line and read as doubled, slightly offset lines; with it, each line of the picture
-//!    is a row of dashes with small gaps, and lines that converge (toward a singularity, or
-//!    radial lines toward a centre) end instead of crowding.
-//! 4. Rasterize each polyline as an anti-aliased line of [`HatchingStyle::width`] pixels
+//! 1. Seeds: first one per cell of a regular grid of [`HatchingStyle::spacing`] pixels and
+//!    per family, jittered inside its cell by a fixed-seed hash (deterministic); then, as
+//!    soon as a line is accepted, candidate seeds at one spacing on either side of it, every
+//!    spacing along it (the queue of Jobard and Lefer), so that neighbouring lines are
+//!    parallel at the chosen distance. The grid only starts regions the queue did not reach.
+//!    A seed whose pixel is outside the field is dropped.
+//! 2. From each seed, trace forward and backward with midpoint (RK2) steps of [`STEP`]
+//!    pixels, up to [`HatchingStyle::length`] in all (unlimited by default: lines are as
+//!    long as the field lets them be). A line stops at the image or mask border, at a NaN,
+//!    at a discontinuity (two pixels not joined by an edge of the field's transitions, when
+//!    given: discontinuity strokes and layer borders), within [`SINGULARITY_STOP`] x spacing
+//!    of a singularity, and when the chosen direction turns by more than [`MAX_TURN_DEG`]
+//!    degrees in one step.
+//! 3. Separation: a seed closer than [`SEED_SEPARATION`] x spacing to an accepted line
+//!    *parallel* to it (tangents within [`PARALLEL_DEG`], either sign, so the two families
+//!    do not block each other) is dropped, and a line stops before coming closer than
+//!    [`STOP_SEPARATION`] x spacing to one. Lines shorter than [`MIN_LINE`] x spacing are
+//!    dropped.
+//! 4. Colour: a line keeps the colour of its seed's label (0 = u, 1 = v). On a combed field
+//!    (u.npy, v.npy) the labels agree within each cut patch, so each family has one colour
+//!    there; around a +-1/4 singularity no consistent two-colouring exists, and the colours
+//!    meet at the cut.
+//! 5. Rasterize each polyline as an anti-aliased line of [`HatchingStyle::width`] pixels
 //!    (coverage from the exact distance of the pixel centre to the segments, slightly
 //!    tapered at the ends), composited with `max` per pixel so that overlapping segments of
 //!    one line do not darken their joints. Ink is laid only on mask pixels.
-//! 5. Singularity marks: a filled disc with a white outline, red for a positive index
+//! 6. Singularity marks: a filled disc with a white outline, red for a positive index
 //!    (+1/4), blue for a negative one (-1/4), gray for zero.
 //!
 //! Everything is sequential and uses no hash map, so equal inputs give equal bytes.
@@ -57,12 +62,16 @@ pub const MAX_TURN_DEG: f64 = 45.0;
 pub const SINGULARITY_RADIUS: f64 = 4.0;
 /// Width of the white outline of a singularity disc, in pixels.
 pub const SINGULARITY_OUTLINE: f64 = 1.5;
-/// A seed closer than this to a parallel stroke already drawn is dropped (fraction of the
-/// spacing).
-pub const SEED_SEPARATION: f64 = 0.45;
-/// A stroke stops before coming closer than this to a parallel stroke already drawn
-/// (fraction of the spacing; at most [`SEED_SEPARATION`]).
-pub const STOP_SEPARATION: f64 = 0.3;
+/// A seed closer than this to a parallel line already drawn is dropped (fraction of the
+/// spacing; below 1 so that the candidates placed one spacing from their parent pass).
+pub const SEED_SEPARATION: f64 = 0.8;
+/// A line stops before coming closer than this to a parallel line already drawn
+/// (fraction of the spacing; Jobard and Lefer's d_test = d_sep / 2).
+pub const STOP_SEPARATION: f64 = 0.5;
+/// A line stops this close to a singularity (fraction of the spacing).
+pub const SINGULARITY_STOP: f64 = 0.3;
+/// Lines shorter than this are dropped (fraction of the spacing).
+pub const MIN_LINE: f64 = 0.5;
 /// Two tangents within this angle (degrees, either sign) count as parallel for the
 /// separation tests.
 pub const PARALLEL_DEG: f64 = 30.0;
@@ -82,7 +91,8 @@ const TAPER_MIN: f64 = 0.4;
 pub struct HatchingStyle {
     /// Distance between seeds (and so between parallel strokes), in pixels.
     pub spacing: f64,
-    /// Total length of one stroke (half traced each way from its seed), in pixels.
+    /// Longest line (traced both ways from its seed), in pixels; `f64::INFINITY` (the
+    /// default) lets lines run until they stop (capped at four times width + height).
     pub length: f64,
     /// Line width, in pixels.
     pub width: f64,
@@ -94,12 +104,12 @@ pub struct HatchingStyle {
 }
 
 impl Default for HatchingStyle {
-    /// Spacing [`SPACING`] (11 px), strokes 1.8 x spacing long, 1.15 px wide, dark blue for
-    /// the `u` family and dark red for the `v` family.
+    /// Spacing [`SPACING`] (11 px), lines of any length, 1.15 px wide, dark blue for the
+    /// `u` family and dark red for the `v` family.
     fn default() -> Self {
         HatchingStyle {
             spacing: SPACING,
-            length: 1.8 * SPACING,
+            length: f64::INFINITY,
             width: 1.15,
             colors: [[25, 55, 150], [165, 30, 30]],
         }
@@ -124,6 +134,22 @@ pub struct Stroke {
     pub points: Vec<[f64; 2]>,
 }
 
+/// What the streamlines follow: the cross per pixel, and optionally where it is joined.
+#[derive(Clone, Copy, Debug)]
+pub struct HatchingField<'a> {
+    pub width: usize,
+    pub height: usize,
+    /// `width * height` vectors each, x right, y up, NaN outside the mask (u.npy, v.npy).
+    pub u: &'a [[f32; 2]],
+    pub v: &'a [[f32; 2]],
+    /// `width * height * 2` transitions as in `transitions.npy` (right and upper edge of
+    /// each pixel, [`crate::cross::export::NO_EDGE`] where there is none): lines do not
+    /// pass between pixels that no edge joins. `None`: every two mask pixels are joined.
+    pub transitions: Option<&'a [i8]>,
+    /// Lines stop near these (they are not drawn by [`trace_field`]).
+    pub singularities: &'a [SingularityMark],
+}
+
 /// The cross field in image coordinates: unit directions (x right, y down) per pixel, or
 /// `None` outside the mask.
 struct Field<'a> {
@@ -131,6 +157,7 @@ struct Field<'a> {
     height: usize,
     u: &'a [[f32; 2]],
     v: &'a [[f32; 2]],
+    transitions: Option<&'a [i8]>,
 }
 
 /// A field vector (x right, y up) as a unit image direction (x right, y down).
@@ -168,6 +195,42 @@ impl Field<'_> {
         self.pixel(p).is_some_and(|i| self.cross(i).is_some())
     }
 
+    /// Whether an edge joins 4-neighbours `a` -> `b` (any order).
+    fn edge(&self, t: &[i8], a: usize, b: usize) -> bool {
+        let (lo, hi) = (a.min(b), a.max(b));
+        let slot = if hi == lo + 1 && hi % self.width != 0 {
+            2 * lo // lo's right edge
+        } else if hi == lo + self.width {
+            2 * hi + 1 // the lower pixel's upper edge
+        } else {
+            return false;
+        };
+        t[slot] != crate::cross::export::NO_EDGE
+    }
+
+    /// Whether pixels `a` and `b` (equal, 4- or 8-neighbours) are joined by the field's
+    /// edges (a diagonal through either pixel between them). Always true without
+    /// transitions.
+    fn joined(&self, a: usize, b: usize) -> bool {
+        let Some(t) = self.transitions else {
+            return true;
+        };
+        if a == b {
+            return true;
+        }
+        let (ca, ra) = (a % self.width, a / self.width);
+        let (cb, rb) = (b % self.width, b / self.width);
+        if ca.abs_diff(cb) > 1 || ra.abs_diff(rb) > 1 {
+            return false;
+        }
+        if ca == cb || ra == rb {
+            return self.edge(t, a, b);
+        }
+        let (via1, via2) = (ra * self.width + cb, rb * self.width + ca);
+        (self.edge(t, a, via1) && self.edge(t, via1, b))
+            || (self.edge(t, a, via2) && self.edge(t, via2, b))
+    }
+
     /// Among {u, -u, v, -v} at pixel `i`, the direction closest to `heading`.
     fn aligned(&self, i: usize, heading: [f64; 2]) -> Option<[f64; 2]> {
         let [a, b] = self.cross(i)?;
@@ -187,9 +250,8 @@ impl Field<'_> {
     /// mask pixels around `p`, each first aligned with `heading`. `None` when `p` is outside
     /// the mask or the neighbours cancel out.
     fn sample(&self, p: [f64; 2], heading: [f64; 2]) -> Option<[f64; 2]> {
-        if !self.inside(p) {
-            return None;
-        }
+        let home = self.pixel(p)?;
+        self.cross(home)?;
         let (x0, y0) = (p[0].floor(), p[1].floor());
         let (tx, ty) = (p[0] - x0, p[1] - y0);
         let mut sum = [0.0, 0.0];
@@ -204,7 +266,7 @@ impl Field<'_> {
                 continue;
             }
             let (c, r) = (c as usize, r as usize);
-            if c >= self.width || r >= self.height {
+            if c >= self.width || r >= self.height || !self.joined(home, r * self.width + c) {
                 continue;
             }
             if let Some(d) = self.aligned(r * self.width + c, heading) {
@@ -231,7 +293,8 @@ impl Field<'_> {
         blocked: impl Fn([f64; 2], [f64; 2]) -> bool,
     ) -> Vec<([f64; 2], [f64; 2])> {
         let cos_max = MAX_TURN_DEG.to_radians().cos();
-        let steps = (length / STEP + 1e-9).floor() as usize;
+        let cap = 4.0 * (self.width + self.height) as f64;
+        let steps = (length.min(cap) / STEP + 1e-9).floor() as usize;
         let mut out = Vec::with_capacity(steps);
         let (mut p, mut h) = (start, heading);
         for _ in 0..steps {
@@ -247,7 +310,11 @@ impl Field<'_> {
                 break;
             }
             let next = [p[0] + STEP * d2[0], p[1] + STEP * d2[1]];
-            if !self.inside(next) || blocked(next, d2) {
+            let joined = match (self.pixel(p), self.pixel(next)) {
+                (Some(a), Some(b)) => self.joined(a, b),
+                _ => false,
+            };
+            if !joined || !self.inside(next) || blocked(next, d2) {
                 break;
             }
             out.push((next, d2));
@@ -327,8 +394,9 @@ fn sizes_ok(width: usize, height: usize, u: &[[f32; 2]], v: &[[f32; 2]]) -> bool
         .is_some_and(|n| u.len() == n && v.len() == n)
 }
 
-/// The streamlines [`hatching`] draws, in drawing order (family 0 first, then family 1;
-/// cells row by row). Strokes shorter than one pixel are dropped.
+/// The streamlines [`hatching`] draws without transitions or singularities
+/// ([`trace_field`] with every mask pixel joined). Strokes shorter than [`MIN_LINE`] x
+/// spacing are dropped.
 ///
 /// `u`, `v`: `width * height` vectors each (x right, y up; NaN outside the mask). Inputs are
 /// expected validated: mismatched sizes are caught by a `debug_assert!`, and in release
@@ -340,11 +408,36 @@ pub fn trace_strokes(
     v: &[[f32; 2]],
     style: &HatchingStyle,
 ) -> Vec<Stroke> {
-    debug_assert!(
-        sizes_ok(width, height, u, v),
-        "hatching: field sizes do not match {width}x{height}"
-    );
-    if !sizes_ok(width, height, u, v)
+    trace_field(
+        &HatchingField {
+            width,
+            height,
+            u,
+            v,
+            transitions: None,
+            singularities: &[],
+        },
+        style,
+    )
+}
+
+/// A seed waiting in the queue: where, along which image direction, and its label.
+struct Seed {
+    at: [f64; 2],
+    heading: [f64; 2],
+    family: usize,
+}
+
+/// The evenly spaced streamlines of `field` (see the module docs), in drawing order:
+/// family 0's grid seeds and the lines grown from them first, then family 1's.
+pub fn trace_field(field: &HatchingField, style: &HatchingStyle) -> Vec<Stroke> {
+    let (width, height) = (field.width, field.height);
+    let sizes = sizes_ok(width, height, field.u, field.v)
+        && field
+            .transitions
+            .is_none_or(|t| Some(t.len()) == (width * height).checked_mul(2));
+    debug_assert!(sizes, "hatching: field sizes do not match {width}x{height}");
+    if !sizes
         || style.spacing.is_nan()
         || style.spacing < 1.0
         || style.length.is_nan()
@@ -352,11 +445,12 @@ pub fn trace_strokes(
     {
         return Vec::new();
     }
-    let field = Field {
+    let f = Field {
         width,
         height,
-        u,
-        v,
+        u: field.u,
+        v: field.v,
+        transitions: field.transitions,
     };
     let s = style.spacing;
     let (nx, ny) = (
@@ -364,57 +458,112 @@ pub fn trace_strokes(
         (height as f64 / s).ceil() as usize,
     );
     let half = 0.5 * style.length;
+    let stop_r2 = (SINGULARITY_STOP * s).powi(2);
+    let near_singularity = |p: [f64; 2]| {
+        field
+            .singularities
+            .iter()
+            .any(|m| (p[0] - m.x).powi(2) + (p[1] - m.y).powi(2) < stop_r2)
+    };
     let mut strokes = Vec::new();
     let mut occupied = Occupancy::new(width, height, SEED_SEPARATION * s);
+    let mut queue = std::collections::VecDeque::new();
     for family in 0..2 {
         for j in 0..ny {
             for i in 0..nx {
                 let centre = [(i as f64 + 0.5) * s, (j as f64 + 0.5) * s];
-                let Some(ci) = field.pixel(centre) else {
+                let Some(ci) = f.pixel(centre) else {
                     continue;
                 };
                 // The family's direction at the cell decides what "along" means; a cell whose
                 // centre is outside the mask jitters in plain x, y.
-                let along = field.cross(ci).map(|c| c[family]).unwrap_or([1.0, 0.0]);
+                let along = f.cross(ci).map(|c| c[family]).unwrap_or([1.0, 0.0]);
                 let across = [-along[1], along[0]];
                 let a = (2.0 * hash01(i, j, 2 * family as u64) - 1.0) * JITTER_ALONG * s;
                 let b = (2.0 * hash01(i, j, 2 * family as u64 + 1) - 1.0) * JITTER_ACROSS * s;
-                let seed = [
+                let at = [
                     centre[0] + a * along[0] + b * across[0],
                     centre[1] + a * along[1] + b * across[1],
                 ];
-                let Some(si) = field.pixel(seed) else {
+                let Some(cross) = f.pixel(at).and_then(|si| f.cross(si)) else {
                     continue;
                 };
-                let Some(cross) = field.cross(si) else {
-                    continue;
-                };
-                let d0 = cross[family];
-                let Some(d0) = field.sample(seed, d0) else {
-                    continue;
-                };
-                if occupied.near_parallel(seed, d0, SEED_SEPARATION * s) {
-                    continue;
+                queue.push_back(Seed {
+                    at,
+                    heading: cross[family],
+                    family,
+                });
+                while let Some(seed) = queue.pop_front() {
+                    let Some(stroke) = grow(&f, &seed, half, s, &occupied, &near_singularity)
+                    else {
+                        continue;
+                    };
+                    let mut prev: Option<[f64; 2]> = None;
+                    for (k, w) in stroke.points.windows(2).enumerate() {
+                        let t = [(w[1][0] - w[0][0]) / STEP, (w[1][1] - w[0][1]) / STEP];
+                        occupied.insert(w[0], t);
+                        prev = Some(t);
+                        // Candidates one spacing to each side, every spacing along.
+                        if k % ((s / STEP).round().max(1.0) as usize) == 0 {
+                            for side in [-1.0, 1.0] {
+                                let at = [w[0][0] - side * s * t[1], w[0][1] + side * s * t[0]];
+                                let Some(cross) = f.pixel(at).and_then(|i| f.cross(i)) else {
+                                    continue;
+                                };
+                                // The label of the direction closest to the parent's.
+                                let family = if dot(cross[0], t).abs() >= dot(cross[1], t).abs() {
+                                    0
+                                } else {
+                                    1
+                                };
+                                queue.push_back(Seed {
+                                    at,
+                                    heading: t,
+                                    family,
+                                });
+                            }
+                        }
+                    }
+                    if let (Some(t), Some(&last)) = (prev, stroke.points.last()) {
+                        occupied.insert(last, t);
+                    }
+                    strokes.push(stroke);
                 }
-                let stop =
-                    |p: [f64; 2], t: [f64; 2]| occupied.near_parallel(p, t, STOP_SEPARATION * s);
-                let fwd = field.trace(seed, d0, half, stop);
-                let bwd = field.trace(seed, [-d0[0], -d0[1]], half, stop);
-                if (fwd.len() + bwd.len()) as f64 * STEP < 1.0 {
-                    continue;
-                }
-                occupied.insert(seed, d0);
-                for &(p, t) in fwd.iter().chain(&bwd) {
-                    occupied.insert(p, t);
-                }
-                let mut points: Vec<[f64; 2]> = bwd.into_iter().rev().map(|(p, _)| p).collect();
-                points.push(seed);
-                points.extend(fwd.into_iter().map(|(p, _)| p));
-                strokes.push(Stroke { family, points });
             }
         }
     }
     strokes
+}
+
+/// The line through `seed`, unless the seed is blocked or the line comes out shorter than
+/// [`MIN_LINE`] x spacing.
+fn grow(
+    f: &Field,
+    seed: &Seed,
+    half: f64,
+    s: f64,
+    occupied: &Occupancy,
+    near_singularity: &impl Fn([f64; 2]) -> bool,
+) -> Option<Stroke> {
+    let d0 = f.sample(seed.at, seed.heading)?;
+    if occupied.near_parallel(seed.at, d0, SEED_SEPARATION * s) || near_singularity(seed.at) {
+        return None;
+    }
+    let stop = |p: [f64; 2], t: [f64; 2]| {
+        occupied.near_parallel(p, t, STOP_SEPARATION * s) || near_singularity(p)
+    };
+    let fwd = f.trace(seed.at, d0, half, stop);
+    let bwd = f.trace(seed.at, [-d0[0], -d0[1]], half, stop);
+    if ((fwd.len() + bwd.len()) as f64 * STEP) < (MIN_LINE * s).max(1.0) {
+        return None;
+    }
+    let mut points: Vec<[f64; 2]> = bwd.into_iter().rev().map(|(p, _)| p).collect();
+    points.push(seed.at);
+    points.extend(fwd.into_iter().map(|(p, _)| p));
+    Some(Stroke {
+        family: seed.family,
+        points,
+    })
 }
 
 /// Per-pixel ink: the largest coverage seen so far and the family that laid it.
@@ -480,7 +629,12 @@ fn blend(rgb: &mut [u8], i: usize, color: [u8; 3], a: f64) {
 }
 
 /// Draws the singularity discs (filled, white outline, anti-aliased) over `rgb`.
-fn draw_singularities(rgb: &mut [u8], width: usize, height: usize, marks: &[SingularityMark]) {
+pub(crate) fn draw_singularities(
+    rgb: &mut [u8],
+    width: usize,
+    height: usize,
+    marks: &[SingularityMark],
+) {
     let outer = SINGULARITY_RADIUS + SINGULARITY_OUTLINE;
     for m in marks {
         if !(m.x.is_finite() && m.y.is_finite()) {
@@ -511,6 +665,53 @@ fn draw_singularities(rgb: &mut [u8], width: usize, height: usize, marks: &[Sing
     }
 }
 
+/// Hatching of `field` over `background` (see [`hatching`]); its singularities are marked
+/// and stop the lines, its transitions keep lines from crossing discontinuities.
+pub fn hatching_field(
+    background: &[[f32; 3]],
+    field: &HatchingField,
+    style: &HatchingStyle,
+) -> Vec<u8> {
+    let (width, height) = (field.width, field.height);
+    let n = width.saturating_mul(height);
+    let ok = sizes_ok(width, height, field.u, field.v) && background.len() == n;
+    debug_assert!(ok, "hatching: input sizes do not match {width}x{height}");
+    if !ok {
+        return vec![255; 3 * n];
+    }
+    let mut rgb = super::glyphs::faded_background(background);
+    let mut ink = Ink {
+        width,
+        height,
+        alpha: vec![0.0; n],
+        family: vec![0; n],
+    };
+    if style.width > 0.0 {
+        for s in trace_field(field, style) {
+            ink.stroke(&s, style.width);
+        }
+    }
+    let f = Field {
+        width,
+        height,
+        u: field.u,
+        v: field.v,
+        transitions: field.transitions,
+    };
+    for i in 0..n {
+        if ink.alpha[i] > 0.0 && f.cross(i).is_some() {
+            blend(
+                &mut rgb,
+                i,
+                style.colors[ink.family[i] as usize],
+                ink.alpha[i] as f64,
+            );
+        }
+    }
+    draw_singularities(&mut rgb, width, height, field.singularities);
+    rgb
+}
+
 /// Hatching of the cross field (`u`, `v`, per pixel, x right, y up, NaN outside the mask)
 /// over `background` (the sketch, RGB in [0, 1], faded toward white with
 /// [`super::glyphs::faded_background`]), with `singularities` marked on top. Returns RGB8,
@@ -528,40 +729,16 @@ pub fn hatching(
     singularities: &[SingularityMark],
     style: &HatchingStyle,
 ) -> Vec<u8> {
-    let n = width.saturating_mul(height);
-    let ok = sizes_ok(width, height, u, v) && background.len() == n;
-    debug_assert!(ok, "hatching: input sizes do not match {width}x{height}");
-    if !ok {
-        return vec![255; 3 * n];
-    }
-    let mut rgb = super::glyphs::faded_background(background);
-    let mut ink = Ink {
-        width,
-        height,
-        alpha: vec![0.0; n],
-        family: vec![0; n],
-    };
-    if style.width > 0.0 {
-        for s in trace_strokes(width, height, u, v, style) {
-            ink.stroke(&s, style.width);
-        }
-    }
-    let field = Field {
-        width,
-        height,
-        u,
-        v,
-    };
-    for i in 0..n {
-        if ink.alpha[i] > 0.0 && field.cross(i).is_some() {
-            blend(
-                &mut rgb,
-                i,
-                style.colors[ink.family[i] as usize],
-                ink.alpha[i] as f64,
-            );
-        }
-    }
-    draw_singularities(&mut rgb, width, height, singularities);
-    rgb
+    hatching_field(
+        background,
+        &HatchingField {
+            width,
+            height,
+            u,
+            v,
+            transitions: None,
+            singularities,
+        },
+        style,
+    )
 }

@@ -2,6 +2,7 @@
 
 #[cfg(feature = "cli")]
 pub mod convergence;
+pub mod cuts;
 pub mod glyphs;
 pub mod hatching;
 pub mod shading;

@@ -123,5 +123,6 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         height,
         param,
         texture: None,
+        hatching_spacing: crate::render::hatching::SPACING,
     })
 }
