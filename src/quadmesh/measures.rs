@@ -13,6 +13,9 @@
 //!   the measure independent of which diagonal is the short one, so a parallelogram with the
 //!   right angles scores 0 and an orthogonal quad scores |90 - alpha|. Reported: mean, 90th
 //!   percentile and maximum over quads, degrees.
+//! * **Edge direction error.** Per quad edge (each counted once), the angle between the
+//!   edge's line and the nearer of two reference lines at its midpoint (a scene's true
+//!   image-space directions): whether the flowlines follow the shape, degrees.
 
 use crate::io::obj::ObjMesh;
 use serde::Serialize;
@@ -180,6 +183,34 @@ pub fn skew_error(mesh: &ObjMesh, reference: impl Fn([f64; 2]) -> Option<f64>) -
     }
 }
 
+/// The edge direction error of every quad edge (module docs); `reference` gives the two
+/// reference directions at a point, or `None` (the edge is not counted).
+pub fn edge_direction_error(
+    mesh: &ObjMesh,
+    reference: impl Fn([f64; 2]) -> Option<([f64; 2], [f64; 2])>,
+) -> AngleStats {
+    let mut seen: HashSet<(u32, u32)> = HashSet::new();
+    let mut errors = Vec::new();
+    for f in &mesh.faces {
+        for k in 0..f.len() {
+            let (a, b) = (f[k], f[(k + 1) % f.len()]);
+            if !seen.insert((a.min(b), a.max(b))) {
+                continue;
+            }
+            let (p, q) = (mesh.vertices[a as usize], mesh.vertices[b as usize]);
+            let Some((u, v)) = reference([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0]) else {
+                continue;
+            };
+            let d = [q[0] - p[0], q[1] - p[1]];
+            let e = super::line_angle_deg(d, u).min(super::line_angle_deg(d, v));
+            if e.is_finite() {
+                errors.push(e);
+            }
+        }
+    }
+    AngleStats::of(errors)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,6 +269,17 @@ mod tests {
         let e = skew_error(&square, |_| Some(60.0));
         assert!((e.error.mean_deg - 30.0).abs() < 1e-9 && (e.error.p90_deg - 30.0).abs() < 1e-9);
         assert_eq!(skew_error(&square, |_| None).error.count, 0);
+    }
+
+    #[test]
+    fn edges_along_the_reference_have_no_direction_error() {
+        let (square, _) = grid(2, [8.0, 0.0], [0.0, 8.0], |_, _| [0.0; 2]);
+        let e = edge_direction_error(&square, |_| Some(([1.0, 0.0], [0.0, -1.0])));
+        assert_eq!(e.count, 12);
+        assert!(e.max_deg < 1e-12);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let e = edge_direction_error(&square, |_| Some(([h, h], [h, -h])));
+        assert!((e.mean_deg - 45.0).abs() < 1e-9);
     }
 
     #[test]

@@ -12,7 +12,7 @@ pub mod measures;
 pub mod orthogonal;
 pub mod run_folder;
 
-pub use measures::{flowline_smoothness, skew_error, AngleStats, FlowlineSmoothness, SkewError};
+pub use measures::{edge_direction_error, flowline_smoothness, skew_error, AngleStats, FlowlineSmoothness, SkewError};
 pub use orthogonal::{orthogonal_cross, orthogonal_field};
 pub use run_folder::{graph_from_transitions, read_run, transitions_array, RunField};
 
@@ -51,8 +51,8 @@ pub struct DirectionTruth {
 }
 
 impl DirectionTruth {
-    /// The acute angle between the two directions at pixel [col, row], degrees.
-    pub fn angle_at(&self, col: usize, row: usize) -> Option<f64> {
+    /// The two directions at pixel [col, row], if there are any.
+    pub fn directions_at(&self, col: usize, row: usize) -> Option<([f64; 2], [f64; 2])> {
         if col >= self.width || row >= self.height {
             return None;
         }
@@ -61,6 +61,12 @@ impl DirectionTruth {
             [self.u[k] as f64, self.u[k + 1] as f64],
             [self.v[k] as f64, self.v[k + 1] as f64],
         );
+        u.iter().chain(&v).all(|c| c.is_finite()).then_some((u, v))
+    }
+
+    /// The acute angle between the two directions at pixel [col, row], degrees.
+    pub fn angle_at(&self, col: usize, row: usize) -> Option<f64> {
+        let (u, v) = self.directions_at(col, row)?;
         let a = line_angle_deg(u, v);
         a.is_finite().then_some(a)
     }
@@ -97,6 +103,10 @@ pub struct QuadsRecord {
     /// Against a scene's true image-space directions (`--truth`), when given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub skew_vs_truth: Option<SkewError>,
+    /// Angle between each quad edge and the nearer true direction at its midpoint
+    /// (`--truth`): whether the flowlines follow the shape.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge_vs_truth: Option<AngleStats>,
 }
 
 /// A meshed run: the quads, the parametrization they come from and their record.
@@ -248,6 +258,12 @@ pub fn mesh_run(
             t.angle_at(c, r)
         })
     });
+    let edge_vs_truth = truth.map(|t| {
+        edge_direction_error(&quads.mesh, |mid| {
+            let (c, r) = pixel_of(graph, mid)?;
+            t.directions_at(c, r)
+        })
+    });
     let record = QuadsRecord {
         crate_version: env!("CARGO_PKG_VERSION"),
         command: "quads",
@@ -267,6 +283,7 @@ pub fn mesh_run(
         flowlines,
         skew_vs_field,
         skew_vs_truth,
+        edge_vs_truth,
     };
     Ok(MeshedRun {
         quads,

@@ -17,8 +17,7 @@ use crate::error::{Error, Result};
 use crate::io::npy::{read_f32, read_i8};
 use std::path::{Path, PathBuf};
 
-/// A missing edge in `transitions.npy`.
-pub const NO_EDGE: i8 = -1;
+pub use crate::cross::export::NO_EDGE;
 
 /// The parts of a run folder the quad mesher reads.
 #[derive(Debug, Clone)]
@@ -39,20 +38,10 @@ pub struct RunField {
     pub singularities: Vec<[f64; 2]>,
 }
 
-/// The int8 (H, W, 2) transitions array of `graph` (layout in the module docs).
+/// The int8 (H, W, 2) transitions array of `graph` (layout in the module docs): the
+/// pipeline's own writer, [`crate::cross::export::transitions_image`].
 pub fn transitions_array(graph: &PixelGraph) -> Vec<i8> {
-    let (w, h) = (graph.width, graph.height);
-    let mut out = vec![NO_EDGE; w * h * 2];
-    for (e, &[i, _]) in graph.edges().iter().enumerate() {
-        let [c, r] = graph.pixel(i);
-        let slot = match graph.edge_dir(e as u32) {
-            EdgeDir::Right => 0,
-            EdgeDir::Up => 1,
-        };
-        out[(r as usize * w + c as usize) * 2 + slot] =
-            graph.transition(e as u32).p.rem_euclid(4) as i8;
-    }
-    out
+    crate::cross::export::transitions_image(graph)
 }
 
 /// The graph whose edges and transitions `t` (H, W, 2) describes, on `lattice`. Refuses
