@@ -203,6 +203,7 @@ pub fn surface_mesh(
         vertices,
         normals,
         faces,
+        ..ObjMesh::default()
     })
 }
 

@@ -2,6 +2,8 @@
 
 pub use crate::domain::{Lattice, Mask, PixelGraph, StrokeConstraint};
 pub use crate::error::{Error, Result};
+pub use crate::field::FieldImage;
+pub use crate::io::run_outputs::RunOutputs;
 pub use crate::model::{Model, TermEnergy, TermId};
 pub use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
 pub use crate::solvers::LinearMethod;

@@ -8,6 +8,7 @@ pub mod npy;
 pub mod obj;
 pub mod output_dir;
 pub mod png;
+pub mod run_outputs;
 
 pub use atomic::{ensure_output_dir, write_atomic};
 pub use output_dir::OutputDir;

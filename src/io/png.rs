@@ -89,6 +89,14 @@ pub fn write_rgb8(path: &Path, width: usize, height: usize, data: &[u8]) -> Resu
     encode(path, |c| img.write_to(c, ImageFormat::Png))
 }
 
+/// Writes an RGBA8 PNG atomically; `data` holds `4 * width * height` bytes.
+pub fn write_rgba8(path: &Path, width: usize, height: usize, data: &[u8]) -> Result<()> {
+    let img: ImageBuffer<image::Rgba<u8>, &[u8]> =
+        ImageBuffer::from_raw(width as u32, height as u32, data)
+            .ok_or_else(|| Error::input(format!("{}: wrong buffer size", path.display())))?;
+    encode(path, |c| img.write_to(c, ImageFormat::Png))
+}
+
 /// Writes an 8-bit gray PNG atomically; `data` holds `width * height` bytes.
 pub fn write_luma8(path: &Path, width: usize, height: usize, data: &[u8]) -> Result<()> {
     let img: ImageBuffer<Luma<u8>, &[u8]> =

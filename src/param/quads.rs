@@ -146,8 +146,8 @@ pub fn extract_quads(
     }
     let mesh = ObjMesh {
         vertices,
-        normals: Vec::new(),
         faces,
+        ..ObjMesh::default()
     };
     let (mean, max) = quad_edge_alignment(graph, &mesh, &vertex_st, param, u, v);
     let mut report = corner_angles(&mesh);

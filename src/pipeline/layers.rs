@@ -136,6 +136,10 @@ pub fn run_layers(
     record.outputs = ["u.npy", "v.npy", "transitions.npy", "singularities.json"]
         .map(String::from)
         .to_vec();
+    write_composite_pictures(&composite, &sketch, params.hatching_spacing, w, h, out)?;
+    record
+        .outputs
+        .extend(["hatching.png", "cuts.png"].map(String::from));
     if let Some(n) = &composite.normals {
         io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], n)?;
         write_normal_pictures(w, h, n, &sketch, out)?;
@@ -158,4 +162,50 @@ fn overwrite(dst: &mut [f32], src: &[f32], p: usize, dim: usize) {
     if s.iter().all(|x| x.is_finite()) {
         dst[p * dim..(p + 1) * dim].copy_from_slice(s);
     }
+}
+
+/// hatching.png and cuts.png of the composite: lines stop at layer borders, since the
+/// composite's transitions join only pixels of one layer.
+fn write_composite_pictures(
+    composite: &LayerImages,
+    sketch: &[[f32; 3]],
+    spacing: f64,
+    w: usize,
+    h: usize,
+    out: &Path,
+) -> Result<()> {
+    use crate::render::hatching::{self, HatchingField, HatchingStyle, SingularityMark};
+    let pairs = |a: &[f32]| -> Vec<[f32; 2]> { a.chunks(2).map(|c| [c[0], c[1]]).collect() };
+    let (u, v) = (pairs(&composite.u), pairs(&composite.v));
+    let marks: Vec<SingularityMark> = composite
+        .singularities
+        .iter()
+        .map(|s| SingularityMark {
+            x: s.center[0],
+            y: s.center[1],
+            index: s.index,
+        })
+        .collect();
+    let picture = hatching::hatching_field(
+        sketch,
+        &HatchingField {
+            width: w,
+            height: h,
+            u: &u,
+            v: &v,
+            transitions: Some(&composite.transitions),
+            singularities: &marks,
+        },
+        &HatchingStyle {
+            spacing,
+            ..HatchingStyle::default()
+        },
+    );
+    io::png::write_rgb8(&out.join("hatching.png"), w, h, &picture)?;
+    io::png::write_rgb8(
+        &out.join("cuts.png"),
+        w,
+        h,
+        &crate::render::cuts::cuts_picture(w, h, sketch, &composite.transitions, &marks),
+    )
 }

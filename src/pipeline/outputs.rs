@@ -349,6 +349,13 @@ pub(super) fn write_applications(
         .zip(vv)
         .map(|(a, b)| crate::lift::normal(*a, *b))
         .collect();
+    let pattern = match &params.texture {
+        Some(path) => crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?),
+        None => crate::render::texture::TexturePattern::default(),
+    };
+    // The height field first (its record before the parametrization's, in stage order);
+    // surface.obj waits for st, which gives its texture coordinates.
+    let mut surface = None;
     if let Some(stage) = &params.height {
         let progress = StageProgress::start("height field (Fig. 22)");
         let height =
@@ -356,17 +363,15 @@ pub(super) fn write_applications(
         progress.done("height field");
         let depth = crate::field::to_image_array(graph, 1, &height.depth);
         io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
-        crate::height::write_surface_obj(
-            &out.join("surface.obj"),
+        surface = Some(crate::height::surface_mesh(
             graph,
             &height.depth,
             Some(&normals),
-        )?;
+        )?);
         record.stages.push(height.record);
-        record
-            .outputs
-            .extend(["depth.npy", "surface.obj"].map(String::from));
+        record.outputs.push("depth.npy".into());
     }
+    let mut st: Option<Vec<f64>> = None;
     if let Some(stage) = &params.param {
         let progress = StageProgress::start("texture parametrization (E_param)");
         let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
@@ -383,21 +388,56 @@ pub(super) fn write_applications(
             &n_triples,
             &inputs.sketch.data,
             &Default::default(),
-            &match &params.texture {
-                Some(path) => {
-                    crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?)
-                }
-                None => crate::render::texture::TexturePattern::default(),
-            },
+            &pattern,
         );
         io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
         record.stages.push(param.record);
         record
             .outputs
             .extend(["st.npy", "texture.png"].map(String::from));
+        st = Some(param.st);
+    }
+    if let Some(mut mesh) = surface {
+        let mut comment = vec![
+            "bendfield height field (BendFields Fig. 22): x right, y up, z toward the viewer, pixel units".to_string(),
+        ];
+        if let Some(st) = &st {
+            // vt = (s, t) over one period of the pattern, so that the tile repeated over
+            // the surface shows what texture.png shows (across the cut of a field with
+            // singularities, one row of triangles smears the seam).
+            let period = pattern.period();
+            mesh.texcoords = st
+                .chunks(2)
+                .map(|c| [c[0] / period, c[1] / period])
+                .collect();
+            mesh.material = Some((SURFACE_MTL.into(), "texture".into()));
+            comment.push(format!(
+                "vt = (s, t) / {period} from st.npy; material in {SURFACE_MTL}: {TEXTURE_TILE} repeated"
+            ));
+            let (tw, th, tile) = pattern.tile();
+            io::png::write_rgb8(&out.join(TEXTURE_TILE), tw, th, &tile)?;
+            io::write_atomic(&out.join(SURFACE_MTL), |f| {
+                writeln!(
+                    f,
+                    "# bendfield: one period of the texture pattern of texture.png"
+                )?;
+                writeln!(f, "newmtl texture")?;
+                writeln!(f, "Ka 1 1 1\nKd 1 1 1\nKs 0 0 0\nillum 1")?;
+                writeln!(f, "map_Kd {TEXTURE_TILE}")
+            })?;
+            record
+                .outputs
+                .extend([SURFACE_MTL, TEXTURE_TILE].map(String::from));
+        }
+        io::obj::write_obj(&out.join("surface.obj"), &mesh, &comment)?;
+        record.outputs.push("surface.obj".into());
     }
     Ok(())
 }
+
+/// The material library of surface.obj, and the one period of the texture pattern it maps.
+pub const SURFACE_MTL: &str = "surface.mtl";
+pub const TEXTURE_TILE: &str = "texture_tile.png";
 
 pub(super) fn write_normal_pictures(
     w: usize,
@@ -408,11 +448,11 @@ pub(super) fn write_normal_pictures(
 ) -> Result<()> {
     let triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     let shading = crate::render::shading::shading(w, h, &triples, sketch, &Default::default());
-    io::png::write_rgb8(
+    io::png::write_rgba8(
         &out.join("normal_map.png"),
         w,
         h,
-        &crate::render::shading::normal_map(w, h, &triples),
+        &crate::render::shading::normal_map_rgba(w, h, &triples),
     )?;
     io::png::write_rgb8(&out.join("shading.png"), w, h, &shading)
 }

@@ -94,6 +94,22 @@ pub fn shading(
 /// `normals` is expected `width * height` long: a mismatch trips a `debug_assert!`; in
 /// release builds it gives a white picture.
 pub fn normal_map(width: usize, height: usize, normals: &[[f32; 3]]) -> Vec<u8> {
+    normal_map_rgba(width, height, normals)
+        .chunks(4)
+        .flat_map(|p| {
+            if p[3] == 0 {
+                [255; 3]
+            } else {
+                [p[0], p[1], p[2]]
+            }
+        })
+        .collect()
+}
+
+/// [`normal_map`] with alpha: opaque where the normal is defined, fully transparent
+/// (and white) outside the mask. This is `normal_map.png` (OpenGL convention: +y up).
+/// Returns RGBA8, `4 * width * height` bytes.
+pub fn normal_map_rgba(width: usize, height: usize, normals: &[[f32; 3]]) -> Vec<u8> {
     let n = width.saturating_mul(height);
     debug_assert_eq!(
         normals.len(),
@@ -101,13 +117,16 @@ pub fn normal_map(width: usize, height: usize, normals: &[[f32; 3]]) -> Vec<u8> 
         "normal_map: size does not match {width}x{height}"
     );
     if normals.len() != n {
-        return vec![255; 3 * n];
+        return [255, 255, 255, 0].repeat(n);
     }
-    let mut out = Vec::with_capacity(3 * n);
+    let mut out = Vec::with_capacity(4 * n);
     for i in 0..n {
         match normal_at(normals, i) {
-            Some(nv) => out.extend(nv.map(|c| crate::io::png::to_u8(((c + 1.0) * 0.5) as f32))),
-            None => out.extend([255, 255, 255]),
+            Some(nv) => {
+                out.extend(nv.map(|c| crate::io::png::to_u8(((c + 1.0) * 0.5) as f32)));
+                out.push(255);
+            }
+            None => out.extend([255, 255, 255, 0]),
         }
     }
     out

@@ -84,3 +84,42 @@ pub fn texture(
     }
     out
 }
+
+/// Pixels per (s, t) unit of the checkerboard tile written for surface.obj.
+pub const TILE_PX_PER_UNIT: usize = 64;
+
+impl TexturePattern {
+    /// (s, t) units covered by one period of the pattern: 2 for the checkerboard (two
+    /// squares each way), 1 for an image.
+    pub fn period(&self) -> f64 {
+        match self {
+            TexturePattern::Checkerboard { .. } => 2.0,
+            TexturePattern::Image(_) => 1.0,
+        }
+    }
+
+    /// One period of the pattern as an RGB8 image (width, height, bytes), row 0 at the top
+    /// and t up: mapped with texture coordinates (s, t) / [`Self::period`] and repeat
+    /// wrapping, it shows what texture.png shows. An image pattern is returned as it is.
+    pub fn tile(&self) -> (usize, usize, Vec<u8>) {
+        if let TexturePattern::Image(img) = self {
+            let bytes = img
+                .data
+                .iter()
+                .flat_map(|p| p.map(crate::io::png::to_u8))
+                .collect();
+            return (img.width, img.height, bytes);
+        }
+        let side = (self.period() as usize) * TILE_PX_PER_UNIT;
+        let mut out = Vec::with_capacity(3 * side * side);
+        for r in 0..side {
+            for c in 0..side {
+                let s = (c as f64 + 0.5) / TILE_PX_PER_UNIT as f64;
+                let t = (side as f64 - r as f64 - 0.5) / TILE_PX_PER_UNIT as f64;
+                let rgb = self.color(s, t).unwrap_or([1.0; 3]);
+                out.extend(rgb.map(|x| crate::io::png::to_u8(x as f32)));
+            }
+        }
+        (side, side, out)
+    }
+}
