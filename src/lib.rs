@@ -30,6 +30,7 @@ pub mod progress;
 pub mod record;
 pub mod reduce;
 pub mod render;
+pub mod score;
 pub mod sketch;
 pub mod solvers;
 pub mod sparse;

@@ -12,6 +12,7 @@ pub mod energies;
 pub mod harmonic;
 pub mod replay;
 pub mod run;
+pub mod score;
 pub mod synth;
 
 use crate::spec::Registry;
@@ -58,6 +59,9 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     /// Harmonic vector-field baseline: minimize E_h + w E_strokes from given stroke angles.
     Harmonic(harmonic::HarmonicArgs),
+    /// Errors of a run's normals and directions against a ground-truth scene (from `synth`):
+    /// mean and std over the mask and its interior, degrees.
+    Score(score::ScoreArgs),
 }
 
 /// The `bendfield` binary: the command line with the crate's term kinds.
@@ -125,6 +129,7 @@ pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
         Command::Run(a) => run::run(a, registry),
         Command::Energies(a) => energies::run(a, registry),
         Command::Replay(a) => replay::run(a, registry),
+        Command::Score(a) => score::run(a),
     }
 }
 
