@@ -31,6 +31,7 @@ pub mod quadmesh;
 pub mod record;
 pub mod reduce;
 pub mod render;
+pub mod score;
 pub mod sketch;
 pub mod solvers;
 pub mod sparse;

@@ -13,6 +13,7 @@ pub mod harmonic;
 pub mod quads;
 pub mod replay;
 pub mod run;
+pub mod score;
 pub mod synth;
 
 use crate::spec::Registry;
@@ -63,6 +64,9 @@ pub enum Command {
     /// E_param re-solved at --spacing), non-orthogonal, or --orthogonal for the comparison;
     /// quads.obj, quads.png and quads.json (corner angles, flowline smoothness, skewness).
     Quads(quads::QuadsArgs),
+    /// Errors of a run's normals and directions against a ground-truth scene (from `synth`):
+    /// mean and std over the mask and its interior, degrees.
+    Score(score::ScoreArgs),
 }
 
 /// The `bendfield` binary: the command line with the crate's term kinds.
@@ -131,6 +135,7 @@ pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
         Command::Energies(a) => energies::run(a, registry),
         Command::Replay(a) => replay::run(a, registry),
         Command::Quads(a) => quads::run(a),
+        Command::Score(a) => score::run(a),
     }
 }
 

@@ -3,7 +3,7 @@
 //! ([`crate::quadmesh`]).
 
 use crate::io::npy::read_f32;
-use crate::io::obj::{write_obj_with_uv, ObjMesh};
+use crate::io::obj::{write_obj, ObjMesh};
 use crate::quadmesh::{mesh_run, read_run, DirectionTruth, MeshedRun, QuadOptions};
 use crate::{Error, Result};
 use clap::Args;
@@ -76,20 +76,19 @@ fn read_truth(scene: &Path) -> Result<DirectionTruth> {
     })
 }
 
-/// The mesh with only the vertices its faces use, and (s, t) per vertex as texture
+/// The mesh with only the vertices its faces use, with (s, t) per vertex as texture
 /// coordinates.
-pub fn obj_parts(meshed: &MeshedRun) -> (ObjMesh, Vec<[f64; 2]>) {
+pub fn obj_mesh(meshed: &MeshedRun) -> ObjMesh {
     let q = &meshed.quads;
     let mut new_index = vec![u32::MAX; q.mesh.vertices.len()];
     let mut mesh = ObjMesh::default();
-    let mut uv = Vec::new();
     for f in &q.mesh.faces {
         for &k in f {
             if new_index[k as usize] == u32::MAX {
                 new_index[k as usize] = mesh.vertices.len() as u32;
                 mesh.vertices.push(q.mesh.vertices[k as usize]);
                 let (_, s, t) = q.vertex_st[k as usize];
-                uv.push([s as f64, t as f64]);
+                mesh.texcoords.push([s as f64, t as f64]);
             }
         }
     }
@@ -99,7 +98,7 @@ pub fn obj_parts(meshed: &MeshedRun) -> (ObjMesh, Vec<[f64; 2]>) {
         .iter()
         .map(|f| f.iter().map(|&k| new_index[k as usize]).collect())
         .collect();
-    (mesh, uv)
+    mesh
 }
 
 pub fn run(a: QuadsArgs) -> Result<()> {
@@ -136,15 +135,14 @@ pub fn run(a: QuadsArgs) -> Result<()> {
         &meshed.quads.vertex_st,
         &field.singularities,
     );
-    let (mesh, uv) = obj_parts(&meshed);
+    let mesh = obj_mesh(&meshed);
     let mut record = serde_json::to_value(&meshed.record).unwrap_or_default();
     record["background"] = if sketch.is_some() { "sketch" } else { "white" }.into();
     record["obj_vertices"] = mesh.vertices.len().into();
     let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
-    write_obj_with_uv(
+    write_obj(
         &dir.path().join("quads.obj"),
         &mesh,
-        &uv,
         &[format!(
             "bendfield quads ({} cross, spacing {} px): x right, y up, pixel units; vt = integer (s, t) of the parametrization",
             meshed.record.cross, meshed.record.spacing_px
