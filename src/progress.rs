@@ -1,63 +1,346 @@
-//! Progress display for stages that take more than a moment: with the `cli` feature an
-//! indicatif spinner on stderr with the stage name and elapsed time (hidden when stderr
-//! is not a terminal, so logs stay clean); without it, nothing. Library code reports
-//! through here rather than printing.
+//! Progress reports of the stages that take more than a moment, and the user's notes
+//! (warnings, the layer being solved). Library code reports through here rather than
+//! printing, so that the command line decides how it looks (cargo feature `cli`; without
+//! it, nothing is printed):
+//!
+//! - **bars** (stderr is a terminal): an indicatif spinner per stage with its elapsed time
+//!   and, for the iterative stages, the iteration and energy.
+//! - **lines** (stderr is not a terminal: a log file, a pipe, CI): one line per event in a
+//!   stable `key=value` format that `grep progress` picks out:
+//!
+//!   ```text
+//!   progress stage=bend2d level=0 event=start seconds=0.00 label="2D BendField (Eq. 6)"
+//!   progress stage=bend2d level=0 event=iter iter=12 seconds=3.41 energy=1.234567e-2
+//!   progress stage=bend2d level=0 event=done seconds=3.52 summary="bend2d: 14 iterations, 3.52 s"
+//!   ```
+//!
+//!   `level` is the layer being solved (1, 2, ... in a layered run; 0 for one drawing),
+//!   `seconds` the time since the stage started. Iteration lines are throttled to about
+//!   one a second unless `--verbose`, which prints every iteration with its per-term
+//!   energies (`term.NAME=VALUE`).
+//! - **off**: no progress; notes are still printed (`--quiet` silences those too).
+//!
+//! [`PROGRESS_ENV`] (`BENDFIELD_PROGRESS=lines|bars|off`) overrides the terminal test, for
+//! tests and for logs of a terminal session.
+
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicU8, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 #[cfg(feature = "cli")]
 use indicatif::{ProgressBar, ProgressStyle};
-#[cfg(feature = "cli")]
-use std::time::Duration;
 
-static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// The environment variable that forces the progress mode: `lines`, `bars` or `off`.
+pub const PROGRESS_ENV: &str = "BENDFIELD_PROGRESS";
+
+/// How progress is shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Spinners on a terminal.
+    Bars,
+    /// One `progress ...` line per event.
+    Lines,
+    /// No progress (notes still shown unless quiet).
+    Off,
+}
+
+impl Mode {
+    fn code(self) -> u8 {
+        match self {
+            Mode::Bars => 1,
+            Mode::Lines => 2,
+            Mode::Off => 3,
+        }
+    }
+
+    /// The mode a `BENDFIELD_PROGRESS` value names, or why it names none.
+    pub fn parse(word: &str) -> std::result::Result<Mode, String> {
+        match word.trim() {
+            "bars" => Ok(Mode::Bars),
+            "lines" => Ok(Mode::Lines),
+            "off" => Ok(Mode::Off),
+            other => Err(format!(
+                "{PROGRESS_ENV}={other:?}: expected lines, bars or off"
+            )),
+        }
+    }
+}
+
+static QUIET: AtomicBool = AtomicBool::new(false);
+static VERBOSE: AtomicBool = AtomicBool::new(false);
+/// 0: not configured (library use: bars if stderr is a terminal, else lines).
+static MODE: AtomicU8 = AtomicU8::new(0);
+static LEVEL: AtomicU32 = AtomicU32::new(0);
+static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+
+/// The stage now running, for the iteration reports of the solvers' observers.
+struct Current {
+    id: u64,
+    key: String,
+    label: String,
+    start: Instant,
+    last_line: Instant,
+    #[cfg(feature = "cli")]
+    bar: Option<ProgressBar>,
+}
+
+static CURRENT: Mutex<Option<Current>> = Mutex::new(None);
 
 /// Silences progress and notes (`--quiet`); errors are the caller's to print.
 pub fn set_quiet(quiet: bool) {
-    QUIET.store(quiet, std::sync::atomic::Ordering::Relaxed);
+    QUIET.store(quiet, Ordering::Relaxed);
+}
+
+/// Every solver iteration reported, with its per-term energies (`--verbose`).
+pub fn set_verbose(verbose: bool) {
+    VERBOSE.store(verbose, Ordering::Relaxed);
+}
+
+/// Forces the progress mode (otherwise: [`PROGRESS_ENV`], then the terminal test).
+pub fn set_mode(mode: Mode) {
+    MODE.store(mode.code(), Ordering::Relaxed);
+}
+
+/// The mode from [`PROGRESS_ENV`] if set, else bars on a terminal and lines elsewhere.
+pub fn detect_mode() -> std::result::Result<Mode, String> {
+    match std::env::var(PROGRESS_ENV) {
+        Ok(word) if !word.trim().is_empty() => Mode::parse(&word),
+        _ => {
+            use std::io::IsTerminal;
+            Ok(if std::io::stderr().is_terminal() {
+                Mode::Bars
+            } else {
+                Mode::Lines
+            })
+        }
+    }
+}
+
+/// The layer now being solved (1, 2, ...; 0 for a single drawing), the `level` of the lines.
+pub fn set_level(level: u32) {
+    LEVEL.store(level, Ordering::Relaxed);
 }
 
 fn quiet() -> bool {
-    QUIET.load(std::sync::atomic::Ordering::Relaxed)
+    QUIET.load(Ordering::Relaxed)
 }
 
-/// A running stage; finish it with [`StageProgress::done`].
-pub struct StageProgress {
+fn verbose() -> bool {
+    VERBOSE.load(Ordering::Relaxed)
+}
+
+/// The mode in force, `Off` when quiet.
+pub fn mode() -> Mode {
+    if quiet() {
+        return Mode::Off;
+    }
+    match MODE.load(Ordering::Relaxed) {
+        1 => Mode::Bars,
+        2 => Mode::Lines,
+        3 => Mode::Off,
+        _ => detect_mode().unwrap_or(Mode::Lines),
+    }
+}
+
+/// Stages started by label whose run-record names differ from the label's words (the
+/// output stages of src/pipeline/outputs.rs), so that `stage=` matches `run.json`.
+const RECORD_NAMES: &[(&str, &str)] = &[
+    ("height field", "height"),
+    ("texture parametrization", "param"),
+];
+
+/// A stage key from a label: its run-record name when [`RECORD_NAMES`] knows it, else
+/// its words before any parenthesis, lowercase, joined by `_`.
+fn key_of(label: &str) -> String {
+    let head = label.split('(').next().unwrap_or(label);
+    if let Some((_, name)) = RECORD_NAMES.iter().find(|(l, _)| head.trim() == *l) {
+        return name.to_string();
+    }
+    let words: Vec<String> = head
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_ascii_lowercase)
+        .collect();
+    if words.is_empty() {
+        "stage".into()
+    } else {
+        words.join("_")
+    }
+}
+
+/// `"text"` with quotes and backslashes escaped and line breaks as spaces: one line.
+fn quoted(text: &str) -> String {
+    let one_line = text.replace(['\n', '\r'], " ");
+    format!("\"{}\"", one_line.replace('\\', "\\\\").replace('"', "\\\""))
+}
+
+fn line(text: &str) {
     #[cfg(feature = "cli")]
-    bar: ProgressBar,
+    eprintln!("{text}");
+    #[cfg(not(feature = "cli"))]
+    let _ = text;
+}
+
+/// A running stage; finish it with [`StageProgress::done`]. Dropped without it (the stage
+/// failed), it clears its spinner and prints no `done` line.
+pub struct StageProgress {
+    id: u64,
 }
 
 impl StageProgress {
-    pub fn start(_name: &str) -> Self {
+    /// A stage known by its label; its key is the label's leading words.
+    pub fn start(label: &str) -> Self {
+        Self::stage(&key_of(label), label)
+    }
+
+    /// A stage with a key of the run record's stage names (`bend2d`) and a label for people.
+    pub fn stage(key: &str, label: &str) -> Self {
+        let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        let mode = mode();
+        let level = LEVEL.load(Ordering::Relaxed);
+        if mode == Mode::Lines {
+            line(&format!(
+                "progress stage={key} level={level} event=start seconds=0.00 label={}",
+                quoted(label)
+            ));
+        }
         #[cfg(feature = "cli")]
-        {
-            if quiet() {
-                return StageProgress {
-                    bar: ProgressBar::hidden(),
-                };
-            }
+        let bar = (mode == Mode::Bars).then(|| {
             let bar = ProgressBar::new_spinner();
             bar.set_style(
                 ProgressStyle::with_template("{spinner} {msg} [{elapsed_precise}]")
                     .unwrap_or_else(|_| ProgressStyle::default_spinner()),
             );
-            bar.set_message(_name.to_string());
+            bar.set_message(label.to_string());
             bar.enable_steady_tick(Duration::from_millis(120));
-            StageProgress { bar }
+            bar
+        });
+        let now = Instant::now();
+        if let Ok(mut current) = CURRENT.lock() {
+            *current = Some(Current {
+                id,
+                key: key.to_string(),
+                label: label.to_string(),
+                start: now,
+                last_line: now,
+                #[cfg(feature = "cli")]
+                bar,
+            });
         }
-        #[cfg(not(feature = "cli"))]
-        StageProgress {}
+        StageProgress { id }
     }
 
-    pub fn done(self, _summary: &str) {
+    /// Ends the stage with a one-line summary (the spinner's last message, or the `done`
+    /// line's `summary`).
+    pub fn done(self, summary: &str) {
+        let Ok(mut current) = CURRENT.lock() else {
+            return;
+        };
+        let Some(c) = current.as_mut().filter(|c| c.id == self.id) else {
+            return;
+        };
+        if mode() == Mode::Lines {
+            line(&format!(
+                "progress stage={} level={} event=done seconds={:.2} summary={}",
+                c.key,
+                LEVEL.load(Ordering::Relaxed),
+                c.start.elapsed().as_secs_f64(),
+                quoted(summary)
+            ));
+        }
         #[cfg(feature = "cli")]
-        self.bar.finish_with_message(_summary.to_string());
+        if let Some(bar) = c.bar.take() {
+            bar.finish_with_message(summary.to_string());
+        }
+        *current = None;
+    }
+}
+
+impl Drop for StageProgress {
+    fn drop(&mut self) {
+        if let Ok(mut current) = CURRENT.lock() {
+            if current.as_ref().is_some_and(|c| c.id == self.id) {
+                #[cfg(feature = "cli")]
+                if let Some(bar) = current.as_mut().and_then(|c| c.bar.take()) {
+                    bar.finish_and_clear();
+                }
+                *current = None;
+            }
+        }
+    }
+}
+
+/// How often a `progress ... event=iter` line is printed without `--verbose`.
+const ITERATION_LINE_EVERY: Duration = Duration::from_secs(1);
+
+/// One iteration of the running stage's solver (from [`crate::solvers::EnergyLog`]): its
+/// total energy and the energy of each term.
+pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
+    let mode = mode();
+    if mode == Mode::Off {
+        return;
+    }
+    let Ok(mut current) = CURRENT.lock() else {
+        return;
+    };
+    let Some(c) = current.as_mut() else {
+        return;
+    };
+    let now = Instant::now();
+    let seconds = (now - c.start).as_secs_f64();
+    let record = || {
+        let mut text = format!(
+            "progress stage={} level={} event=iter iter={iter} seconds={seconds:.2} energy={energy:.6e}",
+            c.key,
+            LEVEL.load(Ordering::Relaxed)
+        );
+        if verbose() {
+            for (name, e) in terms {
+                text.push_str(&format!(" term.{name}={e:.6e}"));
+            }
+        }
+        text
+    };
+    match mode {
+        Mode::Lines => {
+            if verbose() || now - c.last_line >= ITERATION_LINE_EVERY {
+                line(&record());
+                c.last_line = now;
+            }
+        }
+        Mode::Bars => {
+            #[cfg(feature = "cli")]
+            if let Some(bar) = &c.bar {
+                if verbose() {
+                    bar.println(record());
+                }
+                bar.set_message(format!("{}: iteration {iter}, E = {energy:.4e}", c.label));
+            }
+        }
+        Mode::Off => {}
     }
 }
 
 /// A line for the user (a warning, the layer being solved): on stderr with the `cli`
-/// feature, nowhere without it (warnings are also kept in the run record).
+/// feature unless quiet, nowhere without it (warnings are also kept in the run record).
 pub fn note(_line: &str) {
     #[cfg(feature = "cli")]
     if !quiet() {
         eprintln!("{_line}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_and_quoting() {
+        assert_eq!(key_of("height field (Fig. 22)"), "height");
+        assert_eq!(key_of("texture parametrization (E_param)"), "param");
+        assert_eq!(key_of("some new stage (Eq. 9)"), "some_new_stage");
+        assert_eq!(quoted("a \"b\"\nc"), "\"a \\\"b\\\" c\"");
+        assert_eq!(Mode::parse("lines"), Ok(Mode::Lines));
+        assert!(Mode::parse("loud").unwrap_err().contains("lines, bars or off"));
     }
 }

@@ -20,6 +20,9 @@ pub struct DemoArgs {
     /// Replace OUT even if it exists and was not written by bendfield.
     #[arg(long)]
     force: bool,
+    /// Print the final summary as one JSON object on stdout instead of the listing.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
@@ -42,6 +45,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
         record,
     )?;
     dir.commit()?;
+    if a.json {
+        let mut summary = super::summary::of_record(&a.out, &record);
+        summary["scene"] = scene_dir.display().to_string().into();
+        super::summary::print(&summary);
+        return Ok(());
+    }
     println!(
         "bendfield demo: synthetic cylinder {}x{}, {} masked pixels, {} singularities",
         a.size.0,

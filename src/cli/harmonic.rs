@@ -40,6 +40,9 @@ pub struct HarmonicArgs {
     /// result is replaced whole when the command completes, and kept when it fails).
     #[arg(long)]
     force: bool,
+    /// Print the final summary as one JSON object on stdout instead of the line.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(a: HarmonicArgs) -> Result<()> {
@@ -101,6 +104,10 @@ pub fn run(a: HarmonicArgs) -> Result<()> {
     let record =
         vector_harmonic::run_to_folder(&mask, &theta, &background, &params, dir.path(), record)?;
     dir.commit()?;
+    if a.json {
+        super::summary::print(&super::summary::of_record(&a.out, &record));
+        return Ok(());
+    }
     println!(
         "harmonic baseline: {} pixels, {} constrained; wrote u.npy, field.png, run.json to {}",
         record.masked_pixels,

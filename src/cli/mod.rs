@@ -12,11 +12,25 @@ pub mod energies;
 pub mod harmonic;
 pub mod replay;
 pub mod run;
+pub mod summary;
 pub mod synth;
 
 use crate::spec::Registry;
 use crate::Result;
 use clap::{Parser, Subcommand};
+
+/// What `bendfield --help` says after the options: the exit codes and the progress
+/// conventions (tests/cli_conventions.rs checks the codes).
+pub const AFTER_HELP: &str = "\
+Exit codes: 0 success; 1 bad input or a failed stage (one `error:` line on stderr naming the
+file and the problem, no partial output); 2 usage (an unknown option, a missing or malformed
+argument, --quiet with --verbose, --threads outside 1 to 1024).
+
+Progress goes to stderr: spinners on a terminal, else one line per event
+(`progress stage=bend2d level=0 event=iter iter=12 seconds=3.41 energy=...`, plus
+event=start and event=done lines per stage; iteration lines about once a second, every
+iteration with --verbose). BENDFIELD_PROGRESS=lines|bars|off forces the mode. With --json,
+stdout holds only the final summary as one JSON object.";
 
 /// Regularized curvature fields from rough concept sketches (BendFields, TOG 2015).
 ///
@@ -24,18 +38,47 @@ use clap::{Parser, Subcommand};
 /// extrapolates the drawn curvature strokes. Outputs are NumPy .npy float32 arrays (x right,
 /// y up, NaN outside the mask), PNG pictures and a JSON run record.
 #[derive(Parser, Debug)]
-#[command(name = "bendfield", version, about, long_about)]
+#[command(name = "bendfield", version, about, long_about, after_help = AFTER_HELP)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
-    /// Print nothing but errors and the final summary line: no progress and no notes or
+    /// Print nothing but errors and the final summary: no progress and no notes or
     /// warnings on stderr (warnings stay in run.json).
-    #[arg(long, global = true)]
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
     pub quiet: bool,
-    /// Threads of the parallel kernels (assembly, PCG); default: RAYON_NUM_THREADS, else
-    /// every core. The outputs are the same for any count.
-    #[arg(long, global = true, value_name = "N")]
+    /// Report every solver iteration with its energy per term (stderr), not only the
+    /// stages and an iteration line a second.
+    #[arg(short, long, global = true)]
+    pub verbose: bool,
+    /// Threads of the parallel kernels (assembly, PCG), 1 to 1024; default:
+    /// RAYON_NUM_THREADS, else every core. The outputs are the same for any count.
+    #[arg(long, global = true, value_name = "N", value_parser = parse_threads)]
     pub threads: Option<usize>,
+}
+
+/// Most threads `--threads` accepts: more would only be a typo.
+pub const MAX_THREADS: usize = 1024;
+
+/// Parses `--threads`: 1 to [`MAX_THREADS`].
+fn parse_threads(s: &str) -> std::result::Result<usize, String> {
+    match s.trim().parse::<u64>() {
+        Ok(n) if (1..=MAX_THREADS as u64).contains(&n) => Ok(n as usize),
+        _ => Err(format!("expected 1 to {MAX_THREADS} threads")),
+    }
+}
+
+/// A clap error as one line: its message and usage without the blank lines and the
+/// "For more information" tail (the caller prints it after `error: `).
+pub fn one_line(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let parts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .collect();
+    let joined = parts.join(" ");
+    let joined = joined.strip_prefix("error: ").unwrap_or(&joined).to_string();
+    format!("{joined} (see bendfield --help)")
 }
 
 #[derive(Subcommand, Debug)]
@@ -67,10 +110,19 @@ pub fn main() -> ! {
 
 /// The whole command line with `registry`'s term kinds: parses the process arguments,
 /// runs the subcommand, prints a failure as one `error:` line and exits (0 ok, 1 bad
-/// input or failed stage, 2 usage).
+/// input or failed stage, 2 usage: [`AFTER_HELP`]).
 pub fn main_with(registry: Registry) -> ! {
     use clap::Parser;
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() => {
+            // A usage error: one line, exit code 2.
+            eprintln!("error: {}", one_line(&e));
+            std::process::exit(2)
+        }
+        // --help and --version, on stdout.
+        Err(e) => e.exit(),
+    };
     let code = match run_with(cli, &registry) {
         Ok(()) => 0,
         Err(e) => {
@@ -89,8 +141,7 @@ where
     T: Into<std::ffi::OsString> + Clone,
 {
     use clap::Parser;
-    let cli = Cli::try_parse_from(args)
-        .map_err(|e| crate::Error::input(e.to_string().trim().replace('\n', " ")))?;
+    let cli = Cli::try_parse_from(args).map_err(|e| crate::Error::input(one_line(&e)))?;
     run_with(cli, registry)
 }
 
@@ -105,10 +156,13 @@ pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
     // (STACK.md); factor sequentially and keep rayon's pool for assembly and PCG.
     faer::set_global_parallelism(faer::Par::Seq);
     crate::progress::set_quiet(cli.quiet);
+    crate::progress::set_verbose(cli.verbose);
+    crate::progress::set_level(0);
+    crate::progress::set_mode(crate::progress::detect_mode().map_err(crate::Error::input)?);
     if let Some(n) = cli.threads {
-        if n == 0 || n > 1024 {
+        if n == 0 || n > MAX_THREADS {
             return Err(crate::Error::input(format!(
-                "--threads {n}: expected 1 to 1024 threads"
+                "--threads {n}: expected 1 to {MAX_THREADS} threads"
             )));
         }
         // Fails only when the pool already exists (a second command in one process, as in

@@ -14,9 +14,16 @@ use std::path::{Path, PathBuf};
 pub struct ReplayArgs {
     /// The run record of the run to repeat.
     record: PathBuf,
-    /// Output folder of the rerun.
+    /// Output folder of the rerun; an existing non-empty folder is refused unless --force
+    /// (a replay never overwrites a result by accident, not even an earlier bendfield one).
     #[arg(long)]
     out: PathBuf,
+    /// Replace OUT even if it exists and is not empty.
+    #[arg(long)]
+    force: bool,
+    /// Print the final summary as one JSON object on stdout instead of the line.
+    #[arg(long)]
+    json: bool,
 }
 
 fn bad(path: &Path, msg: impl Into<String>) -> Error {
@@ -192,6 +199,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         stop_after,
         out,
         force: false,
+        json: false,
     })
 }
 
@@ -227,7 +235,20 @@ pub fn check_digests(path: &Path, record: &Value) -> Result<()> {
     Ok(())
 }
 
+/// Refuses an existing non-empty `out` unless `force`.
+fn refuse_non_empty(out: &Path, force: bool) -> Result<()> {
+    let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
+    if non_empty && !force {
+        return Err(Error::input(format!(
+            "{}: the output folder exists and is not empty; replay writes into a new or empty folder (--force replaces it)",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
 pub fn run(a: ReplayArgs, registry: &crate::spec::Registry) -> Result<()> {
+    refuse_non_empty(&a.out, a.force)?;
     let text = crate::io::input::read_input_text(&a.record)?;
     let record: Value = serde_json::from_str(&text).map_err(|e| {
         bad(
@@ -237,6 +258,7 @@ pub fn run(a: ReplayArgs, registry: &crate::spec::Registry) -> Result<()> {
     })?;
     verify(&a.record, &record)?;
     check_digests(&a.record, &record)?;
-    let args = args_of(&a.record, &record, a.out)?;
+    let mut args = args_of(&a.record, &record, a.out)?;
+    (args.force, args.json) = (a.force, a.json);
     super::run::run(args, registry)
 }

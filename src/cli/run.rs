@@ -93,6 +93,10 @@ pub struct RunArgs {
     /// (never mixed) when the run completes, and left as it was when it fails.
     #[arg(long)]
     pub force: bool,
+    /// Print the final summary as one JSON object on stdout (output folder, outputs,
+    /// per-stage seconds and energies, warnings, singularity count) instead of the line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The energy spec of a run (file, built-in name or replayed text) with the spec
@@ -346,6 +350,10 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
+    if a.json {
+        super::summary::print(&super::summary::of_record(&a.out, &record));
+        return Ok(());
+    }
     println!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",
         record.masked_pixels,
@@ -465,6 +473,10 @@ fn run_layered(
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
+    if a.json {
+        super::summary::print(&super::summary::of_record(&a.out, &record));
+        return Ok(());
+    }
     println!(
         "bendfield run: {} layers, {} masked pixels, {} constrained; outputs in {}",
         layers.len(),

@@ -33,6 +33,10 @@ pub struct SynthArgs {
     /// result is replaced whole when the command completes, and kept when it fails).
     #[arg(long)]
     force: bool,
+    /// Print the final summary as one JSON object on stdout (folder, kind, size, masked
+    /// pixels, files written) instead of the line.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(a: SynthArgs) -> Result<()> {
@@ -43,6 +47,18 @@ pub fn run(a: SynthArgs) -> Result<()> {
     let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
     scene.write(dir.path())?;
     dir.commit()?;
+    if a.json {
+        super::summary::print(&serde_json::json!({
+            "command": "synth",
+            "out": a.out.display().to_string(),
+            "kind": a.kind.to_string(),
+            "image_size": [a.size.0, a.size.1],
+            "masked_pixels": scene.mask.count(),
+            "outputs": super::summary::files_under(&a.out),
+            "warnings": Vec::<String>::new(),
+        }));
+        return Ok(());
+    }
     println!(
         "wrote {} scene ({}x{}, {} masked pixels) to {}",
         a.kind,

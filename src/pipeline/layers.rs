@@ -48,6 +48,7 @@ pub fn run_layers(
         let dir = out.join(format!("layer_{}", k + 1));
         crate::io::ensure_output_dir(&dir)?;
         crate::progress::note(&format!("layer {} of {}", k + 1, layers.len()));
+        crate::progress::set_level(k as u32 + 1);
         let mut layer_record = RunRecord::new(&record.command);
         layer_record.inputs = record
             .inputs
@@ -90,6 +91,7 @@ pub fn run_layers(
         );
         record.layers.push(layer_record);
     }
+    crate::progress::set_level(0);
     record.image_size = [w, h];
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &composite.u)?;
     io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &composite.v)?;

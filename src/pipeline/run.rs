@@ -118,7 +118,7 @@ pub(super) fn run_layer(
     );
     // (1) Stroke constraints.
     let t = std::time::Instant::now();
-    let progress = StageProgress::start("stroke analysis");
+    let progress = StageProgress::stage("strokes", "stroke analysis");
     let analysis = sketch::analyze(
         &inputs.sketch,
         &inputs.mask,
@@ -165,7 +165,7 @@ pub(super) fn run_layer(
     record.masked_pixels = inputs.mask.count();
     record.constrained_pixels = constraints.len();
     // (2i) Harmonic cross field.
-    let progress = StageProgress::start("cross field (Eq. 5, greedy mixed-integer)");
+    let progress = StageProgress::stage("cross_field", "cross field (Eq. 5, greedy mixed-integer)");
     let field = cross_field::cross_field(
         &mut graph,
         &constraints,
@@ -189,7 +189,7 @@ pub(super) fn run_layer(
     let (mut u, mut v) = (field.u, field.v);
     if let Some(stage) = &params.bend2d {
         // (2ii) 2D BendField.
-        let progress = StageProgress::start("2D BendField (Eq. 6)");
+        let progress = StageProgress::stage("bend2d", "2D BendField (Eq. 6)");
         let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &stage.settings, &stage.model)
             .map_err(|e| in_patch(e, &graph))?;
         progress.done(&format!(
@@ -215,6 +215,7 @@ pub(super) fn run_layer(
             node_hints.push(crate::lift::NodeHint { node, lean: h.lean });
         }
         let t = std::time::Instant::now();
+        let progress = StageProgress::stage("lift", "local 3D lift (Sec. 5.3, TRW-S labeling)");
         if params.bend3d.as_ref().is_some_and(|b| b.settings.unit_2d) {
             u = bend3d::unit_directions(&u);
             v = bend3d::unit_directions(&v);
@@ -237,13 +238,18 @@ pub(super) fn run_layer(
             ..Default::default()
         };
         stage.iterations = report.trws.iterations as u64;
+        progress.done(&format!(
+            "lift: {} TRW-S iterations, {:.2} s",
+            report.trws.iterations,
+            t.elapsed().as_secs_f64()
+        ));
         stage
             .seconds
             .insert("total".into(), t.elapsed().as_secs_f64());
         record.stages.push(stage);
         if let Some(stage) = &params.bend3d {
             // (3ii) 3D BendField.
-            let progress = StageProgress::start("3D BendField (Eq. 4, augmented Lagrangian)");
+            let progress = StageProgress::stage("bend3d", "3D BendField (Eq. 4, augmented Lagrangian)");
             let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &stage.settings, &stage.model)
                 .map_err(|e| in_patch(e, &graph))?;
             progress.done(&format!(
@@ -258,7 +264,10 @@ pub(super) fn run_layer(
                 // (3ii') The full 3D refinement (issue 13): its cross replaces bend3d's.
                 Some(stage) => {
                     let progress =
-                        StageProgress::start("full 3D refinement (Sec. 5.2, augmented Lagrangian)");
+                        StageProgress::stage(
+                        "refine3d",
+                        "full 3D refinement (Sec. 5.2, augmented Lagrangian)",
+                    );
                     let full = refine3d::refine3d(
                         &graph,
                         &constraints,
@@ -284,7 +293,10 @@ pub(super) fn run_layer(
                     // The normals of the nearest integrable surface replace the estimated ones.
                     Some(stage) => {
                         let progress =
-                            StageProgress::start("integrable normals (weighted height fit)");
+                            StageProgress::stage(
+                            "integrate",
+                            "integrable normals (weighted height fit)",
+                        );
                         let fit = crate::integrate::integrate_frame(
                             &graph,
                             &uu,

@@ -49,6 +49,8 @@ impl EnergyLog {
                 .collect(),
             lambda: get("lambda"),
         };
+        // The running stage's progress report (`--verbose` prints every iteration).
+        crate::progress::iteration(rec.iter, rec.total, &rec.terms);
         if let Ok(mut r) = self.records.lock() {
             r.push(rec);
         }
