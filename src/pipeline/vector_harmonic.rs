@@ -134,7 +134,7 @@ pub fn run_to_folder(
         PixelGraph::build(mask, Some(&excluded), full.lattice)
     };
     let constraints = inputs::constraints_from_theta(&graph, theta);
-    let progress = StageProgress::stage("harmonic", "harmonic vector field");
+    let progress = StageProgress::stage("vector_harmonic", "harmonic vector field");
     let result = harmonic_vector_field(&graph, &constraints, params)?;
     progress.done(&format!(
         "harmonic: {:.2} s",

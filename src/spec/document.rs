@@ -220,7 +220,8 @@ impl SpecDoc {
         let loc = Locator::new(origin, text);
         let raw: RawSpec = toml::from_str(text).map_err(|e| {
             let at = loc.at(e.span().unwrap_or(0..0));
-            at.error(e.message().trim().replace('\n', " "))
+            let message = e.message().trim().replace('\n', " ");
+            at.error(super::settings::unknown_field_message(&message).unwrap_or(message))
         })?;
         let mut stages = Vec::new();
         for s in raw.stage {

@@ -161,7 +161,13 @@ pub fn apply(spec: &mut SpecDoc, assignment: &str, registry: &Registry) -> Resul
                 return Err(unknown(&at, key, spec, registry));
             };
             if field != "weight" && !kind.params().iter().any(|p| p.name == field) {
-                return Err(unknown(&at, key, spec, registry));
+                // The term is known: name its own keys, nearest first.
+                let mut names = vec!["weight".to_string()];
+                names.extend(kind.params().iter().map(|p| p.name.to_string()));
+                return Err(at.error(format!(
+                    "unknown key {key:?}: the term {term:?} of stage {stage} has no key {field:?} ({})",
+                    super::settings::known_list(field, &names)
+                )));
             }
             let st = &mut spec.stages[k];
             let t = match position {

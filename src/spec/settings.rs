@@ -124,6 +124,25 @@ fn serde_message(m: &str) -> String {
     }
 }
 
+/// serde's "unknown field `X`, expected one of `a`, `b`" (or "expected `a` or `b`", or
+/// "there are no fields") as `unknown key "X" (did you mean ...? known: ...)`, the
+/// nearest known names first; None for any other message.
+pub fn unknown_field_message(message: &str) -> Option<String> {
+    let rest = message.trim().strip_prefix("unknown field `")?;
+    let (key, expected) = rest.split_once('`')?;
+    let known: Vec<String> = expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(str::to_string)
+        .collect();
+    let mut msg = format!("unknown key {key:?} ({})", known_list(key, &known));
+    if known.iter().any(|k| k == "params") && nearest(key, known.iter().map(String::as_str)).is_empty() {
+        msg.push_str("; a term kind's parameters go in its params = { ... } table");
+    }
+    Some(msg)
+}
+
 /// "did you mean ...; known: ..." for an unknown name.
 pub fn known_list(name: &str, known: &[String]) -> String {
     let near = nearest(name, known.iter().map(String::as_str));

@@ -17,6 +17,10 @@ use super::settings::known_list;
 use super::stages;
 use crate::error::Result;
 
+/// Keys of a term table beside `params`: a misspelt one inside `params` is named with
+/// them, so that `params = { wieght = 1 }` is answered with "weight", not "it has none".
+const TERM_KEYS: &[&str] = &["weight", "name"];
+
 fn check_params(
     what: &str,
     at: &super::document::At,
@@ -25,12 +29,7 @@ fn check_params(
 ) -> Result<()> {
     for (i, (k, v)) in given.iter().enumerate() {
         let Some(info) = known.iter().find(|p| p.name == k.value) else {
-            let names: Vec<String> = known.iter().map(|p| p.name.to_string()).collect();
-            return Err(k.at.error(format!(
-                "{what}: unknown parameter {:?} ({})",
-                k.value,
-                known_list(&k.value, &names)
-            )));
+            return Err(k.at.error(unknown_param(what, &k.value, known)));
         };
         if given[..i].iter().any(|(k2, _)| k2.value == k.value) {
             return Err(k.at.error(format!("{what}: {:?} is given twice", k.value)));
@@ -48,6 +47,26 @@ fn check_params(
         }
     }
     Ok(())
+}
+
+/// "unknown parameter" with the nearest of the kind's parameters and the term's own keys,
+/// and where a term key belongs when one was put into `params`.
+fn unknown_param(what: &str, key: &str, known: &[ParamInfo]) -> String {
+    let mut names: Vec<String> = known.iter().map(|p| p.name.to_string()).collect();
+    names.extend(TERM_KEYS.iter().map(|k| k.to_string()));
+    let mut msg = format!(
+        "{what}: unknown parameter {key:?} in params ({})",
+        known_list(key, &names)
+    );
+    let beside = TERM_KEYS
+        .iter()
+        .find(|t| **t == key || super::settings::nearest(key, std::iter::once(**t)).len() == 1);
+    if let Some(t) = beside {
+        msg.push_str(&format!(
+            "; {t} is a key of the term table beside kind, not a parameter"
+        ));
+    }
+    msg
 }
 
 /// Checks everything that can be checked without the inputs.
