@@ -1226,12 +1226,12 @@ fn quiet_and_threads() {
             std::fs::read(d.join("quiet").join(f)).unwrap()
         );
     }
-    let err = fails(&[
-        "--threads",
-        "0",
-        "demo",
-        "--out",
-        d.join("x").to_str().unwrap(),
-    ]);
-    assert!(err.contains("--threads 0"), "{err}");
+    // A usage error (exit 2, one line): tests/cli_conventions.rs.
+    let out = bin()
+        .args(["--threads", "0", "demo", "--out"])
+        .arg(d.join("x"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("'--threads <N>'"));
 }

@@ -147,6 +147,13 @@ pub fn params_of(a: &RunArgs, registry: &Registry) -> Result<(RunParams, SpecDoc
     Ok((params, resolved, origin, text))
 }
 
+/// The command-line word of a value (what `replay` parses back).
+fn value_word<T: ValueEnum>(v: &T) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
+}
+
 /// Adds the spec, the input digests and the replay arguments to a run record.
 fn provenance(
     a: &RunArgs,
@@ -188,8 +195,9 @@ fn provenance(
         "hints": a.hints.as_ref().map(abs),
         "theta": a.theta.as_ref().map(abs),
         "texture": a.texture.as_ref().map(abs),
-        "preset": format!("{:?}", a.preset).to_lowercase(),
-        "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
+        // The words the command line takes (`cross_field`, not the Debug "crossfield").
+        "preset": value_word(&a.preset),
+        "stop_after": a.stop_after.as_ref().map(value_word),
     }));
     record.replay_sha256 = Some(crate::pipeline::provenance::replay_digest(
         record.replay.as_ref().expect("just set"),
