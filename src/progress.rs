@@ -77,6 +77,8 @@ static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 struct Current {
     id: u64,
     key: String,
+    /// The spinner's text (bars only).
+    #[cfg_attr(not(feature = "cli"), allow(dead_code))]
     label: String,
     start: Instant,
     last_line: Instant,

@@ -239,9 +239,9 @@ fn unknown_keys_are_answered_with_the_nearest_known_ones() {
     let s = scene(&d.join("scene"));
     let out = run(&[], &s, &d.join("o"), &["--set", "bend2d.cross_harmonic.wieght=1"]);
     let line = fails_with(&out, 1);
-    assert!(line.contains("did you mean \"weight\"?"), "{line}");
+    assert!(line.contains("did you mean \"bend2d.cross_harmonic.weight\"?"), "{line}");
     let out = run(&[], &s, &d.join("o"), &["--set", "bend3d.z_harmonic.wieght=1"]);
-    assert!(fails_with(&out, 1).contains("did you mean \"weight\"?"));
+    assert!(fails_with(&out, 1).contains("did you mean \"bend3d.z_harmonic.weight\"?"));
     let spec = include_str!("../energies/bendfield.toml");
     let term = "kind = \"bend2d\"            # E_bend2D\nweight = 1.0";
     assert!(spec.contains(term));

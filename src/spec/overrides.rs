@@ -162,11 +162,15 @@ pub fn apply(spec: &mut SpecDoc, assignment: &str, registry: &Registry) -> Resul
             };
             if field != "weight" && !kind.params().iter().any(|p| p.name == field) {
                 // The term is known: name its own keys, nearest first.
-                let mut names = vec!["weight".to_string()];
-                names.extend(kind.params().iter().map(|p| p.name.to_string()));
+                let mut names = vec![format!("{stage}.{term}.weight")];
+                names.extend(
+                    kind.params()
+                        .iter()
+                        .map(|p| format!("{stage}.{term}.{}", p.name)),
+                );
                 return Err(at.error(format!(
                     "unknown key {key:?}: the term {term:?} of stage {stage} has no key {field:?} ({})",
-                    super::settings::known_list(field, &names)
+                    super::settings::known_list(key, &names)
                 )));
             }
             let st = &mut spec.stages[k];
