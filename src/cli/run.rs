@@ -97,6 +97,10 @@ pub struct RunArgs {
     /// (never mixed) when the run completes, and left as it was when it fails.
     #[arg(long)]
     pub force: bool,
+    /// Print the final summary as one JSON object on stdout (output folder, outputs,
+    /// per-stage seconds and energies, warnings, singularity count) instead of the line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The energy spec of a run (file, built-in name or replayed text) with the spec
@@ -147,6 +151,13 @@ pub fn params_of(a: &RunArgs, registry: &Registry) -> Result<(RunParams, SpecDoc
     Ok((params, resolved, origin, text))
 }
 
+/// The command-line word of a value (what `replay` parses back).
+fn value_word<T: ValueEnum>(v: &T) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
+}
+
 /// Adds the spec, the input digests and the replay arguments to a run record.
 fn provenance(
     a: &RunArgs,
@@ -189,8 +200,9 @@ fn provenance(
         "theta": a.theta.as_ref().map(abs),
         "texture": a.texture.as_ref().map(abs),
         "hatching_spacing": a.hatching_spacing,
-        "preset": format!("{:?}", a.preset).to_lowercase(),
-        "stop_after": a.stop_after.map(|s| format!("{s:?}").to_lowercase()),
+        // The words the command line takes (`cross_field`, not the Debug "crossfield").
+        "preset": value_word(&a.preset),
+        "stop_after": a.stop_after.as_ref().map(value_word),
     }));
     record.replay_sha256 = Some(crate::pipeline::provenance::replay_digest(
         record.replay.as_ref().expect("just set"),
@@ -369,6 +381,10 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
+    if a.json {
+        super::summary::print(&super::summary::of_record(&a.out, &record));
+        return Ok(());
+    }
     println!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",
         record.masked_pixels,
@@ -488,6 +504,10 @@ fn run_layered(
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
+    if a.json {
+        super::summary::print(&super::summary::of_record(&a.out, &record));
+        return Ok(());
+    }
     println!(
         "bendfield run: {} layers, {} masked pixels, {} constrained; outputs in {}",
         layers.len(),
