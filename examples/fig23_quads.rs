@@ -50,8 +50,14 @@ fn row(name: &str, dir: &Path) -> bendfield::Result<String> {
 
 /// Meshes `run` both ways into `work`; returns the two output folders (orthogonal first).
 fn mesh_both(run: &Path, work: &Path, truth: Option<&Path>) -> bendfield::Result<[PathBuf; 2]> {
-    let name = run.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-    let dirs = [work.join(format!("{name}-orthogonal")), work.join(format!("{name}-nonorthogonal"))];
+    let name = run
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let dirs = [
+        work.join(format!("{name}-orthogonal")),
+        work.join(format!("{name}-nonorthogonal")),
+    ];
     for (k, d) in dirs.iter().enumerate() {
         let (run_s, d_s) = (s(run), s(d));
         let mut args = vec!["--quiet", "quads", &run_s, "--out", &d_s, "--force"];
@@ -70,7 +76,16 @@ fn mesh_both(run: &Path, work: &Path, truth: Option<&Path>) -> bendfield::Result
 fn main() -> bendfield::Result<()> {
     let work = std::env::temp_dir().join(format!("bendfield-fig23-{}", std::process::id()));
     let (scene, run) = (work.join("cube-scene"), work.join("cube-run"));
-    bendfield(&["--quiet", "synth", "--kind", "skewed_cube", "--size", CUBE_SIZE, "--out", &s(&scene)])?;
+    bendfield(&[
+        "--quiet",
+        "synth",
+        "--kind",
+        "skewed_cube",
+        "--size",
+        CUBE_SIZE,
+        "--out",
+        &s(&scene),
+    ])?;
     bendfield(&[
         "--quiet",
         "run",
@@ -87,7 +102,10 @@ fn main() -> bendfield::Result<()> {
     ])?;
     let cube = mesh_both(&run, &work, Some(&scene))?;
     // The picture pair, zoomed.
-    let panels = [read_rgb(&cube[0].join("quads.png"))?, read_rgb(&cube[1].join("quads.png"))?];
+    let panels = [
+        read_rgb(&cube[0].join("quads.png"))?,
+        read_rgb(&cube[1].join("quads.png"))?,
+    ];
     let (w, h) = (panels[0].width, panels[0].height);
     let (pw, ph) = ((2 * w + GAP) * ZOOM, h * ZOOM);
     let mut rgb = vec![255u8; 3 * pw * ph];

@@ -173,7 +173,10 @@ fn key_of(label: &str) -> String {
 /// `"text"` with quotes and backslashes escaped and line breaks as spaces: one line.
 fn quoted(text: &str) -> String {
     let one_line = text.replace(['\n', '\r'], " ");
-    format!("\"{}\"", one_line.replace('\\', "\\\\").replace('"', "\\\""))
+    format!(
+        "\"{}\"",
+        one_line.replace('\\', "\\\\").replace('"', "\\\"")
+    )
 }
 
 fn line(text: &str) {
@@ -310,7 +313,8 @@ pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
                 c.last_line = now;
             }
         }
-        Mode::Bars => {
+        Mode::Bars =>
+        {
             #[cfg(feature = "cli")]
             if let Some(bar) = &c.bar {
                 if verbose() {
@@ -343,6 +347,8 @@ mod tests {
         assert_eq!(key_of("some new stage (Eq. 9)"), "some_new_stage");
         assert_eq!(quoted("a \"b\"\nc"), "\"a \\\"b\\\" c\"");
         assert_eq!(Mode::parse("lines"), Ok(Mode::Lines));
-        assert!(Mode::parse("loud").unwrap_err().contains("lines, bars or off"));
+        assert!(Mode::parse("loud")
+            .unwrap_err()
+            .contains("lines, bars or off"));
     }
 }

@@ -80,7 +80,10 @@ fn quiet_and_verbose_exclude_each_other_and_quiet_is_silent() {
     let s = scene(&d.join("scene"));
     let both = run(&["-q", "-v"], &s, &d.join("o"), &[]);
     let line = fails_with(&both, 2);
-    assert!(line.contains("--quiet") && line.contains("--verbose"), "{line}");
+    assert!(
+        line.contains("--quiet") && line.contains("--verbose"),
+        "{line}"
+    );
     assert!(!d.join("o").exists());
     let quiet = run(&["-q"], &s, &d.join("q"), &[]);
     ok(&quiet);
@@ -95,7 +98,15 @@ fn progress_lines_off_a_terminal() {
     ok(&plain);
     let err = text(&plain.stderr);
     let progress: Vec<&str> = err.lines().filter(|l| l.starts_with("progress ")).collect();
-    for stage in ["strokes", "cross_field", "bend2d", "lift", "bend3d", "height", "param"] {
+    for stage in [
+        "strokes",
+        "cross_field",
+        "bend2d",
+        "lift",
+        "bend3d",
+        "height",
+        "param",
+    ] {
         for event in ["start", "done"] {
             let needle = format!("progress stage={stage} level=0 event={event} ");
             assert!(err.contains(&needle), "no {needle:?} in {err}");
@@ -119,11 +130,22 @@ fn progress_lines_off_a_terminal() {
     assert!(iters.len() >= 2, "{err}");
     for l in &iters {
         let f = fields(l);
-        assert!(f.iter().any(|(k, v)| k == "iter" && v.parse::<u64>().is_ok()), "{l}");
-        assert!(f.iter().any(|(k, v)| k == "energy" && v.parse::<f64>().is_ok()), "{l}");
+        assert!(
+            f.iter()
+                .any(|(k, v)| k == "iter" && v.parse::<u64>().is_ok()),
+            "{l}"
+        );
+        assert!(
+            f.iter()
+                .any(|(k, v)| k == "energy" && v.parse::<f64>().is_ok()),
+            "{l}"
+        );
         assert!(f.iter().any(|(k, _)| k.starts_with("term.")), "{l}");
     }
-    assert!(err.contains("progress stage=bend3d level=0 event=iter"), "{err}");
+    assert!(
+        err.contains("progress stage=bend3d level=0 event=iter"),
+        "{err}"
+    );
     // Forced off: no progress at all; a wrong mode is a one-line input error.
     let off = bin()
         .env("BENDFIELD_PROGRESS", "off")
@@ -157,19 +179,38 @@ fn json_of(out: &Output) -> serde_json::Value {
 fn json_summaries_on_stdout() {
     let d = tmp("json");
     let synth = bin()
-        .args(["synth", "--kind", "wave", "--size", "64x48", "--json", "--out"])
+        .args([
+            "synth", "--kind", "wave", "--size", "64x48", "--json", "--out",
+        ])
         .arg(d.join("scene"))
         .output()
         .unwrap();
     let v = json_of(&synth);
     assert_eq!(v["command"], "synth");
-    assert!(v["outputs"].as_array().unwrap().iter().any(|o| o == "mask.png"), "{v}");
+    assert!(
+        v["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|o| o == "mask.png"),
+        "{v}"
+    );
     let s = (d.join("scene/sketch.png"), d.join("scene/mask.png"));
     let out = d.join("run");
     let v = json_of(&run(&[], &s, &out, &["--json"]));
     assert_eq!(v["out"], out.display().to_string());
-    assert!(v["outputs"].as_array().unwrap().iter().any(|o| o == "run.json"), "{v}");
-    assert!(v["warnings"].is_array() && v["singularities"].is_u64(), "{v}");
+    assert!(
+        v["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|o| o == "run.json"),
+        "{v}"
+    );
+    assert!(
+        v["warnings"].is_array() && v["singularities"].is_u64(),
+        "{v}"
+    );
     let stages = v["stages"].as_array().unwrap();
     let names: Vec<&str> = stages.iter().map(|s| s["name"].as_str().unwrap()).collect();
     assert_eq!(names[..2], ["cross_field", "bend2d"], "{v}");
@@ -200,7 +241,10 @@ fn exit_codes() {
     let help = bin().arg("--help").output().unwrap();
     ok(&help);
     let h = text(&help.stdout);
-    assert!(h.contains("Exit codes: 0 success; 1 bad input or a failed stage"), "{h}");
+    assert!(
+        h.contains("Exit codes: 0 success; 1 bad input or a failed stage"),
+        "{h}"
+    );
     assert!(h.contains("2 usage"), "{h}");
     // Usage errors: 2, one line, nothing written.
     for args in [
@@ -221,11 +265,22 @@ fn exit_codes() {
         }
         assert!(!d.join("x").exists(), "{args:?} wrote output");
     }
-    let missing = bin().args(["run", "--out"]).arg(d.join("y")).output().unwrap();
+    let missing = bin()
+        .args(["run", "--out"])
+        .arg(d.join("y"))
+        .output()
+        .unwrap();
     fails_with(&missing, 2);
     // Bad input: 1.
     let out = bin()
-        .args(["run", "--sketch", "/nonexistent/s.png", "--mask", "/nonexistent/m.png", "--out"])
+        .args([
+            "run",
+            "--sketch",
+            "/nonexistent/s.png",
+            "--mask",
+            "/nonexistent/m.png",
+            "--out",
+        ])
         .arg(d.join("z"))
         .output()
         .unwrap();
@@ -237,24 +292,43 @@ fn exit_codes() {
 fn unknown_keys_are_answered_with_the_nearest_known_ones() {
     let d = tmp("keys");
     let s = scene(&d.join("scene"));
-    let out = run(&[], &s, &d.join("o"), &["--set", "bend2d.cross_harmonic.wieght=1"]);
+    let out = run(
+        &[],
+        &s,
+        &d.join("o"),
+        &["--set", "bend2d.cross_harmonic.wieght=1"],
+    );
     let line = fails_with(&out, 1);
-    assert!(line.contains("did you mean \"bend2d.cross_harmonic.weight\"?"), "{line}");
-    let out = run(&[], &s, &d.join("o"), &["--set", "bend3d.z_harmonic.wieght=1"]);
+    assert!(
+        line.contains("did you mean \"bend2d.cross_harmonic.weight\"?"),
+        "{line}"
+    );
+    let out = run(
+        &[],
+        &s,
+        &d.join("o"),
+        &["--set", "bend3d.z_harmonic.wieght=1"],
+    );
     assert!(fails_with(&out, 1).contains("did you mean \"bend3d.z_harmonic.weight\"?"));
     let spec = include_str!("../energies/bendfield.toml");
     let term = "kind = \"bend2d\"            # E_bend2D\nweight = 1.0";
     assert!(spec.contains(term));
     for (name, replacement) in [
         ("misspelt.toml", "kind = \"bend2d\"\nwieght = 1.0"),
-        ("in_params.toml", "kind = \"bend2d\"\nweight = 1.0\nparams = { wieght = 1 }"),
+        (
+            "in_params.toml",
+            "kind = \"bend2d\"\nweight = 1.0\nparams = { wieght = 1 }",
+        ),
     ] {
         let path = d.join(name);
         std::fs::write(&path, spec.replace(term, replacement)).unwrap();
         let out = run(&[], &s, &d.join("o"), &["--energy", path.to_str().unwrap()]);
         let line = fails_with(&out, 1);
         assert!(line.contains("did you mean \"weight\"?"), "{name}: {line}");
-        assert!(!line.contains("it has none") && !line.contains("known: none"), "{line}");
+        assert!(
+            !line.contains("it has none") && !line.contains("known: none"),
+            "{line}"
+        );
     }
     assert!(!d.join("o").exists());
 }
@@ -276,30 +350,62 @@ fn replay_refuses_a_non_empty_folder_unless_forced() {
         .output()
         .unwrap();
     let line = fails_with(&refused, 1);
-    assert!(line.contains(&target.display().to_string()) && line.contains("--force"), "{line}");
-    assert_eq!(std::fs::read_to_string(target.join("keep.txt")).unwrap(), "mine");
+    assert!(
+        line.contains(&target.display().to_string()) && line.contains("--force"),
+        "{line}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(target.join("keep.txt")).unwrap(),
+        "mine"
+    );
     // An earlier bendfield result is refused too: replay never replaces by accident.
-    let again = bin().args(["-q", "replay", "--out"]).arg(&first).arg(&record).output().unwrap();
+    let again = bin()
+        .args(["-q", "replay", "--out"])
+        .arg(&first)
+        .arg(&record)
+        .output()
+        .unwrap();
     assert!(fails_with(&again, 1).contains("--force"));
     // New or empty folders are fine; --force replaces.
     let empty = d.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    ok(&bin().args(["-q", "replay", "--out"]).arg(&empty).arg(&record).output().unwrap());
-    ok(&bin().args(["-q", "replay", "--force", "--out"]).arg(&target).arg(&record).output().unwrap());
+    ok(&bin()
+        .args(["-q", "replay", "--out"])
+        .arg(&empty)
+        .arg(&record)
+        .output()
+        .unwrap());
+    ok(&bin()
+        .args(["-q", "replay", "--force", "--out"])
+        .arg(&target)
+        .arg(&record)
+        .output()
+        .unwrap());
     assert!(target.join("run.json").is_file() && !target.join("keep.txt").exists());
 }
 
-/// The demo warns about nothing (issue 14). Open: the synthetic cylinder's mask keeps
-/// one-pixel specks at its silhouette tips (at 200, 256 and 300 px), which the pipeline
-/// rightly reports; the fix belongs in the scene generator (src/synth/scene.rs).
+/// The demo warns about nothing (issue 14): the scene generator drops the one-pixel
+/// specks the outline used to cut off at the cylinder's silhouette tips (src/synth/specks.rs).
 #[test]
-#[ignore = "the synthetic cylinder's mask keeps 1-pixel specks at silhouette tips (src/synth)"]
 fn the_demo_runs_without_a_warning() {
     let d = tmp("demo");
-    let out = bin().args(["demo", "--out"]).arg(d.join("demo")).output().unwrap();
+    let out = bin()
+        .args(["demo", "--out"])
+        .arg(d.join("demo"))
+        .output()
+        .unwrap();
     ok(&out);
-    assert!(!text(&out.stderr).contains("warning"), "{}", text(&out.stderr));
+    assert!(
+        !text(&out.stderr).contains("warning"),
+        "{}",
+        text(&out.stderr)
+    );
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("demo/run.json")).unwrap()).unwrap();
-    assert_eq!(record["warnings"].as_array().unwrap().len(), 0, "{}", record["warnings"]);
+    assert_eq!(
+        record["warnings"].as_array().unwrap().len(),
+        0,
+        "{}",
+        record["warnings"]
+    );
 }

@@ -28,8 +28,17 @@ fn fixture() -> &'static (PathBuf, PathBuf) {
     static F: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     F.get_or_init(|| {
         let (scene, run) = (tmp("scene"), tmp("run"));
-        bendfield(&["--quiet", "synth", "--kind", "skewed_cube", "--size", "224x224", "--out", s(&scene)])
-            .unwrap();
+        bendfield(&[
+            "--quiet",
+            "synth",
+            "--kind",
+            "skewed_cube",
+            "--size",
+            "224x224",
+            "--out",
+            s(&scene),
+        ])
+        .unwrap();
         bendfield(&[
             "--quiet",
             "run",
@@ -62,7 +71,10 @@ fn parse_obj(path: &Path) -> (usize, usize, Vec<Vec<(usize, usize)>>) {
         match it.next() {
             Some("v") => {
                 assert_eq!(it.clone().count(), 3, "{line}");
-                assert!(it.all(|x| x.parse::<f64>().is_ok_and(f64::is_finite)), "{line}");
+                assert!(
+                    it.all(|x| x.parse::<f64>().is_ok_and(f64::is_finite)),
+                    "{line}"
+                );
                 v += 1;
             }
             Some("vt") => {
@@ -88,17 +100,41 @@ fn parse_obj(path: &Path) -> (usize, usize, Vec<Vec<(usize, usize)>>) {
 fn cube_quads_follow_the_true_skew_and_orthogonal_ones_miss_it() {
     let (scene, run) = fixture();
     let (skewed, ortho) = (tmp("skewed"), tmp("ortho"));
-    bendfield(&["--quiet", "quads", s(run), "--out", s(&skewed), "--truth", s(scene)]).unwrap();
     bendfield(&[
-        "--quiet", "quads", s(run), "--out", s(&ortho), "--orthogonal", "--truth", s(scene),
+        "--quiet",
+        "quads",
+        s(run),
+        "--out",
+        s(&skewed),
+        "--truth",
+        s(scene),
+    ])
+    .unwrap();
+    bendfield(&[
+        "--quiet",
+        "quads",
+        s(run),
+        "--out",
+        s(&ortho),
+        "--orthogonal",
+        "--truth",
+        s(scene),
     ])
     .unwrap();
     let (a, b) = (quads_json(&skewed), quads_json(&ortho));
     assert_eq!(a["source"], "st.npy");
     assert_eq!(b["source"], "re-solved");
-    assert_eq!((a["cross"].as_str(), b["cross"].as_str()), (Some("non-orthogonal"), Some("orthogonal")));
+    assert_eq!(
+        (a["cross"].as_str(), b["cross"].as_str()),
+        (Some("non-orthogonal"), Some("orthogonal"))
+    );
     let count = |r: &serde_json::Value| r["quads"]["quads"].as_u64().unwrap();
-    assert!(count(&a) > 10 && count(&b) > 10, "{} and {} quads", count(&a), count(&b));
+    assert!(
+        count(&a) > 10 && count(&b) > 10,
+        "{} and {} quads",
+        count(&a),
+        count(&b)
+    );
     let skew = |r: &serde_json::Value, k: &str| r[k]["error"]["mean_deg"].as_f64().unwrap();
     // The cube's faces are 56-68 degrees in the image: orthogonal quads miss that by 20-35.
     assert!(skew(&a, "skew_vs_truth") < 10.0, "{a}");
@@ -119,7 +155,10 @@ fn cube_quads_follow_the_true_skew_and_orthogonal_ones_miss_it() {
         assert!(dir.join("quads.png").is_file());
         // The flowlines are measured, and a flat face turns them little.
         let t = &r["flowlines"]["turning"];
-        assert!(t["count"].as_u64().unwrap() > 0 && t["mean_deg"].as_f64().unwrap() < 10.0, "{t}");
+        assert!(
+            t["count"].as_u64().unwrap() > 0 && t["mean_deg"].as_f64().unwrap() < 10.0,
+            "{t}"
+        );
     }
 }
 
@@ -139,7 +178,16 @@ fn the_same_inputs_give_the_same_bytes_and_a_new_spacing_re_solves() {
     }
     // A second run into the same folder replaces it (quads.json marks it as ours).
     bendfield(&["--quiet", "quads", s(run), "--out", s(&one)]).unwrap();
-    bendfield(&["--quiet", "quads", s(run), "--out", s(&fine), "--spacing", "8"]).unwrap();
+    bendfield(&[
+        "--quiet",
+        "quads",
+        s(run),
+        "--out",
+        s(&fine),
+        "--spacing",
+        "8",
+    ])
+    .unwrap();
     let (coarse, fine) = (quads_json(&one), quads_json(&fine));
     assert_eq!(fine["source"], "re-solved");
     assert_eq!(fine["spacing_px"].as_f64(), Some(8.0));
@@ -189,8 +237,12 @@ fn bad_inputs_give_one_line_and_write_nothing() {
     let (h, w) = (t.shape[0], t.shape[1]);
     let narrow = tmp("narrow");
     copy_run(run, &narrow, &[]);
-    bendfield::io::npy::write_f32(&narrow.join("st.npy"), &[h, w - 1, 2], &vec![0.0; h * (w - 1) * 2])
-        .unwrap();
+    bendfield::io::npy::write_f32(
+        &narrow.join("st.npy"),
+        &[h, w - 1, 2],
+        &vec![0.0; h * (w - 1) * 2],
+    )
+    .unwrap();
     refused(&[s(&narrow)], &out, "does not match");
     let flat = tmp("flat-transitions");
     copy_run(run, &flat, &[]);
@@ -198,12 +250,23 @@ fn bad_inputs_give_one_line_and_write_nothing() {
     refused(&[s(&flat)], &out, "expected (H, W, 2)");
     // The truth must be a scene of the same size.
     let small = tmp("small-scene");
-    bendfield(&["--quiet", "synth", "--kind", "skewed_cube", "--size", "64x64", "--out", s(&small)])
-        .unwrap();
+    bendfield(&[
+        "--quiet",
+        "synth",
+        "--kind",
+        "skewed_cube",
+        "--size",
+        "64x64",
+        "--out",
+        s(&small),
+    ])
+    .unwrap();
     refused(&[s(run), "--truth", s(&small)], &out, "--truth");
     refused(&[s(run), "--truth", s(run)], &out, "gt");
     // The output folder may not hold the run.
-    let e = bendfield(&["quads", s(run), "--out", s(run)]).unwrap_err().to_string();
+    let e = bendfield(&["quads", s(run), "--out", s(run)])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("inside the output folder"), "{e}");
     assert!(run.join("st.npy").is_file());
 }

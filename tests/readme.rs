@@ -30,7 +30,10 @@ fn usage_lines() -> Vec<String> {
         if trimmed.is_empty() {
             break;
         }
-        assert!(line.starts_with("    "), "usage block line not indented: {line}");
+        assert!(
+            line.starts_with("    "),
+            "usage block line not indented: {line}"
+        );
         if trimmed.starts_with("bendfield") {
             lines.push(trimmed.to_string());
         } else {
@@ -51,7 +54,9 @@ fn flags(line: &str) -> Vec<String> {
         let name = word.split('=').next().unwrap_or(word);
         let is_long = name.len() > 2
             && name.starts_with("--")
-            && name[2..].chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
+            && name[2..]
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
         let is_short = name.len() == 2
             && name.starts_with('-')
             && name.chars().nth(1).is_some_and(|c| c.is_ascii_lowercase());
@@ -113,7 +118,10 @@ fn every_readme_flag_exists_in_clap() {
         for line in &lines {
             for flag in flags(line) {
                 if sub.is_empty() {
-                    assert!(is_global(&flag), "README global flag {flag} is not global in clap");
+                    assert!(
+                        is_global(&flag),
+                        "README global flag {flag} is not global in clap"
+                    );
                     continue;
                 }
                 // A subcommand of another branch, not in this build: nothing to check yet.
@@ -145,9 +153,15 @@ fn readme_shows_the_main_flags() {
         "--preset",
         "--out",
     ] {
-        assert!(flags(&run).iter().any(|g| g == f), "README run line lacks {f}");
+        assert!(
+            flags(&run).iter().any(|g| g == f),
+            "README run line lacks {f}"
+        );
     }
-    assert!(run.contains("bend3d"), "README run line lacks --stop-after bend3d");
+    assert!(
+        run.contains("bend3d"),
+        "README run line lacks --stop-after bend3d"
+    );
     let global = lines[""].join(" ");
     let cli = Cli::command();
     for a in cli.get_arguments().filter(|a| a.is_global_set()) {
@@ -172,5 +186,7 @@ fn readme_documents_the_exit_codes() {
     for needle in ["**0**", "**1** bad input or a failed stage", "**2** usage"] {
         assert!(readme.contains(needle), "README lacks {needle:?}");
     }
-    assert!(!readme.contains("Every failure is a one-line `error:` naming the file and the problem, exit code 1, and"));
+    assert!(!readme.contains(
+        "Every failure is a one-line `error:` naming the file and the problem, exit code 1, and"
+    ));
 }

@@ -190,7 +190,10 @@ fn to_toml_round_trips() {
 fn unknown_keys_are_rejected_with_line_and_column() {
     let m = err(&DEFAULT.replace("name = \"cross_field\"", "name = \"cross_field\"\nfoo = 1"));
     assert!(m.contains("t.toml line 14, column 1"), "{m}");
-    assert!(m.contains("unknown key \"foo\" (known: \"name\", \"variables\""), "{m}");
+    assert!(
+        m.contains("unknown key \"foo\" (known: \"name\", \"variables\""),
+        "{m}"
+    );
     let m = err(&DEFAULT.replace("weight = 1e-6", "weight = 1e-6\nparms = {}"));
     assert!(
         m.contains("unknown key \"parms\" (did you mean \"params\"?") && m.contains("line "),

@@ -79,7 +79,10 @@ pub fn one_line(e: &clap::Error) -> String {
         .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
         .collect();
     let joined = parts.join(" ");
-    let joined = joined.strip_prefix("error: ").unwrap_or(&joined).to_string();
+    let joined = joined
+        .strip_prefix("error: ")
+        .unwrap_or(&joined)
+        .to_string();
     format!("{joined} (see bendfield --help)")
 }
 

@@ -42,7 +42,10 @@ pub struct QuadsArgs {
 
 /// The true directions of a synthetic scene folder.
 fn read_truth(scene: &Path) -> Result<DirectionTruth> {
-    let (pu, pv) = (scene.join("gt").join("u.npy"), scene.join("gt").join("v.npy"));
+    let (pu, pv) = (
+        scene.join("gt").join("u.npy"),
+        scene.join("gt").join("v.npy"),
+    );
     for p in [&pu, &pv] {
         if !p.is_file() {
             return Err(Error::input(format!(

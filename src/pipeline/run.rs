@@ -252,7 +252,8 @@ pub(super) fn run_layer(
         record.stages.push(stage);
         if let Some(stage) = &params.bend3d {
             // (3ii) 3D BendField.
-            let progress = StageProgress::stage("bend3d", "3D BendField (Eq. 4, augmented Lagrangian)");
+            let progress =
+                StageProgress::stage("bend3d", "3D BendField (Eq. 4, augmented Lagrangian)");
             let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &stage.settings, &stage.model)
                 .map_err(|e| in_patch(e, &graph))?;
             progress.done(&format!(
@@ -266,8 +267,7 @@ pub(super) fn run_layer(
             let chosen = match &params.refine3d {
                 // (3ii') The full 3D refinement (issue 13): its cross replaces bend3d's.
                 Some(stage) => {
-                    let progress =
-                        StageProgress::stage(
+                    let progress = StageProgress::stage(
                         "refine3d",
                         "full 3D refinement (Sec. 5.2, augmented Lagrangian)",
                     );
@@ -295,8 +295,7 @@ pub(super) fn run_layer(
                 .map(|(uu, vv)| match &params.integrate {
                     // The normals of the nearest integrable surface replace the estimated ones.
                     Some(stage) => {
-                        let progress =
-                            StageProgress::stage(
+                        let progress = StageProgress::stage(
                             "integrate",
                             "integrable normals (weighted height fit)",
                         );

@@ -216,13 +216,21 @@ mod tests {
     use super::*;
 
     /// A grid of quads with corners p(s, t) = s a + t b + bend(s, t), one chart.
-    fn grid(n: i64, a: [f64; 2], b: [f64; 2], bend: impl Fn(i64, i64) -> [f64; 2]) -> (ObjMesh, Vec<(u32, i64, i64)>) {
+    fn grid(
+        n: i64,
+        a: [f64; 2],
+        b: [f64; 2],
+        bend: impl Fn(i64, i64) -> [f64; 2],
+    ) -> (ObjMesh, Vec<(u32, i64, i64)>) {
         let mut mesh = ObjMesh::default();
         let mut st = Vec::new();
         for t in 0..=n {
             for s in 0..=n {
                 let d = bend(s, t);
-                let (x, y) = (s as f64 * a[0] + t as f64 * b[0] + d[0], s as f64 * a[1] + t as f64 * b[1] + d[1]);
+                let (x, y) = (
+                    s as f64 * a[0] + t as f64 * b[0] + d[0],
+                    s as f64 * a[1] + t as f64 * b[1] + d[1],
+                );
                 mesh.vertices.push([x, y, 0.0]);
                 st.push((0, s, t));
             }
@@ -230,7 +238,8 @@ mod tests {
         let id = |s: i64, t: i64| (t * (n + 1) + s) as u32;
         for t in 0..n {
             for s in 0..n {
-                mesh.faces.push(vec![id(s, t), id(s + 1, t), id(s + 1, t + 1), id(s, t + 1)]);
+                mesh.faces
+                    .push(vec![id(s, t), id(s + 1, t), id(s + 1, t + 1), id(s, t + 1)]);
             }
         }
         (mesh, st)
@@ -239,7 +248,12 @@ mod tests {
     #[test]
     fn straight_grids_have_straight_flowlines() {
         let skew = 60f64.to_radians();
-        let (mesh, st) = grid(5, [10.0, 0.0], [10.0 * skew.cos(), 10.0 * skew.sin()], |_, _| [0.0; 2]);
+        let (mesh, st) = grid(
+            5,
+            [10.0, 0.0],
+            [10.0 * skew.cos(), 10.0 * skew.sin()],
+            |_, _| [0.0; 2],
+        );
         let f = flowline_smoothness(&mesh, &st);
         assert_eq!((f.constant_t_flowlines, f.constant_s_flowlines), (6, 6));
         assert_eq!(f.turning.count, 2 * 6 * 4);
@@ -250,7 +264,13 @@ mod tests {
     fn a_kinked_flowline_turns_by_its_kink() {
         // Lift the vertices of column s = 2 by 10 px: every constant-t line turns at s = 1,
         // 2 and 3, by atan(10 / 10) = 45 and 90 degrees.
-        let (mesh, st) = grid(4, [10.0, 0.0], [0.0, 10.0], |s, _| if s == 2 { [0.0, 10.0] } else { [0.0; 2] });
+        let (mesh, st) = grid(4, [10.0, 0.0], [0.0, 10.0], |s, _| {
+            if s == 2 {
+                [0.0, 10.0]
+            } else {
+                [0.0; 2]
+            }
+        });
         let f = flowline_smoothness(&mesh, &st);
         assert_eq!(f.constant_t_turning.count, 5 * 3);
         assert!((f.constant_t_turning.max_deg - 90.0).abs() < 1e-9);
@@ -261,7 +281,12 @@ mod tests {
     #[test]
     fn parallelograms_match_their_skew_and_squares_miss_it_by_the_difference() {
         let skew = 60f64.to_radians();
-        let (para, _) = grid(3, [8.0, 0.0], [8.0 * skew.cos(), 8.0 * skew.sin()], |_, _| [0.0; 2]);
+        let (para, _) = grid(
+            3,
+            [8.0, 0.0],
+            [8.0 * skew.cos(), 8.0 * skew.sin()],
+            |_, _| [0.0; 2],
+        );
         let (square, _) = grid(3, [8.0, 0.0], [0.0, 8.0], |_, _| [0.0; 2]);
         let e = skew_error(&para, |_| Some(60.0));
         assert_eq!(e.error.count, 9);
@@ -285,7 +310,10 @@ mod tests {
     #[test]
     fn the_percentile_is_nearest_rank() {
         let s = AngleStats::of((1..=10).map(f64::from).collect());
-        assert_eq!((s.count, s.p90_deg, s.max_deg, s.mean_deg), (10, 9.0, 10.0, 5.5));
+        assert_eq!(
+            (s.count, s.p90_deg, s.max_deg, s.mean_deg),
+            (10, 9.0, 10.0, 5.5)
+        );
         assert_eq!(AngleStats::of(vec![]), AngleStats::default());
     }
 }

@@ -12,7 +12,10 @@ pub mod measures;
 pub mod orthogonal;
 pub mod run_folder;
 
-pub use measures::{edge_direction_error, flowline_smoothness, skew_error, AngleStats, FlowlineSmoothness, SkewError};
+pub use measures::{
+    edge_direction_error, flowline_smoothness, skew_error, AngleStats, FlowlineSmoothness,
+    SkewError,
+};
 pub use orthogonal::{orthogonal_cross, orthogonal_field};
 pub use run_folder::{graph_from_transitions, read_run, transitions_array, RunField};
 
@@ -172,9 +175,7 @@ fn node_extent(graph: &PixelGraph) -> f64 {
     let mut b = [[f64::INFINITY, f64::NEG_INFINITY]; 2];
     for k in 0..graph.n_nodes() as u32 {
         let [c, r] = graph.pixel(k);
-        let p = graph
-            .lattice
-            .position(c as usize, r as usize, graph.height);
+        let p = graph.lattice.position(c as usize, r as usize, graph.height);
         for d in 0..2 {
             b[d] = [b[d][0].min(p[d]), b[d][1].max(p[d])];
         }

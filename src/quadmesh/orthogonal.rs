@@ -68,7 +68,10 @@ mod tests {
         // An orthogonal cross is its own counterpart; parallel vectors are kept.
         let (a, b) = orthogonal_cross([0.0, 1.0], [-1.0, 0.0]);
         assert!((a[0]).abs() < 1e-15 && (a[1] - 1.0).abs() < 1e-15 && (b[0] + 1.0).abs() < 1e-15);
-        assert_eq!(orthogonal_cross([1.0, 0.0], [2.0, 0.0]), ([1.0, 0.0], [2.0, 0.0]));
+        assert_eq!(
+            orthogonal_cross([1.0, 0.0], [2.0, 0.0]),
+            ([1.0, 0.0], [2.0, 0.0])
+        );
     }
 
     #[test]
@@ -80,7 +83,10 @@ mod tests {
             let (ou, ov) = orthogonal_cross(u, v);
             let (qx, qy) = permute(p, ou, ov);
             for k in 0..2 {
-                assert!((x[k] - qx[k]).abs() < 1e-12 && (y[k] - qy[k]).abs() < 1e-12, "p = {p}");
+                assert!(
+                    (x[k] - qx[k]).abs() < 1e-12 && (y[k] - qy[k]).abs() < 1e-12,
+                    "p = {p}"
+                );
             }
         }
     }

@@ -88,7 +88,9 @@ pub fn graph_from_transitions(
     let mut graph = PixelGraph::build(&Mask::new(w, h, node), None, lattice);
     let mut edges = 0usize;
     for e in 0..graph.n_edges() as u32 {
-        let [c, r] = graph.pixel(graph.edges()[e as usize][0]).map(|v| v as usize);
+        let [c, r] = graph
+            .pixel(graph.edges()[e as usize][0])
+            .map(|v| v as usize);
         let (slot, word) = match graph.edge_dir(e) {
             EdgeDir::Right => (0, "right"),
             EdgeDir::Up => (1, "upper"),
@@ -272,8 +274,8 @@ mod tests {
             );
         }
         let t = transitions_array(&g);
-        let back = graph_from_transitions(Path::new("t.npy"), (w, h), &t, Lattice::default())
-            .unwrap();
+        let back =
+            graph_from_transitions(Path::new("t.npy"), (w, h), &t, Lattice::default()).unwrap();
         // Isolated nodes are dropped; every edge comes back with p mod 4.
         assert_eq!(back.n_edges(), g.n_edges());
         assert_eq!(transitions_array(&back), t);
@@ -293,7 +295,7 @@ mod tests {
         t[(w + 1) * 2] = 0; // [1, 1] -> [2, 1]
         t[(w + 1) * 2 + 1] = 0; // [1, 1] -> [1, 0]
         t[(w + 2) * 2 + 1] = 0; // [2, 1] -> [2, 0]
-        // [1, 0] and [2, 0] are nodes, their edge is -1.
+                                // [1, 0] and [2, 0] are nodes, their edge is -1.
         let e = graph_from_transitions(Path::new("t.npy"), (w, h), &t, Lattice::default())
             .unwrap_err()
             .to_string();

@@ -137,7 +137,9 @@ pub fn unknown_field_message(message: &str) -> Option<String> {
         .map(str::to_string)
         .collect();
     let mut msg = format!("unknown key {key:?} ({})", known_list(key, &known));
-    if known.iter().any(|k| k == "params") && nearest(key, known.iter().map(String::as_str)).is_empty() {
+    if known.iter().any(|k| k == "params")
+        && nearest(key, known.iter().map(String::as_str)).is_empty()
+    {
         msg.push_str("; a term kind's parameters go in its params = { ... } table");
     }
     Some(msg)

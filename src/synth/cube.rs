@@ -124,7 +124,7 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
     let hits: Vec<Option<(usize, f64)>> = (0..w * h)
         .map(|i| cast((i % w) as f64, (i / w) as f64))
         .collect();
-    let mask = Mask::new(w, h, hits.iter().map(Option::is_some).collect());
+    let mut mask = Mask::new(w, h, hits.iter().map(Option::is_some).collect());
     if mask.count() < MIN_VISIBLE_PIXELS {
         return Err(Error::input(format!(
             "synthetic skewed_cube scene: only {} pixels are visible at yaw {}, pitch {}, roll {} (at least {MIN_VISIBLE_PIXELS} needed); choose another view",
@@ -194,10 +194,15 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
             directions.push([v.x, v.y]);
         }
     }
-    let (sketch_rgb, theta, clear) = compose_sketch(&red, &black, &mask, params, |near| {
+    let (sketch_rgb, mut theta, mut clear) = compose_sketch(&red, &black, &mask, params, |near| {
         let d = directions[near.curve];
         d[1].atan2(d[0])
     });
+    for i in super::specks::specks(&mask, &sketch_rgb) {
+        mask.inside[i] = false;
+        (normals[i], u3[i], v3[i]) = (NAN3, NAN3, NAN3);
+        (depth[i], theta[i], clear[i]) = (f64::NAN, f64::NAN, false);
+    }
     let stroke_pixels = theta.iter().filter(|t| !t.is_nan()).count();
     let hints = choose_hints(&mask.inside, &clear, &normals, w, h);
     let truths = faces
@@ -301,8 +306,12 @@ mod tests {
 
     #[test]
     fn the_default_view_shows_three_clearly_skewed_faces() {
-        let s = super::super::generate(&SceneParams::new(super::super::SceneKind::SkewedCube, 96, 96))
-            .unwrap();
+        let s = super::super::generate(&SceneParams::new(
+            super::super::SceneKind::SkewedCube,
+            96,
+            96,
+        ))
+        .unwrap();
         assert_eq!(s.info.faces.len(), 3);
         for f in &s.info.faces {
             assert!(

@@ -21,6 +21,7 @@ pub mod hints;
 pub mod raster;
 pub mod roots;
 pub mod scene;
+pub mod specks;
 pub mod surface;
 pub mod view;
 pub mod write;

@@ -56,7 +56,7 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         .iter()
         .filter(|h| h.is_some_and(|h| !h.front_facing))
         .count();
-    let mask = Mask::new(w, h, inside);
+    let mut mask = Mask::new(w, h, inside);
     if mask.count() < MIN_VISIBLE_PIXELS {
         return Err(Error::input(format!(
             "synthetic {} scene: only {} front-facing pixels are visible at yaw {}, pitch {}, roll {} (at least {MIN_VISIBLE_PIXELS} needed); choose another view",
@@ -130,10 +130,15 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         .count();
 
     // Compose the sketch and read the stroke angles off the nearest red curve.
-    let (sketch_rgb, theta, clear) = compose_sketch(&red, &black, &mask, params, |near| {
+    let (sketch_rgb, mut theta, mut clear) = compose_sketch(&red, &black, &mask, params, |near| {
         let t = rotation * strokes[near.curve].tangent(&surface, near.param);
         t.y.atan2(t.x)
     });
+    for i in super::specks::specks(&mask, &sketch_rgb) {
+        mask.inside[i] = false;
+        (normals[i], u3[i], v3[i]) = (NAN3, NAN3, NAN3);
+        (depth[i], theta[i], clear[i]) = (f64::NAN, f64::NAN, false);
+    }
     let stroke_pixels = theta.iter().filter(|t| !t.is_nan()).count();
     let hints = choose_hints(&mask.inside, &clear, &normals, w, h);
 
