@@ -144,20 +144,11 @@ pub fn mode() -> Mode {
     }
 }
 
-/// Stages started by label whose run-record names differ from the label's words (the
-/// output stages of src/pipeline/outputs.rs), so that `stage=` matches `run.json`.
-const RECORD_NAMES: &[(&str, &str)] = &[
-    ("height field", "height"),
-    ("texture parametrization", "param"),
-];
-
-/// A stage key from a label: its run-record name when [`RECORD_NAMES`] knows it, else
-/// its words before any parenthesis, lowercase, joined by `_`.
+/// A stage key from a label (stages that have a run-record name pass it to
+/// [`StageProgress::stage`] instead): its words before any parenthesis, lowercase, joined
+/// by `_`.
 fn key_of(label: &str) -> String {
     let head = label.split('(').next().unwrap_or(label);
-    if let Some((_, name)) = RECORD_NAMES.iter().find(|(l, _)| head.trim() == *l) {
-        return name.to_string();
-    }
     let words: Vec<String> = head
         .split(|c: char| !c.is_ascii_alphanumeric())
         .filter(|w| !w.is_empty())
@@ -342,8 +333,7 @@ mod tests {
 
     #[test]
     fn keys_and_quoting() {
-        assert_eq!(key_of("height field (Fig. 22)"), "height");
-        assert_eq!(key_of("texture parametrization (E_param)"), "param");
+        assert_eq!(key_of("height field (Fig. 22)"), "height_field");
         assert_eq!(key_of("some new stage (Eq. 9)"), "some_new_stage");
         assert_eq!(quoted("a \"b\"\nc"), "\"a \\\"b\\\" c\"");
         assert_eq!(Mode::parse("lines"), Ok(Mode::Lines));

@@ -357,7 +357,7 @@ pub(super) fn write_applications(
     // surface.obj waits for st, which gives its texture coordinates.
     let mut surface = None;
     if let Some(stage) = &params.height {
-        let progress = StageProgress::start("height field (Fig. 22)");
+        let progress = StageProgress::stage("height", "height field (Fig. 22)");
         let height =
             crate::height::integrate_normals_with(graph, &normals, &stage.settings, &stage.model)?;
         progress.done("height field");
@@ -373,7 +373,7 @@ pub(super) fn write_applications(
     }
     let mut st: Option<Vec<f64>> = None;
     if let Some(stage) = &params.param {
-        let progress = StageProgress::start("texture parametrization (E_param)");
+        let progress = StageProgress::stage("param", "texture parametrization (E_param)");
         let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
         let param = crate::param::parametrize_with(graph, &fu, &fv, &stage.settings, &stage.model)?;
         progress.done("parametrization");
