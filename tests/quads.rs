@@ -228,7 +228,7 @@ fn bad_inputs_give_one_line_and_write_nothing() {
         refused(&[s(&old)], &out, "rerun");
     }
     refused(&[s(scene)], &out, "run.json is missing");
-    for bad in ["0", "-3", "NaN", "inf"] {
+    for bad in ["0", "-3", "NaN", "inf", "1e-6", "1.5"] {
         refused(&[s(run), "--spacing", bad], &out, "--spacing");
     }
     refused(&[s(run), "--spacing", "5000"], &out, "no quad fits");

@@ -104,11 +104,20 @@ pub fn obj_mesh(meshed: &MeshedRun) -> ObjMesh {
     mesh
 }
 
+/// The finest quads: (s, t) is linear over each pixel triangle, so quads much smaller than a
+/// pixel only resample that interpolation (and their count grows as 1 / spacing^2).
+pub const MIN_SPACING_PX: f64 = 2.0;
+
 pub fn run(a: QuadsArgs) -> Result<()> {
     if let Some(s) = a.spacing {
         if !(s.is_finite() && s > 0.0) {
             return Err(Error::input(format!(
                 "--spacing {s}: expected a positive number of pixels"
+            )));
+        }
+        if s < MIN_SPACING_PX {
+            return Err(Error::input(format!(
+                "--spacing {s}: quads finer than {MIN_SPACING_PX} px only resample the per-pixel parametrization; choose at least {MIN_SPACING_PX}"
             )));
         }
     }
