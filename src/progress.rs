@@ -61,3 +61,57 @@ pub fn note(_line: &str) {
         eprintln!("{_line}");
     }
 }
+
+/// A bar over a known number of items (`bendfield batch`: the drawings of a folder), shown
+/// like the stage spinners (stderr, hidden when quiet or not a terminal). Safe to advance
+/// from several threads.
+pub struct CountProgress {
+    #[cfg(feature = "cli")]
+    bar: ProgressBar,
+}
+
+impl CountProgress {
+    pub fn start(_name: &str, _total: u64) -> Self {
+        #[cfg(feature = "cli")]
+        {
+            if quiet() {
+                return CountProgress {
+                    bar: ProgressBar::hidden(),
+                };
+            }
+            let bar = ProgressBar::new(_total);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} [{elapsed_precise}] {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            bar.set_prefix(_name.to_string());
+            bar.enable_steady_tick(Duration::from_millis(250));
+            CountProgress { bar }
+        }
+        #[cfg(not(feature = "cli"))]
+        CountProgress {}
+    }
+
+    /// One more item finished; `_last` says which (shown beside the bar).
+    pub fn inc(&self, _last: &str) {
+        #[cfg(feature = "cli")]
+        {
+            self.bar.set_message(_last.to_string());
+            self.bar.inc(1);
+        }
+    }
+
+    pub fn done(self, _summary: &str) {
+        #[cfg(feature = "cli")]
+        self.bar.finish_with_message(_summary.to_string());
+    }
+}
+
+/// Whether progress and notes are silenced (`--quiet`), so a caller that silences them for
+/// a while can restore the setting.
+pub fn is_quiet() -> bool {
+    quiet()
+}

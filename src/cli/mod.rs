@@ -6,6 +6,7 @@
 //! that adds its own term kinds in Rust keeps `run`, `replay`, `energies` and `bench`,
 //! and its specs may name the added kinds (`examples/custom_term.rs`).
 
+pub mod batch;
 pub mod bench;
 pub mod demo;
 pub mod energies;
@@ -41,6 +42,9 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Every drawing of a folder (NAME.png + NAME_mask.png, or a folder of layers) run as
+    /// `run` runs it, into OUT/NAME/, several at once, with a summary.csv.
+    Batch(batch::BatchArgs),
     /// Medians of the pipeline's stage timings over repeated runs on one input.
     Bench(bench::BenchArgs),
     /// Run the pipeline on a built-in synthetic scene and print where the outputs are.
@@ -122,6 +126,7 @@ pub fn run_with(cli: Cli, registry: &Registry) -> Result<()> {
             .build_global();
     }
     match cli.command {
+        Command::Batch(a) => batch::run(a, registry),
         Command::Demo(a) => demo::run(a),
         Command::Bench(a) => bench::run(a, registry),
         Command::Synth(a) => synth::run(a),

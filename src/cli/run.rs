@@ -259,7 +259,15 @@ pub const MIN_HATCHING_SPACING: f64 = 2.0;
 pub const MAX_HATCHING_SPACING: f64 = 10_000.0;
 
 pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
-    let (mut params, resolved, origin, text) = params_of(&a, registry)?;
+    let (_, line) = execute(&a, registry)?;
+    println!("{line}");
+    Ok(())
+}
+
+/// The whole of `bendfield run` without printing: the run record written into `a.out` and
+/// the one-line summary `run` prints (`bendfield batch` runs many and prints neither).
+pub fn execute(a: &RunArgs, registry: &Registry) -> Result<(RunRecord, String)> {
+    let (mut params, resolved, origin, text) = params_of(a, registry)?;
     params.hatching_spacing = hatching_spacing(a.hatching_spacing)?;
     if let Some(t) = &a.texture {
         png::read_rgb(t)?; // refused now rather than after the computation
@@ -311,17 +319,10 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         }
         loaded.push((sketch, mask));
     }
-    refuse_inputs_inside(&a, &pairs)?;
+    refuse_inputs_inside(a, &pairs)?;
     let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
     if loaded.len() > 1 {
-        return run_layered(
-            &a,
-            &params,
-            &pairs,
-            loaded,
-            (&resolved, &origin, &text),
-            dir,
-        );
+        return run_layered(a, &params, &pairs, loaded, (&resolved, &origin, &text), dir);
     }
     let (sketch, mask) = loaded.pop().expect("one layer");
     let discontinuities = a
@@ -355,7 +356,7 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
             record.inputs.insert(k.into(), p.display().to_string());
         }
     }
-    provenance(&a, &mut record, &resolved, &origin, &text)?;
+    provenance(a, &mut record, &resolved, &origin, &text)?;
     let inputs = RunInputs {
         sketch,
         mask,
@@ -369,18 +370,18 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
-    println!(
+    let line = format!(
         "bendfield run: {} masked pixels, {} constrained, {} singularities; outputs in {}",
         record.masked_pixels,
         record.constrained_pixels,
         record.singularities.len(),
         a.out.display()
     );
-    Ok(())
+    Ok((record, line))
 }
 
 /// The (sketch, mask) pairs of a layers folder: lK.png with lK_mask.png, K = 1, 2, ...
-fn layer_files(dir: &std::path::Path) -> Result<Vec<(PathBuf, PathBuf)>> {
+pub fn layer_files(dir: &std::path::Path) -> Result<Vec<(PathBuf, PathBuf)>> {
     let entries = std::fs::read_dir(dir).map_err(|e| {
         Error::input(format!(
             "--layers {}: cannot read the folder: {e}",
@@ -427,7 +428,7 @@ fn run_layered(
     loaded: Vec<(png::RgbImage, crate::domain::Mask)>,
     spec_of: (&SpecDoc, &str, &str),
     dir: crate::io::OutputDir,
-) -> Result<()> {
+) -> Result<(RunRecord, String)> {
     let all_hints = match &a.hints {
         Some(h) => {
             // Hints must lie in at least one layer; each layer takes the hints inside it.
@@ -488,12 +489,12 @@ fn run_layered(
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,
     )?;
     dir.commit()?;
-    println!(
+    let line = format!(
         "bendfield run: {} layers, {} masked pixels, {} constrained; outputs in {}",
         layers.len(),
         record.masked_pixels,
         record.constrained_pixels,
         a.out.display()
     );
-    Ok(())
+    Ok((record, line))
 }
