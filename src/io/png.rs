@@ -62,24 +62,63 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
 
 /// Reads any PNG as luminance in [0, 1] (alpha composited over white).
 pub fn read_gray(path: &Path) -> Result<GrayImage> {
-    let rgb = read_rgb(path)?;
+    Ok(gray_of(&read_rgb(path)?))
+}
+
+/// The luminance of an RGB image (Rec. 709 weights), as [`read_gray`] reads a PNG.
+pub fn gray_of(rgb: &RgbImage) -> GrayImage {
     let data = rgb
         .data
         .iter()
         .map(|p| 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2])
         .collect();
-    Ok(GrayImage {
+    GrayImage {
         width: rgb.width,
         height: rgb.height,
         data,
-    })
+    }
 }
 
 /// Reads a mask: a pixel is inside where its luminance is above one half.
 pub fn read_mask(path: &Path) -> Result<crate::domain::Mask> {
-    let g = read_gray(path)?;
+    Ok(mask_of(&read_rgb(path)?))
+}
+
+/// The mask of an RGB image: inside where the luminance is above one half ([`read_mask`]).
+pub fn mask_of(rgb: &RgbImage) -> crate::domain::Mask {
+    let g = gray_of(rgb);
     let inside = g.data.iter().map(|&v| v > 0.5).collect();
-    Ok(crate::domain::Mask::new(g.width, g.height, inside))
+    crate::domain::Mask::new(g.width, g.height, inside)
+}
+
+/// An RGB image from 8-bit samples (1 gray or 3 RGB channels per pixel, row-major), the
+/// values [`read_rgb`] gives for a PNG holding the same samples.
+pub fn rgb_from_u8(width: usize, height: usize, channels: usize, samples: &[u8]) -> RgbImage {
+    rgb_from_fn(width, height, channels, |k| samples[k] as f32 / 255.0)
+}
+
+/// An RGB image from samples in [0, 1] (clamped; 1 or 3 channels per pixel, row-major).
+pub fn rgb_from_f32(width: usize, height: usize, channels: usize, samples: &[f32]) -> RgbImage {
+    rgb_from_fn(width, height, channels, |k| samples[k].clamp(0.0, 1.0))
+}
+
+fn rgb_from_fn(
+    width: usize,
+    height: usize,
+    channels: usize,
+    at: impl Fn(usize) -> f32,
+) -> RgbImage {
+    let data = (0..width * height)
+        .map(|p| match channels {
+            1 => [at(p); 3],
+            _ => [0, 1, 2].map(|c| at(channels * p + c)),
+        })
+        .collect();
+    RgbImage {
+        width,
+        height,
+        data,
+    }
 }
 
 /// Writes an 8-bit RGB PNG atomically; `data` holds `3 * width * height` bytes.

@@ -22,35 +22,38 @@ pub fn load_mask(path: &Path) -> Result<Mask> {
 /// Refuses a wrong shape or dtype, infinities, and a file without any angle inside the mask.
 pub fn load_theta(path: &Path, mask: &Mask) -> Result<Vec<f64>> {
     let arr = io::npy::read_f32(path)?;
-    if arr.shape != [mask.height, mask.width] {
-        return Err(Error::bad_file(
-            path,
-            format!(
-                "shape {:?}, expected [{}, {}] (the mask's height, width)",
-                arr.shape, mask.height, mask.width
-            ),
+    theta_of(&arr.shape, &arr.data, mask).map_err(|m| Error::bad_file(path, m))
+}
+
+/// Stroke angles of shape `shape` checked against the mask (what [`load_theta`] refuses,
+/// in the same words, without the file name): for callers that hold the array in memory.
+pub fn theta_of(
+    shape: &[usize],
+    data: &[f32],
+    mask: &Mask,
+) -> std::result::Result<Vec<f64>, String> {
+    if shape != [mask.height, mask.width] {
+        return Err(format!(
+            "shape {shape:?}, expected [{}, {}] (the mask's height, width)",
+            mask.height, mask.width
         ));
     }
-    if let Some(k) = arr.data.iter().position(|v| v.is_infinite()) {
-        return Err(Error::bad_file(
-            path,
-            format!(
-                "infinite angle at pixel [{}, {}]; use NaN for no constraint",
-                k % mask.width,
-                k / mask.width
-            ),
+    if let Some(k) = data.iter().position(|v| v.is_infinite()) {
+        return Err(format!(
+            "infinite angle at pixel [{}, {}]; use NaN for no constraint",
+            k % mask.width,
+            k / mask.width
         ));
     }
-    let inside = arr
-        .data
+    let inside = data
         .iter()
         .zip(&mask.inside)
         .filter(|(v, &m)| m && v.is_finite())
         .count();
     if inside == 0 {
-        return Err(Error::bad_file(path, "no finite angle inside the mask"));
+        return Err("no finite angle inside the mask".into());
     }
-    Ok(arr.data.iter().map(|&v| v as f64).collect())
+    Ok(data.iter().map(|&v| v as f64).collect())
 }
 
 /// Stroke constraints (weight 1) at the nodes where `theta` is finite.
@@ -208,32 +211,32 @@ fn hints_of(v: &serde_json::Value) -> std::result::Result<HintsFile, String> {
 /// and lean vectors that are zero or not finite.
 pub fn load_hints(path: &Path, mask: &Mask) -> Result<Vec<Hint>> {
     let value: serde_json::Value = io::json::read_json(path)?;
-    let file = hints_of(&value).map_err(|m| Error::bad_file(path, m))?;
+    hints_from_json(&value, mask).map_err(|m| Error::bad_file(path, m))
+}
+
+/// The hints of a hints.json document checked against the mask (what [`load_hints`]
+/// refuses, in the same words, without the file name).
+pub fn hints_from_json(
+    value: &serde_json::Value,
+    mask: &Mask,
+) -> std::result::Result<Vec<Hint>, String> {
+    let file = hints_of(value)?;
     for (k, h) in file.hints.iter().enumerate() {
         let [c, r] = h.pixel;
         if c < 0 || r < 0 || c as usize >= mask.width || r as usize >= mask.height {
-            return Err(Error::bad_file(
-                path,
-                format!(
-                    "hint {k}: pixel [{c}, {r}] is outside the {}x{} image",
-                    mask.width, mask.height
-                ),
+            return Err(format!(
+                "hint {k}: pixel [{c}, {r}] is outside the {}x{} image",
+                mask.width, mask.height
             ));
         }
         if !mask.get(c as usize, r as usize) {
-            return Err(Error::bad_file(
-                path,
-                format!("hint {k}: pixel [{c}, {r}] is outside the mask"),
-            ));
+            return Err(format!("hint {k}: pixel [{c}, {r}] is outside the mask"));
         }
         let n = h.lean[0].hypot(h.lean[1]);
         if !n.is_finite() || n == 0.0 {
-            return Err(Error::bad_file(
-                path,
-                format!(
-                    "hint {k}: lean {:?} must be a finite nonzero vector",
-                    h.lean
-                ),
+            return Err(format!(
+                "hint {k}: lean {:?} must be a finite nonzero vector",
+                h.lean
             ));
         }
     }

@@ -44,6 +44,8 @@ pub fn run_layers(
         field3d: None,
         transitions: vec![crate::cross::export::NO_EDGE; w * h * 2],
         singularities: Vec::new(),
+        depth: None,
+        st: None,
     };
     // The layer whose values each pixel shows (0: none): edges are kept only between two
     // pixels of one layer, so a line family never continues into another layer.
@@ -61,7 +63,7 @@ pub fn run_layers(
             .filter(|(key, _)| key.ends_with(&format!("[{}]", k + 1)))
             .map(|(a, b)| (a.clone(), b.clone()))
             .collect();
-        let (layer_record, images) = run_layer(layer, params, &dir, layer_record)?;
+        let (layer_record, images) = run_layer(layer, params, Some(&dir), layer_record)?;
         for p in 0..w * h {
             for (a, b) in sketch[p].iter_mut().zip(layer.sketch.data[p]) {
                 *a = a.min(b);

@@ -126,10 +126,9 @@ pub(super) fn write_outputs(
     v: &[f64],
     singularities: &[Singularity],
     hatching_spacing: f64,
-    out: &Path,
+    out: Option<&Path>,
     record: &mut RunRecord,
 ) -> Result<LayerImages> {
-    let (w, h) = (graph.width, graph.height);
     // Pixels of patches left out stay NaN; discontinuity pixels take the nearest node.
     let dropped = dropped_patch_pixels(inputs, analysis, graph);
     let u_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 2, u);
@@ -141,15 +140,53 @@ pub(super) fn write_outputs(
         crate::progress::note(&format!("warning: {w}"));
         record.warnings.push(w);
     }
-    io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &u_img)?;
-    io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &v_img)?;
     let transitions = crate::cross::export::transitions_image(graph);
-    io::npy::write_i8(&out.join("transitions.npy"), &[h, w, 2], &transitions)?;
     let entries: Vec<SingularityEntry> = singularities
         .iter()
         .map(|s| SingularityEntry::new(s, None))
         .collect();
-    io::json::write_json(&out.join("singularities.json"), &entries)?;
+    record.warnings.push(
+        "normals.npy holds the view direction (0, 0, 1): normals are estimated by the bend3d stage"
+            .into(),
+    );
+    let images = LayerImages {
+        u: u_img,
+        v: v_img,
+        transitions,
+        singularities: entries,
+        ..Default::default()
+    };
+    if let Some(out) = out {
+        write_field_files(
+            inputs,
+            analysis,
+            singularities,
+            hatching_spacing,
+            &images,
+            out,
+            record,
+        )?;
+    }
+    Ok(images)
+}
+
+/// The files of the 2D field: u.npy, v.npy, transitions.npy, singularities.json, the
+/// view-direction normals.npy (replaced when a 3D stage runs) and the pictures.
+fn write_field_files(
+    inputs: &RunInputs,
+    analysis: &sketch::StrokeAnalysis,
+    singularities: &[Singularity],
+    hatching_spacing: f64,
+    images: &LayerImages,
+    out: &Path,
+    record: &mut RunRecord,
+) -> Result<()> {
+    let (w, h) = (inputs.mask.width, inputs.mask.height);
+    let (u_img, v_img, transitions) = (&images.u, &images.v, &images.transitions);
+    io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], u_img)?;
+    io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], v_img)?;
+    io::npy::write_i8(&out.join("transitions.npy"), &[h, w, 2], transitions)?;
+    io::json::write_json(&out.join("singularities.json"), &images.singularities)?;
     // Normals come from the bend3d stage; until it runs, the view direction stands in.
     let flat: Vec<f32> = u_img
         .chunks(2)
@@ -162,10 +199,6 @@ pub(super) fn write_outputs(
         })
         .collect();
     io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &flat)?;
-    record.warnings.push(
-        "normals.npy holds the view direction (0, 0, 1): normals are estimated by the bend3d stage"
-            .into(),
-    );
     let pairs = |a: &[f32]| -> Vec<[f32; 2]> { a.chunks(2).map(|c| [c[0], c[1]]).collect() };
     let marks: Vec<SingularityMark> = singularities
         .iter()
@@ -175,7 +208,7 @@ pub(super) fn write_outputs(
             index: s.index,
         })
         .collect();
-    let (u_pairs, v_pairs) = (pairs(&u_img), pairs(&v_img));
+    let (u_pairs, v_pairs) = (pairs(u_img), pairs(v_img));
     let picture = hatching::hatching_field(
         &inputs.sketch.data,
         &hatching::HatchingField {
@@ -183,7 +216,7 @@ pub(super) fn write_outputs(
             height: h,
             u: &u_pairs,
             v: &v_pairs,
-            transitions: Some(&transitions),
+            transitions: Some(transitions),
             singularities: &marks,
         },
         &HatchingStyle {
@@ -196,7 +229,7 @@ pub(super) fn write_outputs(
         &out.join("cuts.png"),
         w,
         h,
-        &crate::render::cuts::cuts_picture(w, h, &inputs.sketch.data, &transitions, &marks),
+        &crate::render::cuts::cuts_picture(w, h, &inputs.sketch.data, transitions, &marks),
     )?;
     io::png::write_rgb8(
         &out.join("orientation.png"),
@@ -217,14 +250,7 @@ pub(super) fn write_outputs(
     ]
     .map(String::from)
     .to_vec();
-    Ok(LayerImages {
-        u: u_img,
-        v: v_img,
-        normals: None,
-        field3d: None,
-        transitions,
-        singularities: entries,
-    })
+    Ok(())
 }
 
 /// Normals from the lifted cross (N = U x V facing the viewer), `field3d.npy` (U then V),
@@ -235,7 +261,7 @@ pub(super) fn write_lift_outputs(
     graph: &PixelGraph,
     uu: &[[f64; 3]],
     vv: &[[f64; 3]],
-    out: &Path,
+    out: Option<&Path>,
     record: &mut RunRecord,
 ) -> Result<(Vec<f32>, Vec<f32>)> {
     let (w, h) = (graph.width, graph.height);
@@ -260,9 +286,11 @@ pub(super) fn write_lift_outputs(
     let mut n_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 3, &normals);
     let f_img = fill_from_nearest_node(graph, &inputs.mask, &dropped, 6, &field3d);
     diffuse_discontinuity_normals(graph, &inputs.mask, &dropped, &mut n_img);
-    io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &n_img)?;
-    io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], &f_img)?;
-    write_normal_pictures(w, h, &n_img, &inputs.sketch.data, out)?;
+    if let Some(out) = out {
+        io::npy::write_f32(&out.join("normals.npy"), &[h, w, 3], &n_img)?;
+        io::npy::write_f32(&out.join("field3d.npy"), &[h, w, 6], &f_img)?;
+        write_normal_pictures(w, h, &n_img, &inputs.sketch.data, out)?;
+    }
     record
         .warnings
         .retain(|m| !m.starts_with("normals.npy holds the view direction"));
@@ -340,9 +368,9 @@ pub(super) fn write_applications(
     uu: &[[f64; 3]],
     vv: &[[f64; 3]],
     n_img: &[f32],
-    out: &Path,
+    out: Option<&Path>,
     record: &mut RunRecord,
-) -> Result<()> {
+) -> Result<(Option<Vec<f32>>, Option<Vec<f32>>)> {
     let (w, h) = (graph.width, graph.height);
     let normals: Vec<[f64; 3]> = uu
         .iter()
@@ -356,18 +384,23 @@ pub(super) fn write_applications(
     // The height field first (its record before the parametrization's, in stage order);
     // surface.obj waits for st, which gives its texture coordinates.
     let mut surface = None;
+    let mut depth_img = None;
+    let mut st_img = None;
     if let Some(stage) = &params.height {
         let progress = StageProgress::start("height field (Fig. 22)");
         let height =
             crate::height::integrate_normals_with(graph, &normals, &stage.settings, &stage.model)?;
         progress.done("height field");
         let depth = crate::field::to_image_array(graph, 1, &height.depth);
-        io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
-        surface = Some(crate::height::surface_mesh(
-            graph,
-            &height.depth,
-            Some(&normals),
-        )?);
+        if let Some(out) = out {
+            io::npy::write_f32(&out.join("depth.npy"), &[h, w], &depth)?;
+            surface = Some(crate::height::surface_mesh(
+                graph,
+                &height.depth,
+                Some(&normals),
+            )?);
+        }
+        depth_img = Some(depth);
         record.stages.push(height.record);
         record.outputs.push("depth.npy".into());
     }
@@ -377,27 +410,30 @@ pub(super) fn write_applications(
         let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
         let param = crate::param::parametrize_with(graph, &fu, &fv, &stage.settings, &stage.model)?;
         progress.done("parametrization");
-        crate::param::write_st_npy(&out.join("st.npy"), graph, &param.st)?;
-        let st_img = crate::param::st_image(graph, &param.st);
-        let st_pairs: Vec<[f32; 2]> = st_img.chunks(2).map(|c| [c[0], c[1]]).collect();
-        let n_triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let picture = crate::render::texture::texture(
-            w,
-            h,
-            &st_pairs,
-            &n_triples,
-            &inputs.sketch.data,
-            &Default::default(),
-            &pattern,
-        );
-        io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
+        let image = crate::param::st_image(graph, &param.st);
+        if let Some(out) = out {
+            crate::param::write_st_npy(&out.join("st.npy"), graph, &param.st)?;
+            let st_pairs: Vec<[f32; 2]> = image.chunks(2).map(|c| [c[0], c[1]]).collect();
+            let n_triples: Vec<[f32; 3]> = n_img.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let picture = crate::render::texture::texture(
+                w,
+                h,
+                &st_pairs,
+                &n_triples,
+                &inputs.sketch.data,
+                &Default::default(),
+                &pattern,
+            );
+            io::png::write_rgb8(&out.join("texture.png"), w, h, &picture)?;
+        }
+        st_img = Some(image);
         record.stages.push(param.record);
         record
             .outputs
             .extend(["st.npy", "texture.png"].map(String::from));
         st = Some(param.st);
     }
-    if let Some(mut mesh) = surface {
+    if let (Some(mut mesh), Some(out)) = (surface, out) {
         let mut comment = vec![
             "bendfield height field (BendFields Fig. 22): x right, y up, z toward the viewer, pixel units".to_string(),
         ];
@@ -432,7 +468,7 @@ pub(super) fn write_applications(
         io::obj::write_obj(&out.join("surface.obj"), &mesh, &comment)?;
         record.outputs.push("surface.obj".into());
     }
-    Ok(())
+    Ok((depth_img, st_img))
 }
 
 /// The material library of surface.obj, and the one period of the texture pattern it maps.

@@ -77,6 +77,10 @@ pub struct LayerImages {
     /// (H, W, 2) transitions of the right and upper edges, as in `transitions.npy`.
     pub transitions: Vec<i8>,
     pub singularities: Vec<crate::cross::export::SingularityEntry>,
+    /// (H, W) heights of the height stage (depth.npy).
+    pub depth: Option<Vec<f32>>,
+    /// (H, W, 2) texture coordinates of the param stage (st.npy).
+    pub st: Option<Vec<f32>>,
 }
 
 /// Runs the pipeline on one layer and writes its outputs into `out` (an existing,
@@ -87,7 +91,20 @@ pub fn run(
     out: &Path,
     record: RunRecord,
 ) -> Result<RunRecord> {
-    Ok(run_layer(inputs, params, out, record)?.0)
+    Ok(run_layer(inputs, params, Some(out), record)?.0)
+}
+
+/// Runs the pipeline on one layer writing nothing: the run record (its `outputs` empty)
+/// and the arrays the files of [`run`] hold, for callers that keep results in memory
+/// (the Python binding). The arrays are those [`run`] writes, value for value.
+pub fn run_in_memory(
+    inputs: &RunInputs,
+    params: &RunParams,
+    record: RunRecord,
+) -> Result<(RunRecord, LayerImages)> {
+    let (mut record, images) = run_layer(inputs, params, None, record)?;
+    record.outputs.clear();
+    Ok((record, images))
 }
 
 pub(super) fn check_sizes(inputs: &RunInputs, what: &str) -> Result<()> {
@@ -105,7 +122,7 @@ pub(super) fn check_sizes(inputs: &RunInputs, what: &str) -> Result<()> {
 pub(super) fn run_layer(
     inputs: &RunInputs,
     params: &RunParams,
-    out: &Path,
+    out: Option<&Path>,
     mut record: RunRecord,
 ) -> Result<(RunRecord, LayerImages)> {
     let (w, h) = (inputs.mask.width, inputs.mask.height);
@@ -338,13 +355,18 @@ pub(super) fn run_layer(
         }
         let (n, f) = write_lift_outputs(inputs, &analysis, &graph, &uu, &vv, out, &mut record)?;
         if params.bend3d.is_some() {
-            write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)
-                .map_err(|e| in_patch(e, &graph))?;
+            let (depth, st) =
+                write_applications(inputs, params, &graph, &uu, &vv, &n, out, &mut record)
+                    .map_err(|e| in_patch(e, &graph))?;
+            images.depth = depth;
+            images.st = st;
         }
         images.normals = Some(n);
         images.field3d = Some(f);
     }
-    io::json::write_json(&out.join("run.json"), &record)?;
+    if let Some(out) = out {
+        io::json::write_json(&out.join("run.json"), &record)?;
+    }
     Ok((record, images))
 }
 
