@@ -1,0 +1,170 @@
+"""bendfield from numpy: BendFields (Iarussi, Bommes, Bousseau, TOG 2015).
+
+``run`` solves one sketch in memory (no files unless ``out`` is given to ``run_files``)
+and returns a :class:`Result` of numpy arrays in the conventions of docs/outputs.md:
+x right, y up, NaN outside the mask, u/v combed, transitions int8 (H, W, 2).
+Errors are ``ValueError`` with the command line's one-line messages (the argument's name
+in place of a file name). The GIL is released while the pipeline runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _native
+
+__version__ = _native.__version__
+__all__ = ["run", "Result", "batch", "run_files"]
+
+
+@dataclass
+class Result:
+    """One layer's result. Arrays are float32 (transitions int8), shape (H, W, C);
+    ``normals``/``field3d`` are None when the run stopped before the 3D lift, ``depth``/
+    ``st`` when it stopped before the height / param stage."""
+
+    u: np.ndarray
+    v: np.ndarray
+    transitions: np.ndarray
+    normals: Optional[np.ndarray]
+    field3d: Optional[np.ndarray]
+    depth: Optional[np.ndarray]
+    st: Optional[np.ndarray]
+    singularities: List[Dict[str, Any]] = field(default_factory=list)
+    record: Dict[str, Any] = field(default_factory=dict)
+
+    def save(self, directory: Union[str, Path]) -> Path:
+        """Writes the arrays as the command line names them (u.npy, v.npy, transitions.npy,
+        normals.npy, field3d.npy, depth.npy, st.npy, singularities.json, run.json).
+        The pictures (hatching.png, shading.png, texture.png, surface.obj) are not
+        written: use :func:`run_files` for the command line's whole output folder."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        for name in ("u", "v", "transitions", "normals", "field3d", "depth", "st"):
+            a = getattr(self, name)
+            if a is not None:
+                np.save(d / f"{name}.npy", a)
+        (d / "singularities.json").write_text(json.dumps(self.singularities, indent=2))
+        (d / "run.json").write_text(json.dumps(self.record, indent=2))
+        return d
+
+
+def _set_list(set: Union[None, Mapping[str, Any], Sequence[str]]) -> List[str]:
+    if set is None:
+        return []
+    if isinstance(set, Mapping):
+        return [f"{k}={v}" for k, v in set.items()]
+    return [str(s) for s in set]
+
+
+def run(
+    sketch: np.ndarray,
+    mask: np.ndarray,
+    *,
+    hints: Union[None, Sequence[Mapping[str, Any]], Mapping[str, Any]] = None,
+    theta: Optional[np.ndarray] = None,
+    preset: str = "default",
+    energy: Optional[str] = None,
+    set: Union[None, Mapping[str, Any], Sequence[str]] = None,
+    stop_after: Optional[str] = None,
+    layers: None = None,
+) -> Result:
+    """Runs the pipeline on a sketch and its mask, in memory.
+
+    sketch, mask: uint8 or float32 arrays, (H, W) gray or (H, W, 3) RGB (mask: inside
+    where the luminance is above one half). hints: ``[{"pixel": [col, row], "lean":
+    [dx, dy]}]`` (or the hints.json dict). theta: float32 (H, W) stroke angles (rad, NaN =
+    none). preset: clean, default or sketchy. energy: a built-in spec name or a TOML
+    file. set: spec overrides, ``{"strokes.sigma_s": 3}`` or ``["strokes.sigma_s=3"]``.
+    stop_after: cross_field, bend2d, bend3d, height or param.
+    """
+    if layers is not None:
+        raise ValueError("layers: layered drawings run through run_files(..., layers=DIR) for now")
+    hints_json = None
+    if hints is not None:
+        doc = hints if isinstance(hints, Mapping) else {"hints": list(hints)}
+        hints_json = json.dumps(doc)
+    out = _native.run(
+        sketch,
+        mask,
+        hints_json=hints_json,
+        theta=theta,
+        preset=preset,
+        energy=None if energy is None else str(energy),
+        set=_set_list(set),
+        stop_after=stop_after,
+    )
+    return Result(
+        u=out["u"],
+        v=out["v"],
+        transitions=out["transitions"],
+        normals=out.get("normals"),
+        field3d=out.get("field3d"),
+        depth=out.get("depth"),
+        st=out.get("st"),
+        singularities=json.loads(out["singularities_json"]),
+        record=json.loads(out["record_json"]),
+    )
+
+
+def _common(preset: str, energy, set, stop_after) -> List[str]:
+    args = ["--preset", preset]
+    if energy is not None:
+        args += ["--energy", str(energy)]
+    for s in _set_list(set):
+        args += ["--set", s]
+    if stop_after is not None:
+        args += ["--stop-after", stop_after]
+    return args
+
+
+def run_files(
+    out: Union[str, Path],
+    *,
+    sketch: Union[None, str, Path] = None,
+    mask: Union[None, str, Path] = None,
+    layers: Union[None, str, Path] = None,
+    hints: Union[None, str, Path] = None,
+    preset: str = "default",
+    energy: Optional[str] = None,
+    set: Union[None, Mapping[str, Any], Sequence[str]] = None,
+    stop_after: Optional[str] = None,
+) -> Path:
+    """``bendfield run`` on files, writing its whole output folder ``out``."""
+    args = ["run", "--out", str(out)]
+    if layers is not None:
+        args += ["--layers", str(layers)]
+    else:
+        args += ["--sketch", str(sketch), "--mask", str(mask)]
+    if hints is not None:
+        args += ["--hints", str(hints)]
+    _native.cli(args + _common(preset, energy, set, stop_after))
+    return Path(out)
+
+
+def batch(
+    input_dir: Union[str, Path],
+    out: Union[str, Path],
+    *,
+    jobs: int = 1,
+    resume: bool = False,
+    preset: str = "default",
+    energy: Optional[str] = None,
+    set: Union[None, Mapping[str, Any], Sequence[str]] = None,
+    stop_after: Optional[str] = None,
+) -> List[Dict[str, str]]:
+    """``bendfield batch``: every drawing of ``input_dir`` into ``out/NAME/``. Returns the
+    rows of ``out/summary.csv``; raises ValueError (after every drawing ran) when any
+    drawing failed, or up front for a bad folder."""
+    args = ["batch", str(input_dir), "--out", str(out), "--jobs", str(jobs)]
+    if resume:
+        args.append("--resume")
+    _native.cli(args + _common(preset, energy, set, stop_after))
+    with open(Path(out) / "summary.csv", newline="") as f:
+        return list(csv.DictReader(f))

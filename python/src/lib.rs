@@ -1,0 +1,287 @@
+//! `bendfield._native`: the pipeline on numpy arrays, in memory
+//! ([`bendfield::pipeline::run::run_in_memory`]), and `bendfield batch`. The Python
+//! package (`bendfield/__init__.py`) wraps these in `run`, `Result` and `batch`.
+//!
+//! Inputs are checked with the command line's checks and messages (the argument's name in
+//! place of the file's); every error, and any panic, reaches Python as one `ValueError` (a
+//! panic as `RuntimeError`) line. Solves run with the GIL released.
+
+use bendfield::cli::run::{params_of, PresetArg, RunArgs, StageArg};
+use bendfield::io::png::{self, RgbImage};
+use bendfield::pipeline::run::{run_in_memory, LayerImages, RunInputs};
+use bendfield::pipeline::{inputs, RunRecord};
+use bendfield::spec::Registry;
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+
+fn value_error(msg: impl Into<String>) -> PyErr {
+    PyValueError::new_err(msg.into())
+}
+
+/// Samples of an array argument: (shape, samples in [0, 1] as f32) from uint8 (/255, as a
+/// PNG is read) or float32 (clamped); any other dtype refused.
+fn samples(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f32>)> {
+    if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, u8>>() {
+        let shape = a.shape().to_vec();
+        let bytes: Vec<u8> = a.as_array().iter().copied().collect();
+        return Ok((shape, bytes.iter().map(|&b| b as f32 / 255.0).collect()));
+    }
+    if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+        return Ok((a.shape().to_vec(), a.as_array().iter().copied().collect()));
+    }
+    let dtype = obj
+        .getattr("dtype")
+        .and_then(|d| d.str().map(|s| s.to_string()))
+        .unwrap_or_else(|_| obj.get_type().name().map(|n| n.to_string()).unwrap_or_default());
+    Err(value_error(format!(
+        "{name}: expected a uint8 or float32 numpy array, found {dtype}"
+    )))
+}
+
+/// An image argument: (H, W) gray or (H, W, 3) RGB, uint8 or float32.
+fn image(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
+    let is_u8 = obj.extract::<PyReadonlyArrayDyn<'_, u8>>().is_ok();
+    let (shape, data) = samples(name, obj)?;
+    let (h, w, channels) = match shape[..] {
+        [h, w] => (h, w, 1),
+        [h, w, 1] => (h, w, 1),
+        [h, w, 3] => (h, w, 3),
+        _ => {
+            return Err(value_error(format!(
+                "{name}: expected an (H, W) gray or (H, W, 3) RGB array, found shape {shape:?}"
+            )))
+        }
+    };
+    if h == 0 || w == 0 {
+        return Err(value_error(format!("{name}: image has zero size")));
+    }
+    if data.iter().any(|v| !v.is_finite()) {
+        return Err(value_error(format!("{name}: the image holds NaN or infinite values")));
+    }
+    // uint8 samples take exactly the values the PNG reader gives them (v / 255).
+    Ok(if is_u8 {
+        let bytes: Vec<u8> = data.iter().map(|v| (v * 255.0).round() as u8).collect();
+        png::rgb_from_u8(w, h, channels, &bytes)
+    } else {
+        png::rgb_from_f32(w, h, channels, &data)
+    })
+}
+
+fn preset(name: &str) -> PyResult<PresetArg> {
+    match name {
+        "clean" => Ok(PresetArg::Clean),
+        "default" => Ok(PresetArg::Default),
+        "sketchy" => Ok(PresetArg::Sketchy),
+        _ => Err(value_error(format!(
+            "preset {name:?}: expected clean, default or sketchy"
+        ))),
+    }
+}
+
+fn stage(name: &str) -> PyResult<StageArg> {
+    match name {
+        "cross_field" => Ok(StageArg::CrossField),
+        "bend2d" => Ok(StageArg::Bend2d),
+        "bend3d" => Ok(StageArg::Bend3d),
+        "height" => Ok(StageArg::Height),
+        "param" => Ok(StageArg::Param),
+        _ => Err(value_error(format!(
+            "stop_after {name:?}: expected cross_field, bend2d, bend3d, height or param"
+        ))),
+    }
+}
+
+/// `bendfield run`'s arguments for the spec options (the images come as arrays).
+fn run_args(
+    preset_name: &str,
+    energy: Option<String>,
+    set: Vec<String>,
+    stop_after: Option<&str>,
+) -> PyResult<RunArgs> {
+    Ok(RunArgs {
+        sketch: Vec::new(),
+        mask: Vec::new(),
+        layers: None,
+        discontinuities: None,
+        hints: None,
+        theta: None,
+        preset: preset(preset_name)?,
+        energy: energy.map(PathBuf::from),
+        energy_text: None,
+        set,
+        texture: None,
+        hatching_spacing: bendfield::render::hatching::SPACING,
+        stop_after: stop_after.map(stage).transpose()?,
+        out: PathBuf::from("."),
+        force: false,
+    })
+}
+
+/// The pipeline as the command line runs it: factor sequentially, no spinners.
+fn like_the_cli() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    bendfield::progress::set_quiet(true);
+}
+
+/// Runs `f` catching a panic as an error line.
+fn guarded<T>(f: impl FnOnce() -> bendfield::Result<T>) -> PyResult<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(value_error(e.to_string())),
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "panic".into());
+            Err(PyRuntimeError::new_err(format!(
+                "internal error (a bug in bendfield): {msg}"
+            )))
+        }
+    }
+}
+
+fn array<'py>(
+    py: Python<'py>,
+    data: Vec<f32>,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
+}
+
+/// Runs the pipeline on one layer in memory. Returns a dict of arrays and the run record
+/// as JSON text (`record_json`).
+#[pyfunction]
+#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, set=Vec::new(), stop_after=None))]
+#[allow(clippy::too_many_arguments)]
+fn run<'py>(
+    py: Python<'py>,
+    sketch: &Bound<'py, PyAny>,
+    mask: &Bound<'py, PyAny>,
+    hints_json: Option<String>,
+    theta: Option<&Bound<'py, PyAny>>,
+    preset: &str,
+    energy: Option<String>,
+    set: Vec<String>,
+    stop_after: Option<&str>,
+) -> PyResult<Bound<'py, PyDict>> {
+    like_the_cli();
+    let registry = Registry::builtin();
+    let args = run_args(preset, energy, set, stop_after)?;
+    let (params, resolved, origin, text) = guarded(|| params_of(&args, &registry))?;
+    let sketch = image("sketch", sketch)?;
+    let mask_img = image("mask", mask)?;
+    let mask = png::mask_of(&mask_img);
+    if mask.count() == 0 {
+        return Err(value_error("mask: mask is empty (no pixel above 50% gray)"));
+    }
+    if bendfield::sketch::is_blank(&sketch) {
+        return Err(value_error(
+            "sketch: the sketch is blank (all white): there are no strokes to analyse",
+        ));
+    }
+    if (sketch.width, sketch.height) != (mask.width, mask.height) {
+        return Err(value_error(format!(
+            "sketch is {}x{} but the mask is {}x{}",
+            sketch.width, sketch.height, mask.width, mask.height
+        )));
+    }
+    let theta = match theta {
+        Some(t) => {
+            if t.extract::<PyReadonlyArrayDyn<'_, f32>>().is_err() {
+                return Err(value_error(format!(
+                    "theta: expected a float32 numpy array, found {}",
+                    t.getattr("dtype").and_then(|d| d.str().map(|s| s.to_string())).unwrap_or_default()
+                )));
+            }
+            let a = t.extract::<PyReadonlyArrayDyn<'_, f32>>()?;
+            let data: Vec<f32> = a.as_array().iter().copied().collect();
+            Some(inputs::theta_of(a.shape(), &data, &mask).map_err(|m| value_error(format!("theta: {m}")))?)
+        }
+        None => None,
+    };
+    let hints = match hints_json {
+        Some(text) => {
+            let value: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| value_error(format!("hints: not JSON ({e})")))?;
+            inputs::hints_from_json(&value, &mask).map_err(|m| value_error(format!("hints: {m}")))?
+        }
+        None => Vec::new(),
+    };
+    let run_inputs = RunInputs {
+        sketch,
+        mask,
+        discontinuities: None,
+        theta,
+        hints,
+    };
+    let (w, h) = (run_inputs.mask.width, run_inputs.mask.height);
+    let (record, images): (RunRecord, LayerImages) = py.detach(|| {
+        guarded(|| {
+            let mut record = RunRecord::new("python run");
+            let toml_text = resolved.to_toml();
+            record.spec = toml::from_str::<toml::Value>(&toml_text)
+                .ok()
+                .and_then(|v| serde_json::to_value(v).ok());
+            record.spec_toml = Some(toml_text);
+            record.inputs.insert("energy".into(), origin.clone());
+            record.input_sha256.insert(
+                "energy".into(),
+                bendfield::pipeline::provenance::sha256_hex(text.as_bytes()),
+            );
+            run_in_memory(&run_inputs, &params, record)
+        })
+    })?;
+    let out = PyDict::new(py);
+    out.set_item("u", array(py, images.u, &[h, w, 2])?)?;
+    out.set_item("v", array(py, images.v, &[h, w, 2])?)?;
+    out.set_item(
+        "transitions",
+        PyArray1::from_vec(py, images.transitions).reshape(vec![h, w, 2])?,
+    )?;
+    if let Some(n) = images.normals {
+        out.set_item("normals", array(py, n, &[h, w, 3])?)?;
+    }
+    if let Some(f) = images.field3d {
+        out.set_item("field3d", array(py, f, &[h, w, 6])?)?;
+    }
+    if let Some(d) = images.depth {
+        out.set_item("depth", array(py, d, &[h, w])?)?;
+    }
+    if let Some(st) = images.st {
+        out.set_item("st", array(py, st, &[h, w, 2])?)?;
+    }
+    out.set_item(
+        "singularities_json",
+        serde_json::to_string(&images.singularities).unwrap_or_default(),
+    )?;
+    out.set_item(
+        "record_json",
+        serde_json::to_string(&record).unwrap_or_default(),
+    )?;
+    Ok(out)
+}
+
+/// `bendfield [--quiet] ARGS...` in-process (the command line's parser, checks and
+/// outputs), with the GIL released: `batch` and file-based `run` from Python.
+#[pyfunction]
+#[pyo3(signature = (args, quiet=true))]
+fn cli(py: Python<'_>, args: Vec<String>, quiet: bool) -> PyResult<()> {
+    let mut all = vec!["bendfield".to_string()];
+    if quiet {
+        all.push("--quiet".into());
+    }
+    all.extend(args);
+    py.detach(|| guarded(|| bendfield::cli::run_from(all, &Registry::builtin())))
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(cli, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
