@@ -327,6 +327,96 @@ pub fn note(_line: &str) {
     }
 }
 
+/// Progress over a known number of items (`bendfield batch`: the drawings of a folder):
+/// a bar on a terminal, one `progress stage=KEY level=0 event=iter iter=K total=N` line per
+/// finished item otherwise (and start/done lines), nothing when quiet or off. The mode is
+/// read when it starts, so silencing the stages meanwhile keeps it. Safe to advance from
+/// several threads.
+pub struct CountProgress {
+    key: String,
+    total: u64,
+    finished: std::sync::atomic::AtomicU64,
+    start: Instant,
+    lines: bool,
+    #[cfg(feature = "cli")]
+    bar: ProgressBar,
+}
+
+impl CountProgress {
+    pub fn start(key: &str, total: u64) -> Self {
+        let mode = if quiet() { Mode::Off } else { mode() };
+        let lines = mode == Mode::Lines;
+        if lines {
+            line(&format!(
+                "progress stage={key} level=0 event=start seconds=0.00 total={total}"
+            ));
+        }
+        #[cfg(feature = "cli")]
+        let bar = if mode == Mode::Bars {
+            let bar = ProgressBar::new(total);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} [{elapsed_precise}] {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            bar.set_prefix(key.to_string());
+            bar.enable_steady_tick(Duration::from_millis(250));
+            bar
+        } else {
+            ProgressBar::hidden()
+        };
+        CountProgress {
+            key: key.to_string(),
+            total,
+            finished: std::sync::atomic::AtomicU64::new(0),
+            start: Instant::now(),
+            lines,
+            #[cfg(feature = "cli")]
+            bar,
+        }
+    }
+
+    /// One more item finished; `last` says which (beside the bar, or in the line).
+    pub fn inc(&self, last: &str) {
+        let k = self.finished.fetch_add(1, Ordering::Relaxed) + 1;
+        if self.lines {
+            line(&format!(
+                "progress stage={} level=0 event=iter iter={k} total={} seconds={:.2} item={}",
+                self.key,
+                self.total,
+                self.start.elapsed().as_secs_f64(),
+                quoted(last)
+            ));
+        }
+        #[cfg(feature = "cli")]
+        {
+            self.bar.set_message(last.to_string());
+            self.bar.inc(1);
+        }
+    }
+
+    pub fn done(self, summary: &str) {
+        if self.lines {
+            line(&format!(
+                "progress stage={} level=0 event=done seconds={:.2} summary={}",
+                self.key,
+                self.start.elapsed().as_secs_f64(),
+                quoted(summary)
+            ));
+        }
+        #[cfg(feature = "cli")]
+        self.bar.finish_with_message(summary.to_string());
+    }
+}
+
+/// Whether progress and notes are silenced (`--quiet`), so a caller that silences them for
+/// a while can restore the setting.
+pub fn is_quiet() -> bool {
+    quiet()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
