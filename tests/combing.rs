@@ -9,7 +9,11 @@ use bendfield::cross::export::{transitions_image, NO_EDGE};
 use bendfield::cross::{best_transition, singularities, Cross};
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::param::comb::{comb, comb_in_place, rotate_frames};
-use common::Lcg;
+use common::{bin, ok, Lcg};
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("comb", name)
+}
 
 const SIDE: usize = 48;
 
@@ -237,25 +241,6 @@ fn a_streamline_that_follows_the_transitions_stays_on_its_family_across_the_cut(
         }
     }
     assert!(crossings_total > 0, "no streamline reached the cut");
-}
-
-fn bin() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_bendfield"))
-}
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-comb-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn ok(out: std::process::Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 #[test]

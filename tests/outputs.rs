@@ -2,27 +2,15 @@
 //! coordinates and its material, normal_map.png with alpha, the run folder read back as
 //! (H, W, C) arrays by `RunOutputs`.
 
-use bendfield::prelude::*;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_bendfield"))
-}
+use bendfield::prelude::*;
+use common::bin;
+use common::ok;
+use std::path::{Path, PathBuf};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-out-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn ok(out: std::process::Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::tmp("out", name)
 }
 
 /// A full default run on the synthetic wave (120x90): the outputs folder.

@@ -1,18 +1,13 @@
 //! `bendfield score`: the ground truth scores 0, its mirror scores 0 only under
 //! --flip-check, NaN costs the documented penalty, and bad folders are one-line errors.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_bendfield"))
-}
+use common::bin;
+use std::path::PathBuf;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-score-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp("score", name)
 }
 
 fn json(args: &[&std::ffi::OsStr]) -> serde_json::Value {

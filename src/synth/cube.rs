@@ -198,11 +198,13 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         let d = directions[near.curve];
         d[1].atan2(d[0])
     });
-    for i in super::specks::specks(&mask, &sketch_rgb) {
-        mask.inside[i] = false;
-        (normals[i], u3[i], v3[i]) = (NAN3, NAN3, NAN3);
-        (depth[i], theta[i], clear[i]) = (f64::NAN, f64::NAN, false);
-    }
+    super::specks::drop_specks(
+        &mut mask,
+        &sketch_rgb,
+        [&mut normals, &mut u3, &mut v3],
+        [&mut depth, &mut theta],
+        &mut clear,
+    );
     let stroke_pixels = theta.iter().filter(|t| !t.is_nan()).count();
     let hints = choose_hints(&mask.inside, &clear, &normals, w, h);
     let truths = faces

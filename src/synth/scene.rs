@@ -134,11 +134,13 @@ pub fn generate(params: &SceneParams) -> Result<SyntheticScene> {
         let t = rotation * strokes[near.curve].tangent(&surface, near.param);
         t.y.atan2(t.x)
     });
-    for i in super::specks::specks(&mask, &sketch_rgb) {
-        mask.inside[i] = false;
-        (normals[i], u3[i], v3[i]) = (NAN3, NAN3, NAN3);
-        (depth[i], theta[i], clear[i]) = (f64::NAN, f64::NAN, false);
-    }
+    super::specks::drop_specks(
+        &mut mask,
+        &sketch_rgb,
+        [&mut normals, &mut u3, &mut v3],
+        [&mut depth, &mut theta],
+        &mut clear,
+    );
     let stroke_pixels = theta.iter().filter(|t| !t.is_nan()).count();
     let hints = choose_hints(&mask.inside, &clear, &normals, w, h);
 

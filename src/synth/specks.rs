@@ -89,3 +89,21 @@ pub fn specks(mask: &Mask, sketch_rgb: &[u8]) -> Vec<usize> {
     out.sort_unstable();
     out
 }
+
+/// Removes the [`specks`] from `mask` and from the scene's per-pixel arrays: the 3-vectors
+/// (normals, U, V) and scalars (depth, theta) become NaN there, `clear` false.
+pub fn drop_specks(
+    mask: &mut Mask,
+    sketch_rgb: &[u8],
+    vectors: [&mut [[f64; 3]]; 3],
+    scalars: [&mut [f64]; 2],
+    clear: &mut [bool],
+) {
+    let [normals, u3, v3] = vectors;
+    let [depth, theta] = scalars;
+    for i in specks(mask, sketch_rgb) {
+        mask.inside[i] = false;
+        (normals[i], u3[i], v3[i]) = ([f64::NAN; 3], [f64::NAN; 3], [f64::NAN; 3]);
+        (depth[i], theta[i], clear[i]) = (f64::NAN, f64::NAN, false);
+    }
+}

@@ -38,3 +38,28 @@ impl Xorshift {
         &items[self.below(items.len())]
     }
 }
+
+/// The `bendfield` binary of this build.
+#[allow(dead_code)]
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_bendfield"))
+}
+
+/// A fresh, empty temporary folder for one test (`prefix` names the test file).
+#[allow(dead_code)]
+pub fn tmp(prefix: &str, name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("bendfield-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Asserts that a command succeeded, showing its stderr otherwise.
+#[allow(dead_code)]
+pub fn ok(out: std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
