@@ -117,6 +117,7 @@ fn run_args(
         stop_after: stop_after.map(stage).transpose()?,
         out: PathBuf::from("."),
         force: false,
+        json: false,
     })
 }
 
