@@ -22,6 +22,10 @@
 //!
 //! [`PROGRESS_ENV`] (`BENDFIELD_PROGRESS=lines|bars|off`) overrides the terminal test, for
 //! tests and for logs of a terminal session.
+//!
+//! A program embedding the library (the Python binding's `progress=` callback) installs a
+//! [`set_sink`]: it receives every [`Event`] (each iteration, whatever the mode, quiet or
+//! not), from the thread that runs the stage.
 
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicU8, Ordering};
 use std::sync::Mutex;
@@ -87,6 +91,43 @@ struct Current {
 }
 
 static CURRENT: Mutex<Option<Current>> = Mutex::new(None);
+
+/// One progress event, as a [`set_sink`] receives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    /// The run record's stage name (`bend2d`).
+    pub stage: String,
+    /// The layer (0 for a single drawing).
+    pub level: u32,
+    /// `"start"`, `"iter"` or `"done"`.
+    pub event: &'static str,
+    /// The solver's iteration (`iter` events).
+    pub iteration: Option<u64>,
+    /// Seconds since the stage started.
+    pub seconds: f64,
+    /// The total energy (`iter` events).
+    pub energy: Option<f64>,
+}
+
+/// A receiver of every progress event.
+pub type Sink = Box<dyn Fn(&Event) + Send + Sync>;
+
+static SINK: std::sync::RwLock<Option<Sink>> = std::sync::RwLock::new(None);
+
+/// Installs (or, with `None`, removes) the receiver of every progress event.
+pub fn set_sink(sink: Option<Sink>) {
+    if let Ok(mut s) = SINK.write() {
+        *s = sink;
+    }
+}
+
+fn emit(event: Event) {
+    if let Ok(s) = SINK.read() {
+        if let Some(f) = s.as_ref() {
+            f(&event);
+        }
+    }
+}
 
 /// Silences progress and notes (`--quiet`); errors are the caller's to print.
 pub fn set_quiet(quiet: bool) {
@@ -194,6 +235,14 @@ impl StageProgress {
         let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
         let mode = mode();
         let level = LEVEL.load(Ordering::Relaxed);
+        emit(Event {
+            stage: key.to_string(),
+            level,
+            event: "start",
+            iteration: None,
+            seconds: 0.0,
+            energy: None,
+        });
         if mode == Mode::Lines {
             line(&format!(
                 "progress stage={key} level={level} event=start seconds=0.00 label={}",
@@ -235,6 +284,14 @@ impl StageProgress {
         let Some(c) = current.as_mut().filter(|c| c.id == self.id) else {
             return;
         };
+        emit(Event {
+            stage: c.key.clone(),
+            level: LEVEL.load(Ordering::Relaxed),
+            event: "done",
+            iteration: None,
+            seconds: c.start.elapsed().as_secs_f64(),
+            energy: None,
+        });
         if mode() == Mode::Lines {
             line(&format!(
                 "progress stage={} level={} event=done seconds={:.2} summary={}",
@@ -273,9 +330,6 @@ const ITERATION_LINE_EVERY: Duration = Duration::from_secs(1);
 /// total energy and the energy of each term.
 pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
     let mode = mode();
-    if mode == Mode::Off {
-        return;
-    }
     let Ok(mut current) = CURRENT.lock() else {
         return;
     };
@@ -284,6 +338,17 @@ pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
     };
     let now = Instant::now();
     let seconds = (now - c.start).as_secs_f64();
+    emit(Event {
+        stage: c.key.clone(),
+        level: LEVEL.load(Ordering::Relaxed),
+        event: "iter",
+        iteration: Some(iter),
+        seconds,
+        energy: Some(energy),
+    });
+    if mode == Mode::Off {
+        return;
+    }
     let record = || {
         let mut text = format!(
             "progress stage={} level={} event=iter iter={iter} seconds={seconds:.2} energy={energy:.6e}",
@@ -420,6 +485,32 @@ pub fn is_quiet() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sink_receives_every_event_of_a_stage() {
+        let seen = std::sync::Arc::new(Mutex::new(Vec::new()));
+        let store = seen.clone();
+        set_sink(Some(Box::new(move |e: &Event| {
+            if e.stage == "sink_test_stage" {
+                store.lock().unwrap().push((e.event, e.iteration));
+            }
+        })));
+        let stage = StageProgress::stage("sink_test_stage", "a stage of the test");
+        iteration(1, 2.0, &[]);
+        iteration(2, 1.0, &[]);
+        stage.done("ok");
+        set_sink(None);
+        let seen = seen.lock().unwrap().clone();
+        assert_eq!(
+            seen,
+            vec![
+                ("start", None),
+                ("iter", Some(1)),
+                ("iter", Some(2)),
+                ("done", None)
+            ]
+        );
+    }
 
     #[test]
     fn keys_and_quoting() {
