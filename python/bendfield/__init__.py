@@ -13,14 +13,91 @@ import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _native
 
 __version__ = _native.__version__
-__all__ = ["run", "Result", "batch", "run_files"]
+__all__ = ["run", "Result", "Spec", "batch", "run_files"]
+
+
+class Spec:
+    """An energy spec (the term DSL of ``energies/*.toml``, docs/spec_reference.md), read
+    and checked as ``bendfield run --energy`` reads it; pass it as ``run(..., energy=spec)``.
+
+    Build one with :meth:`from_toml` (the text of a spec file), :meth:`from_dict` (the same
+    tables as a dict: ``{"name": ..., "stage": [{"name": "bend2d", "variables": [...],
+    "solver": {"kind": ...}, "term": [{"kind": "expr", "weight": 0.1, "params": {...}}]}]}``,
+    converted to TOML), :meth:`builtin` or :meth:`from_file`. A bad spec raises ValueError
+    with the command line's message (its place in the TOML text included).
+    """
+
+    def __init__(self, text: str, origin: str = "<python>") -> None:
+        self.text = str(text)
+        self.origin = str(origin)
+        self._info: Dict[str, Any] = json.loads(_native.spec_json(self.text, self.origin))
+
+    @classmethod
+    def from_toml(cls, text: str, origin: str = "<python>") -> "Spec":
+        """A spec from TOML text; ``origin`` names it in messages and in run.json."""
+        return cls(text, origin)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], origin: str = "<dict>") -> "Spec":
+        """A spec from a dict of the TOML layout (``stage`` a list of stages, each with a
+        ``term`` list); it is converted to TOML text (:attr:`text`) and read as such."""
+        if not isinstance(d, Mapping):
+            raise ValueError(f"spec: expected a dict, found {type(d).__name__}")
+        return cls(_native.toml_of_json(json.dumps(d)), origin)
+
+    @classmethod
+    def from_file(cls, path: Union[str, Path]) -> "Spec":
+        """A spec file (``energies/harmonic.toml``)."""
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as e:
+            raise ValueError(f"{p}: cannot read the spec ({e.strerror})") from None
+        return cls(text, str(p))
+
+    @classmethod
+    def builtin(cls, name: str = "bendfield") -> "Spec":
+        """A built-in spec by name (bendfield, harmonic, quadmesh, refine3d, integrable)."""
+        text, origin = _native.builtin_spec(name)
+        return cls(text, origin)
+
+    @property
+    def name(self) -> str:
+        return self._info["name"]
+
+    @property
+    def description(self) -> str:
+        return self._info["description"]
+
+    @property
+    def stages(self) -> List[str]:
+        """The stage names in order (cross_field, bend2d, bend3d, ...)."""
+        return [st["name"] for st in self._info["stages"]]
+
+    def stage(self, stage: str) -> Dict[str, Any]:
+        """One stage: name, variables, constraints, solver (kind and settings), terms."""
+        for st in self._info["stages"]:
+            if st["name"] == stage:
+                return st
+        raise ValueError(f"stage {stage!r}: the spec has {', '.join(self.stages)}")
+
+    def terms(self, stage: str) -> List[Dict[str, Any]]:
+        """The terms of ``stage``: dicts with name, kind, weight ("preset" or a number) and
+        params."""
+        return self.stage(stage)["terms"]
+
+    def to_toml(self) -> str:
+        return self.text
+
+    def __repr__(self) -> str:
+        return f"Spec(name={self.name!r}, stages={self.stages!r})"
 
 
 @dataclass
@@ -54,6 +131,25 @@ class Result:
         (d / "run.json").write_text(json.dumps(self.record, indent=2))
         return d
 
+    def energies(self, stage: Union[str, int]) -> Dict[str, Tuple[float, float]]:
+        """Per-term energies of a stage (its name, or its index in ``record["stages"]``):
+        ``{term name: (energy before, energy after)}``, each weight * sum of squared
+        residuals, as run.json's ``stages[k].energy_before`` / ``energy_after``."""
+        stages = self.record.get("stages", [])
+        if isinstance(stage, int):
+            if not -len(stages) <= stage < len(stages):
+                raise ValueError(f"stage {stage}: the run has {len(stages)} stages")
+            st = stages[stage]
+        else:
+            found = [s for s in stages if s["name"] == stage]
+            if not found:
+                names = ", ".join(s["name"] for s in stages)
+                raise ValueError(f"stage {stage!r}: the run has {names}")
+            st = found[0]
+        before = {t["name"]: t["energy"] for t in st["energy_before"]}
+        after = {t["name"]: t["energy"] for t in st["energy_after"]}
+        return {n: (before.get(n, float("nan")), after.get(n, float("nan"))) for n in {**before, **after}}
+
 
 def _set_list(set: Union[None, Mapping[str, Any], Sequence[str]]) -> List[str]:
     if set is None:
@@ -70,7 +166,7 @@ def run(
     hints: Union[None, Sequence[Mapping[str, Any]], Mapping[str, Any]] = None,
     theta: Optional[np.ndarray] = None,
     preset: str = "default",
-    energy: Optional[str] = None,
+    energy: Union[None, str, "Spec", Mapping[str, Any]] = None,
     set: Union[None, Mapping[str, Any], Sequence[str]] = None,
     stop_after: Optional[str] = None,
     layers: None = None,
@@ -80,8 +176,9 @@ def run(
     sketch, mask: uint8 or float32 arrays, (H, W) gray or (H, W, 3) RGB (mask: inside
     where the luminance is above one half). hints: ``[{"pixel": [col, row], "lean":
     [dx, dy]}]`` (or the hints.json dict). theta: float32 (H, W) stroke angles (rad, NaN =
-    none). preset: clean, default or sketchy. energy: a built-in spec name or a TOML
-    file. set: spec overrides, ``{"strokes.sigma_s": 3}`` or ``["strokes.sigma_s=3"]``.
+    none). preset: clean, default or sketchy. energy: a :class:`Spec`, a dict (as
+    :meth:`Spec.from_dict`), TOML text (a string with a line break), or a built-in spec name
+    or TOML file. set: spec overrides, ``{"strokes.sigma_s": 3}`` or ``["strokes.sigma_s=3"]``.
     stop_after: cross_field, bend2d, bend3d, height or param.
     """
     if layers is not None:
@@ -90,6 +187,14 @@ def run(
     if hints is not None:
         doc = hints if isinstance(hints, Mapping) else {"hints": list(hints)}
         hints_json = json.dumps(doc)
+    energy_text = None
+    if isinstance(energy, Mapping):
+        energy = Spec.from_dict(energy)
+    elif isinstance(energy, str) and "\n" in energy:
+        energy = Spec.from_toml(energy)
+    if isinstance(energy, Spec):
+        energy_text = (energy.origin, energy.text)
+        energy = None
     out = _native.run(
         sketch,
         mask,
@@ -97,6 +202,7 @@ def run(
         theta=theta,
         preset=preset,
         energy=None if energy is None else str(energy),
+        energy_text=energy_text,
         set=_set_list(set),
         stop_after=stop_after,
     )

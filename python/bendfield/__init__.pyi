@@ -1,5 +1,5 @@
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -18,6 +18,39 @@ class Result:
     singularities: List[Dict[str, Any]]
     record: Dict[str, Any]
     def save(self, directory: Union[str, Path]) -> Path: ...
+    def energies(self, stage: Union[str, int]) -> Dict[str, Tuple[float, float]]:
+        """{term name: (energy before, energy after)} of a stage of ``record["stages"]``
+        (by name or index); ValueError for a stage the run lacks."""
+
+class Spec:
+    """An energy spec (the term DSL of energies/*.toml), checked as ``--energy`` checks it;
+    bad specs raise ValueError with the command line's located message."""
+
+    text: str  # the TOML text
+    origin: str  # its name in messages and run.json
+    def __init__(self, text: str, origin: str = "<python>") -> None: ...
+    @classmethod
+    def from_toml(cls, text: str, origin: str = "<python>") -> Spec: ...
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], origin: str = "<dict>") -> Spec:
+        """The TOML layout as a dict: ``stage`` a list, each stage's ``term`` a list;
+        ``expr`` terms take ``params = {"residuals": ..., "stencil": ...}``."""
+    @classmethod
+    def from_file(cls, path: Union[str, Path]) -> Spec: ...
+    @classmethod
+    def builtin(cls, name: str = "bendfield") -> Spec: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def stages(self) -> List[str]: ...
+    def stage(self, stage: str) -> Dict[str, Any]: ...
+    def terms(self, stage: str) -> List[Dict[str, Any]]:
+        """Dicts with name, kind, weight (a number or "preset") and params."""
+    def to_toml(self) -> str: ...
+
+_Energy = Union[None, str, Spec, Mapping[str, Any]]
 
 _Set = Union[None, Mapping[str, Any], Sequence[str]]
 
@@ -28,7 +61,7 @@ def run(
     hints: Union[None, Sequence[Mapping[str, Any]], Mapping[str, Any]] = None,
     theta: Optional[np.ndarray] = None,
     preset: str = "default",
-    energy: Optional[str] = None,
+    energy: _Energy = None,  # Spec, dict, TOML text (with a line break), name or file
     set: _Set = None,
     stop_after: Optional[str] = None,
     layers: None = None,

@@ -98,6 +98,7 @@ fn stage(name: &str) -> PyResult<StageArg> {
 fn run_args(
     preset_name: &str,
     energy: Option<String>,
+    energy_text: Option<(String, String)>,
     set: Vec<String>,
     stop_after: Option<&str>,
 ) -> PyResult<RunArgs> {
@@ -110,7 +111,7 @@ fn run_args(
         theta: None,
         preset: preset(preset_name)?,
         energy: energy.map(PathBuf::from),
-        energy_text: None,
+        energy_text,
         set,
         texture: None,
         hatching_spacing: bendfield::render::hatching::SPACING,
@@ -156,7 +157,7 @@ fn array<'py>(
 /// Runs the pipeline on one layer in memory. Returns a dict of arrays and the run record
 /// as JSON text (`record_json`).
 #[pyfunction]
-#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, set=Vec::new(), stop_after=None))]
+#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, energy_text=None, set=Vec::new(), stop_after=None))]
 #[allow(clippy::too_many_arguments)]
 fn run<'py>(
     py: Python<'py>,
@@ -166,12 +167,13 @@ fn run<'py>(
     theta: Option<&Bound<'py, PyAny>>,
     preset: &str,
     energy: Option<String>,
+    energy_text: Option<(String, String)>,
     set: Vec<String>,
     stop_after: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     like_the_cli();
     let registry = Registry::builtin();
-    let args = run_args(preset, energy, set, stop_after)?;
+    let args = run_args(preset, energy, energy_text, set, stop_after)?;
     let (params, resolved, origin, text) = guarded(|| params_of(&args, &registry))?;
     let sketch = image("sketch", sketch)?;
     let mask_img = image("mask", mask)?;
@@ -279,10 +281,133 @@ fn cli(py: Python<'_>, args: Vec<String>, quiet: bool) -> PyResult<()> {
     py.detach(|| guarded(|| bendfield::cli::run_from(all, &Registry::builtin())))
 }
 
+fn json_of(v: &bendfield::spec::Value) -> serde_json::Value {
+    use bendfield::spec::Value;
+    match v {
+        Value::Bool(b) => serde_json::Value::Bool(*b),
+        Value::Number(x) => serde_json::Number::from_f64(*x)
+            .map(serde_json::Value::Number)
+            .unwrap_or_else(|| serde_json::Value::String(bendfield::term_kind::format_number(*x))),
+        Value::Text(t) => serde_json::Value::String(t.clone()),
+    }
+}
+
+fn table_json(
+    entries: &[(
+        bendfield::spec::document::Located<String>,
+        bendfield::spec::document::Located<bendfield::spec::Value>,
+    )],
+) -> serde_json::Map<String, serde_json::Value> {
+    entries
+        .iter()
+        .map(|(k, v)| (k.value.clone(), json_of(&v.value)))
+        .collect()
+}
+
+/// Reads and checks an energy spec from TOML text as `bendfield run --energy` does
+/// (`origin` names it in messages). Returns its contents as JSON text: name, description,
+/// strokes, and the stages with their variables, constraints, solver and terms (each
+/// term's name, kind, weight, params).
+#[pyfunction]
+fn spec_json(text: &str, origin: &str) -> PyResult<String> {
+    use bendfield::spec::document::Weight;
+    use serde_json::{json, Value as J};
+    let registry = Registry::builtin();
+    let doc = guarded(|| bendfield::spec::parse(text, origin, &registry))?;
+    let stages: Vec<J> = doc
+        .stages
+        .iter()
+        .map(|st| {
+            let mut solver = table_json(&st.solver.settings);
+            solver.insert("kind".into(), J::String(st.solver.kind.value.clone()));
+            let terms: Vec<J> = st
+                .terms
+                .iter()
+                .map(|t| {
+                    let weight = match t.weight.value {
+                        Weight::Number(x) => json_of(&bendfield::spec::Value::Number(x)),
+                        Weight::Preset => J::String("preset".into()),
+                    };
+                    json!({
+                        "name": t.name(),
+                        "kind": t.kind.value,
+                        "weight": weight,
+                        "params": J::Object(table_json(&t.params)),
+                    })
+                })
+                .collect();
+            json!({
+                "name": st.name.value,
+                "variables": st.variables.iter().map(|v| v.value.clone()).collect::<Vec<_>>(),
+                "constraints": st.constraints.iter().map(|v| v.value.clone()).collect::<Vec<_>>(),
+                "solver": J::Object(solver),
+                "terms": terms,
+            })
+        })
+        .collect();
+    let out = json!({
+        "name": doc.name,
+        "description": doc.description,
+        "origin": doc.origin,
+        "strokes": J::Object(table_json(&doc.strokes)),
+        "stages": stages,
+    });
+    Ok(out.to_string())
+}
+
+/// The text and origin of a built-in spec (`bendfield`, `harmonic`, ...), as `--energy
+/// NAME` names it in run.json.
+#[pyfunction]
+fn builtin_spec(name: &str) -> PyResult<(String, String)> {
+    match bendfield::spec::builtin::builtin(name) {
+        Some((file, text)) => Ok((text.to_string(), format!("{file} (built-in)"))),
+        None => {
+            let names: Vec<&str> = bendfield::spec::builtin::BUILTIN.iter().map(|b| b.0).collect();
+            Err(value_error(format!(
+                "no built-in spec {name:?} (built-in: {})",
+                names.join(", ")
+            )))
+        }
+    }
+}
+
+/// TOML text of a JSON document (a spec given as a Python dict); a value TOML cannot hold
+/// (null) is refused with its place.
+#[pyfunction]
+fn toml_of_json(text: &str) -> PyResult<String> {
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| value_error(format!("spec: not JSON ({e})")))?;
+    fn find_null(v: &serde_json::Value, at: &str) -> Option<String> {
+        match v {
+            serde_json::Value::Null => Some(at.to_string()),
+            serde_json::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .find_map(|(i, x)| find_null(x, &format!("{at}[{i}]"))),
+            serde_json::Value::Object(o) => o.iter().find_map(|(k, x)| {
+                find_null(x, &if at.is_empty() { k.clone() } else { format!("{at}.{k}") })
+            }),
+            _ => None,
+        }
+    }
+    if !value.is_object() {
+        return Err(value_error("spec: expected a dict (the TOML spec's tables)"));
+    }
+    if let Some(at) = find_null(&value, "") {
+        return Err(value_error(format!("spec: {at} is None, which TOML cannot hold")));
+    }
+    let t: toml::Value =
+        toml::Value::try_from(&value).map_err(|e| value_error(format!("spec: {e}")))?;
+    toml::to_string(&t).map_err(|e| value_error(format!("spec: {e}")))
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(cli, m)?)?;
+    m.add_function(wrap_pyfunction!(spec_json, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

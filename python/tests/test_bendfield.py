@@ -131,3 +131,99 @@ def test_batch(tmp_path):
     (inp / "b_mask.png").write_bytes(png_bytes(mask))
     rows = bendfield.batch(inp, tmp_path / "out", resume=True, stop_after="bend2d")
     assert [(r["drawing"], r["status"]) for r in rows] == [("a", "skipped (resumed)"), ("b", "ok")]
+
+
+# ---- The term DSL (energy specs) from Python. ----
+
+EXPR_H = "u_j.x - u.x; u_j.y - u.y; v_j.x - v.x; v_j.y - v.y"
+
+
+def spec_dict(residuals=EXPR_H):
+    """cross_field and bend2d of bendfield.toml, with E_bend2D replaced by an expr term."""
+    return {
+        "name": "expr_h",
+        "stage": [
+            {
+                "name": "cross_field",
+                "variables": ["alpha", "beta"],
+                "solver": {"kind": "greedy_miq", "linear": "cholesky"},
+                "term": [
+                    {"kind": "cross_smooth", "weight": 1.0},
+                    {"kind": "angle_strokes", "weight": 1.0},
+                    {"kind": "beta", "weight": 1e-6},
+                ],
+            },
+            {
+                "name": "bend2d",
+                "variables": ["u", "v"],
+                "solver": {"kind": "gauss_newton", "iterations": 10, "plateau": 1e-4, "linear": "cholesky"},
+                "term": [
+                    {"kind": "vector_strokes", "weight": "preset"},
+                    {"name": "my_h", "kind": "expr", "weight": 0.1,
+                     "params": {"stencil": "edge", "residuals": residuals}},
+                ],
+            },
+        ],
+    }
+
+
+def test_spec_reads_builtin_and_toml_text():
+    s = bendfield.Spec.builtin("harmonic")
+    assert s.name == "harmonic"
+    assert s.stages == ["cross_field", "bend2d", "bend3d", "height", "param"]
+    terms = {t["name"]: t for t in s.terms("bend2d")}
+    assert terms["bend2d"]["weight"] == 0.0
+    assert terms["vector_strokes"]["weight"] == "preset"
+    assert terms["cross_harmonic"]["kind"] == "cross_harmonic"
+    again = bendfield.Spec.from_toml(s.to_toml())
+    assert again.stages == s.stages and again.terms("bend3d") == s.terms("bend3d")
+    with pytest.raises(ValueError, match="no built-in spec"):
+        bendfield.Spec.builtin("nope")
+    with pytest.raises(ValueError, match="stage 'bend9'"):
+        s.terms("bend9")
+
+
+def test_spec_errors_are_the_command_lines():
+    with pytest.raises(ValueError, match=r"^<python> line 1, column"):
+        bendfield.Spec.from_toml("name = \n")
+    bad = spec_dict("u.x + nope")
+    with pytest.raises(ValueError, match="nope"):
+        bendfield.Spec.from_dict(bad)
+    with pytest.raises(ValueError, match="None"):
+        bendfield.Spec.from_dict({"name": None, "stage": []})
+
+
+def test_dict_spec_with_an_expr_term_runs_and_reports_energies():
+    sketch, mask = scene()
+    spec = bendfield.Spec.from_dict(spec_dict())
+    assert spec.stages == ["cross_field", "bend2d"]
+    assert [t["name"] for t in spec.terms("bend2d")] == ["vector_strokes", "my_h"]
+    r = bendfield.run(sketch, mask, energy=spec)
+    e = r.energies("bend2d")
+    assert set(e) == {"vector_strokes", "my_h"}
+    before, after = e["my_h"]
+    assert np.isfinite(before) and np.isfinite(after)
+    total_before = sum(b for b, _ in e.values())
+    total_after = sum(a for _, a in e.values())
+    assert total_after <= total_before
+    assert r.energies(1) == e
+    assert r.record["inputs"]["energy"] == "<dict>"
+    # The same spec as a dict, as TOML text, and as a Spec: the same run.
+    r2 = bendfield.run(sketch, mask, energy=spec.to_toml())
+    r3 = bendfield.run(sketch, mask, energy=spec_dict())
+    np.testing.assert_array_equal(r.u, r2.u)
+    np.testing.assert_array_equal(r.u, r3.u)
+    with pytest.raises(ValueError, match="stage 'bend3d'"):
+        r.energies("bend3d")
+
+
+def test_expr_term_equals_the_builtin_harmonic_term():
+    """E_h written as an expr term gives the built-in cross_harmonic's energies."""
+    sketch, mask = scene()
+    d = spec_dict()
+    r_expr = bendfield.run(sketch, mask, energy=d)
+    d["stage"][1]["term"][1] = {"name": "my_h", "kind": "cross_harmonic", "weight": 0.1}
+    r_builtin = bendfield.run(sketch, mask, energy=d)
+    for (b1, a1), (b2, a2) in zip(r_expr.energies("bend2d").values(), r_builtin.energies("bend2d").values()):
+        assert b1 == pytest.approx(b2, rel=1e-9, abs=1e-12)
+        assert a1 == pytest.approx(a2, rel=1e-6, abs=1e-9)
