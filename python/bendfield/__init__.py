@@ -13,7 +13,7 @@ import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -170,6 +170,7 @@ def run(
     set: Union[None, Mapping[str, Any], Sequence[str]] = None,
     stop_after: Optional[str] = None,
     layers: None = None,
+    progress: Optional[Callable[[str, str, Optional[int], float], Any]] = None,
 ) -> Result:
     """Runs the pipeline on a sketch and its mask, in memory.
 
@@ -180,6 +181,15 @@ def run(
     :meth:`Spec.from_dict`), TOML text (a string with a line break), or a built-in spec name
     or TOML file. set: spec overrides, ``{"strokes.sigma_s": 3}`` or ``["strokes.sigma_s=3"]``.
     stop_after: cross_field, bend2d, bend3d, height or param.
+    progress: called as ``progress(stage, event, iteration, seconds)`` while the pipeline
+    runs, from the thread that called ``run``: event ``"start"`` and ``"done"`` of each
+    stage (iteration None; a stage that fails has no ``"done"``) and ``"iter"`` for every
+    iteration of the iterative solvers; seconds since the stage started (two decimals,
+    the command line's ``progress`` lines, docs/outputs.md). Stage keys are run.json's
+    (strokes, cross_field, bend2d, lift, bend3d, ...). An exception raised by the callback
+    stops further calls and is raised when the run ends. With a callback the run's
+    warnings are also printed on stderr, and runs with callbacks in several threads take
+    turns (the report is read from the process's stderr).
     """
     if layers is not None:
         raise ValueError("layers: layered drawings run through run_files(..., layers=DIR) for now")
@@ -205,6 +215,7 @@ def run(
         energy_text=energy_text,
         set=_set_list(set),
         stop_after=stop_after,
+        progress=progress,
     )
     return Result(
         u=out["u"],

@@ -1,5 +1,5 @@
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -65,6 +65,8 @@ def run(
     set: _Set = None,
     stop_after: Optional[str] = None,
     layers: None = None,
+    # progress(stage, event, iteration, seconds): event "start", "iter" or "done"
+    progress: Optional[Callable[[str, str, Optional[int], float], Any]] = None,
 ) -> Result: ...
 def run_files(
     out: Union[str, Path],

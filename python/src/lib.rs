@@ -154,10 +154,118 @@ fn array<'py>(
     Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
 }
 
+/// One `progress stage=S level=L event=E [iter=N] seconds=T ...` line of the command
+/// line's `lines` mode: (stage, event, iteration or None, seconds).
+fn progress_event(line: &str) -> Option<(String, String, Option<u64>, f64)> {
+    let rest = line.strip_prefix("progress ")?;
+    let (mut stage, mut event, mut iter, mut seconds) = (None, None, None, None);
+    for word in rest.split(' ') {
+        match word.split_once('=') {
+            Some(("stage", v)) => stage = Some(v.to_string()),
+            Some(("event", v)) => event = Some(v.to_string()),
+            Some(("iter", v)) => iter = v.parse().ok(),
+            Some(("seconds", v)) => seconds = v.parse().ok(),
+            _ => {}
+        }
+        if seconds.is_some() {
+            break; // label= and summary= follow, and may hold spaces.
+        }
+    }
+    Some((stage?, event?, iter, seconds?))
+}
+
+/// One progress-reporting run at a time: the report is read from the process's stderr.
+static PROGRESS_RUN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `f` (the solve, GIL released) with the library's progress reports in `lines`
+/// mode on a pipe in place of stderr (file descriptor 2), calling `callback(stage, event,
+/// iteration, seconds)` with the GIL for each `progress` line; every other line goes on
+/// to the real stderr. The first exception of the callback is raised after the run
+/// (the solve is not interrupted).
+fn with_progress<T: Send>(
+    py: Python<'_>,
+    callback: Py<PyAny>,
+    f: impl FnOnce() -> PyResult<T> + Send,
+) -> PyResult<T> {
+    use std::io::{BufRead, Write};
+    use std::os::fd::FromRawFd;
+    let (result, failure) = py.detach(|| {
+        let (tx, rx) = std::sync::mpsc::channel::<(String, String, Option<u64>, f64)>();
+        let _one = PROGRESS_RUN.lock().unwrap_or_else(|e| e.into_inner());
+        let mut fds = [0i32; 2];
+        // SAFETY: plain POSIX calls on descriptors this function owns.
+        unsafe {
+            if libc::pipe(fds.as_mut_ptr()) != 0 {
+                return (Err(value_error("progress: cannot open a pipe")), None);
+            }
+        }
+        let saved = unsafe { libc::dup(2) };
+        let _ = std::io::stderr().flush();
+        unsafe {
+            libc::dup2(fds[1], 2);
+            libc::close(fds[1]);
+        }
+        bendfield::progress::set_quiet(false);
+        bendfield::progress::set_mode(bendfield::progress::Mode::Lines);
+        bendfield::progress::set_verbose(true);
+        let reader = {
+            let tx = tx.clone();
+            let read_end = unsafe { std::fs::File::from_raw_fd(fds[0]) };
+            let saved_copy = unsafe { libc::dup(saved) };
+            std::thread::spawn(move || {
+                let mut real = unsafe { std::fs::File::from_raw_fd(saved_copy) };
+                for line in std::io::BufReader::new(read_end).lines() {
+                    let Ok(line) = line else { break };
+                    match progress_event(&line) {
+                        Some(e) => {
+                            let _ = tx.send(e);
+                        }
+                        None => {
+                            let _ = writeln!(real, "{line}");
+                        }
+                    }
+                }
+            })
+        };
+        drop(tx);
+        let mut failure: Option<PyErr> = None;
+        let result = std::thread::scope(|s| {
+            let solve = s.spawn(|| {
+                let r = f();
+                let _ = std::io::stderr().flush();
+                // Stderr back: the pipe's last writer closes and the reader ends.
+                unsafe {
+                    libc::dup2(saved, 2);
+                    libc::close(saved);
+                }
+                r
+            });
+            for (stage, event, iter, seconds) in rx.iter() {
+                if failure.is_none() {
+                    Python::attach(|py| {
+                        if let Err(e) = callback.call1(py, (stage, event, iter, seconds)) {
+                            failure = Some(e);
+                        }
+                    });
+                }
+            }
+            solve.join().unwrap_or_else(|_| Err(PyRuntimeError::new_err("internal error: the solve thread panicked")))
+        });
+        let _ = reader.join();
+        bendfield::progress::set_verbose(false);
+        like_the_cli();
+        (result, failure)
+    });
+    match failure {
+        Some(e) => Err(e),
+        None => result,
+    }
+}
+
 /// Runs the pipeline on one layer in memory. Returns a dict of arrays and the run record
 /// as JSON text (`record_json`).
 #[pyfunction]
-#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, energy_text=None, set=Vec::new(), stop_after=None))]
+#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, energy_text=None, set=Vec::new(), stop_after=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn run<'py>(
     py: Python<'py>,
@@ -170,6 +278,7 @@ fn run<'py>(
     energy_text: Option<(String, String)>,
     set: Vec<String>,
     stop_after: Option<&str>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     like_the_cli();
     let registry = Registry::builtin();
@@ -222,7 +331,7 @@ fn run<'py>(
         hints,
     };
     let (w, h) = (run_inputs.mask.width, run_inputs.mask.height);
-    let (record, images): (RunRecord, LayerImages) = py.detach(|| {
+    let solve = || {
         guarded(|| {
             let mut record = RunRecord::new("python run");
             let toml_text = resolved.to_toml();
@@ -237,7 +346,11 @@ fn run<'py>(
             );
             run_in_memory(&run_inputs, &params, record)
         })
-    })?;
+    };
+    let (record, images): (RunRecord, LayerImages) = match progress {
+        Some(cb) => with_progress(py, cb, solve)?,
+        None => py.detach(solve)?,
+    };
     let out = PyDict::new(py);
     out.set_item("u", array(py, images.u, &[h, w, 2])?)?;
     out.set_item("v", array(py, images.v, &[h, w, 2])?)?;

@@ -227,3 +227,43 @@ def test_expr_term_equals_the_builtin_harmonic_term():
     for (b1, a1), (b2, a2) in zip(r_expr.energies("bend2d").values(), r_builtin.energies("bend2d").values()):
         assert b1 == pytest.approx(b2, rel=1e-9, abs=1e-12)
         assert a1 == pytest.approx(a2, rel=1e-6, abs=1e-9)
+
+
+# ---- Progress callback. ----
+
+
+def test_progress_reports_stages_and_iterations():
+    sketch, mask = scene()
+    events = []
+    r = bendfield.run(sketch, mask, stop_after="bend3d", progress=lambda *e: events.append(e))
+    for stage, event, it, seconds in events:
+        assert isinstance(stage, str) and event in ("start", "iter", "done")
+        assert (it is None) == (event != "iter")
+        assert seconds >= 0
+    starts = [s for s, e, _, _ in events if e == "start"]
+    dones = [s for s, e, _, _ in events if e == "done"]
+    assert starts == dones
+    assert {"cross_field", "bend2d", "bend3d"} <= set(starts)
+    iters = [(s, i) for s, e, i, _ in events if e == "iter"]
+    assert {s for s, _ in iters} >= {"bend2d", "bend3d"}
+    bend2d = [i for s, i in iters if s == "bend2d"]
+    assert bend2d == sorted(bend2d)
+    # The same result as without a callback.
+    plain = bendfield.run(sketch, mask, stop_after="bend3d")
+    np.testing.assert_array_equal(r.normals, plain.normals)
+
+
+def test_progress_exception_is_raised_after_the_run():
+    sketch, mask = scene()
+    calls = []
+
+    def boom(*e):
+        calls.append(e)
+        raise KeyError("stop")
+
+    with pytest.raises(KeyError, match="stop"):
+        bendfield.run(sketch, mask, stop_after="bend2d", progress=boom)
+    assert len(calls) == 1
+    # The next run is quiet and unaffected.
+    r = bendfield.run(sketch, mask, stop_after="bend2d")
+    assert r.u.shape == (H, W, 2)
