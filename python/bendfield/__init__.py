@@ -115,20 +115,29 @@ class Result:
     st: Optional[np.ndarray]
     singularities: List[Dict[str, Any]] = field(default_factory=list)
     record: Dict[str, Any] = field(default_factory=dict)
+    _singularities_file: Optional[str] = field(default=None, repr=False, compare=False)
 
     def save(self, directory: Union[str, Path]) -> Path:
-        """Writes the arrays as the command line names them (u.npy, v.npy, transitions.npy,
-        normals.npy, field3d.npy, depth.npy, st.npy, singularities.json, run.json).
-        The pictures (hatching.png, shading.png, texture.png, surface.obj) are not
-        written: use :func:`run_files` for the command line's whole output folder."""
+        """Writes the arrays as the command line names and writes them, with its own
+        writers: u.npy, v.npy, transitions.npy, normals.npy, field3d.npy, depth.npy, st.npy
+        and singularities.json are byte for byte those of ``bendfield run --out`` on the
+        same inputs and options; run.json is this run's record (command "python run", no
+        outputs or replay arguments). The pictures (hatching.png, cuts.png,
+        normal_map.png, shading.png, texture.png, surface.obj, convergence.svg) are not
+        written: they need the solve's internal state (the pixel graph and the stroke
+        analysis), which a Result does not keep; use :func:`run_files` for the command
+        line's whole folder."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         for name in ("u", "v", "transitions", "normals", "field3d", "depth", "st"):
             a = getattr(self, name)
             if a is not None:
-                np.save(d / f"{name}.npy", a)
-        (d / "singularities.json").write_text(json.dumps(self.singularities, indent=2))
-        (d / "run.json").write_text(json.dumps(self.record, indent=2))
+                _native.save_npy(str(d / f"{name}.npy"), np.ascontiguousarray(a))
+        if self._singularities_file is not None:
+            (d / "singularities.json").write_text(self._singularities_file)
+        else:
+            (d / "singularities.json").write_text(json.dumps(self.singularities, indent=2) + "\n")
+        (d / "run.json").write_text(json.dumps(self.record, indent=2) + "\n")
         return d
 
     def energies(self, stage: Union[str, int]) -> Dict[str, Tuple[float, float]]:
@@ -227,6 +236,7 @@ def run(
         st=out.get("st"),
         singularities=json.loads(out["singularities_json"]),
         record=json.loads(out["record_json"]),
+        _singularities_file=out["singularities_file"],
     )
 
 

@@ -17,7 +17,10 @@ class Result:
     st: Optional[np.ndarray]  # (H, W, 2)
     singularities: List[Dict[str, Any]]
     record: Dict[str, Any]
-    def save(self, directory: Union[str, Path]) -> Path: ...
+    def save(self, directory: Union[str, Path]) -> Path:
+        """u/v/transitions/normals/field3d/depth/st.npy and singularities.json byte for
+        byte as ``bendfield run`` writes them (its writers), and run.json; no pictures
+        (hatching.png, normal_map.png, ...: use run_files)."""
     def energies(self, stage: Union[str, int]) -> Dict[str, Tuple[float, float]]:
         """{term name: (energy before, energy after)} of a stage of ``record["stages"]``
         (by name or index); ValueError for a stage the run lacks."""

@@ -375,6 +375,10 @@ fn run<'py>(
         serde_json::to_string(&images.singularities).unwrap_or_default(),
     )?;
     out.set_item(
+        "singularities_file",
+        serde_json::to_string_pretty(&images.singularities).unwrap_or_default() + "\n",
+    )?;
+    out.set_item(
         "record_json",
         serde_json::to_string(&record).unwrap_or_default(),
     )?;
@@ -468,6 +472,24 @@ fn spec_json(text: &str, origin: &str) -> PyResult<String> {
     Ok(out.to_string())
 }
 
+/// Writes a float32 or int8 array as the command line writes its .npy files (the same
+/// writer: the same header and bytes).
+#[pyfunction]
+fn save_npy(path: PathBuf, array: &Bound<'_, PyAny>) -> PyResult<()> {
+    if let Ok(a) = array.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+        let data: Vec<f32> = a.as_array().iter().copied().collect();
+        return guarded(|| bendfield::io::npy::write_f32(&path, a.shape(), &data));
+    }
+    if let Ok(a) = array.extract::<PyReadonlyArrayDyn<'_, i8>>() {
+        let data: Vec<i8> = a.as_array().iter().copied().collect();
+        return guarded(|| bendfield::io::npy::write_i8(&path, a.shape(), &data));
+    }
+    Err(value_error(format!(
+        "{}: expected a float32 or int8 numpy array",
+        path.display()
+    )))
+}
+
 /// The text and origin of a built-in spec (`bendfield`, `harmonic`, ...), as `--energy
 /// NAME` names it in run.json.
 #[pyfunction]
@@ -520,6 +542,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cli, m)?)?;
     m.add_function(wrap_pyfunction!(spec_json, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(save_npy, m)?)?;
     m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

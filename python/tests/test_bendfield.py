@@ -2,6 +2,7 @@
 to the command line's normals.npy, and batch. Scenes are drawn here in numpy (no data
 files); PNGs for the command line are written with a minimal encoder (zlib only)."""
 
+import json
 import struct
 import zlib
 
@@ -267,3 +268,24 @@ def test_progress_exception_is_raised_after_the_run():
     # The next run is quiet and unaffected.
     r = bendfield.run(sketch, mask, stop_after="bend2d")
     assert r.u.shape == (H, W, 2)
+
+
+# ---- Result.save: the command line's files, byte for byte. ----
+
+
+def test_save_writes_the_command_lines_bytes(tmp_path):
+    sketch, mask = scene()
+    (tmp_path / "s.png").write_bytes(png_bytes(sketch))
+    (tmp_path / "m.png").write_bytes(png_bytes(mask))
+    cli = bendfield.run_files(tmp_path / "cli", sketch=tmp_path / "s.png", mask=tmp_path / "m.png")
+    saved = bendfield.run(sketch, mask).save(tmp_path / "py")
+    names = ["u.npy", "v.npy", "transitions.npy", "normals.npy", "field3d.npy", "depth.npy", "st.npy",
+             "singularities.json"]
+    for name in names:
+        assert (saved / name).read_bytes() == (cli / name).read_bytes(), name
+    record = json.loads((saved / "run.json").read_text())
+    assert record["command"] == "python run"
+    # A run stopped early saves only what it has.
+    early = bendfield.run(sketch, mask, stop_after="bend2d").save(tmp_path / "early")
+    assert not (early / "depth.npy").exists()
+    assert (early / "u.npy").read_bytes() == (cli / "u.npy").read_bytes()
