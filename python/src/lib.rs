@@ -98,6 +98,7 @@ fn stage(name: &str) -> PyResult<StageArg> {
 fn run_args(
     preset_name: &str,
     energy: Option<String>,
+    energy_text: Option<(String, String)>,
     set: Vec<String>,
     stop_after: Option<&str>,
 ) -> PyResult<RunArgs> {
@@ -110,7 +111,7 @@ fn run_args(
         theta: None,
         preset: preset(preset_name)?,
         energy: energy.map(PathBuf::from),
-        energy_text: None,
+        energy_text,
         set,
         texture: None,
         hatching_spacing: bendfield::render::hatching::SPACING,
@@ -153,10 +154,118 @@ fn array<'py>(
     Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
 }
 
+/// One `progress stage=S level=L event=E [iter=N] seconds=T ...` line of the command
+/// line's `lines` mode: (stage, event, iteration or None, seconds).
+fn progress_event(line: &str) -> Option<(String, String, Option<u64>, f64)> {
+    let rest = line.strip_prefix("progress ")?;
+    let (mut stage, mut event, mut iter, mut seconds) = (None, None, None, None);
+    for word in rest.split(' ') {
+        match word.split_once('=') {
+            Some(("stage", v)) => stage = Some(v.to_string()),
+            Some(("event", v)) => event = Some(v.to_string()),
+            Some(("iter", v)) => iter = v.parse().ok(),
+            Some(("seconds", v)) => seconds = v.parse().ok(),
+            _ => {}
+        }
+        if seconds.is_some() {
+            break; // label= and summary= follow, and may hold spaces.
+        }
+    }
+    Some((stage?, event?, iter, seconds?))
+}
+
+/// One progress-reporting run at a time: the report is read from the process's stderr.
+static PROGRESS_RUN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `f` (the solve, GIL released) with the library's progress reports in `lines`
+/// mode on a pipe in place of stderr (file descriptor 2), calling `callback(stage, event,
+/// iteration, seconds)` with the GIL for each `progress` line; every other line goes on
+/// to the real stderr. The first exception of the callback is raised after the run
+/// (the solve is not interrupted).
+fn with_progress<T: Send>(
+    py: Python<'_>,
+    callback: Py<PyAny>,
+    f: impl FnOnce() -> PyResult<T> + Send,
+) -> PyResult<T> {
+    use std::io::{BufRead, Write};
+    use std::os::fd::FromRawFd;
+    let (result, failure) = py.detach(|| {
+        let (tx, rx) = std::sync::mpsc::channel::<(String, String, Option<u64>, f64)>();
+        let _one = PROGRESS_RUN.lock().unwrap_or_else(|e| e.into_inner());
+        let mut fds = [0i32; 2];
+        // SAFETY: plain POSIX calls on descriptors this function owns.
+        unsafe {
+            if libc::pipe(fds.as_mut_ptr()) != 0 {
+                return (Err(value_error("progress: cannot open a pipe")), None);
+            }
+        }
+        let saved = unsafe { libc::dup(2) };
+        let _ = std::io::stderr().flush();
+        unsafe {
+            libc::dup2(fds[1], 2);
+            libc::close(fds[1]);
+        }
+        bendfield::progress::set_quiet(false);
+        bendfield::progress::set_mode(bendfield::progress::Mode::Lines);
+        bendfield::progress::set_verbose(true);
+        let reader = {
+            let tx = tx.clone();
+            let read_end = unsafe { std::fs::File::from_raw_fd(fds[0]) };
+            let saved_copy = unsafe { libc::dup(saved) };
+            std::thread::spawn(move || {
+                let mut real = unsafe { std::fs::File::from_raw_fd(saved_copy) };
+                for line in std::io::BufReader::new(read_end).lines() {
+                    let Ok(line) = line else { break };
+                    match progress_event(&line) {
+                        Some(e) => {
+                            let _ = tx.send(e);
+                        }
+                        None => {
+                            let _ = writeln!(real, "{line}");
+                        }
+                    }
+                }
+            })
+        };
+        drop(tx);
+        let mut failure: Option<PyErr> = None;
+        let result = std::thread::scope(|s| {
+            let solve = s.spawn(|| {
+                let r = f();
+                let _ = std::io::stderr().flush();
+                // Stderr back: the pipe's last writer closes and the reader ends.
+                unsafe {
+                    libc::dup2(saved, 2);
+                    libc::close(saved);
+                }
+                r
+            });
+            for (stage, event, iter, seconds) in rx.iter() {
+                if failure.is_none() {
+                    Python::attach(|py| {
+                        if let Err(e) = callback.call1(py, (stage, event, iter, seconds)) {
+                            failure = Some(e);
+                        }
+                    });
+                }
+            }
+            solve.join().unwrap_or_else(|_| Err(PyRuntimeError::new_err("internal error: the solve thread panicked")))
+        });
+        let _ = reader.join();
+        bendfield::progress::set_verbose(false);
+        like_the_cli();
+        (result, failure)
+    });
+    match failure {
+        Some(e) => Err(e),
+        None => result,
+    }
+}
+
 /// Runs the pipeline on one layer in memory. Returns a dict of arrays and the run record
 /// as JSON text (`record_json`).
 #[pyfunction]
-#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, set=Vec::new(), stop_after=None))]
+#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, energy_text=None, set=Vec::new(), stop_after=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn run<'py>(
     py: Python<'py>,
@@ -166,12 +275,14 @@ fn run<'py>(
     theta: Option<&Bound<'py, PyAny>>,
     preset: &str,
     energy: Option<String>,
+    energy_text: Option<(String, String)>,
     set: Vec<String>,
     stop_after: Option<&str>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     like_the_cli();
     let registry = Registry::builtin();
-    let args = run_args(preset, energy, set, stop_after)?;
+    let args = run_args(preset, energy, energy_text, set, stop_after)?;
     let (params, resolved, origin, text) = guarded(|| params_of(&args, &registry))?;
     let sketch = image("sketch", sketch)?;
     let mask_img = image("mask", mask)?;
@@ -220,7 +331,7 @@ fn run<'py>(
         hints,
     };
     let (w, h) = (run_inputs.mask.width, run_inputs.mask.height);
-    let (record, images): (RunRecord, LayerImages) = py.detach(|| {
+    let solve = || {
         guarded(|| {
             let mut record = RunRecord::new("python run");
             let toml_text = resolved.to_toml();
@@ -235,7 +346,11 @@ fn run<'py>(
             );
             run_in_memory(&run_inputs, &params, record)
         })
-    })?;
+    };
+    let (record, images): (RunRecord, LayerImages) = match progress {
+        Some(cb) => with_progress(py, cb, solve)?,
+        None => py.detach(solve)?,
+    };
     let out = PyDict::new(py);
     out.set_item("u", array(py, images.u, &[h, w, 2])?)?;
     out.set_item("v", array(py, images.v, &[h, w, 2])?)?;
@@ -260,6 +375,10 @@ fn run<'py>(
         serde_json::to_string(&images.singularities).unwrap_or_default(),
     )?;
     out.set_item(
+        "singularities_file",
+        serde_json::to_string_pretty(&images.singularities).unwrap_or_default() + "\n",
+    )?;
+    out.set_item(
         "record_json",
         serde_json::to_string(&record).unwrap_or_default(),
     )?;
@@ -279,10 +398,152 @@ fn cli(py: Python<'_>, args: Vec<String>, quiet: bool) -> PyResult<()> {
     py.detach(|| guarded(|| bendfield::cli::run_from(all, &Registry::builtin())))
 }
 
+fn json_of(v: &bendfield::spec::Value) -> serde_json::Value {
+    use bendfield::spec::Value;
+    match v {
+        Value::Bool(b) => serde_json::Value::Bool(*b),
+        Value::Number(x) => serde_json::Number::from_f64(*x)
+            .map(serde_json::Value::Number)
+            .unwrap_or_else(|| serde_json::Value::String(bendfield::term_kind::format_number(*x))),
+        Value::Text(t) => serde_json::Value::String(t.clone()),
+    }
+}
+
+fn table_json(
+    entries: &[(
+        bendfield::spec::document::Located<String>,
+        bendfield::spec::document::Located<bendfield::spec::Value>,
+    )],
+) -> serde_json::Map<String, serde_json::Value> {
+    entries
+        .iter()
+        .map(|(k, v)| (k.value.clone(), json_of(&v.value)))
+        .collect()
+}
+
+/// Reads and checks an energy spec from TOML text as `bendfield run --energy` does
+/// (`origin` names it in messages). Returns its contents as JSON text: name, description,
+/// strokes, and the stages with their variables, constraints, solver and terms (each
+/// term's name, kind, weight, params).
+#[pyfunction]
+fn spec_json(text: &str, origin: &str) -> PyResult<String> {
+    use bendfield::spec::document::Weight;
+    use serde_json::{json, Value as J};
+    let registry = Registry::builtin();
+    let doc = guarded(|| bendfield::spec::parse(text, origin, &registry))?;
+    let stages: Vec<J> = doc
+        .stages
+        .iter()
+        .map(|st| {
+            let mut solver = table_json(&st.solver.settings);
+            solver.insert("kind".into(), J::String(st.solver.kind.value.clone()));
+            let terms: Vec<J> = st
+                .terms
+                .iter()
+                .map(|t| {
+                    let weight = match t.weight.value {
+                        Weight::Number(x) => json_of(&bendfield::spec::Value::Number(x)),
+                        Weight::Preset => J::String("preset".into()),
+                    };
+                    json!({
+                        "name": t.name(),
+                        "kind": t.kind.value,
+                        "weight": weight,
+                        "params": J::Object(table_json(&t.params)),
+                    })
+                })
+                .collect();
+            json!({
+                "name": st.name.value,
+                "variables": st.variables.iter().map(|v| v.value.clone()).collect::<Vec<_>>(),
+                "constraints": st.constraints.iter().map(|v| v.value.clone()).collect::<Vec<_>>(),
+                "solver": J::Object(solver),
+                "terms": terms,
+            })
+        })
+        .collect();
+    let out = json!({
+        "name": doc.name,
+        "description": doc.description,
+        "origin": doc.origin,
+        "strokes": J::Object(table_json(&doc.strokes)),
+        "stages": stages,
+    });
+    Ok(out.to_string())
+}
+
+/// Writes a float32 or int8 array as the command line writes its .npy files (the same
+/// writer: the same header and bytes).
+#[pyfunction]
+fn save_npy(path: PathBuf, array: &Bound<'_, PyAny>) -> PyResult<()> {
+    if let Ok(a) = array.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+        let data: Vec<f32> = a.as_array().iter().copied().collect();
+        return guarded(|| bendfield::io::npy::write_f32(&path, a.shape(), &data));
+    }
+    if let Ok(a) = array.extract::<PyReadonlyArrayDyn<'_, i8>>() {
+        let data: Vec<i8> = a.as_array().iter().copied().collect();
+        return guarded(|| bendfield::io::npy::write_i8(&path, a.shape(), &data));
+    }
+    Err(value_error(format!(
+        "{}: expected a float32 or int8 numpy array",
+        path.display()
+    )))
+}
+
+/// The text and origin of a built-in spec (`bendfield`, `harmonic`, ...), as `--energy
+/// NAME` names it in run.json.
+#[pyfunction]
+fn builtin_spec(name: &str) -> PyResult<(String, String)> {
+    match bendfield::spec::builtin::builtin(name) {
+        Some((file, text)) => Ok((text.to_string(), format!("{file} (built-in)"))),
+        None => {
+            let names: Vec<&str> = bendfield::spec::builtin::BUILTIN.iter().map(|b| b.0).collect();
+            Err(value_error(format!(
+                "no built-in spec {name:?} (built-in: {})",
+                names.join(", ")
+            )))
+        }
+    }
+}
+
+/// TOML text of a JSON document (a spec given as a Python dict); a value TOML cannot hold
+/// (null) is refused with its place.
+#[pyfunction]
+fn toml_of_json(text: &str) -> PyResult<String> {
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| value_error(format!("spec: not JSON ({e})")))?;
+    fn find_null(v: &serde_json::Value, at: &str) -> Option<String> {
+        match v {
+            serde_json::Value::Null => Some(at.to_string()),
+            serde_json::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .find_map(|(i, x)| find_null(x, &format!("{at}[{i}]"))),
+            serde_json::Value::Object(o) => o.iter().find_map(|(k, x)| {
+                find_null(x, &if at.is_empty() { k.clone() } else { format!("{at}.{k}") })
+            }),
+            _ => None,
+        }
+    }
+    if !value.is_object() {
+        return Err(value_error("spec: expected a dict (the TOML spec's tables)"));
+    }
+    if let Some(at) = find_null(&value, "") {
+        return Err(value_error(format!("spec: {at} is None, which TOML cannot hold")));
+    }
+    let t: toml::Value =
+        toml::Value::try_from(&value).map_err(|e| value_error(format!("spec: {e}")))?;
+    toml::to_string(&t).map_err(|e| value_error(format!("spec: {e}")))
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(cli, m)?)?;
+    m.add_function(wrap_pyfunction!(spec_json, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(save_npy, m)?)?;
+    m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
