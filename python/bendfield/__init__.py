@@ -193,12 +193,10 @@ def run(
     progress: called as ``progress(stage, event, iteration, seconds)`` while the pipeline
     runs, from the thread that called ``run``: event ``"start"`` and ``"done"`` of each
     stage (iteration None; a stage that fails has no ``"done"``) and ``"iter"`` for every
-    iteration of the iterative solvers; seconds since the stage started (two decimals,
-    the command line's ``progress`` lines, docs/outputs.md). Stage keys are run.json's
-    (strokes, cross_field, bend2d, lift, bend3d, ...). An exception raised by the callback
-    stops further calls and is raised when the run ends. With a callback the run's
-    warnings are also printed on stderr, and runs with callbacks in several threads take
-    turns (the report is read from the process's stderr).
+    iteration of the iterative solvers; seconds since the stage started. Stage keys are
+    run.json's (strokes, cross_field, bend2d, lift, bend3d, ...). An exception raised by the
+    callback stops further calls and is raised when the run ends. Runs with callbacks in
+    several threads take turns (the library's progress sink is one for the process).
     """
     if layers is not None:
         raise ValueError("layers: layered drawings run through run_files(..., layers=DIR) for now")

@@ -154,90 +154,33 @@ fn array<'py>(
     Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
 }
 
-/// One `progress stage=S level=L event=E [iter=N] seconds=T ...` line of the command
-/// line's `lines` mode: (stage, event, iteration or None, seconds).
-fn progress_event(line: &str) -> Option<(String, String, Option<u64>, f64)> {
-    let rest = line.strip_prefix("progress ")?;
-    let (mut stage, mut event, mut iter, mut seconds) = (None, None, None, None);
-    for word in rest.split(' ') {
-        match word.split_once('=') {
-            Some(("stage", v)) => stage = Some(v.to_string()),
-            Some(("event", v)) => event = Some(v.to_string()),
-            Some(("iter", v)) => iter = v.parse().ok(),
-            Some(("seconds", v)) => seconds = v.parse().ok(),
-            _ => {}
-        }
-        if seconds.is_some() {
-            break; // label= and summary= follow, and may hold spaces.
-        }
-    }
-    Some((stage?, event?, iter, seconds?))
-}
-
-/// One progress-reporting run at a time: the report is read from the process's stderr.
+/// One progress-reporting run at a time: the library's progress sink is global.
 static PROGRESS_RUN: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Runs `f` (the solve, GIL released) with the library's progress reports in `lines`
-/// mode on a pipe in place of stderr (file descriptor 2), calling `callback(stage, event,
-/// iteration, seconds)` with the GIL for each `progress` line; every other line goes on
-/// to the real stderr. The first exception of the callback is raised after the run
-/// (the solve is not interrupted).
+/// Runs `f` (the solve, GIL released) with the library's progress sink
+/// (`bendfield::progress::set_sink`) sending every event to this thread, which calls
+/// `callback(stage, event, iteration, seconds)` with the GIL. The first exception of the
+/// callback is raised after the run (the solve is not interrupted).
 fn with_progress<T: Send>(
     py: Python<'_>,
     callback: Py<PyAny>,
     f: impl FnOnce() -> PyResult<T> + Send,
 ) -> PyResult<T> {
-    use std::io::{BufRead, Write};
-    use std::os::fd::FromRawFd;
     let (result, failure) = py.detach(|| {
-        let (tx, rx) = std::sync::mpsc::channel::<(String, String, Option<u64>, f64)>();
         let _one = PROGRESS_RUN.lock().unwrap_or_else(|e| e.into_inner());
-        let mut fds = [0i32; 2];
-        // SAFETY: plain POSIX calls on descriptors this function owns.
-        unsafe {
-            if libc::pipe(fds.as_mut_ptr()) != 0 {
-                return (Err(value_error("progress: cannot open a pipe")), None);
+        let (tx, rx) = std::sync::mpsc::channel::<(String, &'static str, Option<u64>, f64)>();
+        let sink_tx = std::sync::Mutex::new(tx);
+        bendfield::progress::set_sink(Some(Box::new(move |e| {
+            if let Ok(tx) = sink_tx.lock() {
+                let _ = tx.send((e.stage.clone(), e.event, e.iteration, e.seconds));
             }
-        }
-        let saved = unsafe { libc::dup(2) };
-        let _ = std::io::stderr().flush();
-        unsafe {
-            libc::dup2(fds[1], 2);
-            libc::close(fds[1]);
-        }
-        bendfield::progress::set_quiet(false);
-        bendfield::progress::set_mode(bendfield::progress::Mode::Lines);
-        bendfield::progress::set_verbose(true);
-        let reader = {
-            let tx = tx.clone();
-            let read_end = unsafe { std::fs::File::from_raw_fd(fds[0]) };
-            let saved_copy = unsafe { libc::dup(saved) };
-            std::thread::spawn(move || {
-                let mut real = unsafe { std::fs::File::from_raw_fd(saved_copy) };
-                for line in std::io::BufReader::new(read_end).lines() {
-                    let Ok(line) = line else { break };
-                    match progress_event(&line) {
-                        Some(e) => {
-                            let _ = tx.send(e);
-                        }
-                        None => {
-                            let _ = writeln!(real, "{line}");
-                        }
-                    }
-                }
-            })
-        };
-        drop(tx);
+        })));
         let mut failure: Option<PyErr> = None;
         let result = std::thread::scope(|s| {
             let solve = s.spawn(|| {
                 let r = f();
-                let _ = std::io::stderr().flush();
-                // Stderr back: the pipe's last writer closes and the reader ends.
-                unsafe {
-                    libc::dup2(saved, 2);
-                    libc::close(saved);
-                }
+                // The sink (and with it the last sender) goes: the loop below ends.
+                bendfield::progress::set_sink(None);
                 r
             });
             for (stage, event, iter, seconds) in rx.iter() {
@@ -249,11 +192,11 @@ fn with_progress<T: Send>(
                     });
                 }
             }
-            solve.join().unwrap_or_else(|_| Err(PyRuntimeError::new_err("internal error: the solve thread panicked")))
+            solve.join().unwrap_or_else(|_| {
+                bendfield::progress::set_sink(None);
+                Err(PyRuntimeError::new_err("internal error: the solve thread panicked"))
+            })
         });
-        let _ = reader.join();
-        bendfield::progress::set_verbose(false);
-        like_the_cli();
         (result, failure)
     });
     match failure {
