@@ -114,3 +114,34 @@ fn failed_atomic_write_leaves_nothing_behind() {
     write_atomic(&target, |w| w.write_all(b"new")).unwrap();
     assert_eq!(std::fs::read(&target).unwrap(), b"new");
 }
+
+/// Samples given in memory (the Python binding) give the very floats a PNG of the same
+/// samples gives: the image crate's u8 -> f32 conversion is not `v / 255` to the last bit
+/// (254 -> 0.9960785 against 0.99607843), and one such bit changed a whole sketch's field.
+#[test]
+fn samples_in_memory_read_as_the_same_png() {
+    let dir = std::env::temp_dir().join(format!("bendfield-io-samples-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (w, h) = (16usize, 16usize);
+    let gray: Vec<u8> = (0..w * h).map(|i| (i % 256) as u8).collect();
+    let rgb: Vec<u8> = (0..3 * w * h).map(|i| ((i * 7) % 256) as u8).collect();
+    let gpath = dir.join("gray.png");
+    let cpath = dir.join("rgb.png");
+    image::GrayImage::from_raw(w as u32, h as u32, gray.clone())
+        .unwrap()
+        .save(&gpath)
+        .unwrap();
+    image::RgbImage::from_raw(w as u32, h as u32, rgb.clone())
+        .unwrap()
+        .save(&cpath)
+        .unwrap();
+    use bendfield::io::png::{read_rgb, rgb_from_u8};
+    assert_eq!(
+        rgb_from_u8(w, h, 1, &gray).data,
+        read_rgb(&gpath).unwrap().data
+    );
+    assert_eq!(
+        rgb_from_u8(w, h, 3, &rgb).data,
+        read_rgb(&cpath).unwrap().data
+    );
+}

@@ -43,7 +43,13 @@ fn open(path: &Path) -> Result<image::DynamicImage> {
 
 /// Reads any PNG as RGB in [0, 1]; alpha is composited over white (sketches are on paper).
 pub fn read_rgb(path: &Path) -> Result<RgbImage> {
-    let img = open(path)?;
+    Ok(rgb_of(&open(path)?))
+}
+
+/// The RGB values of a decoded image, alpha composited over white: the one conversion of
+/// [`read_rgb`] and [`rgb_from_u8`], so that a file and its samples give the same floats
+/// (the image crate's u8 -> f32 conversion is not always `v / 255` to the last bit).
+fn rgb_of(img: &image::DynamicImage) -> RgbImage {
     let rgba = img.to_rgba32f();
     let (w, h) = rgba.dimensions();
     let data = rgba
@@ -53,11 +59,11 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
             [0, 1, 2].map(|c| p.0[c].clamp(0.0, 1.0) * a + (1.0 - a))
         })
         .collect();
-    Ok(RgbImage {
+    RgbImage {
         width: w as usize,
         height: h as usize,
         data,
-    })
+    }
 }
 
 /// Reads any PNG as luminance in [0, 1] (alpha composited over white).
@@ -94,7 +100,16 @@ pub fn mask_of(rgb: &RgbImage) -> crate::domain::Mask {
 /// An RGB image from 8-bit samples (1 gray or 3 RGB channels per pixel, row-major), the
 /// values [`read_rgb`] gives for a PNG holding the same samples.
 pub fn rgb_from_u8(width: usize, height: usize, channels: usize, samples: &[u8]) -> RgbImage {
-    rgb_from_fn(width, height, channels, |k| samples[k] as f32 / 255.0)
+    let (w, h) = (width as u32, height as u32);
+    let decoded = match channels {
+        1 => ImageBuffer::from_raw(w, h, samples.to_vec()).map(image::DynamicImage::ImageLuma8),
+        3 => ImageBuffer::from_raw(w, h, samples.to_vec()).map(image::DynamicImage::ImageRgb8),
+        _ => None,
+    };
+    match decoded {
+        Some(img) => rgb_of(&img),
+        None => rgb_from_fn(width, height, channels, |k| samples[k] as f32 / 255.0),
+    }
 }
 
 /// An RGB image from samples in [0, 1] (clamped; 1 or 3 channels per pixel, row-major).
