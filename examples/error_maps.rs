@@ -106,16 +106,7 @@ fn statistics(scene: &SyntheticScene, errors: &[f64]) -> (f64, f64, f64) {
         }
     }
     while let Some(p) = queue.pop_front() {
-        let (c, r) = (p % w, p / w);
-        for q in [
-            (c + 1 < w).then(|| p + 1),
-            (c > 0).then(|| p - 1),
-            (r + 1 < h).then(|| p + w),
-            (r > 0).then(|| p - w),
-        ]
-        .into_iter()
-        .flatten()
-        {
+        for q in bendfield::domain::grid_neighbours(p, w, h) {
             if dist[q] == usize::MAX {
                 dist[q] = dist[p] + 1;
                 queue.push_back(q);

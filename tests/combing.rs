@@ -246,31 +246,31 @@ fn a_streamline_that_follows_the_transitions_stays_on_its_family_across_the_cut(
 #[test]
 fn a_run_writes_combed_fields_with_their_transitions() {
     let scene = tmp("scene");
-    ok(bin()
-        .args(["synth", "--kind", "wave", "--size", "120x90", "--out"])
-        .arg(&scene)
-        .output()
-        .unwrap());
+    common::synth("wave", "120x90", &scene);
+    // The 2D stages of a clean-preset run of the scene into `out`, with `extra` arguments.
+    let run_2d = |out: &std::path::Path, extra: &[&str]| {
+        ok(bin()
+            .args([
+                "--quiet",
+                "run",
+                "--preset",
+                "clean",
+                "--stop-after",
+                "bend2d",
+            ])
+            .args(extra)
+            .arg("--sketch")
+            .arg(scene.join("sketch.png"))
+            .arg("--mask")
+            .arg(scene.join("mask.png"))
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap())
+    };
     let out = scene.join("run");
-    ok(bin()
-        .args([
-            "--quiet",
-            "run",
-            "--preset",
-            "clean",
-            "--stop-after",
-            "bend2d",
-            "--sketch",
-        ])
-        .arg(scene.join("sketch.png"))
-        .arg("--mask")
-        .arg(scene.join("mask.png"))
-        .arg("--hints")
-        .arg(scene.join("hints.json"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap());
+    let hints = scene.join("hints.json");
+    run_2d(&out, &["--hints", hints.to_str().unwrap()]);
     let u = bendfield::io::npy::read_f32(&out.join("u.npy")).unwrap();
     let v = bendfield::io::npy::read_f32(&out.join("v.npy")).unwrap();
     let t = bendfield::io::npy::read_i8(&out.join("transitions.npy")).unwrap();
@@ -318,25 +318,7 @@ fn a_run_writes_combed_fields_with_their_transitions() {
     }
     // --hatching-spacing: a wider spacing draws less ink; bad values are one-line errors.
     let wide = scene.join("wide");
-    ok(bin()
-        .args([
-            "--quiet",
-            "run",
-            "--preset",
-            "clean",
-            "--stop-after",
-            "bend2d",
-            "--hatching-spacing",
-            "25",
-            "--sketch",
-        ])
-        .arg(scene.join("sketch.png"))
-        .arg("--mask")
-        .arg(scene.join("mask.png"))
-        .arg("--out")
-        .arg(&wide)
-        .output()
-        .unwrap());
+    run_2d(&wide, &["--hatching-spacing", "25"]);
     let ink = |dir: &std::path::Path| {
         let img = image::open(dir.join("hatching.png")).unwrap().to_rgb8();
         img.pixels()

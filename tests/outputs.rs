@@ -16,11 +16,7 @@ fn tmp(name: &str) -> PathBuf {
 /// A full default run on the synthetic wave (120x90): the outputs folder.
 fn full_run(name: &str) -> PathBuf {
     let scene = tmp(name);
-    ok(bin()
-        .args(["synth", "--kind", "wave", "--size", "120x90", "--out"])
-        .arg(&scene)
-        .output()
-        .unwrap());
+    common::synth("wave", "120x90", &scene);
     let out = scene.join("run");
     ok(bin()
         .args(["--quiet", "run", "--sketch"])

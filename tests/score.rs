@@ -28,12 +28,7 @@ fn json(args: &[&std::ffi::OsStr]) -> serde_json::Value {
 #[test]
 fn ground_truth_scores_zero_and_its_mirror_only_under_flip_check() {
     let scene = tmp("scene");
-    let out = bin()
-        .args(["synth", "--kind", "wave", "--size", "80x60", "--out"])
-        .arg(&scene)
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    common::synth("wave", "80x60", &scene);
     let gt = scene.join("gt");
     let s = json(&[scene.as_os_str(), gt.as_os_str()]);
     assert!(s["normals"]["mean_deg"].as_f64().unwrap() < 1e-3, "{s}");

@@ -52,3 +52,17 @@ impl Mask {
         self.inside.iter().filter(|&&b| b).count()
     }
 }
+
+/// The 4-neighbours of pixel `p` (row-major index) on a `width` x `height` grid, in the
+/// fixed order right, left, below, above, so that breadth-first walks are deterministic.
+pub fn grid_neighbours(p: usize, width: usize, height: usize) -> impl Iterator<Item = usize> {
+    let (c, r) = (p % width, p / width);
+    [
+        (c + 1 < width).then(|| p + 1),
+        (c > 0).then(|| p - 1),
+        (r + 1 < height).then(|| p + width),
+        (r > 0).then(|| p - width),
+    ]
+    .into_iter()
+    .flatten()
+}

@@ -7,7 +7,7 @@ pub mod strokes;
 pub mod triangles;
 
 pub use lattice::Lattice;
-pub use mask::Mask;
+pub use mask::{grid_neighbours, Mask};
 pub use pixel_graph::{EdgeDir, NodeId, PixelGraph, Transition, NONE};
 pub use strokes::StrokeConstraint;
 pub use triangles::{triangles, PixelTriangle, TriangleKind};

@@ -38,14 +38,7 @@ pub fn fill_from_nearest_node(
         }
     }
     while let Some(p) = queue.pop_front() {
-        let (c, r) = (p % w, p / w);
-        let nbrs = [
-            (c + 1 < w).then(|| p + 1),
-            (c > 0).then(|| p - 1),
-            (r + 1 < h).then(|| p + w),
-            (r > 0).then(|| p - w),
-        ];
-        for q in nbrs.into_iter().flatten() {
+        for q in crate::domain::grid_neighbours(p, w, h) {
             if mask.inside[q] && !excluded_patches[q] && source[q] == NONE {
                 source[q] = source[p];
                 for k in 0..dim {
@@ -328,17 +321,8 @@ fn diffuse_discontinuity_normals(
     let mut next = vec![[0.0f32; 3]; free.len()];
     for _ in 0..DIFFUSION_SWEEPS {
         for (slot, &p) in next.iter_mut().zip(&free) {
-            let (c, r) = (p % w, p / w);
             let mut sum = [0.0f32; 3];
-            for q in [
-                (c + 1 < w).then(|| p + 1),
-                (c > 0).then(|| p - 1),
-                (r + 1 < h).then(|| p + w),
-                (r > 0).then(|| p - w),
-            ]
-            .into_iter()
-            .flatten()
-            {
+            for q in crate::domain::grid_neighbours(p, w, h) {
                 let nq = &n_img[3 * q..3 * q + 3];
                 if mask.inside[q] && nq.iter().all(|x| x.is_finite()) {
                     sum.iter_mut().zip(nq).for_each(|(a, b)| *a += b);
@@ -377,10 +361,6 @@ pub(super) fn write_applications(
         .zip(vv)
         .map(|(a, b)| crate::lift::normal(*a, *b))
         .collect();
-    let pattern = match &params.texture {
-        Some(path) => crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?),
-        None => crate::render::texture::TexturePattern::default(),
-    };
     // The height field first (its record before the parametrization's, in stage order);
     // surface.obj waits for st, which gives its texture coordinates.
     let mut surface = None;
@@ -404,8 +384,13 @@ pub(super) fn write_applications(
         record.stages.push(height.record);
         record.outputs.push("depth.npy".into());
     }
-    let mut st: Option<Vec<f64>> = None;
+    // The parametrization's (s, t) and the pattern texture.png maps with them.
+    let mut st: Option<(Vec<f64>, crate::render::texture::TexturePattern)> = None;
     if let Some(stage) = &params.param {
+        let pattern = match &params.texture {
+            Some(path) => crate::render::texture::TexturePattern::Image(io::png::read_rgb(path)?),
+            None => crate::render::texture::TexturePattern::default(),
+        };
         let progress = StageProgress::stage("param", "texture parametrization (E_param)");
         let (fu, fv) = crate::param::foreshortened_uv(uu, vv);
         let param = crate::param::parametrize_with(graph, &fu, &fv, &stage.settings, &stage.model)?;
@@ -431,13 +416,13 @@ pub(super) fn write_applications(
         record
             .outputs
             .extend(["st.npy", "texture.png"].map(String::from));
-        st = Some(param.st);
+        st = Some((param.st, pattern));
     }
     if let (Some(mut mesh), Some(out)) = (surface, out) {
         let mut comment = vec![
             "bendfield height field (BendFields Fig. 22): x right, y up, z toward the viewer, pixel units".to_string(),
         ];
-        if let Some(st) = &st {
+        if let Some((st, pattern)) = &st {
             // vt = (s, t) over one period of the pattern, so that the tile repeated over
             // the surface shows what texture.png shows (across the cut of a field with
             // singularities, one row of triangles smears the seam).

@@ -33,16 +33,7 @@ pub fn specks(mask: &Mask, sketch_rgb: &[u8]) -> Vec<usize> {
         let mut patch = vec![start];
         let mut queue = VecDeque::from([start]);
         while let Some(p) = queue.pop_front() {
-            let (c, r) = (p % w, p / w);
-            for q in [
-                (c + 1 < w).then(|| p + 1),
-                (c > 0).then(|| p - 1),
-                (r + 1 < h).then(|| p + w),
-                (r > 0).then(|| p - w),
-            ]
-            .into_iter()
-            .flatten()
-            {
+            for q in crate::domain::grid_neighbours(p, w, h) {
                 if open[q] && !seen[q] {
                     seen[q] = true;
                     patch.push(q);

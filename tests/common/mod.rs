@@ -63,3 +63,13 @@ pub fn ok(out: std::process::Output) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// `bendfield synth --kind KIND --size SIZE --out DIR`, which must succeed.
+#[allow(dead_code)]
+pub fn synth(kind: &str, size: &str, dir: &std::path::Path) {
+    ok(bin()
+        .args(["synth", "--kind", kind, "--size", size, "--out"])
+        .arg(dir)
+        .output()
+        .unwrap());
+}
