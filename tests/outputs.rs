@@ -111,3 +111,79 @@ fn normal_map_is_transparent_outside_the_mask_and_the_folder_reads_back() {
     let e = RunOutputs::open(&out).unwrap_err().to_string();
     assert!(e.contains("transitions.npy") && e.contains("rerun"), "{e}");
 }
+
+/// Every file of a folder (relative path, '/'-separated) and its bytes.
+fn folder_bytes(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    fn walk(root: &Path, dir: &Path, out: &mut std::collections::BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let name = p.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/");
+                out.insert(name, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    let mut out = Default::default();
+    walk(dir, dir, &mut out);
+    out
+}
+
+/// Bit patterns, so NaN (no value) compares equal to itself.
+fn bits(a: &[f32]) -> Vec<u32> {
+    a.iter().map(|x| x.to_bits()).collect()
+}
+
+/// The in-memory runs keep the bytes of the files the on-disk runs write (run.json aside:
+/// its timings differ), touch no disk, and return the arrays of the .npy files.
+#[test]
+fn in_memory_runs_keep_the_files_of_the_runs_on_disk() {
+    use bendfield::pipeline::run::{self, RunInputs};
+    use bendfield::pipeline::RunRecord;
+    use bendfield::synth::{generate, SceneKind, SceneParams};
+    let params = bendfield::spec::default_params(bendfield::pipeline::run::Preset::Clean);
+    let scene = generate(&SceneParams::new(SceneKind::Wave, 72, 56)).unwrap();
+    let one = RunInputs::from_scene(&scene).unwrap();
+    let compare = |disk: &Path, memory: &bendfield::io::MemoryFiles| {
+        let disk = folder_bytes(disk);
+        assert_eq!(
+            disk.keys().collect::<Vec<_>>(),
+            memory.keys().collect::<Vec<_>>()
+        );
+        for (name, bytes) in &disk {
+            if !name.ends_with("run.json") {
+                assert!(&memory[name] == bytes, "{name} differs");
+            }
+        }
+    };
+    // One layer.
+    let out = tmp("memory-one");
+    let record = run::run(&one, &params, &out, RunRecord::new("test")).unwrap();
+    run::write_convergence(&out, record).unwrap();
+    let kept = run::run_in_memory(&one, &params, RunRecord::new("test")).unwrap();
+    compare(&out, &kept.files);
+    assert!(kept.files.contains_key("surface.obj") && kept.files.contains_key("hatching.png"));
+    let normals = bendfield::io::npy::read_f32(&out.join("normals.npy")).unwrap();
+    assert!(bits(kept.images.normals.as_deref().unwrap()) == bits(&normals.data));
+    // Two layers: the left and the right half of the mask, overlapping.
+    let half = |keep: &dyn Fn(usize) -> bool| {
+        let mut layer = RunInputs::from_scene(&scene).unwrap();
+        let w = layer.mask.width;
+        for (p, inside) in layer.mask.inside.iter_mut().enumerate() {
+            *inside &= keep(p % w);
+        }
+        layer.hints.retain(|h| layer.mask.get(h.pixel[0] as usize, h.pixel[1] as usize));
+        layer
+    };
+    let layers = [half(&|c| c < 40), half(&|c| c >= 32)];
+    let out = tmp("memory-layers");
+    let record = run::run_layers(&layers, &params, &out, RunRecord::new("test")).unwrap();
+    run::write_convergence(&out, record).unwrap();
+    let kept = run::run_layers_in_memory(&layers, &params, RunRecord::new("test")).unwrap();
+    compare(&out, &kept.files);
+    assert_eq!(kept.layers.len(), 2);
+    assert!(kept.files.contains_key("layer_2/normals.npy"));
+    let u = bendfield::io::npy::read_f32(&out.join("u.npy")).unwrap();
+    assert!(bits(&kept.images.u) == bits(&u.data));
+}

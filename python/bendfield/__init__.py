@@ -102,9 +102,12 @@ class Spec:
 
 @dataclass
 class Result:
-    """One layer's result. Arrays are float32 (transitions int8), shape (H, W, C);
+    """One run's result. Arrays are float32 (transitions int8), shape (H, W, C);
     ``normals``/``field3d`` are None when the run stopped before the 3D lift, ``depth``/
-    ``st`` when it stopped before the height / param stage."""
+    ``st`` when it stopped before the height / param stage (and always for the composite
+    of a layered run, as the command line writes none there). ``layers``: one Result per
+    layer of a layered run (empty otherwise); the arrays above are then the composite's,
+    later layers in front."""
 
     u: np.ndarray
     v: np.ndarray
@@ -115,28 +118,34 @@ class Result:
     st: Optional[np.ndarray]
     singularities: List[Dict[str, Any]] = field(default_factory=list)
     record: Dict[str, Any] = field(default_factory=dict)
-    _singularities_file: Optional[str] = field(default=None, repr=False, compare=False)
+    layers: List["Result"] = field(default_factory=list)
+    _files: Optional[Dict[str, bytes]] = field(default=None, repr=False, compare=False)
+
+    @property
+    def files(self) -> List[str]:
+        """The names of the files :meth:`save` writes (``layer_K/...`` for layers)."""
+        return sorted(self._files) if self._files is not None else []
 
     def save(self, directory: Union[str, Path]) -> Path:
-        """Writes the arrays as the command line names and writes them, with its own
-        writers: u.npy, v.npy, transitions.npy, normals.npy, field3d.npy, depth.npy, st.npy
-        and singularities.json are byte for byte those of ``bendfield run --out`` on the
-        same inputs and options; run.json is this run's record (command "python run", no
-        outputs or replay arguments). The pictures (hatching.png, cuts.png,
-        normal_map.png, shading.png, texture.png, surface.obj, convergence.svg) are not
-        written: they need the solve's internal state (the pixel graph and the stroke
-        analysis), which a Result does not keep; use :func:`run_files` for the command
-        line's whole folder."""
+        """Writes the command line's output folder: every file ``bendfield run --out``
+        writes for the same inputs and options (the .npy arrays, singularities.json,
+        hatching.png, cuts.png, orientation.png, normal_map.png, shading.png, texture.png,
+        surface.obj and its material, convergence.svg, ``layer_K/`` for layers), made by
+        the same writers during the run, so byte for byte the command line's. run.json is
+        this run's record (command "python run"; no input digests of files, no replay
+        arguments). Files are written one at a time, each atomically; ``directory`` is
+        created if needed. A Result built by hand (no run behind it) writes its arrays
+        and singularities.json only."""
         d = Path(directory)
+        if self._files is not None:
+            _native.save_files(str(d), list(self._files.items()))
+            return d
         d.mkdir(parents=True, exist_ok=True)
         for name in ("u", "v", "transitions", "normals", "field3d", "depth", "st"):
             a = getattr(self, name)
             if a is not None:
                 _native.save_npy(str(d / f"{name}.npy"), np.ascontiguousarray(a))
-        if self._singularities_file is not None:
-            (d / "singularities.json").write_text(self._singularities_file)
-        else:
-            (d / "singularities.json").write_text(json.dumps(self.singularities, indent=2) + "\n")
+        (d / "singularities.json").write_text(json.dumps(self.singularities, indent=2) + "\n")
         (d / "run.json").write_text(json.dumps(self.record, indent=2) + "\n")
         return d
 
@@ -168,9 +177,47 @@ def _set_list(set: Union[None, Mapping[str, Any], Sequence[str]]) -> List[str]:
     return [str(s) for s in set]
 
 
+def _result(out: Dict[str, Any], files: Optional[Dict[str, bytes]]) -> Result:
+    return Result(
+        u=out["u"],
+        v=out["v"],
+        transitions=out["transitions"],
+        normals=out.get("normals"),
+        field3d=out.get("field3d"),
+        depth=out.get("depth"),
+        st=out.get("st"),
+        singularities=json.loads(out["singularities_json"]),
+        record=json.loads(out["record_json"]),
+        _files=files,
+    )
+
+
+_Pair = Union[Tuple[np.ndarray, np.ndarray], Mapping[str, np.ndarray]]
+
+
+def _layer_pairs(layers: Sequence[_Pair]) -> List[Tuple[np.ndarray, np.ndarray]]:
+    if isinstance(layers, (str, Path)) or not isinstance(layers, Sequence):
+        raise ValueError(
+            "layers: expected a list of (sketch, mask) pairs or {'sketch', 'mask'} dicts"
+            " (a folder of PNG layers runs through run_files(..., layers=DIR))"
+        )
+    pairs = []
+    for k, layer in enumerate(layers):
+        if isinstance(layer, Mapping):
+            missing = [key for key in ("sketch", "mask") if key not in layer]
+            if missing:
+                raise ValueError(f"layers[{k + 1}]: no {missing[0]!r} array")
+            pairs.append((layer["sketch"], layer["mask"]))
+        elif isinstance(layer, Sequence) and len(layer) == 2:
+            pairs.append((layer[0], layer[1]))
+        else:
+            raise ValueError(f"layers[{k + 1}]: expected a (sketch, mask) pair")
+    return pairs
+
+
 def run(
-    sketch: np.ndarray,
-    mask: np.ndarray,
+    sketch: Optional[np.ndarray] = None,
+    mask: Optional[np.ndarray] = None,
     *,
     hints: Union[None, Sequence[Mapping[str, Any]], Mapping[str, Any]] = None,
     theta: Optional[np.ndarray] = None,
@@ -178,18 +225,23 @@ def run(
     energy: Union[None, str, "Spec", Mapping[str, Any]] = None,
     set: Union[None, Mapping[str, Any], Sequence[str]] = None,
     stop_after: Optional[str] = None,
-    layers: None = None,
+    layers: Optional[Sequence[_Pair]] = None,
     progress: Optional[Callable[[str, str, Optional[int], float], Any]] = None,
 ) -> Result:
     """Runs the pipeline on a sketch and its mask, in memory.
 
     sketch, mask: uint8 or float32 arrays, (H, W) gray or (H, W, 3) RGB (mask: inside
-    where the luminance is above one half). hints: ``[{"pixel": [col, row], "lean":
-    [dx, dy]}]`` (or the hints.json dict). theta: float32 (H, W) stroke angles (rad, NaN =
-    none). preset: clean, default or sketchy. energy: a :class:`Spec`, a dict (as
-    :meth:`Spec.from_dict`), TOML text (a string with a line break), or a built-in spec name
-    or TOML file. set: spec overrides, ``{"strokes.sigma_s": 3}`` or ``["strokes.sigma_s=3"]``.
-    stop_after: cross_field, bend2d, bend3d, height or param.
+    where the luminance is above one half). layers: instead of sketch and mask, the layers
+    of one drawing (Sec. 8) as a list of (sketch, mask) pairs or ``{"sketch": ..., "mask":
+    ...}`` dicts, later layers in front, each solved on its own and composited as
+    ``bendfield run --layers`` does; the Result holds the composite and ``.layers``.
+    hints: ``[{"pixel": [col, row], "lean": [dx, dy]}]`` (or the hints.json dict); with
+    layers each hint goes to the layers whose mask holds it. theta: float32 (H, W) stroke
+    angles (rad, NaN = none; one layer only). preset: clean, default or sketchy. energy: a
+    :class:`Spec`, a dict (as :meth:`Spec.from_dict`), TOML text (a string with a line
+    break), or a built-in spec name or TOML file. set: spec overrides,
+    ``{"strokes.sigma_s": 3}`` or ``["strokes.sigma_s=3"]``. stop_after: cross_field,
+    bend2d, bend3d, height or param.
     progress: called as ``progress(stage, event, iteration, seconds)`` while the pipeline
     runs, from the thread that called ``run``: event ``"start"`` and ``"done"`` of each
     stage (iteration None; a stage that fails has no ``"done"``) and ``"iter"`` for every
@@ -197,9 +249,17 @@ def run(
     run.json's (strokes, cross_field, bend2d, lift, bend3d, ...). An exception raised by the
     callback stops further calls and is raised when the run ends. Runs with callbacks in
     several threads take turns (the library's progress sink is one for the process).
+
+    Nothing is written to disk; the output files are kept in memory for
+    :meth:`Result.save`.
     """
+    pairs = None
     if layers is not None:
-        raise ValueError("layers: layered drawings run through run_files(..., layers=DIR) for now")
+        if sketch is not None or mask is not None:
+            raise ValueError("give either sketch and mask or layers, not both")
+        pairs = _layer_pairs(layers)
+    elif sketch is None or mask is None:
+        raise ValueError("sketch and mask are required (or layers)")
     hints_json = None
     if hints is not None:
         doc = hints if isinstance(hints, Mapping) else {"hints": list(hints)}
@@ -215,6 +275,7 @@ def run(
     out = _native.run(
         sketch,
         mask,
+        layers=pairs,
         hints_json=hints_json,
         theta=theta,
         preset=preset,
@@ -224,18 +285,9 @@ def run(
         stop_after=stop_after,
         progress=progress,
     )
-    return Result(
-        u=out["u"],
-        v=out["v"],
-        transitions=out["transitions"],
-        normals=out.get("normals"),
-        field3d=out.get("field3d"),
-        depth=out.get("depth"),
-        st=out.get("st"),
-        singularities=json.loads(out["singularities_json"]),
-        record=json.loads(out["record_json"]),
-        _singularities_file=out["singularities_file"],
-    )
+    result = _result(out, dict(out["files"]))
+    result.layers = [_result(layer, None) for layer in out["layers"]]
+    return result
 
 
 def _common(preset: str, energy, set, stop_after) -> List[str]:

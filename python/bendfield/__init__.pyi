@@ -17,10 +17,13 @@ class Result:
     st: Optional[np.ndarray]  # (H, W, 2)
     singularities: List[Dict[str, Any]]
     record: Dict[str, Any]
+    layers: List[Result]  # one per layer of a layered run; the arrays above: the composite
+    @property
+    def files(self) -> List[str]:
+        """Names of the files save() writes (layer_K/... for layers)."""
     def save(self, directory: Union[str, Path]) -> Path:
-        """u/v/transitions/normals/field3d/depth/st.npy and singularities.json byte for
-        byte as ``bendfield run`` writes them (its writers), and run.json; no pictures
-        (hatching.png, normal_map.png, ...: use run_files)."""
+        """The command line's whole output folder (arrays, pictures, surface.obj,
+        convergence.svg, layer_K/), byte for byte its files; run.json is this record."""
     def energies(self, stage: Union[str, int]) -> Dict[str, Tuple[float, float]]:
         """{term name: (energy before, energy after)} of a stage of ``record["stages"]``
         (by name or index); ValueError for a stage the run lacks."""
@@ -57,9 +60,11 @@ _Energy = Union[None, str, Spec, Mapping[str, Any]]
 
 _Set = Union[None, Mapping[str, Any], Sequence[str]]
 
+_Pair = Union[Tuple[np.ndarray, np.ndarray], Mapping[str, np.ndarray]]
+
 def run(
-    sketch: np.ndarray,
-    mask: np.ndarray,
+    sketch: Optional[np.ndarray] = None,
+    mask: Optional[np.ndarray] = None,
     *,
     hints: Union[None, Sequence[Mapping[str, Any]], Mapping[str, Any]] = None,
     theta: Optional[np.ndarray] = None,
@@ -67,7 +72,7 @@ def run(
     energy: _Energy = None,  # Spec, dict, TOML text (with a line break), name or file
     set: _Set = None,
     stop_after: Optional[str] = None,
-    layers: None = None,
+    layers: Optional[Sequence[_Pair]] = None,  # instead of sketch, mask: (sketch, mask) pairs
     # progress(stage, event, iteration, seconds): event "start", "iter" or "done"
     progress: Optional[Callable[[str, str, Optional[int], float], Any]] = None,
 ) -> Result: ...

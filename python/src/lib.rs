@@ -8,13 +8,14 @@
 
 use bendfield::cli::run::{params_of, PresetArg, RunArgs, StageArg};
 use bendfield::io::png::{self, RgbImage};
-use bendfield::pipeline::run::{run_in_memory, LayerImages, RunInputs};
+use bendfield::pipeline::run::{run_in_memory, run_layers_in_memory, LayerImages, MemoryRun};
 use bendfield::pipeline::{inputs, RunRecord};
 use bendfield::spec::Registry;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::io::Write;
 use std::path::PathBuf;
 
 fn value_error(msg: impl Into<String>) -> PyErr {
@@ -35,7 +36,12 @@ fn samples(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f32>
     let dtype = obj
         .getattr("dtype")
         .and_then(|d| d.str().map(|s| s.to_string()))
-        .unwrap_or_else(|_| obj.get_type().name().map(|n| n.to_string()).unwrap_or_default());
+        .unwrap_or_else(|_| {
+            obj.get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_default()
+        });
     Err(value_error(format!(
         "{name}: expected a uint8 or float32 numpy array, found {dtype}"
     )))
@@ -59,7 +65,9 @@ fn image(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
         return Err(value_error(format!("{name}: image has zero size")));
     }
     if data.iter().any(|v| !v.is_finite()) {
-        return Err(value_error(format!("{name}: the image holds NaN or infinite values")));
+        return Err(value_error(format!(
+            "{name}: the image holds NaN or infinite values"
+        )));
     }
     // uint8 samples take exactly the values the PNG reader gives them (v / 255).
     Ok(if is_u8 {
@@ -146,12 +154,10 @@ fn guarded<T>(f: impl FnOnce() -> bendfield::Result<T>) -> PyResult<T> {
     }
 }
 
-fn array<'py>(
-    py: Python<'py>,
-    data: Vec<f32>,
-    shape: &[usize],
-) -> PyResult<Bound<'py, PyAny>> {
-    Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
+fn array<'py>(py: Python<'py>, data: Vec<f32>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_vec(py, data)
+        .reshape(shape.to_vec())?
+        .into_any())
 }
 
 /// One progress-reporting run at a time: the library's progress sink is global.
@@ -194,7 +200,9 @@ fn with_progress<T: Send>(
             }
             solve.join().unwrap_or_else(|_| {
                 bendfield::progress::set_sink(None);
-                Err(PyRuntimeError::new_err("internal error: the solve thread panicked"))
+                Err(PyRuntimeError::new_err(
+                    "internal error: the solve thread panicked",
+                ))
             })
         });
         (result, failure)
@@ -205,95 +213,60 @@ fn with_progress<T: Send>(
     }
 }
 
-/// Runs the pipeline on one layer in memory. Returns a dict of arrays and the run record
-/// as JSON text (`record_json`).
-#[pyfunction]
-#[pyo3(signature = (sketch, mask, *, hints_json=None, theta=None, preset="default", energy=None, energy_text=None, set=Vec::new(), stop_after=None, progress=None))]
-#[allow(clippy::too_many_arguments)]
-fn run<'py>(
-    py: Python<'py>,
-    sketch: &Bound<'py, PyAny>,
-    mask: &Bound<'py, PyAny>,
-    hints_json: Option<String>,
-    theta: Option<&Bound<'py, PyAny>>,
-    preset: &str,
-    energy: Option<String>,
-    energy_text: Option<(String, String)>,
-    set: Vec<String>,
-    stop_after: Option<&str>,
-    progress: Option<Py<PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    like_the_cli();
-    let registry = Registry::builtin();
-    let args = run_args(preset, energy, energy_text, set, stop_after)?;
-    let (params, resolved, origin, text) = guarded(|| params_of(&args, &registry))?;
-    let sketch = image("sketch", sketch)?;
-    let mask_img = image("mask", mask)?;
-    let mask = png::mask_of(&mask_img);
+/// Theta (float32 stroke angles) checked against the mask as `--theta` is.
+fn theta_arg(t: &Bound<'_, PyAny>, mask: &bendfield::domain::Mask) -> PyResult<Vec<f64>> {
+    let Ok(a) = t.extract::<PyReadonlyArrayDyn<'_, f32>>() else {
+        return Err(value_error(format!(
+            "theta: expected a float32 numpy array, found {}",
+            t.getattr("dtype")
+                .and_then(|d| d.str().map(|s| s.to_string()))
+                .unwrap_or_default()
+        )));
+    };
+    let data: Vec<f32> = a.as_array().iter().copied().collect();
+    inputs::theta_of(a.shape(), &data, mask).map_err(|m| value_error(format!("theta: {m}")))
+}
+
+/// A (sketch, mask) pair of array arguments, checked as the command line checks its PNGs
+/// (`what` names them in messages: "sketch" or "layers[2].sketch").
+fn layer_images(
+    what: &str,
+    sketch: &Bound<'_, PyAny>,
+    mask: &Bound<'_, PyAny>,
+) -> PyResult<(RgbImage, bendfield::domain::Mask)> {
+    let (sketch_name, mask_name) = match what {
+        "" => ("sketch".to_string(), "mask".to_string()),
+        w => (format!("{w}.sketch"), format!("{w}.mask")),
+    };
+    let sketch = image(&sketch_name, sketch)?;
+    let mask = png::mask_of(&image(&mask_name, mask)?);
     if mask.count() == 0 {
-        return Err(value_error("mask: mask is empty (no pixel above 50% gray)"));
+        return Err(value_error(format!(
+            "{mask_name}: mask is empty (no pixel above 50% gray)"
+        )));
     }
     if bendfield::sketch::is_blank(&sketch) {
-        return Err(value_error(
-            "sketch: the sketch is blank (all white): there are no strokes to analyse",
-        ));
+        return Err(value_error(format!(
+            "{sketch_name}: the sketch is blank (all white): there are no strokes to analyse"
+        )));
     }
     if (sketch.width, sketch.height) != (mask.width, mask.height) {
         return Err(value_error(format!(
-            "sketch is {}x{} but the mask is {}x{}",
+            "{sketch_name} is {}x{} but the mask is {}x{}",
             sketch.width, sketch.height, mask.width, mask.height
         )));
     }
-    let theta = match theta {
-        Some(t) => {
-            if t.extract::<PyReadonlyArrayDyn<'_, f32>>().is_err() {
-                return Err(value_error(format!(
-                    "theta: expected a float32 numpy array, found {}",
-                    t.getattr("dtype").and_then(|d| d.str().map(|s| s.to_string())).unwrap_or_default()
-                )));
-            }
-            let a = t.extract::<PyReadonlyArrayDyn<'_, f32>>()?;
-            let data: Vec<f32> = a.as_array().iter().copied().collect();
-            Some(inputs::theta_of(a.shape(), &data, &mask).map_err(|m| value_error(format!("theta: {m}")))?)
-        }
-        None => None,
-    };
-    let hints = match hints_json {
-        Some(text) => {
-            let value: serde_json::Value = serde_json::from_str(&text)
-                .map_err(|e| value_error(format!("hints: not JSON ({e})")))?;
-            inputs::hints_from_json(&value, &mask).map_err(|m| value_error(format!("hints: {m}")))?
-        }
-        None => Vec::new(),
-    };
-    let run_inputs = RunInputs {
-        sketch,
-        mask,
-        discontinuities: None,
-        theta,
-        hints,
-    };
-    let (w, h) = (run_inputs.mask.width, run_inputs.mask.height);
-    let solve = || {
-        guarded(|| {
-            let mut record = RunRecord::new("python run");
-            let toml_text = resolved.to_toml();
-            record.spec = toml::from_str::<toml::Value>(&toml_text)
-                .ok()
-                .and_then(|v| serde_json::to_value(v).ok());
-            record.spec_toml = Some(toml_text);
-            record.inputs.insert("energy".into(), origin.clone());
-            record.input_sha256.insert(
-                "energy".into(),
-                bendfield::pipeline::provenance::sha256_hex(text.as_bytes()),
-            );
-            run_in_memory(&run_inputs, &params, record)
-        })
-    };
-    let (record, images): (RunRecord, LayerImages) = match progress {
-        Some(cb) => with_progress(py, cb, solve)?,
-        None => py.detach(solve)?,
-    };
+    Ok((sketch, mask))
+}
+
+/// The arrays of one result as a dict (u, v, transitions, normals, field3d, depth, st,
+/// singularities_json, singularities_file, record_json).
+fn result_dict<'py>(
+    py: Python<'py>,
+    record: &RunRecord,
+    images: LayerImages,
+) -> PyResult<Bound<'py, PyDict>> {
+    let [w, h] = record.image_size;
     let out = PyDict::new(py);
     out.set_item("u", array(py, images.u, &[h, w, 2])?)?;
     out.set_item("v", array(py, images.v, &[h, w, 2])?)?;
@@ -318,14 +291,133 @@ fn run<'py>(
         serde_json::to_string(&images.singularities).unwrap_or_default(),
     )?;
     out.set_item(
-        "singularities_file",
-        serde_json::to_string_pretty(&images.singularities).unwrap_or_default() + "\n",
-    )?;
-    out.set_item(
         "record_json",
-        serde_json::to_string(&record).unwrap_or_default(),
+        serde_json::to_string(record).unwrap_or_default(),
     )?;
     Ok(out)
+}
+
+/// Runs the pipeline in memory on one layer (`sketch`, `mask`) or on the layers of a
+/// drawing (`layers`, a list of (sketch, mask) pairs, later layers in front). Returns a
+/// dict of arrays (see [`result_dict`]), `files` (every file of the command line's output
+/// folder: name to bytes) and, for layers, `layers` (one dict per layer).
+#[pyfunction]
+#[pyo3(signature = (sketch=None, mask=None, *, layers=None, hints_json=None, theta=None, preset="default", energy=None, energy_text=None, set=Vec::new(), stop_after=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn run<'py>(
+    py: Python<'py>,
+    sketch: Option<&Bound<'py, PyAny>>,
+    mask: Option<&Bound<'py, PyAny>>,
+    layers: Option<Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)>>,
+    hints_json: Option<String>,
+    theta: Option<&Bound<'py, PyAny>>,
+    preset: &str,
+    energy: Option<String>,
+    energy_text: Option<(String, String)>,
+    set: Vec<String>,
+    stop_after: Option<&str>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    like_the_cli();
+    let registry = Registry::builtin();
+    let args = run_args(preset, energy, energy_text, set, stop_after)?;
+    let (params, resolved, origin, text) = guarded(|| params_of(&args, &registry))?;
+    let loaded: Vec<(RgbImage, bendfield::domain::Mask)> = match (&layers, sketch, mask) {
+        (Some(pairs), None, None) => {
+            if pairs.is_empty() {
+                return Err(value_error("layers: no layers given"));
+            }
+            if theta.is_some() {
+                return Err(value_error(
+                    "theta applies to a single layer; run layers one by one to use it",
+                ));
+            }
+            pairs
+                .iter()
+                .enumerate()
+                .map(|(k, (s, m))| layer_images(&format!("layers[{}]", k + 1), s, m))
+                .collect::<PyResult<_>>()?
+        }
+        (None, Some(s), Some(m)) => vec![layer_images("", s, m)?],
+        (Some(_), _, _) => {
+            return Err(value_error(
+                "give either sketch and mask or layers, not both",
+            ))
+        }
+        (None, _, _) => return Err(value_error("sketch and mask are required (or layers)")),
+    };
+    let masks: Vec<&bendfield::domain::Mask> = loaded.iter().map(|(_, m)| m).collect();
+    let hint_mask = bendfield::pipeline::run::union_of_masks(&masks);
+    let theta = theta.map(|t| theta_arg(t, &loaded[0].1)).transpose()?;
+    let hints = match hints_json {
+        Some(text) => {
+            let value: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| value_error(format!("hints: not JSON ({e})")))?;
+            inputs::hints_from_json(&value, &hint_mask)
+                .map_err(|m| value_error(format!("hints: {m}")))?
+        }
+        None => Vec::new(),
+    };
+    let layered = layers.is_some();
+    let mut run_inputs = bendfield::pipeline::run::layers_with_hints(loaded, &hints);
+    if let Some(theta) = theta {
+        run_inputs[0].theta = Some(theta);
+    }
+    let solve = || {
+        guarded(|| {
+            let mut record = RunRecord::new("python run");
+            let toml_text = resolved.to_toml();
+            record.spec = toml::from_str::<toml::Value>(&toml_text)
+                .ok()
+                .and_then(|v| serde_json::to_value(v).ok());
+            record.spec_toml = Some(toml_text);
+            record.inputs.insert("energy".into(), origin.clone());
+            record.input_sha256.insert(
+                "energy".into(),
+                bendfield::pipeline::provenance::sha256_hex(text.as_bytes()),
+            );
+            if layered {
+                run_layers_in_memory(&run_inputs, &params, record)
+            } else {
+                run_in_memory(&run_inputs[0], &params, record)
+            }
+        })
+    };
+    let result: MemoryRun = match progress {
+        Some(cb) => with_progress(py, cb, solve)?,
+        None => py.detach(solve)?,
+    };
+    let out = result_dict(py, &result.record, result.images)?;
+    let files = PyDict::new(py);
+    for (name, bytes) in result.files {
+        files.set_item(name, pyo3::types::PyBytes::new(py, &bytes))?;
+    }
+    out.set_item("files", files)?;
+    let each = pyo3::types::PyList::empty(py);
+    for (record, images) in result.layers {
+        each.append(result_dict(py, &record, images)?)?;
+    }
+    out.set_item("layers", each)?;
+    Ok(out)
+}
+
+/// Writes the files of an in-memory run (name to bytes, names '/'-separated) into `dir`,
+/// each atomically, with the folders they need.
+#[pyfunction]
+fn save_files(py: Python<'_>, dir: PathBuf, files: Vec<(String, Vec<u8>)>) -> PyResult<()> {
+    py.detach(|| {
+        guarded(|| {
+            bendfield::io::ensure_output_dir(&dir)?;
+            for (name, bytes) in &files {
+                let path = dir.join(name);
+                if let Some(parent) = path.parent() {
+                    bendfield::io::ensure_output_dir(parent)?;
+                }
+                bendfield::io::write_atomic(&path, |w| w.write_all(bytes))?;
+            }
+            Ok(())
+        })
+    })
 }
 
 /// `bendfield [--quiet] ARGS...` in-process (the command line's parser, checks and
@@ -440,7 +532,10 @@ fn builtin_spec(name: &str) -> PyResult<(String, String)> {
     match bendfield::spec::builtin::builtin(name) {
         Some((file, text)) => Ok((text.to_string(), format!("{file} (built-in)"))),
         None => {
-            let names: Vec<&str> = bendfield::spec::builtin::BUILTIN.iter().map(|b| b.0).collect();
+            let names: Vec<&str> = bendfield::spec::builtin::BUILTIN
+                .iter()
+                .map(|b| b.0)
+                .collect();
             Err(value_error(format!(
                 "no built-in spec {name:?} (built-in: {})",
                 names.join(", ")
@@ -463,16 +558,27 @@ fn toml_of_json(text: &str) -> PyResult<String> {
                 .enumerate()
                 .find_map(|(i, x)| find_null(x, &format!("{at}[{i}]"))),
             serde_json::Value::Object(o) => o.iter().find_map(|(k, x)| {
-                find_null(x, &if at.is_empty() { k.clone() } else { format!("{at}.{k}") })
+                find_null(
+                    x,
+                    &if at.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{at}.{k}")
+                    },
+                )
             }),
             _ => None,
         }
     }
     if !value.is_object() {
-        return Err(value_error("spec: expected a dict (the TOML spec's tables)"));
+        return Err(value_error(
+            "spec: expected a dict (the TOML spec's tables)",
+        ));
     }
     if let Some(at) = find_null(&value, "") {
-        return Err(value_error(format!("spec: {at} is None, which TOML cannot hold")));
+        return Err(value_error(format!(
+            "spec: {at} is None, which TOML cannot hold"
+        )));
     }
     let t: toml::Value =
         toml::Value::try_from(&value).map_err(|e| value_error(format!("spec: {e}")))?;
@@ -486,6 +592,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(spec_json, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_spec, m)?)?;
     m.add_function(wrap_pyfunction!(save_npy, m)?)?;
+    m.add_function(wrap_pyfunction!(save_files, m)?)?;
     m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

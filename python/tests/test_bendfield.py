@@ -53,7 +53,9 @@ def test_run_returns_the_documented_arrays():
     inside = mask > 127
     assert np.isfinite(r.normals[inside]).all()
     assert r.record["masked_pixels"] == int(inside.sum())
-    assert r.record["outputs"] == []
+    # The record lists the files the run keeps for Result.save (none is on disk).
+    assert sorted(r.record["outputs"]) == sorted(f for f in r.files if "/" not in f)
+    assert "normal_map.png" in r.files and "run.json" in r.files
 
 
 def test_normals_match_the_command_line(tmp_path):
@@ -273,19 +275,93 @@ def test_progress_exception_is_raised_after_the_run():
 # ---- Result.save: the command line's files, byte for byte. ----
 
 
+def folder_files(d):
+    return sorted(str(p.relative_to(d)) for p in d.rglob("*") if p.is_file())
+
+
 def test_save_writes_the_command_lines_bytes(tmp_path):
     sketch, mask = scene()
     (tmp_path / "s.png").write_bytes(png_bytes(sketch))
     (tmp_path / "m.png").write_bytes(png_bytes(mask))
     cli = bendfield.run_files(tmp_path / "cli", sketch=tmp_path / "s.png", mask=tmp_path / "m.png")
-    saved = bendfield.run(sketch, mask).save(tmp_path / "py")
-    names = ["u.npy", "v.npy", "transitions.npy", "normals.npy", "field3d.npy", "depth.npy", "st.npy",
-             "singularities.json"]
-    for name in names:
-        assert (saved / name).read_bytes() == (cli / name).read_bytes(), name
+    r = bendfield.run(sketch, mask)
+    saved = r.save(tmp_path / "py")
+    # The same folder: every file, pictures and surface.obj included, byte for byte; only
+    # run.json differs (timings, and the command line's input digests and replay section).
+    assert folder_files(saved) == folder_files(cli)
+    assert "hatching.png" in r.files and "surface.obj" in r.files and "convergence.svg" in r.files
+    for name in folder_files(cli):
+        if name != "run.json":
+            assert (saved / name).read_bytes() == (cli / name).read_bytes(), name
     record = json.loads((saved / "run.json").read_text())
     assert record["command"] == "python run"
+    assert record["outputs"] == json.loads((cli / "run.json").read_text())["outputs"]
     # A run stopped early saves only what it has.
     early = bendfield.run(sketch, mask, stop_after="bend2d").save(tmp_path / "early")
     assert not (early / "depth.npy").exists()
     assert (early / "u.npy").read_bytes() == (cli / "u.npy").read_bytes()
+    # A Result built by hand writes its arrays.
+    hand = bendfield.Result(u=r.u, v=r.v, transitions=r.transitions, normals=None, field3d=None,
+                            depth=None, st=None)
+    assert (hand.save(tmp_path / "hand") / "u.npy").read_bytes() == (cli / "u.npy").read_bytes()
+
+
+# ---- Layers: the composite and each layer, as `bendfield run --layers`. ----
+
+
+def two_layers():
+    """The scene's sketch split in two layers: the left and the right part of the mask."""
+    sketch, mask = scene()
+    left = mask.copy()
+    left[:, W // 2:] = 0
+    right = mask.copy()
+    right[:, : W // 2 - 4] = 0  # overlaps the left layer by 4 columns: the right is in front
+    return [(sketch, left), (sketch, right)]
+
+
+def test_layers_equal_the_command_lines_layered_run(tmp_path):
+    layers = two_layers()
+    folder = tmp_path / "layers"
+    folder.mkdir()
+    for k, (s, m) in enumerate(layers, 1):
+        (folder / f"l{k}.png").write_bytes(png_bytes(s))
+        (folder / f"l{k}_mask.png").write_bytes(png_bytes(m))
+    hint = {"hints": [{"pixel": [12, 24], "lean": [-1.0, 0.0]}]}
+    (tmp_path / "hints.json").write_text(json.dumps(hint))
+    cli = bendfield.run_files(tmp_path / "cli", layers=folder, hints=tmp_path / "hints.json")
+    r = bendfield.run(layers=[{"sketch": s, "mask": m} for s, m in layers], hints=hint)
+    assert len(r.layers) == 2 and r.depth is None and r.st is None
+    for name in ("u", "v", "normals", "field3d", "transitions"):
+        assert getattr(r, name).tobytes() == np.load(cli / f"{name}.npy").tobytes(), name
+    for k, layer in enumerate(r.layers, 1):
+        assert layer.depth is not None
+        for name in ("u", "normals", "depth", "st"):
+            cli_layer = np.load(cli / f"layer_{k}" / f"{name}.npy")
+            assert getattr(layer, name).tobytes() == cli_layer.tobytes(), (k, name)
+    saved = r.save(tmp_path / "py")
+    assert folder_files(saved) == folder_files(cli)
+    for name in folder_files(cli):
+        if not name.endswith("run.json"):
+            assert (saved / name).read_bytes() == (cli / name).read_bytes(), name
+    # Pairs as tuples give the same composite.
+    assert bendfield.run(layers=layers, hints=hint, stop_after="bend2d").u.tobytes() == r.u.tobytes()
+
+
+def test_layers_bad_input():
+    sketch, mask = scene()
+    with pytest.raises(ValueError, match="either sketch and mask or layers"):
+        bendfield.run(sketch, mask, layers=two_layers())
+    with pytest.raises(ValueError, match="sketch and mask are required"):
+        bendfield.run(sketch)
+    with pytest.raises(ValueError, match="no layers given"):
+        bendfield.run(layers=[])
+    with pytest.raises(ValueError, match=r"layers\[2\]: no 'mask' array"):
+        bendfield.run(layers=[{"sketch": sketch, "mask": mask}, {"sketch": sketch}])
+    with pytest.raises(ValueError, match=r"layers\[2\].mask: expected a uint8 or float32"):
+        bendfield.run(layers=[(sketch, mask), (sketch, mask.astype(np.int32))])
+    with pytest.raises(ValueError, match="layer 2 is 32x48 but layer 1 is 64x48"):
+        bendfield.run(layers=[(sketch, mask), (sketch[:, :32], mask[:, :32])])
+    with pytest.raises(ValueError, match="theta applies to a single layer"):
+        bendfield.run(layers=two_layers(), theta=np.zeros((H, W), np.float32))
+    with pytest.raises(ValueError, match="outside the mask"):
+        bendfield.run(layers=two_layers(), hints=[{"pixel": [0, 0], "lean": [1.0, 0.0]}])

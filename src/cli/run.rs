@@ -245,12 +245,8 @@ fn refuse_inputs_inside(a: &RunArgs, pairs: &[(PathBuf, PathBuf)]) -> Result<()>
 }
 
 /// Writes convergence.svg beside run.json and lists it in the record (rewriting run.json).
-fn finish(out: &std::path::Path, mut record: RunRecord) -> Result<RunRecord> {
-    if crate::render::convergence::write_convergence_svg(out, &record.convergence)? {
-        record.outputs.push("convergence.svg".into());
-        crate::io::json::write_json(&out.join("run.json"), &record)?;
-    }
-    Ok(record)
+fn finish(out: &std::path::Path, record: RunRecord) -> Result<RunRecord> {
+    run::write_convergence(out, record)
 }
 
 /// The spacing of hatching.png: at least 2 pixels (closer lines merge into gray) and at
@@ -446,21 +442,10 @@ fn run_layered(
     dir: crate::io::OutputDir,
 ) -> Result<(RunRecord, String)> {
     let all_hints = match &a.hints {
+        // Hints must lie in at least one layer; each layer takes the hints inside it.
         Some(h) => {
-            // Hints must lie in at least one layer; each layer takes the hints inside it.
-            let (w, h_) = (loaded[0].1.width, loaded[0].1.height);
-            let union = crate::domain::Mask::new(
-                w,
-                h_,
-                (0..w * h_)
-                    .map(|p| {
-                        loaded
-                            .iter()
-                            .any(|(_, m)| m.width == w && m.height == h_ && m.inside[p])
-                    })
-                    .collect(),
-            );
-            inputs::load_hints(h, &union)?
+            let masks: Vec<&crate::domain::Mask> = loaded.iter().map(|(_, m)| m).collect();
+            inputs::load_hints(h, &run::union_of_masks(&masks))?
         }
         None => Vec::new(),
     };
@@ -479,26 +464,7 @@ fn run_layered(
             .insert("hints".into(), h.display().to_string());
     }
     provenance(a, &mut record, spec_of.0, spec_of.1, spec_of.2)?;
-    let layers: Vec<RunInputs> = loaded
-        .into_iter()
-        .map(|(sketch, mask)| {
-            let hints = all_hints
-                .iter()
-                .filter(|h| {
-                    let (c, r) = (h.pixel[0] as usize, h.pixel[1] as usize);
-                    c < mask.width && r < mask.height && mask.get(c, r)
-                })
-                .copied()
-                .collect();
-            RunInputs {
-                sketch,
-                mask,
-                discontinuities: None,
-                theta: None,
-                hints,
-            }
-        })
-        .collect();
+    let layers = run::layers_with_hints(loaded, &all_hints);
     let result = run::run_layers(&layers, params, dir.path(), record);
     let record = finish(
         dir.path(),

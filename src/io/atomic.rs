@@ -12,6 +12,18 @@ pub fn write_atomic<F>(path: &Path, fill: F) -> Result<()>
 where
     F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
 {
+    if super::memory_folder::is_under_root(path) {
+        // A memory folder's file: the same bytes, kept in memory.
+        let mut bytes = Vec::new();
+        fill(&mut bytes).map_err(|e| Error::io(path, e))?;
+        return match super::memory_folder::store(path, bytes) {
+            None => Ok(()),
+            Some(_) => Err(Error::io(
+                path,
+                std::io::Error::other("the memory folder is closed"),
+            )),
+        };
+    }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -42,6 +54,15 @@ where
 /// Creates `dir` (and parents) and checks that a file can be written in it, so that a run
 /// is refused before any computation when its outputs could not be saved.
 pub fn ensure_output_dir(dir: &Path) -> Result<()> {
+    if super::memory_folder::is_under_root(dir) {
+        return match super::memory_folder::is_memory_path(dir) {
+            true => Ok(()),
+            false => Err(Error::input(format!(
+                "{}: the memory folder is closed",
+                dir.display()
+            ))),
+        };
+    }
     if dir.exists() && !dir.is_dir() {
         return Err(Error::input(format!(
             "{}: output path exists and is not a folder",

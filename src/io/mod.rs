@@ -4,6 +4,7 @@
 pub mod atomic;
 pub mod input;
 pub mod json;
+pub mod memory_folder;
 pub mod npy;
 pub mod obj;
 pub mod output_dir;
@@ -11,4 +12,5 @@ pub mod png;
 pub mod run_outputs;
 
 pub use atomic::{ensure_output_dir, write_atomic};
+pub use memory_folder::{MemoryFiles, MemoryFolder};
 pub use output_dir::OutputDir;

@@ -3,11 +3,55 @@
 
 use super::outputs::write_normal_pictures;
 use super::params::RunParams;
-use super::run::{check_sizes, run, run_layer, LayerImages, RunInputs};
+use super::run::{check_sizes, run_layer, LayerImages, RunInputs};
+use crate::domain::Mask;
 use crate::error::{Error, Result};
 use crate::io;
+use crate::io::png::RgbImage;
+use crate::pipeline::inputs::Hint;
 use crate::pipeline::RunRecord;
 use std::path::Path;
+
+/// The pixels inside any of the masks (of the first mask's size): where a hint of a
+/// layered drawing may lie.
+pub fn union_of_masks(masks: &[&Mask]) -> Mask {
+    let Some(first) = masks.first() else {
+        return Mask::new(0, 0, Vec::new());
+    };
+    let (w, h) = (first.width, first.height);
+    let inside = (0..w * h)
+        .map(|p| {
+            masks
+                .iter()
+                .any(|m| m.width == w && m.height == h && m.inside[p])
+        })
+        .collect();
+    Mask::new(w, h, inside)
+}
+
+/// The layers of a drawing as run inputs, each taking the hints that lie in its mask.
+pub fn layers_with_hints(loaded: Vec<(RgbImage, Mask)>, hints: &[Hint]) -> Vec<RunInputs> {
+    loaded
+        .into_iter()
+        .map(|(sketch, mask)| {
+            let hints = hints
+                .iter()
+                .filter(|h| {
+                    let (c, r) = (h.pixel[0] as usize, h.pixel[1] as usize);
+                    c < mask.width && r < mask.height && mask.get(c, r)
+                })
+                .copied()
+                .collect();
+            RunInputs {
+                sketch,
+                mask,
+                discontinuities: None,
+                theta: None,
+                hints,
+            }
+        })
+        .collect()
+}
 
 /// Runs several (sketch, mask) layers independently (Sec. 8), each into `out/layer_K`
 /// (K from 1), and composites them in order into `out`, later layers in front: a pixel
@@ -17,8 +61,22 @@ pub fn run_layers(
     layers: &[RunInputs],
     params: &RunParams,
     out: &Path,
-    mut record: RunRecord,
+    record: RunRecord,
 ) -> Result<RunRecord> {
+    Ok(run_layers_with_images(layers, params, out, record)?.0)
+}
+
+/// The composite's record and arrays, and each layer's (empty for a single layer, whose
+/// run writes straight into `out`).
+pub type LayeredRun = (RunRecord, LayerImages, Vec<(RunRecord, LayerImages)>);
+
+/// [`run_layers`], returning the arrays of the composite and of every layer too.
+pub fn run_layers_with_images(
+    layers: &[RunInputs],
+    params: &RunParams,
+    out: &Path,
+    mut record: RunRecord,
+) -> Result<LayeredRun> {
     let Some(first) = layers.first() else {
         return Err(Error::input("no layers given"));
     };
@@ -35,7 +93,8 @@ pub fn run_layers(
         }
     }
     if layers.len() == 1 {
-        return run(first, params, out, record);
+        let (record, images) = run_layer(first, params, Some(out), record)?;
+        return Ok((record, images, Vec::new()));
     }
     let mut composite = LayerImages {
         u: vec![f32::NAN; w * h * 2],
@@ -50,7 +109,7 @@ pub fn run_layers(
     // The layer whose values each pixel shows (0: none): edges are kept only between two
     // pixels of one layer, so a line family never continues into another layer.
     let mut owner = vec![0usize; w * h];
-    let mut layer_transitions = Vec::with_capacity(layers.len());
+    let mut each = Vec::with_capacity(layers.len());
     let mut sketch = vec![[1.0f32; 3]; w * h];
     for (k, layer) in layers.iter().enumerate() {
         let dir = out.join(format!("layer_{}", k + 1));
@@ -97,7 +156,6 @@ pub fn run_layers(
                 e.layer = Some(k + 1);
                 e
             }));
-        layer_transitions.push(images.transitions);
         record.masked_pixels += layer_record.masked_pixels;
         record.constrained_pixels += layer_record.constrained_pixels;
         // The composite record carries every layer's warnings, so a reader of the top
@@ -108,7 +166,8 @@ pub fn run_layers(
                 .iter()
                 .map(|w| format!("layer {}: {w}", k + 1)),
         );
-        record.layers.push(layer_record);
+        record.layers.push(layer_record.clone());
+        each.push((layer_record, images));
     }
     crate::progress::set_level(0);
     record.image_size = [w, h];
@@ -122,7 +181,7 @@ pub fn run_layers(
         let (c, r) = (p % w, p / w);
         for (slot, q) in [(0, (c + 1 < w).then(|| p + 1)), (1, (r > 0).then(|| p - w))] {
             if q.is_some_and(|q| owner[q] == k) {
-                composite.transitions[2 * p + slot] = layer_transitions[k - 1][2 * p + slot];
+                composite.transitions[2 * p + slot] = each[k - 1].1.transitions[2 * p + slot];
             }
         }
     }
@@ -157,7 +216,7 @@ pub fn run_layers(
     }
     record.outputs.push("run.json".into());
     io::json::write_json(&out.join("run.json"), &record)?;
-    Ok(record)
+    Ok((record, composite, each))
 }
 
 /// dst[p] = src[p] (dim values) when src has a finite value there.

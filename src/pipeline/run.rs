@@ -4,7 +4,9 @@
 //! ([`super::outputs`]). Layered drawings: [`super::layers`]; parameters:
 //! [`super::params`].
 
-pub use super::layers::run_layers;
+pub use super::layers::{
+    layers_with_hints, run_layers, run_layers_with_images, union_of_masks, LayeredRun,
+};
 pub use super::outputs::{fill_from_nearest_node, DIFFUSION_SWEEPS};
 use super::outputs::{write_applications, write_lift_outputs, write_outputs};
 pub use super::params::{Preset, RunParams, Stage, StagePlan};
@@ -94,17 +96,66 @@ pub fn run(
     Ok(run_layer(inputs, params, Some(out), record)?.0)
 }
 
-/// Runs the pipeline on one layer writing nothing: the run record (its `outputs` empty)
-/// and the arrays the files of [`run`] hold, for callers that keep results in memory
-/// (the Python binding). The arrays are those [`run`] writes, value for value.
+/// A run kept in memory ([`run_in_memory`], [`run_layers_in_memory`]): what the command
+/// line writes, without a folder on disk.
+#[derive(Debug, Clone, Default)]
+pub struct MemoryRun {
+    /// The run record (run.json), its `outputs` the files below.
+    pub record: RunRecord,
+    /// The arrays of the written .npy files (the composite's, for layers).
+    pub images: LayerImages,
+    /// Each layer's record and arrays, in order (empty unless several layers ran).
+    pub layers: Vec<(RunRecord, LayerImages)>,
+    /// Every file of the output folder, byte for byte as [`run`] / [`run_layers`] write
+    /// them (and convergence.svg, as the command line adds it), run.json holding `record`.
+    pub files: crate::io::MemoryFiles,
+}
+
+/// Runs the pipeline on one layer writing nothing to disk: the record, the arrays the
+/// files of [`run`] hold (value for value) and those files' bytes, for callers that keep
+/// results in memory (the Python binding).
 pub fn run_in_memory(
     inputs: &RunInputs,
     params: &RunParams,
     record: RunRecord,
-) -> Result<(RunRecord, LayerImages)> {
-    let (mut record, images) = run_layer(inputs, params, None, record)?;
-    record.outputs.clear();
-    Ok((record, images))
+) -> Result<MemoryRun> {
+    let folder = crate::io::MemoryFolder::new();
+    let (record, images) = run_layer(inputs, params, Some(folder.path()), record)?;
+    let record = write_convergence(folder.path(), record)?;
+    Ok(MemoryRun {
+        record,
+        images,
+        layers: Vec::new(),
+        files: folder.into_files(),
+    })
+}
+
+/// [`run_layers`] writing nothing to disk: the composite's and each layer's record and
+/// arrays, and the bytes of every file of the output folder (`layer_K/...` included).
+pub fn run_layers_in_memory(
+    layers: &[RunInputs],
+    params: &RunParams,
+    record: RunRecord,
+) -> Result<MemoryRun> {
+    let folder = crate::io::MemoryFolder::new();
+    let (record, images, layers) = run_layers_with_images(layers, params, folder.path(), record)?;
+    let record = write_convergence(folder.path(), record)?;
+    Ok(MemoryRun {
+        record,
+        images,
+        layers,
+        files: folder.into_files(),
+    })
+}
+
+/// Writes convergence.svg beside run.json when the run has iteration histories, lists it
+/// in the record and rewrites run.json (the last step of `bendfield run`).
+pub fn write_convergence(out: &Path, mut record: RunRecord) -> Result<RunRecord> {
+    if crate::render::convergence::write_convergence_svg(out, &record.convergence)? {
+        record.outputs.push("convergence.svg".into());
+        io::json::write_json(&out.join("run.json"), &record)?;
+    }
+    Ok(record)
 }
 
 pub(super) fn check_sizes(inputs: &RunInputs, what: &str) -> Result<()> {
