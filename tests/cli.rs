@@ -1187,6 +1187,65 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
     }
 }
 
+/// `bench --layers`: the whole drawing timed, one row per layer and stage.
+#[test]
+fn bench_layers_reports_rows_per_layer() {
+    let d = tmp("bench-layers");
+    let scene = d.join("scene");
+    synth_into(&scene, "cylinder", "40x40");
+    let layers = d.join("layers");
+    std::fs::create_dir_all(&layers).unwrap();
+    for k in 1..=2 {
+        std::fs::copy(scene.join("sketch.png"), layers.join(format!("l{k}.png"))).unwrap();
+        std::fs::copy(
+            scene.join("mask.png"),
+            layers.join(format!("l{k}_mask.png")),
+        )
+        .unwrap();
+    }
+    let out = bin()
+        .args([
+            "bench",
+            "--repeat",
+            "1",
+            "--stop-after",
+            "bend2d",
+            "--json",
+            "--layers",
+        ])
+        .arg(&layers)
+        .arg("--out")
+        .arg(d.join("scratch"))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["layers"], 2);
+    let rows: Vec<&str> = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["row"].as_str().unwrap())
+        .collect();
+    for row in [
+        "l1.bend2d.total",
+        "l2.bend2d.total",
+        "l2.cross_field.total",
+        "wall_total",
+    ] {
+        assert!(rows.contains(&row), "{row} not in {rows:?}");
+    }
+    // --layers with --sketch is refused by the parser.
+    let out = bin()
+        .args(["bench", "--layers"])
+        .arg(&layers)
+        .arg("--sketch")
+        .arg(scene.join("sketch.png"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
 /// `--quiet` leaves stderr empty on a run that would warn; `--threads` takes 1 to 1024 and
 /// gives the same outputs (issue 14).
 #[test]

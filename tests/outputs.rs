@@ -120,7 +120,11 @@ fn folder_bytes(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
             if p.is_dir() {
                 walk(root, &p, out);
             } else {
-                let name = p.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/");
+                let name = p
+                    .strip_prefix(root)
+                    .unwrap()
+                    .to_string_lossy()
+                    .replace('\\', "/");
                 out.insert(name, std::fs::read(&p).unwrap());
             }
         }
@@ -173,7 +177,9 @@ fn in_memory_runs_keep_the_files_of_the_runs_on_disk() {
         for (p, inside) in layer.mask.inside.iter_mut().enumerate() {
             *inside &= keep(p % w);
         }
-        layer.hints.retain(|h| layer.mask.get(h.pixel[0] as usize, h.pixel[1] as usize));
+        layer
+            .hints
+            .retain(|h| layer.mask.get(h.pixel[0] as usize, h.pixel[1] as usize));
         layer
     };
     let layers = [half(&|c| c < 40), half(&|c| c >= 32)];

@@ -12,11 +12,15 @@ use std::path::PathBuf;
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// Sketch PNG.
-    #[arg(long)]
-    sketch: PathBuf,
+    #[arg(long, required_unless_present = "layers")]
+    sketch: Option<PathBuf>,
     /// Mask PNG.
-    #[arg(long)]
-    mask: PathBuf,
+    #[arg(long, required_unless_present = "layers")]
+    mask: Option<PathBuf>,
+    /// A folder of layers (l1.png, l1_mask.png, ...), as for `run --layers`: the whole
+    /// drawing is timed, with one row per layer and stage (`l2.bend2d.total`).
+    #[arg(long, conflicts_with_all = ["sketch", "mask"])]
+    layers: Option<PathBuf>,
     /// Number of runs (medians are reported).
     #[arg(long, default_value_t = 5)]
     repeat: usize,
@@ -73,21 +77,33 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
             )))
         }
     });
-    let mask = inputs::load_mask(&a.mask)?;
-    let sketch = png::read_rgb(&a.sketch)?;
-    crate::io::output_dir::refuse_inputs_inside(
-        &a.out,
-        &[("sketch", a.sketch.as_path()), ("mask", a.mask.as_path())],
-    )?;
+    let pairs: Vec<(PathBuf, PathBuf)> = match (&a.layers, &a.sketch, &a.mask) {
+        (Some(dir), _, _) => super::run::layer_files(dir)?,
+        (None, Some(s), Some(m)) => vec![(s.clone(), m.clone())],
+        _ => return Err(crate::Error::input("give --sketch and --mask, or --layers")),
+    };
+    let mut layers = Vec::with_capacity(pairs.len());
+    for (sketch, mask) in &pairs {
+        layers.push(RunInputs {
+            sketch: png::read_rgb(sketch)?,
+            mask: inputs::load_mask(mask)?,
+            discontinuities: None,
+            theta: None,
+            hints: Vec::new(),
+        });
+    }
+    let named: Vec<(&str, &std::path::Path)> = pairs
+        .iter()
+        .flat_map(|(s, m)| [("sketch", s.as_path()), ("mask", m.as_path())])
+        .collect();
+    crate::io::output_dir::refuse_inputs_inside(&a.out, &named)?;
+    let input_name = match &a.layers {
+        Some(dir) => dir.display().to_string(),
+        None => pairs[0].0.display().to_string(),
+    };
+    let masked_pixels: usize = layers.iter().map(|l| l.mask.count()).sum();
     // Like `run`: the scratch folder is replaced whole when the benchmark completes.
     let dir = crate::io::OutputDir::begin(&a.out, false)?;
-    let inputs = RunInputs {
-        sketch,
-        mask,
-        discontinuities: None,
-        theta: None,
-        hints: Vec::new(),
-    };
     // Rows in the order the stages ran.
     let mut samples: Vec<(String, Vec<f64>)> = Vec::new();
     let mut push = |key: String, v: f64| match samples.iter_mut().find(|(k, _)| *k == key) {
@@ -96,16 +112,27 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
     };
     for _ in 0..a.repeat.max(1) {
         let t = std::time::Instant::now();
-        let record = run::run(&inputs, &params, dir.path(), RunRecord::new("bench"))?;
-        for stage in &record.stages {
-            for (k, v) in &stage.seconds {
-                push(format!("{}.{}", stage.name, k), *v);
+        let record = match &layers[..] {
+            [one] => run::run(one, &params, dir.path(), RunRecord::new("bench"))?,
+            all => run::run_layers(all, &params, dir.path(), RunRecord::new("bench"))?,
+        };
+        let mut rows = |prefix: &str, record: &RunRecord| {
+            for stage in &record.stages {
+                for (k, v) in &stage.seconds {
+                    push(format!("{prefix}{}.{}", stage.name, k), *v);
+                }
             }
+        };
+        rows("", &record);
+        for (k, layer) in record.layers.iter().enumerate() {
+            rows(&format!("l{}.", k + 1), layer);
         }
         push("wall_total".into(), t.elapsed().as_secs_f64());
     }
     dir.commit()?;
-    let estimate = inputs.mask.count() as u64 * run::RUN_BYTES_PER_PIXEL;
+    // The guard checks one layer at a time: the largest layer is what must fit.
+    let largest = layers.iter().map(|l| l.mask.count()).max().unwrap_or(0);
+    let estimate = largest as u64 * run::RUN_BYTES_PER_PIXEL;
     let peak = crate::memory::peak_resident_bytes();
     let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
     let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
@@ -121,8 +148,9 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
         let report = serde_json::json!({
             "runs": a.repeat.max(1),
             "threads": rayon::current_num_threads(),
-            "sketch": a.sketch.display().to_string(),
-            "masked_pixels": inputs.mask.count(),
+            "sketch": input_name,
+            "layers": layers.len(),
+            "masked_pixels": masked_pixels,
             "rows": rows,
             "peak_resident_bytes": peak,
             "memory_estimate_bytes": estimate,
@@ -133,7 +161,7 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
     println!(
         "medians over {} runs of {} ({} threads):",
         a.repeat.max(1),
-        a.sketch.display(),
+        input_name,
         rayon::current_num_threads()
     );
     for (k, v) in samples {
