@@ -69,6 +69,27 @@ impl PixelGraph {
     /// # Panics
     /// If `excluded` has another size than the mask (a programming error).
     pub fn build(mask: &Mask, excluded: Option<&[bool]>, lattice: Lattice) -> Self {
+        Self::build_filtered(mask, excluded, lattice, &|_, _| true)
+    }
+
+    /// Graph over `mask` on `lattice` with only the edges that `keep` accepts: it is given
+    /// the first end's pixel [col, row] and the edge's direction. The coarse levels of
+    /// [`super::hierarchy`] use it, where two neighbouring coarse pixels are joined only
+    /// if a fine edge joins their aggregates.
+    pub fn with_edges(
+        mask: &Mask,
+        lattice: Lattice,
+        keep: &dyn Fn([u32; 2], EdgeDir) -> bool,
+    ) -> Self {
+        Self::build_filtered(mask, None, lattice, keep)
+    }
+
+    fn build_filtered(
+        mask: &Mask,
+        excluded: Option<&[bool]>,
+        lattice: Lattice,
+        keep: &dyn Fn([u32; 2], EdgeDir) -> bool,
+    ) -> Self {
         let (w, h) = (mask.width, mask.height);
         if let Some(ex) = excluded {
             assert_eq!(ex.len(), w * h, "excluded buffer size");
@@ -103,6 +124,9 @@ impl PixelGraph {
                 let Some(j) = other.filter(|&j| j != NONE) else {
                     continue;
                 };
+                if !keep(pixel_of_node[i], dir) {
+                    continue;
+                }
                 let e = edges.len() as u32;
                 graph.add_edge(
                     NodeIndex::new(i),
