@@ -296,51 +296,46 @@ impl Aggregation {
     /// The strokes of the coarse level (module docs): each fine stroke mapped into its
     /// node's chart, then summed per coarse node and vector.
     pub fn restrict_strokes(&self, strokes: &[CrossStroke]) -> Vec<CrossStroke> {
-        // (coarse node, vector) -> (weight sum, weighted direction sum, plain direction sum)
-        let mut acc: Vec<(u32, CrossVector, f64, [f64; 2], [f64; 2])> = Vec::new();
-        for s in strokes {
-            let k = s.node as usize;
-            let Some(&c) = self.chart.get(k).filter(|&&c| c != NONE) else {
-                continue;
-            };
-            let from = match s.vector {
-                CrossVector::U => 0,
-                CrossVector::V => 1,
-            };
-            let slot = (from - self.rotation[k]).rem_euclid(4);
-            let theta = if slot >= 2 {
-                s.theta + std::f64::consts::PI
-            } else {
-                s.theta
-            };
-            let vector = if slot % 2 == 0 {
-                CrossVector::U
-            } else {
-                CrossVector::V
-            };
-            let w = s.weight.max(0.0);
-            let d = [theta.cos(), theta.sin()];
-            match acc.iter_mut().find(|a| a.0 == c && a.1 == vector) {
-                Some(a) => {
-                    a.2 += w;
-                    a.3 = [a.3[0] + w * d[0], a.3[1] + w * d[1]];
-                    a.4 = [a.4[0] + d[0], a.4[1] + d[1]];
-                }
-                None => acc.push((c, vector, w, [w * d[0], w * d[1]], d)),
-            }
-        }
-        acc.sort_by_key(|a| (a.0, a.1));
-        acc.into_iter()
-            .map(|(node, vector, weight, wd, d)| {
-                let dir = if weight > 0.0 { wd } else { d };
-                CrossStroke {
-                    node,
-                    theta: dir[1].atan2(dir[0]),
-                    weight,
-                    vector,
-                }
+        // Each stroke in its coarse node's chart: (coarse node, vector, weight, direction).
+        let mut mapped: Vec<(u32, CrossVector, f64, [f64; 2])> = strokes
+            .iter()
+            .filter_map(|s| {
+                let k = s.node as usize;
+                let &c = self.chart.get(k).filter(|&&c| c != NONE)?;
+                let from = match s.vector {
+                    CrossVector::U => 0,
+                    CrossVector::V => 1,
+                };
+                // w_from = W_{from - r}; W_2 = -U, W_3 = -V.
+                let slot = (from - self.rotation[k]).rem_euclid(4);
+                let sign = if slot >= 2 { -1.0 } else { 1.0 };
+                let vector = if slot % 2 == 0 {
+                    CrossVector::U
+                } else {
+                    CrossVector::V
+                };
+                let d = [sign * s.theta.cos(), sign * s.theta.sin()];
+                Some((c, vector, s.weight.max(0.0), d))
             })
-            .collect()
+            .collect();
+        // A stable sort keeps the input order inside each group: the sums are deterministic.
+        mapped.sort_by_key(|m| (m.0, m.1));
+        let mut out: Vec<CrossStroke> = Vec::new();
+        for group in mapped.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)) {
+            let weight: f64 = group.iter().map(|m| m.2).sum();
+            // The weighted mean direction; the plain mean where all weights are zero.
+            let dir = group.iter().fold([0.0, 0.0], |acc, m| {
+                let w = if weight > 0.0 { m.2 } else { 1.0 };
+                [acc[0] + w * m.3[0], acc[1] + w * m.3[1]]
+            });
+            out.push(CrossStroke {
+                node: group[0].0,
+                theta: dir[1].atan2(dir[0]),
+                weight,
+                vector: group[0].1,
+            });
+        }
+        out
     }
 }
 
