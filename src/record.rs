@@ -18,6 +18,25 @@ pub struct StageRecord {
     pub max_constraint_violation: Option<f64>,
     /// Wall-clock seconds by phase (pattern, fill, factor, solve, total).
     pub seconds: BTreeMap<String, f64>,
+    /// The coarse levels a coarse-to-fine solve went through first, coarsest first
+    /// (`bend2d.solver.coarse_levels`); absent for a single-level solve.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub coarse_levels: Vec<LevelRecord>,
+}
+
+/// One coarse level of a coarse-to-fine solve (issue 12).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LevelRecord {
+    /// 1 is the first coarsening of the pixel graph.
+    pub level: usize,
+    pub nodes: usize,
+    pub iterations: u64,
+    /// Total weighted energy on that level before and after its solve.
+    pub energy_before: f64,
+    pub energy_after: f64,
+    /// Strokes the restriction put on v (the stage's stroke terms, copied onto v).
+    pub strokes_on_v: usize,
+    pub seconds: f64,
 }
 
 /// Everything needed to know how an output was produced.

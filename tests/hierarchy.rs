@@ -504,3 +504,69 @@ fn the_hierarchy_is_deterministic() {
     assert!(first.0.len() >= 2, "at least three levels");
     assert_eq!(first, run());
 }
+
+/// The bend2d stage's record in `dir`/run.json: (iterations, total energy after, the coarse
+/// levels' records).
+fn bend2d_record(dir: &std::path::Path) -> (u64, f64, Vec<serde_json::Value>) {
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let stage = run["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "bend2d")
+        .expect("a bend2d stage")
+        .clone();
+    let energy = stage["energy_after"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["energy"].as_f64().unwrap())
+        .sum();
+    let levels = stage
+        .get("coarse_levels")
+        .and_then(|l| l.as_array().cloned())
+        .unwrap_or_default();
+    (stage["iterations"].as_u64().unwrap(), energy, levels)
+}
+
+#[test]
+fn a_coarse_to_fine_bend2d_ends_within_a_thousandth_of_the_single_level_energy() {
+    let dir = common::tmp("hierarchy", "c2f");
+    common::synth("arch", "200x200", &dir.join("scene"));
+    let run = |name: &str, levels: u64| {
+        let out = dir.join(name);
+        common::ok(
+            common::bin()
+                .args(["run", "--sketch"])
+                .arg(dir.join("scene/sketch.png"))
+                .arg("--mask")
+                .arg(dir.join("scene/mask.png"))
+                .args(["--stop-after", "bend2d", "-q", "--set"])
+                .arg(format!("bend2d.solver.coarse_levels={levels}"))
+                .arg("--out")
+                .arg(&out)
+                .output()
+                .unwrap(),
+        );
+        bend2d_record(&out)
+    };
+    let (iters1, e1, none) = run("single", 0);
+    let (iters2, e2, levels) = run("c2f", 2);
+    assert!(none.is_empty(), "no coarse level by default");
+    eprintln!("single level: {iters1} iterations, E {e1:.6}; coarse-to-fine: {iters2}, E {e2:.6}");
+    assert_eq!(levels.len(), 2, "{levels:?}");
+    assert_eq!(levels[0]["level"], 2, "coarsest first");
+    assert!(
+        levels[0]["nodes"].as_u64() < levels[1]["nodes"].as_u64(),
+        "{levels:?}"
+    );
+    assert!(
+        e2 <= e1 * 1.001,
+        "coarse-to-fine ends at {e2}, single level {e1}"
+    );
+    assert!(
+        iters2 <= iters1,
+        "{iters2} full-resolution iterations, single level {iters1}"
+    );
+}

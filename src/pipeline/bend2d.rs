@@ -2,10 +2,10 @@
 //! E_vector = E_bend2D + w_strokes E_strokes + eps_h E_h over free-length (u, v), from the
 //! harmonic cross field, with its transition functions held fixed.
 
-use crate::domain::PixelGraph;
+use crate::domain::{Coarsening, CrossVector, Hierarchy, PixelGraph};
 use crate::error::{Error, Result};
 use crate::model::{Model, TermId};
-use crate::record::StageRecord;
+use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
@@ -27,6 +27,11 @@ pub const BEND2D_ITERATIONS: u64 = 10;
 /// where iterations 5-10 changed E_vector by less than 1e-5 relative and the direction
 /// error by less than 0.01 deg (docs/bend2d_solvers.md).
 pub const BEND2D_PLATEAU: f64 = 1e-4;
+
+/// Iterations on each coarse level of the coarse-to-fine start (`coarse_levels`): on
+/// vacuum l1 three per level gave the same full-resolution iterations and energy as ten
+/// (docs/bend2d_solvers.md), for a third of the coarse time.
+pub const BEND2D_COARSE_ITERATIONS: u64 = 3;
 
 /// How E_vector is minimized (compared in docs/bend2d_solvers.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -80,6 +85,12 @@ pub struct Bend2dParams {
     pub linear: LinearChoice,
     /// Relative residual tolerance of the iterative linear solvers.
     pub linear_tol: f64,
+    /// Coarse-to-fine start (issue 12, opt-in): solve first on this many coarse levels of
+    /// the pixel graph's [`Hierarchy`], coarsest first, each prolongated as the start of
+    /// the next; 0 (the default) solves on the pixel graph alone.
+    pub coarse_levels: u64,
+    /// Iterations on each coarse level ([`BEND2D_COARSE_ITERATIONS`]).
+    pub coarse_iterations: u64,
 }
 
 impl Default for Bend2dParams {
@@ -90,6 +101,8 @@ impl Default for Bend2dParams {
             plateau: BEND2D_PLATEAU,
             linear: LinearChoice::Cholesky,
             linear_tol: 1e-4,
+            coarse_levels: 0,
+            coarse_iterations: BEND2D_COARSE_ITERATIONS,
         }
     }
 }
@@ -104,6 +117,11 @@ impl Bend2dParams {
         ),
         ("linear", "linear solver of each step: cholesky, pcg or amg"),
         ("linear_tol", "relative residual tolerance of pcg and amg"),
+        (
+            "coarse_levels",
+            "coarse-to-fine start: solve first on this many 2x2-coarsened levels (0: off)",
+        ),
+        ("coarse_iterations", "iterations on each coarse level"),
     ];
 }
 
@@ -122,9 +140,12 @@ struct Blocks {
     bend: Option<TermId>,
 }
 
+/// The stage's model; `v_constraints` (coarse levels only, see [`coarse_start`]) add a
+/// copy of each stroke term that pulls v instead of u, with the same weight.
 fn build(
     graph: &PixelGraph,
     constraints: &[StrokeConstraint],
+    v_constraints: &[StrokeConstraint],
     u0: &[f64],
     v0: &[f64],
     terms: &StageModel,
@@ -147,6 +168,19 @@ fn build(
         param: None,
     };
     let built = terms.build_into(&mut model, &ctx)?;
+    if !v_constraints.is_empty() {
+        let on_v = StageContext {
+            blocks: &[("u", v), ("v", u)],
+            constraints: v_constraints,
+            ..ctx
+        };
+        let strokes = crate::terms::vector_strokes::KIND.kind;
+        for b in built.iter().filter(|b| b.spec.kind.kind() == strokes) {
+            let term = b.spec.kind.build(&on_v, &b.spec.params)?;
+            let weight = model.terms()[b.id.0].weight;
+            model.add_named(&format!("{}_on_v", b.spec.name), weight, term);
+        }
+    }
     let bend = built
         .iter()
         .find(|b| b.spec.kind.kind() == crate::terms::bend2d::KIND.kind)
@@ -168,9 +202,31 @@ pub fn bend2d(
     params: &Bend2dParams,
     terms: &StageModel,
 ) -> Result<Bend2dResult> {
+    solve(graph, constraints, &[], u0, v0, params, terms)
+}
+
+/// [`bend2d`] with strokes on v as well (a coarse level's, [`coarse_start`]).
+fn solve(
+    graph: &PixelGraph,
+    constraints: &[StrokeConstraint],
+    v_constraints: &[StrokeConstraint],
+    u0: &[f64],
+    v0: &[f64],
+    params: &Bend2dParams,
+    terms: &StageModel,
+) -> Result<Bend2dResult> {
     let t0 = Instant::now();
+    let coarse = if params.coarse_levels > 0 {
+        Some(coarse_start(graph, constraints, u0, v0, params, terms)?)
+    } else {
+        None
+    };
+    let (u0, v0) = match &coarse {
+        Some(c) => (&c.u[..], &c.v[..]),
+        None => (u0, v0),
+    };
     let linear = params.linear.method(params.linear_tol);
-    let (model, blocks) = build(graph, constraints, u0, v0, terms)?;
+    let (model, blocks) = build(graph, constraints, v_constraints, u0, v0, terms)?;
     let energy_before = model.energies();
     let names: Vec<String> = model.terms().iter().map(|t| t.name.clone()).collect();
     let log = EnergyLog::new(names);
@@ -247,10 +303,13 @@ pub fn bend2d(
             ("energy", timings.energy),
         ]
         .into_iter()
+        .chain(coarse.as_ref().map(|c| ("coarse", c.seconds)))
         .map(|(k, v)| (k.to_string(), v))
         .collect(),
+        coarse_levels: coarse.map(|c| c.levels).unwrap_or_default(),
         ..Default::default()
     };
+
     Ok(Bend2dResult {
         u: model.vars.block_values(blocks.u).to_vec(),
         v: model.vars.block_values(blocks.v).to_vec(),
@@ -280,4 +339,78 @@ fn refreeze_fn(
         };
         m.replace_term(id, bend.with_mode(mode));
     }
+}
+
+/// The start that the coarse levels give the full-resolution solve.
+struct CoarseStart {
+    u: Vec<f64>,
+    v: Vec<f64>,
+    levels: Vec<LevelRecord>,
+    seconds: f64,
+}
+
+/// Coarse-to-fine start: the hierarchy of `graph` with `params.coarse_levels` coarse
+/// levels; (u0, v0) restricted to the coarsest, the stage solved there from it, the result
+/// prolongated to the next level as its start, and so on down to level 1, whose solution
+/// prolongated is the start at full resolution. Each level runs the stage's own solver
+/// and settings on that level's graph, transitions and restricted strokes.
+fn coarse_start(
+    graph: &PixelGraph,
+    constraints: &[StrokeConstraint],
+    u0: &[f64],
+    v0: &[f64],
+    params: &Bend2dParams,
+    terms: &StageModel,
+) -> Result<CoarseStart> {
+    let t0 = Instant::now();
+    let levels = params.coarse_levels.min(usize::MAX as u64 - 1) as usize + 1;
+    let h = Hierarchy::build(graph, constraints, Coarsening::levels(levels));
+    let top = h.n_levels() - 1;
+    let single = Bend2dParams {
+        coarse_levels: 0,
+        iterations: params.coarse_iterations,
+        ..params.clone()
+    };
+    let (mut u, mut v) = h.restrict_to::<2>(top, u0, v0);
+    let mut records = Vec::new();
+    for l in (1..=top).rev() {
+        let level = &h.levels[l];
+        let t = Instant::now();
+        let solved = solve(
+            &level.graph,
+            &level.strokes_on(CrossVector::U),
+            &level.strokes_on(CrossVector::V),
+            &u,
+            &v,
+            &single,
+            terms,
+        )
+        .map_err(|e| match e {
+            Error::Solver { stage, msg } => Error::Solver {
+                stage,
+                msg: format!("coarse level {l} of {top}: {msg}"),
+            },
+            e => e,
+        })?;
+        let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
+        records.push(LevelRecord {
+            level: l,
+            nodes: level.graph.n_nodes(),
+            iterations: solved.record.iterations,
+            energy_before: total(&solved.record.energy_before),
+            energy_after: total(&solved.record.energy_after),
+            strokes_on_v: level.strokes_on(CrossVector::V).len(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
+        // The finer level's own start where no aggregate reaches a node.
+        let (mut fu, mut fv) = h.restrict_to::<2>(l - 1, u0, v0);
+        h.aggregations[l - 1].prolongate::<2>(&solved.u, &solved.v, &mut fu, &mut fv);
+        (u, v) = (fu, fv);
+    }
+    Ok(CoarseStart {
+        u,
+        v,
+        levels: records,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
 }

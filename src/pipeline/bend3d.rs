@@ -375,6 +375,8 @@ pub fn bend3d(
             .into_iter()
             .chain([("total".to_string(), t0.elapsed().as_secs_f64())])
             .collect(),
+
+        ..Default::default()
     };
     Ok(Bend3dResult {
         uu,

@@ -214,6 +214,8 @@ pub fn refine3d(
         iterations: report.outer_iterations,
         max_constraint_violation: Some(report.max_violation),
         seconds: [("total".to_string(), t0.elapsed().as_secs_f64())].into(),
+
+        ..Default::default()
     };
     Ok(Refine3dResult {
         uu,
