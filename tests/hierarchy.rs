@@ -570,3 +570,51 @@ fn a_coarse_to_fine_bend2d_ends_within_a_thousandth_of_the_single_level_energy()
         "{iters2} full-resolution iterations, single level {iters1}"
     );
 }
+
+#[test]
+fn degenerate_graphs_coarsen_without_panicking() {
+    let skewed = Lattice::skewed([1.0, 0.0], [0.5, 1.0]).unwrap();
+    let cases = [
+        PixelGraph::new(&Mask::new(0, 0, vec![])),
+        PixelGraph::new(&Mask::full(1, 1)),
+        PixelGraph::new(&Mask::full(7, 1)),
+        PixelGraph::new(&Mask::from_ascii("#.#\n.#.\n#.#\n")),
+        PixelGraph::build(&Mask::full(5, 3), None, skewed),
+    ];
+    for g in &cases {
+        let strokes: Vec<StrokeConstraint> = (0..g.n_nodes() as u32)
+            .map(|node| StrokeConstraint {
+                node,
+                theta: 0.2,
+                weight: 1.0,
+            })
+            .collect();
+        let h = Hierarchy::build(g, &strokes, Coarsening::levels(6));
+        let (u, v) = (vec![1.0; 2 * g.n_nodes()], vec![0.5; 2 * g.n_nodes()]);
+        for l in 0..h.n_levels() {
+            let (cu, cv) = h.restrict_to::<2>(l, &u, &v);
+            let (pu, pv) = h.prolongate_from::<2>(l, &cu, &cv, &u, &v);
+            assert_eq!((pu.len(), pv.len()), (u.len(), v.len()));
+            // A constant field with transitions 0 comes back exactly.
+            assert!(pu
+                .iter()
+                .chain(&pv)
+                .zip(u.iter().chain(&v))
+                .all(|(a, b)| (a - b).abs() < 1e-12));
+        }
+        for w in h.levels.windows(2) {
+            assert!(w[1].graph.n_nodes() < w[0].graph.n_nodes());
+            assert_eq!(
+                w[1].graph.lattice.a2,
+                w[0].graph.lattice.a2.map(|x| 2.0 * x)
+            );
+        }
+    }
+    // The diagonal pixels of a block are two pieces: one aggregate, the other node left out
+    // and prolongated from a neighbour, or kept where nothing reaches it.
+    let g = &cases[3];
+    let h = Hierarchy::build(g, &[], Coarsening::levels(2));
+    let a = &h.aggregations[0];
+    assert_eq!(a.n_left_out + a.members.len(), g.n_nodes());
+    assert!(a.n_left_out > 0);
+}

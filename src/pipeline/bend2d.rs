@@ -30,7 +30,7 @@ pub const BEND2D_PLATEAU: f64 = 1e-4;
 
 /// Iterations on each coarse level of the coarse-to-fine start (`coarse_levels`): on
 /// vacuum l1 three per level gave the same full-resolution iterations and energy as ten
-/// (docs/bend2d_solvers.md), for a third of the coarse time.
+/// (docs/bend2d_solvers.md), for about half the coarse time.
 pub const BEND2D_COARSE_ITERATIONS: u64 = 3;
 
 /// How E_vector is minimized (compared in docs/bend2d_solvers.md).
