@@ -56,6 +56,10 @@ pub struct RunRecord {
     /// refused.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replay_sha256: Option<String>,
+    /// `--warm-start`: the folder the run started from, the files it reused and the
+    /// stages it skipped, or why it fell back to a cold start (docs/warm_start.md).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<serde_json::Value>,
     /// The records of the layers of a layered run (Sec. 8), in compositing order.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub layers: Vec<RunRecord>,

@@ -207,6 +207,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         )),
         set: Vec::new(),
         stop_after,
+        warm_start: None,
         out,
         force: false,
         json: false,

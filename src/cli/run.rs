@@ -87,6 +87,12 @@ pub struct RunArgs {
     /// Last stage to run.
     #[arg(long, value_enum)]
     pub stop_after: Option<StageArg>,
+    /// Start from an earlier run's result (its output folder, made from the same mask
+    /// with the same spec and preset): its transitions replace the greedy cross field and
+    /// its fields start bend2d and bend3d, for a quick re-solve after editing the sketch
+    /// (docs/warm_start.md). Single layer only. May be the --out folder itself.
+    #[arg(long, value_name = "DIR", conflicts_with = "layers")]
+    pub warm_start: Option<PathBuf>,
     /// Output folder: u.npy, v.npy, hatching.png, orientation.png, normals.npy, field3d.npy,
     /// normal_map.png, shading.png, depth.npy, surface.obj, st.npy, texture.png, run.json,
     /// convergence.svg (layered runs: the composite here, each layer in layer_K/).
@@ -332,6 +338,30 @@ pub fn execute(a: &RunArgs, registry: &Registry) -> Result<(RunRecord, String)> 
         loaded.push((sketch, mask));
     }
     refuse_inputs_inside(a, &pairs)?;
+    let warm = match &a.warm_start {
+        Some(_) if loaded.len() > 1 => {
+            return Err(Error::input(
+                "--warm-start applies to a single layer; warm-start the layers one by one",
+            ))
+        }
+        Some(from) => {
+            let hints_sha = a.hints.as_ref().map(|h| sha256_file(h)).transpose()?;
+            Some(crate::pipeline::warm_start::WarmStart::open(
+                from,
+                &crate::pipeline::warm_start::Expected {
+                    mask_path: &pairs[0].1,
+                    mask: &loaded[0].1,
+                    mask_sha256: &sha256_file(&pairs[0].1)?,
+                    spec_toml: &resolved.to_toml(),
+                    preset: &value_word(&a.preset),
+                    hints_sha256: hints_sha.as_deref(),
+                    // The lift runs (and writes field3d.npy) whenever bend2d does.
+                    needs_field3d: params.bend2d.is_some(),
+                },
+            )?)
+        }
+        None => None,
+    };
     let dir = crate::io::OutputDir::begin(&a.out, a.force)?;
     if loaded.len() > 1 {
         return run_layered(a, &params, &pairs, loaded, (&resolved, &origin, &text), dir);
@@ -376,7 +406,10 @@ pub fn execute(a: &RunArgs, registry: &Registry) -> Result<(RunRecord, String)> 
         theta,
         hints,
     };
-    let result = run::run(&inputs, &params, dir.path(), record);
+    let result = match &warm {
+        Some(w) => run::run_warm(&inputs, &params, w, dir.path(), record),
+        None => run::run(&inputs, &params, dir.path(), record),
+    };
     let record = finish(
         dir.path(),
         result.map_err(|e| name_the_hints_file(e, &a.hints))?,

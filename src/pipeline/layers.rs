@@ -93,7 +93,7 @@ pub fn run_layers_with_images(
         }
     }
     if layers.len() == 1 {
-        let (record, images) = run_layer(first, params, Some(out), record)?;
+        let (record, images) = run_layer(first, params, Some(out), record, None)?;
         return Ok((record, images, Vec::new()));
     }
     let mut composite = LayerImages {
@@ -123,7 +123,7 @@ pub fn run_layers_with_images(
             .filter(|(key, _)| key.ends_with(&format!("[{}]", k + 1)))
             .map(|(a, b)| (a.clone(), b.clone()))
             .collect();
-        let (layer_record, images) = run_layer(layer, params, Some(&dir), layer_record)?;
+        let (layer_record, images) = run_layer(layer, params, Some(&dir), layer_record, None)?;
         for p in 0..w * h {
             for (a, b) in sketch[p].iter_mut().zip(layer.sketch.data[p]) {
                 *a = a.min(b);

@@ -14,6 +14,7 @@ pub mod provenance;
 pub mod refine3d;
 pub mod run;
 pub mod vector_harmonic;
+pub mod warm_start;
 
 pub use crate::record::{self, RunRecord, StageRecord};
 pub use crate::variables::unknown_pixels;

@@ -93,7 +93,21 @@ pub fn run(
     out: &Path,
     record: RunRecord,
 ) -> Result<RunRecord> {
-    Ok(run_layer(inputs, params, Some(out), record)?.0)
+    Ok(run_layer(inputs, params, Some(out), record, None)?.0)
+}
+
+/// [`run`] warm-started from a previous run's fields and transitions
+/// ([`super::warm_start`]): the greedy cross field is skipped and bend2d and bend3d start
+/// from the previous result, when the new pixel graph's edges are all edges of the
+/// previous one (otherwise a cold run, with a warning in the record).
+pub fn run_warm(
+    inputs: &RunInputs,
+    params: &RunParams,
+    warm: &super::warm_start::WarmStart,
+    out: &Path,
+    record: RunRecord,
+) -> Result<RunRecord> {
+    Ok(run_layer(inputs, params, Some(out), record, Some(warm))?.0)
 }
 
 /// A run kept in memory ([`run_in_memory`], [`run_layers_in_memory`]): what the command
@@ -120,7 +134,7 @@ pub fn run_in_memory(
     record: RunRecord,
 ) -> Result<MemoryRun> {
     let folder = crate::io::MemoryFolder::new();
-    let (record, images) = run_layer(inputs, params, Some(folder.path()), record)?;
+    let (record, images) = run_layer(inputs, params, Some(folder.path()), record, None)?;
     let record = write_convergence(folder.path(), record)?;
     Ok(MemoryRun {
         record,
@@ -175,6 +189,7 @@ pub(super) fn run_layer(
     params: &RunParams,
     out: Option<&Path>,
     mut record: RunRecord,
+    warm: Option<&super::warm_start::WarmStart>,
 ) -> Result<(RunRecord, LayerImages)> {
     let (w, h) = (inputs.mask.width, inputs.mask.height);
     check_sizes(inputs, "layer")?;
@@ -235,29 +250,70 @@ pub(super) fn run_layer(
     let constraints = constraints_at(&graph, &theta, &weight);
     record.masked_pixels = inputs.mask.count();
     record.constrained_pixels = constraints.len();
-    // (2i) Harmonic cross field.
-    let progress = StageProgress::stage("cross_field", "cross field (Eq. 5, greedy mixed-integer)");
-    let field = cross_field::cross_field(
-        &mut graph,
-        &constraints,
-        &params.cross_field.settings,
-        &params.cross_field.model,
-    )
-    .map_err(|e| in_patch(e, &graph))?;
-    progress.done(&format!(
-        "cross_field: {} singularities, {:.2} s",
-        field.singularities.len(),
-        field.report.seconds.get("total").copied().unwrap_or(0.0)
-    ));
-    let mut stage = field.record.clone();
-    stage.seconds.insert("stroke_analysis".into(), strokes_s);
-    record.stages.push(stage);
-    record.parameters.insert(
-        "cross_field_report".into(),
-        serde_json::to_value(&field.report).unwrap_or_default(),
-    );
-    record.singularities = field.singularities.clone();
-    let (mut u, mut v) = (field.u, field.v);
+    // A warm start replaces the cross field when the graph allows it.
+    let t = std::time::Instant::now();
+    let prepared = match warm {
+        Some(ws) => match ws.prepare(&mut graph, &constraints) {
+            Ok(p) => Some(p),
+            Err(why) => {
+                let w = format!(
+                    "--warm-start {}: not used, {why}; the run started cold",
+                    ws.dir.display()
+                );
+                crate::progress::note(&format!("warning: {w}"));
+                record.warnings.push(w);
+                record.warm_start = Some(serde_json::json!({
+                    "from": ws.dir.display().to_string(),
+                    "reused": [],
+                    "fallback": why,
+                }));
+                None
+            }
+        },
+        None => None,
+    };
+    let (singularities, mut u, mut v) = match &prepared {
+        Some(p) => {
+            let mut stage = crate::pipeline::StageRecord {
+                name: "cross_field".into(),
+                solver: "warm start (transitions.npy, u.npy, v.npy)".into(),
+                unknowns: 2 * graph.n_nodes(),
+                ..Default::default()
+            };
+            stage
+                .seconds
+                .insert("total".into(), t.elapsed().as_secs_f64());
+            stage.seconds.insert("stroke_analysis".into(), strokes_s);
+            record.stages.push(stage);
+            (p.singularities.clone(), p.u.clone(), p.v.clone())
+        }
+        None => {
+            // (2i) Harmonic cross field.
+            let progress =
+                StageProgress::stage("cross_field", "cross field (Eq. 5, greedy mixed-integer)");
+            let field = cross_field::cross_field(
+                &mut graph,
+                &constraints,
+                &params.cross_field.settings,
+                &params.cross_field.model,
+            )
+            .map_err(|e| in_patch(e, &graph))?;
+            progress.done(&format!(
+                "cross_field: {} singularities, {:.2} s",
+                field.singularities.len(),
+                field.report.seconds.get("total").copied().unwrap_or(0.0)
+            ));
+            let mut stage = field.record.clone();
+            stage.seconds.insert("stroke_analysis".into(), strokes_s);
+            record.stages.push(stage);
+            record.parameters.insert(
+                "cross_field_report".into(),
+                serde_json::to_value(&field.report).unwrap_or_default(),
+            );
+            (field.singularities, field.u, field.v)
+        }
+    };
+    record.singularities = singularities.clone();
     if let Some(stage) = &params.bend2d {
         // (2ii) 2D BendField.
         let progress = StageProgress::stage("bend2d", "2D BendField (Eq. 6)");
@@ -297,23 +353,43 @@ pub(super) fn run_layer(
                 .as_ref()
                 .is_some_and(|b| b.settings.anchor_sign_regions),
         };
-        let (uu, vv, report) = crate::lift::lift_with(&graph, &u, &v, &node_hints, &lift_options)?;
-        record.parameters.insert(
-            "lift_report".into(),
-            serde_json::to_value(&report).unwrap_or_default(),
-        );
+        // A warm start with the same hints carries the previous 3D cross over.
+        let warm_lift = prepared
+            .as_ref()
+            .filter(|_| warm.is_some_and(|w| w.same_hints))
+            .and_then(|p| p.lift(&u, &v));
         let mut stage = crate::pipeline::StageRecord {
             name: "lift".into(),
-            solver: "trws".into(),
             unknowns: graph.n_nodes(),
             ..Default::default()
         };
-        stage.iterations = report.trws.iterations as u64;
-        progress.done(&format!(
-            "lift: {} TRW-S iterations, {:.2} s",
-            report.trws.iterations,
-            t.elapsed().as_secs_f64()
-        ));
+        let warm_lifted = warm_lift.is_some();
+        let (uu, vv) = match warm_lift {
+            Some((uu, vv)) => {
+                stage.solver = "warm start (field3d.npy)".into();
+                progress.done(&format!(
+                    "lift: from the previous field3d.npy, {:.2} s",
+                    t.elapsed().as_secs_f64()
+                ));
+                (uu, vv)
+            }
+            None => {
+                let (uu, vv, report) =
+                    crate::lift::lift_with(&graph, &u, &v, &node_hints, &lift_options)?;
+                record.parameters.insert(
+                    "lift_report".into(),
+                    serde_json::to_value(&report).unwrap_or_default(),
+                );
+                stage.solver = "trws".into();
+                stage.iterations = report.trws.iterations as u64;
+                progress.done(&format!(
+                    "lift: {} TRW-S iterations, {:.2} s",
+                    report.trws.iterations,
+                    t.elapsed().as_secs_f64()
+                ));
+                (uu, vv)
+            }
+        };
         stage
             .seconds
             .insert("total".into(), t.elapsed().as_secs_f64());
@@ -322,7 +398,13 @@ pub(super) fn run_layer(
             // (3ii) 3D BendField.
             let progress =
                 StageProgress::stage("bend3d", "3D BendField (Eq. 4, augmented Lagrangian)");
-            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &stage.settings, &stage.model)
+            // From a warm lift (the previous run's feasible 3D cross) the relaxation that
+            // lets nodes change branch has nothing to do: branch Newton starts at once.
+            let mut settings = stage.settings.clone();
+            if warm_lifted && settings.branch_newton == bend3d::BranchNewtonMode::AfterRelaxation {
+                settings.branch_newton = bend3d::BranchNewtonMode::FromLift;
+            }
+            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &settings, &stage.model)
                 .map_err(|e| in_patch(e, &graph))?;
             progress.done(&format!(
                 "bend3d: {} outer iterations, max |U.V| = {:.1e}, {:.2} s",
@@ -388,6 +470,34 @@ pub(super) fn run_layer(
             Some((uu, vv))
         }
     };
+    // A warm start's gauge is undone first, so an unchanged graph combs into the
+    // previous run's frames.
+    let lifted = match &prepared {
+        Some(p) => {
+            p.ungauge_2d(&mut u, &mut v);
+            p.ungauge_graph(&mut graph);
+            let mut reused = vec!["transitions.npy", "u.npy", "v.npy"];
+            if record
+                .stages
+                .iter()
+                .any(|s| s.solver.contains("field3d.npy"))
+            {
+                reused.push("field3d.npy");
+            }
+            record.warm_start = Some(serde_json::json!({
+                "from": warm.map(|w| w.dir.display().to_string()),
+                "reused": reused,
+                "skipped": if reused.len() > 3 { vec!["cross_field", "lift"] } else { vec!["cross_field"] },
+                "edges": p.edges,
+                "edges_dropped": p.edges_dropped,
+            }));
+            lifted.map(|(mut uu, mut vv)| {
+                p.ungauge_3d(&mut uu, &mut vv);
+                (uu, vv)
+            })
+        }
+        None => lifted,
+    };
     // Comb once every stage that reads the labels has run: the written fields then keep
     // one label and sign within each cut patch, and the graph's transitions (written as
     // transitions.npy) describe the combed field.
@@ -405,7 +515,7 @@ pub(super) fn run_layer(
         &graph,
         &u,
         &v,
-        &field.singularities,
+        &singularities,
         params.hatching_spacing,
         out,
         &mut record,

@@ -74,6 +74,7 @@ impl BatchArgs {
             texture: None,
             hatching_spacing: crate::render::hatching::SPACING,
             stop_after: self.stop_after,
+            warm_start: None,
             out,
             force: false,
             json: false,
