@@ -124,6 +124,7 @@ fn run_args(
         texture: None,
         hatching_spacing: bendfield::render::hatching::SPACING,
         stop_after: stop_after.map(stage).transpose()?,
+        warm_start: None,
         out: PathBuf::from("."),
         force: false,
         json: false,
