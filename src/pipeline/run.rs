@@ -317,7 +317,12 @@ pub(super) fn run_layer(
     if let Some(stage) = &params.bend2d {
         // (2ii) 2D BendField.
         let progress = StageProgress::stage("bend2d", "2D BendField (Eq. 6)");
-        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &stage.settings, &stage.model)
+        // A warm start is already the better start: no coarse-to-fine in front of it.
+        let mut settings = stage.settings.clone();
+        if prepared.is_some() {
+            settings.coarse_levels = 0;
+        }
+        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &settings, &stage.model)
             .map_err(|e| in_patch(e, &graph))?;
         progress.done(&format!(
             "bend2d: {} iterations, {:.2} s",
