@@ -370,6 +370,12 @@ fn solve_two(
                 check(Pcg { tol, max_iters }.solve(pattern, values, b, xc))?;
             }
         }
+        LinearMethod::Multigrid { .. } => {
+            return Err(Error::solver(
+                "param",
+                "linear = \"multigrid\" is only for the bend2d stage",
+            ));
+        }
         LinearMethod::AmgPcg { tol, max_iters } => {
             let mut amg =
                 Amg::with_hints(pattern, values, &AmgParams::default(), AmgHints::default())

@@ -9,6 +9,7 @@ use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
+use crate::solvers::multigrid::MultigridGeometry;
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::terms::vector_strokes::StrokeConstraint;
@@ -115,8 +116,14 @@ impl Bend2dParams {
             "plateau",
             "stop once an iteration lowers E_vector by less than this fraction",
         ),
-        ("linear", "linear solver of each step: cholesky, pcg or amg"),
-        ("linear_tol", "relative residual tolerance of pcg and amg"),
+        (
+            "linear",
+            "linear solver of each step: cholesky, pcg, amg or multigrid",
+        ),
+        (
+            "linear_tol",
+            "relative residual tolerance of pcg, amg and multigrid",
+        ),
         (
             "coarse_levels",
             "coarse-to-fine start: solve first on this many 2x2-coarsened levels (0: off)",
@@ -240,6 +247,20 @@ fn solve(
                 problem.assembler.free_vars(),
             );
             problem.linear.cholesky.set_coordinates(coords, class);
+            if params.linear == LinearChoice::Multigrid {
+                let node_unknowns = multigrid_numbering(
+                    graph,
+                    (blocks.u, blocks.v),
+                    problem.assembler.free_of_var(),
+                )?;
+                let mg = &mut problem.linear;
+                mg.multigrid_geometry = Some(MultigridGeometry::new(
+                    graph,
+                    constraints,
+                    node_unknowns,
+                    &mg.multigrid_params,
+                ));
+            }
             minimize(
                 problem,
                 GaussNewton::default().with_rel_tol(params.plateau),
@@ -303,6 +324,19 @@ fn solve(
             ("energy", timings.energy),
         ]
         .into_iter()
+        .chain(
+            (timings.cg_iterations > 0)
+                .then_some([
+                    // Counts, not seconds: CG iterations of the iterative linear solves.
+                    ("cg_iterations", timings.cg_iterations as f64),
+                    ("cg_iterations_max", timings.cg_iterations_max as f64),
+                    ("linear_solves", timings.linear_solves as f64),
+                ])
+                .into_iter()
+                .flatten(),
+        )
+        .collect::<Vec<_>>()
+        .into_iter()
         .chain(coarse.as_ref().map(|c| ("coarse", c.seconds)))
         .map(|(k, v)| (k.to_string(), v))
         .collect(),
@@ -316,6 +350,27 @@ fn solve(
         record,
         history: log.snapshot(),
     })
+}
+
+/// Where node k's (u_x, u_y, v_x, v_y) are among the system's unknowns, at 4 k + c.
+fn multigrid_numbering(
+    graph: &PixelGraph,
+    (u, v): (Block, Block),
+    free_of_var: &[u32],
+) -> Result<Vec<u32>> {
+    let mut out = Vec::with_capacity(4 * graph.n_nodes());
+    for k in 0..graph.n_nodes() as u32 {
+        for var in [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)] {
+            let f = free_of_var[var as usize];
+            if f == crate::domain::NONE {
+                return Err(Error::input(
+                    "stage bend2d: linear = \"multigrid\" needs every u and v unknown free",
+                ));
+            }
+            out.push(f);
+        }
+    }
+    Ok(out)
 }
 
 fn bend_bilinear(graph: &PixelGraph, u: Block, v: Block) -> Bend2d {

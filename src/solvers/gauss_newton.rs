@@ -40,6 +40,11 @@ pub struct StepTimings {
     pub linear_solve: f64,
     /// Energy evaluations of trial points.
     pub energy: f64,
+    /// Linear solves, and CG iterations summed over them (0 for direct solves).
+    pub linear_solves: u64,
+    pub cg_iterations: u64,
+    /// The most CG iterations one solve took.
+    pub cg_iterations_max: u64,
 }
 
 impl ModelProblem {
@@ -173,6 +178,11 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         let (dx, report) = p.linear.solve(p.assembler.pattern(), &matrix, &rhs)?;
         p.timings.linear_setup += report.factor_seconds;
         p.timings.linear_solve += report.solve_seconds;
+        p.timings.linear_solves += 1;
+        if let Some(r) = report.pcg {
+            p.timings.cg_iterations += r.iterations as u64;
+            p.timings.cg_iterations_max = p.timings.cg_iterations_max.max(r.iterations as u64);
+        }
         let mut x_new = x.clone();
         p.assembler.add_step(&mut x_new, &dx);
         let t = Instant::now();

@@ -1,6 +1,7 @@
 //! Linear least squares: one Gauss-Newton step, exact for models whose residuals are
 //! affine. The linear system is solved by sparse Cholesky or by warm-started PCG.
 
+use super::multigrid::{Multigrid, MultigridGeometry, MultigridParams};
 use super::{Amg, AmgHints, AmgParams, Pcg, PcgReport, SparseCholesky};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
@@ -21,6 +22,11 @@ pub enum LinearMethod {
     /// the current point. The hierarchy is reused while pattern and values are unchanged
     /// and rebuilt otherwise (`factor_seconds` is its setup time, 0 when reused).
     AmgPcg { tol: f64, max_iters: usize },
+    /// CG preconditioned by one V-cycle of the geometric multigrid on the pixel graph's
+    /// hierarchy ([`super::multigrid`]), from zero. Needs [`LinearSolver::multigrid_geometry`]
+    /// (the bend2d stage sets it); the hierarchy is built once per pattern and the Galerkin
+    /// operators at every new set of values (`factor_seconds`).
+    Multigrid { tol: f64, max_iters: usize },
 }
 
 /// The linear solver a spec names (`linear = "cholesky" | "pcg" | "amg"`); the stage gives
@@ -32,14 +38,16 @@ pub enum LinearChoice {
     Cholesky,
     Pcg,
     Amg,
+    Multigrid,
 }
 
 impl LinearChoice {
     /// The words a spec may use.
-    pub const WORDS: &'static [&'static str] = &["cholesky", "pcg", "amg"];
+    pub const WORDS: &'static [&'static str] = &["cholesky", "pcg", "amg", "multigrid"];
     /// Iterations allowed to Jacobi-PCG (weakly preconditioned) and to AMG-PCG.
     pub const PCG_MAX_ITERS: usize = 2000;
     pub const AMG_MAX_ITERS: usize = 500;
+    pub const MULTIGRID_MAX_ITERS: usize = 500;
 
     /// The method with relative residual tolerance `tol` for the iterative solvers.
     pub fn method(self, tol: f64) -> LinearMethod {
@@ -53,6 +61,10 @@ impl LinearChoice {
                 tol,
                 max_iters: Self::AMG_MAX_ITERS,
             },
+            LinearChoice::Multigrid => LinearMethod::Multigrid {
+                tol,
+                max_iters: Self::MULTIGRID_MAX_ITERS,
+            },
         }
     }
 }
@@ -64,6 +76,7 @@ impl LinearMethod {
             LinearMethod::Cholesky => "cholesky",
             LinearMethod::Pcg { .. } => "pcg",
             LinearMethod::AmgPcg { .. } => "amg_pcg",
+            LinearMethod::Multigrid { .. } => "multigrid_pcg",
         }
     }
 }
@@ -98,6 +111,11 @@ pub struct LinearSolver {
     /// e.g. the component of each vector-field unknown, so that aggregates never mix
     /// components. Changing them does not by itself rebuild a cached hierarchy.
     pub amg_labels: Option<Vec<u32>>,
+    /// The pixel-graph hierarchy and unknown numbering [`LinearMethod::Multigrid`] needs.
+    pub multigrid_geometry: Option<MultigridGeometry>,
+    pub multigrid_params: MultigridParams,
+    /// The multigrid of the last [`LinearMethod::Multigrid`] solve (its pattern's).
+    pub multigrid: Option<Multigrid>,
     last_step: Vec<f64>,
 }
 
@@ -175,6 +193,32 @@ impl LinearSolver {
                 }
                 x
             }
+            LinearMethod::Multigrid { tol, max_iters } => {
+                let t = Instant::now();
+                if !self.multigrid.as_ref().is_some_and(|m| m.is_for(pattern)) {
+                    self.multigrid = None;
+                    let geometry = self.multigrid_geometry.as_ref().ok_or_else(|| {
+                        Error::solver(
+                            "multigrid",
+                            "this system has no pixel-graph hierarchy (linear = \"multigrid\" is for the bend2d stage's Levenberg-Marquardt)",
+                        )
+                    })?;
+                    self.multigrid =
+                        Some(Multigrid::new(pattern, geometry, &self.multigrid_params)?);
+                }
+                let mg = self.multigrid.as_mut().expect("built above");
+                mg.refresh(pattern, values)?;
+                report.factor_seconds = t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let mut x = vec![0.0; rhs.len()];
+                let r = mg.solve(&Pcg { tol, max_iters }, pattern, values, rhs, &mut x);
+                report.solve_seconds = t.elapsed().as_secs_f64();
+                report.pcg = Some(r);
+                if !r.relative_residual.is_finite() {
+                    return Err(Error::solver("multigrid", "residual is not finite"));
+                }
+                x
+            }
         };
         self.last_step.clone_from(&dx);
         Ok((dx, report))
@@ -222,6 +266,7 @@ macro_rules! linear_word {
                     LinearMethod::Cholesky => LinearChoice::Cholesky,
                     LinearMethod::Pcg { .. } => LinearChoice::Pcg,
                     LinearMethod::AmgPcg { .. } => LinearChoice::Amg,
+                    LinearMethod::Multigrid { .. } => LinearChoice::Multigrid,
                 }
                 .serialize(s)
             }
@@ -234,6 +279,10 @@ macro_rules! linear_word {
                         max_iters: $max_iters,
                     },
                     LinearChoice::Amg => LinearMethod::AmgPcg {
+                        tol: $tol,
+                        max_iters: $max_iters,
+                    },
+                    LinearChoice::Multigrid => LinearMethod::Multigrid {
                         tol: $tol,
                         max_iters: $max_iters,
                     },

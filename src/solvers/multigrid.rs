@@ -1,0 +1,776 @@
+//! Geometric multigrid on the pixel graph's [`Hierarchy`] as a CG preconditioner for the
+//! coupled (u, v) systems of the bend2d stage (issue 12, `linear = "multigrid"`).
+//!
+//! **Unknowns.** Four per node, (u_x, u_y, v_x, v_y), in the node's own chart. Level 0 uses
+//! the caller's numbering of the unknowns ([`MultigridGeometry::node_unknowns`]); every
+//! coarse level numbers them node-major, 4 k + c.
+//!
+//! **Prolongation.** P_l is the matrix of [`crate::domain::hierarchy::Aggregation::
+//! prolongate`]: the block of fine node k and coarse node c is the sum over k's stencil
+//! entries on c of w T_q, T_q the 4x4 signed permutation of
+//! [`crate::cross::transition::permute`] acting on whole vectors (u, v). Fine nodes with
+//! no stencil have a zero row (the coarse correction leaves them to the smoother).
+//! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
+//!
+//! **Coarse operators.** Galerkin, A_{l+1} = P^T A_l P, computed row by row of the coarse
+//! level in parallel (each coarse row I sums w_i w_j T_{q_i}^T A_ij T_{q_j} over the fine
+//! nodes i that I prolongates to and their neighbours j; signed permutations make each
+//! block product 16 multiply-adds). The cell-centred bilinear stencil widens the
+//! 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7 below.
+//!
+//! **Smoother.** Symmetric block Gauss-Seidel over the 4x4 node blocks (forward sweeps
+//! before the coarse correction, backward after), or damped block Jacobi; the inverse
+//! diagonal blocks are computed at each setup. **Coarsest level**: sparse Cholesky
+//! ([`SparseCholesky`], AMD). **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric
+//! positive definite operator, so CG may use it.
+//!
+//! **Reuse.** The hierarchy (aggregates, stencils, transposes) depends only on the graph
+//! and is built once per pattern; every new set of values (each Levenberg-Marquardt step)
+//! recomputes the Galerkin products, the diagonal blocks and the coarse factorization,
+//! reusing the coarse patterns (and so the symbolic Cholesky) while they do not change.
+
+use super::cholesky::SparseCholesky;
+use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner};
+use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
+use crate::error::{Error, Result};
+use crate::sparse::Pattern;
+use rayon::prelude::*;
+
+/// Unknowns per node: (u_x, u_y, v_x, v_y).
+pub const BS: usize = 4;
+/// Coarsening stops at this many nodes (4x as many unknowns) or fewer: the coarsest level
+/// is factorized directly.
+pub const COARSEST_NODES: usize = 1000;
+/// The most levels, level 0 included.
+pub const MAX_LEVELS: usize = 10;
+
+/// The smoother of the V-cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Smoother {
+    /// Forward block Gauss-Seidel before the coarse correction, backward after.
+    SymmetricGaussSeidel,
+    /// x += damping D^-1 (b - A x), D the 4x4 node blocks.
+    Jacobi { damping: f64 },
+}
+
+/// Settings of the cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MultigridParams {
+    pub smoother: Smoother,
+    /// Smoothing sweeps before and after each coarse correction.
+    pub sweeps: usize,
+    pub coarsest_nodes: usize,
+    pub max_levels: usize,
+}
+
+impl Default for MultigridParams {
+    fn default() -> Self {
+        MultigridParams {
+            smoother: Smoother::SymmetricGaussSeidel,
+            sweeps: 1,
+            coarsest_nodes: COARSEST_NODES,
+            max_levels: MAX_LEVELS,
+        }
+    }
+}
+
+/// What the multigrid needs to know about the system: the hierarchy of its pixel graph and
+/// where each node's four unknowns are in the system's numbering.
+#[derive(Debug, Clone)]
+pub struct MultigridGeometry {
+    pub hierarchy: Hierarchy,
+    /// Unknown index of component c of node k at `4 k + c`.
+    pub node_unknowns: Vec<u32>,
+}
+
+impl MultigridGeometry {
+    /// The hierarchy of `graph` for the cycle's `params` (`strokes` only choose the roots
+    /// of the aggregates).
+    pub fn new(
+        graph: &PixelGraph,
+        strokes: &[StrokeConstraint],
+        node_unknowns: Vec<u32>,
+        params: &MultigridParams,
+    ) -> Self {
+        let coarsening = Coarsening {
+            max_levels: params.max_levels.max(1),
+            min_nodes: params.coarsest_nodes,
+        };
+        MultigridGeometry {
+            hierarchy: Hierarchy::build(graph, strokes, coarsening),
+            node_unknowns,
+        }
+    }
+}
+
+/// Sign and source component of fine component f under T_q (q mod 4): fine (u, v) =
+/// permute(q, U, V), so fine component f = 2 a + x reads coarse component 2 src[a] + x.
+const PERM: [([usize; BS], [f64; BS]); 4] = [
+    ([0, 1, 2, 3], [1.0, 1.0, 1.0, 1.0]),
+    ([2, 3, 0, 1], [1.0, 1.0, -1.0, -1.0]),
+    ([0, 1, 2, 3], [-1.0, -1.0, -1.0, -1.0]),
+    ([2, 3, 0, 1], [-1.0, -1.0, 1.0, 1.0]),
+];
+
+/// P between one level and the next, by fine rows and by coarse columns.
+#[derive(Debug, Clone)]
+pub struct Transfer {
+    n_fine: usize,
+    n_coarse: usize,
+    f_ptr: Vec<u32>,
+    f_coarse: Vec<u32>,
+    f_w: Vec<f64>,
+    f_q: Vec<u8>,
+    c_ptr: Vec<u32>,
+    c_fine: Vec<u32>,
+    c_w: Vec<f64>,
+    c_q: Vec<u8>,
+}
+
+impl Transfer {
+    /// P of one aggregation of the hierarchy.
+    pub fn new(agg: &crate::domain::hierarchy::Aggregation) -> Self {
+        let (n_fine, n_coarse) = (agg.n_fine(), agg.n_coarse());
+        let mut f_ptr = vec![0u32];
+        let (mut f_coarse, mut f_w, mut f_q) = (Vec::new(), Vec::new(), Vec::new());
+        let mut count = vec![0u32; n_coarse + 1];
+        for s in &agg.stencils {
+            for (c, w, q) in s.entries() {
+                f_coarse.push(c);
+                f_w.push(w);
+                f_q.push(q.rem_euclid(4) as u8);
+                count[c as usize + 1] += 1;
+            }
+            f_ptr.push(f_coarse.len() as u32);
+        }
+        for c in 0..n_coarse {
+            count[c + 1] += count[c];
+        }
+        let c_ptr = count.clone();
+        let mut fill = count;
+        let nnz = f_coarse.len();
+        let (mut c_fine, mut c_w, mut c_q) = (vec![0u32; nnz], vec![0.0; nnz], vec![0u8; nnz]);
+        for k in 0..n_fine {
+            for s in f_ptr[k] as usize..f_ptr[k + 1] as usize {
+                let c = f_coarse[s] as usize;
+                let at = fill[c] as usize;
+                c_fine[at] = k as u32;
+                c_w[at] = f_w[s];
+                c_q[at] = f_q[s];
+                fill[c] += 1;
+            }
+        }
+        Transfer {
+            n_fine,
+            n_coarse,
+            f_ptr,
+            f_coarse,
+            f_w,
+            f_q,
+            c_ptr,
+            c_fine,
+            c_w,
+            c_q,
+        }
+    }
+
+    /// P as triplets (fine unknown 4 k + c, coarse unknown 4 K + d, value), node-major on
+    /// both levels.
+    pub fn matrix(&self) -> Vec<(usize, usize, f64)> {
+        let mut out = Vec::new();
+        for k in 0..self.n_fine {
+            for s in self.f_ptr[k] as usize..self.f_ptr[k + 1] as usize {
+                let (perm, sign) = PERM[self.f_q[s] as usize];
+                let c = self.f_coarse[s] as usize;
+                for f in 0..BS {
+                    out.push((BS * k + f, BS * c + perm[f], self.f_w[s] * sign[f]));
+                }
+            }
+        }
+        out
+    }
+
+    pub fn n_fine(&self) -> usize {
+        self.n_fine
+    }
+    pub fn n_coarse(&self) -> usize {
+        self.n_coarse
+    }
+}
+
+/// Node-major CSR of a coarse level (both triangles, columns sorted).
+#[derive(Debug, Clone, Default)]
+struct Csr {
+    ptr: Vec<usize>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+}
+
+/// Row access common to level 0 (the caller's pattern) and the coarse levels.
+trait Rows: Sync {
+    fn for_row(&self, i: usize, f: impl FnMut(usize, f64));
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let mut s = 0.0;
+        self.for_row(i, |j, v| s += v * x[j]);
+        s
+    }
+}
+
+impl Rows for Csr {
+    #[inline]
+    fn for_row(&self, i: usize, mut f: impl FnMut(usize, f64)) {
+        let r = self.ptr[i]..self.ptr[i + 1];
+        for (&j, &v) in self.col[r.clone()].iter().zip(&self.val[r]) {
+            f(j as usize, v);
+        }
+    }
+}
+
+impl Rows for PatternMatrix<'_> {
+    #[inline]
+    fn for_row(&self, i: usize, mut f: impl FnMut(usize, f64)) {
+        let r = self.pattern.col_ptr[i]..self.pattern.col_ptr[i + 1];
+        for (&j, &v) in self.pattern.row_idx[r.clone()].iter().zip(&self.values[r]) {
+            f(j, v);
+        }
+    }
+}
+
+/// Where each node's unknowns are on a level (identity, node-major, on coarse levels).
+#[derive(Debug, Clone)]
+struct Numbering {
+    node_unk: Vec<u32>,
+    unk_node: Vec<u32>,
+    unk_comp: Vec<u8>,
+}
+
+impl Numbering {
+    fn new(node_unk: Vec<u32>, n_unknowns: usize) -> Result<Self> {
+        let mut unk_node = vec![u32::MAX; n_unknowns];
+        let mut unk_comp = vec![0u8; n_unknowns];
+        for (s, &u) in node_unk.iter().enumerate() {
+            let u = u as usize;
+            if u >= n_unknowns || unk_node[u] != u32::MAX {
+                return Err(Error::solver(
+                    "multigrid",
+                    "the node unknowns are not a numbering of the system's unknowns",
+                ));
+            }
+            unk_node[u] = (s / BS) as u32;
+            unk_comp[u] = (s % BS) as u8;
+        }
+        if unk_node.contains(&u32::MAX) {
+            return Err(Error::solver(
+                "multigrid",
+                "an unknown of the system belongs to no node (4 per node expected)",
+            ));
+        }
+        Ok(Numbering {
+            node_unk,
+            unk_node,
+            unk_comp,
+        })
+    }
+    fn identity(n_nodes: usize) -> Self {
+        let n = BS * n_nodes;
+        Numbering {
+            node_unk: (0..n as u32).collect(),
+            unk_node: (0..n as u32).map(|u| u / BS as u32).collect(),
+            unk_comp: (0..n).map(|u| (u % BS) as u8).collect(),
+        }
+    }
+    fn n_nodes(&self) -> usize {
+        self.node_unk.len() / BS
+    }
+}
+
+/// One coarse level: its Galerkin operator, and the pattern the coarsest Cholesky uses.
+struct Coarse {
+    a: Csr,
+    numbering: Numbering,
+    dinv: Vec<[f64; BS * BS]>,
+}
+
+/// Setup and cycle counts, for reports.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct MultigridStats {
+    pub levels: usize,
+    /// Nonzeros of all operators (level 0 included) over those of level 0.
+    pub operator_complexity: f64,
+    pub setups: usize,
+    pub coarsest_unknowns: usize,
+}
+
+/// The multigrid preconditioner of one system pattern.
+pub struct Multigrid {
+    pattern_id: u64,
+    params: MultigridParams,
+    fine: Numbering,
+    fine_dinv: Vec<[f64; BS * BS]>,
+    transfers: Vec<Transfer>,
+    coarse: Vec<Coarse>,
+    coarsest_pattern: Option<Pattern>,
+    coarsest_values: Vec<f64>,
+    cholesky: SparseCholesky,
+    pub stats: MultigridStats,
+}
+
+impl Multigrid {
+    /// The hierarchy part (no values yet): reused for every set of values on `pattern`.
+    pub fn new(
+        pattern: &Pattern,
+        geometry: &MultigridGeometry,
+        params: &MultigridParams,
+    ) -> Result<Self> {
+        let h = &geometry.hierarchy;
+        if geometry.node_unknowns.len() != BS * h.levels[0].graph.n_nodes() {
+            return Err(Error::solver(
+                "multigrid",
+                "4 unknowns per node of the pixel graph expected",
+            ));
+        }
+        let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n)?;
+        let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
+        let coarse = transfers
+            .iter()
+            .map(|t| Coarse {
+                a: Csr::default(),
+                numbering: Numbering::identity(t.n_coarse),
+                dinv: Vec::new(),
+            })
+            .collect();
+        Ok(Multigrid {
+            pattern_id: pattern.id,
+            params: *params,
+            fine,
+            fine_dinv: Vec::new(),
+            transfers,
+            coarse,
+            coarsest_pattern: None,
+            coarsest_values: Vec::new(),
+            cholesky: SparseCholesky::new(),
+            stats: MultigridStats {
+                levels: h.n_levels(),
+                ..Default::default()
+            },
+        })
+    }
+
+    pub fn is_for(&self, pattern: &Pattern) -> bool {
+        self.pattern_id == pattern.id
+    }
+
+    /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
+    pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+        let a0 = PatternMatrix { pattern, values };
+        self.fine_dinv = block_diagonal_inverses(&a0, &self.fine);
+        let mut nnz = pattern.nnz();
+        for l in 0..self.transfers.len() {
+            let a = if l == 0 {
+                galerkin(&a0, &self.fine, &self.transfers[0])
+            } else {
+                let prev = &self.coarse[l - 1];
+                galerkin(&prev.a, &prev.numbering, &self.transfers[l])
+            };
+            nnz += a.val.len();
+            let c = &mut self.coarse[l];
+            c.dinv = block_diagonal_inverses(&a, &c.numbering);
+            c.a = a;
+        }
+        // The coarsest level (level 0 itself when there is no coarse level).
+        let (ptr, rows, vals): (Vec<usize>, Vec<usize>, Vec<f64>) = match self.coarse.last() {
+            Some(c) => (
+                c.a.ptr.clone(),
+                c.a.col.iter().map(|&j| j as usize).collect(),
+                c.a.val.clone(),
+            ),
+            None => (
+                pattern.col_ptr.clone(),
+                pattern.row_idx.clone(),
+                values.to_vec(),
+            ),
+        };
+        let same = self
+            .coarsest_pattern
+            .as_ref()
+            .is_some_and(|p| p.col_ptr == ptr && p.row_idx == rows);
+        if !same {
+            let n = ptr.len() - 1;
+            self.coarsest_pattern =
+                Some(Pattern::from_symmetric(n, ptr, rows).ok_or_else(|| {
+                    Error::solver("multigrid", "coarsest operator has no diagonal entry")
+                })?);
+        }
+        self.coarsest_values = vals;
+        let p = self.coarsest_pattern.as_ref().expect("set above");
+        self.cholesky
+            .factorize(p, &self.coarsest_values)
+            .map_err(|e| Error::solver("multigrid", format!("coarsest level: {e}")))?;
+        self.stats.coarsest_unknowns = p.n;
+        self.stats.operator_complexity = nnz as f64 / pattern.nnz().max(1) as f64;
+        self.stats.setups += 1;
+        Ok(())
+    }
+
+    /// PCG on A x = b preconditioned by one V-cycle, from the given x.
+    pub fn solve(
+        &self,
+        pcg: &Pcg,
+        pattern: &Pattern,
+        values: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        let a = PatternMatrix { pattern, values };
+        let mut cycle = Cycle { mg: self, a0: a };
+        pcg.solve_with(&a, b, x, &mut cycle)
+    }
+
+    /// One V-cycle z = M^-1 r on the system with values `values` (after [`Self::refresh`]).
+    pub fn apply(&self, pattern: &Pattern, values: &[f64], r: &[f64], z: &mut [f64]) {
+        Cycle {
+            mg: self,
+            a0: PatternMatrix { pattern, values },
+        }
+        .vcycle0(r, z)
+    }
+}
+
+struct Cycle<'a> {
+    mg: &'a Multigrid,
+    a0: PatternMatrix<'a>,
+}
+
+impl Preconditioner for Cycle<'_> {
+    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        self.vcycle0(r, z);
+    }
+}
+
+impl Cycle<'_> {
+    fn vcycle0(&self, b: &[f64], x: &mut [f64]) {
+        let mg = self.mg;
+        if mg.transfers.is_empty() {
+            x.copy_from_slice(b);
+            let _ = mg.cholesky.solve_in_place(x);
+            return;
+        }
+        self.level(&self.a0, &mg.fine, &mg.fine_dinv, 0, b, x);
+    }
+
+    /// The V-cycle from level `l` (operator `a`) down.
+    fn level<A: Rows>(
+        &self,
+        a: &A,
+        num: &Numbering,
+        dinv: &[[f64; BS * BS]],
+        l: usize,
+        b: &[f64],
+        x: &mut [f64],
+    ) {
+        let mg = self.mg;
+        let (sweeps, smoother) = (mg.params.sweeps, mg.params.smoother);
+        x.iter_mut().for_each(|v| *v = 0.0);
+        for _ in 0..sweeps {
+            smooth(a, num, dinv, b, x, smoother, true);
+        }
+        let mut r = vec![0.0; b.len()];
+        r.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, ri)| *ri = b[i] - a.row_dot(i, x));
+        let t = &mg.transfers[l];
+        let bc = restrict(t, num, &r);
+        let mut xc = vec![0.0; bc.len()];
+        let last = l + 1 == mg.transfers.len();
+        if last {
+            xc.copy_from_slice(&bc);
+            let _ = mg.cholesky.solve_in_place(&mut xc);
+        } else {
+            let c = &mg.coarse[l];
+            self.level(&c.a, &c.numbering, &c.dinv, l + 1, &bc, &mut xc);
+        }
+        prolongate_add(t, num, &xc, x);
+        for _ in 0..sweeps {
+            smooth(a, num, dinv, b, x, smoother, false);
+        }
+    }
+}
+
+/// b_c = P^T r, node-major on the coarse level.
+fn restrict(t: &Transfer, num: &Numbering, r: &[f64]) -> Vec<f64> {
+    let mut bc = vec![0.0; BS * t.n_coarse];
+    bc.par_chunks_mut(BS)
+        .enumerate()
+        .with_min_len(256)
+        .for_each(|(c, out)| {
+            for s in t.c_ptr[c] as usize..t.c_ptr[c + 1] as usize {
+                let k = t.c_fine[s] as usize;
+                let (perm, sign) = PERM[t.c_q[s] as usize];
+                let w = t.c_w[s];
+                for f in 0..BS {
+                    out[perm[f]] += w * sign[f] * r[num.node_unk[BS * k + f] as usize];
+                }
+            }
+        });
+    bc
+}
+
+/// x += P x_c.
+fn prolongate_add(t: &Transfer, num: &Numbering, xc: &[f64], x: &mut [f64]) {
+    // Each fine node writes its own four unknowns; gather per node, then scatter.
+    let add: Vec<[f64; BS]> = (0..t.n_fine)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|k| {
+            let mut out = [0.0; BS];
+            for s in t.f_ptr[k] as usize..t.f_ptr[k + 1] as usize {
+                let c = t.f_coarse[s] as usize;
+                let (perm, sign) = PERM[t.f_q[s] as usize];
+                let w = t.f_w[s];
+                for f in 0..BS {
+                    out[f] += w * sign[f] * xc[BS * c + perm[f]];
+                }
+            }
+            out
+        })
+        .collect();
+    for (k, d) in add.iter().enumerate() {
+        for f in 0..BS {
+            x[num.node_unk[BS * k + f] as usize] += d[f];
+        }
+    }
+}
+
+/// One sweep of the smoother (forward or backward for Gauss-Seidel).
+fn smooth<A: Rows>(
+    a: &A,
+    num: &Numbering,
+    dinv: &[[f64; BS * BS]],
+    b: &[f64],
+    x: &mut [f64],
+    smoother: Smoother,
+    forward: bool,
+) {
+    let n = num.n_nodes();
+    match smoother {
+        Smoother::SymmetricGaussSeidel => {
+            let step = |k: usize, x: &mut [f64]| {
+                let mut r = [0.0; BS];
+                for (f, rf) in r.iter_mut().enumerate() {
+                    let i = num.node_unk[BS * k + f] as usize;
+                    *rf = b[i] - a.row_dot(i, x);
+                }
+                let d = &dinv[k];
+                for f in 0..BS {
+                    let dx: f64 = (0..BS).map(|g| d[BS * f + g] * r[g]).sum();
+                    x[num.node_unk[BS * k + f] as usize] += dx;
+                }
+            };
+            if forward {
+                for k in 0..n {
+                    step(k, x);
+                }
+            } else {
+                for k in (0..n).rev() {
+                    step(k, x);
+                }
+            }
+        }
+        Smoother::Jacobi { damping } => {
+            let xr: &[f64] = x;
+            let dx: Vec<[f64; BS]> = (0..n)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map(|k| {
+                    let mut r = [0.0; BS];
+                    for (f, rf) in r.iter_mut().enumerate() {
+                        let i = num.node_unk[BS * k + f] as usize;
+                        *rf = b[i] - a.row_dot(i, xr);
+                    }
+                    let d = &dinv[k];
+                    let mut out = [0.0; BS];
+                    for f in 0..BS {
+                        out[f] = damping * (0..BS).map(|g| d[BS * f + g] * r[g]).sum::<f64>();
+                    }
+                    out
+                })
+                .collect();
+            for (k, d) in dx.iter().enumerate() {
+                for f in 0..BS {
+                    x[num.node_unk[BS * k + f] as usize] += d[f];
+                }
+            }
+        }
+    }
+}
+
+/// The inverse of each node's 4x4 diagonal block (by Cholesky; where a block is not
+/// positive definite, the inverse of its diagonal, a still-symmetric fallback).
+fn block_diagonal_inverses<A: Rows>(a: &A, num: &Numbering) -> Vec<[f64; BS * BS]> {
+    (0..num.n_nodes())
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|k| {
+            let mut d = [0.0; BS * BS];
+            for f in 0..BS {
+                let i = num.node_unk[BS * k + f] as usize;
+                a.for_row(i, |j, v| {
+                    if num.unk_node[j] as usize == k {
+                        d[BS * f + num.unk_comp[j] as usize] = v;
+                    }
+                });
+            }
+            spd_inverse(&d).unwrap_or_else(|| {
+                let mut inv = [0.0; BS * BS];
+                for f in 0..BS {
+                    let v = d[BS * f + f].abs();
+                    inv[BS * f + f] = if v > 0.0 { 1.0 / v } else { 0.0 };
+                }
+                inv
+            })
+        })
+        .collect()
+}
+
+/// Inverse of a symmetric positive definite 4x4 matrix, `None` if it is not one.
+fn spd_inverse(a: &[f64; BS * BS]) -> Option<[f64; BS * BS]> {
+    // a = L L^T
+    let mut l = [0.0; BS * BS];
+    for i in 0..BS {
+        for j in 0..=i {
+            let mut s = 0.5 * (a[BS * i + j] + a[BS * j + i]);
+            for k in 0..j {
+                s -= l[BS * i + k] * l[BS * j + k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[BS * i + i] = s.sqrt();
+            } else {
+                l[BS * i + j] = s / l[BS * j + j];
+            }
+        }
+    }
+    // Columns of the inverse: solve L L^T x = e_c.
+    let mut inv = [0.0; BS * BS];
+    for c in 0..BS {
+        let mut y = [0.0; BS];
+        for i in 0..BS {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                s -= l[BS * i + k] * y[k];
+            }
+            y[i] = s / l[BS * i + i];
+        }
+        for i in (0..BS).rev() {
+            let mut s = y[i];
+            for k in i + 1..BS {
+                s -= l[BS * k + i] * y[k];
+            }
+            y[i] = s / l[BS * i + i];
+        }
+        for i in 0..BS {
+            inv[BS * i + c] = y[i];
+        }
+    }
+    Some(inv)
+}
+
+/// A_c = P^T A P, node-major, rows in parallel (module docs).
+fn galerkin<A: Rows>(a: &A, num: &Numbering, t: &Transfer) -> Csr {
+    let nc = t.n_coarse;
+    let rows: Vec<Vec<(u32, [f64; BS * BS])>> = (0..nc)
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(
+            || vec![u32::MAX; nc],
+            |marker, ci| {
+                let mut acc: Vec<(u32, [f64; BS * BS])> = Vec::with_capacity(49);
+                for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
+                    let i = t.c_fine[s] as usize;
+                    let (pi, si) = PERM[t.c_q[s] as usize];
+                    let wi = t.c_w[s];
+                    for f in 0..BS {
+                        let row = num.node_unk[BS * i + f] as usize;
+                        let (af, sf) = (pi[f], wi * si[f]);
+                        a.for_row(row, |col, v| {
+                            let j = num.unk_node[col] as usize;
+                            let g = num.unk_comp[col] as usize;
+                            let v = v * sf;
+                            for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
+                                let cj = t.f_coarse[sj];
+                                let (pj, sgn) = PERM[t.f_q[sj] as usize];
+                                let mut m = marker[cj as usize];
+                                if m == u32::MAX {
+                                    m = acc.len() as u32;
+                                    marker[cj as usize] = m;
+                                    acc.push((cj, [0.0; BS * BS]));
+                                }
+                                acc[m as usize].1[BS * af + pj[g]] += v * t.f_w[sj] * sgn[g];
+                            }
+                        });
+                    }
+                }
+                for (cj, _) in &acc {
+                    marker[*cj as usize] = u32::MAX;
+                }
+                acc.sort_unstable_by_key(|e| e.0);
+                acc
+            },
+        )
+        .collect();
+    let nnz: usize = rows.iter().map(|r| BS * BS * r.len()).sum();
+    let mut out = Csr {
+        ptr: Vec::with_capacity(BS * nc + 1),
+        col: Vec::with_capacity(nnz),
+        val: Vec::with_capacity(nnz),
+    };
+    out.ptr.push(0);
+    for row in &rows {
+        for f in 0..BS {
+            for (cj, blk) in row {
+                for g in 0..BS {
+                    out.col.push(BS as u32 * cj + g as u32);
+                    out.val.push(blk[BS * f + g]);
+                }
+            }
+            out.ptr.push(out.col.len());
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spd_inverse_inverts() {
+        let a = [
+            4.0, 1.0, 0.5, 0.0, 1.0, 3.0, 0.2, 0.1, 0.5, 0.2, 2.0, 0.3, 0.0, 0.1, 0.3, 1.5,
+        ];
+        let inv = spd_inverse(&a).unwrap();
+        for i in 0..BS {
+            for j in 0..BS {
+                let s: f64 = (0..BS).map(|k| a[BS * i + k] * inv[BS * k + j]).sum();
+                assert!((s - f64::from(u8::from(i == j))).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn perm_is_permute() {
+        for q in 0..4 {
+            let (u, v) = crate::cross::transition::permute(q, [1.0, 2.0], [3.0, 4.0]);
+            let c = [1.0, 2.0, 3.0, 4.0];
+            let fine = [u[0], u[1], v[0], v[1]];
+            let (perm, sign) = PERM[q as usize];
+            for f in 0..BS {
+                assert_eq!(fine[f], sign[f] * c[perm[f]]);
+            }
+        }
+    }
+}

@@ -1,0 +1,322 @@
+//! The geometric multigrid preconditioner of the bend2d systems (issue 12): its
+//! prolongation matrix is the hierarchy's prolongation, multigrid-preconditioned CG gives
+//! the direct solution of a Levenberg-Marquardt system across transitions and a
+//! singularity, its iteration count stays bounded when the grid is refined, and
+//! `linear = "multigrid"` in the bend2d stage ends at the energy of the Cholesky run.
+
+mod common;
+
+use bendfield::assembler::Assembler;
+use bendfield::cross::{best_transition, Cross};
+use bendfield::domain::{Coarsening, Hierarchy, Mask, PixelGraph, StrokeConstraint, Transition};
+use bendfield::model::Model;
+use bendfield::solvers::multigrid::{
+    Multigrid, MultigridGeometry, MultigridParams, Smoother, Transfer,
+};
+use bendfield::solvers::{Pcg, SparseCholesky};
+use bendfield::sparse::Pattern;
+use bendfield::terms::cross_harmonic::CrossHarmonic;
+use bendfield::terms::vector_strokes::VectorStrokes;
+use bendfield::terms::{Bend2d, Bend2dMode};
+use bendfield::variables::Variables;
+use common::Lcg;
+
+/// A disc of diameter ~0.9 `side` in a `side` x `side` image.
+fn disc(side: usize) -> Mask {
+    let c = (side as f64 - 1.0) / 2.0;
+    let r = 0.45 * side as f64;
+    let inside = (0..side * side)
+        .map(|p| {
+            let (x, y) = ((p % side) as f64 - c, (p / side) as f64 - c);
+            x * x + y * y < r * r
+        })
+        .collect();
+    Mask::new(side, side, inside)
+}
+
+/// A disc with a +1/4 singularity off its centre, every node's cross stored under a
+/// random label (so most edges carry p != 0), transitions the best matchings.
+fn singular_scene(side: usize, seed: u64) -> (PixelGraph, Vec<f64>, Vec<f64>) {
+    let mut graph = PixelGraph::new(&disc(side));
+    let (x0, y0) = (0.45 * side as f64 + 0.5, 0.55 * side as f64 - 0.5);
+    let mut rng = Lcg(seed);
+    let crosses: Vec<Cross> = graph
+        .pixels()
+        .iter()
+        .map(|&[col, row]| {
+            let theta = (-(row as f64 - y0))
+                .atan2(col as f64 - x0)
+                .rem_euclid(std::f64::consts::TAU);
+            let cross = Cross {
+                alpha: theta / 4.0,
+                beta: 0.3 * (theta / 2.0).cos(),
+            };
+            cross.transported((rng.next() * 4.0) as i32)
+        })
+        .collect();
+    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
+        let (p, _) = best_transition(crosses[i as usize], crosses[j as usize]);
+        graph.set_transition(e as u32, Transition { p, fixed: true });
+    }
+    let (mut u, mut v) = (Vec::new(), Vec::new());
+    for (k, cr) in crosses.iter().enumerate() {
+        let [a, b] = cr.vectors();
+        // Free lengths, as the bend2d stage sees them after a step.
+        let s = 1.0 + 0.2 * ((k % 7) as f64 / 7.0);
+        u.extend(a.map(|x| s * x));
+        v.extend(b.map(|x| x / s));
+    }
+    (graph, u, v)
+}
+
+/// One Levenberg-Marquardt system of E_vector (Eq. 6) at (u, v): the damped J^T W J,
+/// -J^T W r and the numbering of each node's (u_x, u_y, v_x, v_y).
+struct System {
+    pattern: Pattern,
+    matrix: Vec<f64>,
+    rhs: Vec<f64>,
+    node_unknowns: Vec<u32>,
+    strokes: Vec<StrokeConstraint>,
+}
+
+fn system(graph: &PixelGraph, u0: &[f64], v0: &[f64]) -> System {
+    let n = graph.n_nodes();
+    let mut vars = Variables::new(n);
+    let u = vars.add_block("u", 2);
+    let v = vars.add_block("v", 2);
+    vars.block_values_mut(u).copy_from_slice(u0);
+    vars.block_values_mut(v).copy_from_slice(v0);
+    // Strokes along the middle row, on u, toward its current direction.
+    let mid = graph.height as u32 / 2;
+    let strokes: Vec<StrokeConstraint> = (0..n as u32)
+        .filter(|&k| graph.pixel(k)[1] == mid && k % 3 == 0)
+        .map(|k| StrokeConstraint {
+            node: k,
+            theta: u0[2 * k as usize + 1].atan2(u0[2 * k as usize]),
+            weight: 1.0,
+        })
+        .collect();
+    let mut model = Model::new(vars);
+    model.add_named(
+        "bend2d",
+        1.0,
+        Box::new(Bend2d::new(graph, u, v, Bend2dMode::Bilinear)),
+    );
+    model.add_named("strokes", 0.1, Box::new(VectorStrokes::new(u, &strokes)));
+    model.add_named("h", 0.1, Box::new(CrossHarmonic::new(graph, u, v)));
+    let mut asm = Assembler::new(&model);
+    let x = model.vars.values.clone();
+    asm.assemble(&model, &x);
+    let mut matrix = asm.matrix().to_vec();
+    for &d in &asm.pattern().diag {
+        matrix[d] += 1e-4 * matrix[d].abs().max(1e-12);
+    }
+    let rhs = asm.gradient().iter().map(|g| -g).collect();
+    let free = asm.free_of_var();
+    let node_unknowns = (0..n as u32)
+        .flat_map(|k| [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)])
+        .map(|var| free[var as usize])
+        .collect();
+    System {
+        pattern: asm.pattern().clone(),
+        matrix,
+        rhs,
+        node_unknowns,
+        strokes,
+    }
+}
+
+fn direct(s: &System) -> Vec<f64> {
+    let mut chol = SparseCholesky::new();
+    chol.factorize(&s.pattern, &s.matrix).unwrap();
+    let mut x = s.rhs.clone();
+    chol.solve_in_place(&mut x).unwrap();
+    x
+}
+
+fn multigrid(
+    graph: &PixelGraph,
+    s: &System,
+    params: &MultigridParams,
+    tol: f64,
+) -> (Vec<f64>, usize, usize) {
+    let geometry = MultigridGeometry::new(graph, &s.strokes, s.node_unknowns.clone(), params);
+    let mut mg = Multigrid::new(&s.pattern, &geometry, params).unwrap();
+    mg.refresh(&s.pattern, &s.matrix).unwrap();
+    let mut x = vec![0.0; s.rhs.len()];
+    let pcg = Pcg {
+        tol,
+        max_iters: 500,
+    };
+    let r = mg.solve(&pcg, &s.pattern, &s.matrix, &s.rhs, &mut x);
+    assert!(r.converged, "multigrid-PCG did not converge: {r:?}");
+    (x, r.iterations, mg.stats.levels)
+}
+
+fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+    let n: f64 = b.iter().map(|y| y * y).sum();
+    (d / n).sqrt()
+}
+
+/// Small levels, so that a 48 x 48 scene has several.
+fn params(smoother: Smoother) -> MultigridParams {
+    MultigridParams {
+        smoother,
+        coarsest_nodes: 40,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn the_prolongation_matrix_is_the_hierarchys_prolongation() {
+    let (graph, u, v) = singular_scene(48, 3);
+    let h = Hierarchy::build(&graph, &[], Coarsening::levels(4));
+    assert_eq!(h.n_levels(), 4);
+    let mut rng = Lcg(9);
+    for (l, agg) in h.aggregations.iter().enumerate() {
+        assert!(
+            (0..h.levels[l].graph.n_edges() as u32).any(|e| h.levels[l].graph.transition(e).p != 0),
+            "level {l} has p != 0 edges"
+        );
+        let t = Transfer::new(agg);
+        let (nf, nc) = (agg.n_fine(), agg.n_coarse());
+        assert_eq!((t.n_fine(), t.n_coarse()), (nf, nc));
+        let cu: Vec<f64> = (0..2 * nc).map(|_| rng.range(-1.0, 1.0)).collect();
+        let cv: Vec<f64> = (0..2 * nc).map(|_| rng.range(-1.0, 1.0)).collect();
+        let (mut fu, mut fv) = (vec![0.0; 2 * nf], vec![0.0; 2 * nf]);
+        agg.prolongate::<2>(&cu, &cv, &mut fu, &mut fv);
+        let coarse: Vec<f64> = (0..nc)
+            .flat_map(|c| [cu[2 * c], cu[2 * c + 1], cv[2 * c], cv[2 * c + 1]])
+            .collect();
+        let mut fine = vec![0.0; 4 * nf];
+        for (i, j, w) in t.matrix() {
+            fine[i] += w * coarse[j];
+        }
+        let mut worst = 0.0f64;
+        for k in 0..nf {
+            let want = [fu[2 * k], fu[2 * k + 1], fv[2 * k], fv[2 * k + 1]];
+            for c in 0..4 {
+                worst = worst.max((fine[4 * k + c] - want[c]).abs());
+            }
+        }
+        eprintln!(
+            "level {l} -> {}: {nf} -> {nc} nodes, max |P c - prolongate(c)| = {worst:e}",
+            l + 1
+        );
+        assert!(
+            worst < 1e-14,
+            "level {l}: P differs from the prolongation by {worst:e}"
+        );
+    }
+    let _ = (u, v);
+}
+
+#[test]
+fn multigrid_pcg_gives_the_direct_solution() {
+    let (graph, u, v) = singular_scene(48, 5);
+    assert!(
+        bendfield::cross::singularities::find(&graph).len() == 1,
+        "the scene has one singularity"
+    );
+    let s = system(&graph, &u, &v);
+    let exact = direct(&s);
+    for smoother in [
+        Smoother::SymmetricGaussSeidel,
+        Smoother::Jacobi { damping: 0.6 },
+    ] {
+        let (x, iterations, levels) = multigrid(&graph, &s, &params(smoother), 1e-13);
+        let d = relative_difference(&x, &exact);
+        eprintln!(
+            "{smoother:?}: {levels} levels, {iterations} CG iterations to 1e-13, |x - x_direct| / |x_direct| = {d:.2e}"
+        );
+        assert!(levels >= 3, "{levels} levels");
+        assert!(d < 1e-8, "{smoother:?}: relative difference {d:e}");
+    }
+}
+
+#[test]
+fn cg_iterations_stay_bounded_when_the_grid_is_refined() {
+    let mut counts = Vec::new();
+    for side in [48, 96] {
+        let (graph, u, v) = singular_scene(side, 7);
+        let s = system(&graph, &u, &v);
+        let (x, iterations, levels) =
+            multigrid(&graph, &s, &params(Smoother::SymmetricGaussSeidel), 1e-8);
+        let d = relative_difference(&x, &direct(&s));
+        eprintln!(
+            "side {side}: {} unknowns, {levels} levels, {iterations} CG iterations to 1e-8 (|x - x_direct| rel. {d:.1e})",
+            s.rhs.len()
+        );
+        counts.push(iterations);
+    }
+    assert!(
+        counts[1] <= counts[0] * 3 / 2 + 2,
+        "iterations grow from {} to {} when h halves",
+        counts[0],
+        counts[1]
+    );
+}
+
+fn run_json(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
+}
+
+fn bend2d_stage(run: &serde_json::Value) -> serde_json::Value {
+    run["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "bend2d")
+        .unwrap()
+        .clone()
+}
+
+fn total(energies: &serde_json::Value) -> f64 {
+    energies
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["energy"].as_f64().unwrap())
+        .sum()
+}
+
+#[test]
+fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {
+    let scene = common::tmp("multigrid", "scene");
+    common::synth("cylinder", "80x80", &scene);
+    let mut stages = Vec::new();
+    for linear in ["cholesky", "multigrid"] {
+        let out = common::tmp("multigrid", linear);
+        common::ok(
+            common::bin()
+                .args(["run", "--preset", "clean", "--sketch"])
+                .arg(scene.join("sketch.png"))
+                .arg("--mask")
+                .arg(scene.join("mask.png"))
+                .arg("--hints")
+                .arg(scene.join("hints.json"))
+                .args(["--stop-after", "bend2d", "--set"])
+                .arg(format!("bend2d.solver.linear={linear}"))
+                .args(["--set", "bend2d.solver.linear_tol=1e-10", "--out"])
+                .arg(&out)
+                .output()
+                .unwrap(),
+        );
+        stages.push(bend2d_stage(&run_json(&out)));
+    }
+    let (e_chol, e_mg) = (
+        total(&stages[0]["energy_after"]),
+        total(&stages[1]["energy_after"]),
+    );
+    let cg = &stages[1]["seconds"];
+    eprintln!(
+        "cholesky: {} iterations, E {e_chol}; multigrid: {} iterations, E {e_mg}, CG iterations {} over {} solves (max {})",
+        stages[0]["iterations"], stages[1]["iterations"], cg["cg_iterations"], cg["linear_solves"], cg["cg_iterations_max"]
+    );
+    assert!(
+        ((e_mg - e_chol) / e_chol).abs() < 1e-6,
+        "E_vector {e_mg} with multigrid, {e_chol} with cholesky"
+    );
+    assert_eq!(stages[0]["iterations"], stages[1]["iterations"]);
+}
