@@ -198,46 +198,140 @@ impl Transfer {
     }
 }
 
-/// Node-major CSR of a coarse level (both triangles, columns sorted).
+type Block = [f64; BS * BS];
+
+/// Node-major block CSR (4x4 blocks, both triangles, block columns sorted per row).
 #[derive(Debug, Clone, Default)]
-struct Csr {
+struct Bsr {
     ptr: Vec<usize>,
     col: Vec<u32>,
-    val: Vec<f64>,
+    blk: Vec<Block>,
 }
 
-/// Row access common to level 0 (the caller's pattern) and the coarse levels.
-trait Rows: Sync {
-    fn for_row(&self, i: usize, f: impl FnMut(usize, f64));
-    #[inline]
-    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        let mut s = 0.0;
-        self.for_row(i, |j, v| s += v * x[j]);
-        s
+impl Bsr {
+    fn n_nodes(&self) -> usize {
+        self.ptr.len().saturating_sub(1)
     }
-}
 
-impl Rows for Csr {
+    /// (A x)_k for node k.
     #[inline]
-    fn for_row(&self, i: usize, mut f: impl FnMut(usize, f64)) {
-        let r = self.ptr[i]..self.ptr[i + 1];
-        for (&j, &v) in self.col[r.clone()].iter().zip(&self.val[r]) {
-            f(j as usize, v);
+    fn row_times(&self, k: usize, x: &[f64]) -> [f64; BS] {
+        let mut out = [0.0; BS];
+        for s in self.ptr[k]..self.ptr[k + 1] {
+            let j = BS * self.col[s] as usize;
+            let a = &self.blk[s];
+            let xj = [x[j], x[j + 1], x[j + 2], x[j + 3]];
+            for f in 0..BS {
+                out[f] += a[BS * f] * xj[0]
+                    + a[BS * f + 1] * xj[1]
+                    + a[BS * f + 2] * xj[2]
+                    + a[BS * f + 3] * xj[3];
+            }
         }
+        out
     }
-}
 
-impl Rows for PatternMatrix<'_> {
-    #[inline]
-    fn for_row(&self, i: usize, mut f: impl FnMut(usize, f64)) {
-        let r = self.pattern.col_ptr[i]..self.pattern.col_ptr[i + 1];
-        for (&j, &v) in self.pattern.row_idx[r.clone()].iter().zip(&self.values[r]) {
-            f(j, v);
+    /// The node blocks of a scalar matrix whose node k's component c is unknown
+    /// `node_unk[4 k + c]` (`unk_node`, `unk_comp` the inverse), rows in parallel.
+    fn from_scalar(
+        pattern: &Pattern,
+        values: &[f64],
+        node_unk: &[u32],
+        unk_node: &[u32],
+        unk_comp: &[u8],
+        structure: Option<&Bsr>,
+    ) -> Bsr {
+        let n = node_unk.len() / BS;
+        // Block columns of each row (reused when the structure is known).
+        let (ptr, col) = match structure {
+            Some(s) => (s.ptr.clone(), s.col.clone()),
+            None => {
+                let cols: Vec<Vec<u32>> = (0..n)
+                    .into_par_iter()
+                    .with_min_len(1024)
+                    .map(|k| {
+                        let mut c: Vec<u32> = Vec::with_capacity(16);
+                        for f in 0..BS {
+                            let i = node_unk[BS * k + f] as usize;
+                            for &j in &pattern.row_idx[pattern.col_ptr[i]..pattern.col_ptr[i + 1]] {
+                                c.push(unk_node[j]);
+                            }
+                        }
+                        c.sort_unstable();
+                        c.dedup();
+                        c
+                    })
+                    .collect();
+                let mut ptr = Vec::with_capacity(n + 1);
+                ptr.push(0);
+                for c in &cols {
+                    ptr.push(ptr.last().unwrap() + c.len());
+                }
+                (ptr, cols.concat())
+            }
+        };
+        let mut blk = vec![[0.0; BS * BS]; col.len()];
+        // Split the blocks by rows for a parallel fill.
+        let mut rows: Vec<&mut [Block]> = Vec::with_capacity(n);
+        let mut rest = &mut blk[..];
+        for k in 0..n {
+            let (head, tail) = rest.split_at_mut(ptr[k + 1] - ptr[k]);
+            rows.push(head);
+            rest = tail;
         }
+        rows.into_par_iter()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(k, row)| {
+                let cols = &col[ptr[k]..ptr[k + 1]];
+                for f in 0..BS {
+                    let i = node_unk[BS * k + f] as usize;
+                    for p in pattern.col_ptr[i]..pattern.col_ptr[i + 1] {
+                        let j = pattern.row_idx[p];
+                        let s = cols
+                            .iter()
+                            .position(|&c| c == unk_node[j])
+                            .expect("block column present");
+                        row[s][BS * f + unk_comp[j] as usize] = values[p];
+                    }
+                }
+            });
+        Bsr { ptr, col, blk }
+    }
+
+    /// Scalar pattern (node-major) of this block matrix, for the coarsest Cholesky.
+    fn scalar_pattern(&self) -> Option<Pattern> {
+        let n = self.n_nodes();
+        let mut col_ptr = vec![0usize];
+        let mut row_idx = Vec::with_capacity(BS * BS * self.col.len());
+        for k in 0..n {
+            for _f in 0..BS {
+                for s in self.ptr[k]..self.ptr[k + 1] {
+                    for g in 0..BS {
+                        row_idx.push(BS * self.col[s] as usize + g);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        Pattern::from_symmetric(BS * n, col_ptr, row_idx)
+    }
+
+    /// Values in the order of [`Self::scalar_pattern`].
+    fn scalar_values(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(BS * BS * self.col.len());
+        for k in 0..self.n_nodes() {
+            for f in 0..BS {
+                for s in self.ptr[k]..self.ptr[k + 1] {
+                    out.extend_from_slice(&self.blk[s][BS * f..BS * f + BS]);
+                }
+            }
+        }
+        out
     }
 }
 
-/// Where each node's unknowns are on a level (identity, node-major, on coarse levels).
+/// Where each node's unknowns are in the level-0 system.
 #[derive(Debug, Clone)]
 struct Numbering {
     node_unk: Vec<u32>,
@@ -272,24 +366,13 @@ impl Numbering {
             unk_comp,
         })
     }
-    fn identity(n_nodes: usize) -> Self {
-        let n = BS * n_nodes;
-        Numbering {
-            node_unk: (0..n as u32).collect(),
-            unk_node: (0..n as u32).map(|u| u / BS as u32).collect(),
-            unk_comp: (0..n).map(|u| (u % BS) as u8).collect(),
-        }
-    }
-    fn n_nodes(&self) -> usize {
-        self.node_unk.len() / BS
-    }
 }
 
-/// One coarse level: its Galerkin operator, and the pattern the coarsest Cholesky uses.
-struct Coarse {
-    a: Csr,
-    numbering: Numbering,
-    dinv: Vec<[f64; BS * BS]>,
+/// One level of the cycle: its operator (node-major blocks) and inverse diagonal blocks.
+#[derive(Default)]
+struct LevelOp {
+    a: Bsr,
+    dinv: Vec<Block>,
 }
 
 /// Setup and cycle counts, for reports.
@@ -307,11 +390,10 @@ pub struct Multigrid {
     pattern_id: u64,
     params: MultigridParams,
     fine: Numbering,
-    fine_dinv: Vec<[f64; BS * BS]>,
     transfers: Vec<Transfer>,
-    coarse: Vec<Coarse>,
+    /// levels[0] is the system itself in node-major blocks.
+    levels: Vec<LevelOp>,
     coarsest_pattern: Option<Pattern>,
-    coarsest_values: Vec<f64>,
     cholesky: SparseCholesky,
     pub stats: MultigridStats,
 }
@@ -332,23 +414,14 @@ impl Multigrid {
         }
         let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n)?;
         let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
-        let coarse = transfers
-            .iter()
-            .map(|t| Coarse {
-                a: Csr::default(),
-                numbering: Numbering::identity(t.n_coarse),
-                dinv: Vec::new(),
-            })
-            .collect();
+        let levels = (0..=transfers.len()).map(|_| LevelOp::default()).collect();
         Ok(Multigrid {
             pattern_id: pattern.id,
             params: *params,
             fine,
-            fine_dinv: Vec::new(),
             transfers,
-            coarse,
+            levels,
             coarsest_pattern: None,
-            coarsest_values: Vec::new(),
             cholesky: SparseCholesky::new(),
             stats: MultigridStats {
                 levels: h.n_levels(),
@@ -363,52 +436,41 @@ impl Multigrid {
 
     /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
     pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
-        let a0 = PatternMatrix { pattern, values };
-        self.fine_dinv = block_diagonal_inverses(&a0, &self.fine);
-        let mut nnz = pattern.nnz();
+        let old = std::mem::take(&mut self.levels[0].a);
+        let structure = (old.n_nodes() > 0).then_some(&old);
+        let a0 = Bsr::from_scalar(
+            pattern,
+            values,
+            &self.fine.node_unk,
+            &self.fine.unk_node,
+            &self.fine.unk_comp,
+            structure,
+        );
+        drop(old);
+        self.levels[0].dinv = block_diagonal_inverses(&a0);
+        self.levels[0].a = a0;
+        let mut blocks = self.levels[0].a.col.len();
         for l in 0..self.transfers.len() {
-            let a = if l == 0 {
-                galerkin(&a0, &self.fine, &self.transfers[0])
-            } else {
-                let prev = &self.coarse[l - 1];
-                galerkin(&prev.a, &prev.numbering, &self.transfers[l])
-            };
-            nnz += a.val.len();
-            let c = &mut self.coarse[l];
-            c.dinv = block_diagonal_inverses(&a, &c.numbering);
-            c.a = a;
+            let a = galerkin(&self.levels[l].a, &self.transfers[l]);
+            blocks += a.col.len();
+            let next = &mut self.levels[l + 1];
+            next.dinv = block_diagonal_inverses(&a);
+            next.a = a;
         }
-        // The coarsest level (level 0 itself when there is no coarse level).
-        let (ptr, rows, vals): (Vec<usize>, Vec<usize>, Vec<f64>) = match self.coarse.last() {
-            Some(c) => (
-                c.a.ptr.clone(),
-                c.a.col.iter().map(|&j| j as usize).collect(),
-                c.a.val.clone(),
-            ),
-            None => (
-                pattern.col_ptr.clone(),
-                pattern.row_idx.clone(),
-                values.to_vec(),
-            ),
-        };
-        let same = self
-            .coarsest_pattern
-            .as_ref()
-            .is_some_and(|p| p.col_ptr == ptr && p.row_idx == rows);
-        if !same {
-            let n = ptr.len() - 1;
-            self.coarsest_pattern =
-                Some(Pattern::from_symmetric(n, ptr, rows).ok_or_else(|| {
-                    Error::solver("multigrid", "coarsest operator has no diagonal entry")
-                })?);
+        let coarsest = &self.levels.last().expect("level 0").a;
+        // The block structure of every level is fixed by level 0's pattern and the
+        // transfers: the coarsest pattern (and its symbolic factorization) is built once.
+        if self.coarsest_pattern.is_none() {
+            self.coarsest_pattern = Some(coarsest.scalar_pattern().ok_or_else(|| {
+                Error::solver("multigrid", "coarsest operator has no diagonal entry")
+            })?);
         }
-        self.coarsest_values = vals;
         let p = self.coarsest_pattern.as_ref().expect("set above");
         self.cholesky
-            .factorize(p, &self.coarsest_values)
+            .factorize(p, &coarsest.scalar_values())
             .map_err(|e| Error::solver("multigrid", format!("coarsest level: {e}")))?;
         self.stats.coarsest_unknowns = p.n;
-        self.stats.operator_complexity = nnz as f64 / pattern.nnz().max(1) as f64;
+        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
         self.stats.setups += 1;
         Ok(())
     }
@@ -423,23 +485,17 @@ impl Multigrid {
         x: &mut [f64],
     ) -> PcgReport {
         let a = PatternMatrix { pattern, values };
-        let mut cycle = Cycle { mg: self, a0: a };
-        pcg.solve_with(&a, b, x, &mut cycle)
+        pcg.solve_with(&a, b, x, &mut Cycle { mg: self })
     }
 
-    /// One V-cycle z = M^-1 r on the system with values `values` (after [`Self::refresh`]).
-    pub fn apply(&self, pattern: &Pattern, values: &[f64], r: &[f64], z: &mut [f64]) {
-        Cycle {
-            mg: self,
-            a0: PatternMatrix { pattern, values },
-        }
-        .vcycle0(r, z)
+    /// One V-cycle z = M^-1 r (after [`Self::refresh`]), in the system's numbering.
+    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        Cycle { mg: self }.vcycle0(r, z)
     }
 }
 
 struct Cycle<'a> {
     mg: &'a Multigrid,
-    a0: PatternMatrix<'a>,
 }
 
 impl Preconditioner for Cycle<'_> {
@@ -449,57 +505,54 @@ impl Preconditioner for Cycle<'_> {
 }
 
 impl Cycle<'_> {
-    fn vcycle0(&self, b: &[f64], x: &mut [f64]) {
+    fn vcycle0(&self, r: &[f64], z: &mut [f64]) {
         let mg = self.mg;
-        if mg.transfers.is_empty() {
+        let map = &mg.fine.node_unk;
+        let b: Vec<f64> = map.iter().map(|&u| r[u as usize]).collect();
+        let mut x = vec![0.0; b.len()];
+        self.level(0, &b, &mut x);
+        for (&u, xv) in map.iter().zip(&x) {
+            z[u as usize] = *xv;
+        }
+    }
+
+    /// The V-cycle from level `l` down (node-major vectors).
+    fn level(&self, l: usize, b: &[f64], x: &mut [f64]) {
+        let mg = self.mg;
+        if l + 1 == mg.levels.len() {
             x.copy_from_slice(b);
             let _ = mg.cholesky.solve_in_place(x);
             return;
         }
-        self.level(&self.a0, &mg.fine, &mg.fine_dinv, 0, b, x);
-    }
-
-    /// The V-cycle from level `l` (operator `a`) down.
-    fn level<A: Rows>(
-        &self,
-        a: &A,
-        num: &Numbering,
-        dinv: &[[f64; BS * BS]],
-        l: usize,
-        b: &[f64],
-        x: &mut [f64],
-    ) {
-        let mg = self.mg;
+        let op = &mg.levels[l];
         let (sweeps, smoother) = (mg.params.sweeps, mg.params.smoother);
         x.iter_mut().for_each(|v| *v = 0.0);
         for _ in 0..sweeps {
-            smooth(a, num, dinv, b, x, smoother, true);
+            smooth(op, b, x, smoother, true);
         }
         let mut r = vec![0.0; b.len()];
-        r.par_iter_mut()
+        r.par_chunks_mut(BS)
             .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, ri)| *ri = b[i] - a.row_dot(i, x));
+            .with_min_len(1024)
+            .for_each(|(k, rk)| {
+                let ax = op.a.row_times(k, x);
+                for f in 0..BS {
+                    rk[f] = b[BS * k + f] - ax[f];
+                }
+            });
         let t = &mg.transfers[l];
-        let bc = restrict(t, num, &r);
+        let bc = restrict(t, &r);
         let mut xc = vec![0.0; bc.len()];
-        let last = l + 1 == mg.transfers.len();
-        if last {
-            xc.copy_from_slice(&bc);
-            let _ = mg.cholesky.solve_in_place(&mut xc);
-        } else {
-            let c = &mg.coarse[l];
-            self.level(&c.a, &c.numbering, &c.dinv, l + 1, &bc, &mut xc);
-        }
-        prolongate_add(t, num, &xc, x);
+        self.level(l + 1, &bc, &mut xc);
+        prolongate_add(t, &xc, x);
         for _ in 0..sweeps {
-            smooth(a, num, dinv, b, x, smoother, false);
+            smooth(op, b, x, smoother, false);
         }
     }
 }
 
-/// b_c = P^T r, node-major on the coarse level.
-fn restrict(t: &Transfer, num: &Numbering, r: &[f64]) -> Vec<f64> {
+/// b_c = P^T r (node-major on both levels).
+fn restrict(t: &Transfer, r: &[f64]) -> Vec<f64> {
     let mut bc = vec![0.0; BS * t.n_coarse];
     bc.par_chunks_mut(BS)
         .enumerate()
@@ -510,7 +563,7 @@ fn restrict(t: &Transfer, num: &Numbering, r: &[f64]) -> Vec<f64> {
                 let (perm, sign) = PERM[t.c_q[s] as usize];
                 let w = t.c_w[s];
                 for f in 0..BS {
-                    out[perm[f]] += w * sign[f] * r[num.node_unk[BS * k + f] as usize];
+                    out[perm[f]] += w * sign[f] * r[BS * k + f];
                 }
             }
         });
@@ -518,13 +571,11 @@ fn restrict(t: &Transfer, num: &Numbering, r: &[f64]) -> Vec<f64> {
 }
 
 /// x += P x_c.
-fn prolongate_add(t: &Transfer, num: &Numbering, xc: &[f64], x: &mut [f64]) {
-    // Each fine node writes its own four unknowns; gather per node, then scatter.
-    let add: Vec<[f64; BS]> = (0..t.n_fine)
-        .into_par_iter()
+fn prolongate_add(t: &Transfer, xc: &[f64], x: &mut [f64]) {
+    x.par_chunks_mut(BS)
+        .enumerate()
         .with_min_len(1024)
-        .map(|k| {
-            let mut out = [0.0; BS];
+        .for_each(|(k, out)| {
             for s in t.f_ptr[k] as usize..t.f_ptr[k + 1] as usize {
                 let c = t.f_coarse[s] as usize;
                 let (perm, sign) = PERM[t.f_q[s] as usize];
@@ -533,39 +584,35 @@ fn prolongate_add(t: &Transfer, num: &Numbering, xc: &[f64], x: &mut [f64]) {
                     out[f] += w * sign[f] * xc[BS * c + perm[f]];
                 }
             }
-            out
-        })
-        .collect();
-    for (k, d) in add.iter().enumerate() {
-        for f in 0..BS {
-            x[num.node_unk[BS * k + f] as usize] += d[f];
-        }
+        });
+}
+
+#[inline]
+fn block_times(d: &Block, r: &[f64; BS]) -> [f64; BS] {
+    let mut out = [0.0; BS];
+    for f in 0..BS {
+        out[f] =
+            d[BS * f] * r[0] + d[BS * f + 1] * r[1] + d[BS * f + 2] * r[2] + d[BS * f + 3] * r[3];
     }
+    out
 }
 
 /// One sweep of the smoother (forward or backward for Gauss-Seidel).
-fn smooth<A: Rows>(
-    a: &A,
-    num: &Numbering,
-    dinv: &[[f64; BS * BS]],
-    b: &[f64],
-    x: &mut [f64],
-    smoother: Smoother,
-    forward: bool,
-) {
-    let n = num.n_nodes();
+fn smooth(op: &LevelOp, b: &[f64], x: &mut [f64], smoother: Smoother, forward: bool) {
+    let n = op.a.n_nodes();
     match smoother {
         Smoother::SymmetricGaussSeidel => {
             let step = |k: usize, x: &mut [f64]| {
-                let mut r = [0.0; BS];
-                for (f, rf) in r.iter_mut().enumerate() {
-                    let i = num.node_unk[BS * k + f] as usize;
-                    *rf = b[i] - a.row_dot(i, x);
-                }
-                let d = &dinv[k];
+                let ax = op.a.row_times(k, x);
+                let r = [
+                    b[BS * k] - ax[0],
+                    b[BS * k + 1] - ax[1],
+                    b[BS * k + 2] - ax[2],
+                    b[BS * k + 3] - ax[3],
+                ];
+                let dx = block_times(&op.dinv[k], &r);
                 for f in 0..BS {
-                    let dx: f64 = (0..BS).map(|g| d[BS * f + g] * r[g]).sum();
-                    x[num.node_unk[BS * k + f] as usize] += dx;
+                    x[BS * k + f] += dx[f];
                 }
             };
             if forward {
@@ -584,22 +631,19 @@ fn smooth<A: Rows>(
                 .into_par_iter()
                 .with_min_len(1024)
                 .map(|k| {
-                    let mut r = [0.0; BS];
-                    for (f, rf) in r.iter_mut().enumerate() {
-                        let i = num.node_unk[BS * k + f] as usize;
-                        *rf = b[i] - a.row_dot(i, xr);
-                    }
-                    let d = &dinv[k];
-                    let mut out = [0.0; BS];
-                    for f in 0..BS {
-                        out[f] = damping * (0..BS).map(|g| d[BS * f + g] * r[g]).sum::<f64>();
-                    }
-                    out
+                    let ax = op.a.row_times(k, xr);
+                    let r = [
+                        b[BS * k] - ax[0],
+                        b[BS * k + 1] - ax[1],
+                        b[BS * k + 2] - ax[2],
+                        b[BS * k + 3] - ax[3],
+                    ];
+                    block_times(&op.dinv[k], &r).map(|v| damping * v)
                 })
                 .collect();
             for (k, d) in dx.iter().enumerate() {
                 for f in 0..BS {
-                    x[num.node_unk[BS * k + f] as usize] += d[f];
+                    x[BS * k + f] += d[f];
                 }
             }
         }
@@ -608,20 +652,13 @@ fn smooth<A: Rows>(
 
 /// The inverse of each node's 4x4 diagonal block (by Cholesky; where a block is not
 /// positive definite, the inverse of its diagonal, a still-symmetric fallback).
-fn block_diagonal_inverses<A: Rows>(a: &A, num: &Numbering) -> Vec<[f64; BS * BS]> {
-    (0..num.n_nodes())
+fn block_diagonal_inverses(a: &Bsr) -> Vec<Block> {
+    (0..a.n_nodes())
         .into_par_iter()
         .with_min_len(1024)
         .map(|k| {
-            let mut d = [0.0; BS * BS];
-            for f in 0..BS {
-                let i = num.node_unk[BS * k + f] as usize;
-                a.for_row(i, |j, v| {
-                    if num.unk_node[j] as usize == k {
-                        d[BS * f + num.unk_comp[j] as usize] = v;
-                    }
-                });
-            }
+            let s = (a.ptr[k]..a.ptr[k + 1]).find(|&s| a.col[s] as usize == k);
+            let d = s.map(|s| a.blk[s]).unwrap_or([0.0; BS * BS]);
             spd_inverse(&d).unwrap_or_else(|| {
                 let mut inv = [0.0; BS * BS];
                 for f in 0..BS {
@@ -679,39 +716,50 @@ fn spd_inverse(a: &[f64; BS * BS]) -> Option<[f64; BS * BS]> {
     Some(inv)
 }
 
-/// A_c = P^T A P, node-major, rows in parallel (module docs).
-fn galerkin<A: Rows>(a: &A, num: &Numbering, t: &Transfer) -> Csr {
+/// A_c = P^T A P (module docs), coarse rows in parallel: each fine block A_ij is permuted
+/// on the left once per coarse row, then on the right once per stencil entry of j.
+fn galerkin(a: &Bsr, t: &Transfer) -> Bsr {
     let nc = t.n_coarse;
-    let rows: Vec<Vec<(u32, [f64; BS * BS])>> = (0..nc)
+    let rows: Vec<Vec<(u32, Block)>> = (0..nc)
         .into_par_iter()
         .with_min_len(64)
         .map_init(
             || vec![u32::MAX; nc],
             |marker, ci| {
-                let mut acc: Vec<(u32, [f64; BS * BS])> = Vec::with_capacity(49);
+                let mut acc: Vec<(u32, Block)> = Vec::with_capacity(49);
                 for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
                     let i = t.c_fine[s] as usize;
                     let (pi, si) = PERM[t.c_q[s] as usize];
                     let wi = t.c_w[s];
-                    for f in 0..BS {
-                        let row = num.node_unk[BS * i + f] as usize;
-                        let (af, sf) = (pi[f], wi * si[f]);
-                        a.for_row(row, |col, v| {
-                            let j = num.unk_node[col] as usize;
-                            let g = num.unk_comp[col] as usize;
-                            let v = v * sf;
-                            for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
-                                let cj = t.f_coarse[sj];
-                                let (pj, sgn) = PERM[t.f_q[sj] as usize];
-                                let mut m = marker[cj as usize];
-                                if m == u32::MAX {
-                                    m = acc.len() as u32;
-                                    marker[cj as usize] = m;
-                                    acc.push((cj, [0.0; BS * BS]));
-                                }
-                                acc[m as usize].1[BS * af + pj[g]] += v * t.f_w[sj] * sgn[g];
+                    for p in a.ptr[i]..a.ptr[i + 1] {
+                        let j = a.col[p] as usize;
+                        let blk = &a.blk[p];
+                        // left[pi[f]][g] = wi si[f] A_ij[f][g]
+                        let mut left = [0.0; BS * BS];
+                        for f in 0..BS {
+                            let w = wi * si[f];
+                            for g in 0..BS {
+                                left[BS * pi[f] + g] = w * blk[BS * f + g];
                             }
-                        });
+                        }
+                        for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
+                            let cj = t.f_coarse[sj];
+                            let (pj, sgn) = PERM[t.f_q[sj] as usize];
+                            let wj = t.f_w[sj];
+                            let mut m = marker[cj as usize];
+                            if m == u32::MAX {
+                                m = acc.len() as u32;
+                                marker[cj as usize] = m;
+                                acc.push((cj, [0.0; BS * BS]));
+                            }
+                            let out = &mut acc[m as usize].1;
+                            let ws = [wj * sgn[0], wj * sgn[1], wj * sgn[2], wj * sgn[3]];
+                            for f in 0..BS {
+                                for g in 0..BS {
+                                    out[BS * f + pj[g]] += ws[g] * left[BS * f + g];
+                                }
+                            }
+                        }
                     }
                 }
                 for (cj, _) in &acc {
@@ -722,23 +770,21 @@ fn galerkin<A: Rows>(a: &A, num: &Numbering, t: &Transfer) -> Csr {
             },
         )
         .collect();
-    let nnz: usize = rows.iter().map(|r| BS * BS * r.len()).sum();
-    let mut out = Csr {
-        ptr: Vec::with_capacity(BS * nc + 1),
-        col: Vec::with_capacity(nnz),
-        val: Vec::with_capacity(nnz),
+    let mut out = Bsr {
+        ptr: Vec::with_capacity(nc + 1),
+        col: Vec::new(),
+        blk: Vec::new(),
     };
+    let nb: usize = rows.iter().map(Vec::len).sum();
+    out.col.reserve_exact(nb);
+    out.blk.reserve_exact(nb);
     out.ptr.push(0);
-    for row in &rows {
-        for f in 0..BS {
-            for (cj, blk) in row {
-                for g in 0..BS {
-                    out.col.push(BS as u32 * cj + g as u32);
-                    out.val.push(blk[BS * f + g]);
-                }
-            }
-            out.ptr.push(out.col.len());
+    for row in rows {
+        for (c, b) in row {
+            out.col.push(c);
+            out.blk.push(b);
         }
+        out.ptr.push(out.col.len());
     }
     out
 }
