@@ -223,6 +223,7 @@ fn multigrid_pcg_gives_the_direct_solution() {
     let exact = direct(&s);
     for smoother in [
         Smoother::SymmetricGaussSeidel,
+        Smoother::MulticolorGaussSeidel,
         Smoother::Jacobi { damping: 0.6 },
     ] {
         let (x, iterations, levels) = multigrid(&graph, &s, &params(smoother), 1e-13);
@@ -237,25 +238,29 @@ fn multigrid_pcg_gives_the_direct_solution() {
 
 #[test]
 fn cg_iterations_stay_bounded_when_the_grid_is_refined() {
-    let mut counts = Vec::new();
-    for side in [48, 96] {
-        let (graph, u, v) = singular_scene(side, 7);
-        let s = system(&graph, &u, &v);
-        let (x, iterations, levels) =
-            multigrid(&graph, &s, &params(Smoother::SymmetricGaussSeidel), 1e-8);
-        let d = relative_difference(&x, &direct(&s));
-        eprintln!(
-            "side {side}: {} unknowns, {levels} levels, {iterations} CG iterations to 1e-8 (|x - x_direct| rel. {d:.1e})",
-            s.rhs.len()
+    for smoother in [
+        Smoother::SymmetricGaussSeidel,
+        Smoother::MulticolorGaussSeidel,
+    ] {
+        let mut counts = Vec::new();
+        for side in [48, 96] {
+            let (graph, u, v) = singular_scene(side, 7);
+            let s = system(&graph, &u, &v);
+            let (x, iterations, levels) = multigrid(&graph, &s, &params(smoother), 1e-8);
+            let d = relative_difference(&x, &direct(&s));
+            eprintln!(
+                "{smoother:?}, side {side}: {} unknowns, {levels} levels, {iterations} CG iterations to 1e-8 (|x - x_direct| rel. {d:.1e})",
+                s.rhs.len()
+            );
+            counts.push(iterations);
+        }
+        assert!(
+            counts[1] <= counts[0] * 3 / 2 + 2,
+            "{smoother:?}: iterations grow from {} to {} when h halves",
+            counts[0],
+            counts[1]
         );
-        counts.push(iterations);
     }
-    assert!(
-        counts[1] <= counts[0] * 3 / 2 + 2,
-        "iterations grow from {} to {} when h halves",
-        counts[0],
-        counts[1]
-    );
 }
 
 fn run_json(dir: &std::path::Path) -> serde_json::Value {

@@ -35,6 +35,7 @@ use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
 use crate::sparse::Pattern;
 use rayon::prelude::*;
+use std::time::Instant;
 
 /// Unknowns per node: (u_x, u_y, v_x, v_y).
 pub const BS: usize = 4;
@@ -49,6 +50,10 @@ pub const MAX_LEVELS: usize = 10;
 pub enum Smoother {
     /// Forward block Gauss-Seidel before the coarse correction, backward after.
     SymmetricGaussSeidel,
+    /// The same with the nodes in colours (pixel column and row modulo the stencil's
+    /// reach + 1): the nodes of one colour are not coupled, so each colour is updated in
+    /// parallel; forward colours before the coarse correction, backward after.
+    MulticolorGaussSeidel,
     /// x += damping D^-1 (b - A x), D the 4x4 node blocks.
     Jacobi { damping: f64 },
 }
@@ -199,13 +204,25 @@ impl Transfer {
 }
 
 type Block = [f64; BS * BS];
+/// Stored blocks: f32 halves the memory traffic of the cycle, which is what it is bound
+/// by; all arithmetic is f64, and CG multiplies with the exact f64 matrix, so only the
+/// preconditioner is perturbed (relatively ~1e-7).
+type Stored = [f32; BS * BS];
+
+fn store(b: &Block) -> Stored {
+    b.map(|v| v as f32)
+}
+
+fn load(b: &Stored) -> Block {
+    b.map(f64::from)
+}
 
 /// Node-major block CSR (4x4 blocks, both triangles, block columns sorted per row).
 #[derive(Debug, Clone, Default)]
 struct Bsr {
     ptr: Vec<usize>,
     col: Vec<u32>,
-    blk: Vec<Block>,
+    blk: Vec<Stored>,
 }
 
 impl Bsr {
@@ -222,10 +239,10 @@ impl Bsr {
             let a = &self.blk[s];
             let xj = [x[j], x[j + 1], x[j + 2], x[j + 3]];
             for f in 0..BS {
-                out[f] += a[BS * f] * xj[0]
-                    + a[BS * f + 1] * xj[1]
-                    + a[BS * f + 2] * xj[2]
-                    + a[BS * f + 3] * xj[3];
+                out[f] += f64::from(a[BS * f]) * xj[0]
+                    + f64::from(a[BS * f + 1]) * xj[1]
+                    + f64::from(a[BS * f + 2]) * xj[2]
+                    + f64::from(a[BS * f + 3]) * xj[3];
             }
         }
         out
@@ -270,9 +287,9 @@ impl Bsr {
                 (ptr, cols.concat())
             }
         };
-        let mut blk = vec![[0.0; BS * BS]; col.len()];
+        let mut blk: Vec<Stored> = vec![[0.0; BS * BS]; col.len()];
         // Split the blocks by rows for a parallel fill.
-        let mut rows: Vec<&mut [Block]> = Vec::with_capacity(n);
+        let mut rows: Vec<&mut [Stored]> = Vec::with_capacity(n);
         let mut rest = &mut blk[..];
         for k in 0..n {
             let (head, tail) = rest.split_at_mut(ptr[k + 1] - ptr[k]);
@@ -292,7 +309,7 @@ impl Bsr {
                             .iter()
                             .position(|&c| c == unk_node[j])
                             .expect("block column present");
-                        row[s][BS * f + unk_comp[j] as usize] = values[p];
+                        row[s][BS * f + unk_comp[j] as usize] = values[p] as f32;
                     }
                 }
             });
@@ -323,7 +340,11 @@ impl Bsr {
         for k in 0..self.n_nodes() {
             for f in 0..BS {
                 for s in self.ptr[k]..self.ptr[k + 1] {
-                    out.extend_from_slice(&self.blk[s][BS * f..BS * f + BS]);
+                    out.extend(
+                        self.blk[s][BS * f..BS * f + BS]
+                            .iter()
+                            .map(|&v| f64::from(v)),
+                    );
                 }
             }
         }
@@ -373,6 +394,27 @@ impl Numbering {
 struct LevelOp {
     a: Bsr,
     dinv: Vec<Block>,
+    /// Nodes by colour ([`Smoother::MulticolorGaussSeidel`]), set at the first setup.
+    colors: Vec<Vec<u32>>,
+}
+
+/// Colours for a block matrix whose node k sits at `pixels[k]`: (column mod m, row mod
+/// m) with m one more than the largest pixel distance of a coupling.
+fn colors(a: &Bsr, pixels: &[[u32; 2]]) -> Vec<Vec<u32>> {
+    let mut reach = 0u32;
+    for k in 0..a.n_nodes() {
+        for &j in &a.col[a.ptr[k]..a.ptr[k + 1]] {
+            let (p, q) = (pixels[k], pixels[j as usize]);
+            reach = reach.max(p[0].abs_diff(q[0])).max(p[1].abs_diff(q[1]));
+        }
+    }
+    let m = reach + 1;
+    let mut out = vec![Vec::new(); (m * m) as usize];
+    for (k, p) in pixels.iter().enumerate() {
+        out[((p[1] % m) * m + p[0] % m) as usize].push(k as u32);
+    }
+    out.retain(|c| !c.is_empty());
+    out
 }
 
 /// Setup and cycle counts, for reports.
@@ -383,6 +425,11 @@ pub struct MultigridStats {
     pub operator_complexity: f64,
     pub setups: usize,
     pub coarsest_unknowns: usize,
+    /// Seconds of the last setup: level 0 into blocks, Galerkin products (with the
+    /// diagonal inverses), coarsest factorization.
+    pub fill_seconds: f64,
+    pub galerkin_seconds: f64,
+    pub coarsest_seconds: f64,
 }
 
 /// The multigrid preconditioner of one system pattern.
@@ -393,6 +440,8 @@ pub struct Multigrid {
     transfers: Vec<Transfer>,
     /// levels[0] is the system itself in node-major blocks.
     levels: Vec<LevelOp>,
+    /// Pixel of each node, per level (for the colours).
+    pixels: Vec<Vec<[u32; 2]>>,
     coarsest_pattern: Option<Pattern>,
     cholesky: SparseCholesky,
     pub stats: MultigridStats,
@@ -421,6 +470,7 @@ impl Multigrid {
             fine,
             transfers,
             levels,
+            pixels: h.levels.iter().map(|l| l.graph.pixels().to_vec()).collect(),
             coarsest_pattern: None,
             cholesky: SparseCholesky::new(),
             stats: MultigridStats {
@@ -436,6 +486,7 @@ impl Multigrid {
 
     /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
     pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+        let t = Instant::now();
         let old = std::mem::take(&mut self.levels[0].a);
         let structure = (old.n_nodes() > 0).then_some(&old);
         let a0 = Bsr::from_scalar(
@@ -448,15 +499,27 @@ impl Multigrid {
         );
         drop(old);
         self.levels[0].dinv = block_diagonal_inverses(&a0);
+        if self.params.smoother == Smoother::MulticolorGaussSeidel
+            && self.levels[0].colors.is_empty()
+        {
+            self.levels[0].colors = colors(&a0, &self.pixels[0]);
+        }
         self.levels[0].a = a0;
+        self.stats.fill_seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
         let mut blocks = self.levels[0].a.col.len();
         for l in 0..self.transfers.len() {
             let a = galerkin(&self.levels[l].a, &self.transfers[l]);
             blocks += a.col.len();
             let next = &mut self.levels[l + 1];
             next.dinv = block_diagonal_inverses(&a);
+            if self.params.smoother == Smoother::MulticolorGaussSeidel && next.colors.is_empty() {
+                next.colors = colors(&a, &self.pixels[l + 1]);
+            }
             next.a = a;
         }
+        self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
         let coarsest = &self.levels.last().expect("level 0").a;
         // The block structure of every level is fixed by level 0's pattern and the
         // transfers: the coarsest pattern (and its symbolic factorization) is built once.
@@ -470,6 +533,10 @@ impl Multigrid {
             .factorize(p, &coarsest.scalar_values())
             .map_err(|e| Error::solver("multigrid", format!("coarsest level: {e}")))?;
         self.stats.coarsest_unknowns = p.n;
+        self.stats.coarsest_seconds = t.elapsed().as_secs_f64();
+        if std::env::var_os("BENDFIELD_MULTIGRID_TRACE").is_some() {
+            eprintln!("multigrid setup: {:?}", self.stats);
+        }
         self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
         self.stats.setups += 1;
         Ok(())
@@ -625,6 +692,41 @@ fn smooth(op: &LevelOp, b: &[f64], x: &mut [f64], smoother: Smoother, forward: b
                 }
             }
         }
+        Smoother::MulticolorGaussSeidel => {
+            let mut dx: Vec<[f64; BS]> = Vec::new();
+            let mut sweep = |color: &[u32], x: &mut [f64]| {
+                let xr: &[f64] = x;
+                color
+                    .par_iter()
+                    .with_min_len(512)
+                    .map(|&k| {
+                        let k = k as usize;
+                        let ax = op.a.row_times(k, xr);
+                        let r = [
+                            b[BS * k] - ax[0],
+                            b[BS * k + 1] - ax[1],
+                            b[BS * k + 2] - ax[2],
+                            b[BS * k + 3] - ax[3],
+                        ];
+                        block_times(&op.dinv[k], &r)
+                    })
+                    .collect_into_vec(&mut dx);
+                for (&k, d) in color.iter().zip(&dx) {
+                    for f in 0..BS {
+                        x[BS * k as usize + f] += d[f];
+                    }
+                }
+            };
+            if forward {
+                for c in &op.colors {
+                    sweep(c, x);
+                }
+            } else {
+                for c in op.colors.iter().rev() {
+                    sweep(c, x);
+                }
+            }
+        }
         Smoother::Jacobi { damping } => {
             let xr: &[f64] = x;
             let dx: Vec<[f64; BS]> = (0..n)
@@ -658,7 +760,7 @@ fn block_diagonal_inverses(a: &Bsr) -> Vec<Block> {
         .with_min_len(1024)
         .map(|k| {
             let s = (a.ptr[k]..a.ptr[k + 1]).find(|&s| a.col[s] as usize == k);
-            let d = s.map(|s| a.blk[s]).unwrap_or([0.0; BS * BS]);
+            let d = s.map(|s| load(&a.blk[s])).unwrap_or([0.0; BS * BS]);
             spd_inverse(&d).unwrap_or_else(|| {
                 let mut inv = [0.0; BS * BS];
                 for f in 0..BS {
@@ -733,7 +835,7 @@ fn galerkin(a: &Bsr, t: &Transfer) -> Bsr {
                     let wi = t.c_w[s];
                     for p in a.ptr[i]..a.ptr[i + 1] {
                         let j = a.col[p] as usize;
-                        let blk = &a.blk[p];
+                        let blk = load(&a.blk[p]);
                         // left[pi[f]][g] = wi si[f] A_ij[f][g]
                         let mut left = [0.0; BS * BS];
                         for f in 0..BS {
@@ -782,7 +884,7 @@ fn galerkin(a: &Bsr, t: &Transfer) -> Bsr {
     for row in rows {
         for (c, b) in row {
             out.col.push(c);
-            out.blk.push(b);
+            out.blk.push(store(&b));
         }
         out.ptr.push(out.col.len());
     }
