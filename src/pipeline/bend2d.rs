@@ -248,6 +248,7 @@ fn solve(
             );
             problem.linear.cholesky.set_coordinates(coords, class);
             if params.linear == LinearChoice::Multigrid {
+                let t = Instant::now();
                 let node_unknowns = multigrid_numbering(
                     graph,
                     (blocks.u, blocks.v),
@@ -260,6 +261,7 @@ fn solve(
                     node_unknowns,
                     &mg.multigrid_params,
                 ));
+                problem.timings.hierarchy = t.elapsed().as_secs_f64();
             }
             minimize(
                 problem,
@@ -331,6 +333,7 @@ fn solve(
                     ("cg_iterations", timings.cg_iterations as f64),
                     ("cg_iterations_max", timings.cg_iterations_max as f64),
                     ("linear_solves", timings.linear_solves as f64),
+                    ("multigrid_hierarchy", timings.hierarchy),
                 ])
                 .into_iter()
                 .flatten(),

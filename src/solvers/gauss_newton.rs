@@ -45,6 +45,8 @@ pub struct StepTimings {
     pub cg_iterations: u64,
     /// The most CG iterations one solve took.
     pub cg_iterations_max: u64,
+    /// Building the multigrid's pixel-graph hierarchy, once per stage.
+    pub hierarchy: f64,
 }
 
 impl ModelProblem {
