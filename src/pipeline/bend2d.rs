@@ -247,22 +247,7 @@ fn solve(
                 problem.assembler.free_vars(),
             );
             problem.linear.cholesky.set_coordinates(coords, class);
-            if params.linear == LinearChoice::Multigrid {
-                let t = Instant::now();
-                let node_unknowns = multigrid_numbering(
-                    graph,
-                    (blocks.u, blocks.v),
-                    problem.assembler.free_of_var(),
-                )?;
-                let mg = &mut problem.linear;
-                mg.multigrid_geometry = Some(MultigridGeometry::new(
-                    graph,
-                    constraints,
-                    node_unknowns,
-                    &mg.multigrid_params,
-                ));
-                problem.timings.hierarchy = t.elapsed().as_secs_f64();
-            }
+            attach_multigrid(&mut problem, graph, constraints, &blocks, params)?;
             minimize(
                 problem,
                 GaussNewton::default().with_rel_tol(params.plateau),
@@ -297,6 +282,7 @@ fn solve(
             let x = problem.model.vars.values.clone();
             refreeze_fn(blocks.u, blocks.v, bend_id, &bend, frozen)(&mut problem.model, &x);
             problem.assembler = crate::assembler::Assembler::new(&problem.model);
+            attach_multigrid(&mut problem, graph, constraints, &blocks, params)?;
             minimize(
                 problem,
                 FrozenIteration::new(Box::new(refreeze)),
@@ -353,6 +339,32 @@ fn solve(
         record,
         history: log.snapshot(),
     })
+}
+
+/// With `linear = "multigrid"`: the pixel graph's hierarchy and the numbering of the
+/// problem's unknowns for its linear solver (timed as `multigrid_hierarchy`).
+fn attach_multigrid(
+    problem: &mut ModelProblem,
+    graph: &PixelGraph,
+    constraints: &[StrokeConstraint],
+    blocks: &Blocks,
+    params: &Bend2dParams,
+) -> Result<()> {
+    if params.linear != LinearChoice::Multigrid {
+        return Ok(());
+    }
+    let t = Instant::now();
+    let node_unknowns =
+        multigrid_numbering(graph, (blocks.u, blocks.v), problem.assembler.free_of_var())?;
+    let linear = &mut problem.linear;
+    linear.multigrid_geometry = Some(MultigridGeometry::new(
+        graph,
+        constraints,
+        node_unknowns,
+        &linear.multigrid_params,
+    ));
+    problem.timings.hierarchy = t.elapsed().as_secs_f64();
+    Ok(())
 }
 
 /// Where node k's (u_x, u_y, v_x, v_y) are among the system's unknowns, at 4 k + c.

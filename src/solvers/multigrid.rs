@@ -233,8 +233,22 @@ impl Bsr {
     /// (A x)_k for node k.
     #[inline]
     fn row_times(&self, k: usize, x: &[f64]) -> [f64; BS] {
+        self.row_times_range(k, x, self.ptr[k + 1])
+    }
+
+    /// (A x)_k where x is zero from node k on (a forward sweep from x = 0): only the
+    /// blocks left of the diagonal.
+    #[inline]
+    fn row_times_lower(&self, k: usize, x: &[f64]) -> [f64; BS] {
+        let cols = &self.col[self.ptr[k]..self.ptr[k + 1]];
+        let end = self.ptr[k] + cols.partition_point(|&c| (c as usize) < k);
+        self.row_times_range(k, x, end)
+    }
+
+    #[inline]
+    fn row_times_range(&self, k: usize, x: &[f64], end: usize) -> [f64; BS] {
         let mut out = [0.0; BS];
-        for s in self.ptr[k]..self.ptr[k + 1] {
+        for s in self.ptr[k]..end {
             let j = BS * self.col[s] as usize;
             let a = &self.blk[s];
             let xj = [x[j], x[j + 1], x[j + 2], x[j + 3]];
@@ -594,8 +608,8 @@ impl Cycle<'_> {
         let op = &mg.levels[l];
         let (sweeps, smoother) = (mg.params.sweeps, mg.params.smoother);
         x.iter_mut().for_each(|v| *v = 0.0);
-        for _ in 0..sweeps {
-            smooth(op, b, x, smoother, true);
+        for sweep in 0..sweeps {
+            smooth(op, b, x, smoother, true, sweep == 0);
         }
         let mut r = vec![0.0; b.len()];
         r.par_chunks_mut(BS)
@@ -613,7 +627,7 @@ impl Cycle<'_> {
         self.level(l + 1, &bc, &mut xc);
         prolongate_add(t, &xc, x);
         for _ in 0..sweeps {
-            smooth(op, b, x, smoother, false);
+            smooth(op, b, x, smoother, false, false);
         }
     }
 }
@@ -664,13 +678,25 @@ fn block_times(d: &Block, r: &[f64; BS]) -> [f64; BS] {
     out
 }
 
-/// One sweep of the smoother (forward or backward for Gauss-Seidel).
-fn smooth(op: &LevelOp, b: &[f64], x: &mut [f64], smoother: Smoother, forward: bool) {
+/// One sweep of the smoother (forward or backward for Gauss-Seidel); `from_zero`: x is
+/// zero on entry.
+fn smooth(
+    op: &LevelOp,
+    b: &[f64],
+    x: &mut [f64],
+    smoother: Smoother,
+    forward: bool,
+    from_zero: bool,
+) {
     let n = op.a.n_nodes();
     match smoother {
         Smoother::SymmetricGaussSeidel => {
             let step = |k: usize, x: &mut [f64]| {
-                let ax = op.a.row_times(k, x);
+                let ax = if from_zero && forward {
+                    op.a.row_times_lower(k, x)
+                } else {
+                    op.a.row_times(k, x)
+                };
                 let r = [
                     b[BS * k] - ax[0],
                     b[BS * k + 1] - ax[1],
