@@ -325,3 +325,42 @@ fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {
     );
     assert_eq!(stages[0]["iterations"], stages[1]["iterations"]);
 }
+
+#[test]
+fn coarse_operators_kept_from_an_earlier_step_still_give_the_direct_solution() {
+    let (graph, u, v) = singular_scene(48, 5);
+    let first = system(&graph, &u, &v);
+    // The next step's system: the same pattern, values at a moved point.
+    let moved: Vec<f64> = u
+        .iter()
+        .enumerate()
+        .map(|(i, x)| x * (1.0 + 0.1 * ((i % 5) as f64 - 2.0)))
+        .collect();
+    let second = system(&graph, &moved, &v);
+    let params = MultigridParams {
+        keep_coarse: Some(10.0),
+        ..params(Smoother::SymmetricGaussSeidel)
+    };
+    let geometry =
+        MultigridGeometry::new(&graph, &first.strokes, first.node_unknowns.clone(), &params);
+    let mut mg = Multigrid::new(&first.pattern, &geometry, &params).unwrap();
+    let pcg = Pcg {
+        tol: 1e-13,
+        max_iters: 500,
+    };
+    let mut iterations = Vec::new();
+    for s in [&first, &second] {
+        mg.refresh(&s.pattern, &s.matrix).unwrap();
+        let mut x = vec![0.0; s.rhs.len()];
+        let r = mg.solve(&pcg, &s.pattern, &s.matrix, &s.rhs, &mut x);
+        assert!(r.converged, "{r:?}");
+        let d = relative_difference(&x, &direct(s));
+        assert!(d < 1e-8, "relative difference {d:e}");
+        iterations.push(r.iterations);
+    }
+    assert_eq!((mg.stats.setups, mg.stats.coarse_setups), (2, 1));
+    eprintln!(
+        "CG iterations to 1e-13: {} with fresh, {} with kept coarse operators",
+        iterations[0], iterations[1]
+    );
+}

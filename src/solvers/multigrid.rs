@@ -18,16 +18,28 @@
 //! block product 16 multiply-adds). The cell-centred bilinear stencil widens the
 //! 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7 below.
 //!
+//! **Storage.** Every level, level 0 included, is copied into node-major 4x4 blocks stored
+//! as f32 (arithmetic in f64): the cycle is memory-bound, and CG multiplies with the exact
+//! f64 matrix, so only the preconditioner is perturbed (relatively ~1e-7).
+//!
 //! **Smoother.** Symmetric block Gauss-Seidel over the 4x4 node blocks (forward sweeps
-//! before the coarse correction, backward after), or damped block Jacobi; the inverse
-//! diagonal blocks are computed at each setup. **Coarsest level**: sparse Cholesky
-//! ([`SparseCholesky`], AMD). **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric
-//! positive definite operator, so CG may use it.
+//! before the coarse correction, backward after; the first forward sweep skips the blocks
+//! right of the diagonal, which multiply zeros), a multicolour variant whose colours are
+//! updated in parallel, or damped block Jacobi; the inverse diagonal blocks are computed at
+//! each setup. **Coarsest level**: sparse Cholesky ([`SparseCholesky`], AMD), symbolic
+//! phase once. **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric positive definite
+//! operator, so CG may use it.
 //!
 //! **Reuse.** The hierarchy (aggregates, stencils, transposes) depends only on the graph
-//! and is built once per pattern; every new set of values (each Levenberg-Marquardt step)
-//! recomputes the Galerkin products, the diagonal blocks and the coarse factorization,
-//! reusing the coarse patterns (and so the symbolic Cholesky) while they do not change.
+//! and is built once per pattern, and so are all block structures; every new set of values
+//! (each Levenberg-Marquardt step) refills level 0 and recomputes the Galerkin products,
+//! the diagonal blocks and the coarsest factorization ([`MultigridParams::keep_coarse`]
+//! keeps earlier coarse operators while CG does not slow down: measured a wash on vacuum
+//! l1, docs/bend2d_solvers.md).
+//!
+//! Measured on vacuum l1 (822,680 unknowns, 5 levels, 1.92x the blocks of level 0 in all):
+//! 7 CG iterations per LM step at 1e-4, setup ~0.85 s per step (Galerkin 0.7 s), one
+//! V-cycle ~0.22 s; the bend2d stage 1.6x faster than with Cholesky (docs/bend2d_solvers.md).
 
 use super::cholesky::SparseCholesky;
 use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner};
@@ -66,6 +78,10 @@ pub struct MultigridParams {
     pub sweeps: usize,
     pub coarsest_nodes: usize,
     pub max_levels: usize,
+    /// `Some(f)`: keep the coarse operators of an earlier set of values (refill level 0
+    /// only) while the last solve took at most f times the CG iterations of the first
+    /// solve after the last rebuild; `None`: rebuild them for every new set of values.
+    pub keep_coarse: Option<f64>,
 }
 
 impl Default for MultigridParams {
@@ -75,6 +91,7 @@ impl Default for MultigridParams {
             sweeps: 1,
             coarsest_nodes: COARSEST_NODES,
             max_levels: MAX_LEVELS,
+            keep_coarse: None,
         }
     }
 }
@@ -438,6 +455,8 @@ pub struct MultigridStats {
     /// Nonzeros of all operators (level 0 included) over those of level 0.
     pub operator_complexity: f64,
     pub setups: usize,
+    /// Setups that rebuilt the coarse operators (all of them unless `keep_coarse`).
+    pub coarse_setups: usize,
     pub coarsest_unknowns: usize,
     /// Seconds of the last setup: level 0 into blocks, Galerkin products (with the
     /// diagonal inverses), coarsest factorization.
@@ -458,6 +477,10 @@ pub struct Multigrid {
     pixels: Vec<Vec<[u32; 2]>>,
     coarsest_pattern: Option<Pattern>,
     cholesky: SparseCholesky,
+    /// CG iterations of the last solve, and of the first solve after the last rebuild of
+    /// the coarse operators.
+    last_iterations: Option<usize>,
+    baseline_iterations: Option<usize>,
     pub stats: MultigridStats,
 }
 
@@ -487,6 +510,8 @@ impl Multigrid {
             pixels: h.levels.iter().map(|l| l.graph.pixels().to_vec()).collect(),
             coarsest_pattern: None,
             cholesky: SparseCholesky::new(),
+            last_iterations: None,
+            baseline_iterations: None,
             stats: MultigridStats {
                 levels: h.n_levels(),
                 ..Default::default()
@@ -520,6 +545,25 @@ impl Multigrid {
         }
         self.levels[0].a = a0;
         self.stats.fill_seconds = t.elapsed().as_secs_f64();
+        self.stats.setups += 1;
+        let keep = match (
+            self.params.keep_coarse,
+            self.last_iterations,
+            self.baseline_iterations,
+        ) {
+            (Some(f), Some(last), Some(base)) => {
+                self.stats.coarse_setups > 0 && last as f64 <= f * base as f64
+            }
+            _ => false,
+        };
+        if keep {
+            if std::env::var_os("BENDFIELD_MULTIGRID_TRACE").is_some() {
+                eprintln!("multigrid setup (coarse kept): {:?}", self.stats);
+            }
+            return Ok(());
+        }
+        self.baseline_iterations = None;
+        self.stats.coarse_setups += 1;
         let t = Instant::now();
         let mut blocks = self.levels[0].a.col.len();
         for l in 0..self.transfers.len() {
@@ -552,13 +596,12 @@ impl Multigrid {
             eprintln!("multigrid setup: {:?}", self.stats);
         }
         self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
-        self.stats.setups += 1;
         Ok(())
     }
 
     /// PCG on A x = b preconditioned by one V-cycle, from the given x.
     pub fn solve(
-        &self,
+        &mut self,
         pcg: &Pcg,
         pattern: &Pattern,
         values: &[f64],
@@ -566,7 +609,10 @@ impl Multigrid {
         x: &mut [f64],
     ) -> PcgReport {
         let a = PatternMatrix { pattern, values };
-        pcg.solve_with(&a, b, x, &mut Cycle { mg: self })
+        let r = pcg.solve_with(&a, b, x, &mut Cycle { mg: self });
+        self.last_iterations = Some(r.iterations);
+        self.baseline_iterations.get_or_insert(r.iterations.max(1));
+        r
     }
 
     /// One V-cycle z = M^-1 r (after [`Self::refresh`]), in the system's numbering.
