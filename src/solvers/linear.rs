@@ -29,7 +29,8 @@ pub enum LinearMethod {
     Multigrid { tol: f64, max_iters: usize },
 }
 
-/// The linear solver a spec names (`linear = "cholesky" | "pcg" | "amg"`); the stage gives
+/// The linear solver a spec names (`linear = "cholesky" | "pcg" | "amg" | "multigrid"`,
+/// the last for the bend2d stage only); the stage gives
 /// the tolerance of the iterative ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -70,7 +71,7 @@ impl LinearChoice {
 }
 
 impl LinearMethod {
-    /// Short name for reports: "cholesky", "pcg" or "amg_pcg".
+    /// Short name for reports: "cholesky", "pcg", "amg_pcg" or "multigrid_pcg".
     pub fn name(&self) -> &'static str {
         match self {
             LinearMethod::Cholesky => "cholesky",

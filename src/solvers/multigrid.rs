@@ -5,9 +5,10 @@
 //! the caller's numbering of the unknowns ([`MultigridGeometry::node_unknowns`]); every
 //! coarse level numbers them node-major, 4 k + c.
 //!
-//! **Prolongation.** P_l is the matrix of [`crate::domain::hierarchy::Aggregation::
-//! prolongate`]: the block of fine node k and coarse node c is the sum over k's stencil
-//! entries on c of w T_q, T_q the 4x4 signed permutation of
+//! **Prolongation.** P_l is the matrix of
+//! [`Aggregation::prolongate`](crate::domain::hierarchy::Aggregation::prolongate): the
+//! block of fine node k and coarse node c is the sum over k's stencil entries on c of
+//! w T_q, T_q the 4x4 signed permutation of
 //! [`crate::cross::transition::permute`] acting on whole vectors (u, v). Fine nodes with
 //! no stencil have a zero row (the coarse correction leaves them to the smoother).
 //! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
