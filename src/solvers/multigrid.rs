@@ -1,0 +1,997 @@
+//! Geometric multigrid on the pixel graph's [`Hierarchy`] as a CG preconditioner for the
+//! coupled (u, v) systems of the bend2d stage (issue 12, `linear = "multigrid"`).
+//!
+//! **Unknowns.** Four per node, (u_x, u_y, v_x, v_y), in the node's own chart. Level 0 uses
+//! the caller's numbering of the unknowns ([`MultigridGeometry::node_unknowns`]); every
+//! coarse level numbers them node-major, 4 k + c.
+//!
+//! **Prolongation.** P_l is the matrix of
+//! [`Aggregation::prolongate`](crate::domain::hierarchy::Aggregation::prolongate): the
+//! block of fine node k and coarse node c is the sum over k's stencil entries on c of
+//! w T_q, T_q the 4x4 signed permutation of
+//! [`crate::cross::transition::permute`] acting on whole vectors (u, v). Fine nodes with
+//! no stencil have a zero row (the coarse correction leaves them to the smoother).
+//! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
+//!
+//! **Coarse operators.** Galerkin, A_{l+1} = P^T A_l P, computed row by row of the coarse
+//! level in parallel (each coarse row I sums w_i w_j T_{q_i}^T A_ij T_{q_j} over the fine
+//! nodes i that I prolongates to and their neighbours j; signed permutations make each
+//! block product 16 multiply-adds). The cell-centred bilinear stencil widens the
+//! 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7 below.
+//!
+//! **Storage.** Every level, level 0 included, is copied into node-major 4x4 blocks stored
+//! as f32 (arithmetic in f64): the cycle is memory-bound, and CG multiplies with the exact
+//! f64 matrix, so only the preconditioner is perturbed (relatively ~1e-7).
+//!
+//! **Smoother.** Symmetric block Gauss-Seidel over the 4x4 node blocks (forward sweeps
+//! before the coarse correction, backward after; the first forward sweep skips the blocks
+//! right of the diagonal, which multiply zeros), a multicolour variant whose colours are
+//! updated in parallel, or damped block Jacobi; the inverse diagonal blocks are computed at
+//! each setup. **Coarsest level**: sparse Cholesky ([`SparseCholesky`], AMD), symbolic
+//! phase once. **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric positive definite
+//! operator, so CG may use it.
+//!
+//! **Reuse.** The hierarchy (aggregates, stencils, transposes) depends only on the graph
+//! and is built once per pattern, and so are all block structures; every new set of values
+//! (each Levenberg-Marquardt step) refills level 0 and recomputes the Galerkin products,
+//! the diagonal blocks and the coarsest factorization ([`MultigridParams::keep_coarse`]
+//! keeps earlier coarse operators while CG does not slow down: measured a wash on vacuum
+//! l1, docs/bend2d_solvers.md).
+//!
+//! Measured on vacuum l1 (822,680 unknowns, 5 levels, 1.92x the blocks of level 0 in all):
+//! 7 CG iterations per LM step at 1e-4, setup ~0.85 s per step (Galerkin 0.7 s), one
+//! V-cycle ~0.22 s; the bend2d stage 1.6x faster than with Cholesky (docs/bend2d_solvers.md).
+
+use super::cholesky::SparseCholesky;
+use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner};
+use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
+use crate::error::{Error, Result};
+use crate::sparse::Pattern;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Unknowns per node: (u_x, u_y, v_x, v_y).
+pub const BS: usize = 4;
+/// Coarsening stops at this many nodes (4x as many unknowns) or fewer: the coarsest level
+/// is factorized directly.
+pub const COARSEST_NODES: usize = 1000;
+/// The most levels, level 0 included.
+pub const MAX_LEVELS: usize = 10;
+
+/// The smoother of the V-cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Smoother {
+    /// Forward block Gauss-Seidel before the coarse correction, backward after.
+    SymmetricGaussSeidel,
+    /// The same with the nodes in colours (pixel column and row modulo the stencil's
+    /// reach + 1): the nodes of one colour are not coupled, so each colour is updated in
+    /// parallel; forward colours before the coarse correction, backward after.
+    MulticolorGaussSeidel,
+    /// x += damping D^-1 (b - A x), D the 4x4 node blocks.
+    Jacobi { damping: f64 },
+}
+
+/// Settings of the cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MultigridParams {
+    pub smoother: Smoother,
+    /// Smoothing sweeps before and after each coarse correction.
+    pub sweeps: usize,
+    pub coarsest_nodes: usize,
+    pub max_levels: usize,
+    /// `Some(f)`: keep the coarse operators of an earlier set of values (refill level 0
+    /// only) while the last solve took at most f times the CG iterations of the first
+    /// solve after the last rebuild; `None`: rebuild them for every new set of values.
+    pub keep_coarse: Option<f64>,
+}
+
+impl Default for MultigridParams {
+    fn default() -> Self {
+        MultigridParams {
+            smoother: Smoother::SymmetricGaussSeidel,
+            sweeps: 1,
+            coarsest_nodes: COARSEST_NODES,
+            max_levels: MAX_LEVELS,
+            keep_coarse: None,
+        }
+    }
+}
+
+/// What the multigrid needs to know about the system: the hierarchy of its pixel graph and
+/// where each node's four unknowns are in the system's numbering.
+#[derive(Debug, Clone)]
+pub struct MultigridGeometry {
+    pub hierarchy: Hierarchy,
+    /// Unknown index of component c of node k at `4 k + c`.
+    pub node_unknowns: Vec<u32>,
+}
+
+impl MultigridGeometry {
+    /// The hierarchy of `graph` for the cycle's `params` (`strokes` only choose the roots
+    /// of the aggregates).
+    pub fn new(
+        graph: &PixelGraph,
+        strokes: &[StrokeConstraint],
+        node_unknowns: Vec<u32>,
+        params: &MultigridParams,
+    ) -> Self {
+        let coarsening = Coarsening {
+            max_levels: params.max_levels.max(1),
+            min_nodes: params.coarsest_nodes,
+        };
+        MultigridGeometry {
+            hierarchy: Hierarchy::build(graph, strokes, coarsening),
+            node_unknowns,
+        }
+    }
+}
+
+/// Sign and source component of fine component f under T_q (q mod 4): fine (u, v) =
+/// permute(q, U, V), so fine component f = 2 a + x reads coarse component 2 src[a] + x.
+const PERM: [([usize; BS], [f64; BS]); 4] = [
+    ([0, 1, 2, 3], [1.0, 1.0, 1.0, 1.0]),
+    ([2, 3, 0, 1], [1.0, 1.0, -1.0, -1.0]),
+    ([0, 1, 2, 3], [-1.0, -1.0, -1.0, -1.0]),
+    ([2, 3, 0, 1], [-1.0, -1.0, 1.0, 1.0]),
+];
+
+/// P between one level and the next, by fine rows and by coarse columns.
+#[derive(Debug, Clone)]
+pub struct Transfer {
+    n_fine: usize,
+    n_coarse: usize,
+    f_ptr: Vec<u32>,
+    f_coarse: Vec<u32>,
+    f_w: Vec<f64>,
+    f_q: Vec<u8>,
+    c_ptr: Vec<u32>,
+    c_fine: Vec<u32>,
+    c_w: Vec<f64>,
+    c_q: Vec<u8>,
+}
+
+impl Transfer {
+    /// P of one aggregation of the hierarchy.
+    pub fn new(agg: &crate::domain::hierarchy::Aggregation) -> Self {
+        let (n_fine, n_coarse) = (agg.n_fine(), agg.n_coarse());
+        let mut f_ptr = vec![0u32];
+        let (mut f_coarse, mut f_w, mut f_q) = (Vec::new(), Vec::new(), Vec::new());
+        let mut count = vec![0u32; n_coarse + 1];
+        for s in &agg.stencils {
+            for (c, w, q) in s.entries() {
+                f_coarse.push(c);
+                f_w.push(w);
+                f_q.push(q.rem_euclid(4) as u8);
+                count[c as usize + 1] += 1;
+            }
+            f_ptr.push(f_coarse.len() as u32);
+        }
+        for c in 0..n_coarse {
+            count[c + 1] += count[c];
+        }
+        let c_ptr = count.clone();
+        let mut fill = count;
+        let nnz = f_coarse.len();
+        let (mut c_fine, mut c_w, mut c_q) = (vec![0u32; nnz], vec![0.0; nnz], vec![0u8; nnz]);
+        for k in 0..n_fine {
+            for s in f_ptr[k] as usize..f_ptr[k + 1] as usize {
+                let c = f_coarse[s] as usize;
+                let at = fill[c] as usize;
+                c_fine[at] = k as u32;
+                c_w[at] = f_w[s];
+                c_q[at] = f_q[s];
+                fill[c] += 1;
+            }
+        }
+        Transfer {
+            n_fine,
+            n_coarse,
+            f_ptr,
+            f_coarse,
+            f_w,
+            f_q,
+            c_ptr,
+            c_fine,
+            c_w,
+            c_q,
+        }
+    }
+
+    /// P as triplets (fine unknown 4 k + c, coarse unknown 4 K + d, value), node-major on
+    /// both levels.
+    pub fn matrix(&self) -> Vec<(usize, usize, f64)> {
+        let mut out = Vec::new();
+        for k in 0..self.n_fine {
+            for s in self.f_ptr[k] as usize..self.f_ptr[k + 1] as usize {
+                let (perm, sign) = PERM[self.f_q[s] as usize];
+                let c = self.f_coarse[s] as usize;
+                for f in 0..BS {
+                    out.push((BS * k + f, BS * c + perm[f], self.f_w[s] * sign[f]));
+                }
+            }
+        }
+        out
+    }
+
+    pub fn n_fine(&self) -> usize {
+        self.n_fine
+    }
+    pub fn n_coarse(&self) -> usize {
+        self.n_coarse
+    }
+}
+
+type Block = [f64; BS * BS];
+/// Stored blocks: f32 halves the memory traffic of the cycle, which is what it is bound
+/// by; all arithmetic is f64, and CG multiplies with the exact f64 matrix, so only the
+/// preconditioner is perturbed (relatively ~1e-7).
+type Stored = [f32; BS * BS];
+
+fn store(b: &Block) -> Stored {
+    b.map(|v| v as f32)
+}
+
+fn load(b: &Stored) -> Block {
+    b.map(f64::from)
+}
+
+/// Node-major block CSR (4x4 blocks, both triangles, block columns sorted per row).
+#[derive(Debug, Clone, Default)]
+struct Bsr {
+    ptr: Vec<usize>,
+    col: Vec<u32>,
+    blk: Vec<Stored>,
+}
+
+impl Bsr {
+    fn n_nodes(&self) -> usize {
+        self.ptr.len().saturating_sub(1)
+    }
+
+    /// (A x)_k for node k.
+    #[inline]
+    fn row_times(&self, k: usize, x: &[f64]) -> [f64; BS] {
+        self.row_times_range(k, x, self.ptr[k + 1])
+    }
+
+    /// (A x)_k where x is zero from node k on (a forward sweep from x = 0): only the
+    /// blocks left of the diagonal.
+    #[inline]
+    fn row_times_lower(&self, k: usize, x: &[f64]) -> [f64; BS] {
+        let cols = &self.col[self.ptr[k]..self.ptr[k + 1]];
+        let end = self.ptr[k] + cols.partition_point(|&c| (c as usize) < k);
+        self.row_times_range(k, x, end)
+    }
+
+    #[inline]
+    fn row_times_range(&self, k: usize, x: &[f64], end: usize) -> [f64; BS] {
+        let mut out = [0.0; BS];
+        for s in self.ptr[k]..end {
+            let j = BS * self.col[s] as usize;
+            let a = &self.blk[s];
+            let xj = [x[j], x[j + 1], x[j + 2], x[j + 3]];
+            for f in 0..BS {
+                out[f] += f64::from(a[BS * f]) * xj[0]
+                    + f64::from(a[BS * f + 1]) * xj[1]
+                    + f64::from(a[BS * f + 2]) * xj[2]
+                    + f64::from(a[BS * f + 3]) * xj[3];
+            }
+        }
+        out
+    }
+
+    /// The node blocks of a scalar matrix whose node k's component c is unknown
+    /// `node_unk[4 k + c]` (`unk_node`, `unk_comp` the inverse), rows in parallel.
+    fn from_scalar(
+        pattern: &Pattern,
+        values: &[f64],
+        node_unk: &[u32],
+        unk_node: &[u32],
+        unk_comp: &[u8],
+        structure: Option<&Bsr>,
+    ) -> Bsr {
+        let n = node_unk.len() / BS;
+        // Block columns of each row (reused when the structure is known).
+        let (ptr, col) = match structure {
+            Some(s) => (s.ptr.clone(), s.col.clone()),
+            None => {
+                let cols: Vec<Vec<u32>> = (0..n)
+                    .into_par_iter()
+                    .with_min_len(1024)
+                    .map(|k| {
+                        let mut c: Vec<u32> = Vec::with_capacity(16);
+                        for f in 0..BS {
+                            let i = node_unk[BS * k + f] as usize;
+                            for &j in &pattern.row_idx[pattern.col_ptr[i]..pattern.col_ptr[i + 1]] {
+                                c.push(unk_node[j]);
+                            }
+                        }
+                        c.sort_unstable();
+                        c.dedup();
+                        c
+                    })
+                    .collect();
+                let mut ptr = Vec::with_capacity(n + 1);
+                ptr.push(0);
+                for c in &cols {
+                    ptr.push(ptr.last().unwrap() + c.len());
+                }
+                (ptr, cols.concat())
+            }
+        };
+        let mut blk: Vec<Stored> = vec![[0.0; BS * BS]; col.len()];
+        // Split the blocks by rows for a parallel fill.
+        let mut rows: Vec<&mut [Stored]> = Vec::with_capacity(n);
+        let mut rest = &mut blk[..];
+        for k in 0..n {
+            let (head, tail) = rest.split_at_mut(ptr[k + 1] - ptr[k]);
+            rows.push(head);
+            rest = tail;
+        }
+        rows.into_par_iter()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(k, row)| {
+                let cols = &col[ptr[k]..ptr[k + 1]];
+                for f in 0..BS {
+                    let i = node_unk[BS * k + f] as usize;
+                    for p in pattern.col_ptr[i]..pattern.col_ptr[i + 1] {
+                        let j = pattern.row_idx[p];
+                        let s = cols
+                            .iter()
+                            .position(|&c| c == unk_node[j])
+                            .expect("block column present");
+                        row[s][BS * f + unk_comp[j] as usize] = values[p] as f32;
+                    }
+                }
+            });
+        Bsr { ptr, col, blk }
+    }
+
+    /// Scalar pattern (node-major) of this block matrix, for the coarsest Cholesky.
+    fn scalar_pattern(&self) -> Option<Pattern> {
+        let n = self.n_nodes();
+        let mut col_ptr = vec![0usize];
+        let mut row_idx = Vec::with_capacity(BS * BS * self.col.len());
+        for k in 0..n {
+            for _f in 0..BS {
+                for s in self.ptr[k]..self.ptr[k + 1] {
+                    for g in 0..BS {
+                        row_idx.push(BS * self.col[s] as usize + g);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        Pattern::from_symmetric(BS * n, col_ptr, row_idx)
+    }
+
+    /// Values in the order of [`Self::scalar_pattern`].
+    fn scalar_values(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(BS * BS * self.col.len());
+        for k in 0..self.n_nodes() {
+            for f in 0..BS {
+                for s in self.ptr[k]..self.ptr[k + 1] {
+                    out.extend(
+                        self.blk[s][BS * f..BS * f + BS]
+                            .iter()
+                            .map(|&v| f64::from(v)),
+                    );
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Where each node's unknowns are in the level-0 system.
+#[derive(Debug, Clone)]
+struct Numbering {
+    node_unk: Vec<u32>,
+    unk_node: Vec<u32>,
+    unk_comp: Vec<u8>,
+}
+
+impl Numbering {
+    fn new(node_unk: Vec<u32>, n_unknowns: usize) -> Result<Self> {
+        let mut unk_node = vec![u32::MAX; n_unknowns];
+        let mut unk_comp = vec![0u8; n_unknowns];
+        for (s, &u) in node_unk.iter().enumerate() {
+            let u = u as usize;
+            if u >= n_unknowns || unk_node[u] != u32::MAX {
+                return Err(Error::solver(
+                    "multigrid",
+                    "the node unknowns are not a numbering of the system's unknowns",
+                ));
+            }
+            unk_node[u] = (s / BS) as u32;
+            unk_comp[u] = (s % BS) as u8;
+        }
+        if unk_node.contains(&u32::MAX) {
+            return Err(Error::solver(
+                "multigrid",
+                "an unknown of the system belongs to no node (4 per node expected)",
+            ));
+        }
+        Ok(Numbering {
+            node_unk,
+            unk_node,
+            unk_comp,
+        })
+    }
+}
+
+/// One level of the cycle: its operator (node-major blocks) and inverse diagonal blocks.
+#[derive(Default)]
+struct LevelOp {
+    a: Bsr,
+    dinv: Vec<Block>,
+    /// Nodes by colour ([`Smoother::MulticolorGaussSeidel`]), set at the first setup.
+    colors: Vec<Vec<u32>>,
+}
+
+/// Colours for a block matrix whose node k sits at `pixels[k]`: (column mod m, row mod
+/// m) with m one more than the largest pixel distance of a coupling.
+fn colors(a: &Bsr, pixels: &[[u32; 2]]) -> Vec<Vec<u32>> {
+    let mut reach = 0u32;
+    for k in 0..a.n_nodes() {
+        for &j in &a.col[a.ptr[k]..a.ptr[k + 1]] {
+            let (p, q) = (pixels[k], pixels[j as usize]);
+            reach = reach.max(p[0].abs_diff(q[0])).max(p[1].abs_diff(q[1]));
+        }
+    }
+    let m = reach + 1;
+    let mut out = vec![Vec::new(); (m * m) as usize];
+    for (k, p) in pixels.iter().enumerate() {
+        out[((p[1] % m) * m + p[0] % m) as usize].push(k as u32);
+    }
+    out.retain(|c| !c.is_empty());
+    out
+}
+
+/// Setup and cycle counts, for reports.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct MultigridStats {
+    pub levels: usize,
+    /// Nonzeros of all operators (level 0 included) over those of level 0.
+    pub operator_complexity: f64,
+    pub setups: usize,
+    /// Setups that rebuilt the coarse operators (all of them unless `keep_coarse`).
+    pub coarse_setups: usize,
+    pub coarsest_unknowns: usize,
+    /// Seconds of the last setup: level 0 into blocks, Galerkin products (with the
+    /// diagonal inverses), coarsest factorization.
+    pub fill_seconds: f64,
+    pub galerkin_seconds: f64,
+    pub coarsest_seconds: f64,
+}
+
+/// The multigrid preconditioner of one system pattern.
+pub struct Multigrid {
+    pattern_id: u64,
+    params: MultigridParams,
+    fine: Numbering,
+    transfers: Vec<Transfer>,
+    /// levels[0] is the system itself in node-major blocks.
+    levels: Vec<LevelOp>,
+    /// Pixel of each node, per level (for the colours).
+    pixels: Vec<Vec<[u32; 2]>>,
+    coarsest_pattern: Option<Pattern>,
+    cholesky: SparseCholesky,
+    /// CG iterations of the last solve, and of the first solve after the last rebuild of
+    /// the coarse operators.
+    last_iterations: Option<usize>,
+    baseline_iterations: Option<usize>,
+    pub stats: MultigridStats,
+}
+
+impl Multigrid {
+    /// The hierarchy part (no values yet): reused for every set of values on `pattern`.
+    pub fn new(
+        pattern: &Pattern,
+        geometry: &MultigridGeometry,
+        params: &MultigridParams,
+    ) -> Result<Self> {
+        let h = &geometry.hierarchy;
+        if geometry.node_unknowns.len() != BS * h.levels[0].graph.n_nodes() {
+            return Err(Error::solver(
+                "multigrid",
+                "4 unknowns per node of the pixel graph expected",
+            ));
+        }
+        let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n)?;
+        let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
+        let levels = (0..=transfers.len()).map(|_| LevelOp::default()).collect();
+        Ok(Multigrid {
+            pattern_id: pattern.id,
+            params: *params,
+            fine,
+            transfers,
+            levels,
+            pixels: h.levels.iter().map(|l| l.graph.pixels().to_vec()).collect(),
+            coarsest_pattern: None,
+            cholesky: SparseCholesky::new(),
+            last_iterations: None,
+            baseline_iterations: None,
+            stats: MultigridStats {
+                levels: h.n_levels(),
+                ..Default::default()
+            },
+        })
+    }
+
+    pub fn is_for(&self, pattern: &Pattern) -> bool {
+        self.pattern_id == pattern.id
+    }
+
+    /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
+    pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+        let t = Instant::now();
+        let old = std::mem::take(&mut self.levels[0].a);
+        let structure = (old.n_nodes() > 0).then_some(&old);
+        let a0 = Bsr::from_scalar(
+            pattern,
+            values,
+            &self.fine.node_unk,
+            &self.fine.unk_node,
+            &self.fine.unk_comp,
+            structure,
+        );
+        drop(old);
+        self.levels[0].dinv = block_diagonal_inverses(&a0);
+        if self.params.smoother == Smoother::MulticolorGaussSeidel
+            && self.levels[0].colors.is_empty()
+        {
+            self.levels[0].colors = colors(&a0, &self.pixels[0]);
+        }
+        self.levels[0].a = a0;
+        self.stats.fill_seconds = t.elapsed().as_secs_f64();
+        self.stats.setups += 1;
+        let keep = match (
+            self.params.keep_coarse,
+            self.last_iterations,
+            self.baseline_iterations,
+        ) {
+            (Some(f), Some(last), Some(base)) => {
+                self.stats.coarse_setups > 0 && last as f64 <= f * base as f64
+            }
+            _ => false,
+        };
+        if keep {
+            if std::env::var_os("BENDFIELD_MULTIGRID_TRACE").is_some() {
+                eprintln!("multigrid setup (coarse kept): {:?}", self.stats);
+            }
+            return Ok(());
+        }
+        self.baseline_iterations = None;
+        self.stats.coarse_setups += 1;
+        let t = Instant::now();
+        let mut blocks = self.levels[0].a.col.len();
+        for l in 0..self.transfers.len() {
+            let a = galerkin(&self.levels[l].a, &self.transfers[l]);
+            blocks += a.col.len();
+            let next = &mut self.levels[l + 1];
+            next.dinv = block_diagonal_inverses(&a);
+            if self.params.smoother == Smoother::MulticolorGaussSeidel && next.colors.is_empty() {
+                next.colors = colors(&a, &self.pixels[l + 1]);
+            }
+            next.a = a;
+        }
+        self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let coarsest = &self.levels.last().expect("level 0").a;
+        // The block structure of every level is fixed by level 0's pattern and the
+        // transfers: the coarsest pattern (and its symbolic factorization) is built once.
+        if self.coarsest_pattern.is_none() {
+            self.coarsest_pattern = Some(coarsest.scalar_pattern().ok_or_else(|| {
+                Error::solver("multigrid", "coarsest operator has no diagonal entry")
+            })?);
+        }
+        let p = self.coarsest_pattern.as_ref().expect("set above");
+        self.cholesky
+            .factorize(p, &coarsest.scalar_values())
+            .map_err(|e| Error::solver("multigrid", format!("coarsest level: {e}")))?;
+        self.stats.coarsest_unknowns = p.n;
+        self.stats.coarsest_seconds = t.elapsed().as_secs_f64();
+        if std::env::var_os("BENDFIELD_MULTIGRID_TRACE").is_some() {
+            eprintln!("multigrid setup: {:?}", self.stats);
+        }
+        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
+        Ok(())
+    }
+
+    /// PCG on A x = b preconditioned by one V-cycle, from the given x.
+    pub fn solve(
+        &mut self,
+        pcg: &Pcg,
+        pattern: &Pattern,
+        values: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        let a = PatternMatrix { pattern, values };
+        let r = pcg.solve_with(&a, b, x, &mut Cycle { mg: self });
+        self.last_iterations = Some(r.iterations);
+        self.baseline_iterations.get_or_insert(r.iterations.max(1));
+        r
+    }
+
+    /// One V-cycle z = M^-1 r (after [`Self::refresh`]), in the system's numbering.
+    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        Cycle { mg: self }.vcycle0(r, z)
+    }
+}
+
+struct Cycle<'a> {
+    mg: &'a Multigrid,
+}
+
+impl Preconditioner for Cycle<'_> {
+    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        self.vcycle0(r, z);
+    }
+}
+
+impl Cycle<'_> {
+    fn vcycle0(&self, r: &[f64], z: &mut [f64]) {
+        let mg = self.mg;
+        let map = &mg.fine.node_unk;
+        let b: Vec<f64> = map.iter().map(|&u| r[u as usize]).collect();
+        let mut x = vec![0.0; b.len()];
+        self.level(0, &b, &mut x);
+        for (&u, xv) in map.iter().zip(&x) {
+            z[u as usize] = *xv;
+        }
+    }
+
+    /// The V-cycle from level `l` down (node-major vectors).
+    fn level(&self, l: usize, b: &[f64], x: &mut [f64]) {
+        let mg = self.mg;
+        if l + 1 == mg.levels.len() {
+            x.copy_from_slice(b);
+            let _ = mg.cholesky.solve_in_place(x);
+            return;
+        }
+        let op = &mg.levels[l];
+        let (sweeps, smoother) = (mg.params.sweeps, mg.params.smoother);
+        x.iter_mut().for_each(|v| *v = 0.0);
+        for sweep in 0..sweeps {
+            smooth(op, b, x, smoother, true, sweep == 0);
+        }
+        let mut r = vec![0.0; b.len()];
+        r.par_chunks_mut(BS)
+            .enumerate()
+            .with_min_len(1024)
+            .for_each(|(k, rk)| {
+                let ax = op.a.row_times(k, x);
+                for f in 0..BS {
+                    rk[f] = b[BS * k + f] - ax[f];
+                }
+            });
+        let t = &mg.transfers[l];
+        let bc = restrict(t, &r);
+        let mut xc = vec![0.0; bc.len()];
+        self.level(l + 1, &bc, &mut xc);
+        prolongate_add(t, &xc, x);
+        for _ in 0..sweeps {
+            smooth(op, b, x, smoother, false, false);
+        }
+    }
+}
+
+/// b_c = P^T r (node-major on both levels).
+fn restrict(t: &Transfer, r: &[f64]) -> Vec<f64> {
+    let mut bc = vec![0.0; BS * t.n_coarse];
+    bc.par_chunks_mut(BS)
+        .enumerate()
+        .with_min_len(256)
+        .for_each(|(c, out)| {
+            for s in t.c_ptr[c] as usize..t.c_ptr[c + 1] as usize {
+                let k = t.c_fine[s] as usize;
+                let (perm, sign) = PERM[t.c_q[s] as usize];
+                let w = t.c_w[s];
+                for f in 0..BS {
+                    out[perm[f]] += w * sign[f] * r[BS * k + f];
+                }
+            }
+        });
+    bc
+}
+
+/// x += P x_c.
+fn prolongate_add(t: &Transfer, xc: &[f64], x: &mut [f64]) {
+    x.par_chunks_mut(BS)
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(k, out)| {
+            for s in t.f_ptr[k] as usize..t.f_ptr[k + 1] as usize {
+                let c = t.f_coarse[s] as usize;
+                let (perm, sign) = PERM[t.f_q[s] as usize];
+                let w = t.f_w[s];
+                for f in 0..BS {
+                    out[f] += w * sign[f] * xc[BS * c + perm[f]];
+                }
+            }
+        });
+}
+
+#[inline]
+fn block_times(d: &Block, r: &[f64; BS]) -> [f64; BS] {
+    let mut out = [0.0; BS];
+    for f in 0..BS {
+        out[f] =
+            d[BS * f] * r[0] + d[BS * f + 1] * r[1] + d[BS * f + 2] * r[2] + d[BS * f + 3] * r[3];
+    }
+    out
+}
+
+/// One sweep of the smoother (forward or backward for Gauss-Seidel); `from_zero`: x is
+/// zero on entry.
+fn smooth(
+    op: &LevelOp,
+    b: &[f64],
+    x: &mut [f64],
+    smoother: Smoother,
+    forward: bool,
+    from_zero: bool,
+) {
+    let n = op.a.n_nodes();
+    match smoother {
+        Smoother::SymmetricGaussSeidel => {
+            let step = |k: usize, x: &mut [f64]| {
+                let ax = if from_zero && forward {
+                    op.a.row_times_lower(k, x)
+                } else {
+                    op.a.row_times(k, x)
+                };
+                let r = [
+                    b[BS * k] - ax[0],
+                    b[BS * k + 1] - ax[1],
+                    b[BS * k + 2] - ax[2],
+                    b[BS * k + 3] - ax[3],
+                ];
+                let dx = block_times(&op.dinv[k], &r);
+                for f in 0..BS {
+                    x[BS * k + f] += dx[f];
+                }
+            };
+            if forward {
+                for k in 0..n {
+                    step(k, x);
+                }
+            } else {
+                for k in (0..n).rev() {
+                    step(k, x);
+                }
+            }
+        }
+        Smoother::MulticolorGaussSeidel => {
+            let mut dx: Vec<[f64; BS]> = Vec::new();
+            let mut sweep = |color: &[u32], x: &mut [f64]| {
+                let xr: &[f64] = x;
+                color
+                    .par_iter()
+                    .with_min_len(512)
+                    .map(|&k| {
+                        let k = k as usize;
+                        let ax = op.a.row_times(k, xr);
+                        let r = [
+                            b[BS * k] - ax[0],
+                            b[BS * k + 1] - ax[1],
+                            b[BS * k + 2] - ax[2],
+                            b[BS * k + 3] - ax[3],
+                        ];
+                        block_times(&op.dinv[k], &r)
+                    })
+                    .collect_into_vec(&mut dx);
+                for (&k, d) in color.iter().zip(&dx) {
+                    for f in 0..BS {
+                        x[BS * k as usize + f] += d[f];
+                    }
+                }
+            };
+            if forward {
+                for c in &op.colors {
+                    sweep(c, x);
+                }
+            } else {
+                for c in op.colors.iter().rev() {
+                    sweep(c, x);
+                }
+            }
+        }
+        Smoother::Jacobi { damping } => {
+            let xr: &[f64] = x;
+            let dx: Vec<[f64; BS]> = (0..n)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map(|k| {
+                    let ax = op.a.row_times(k, xr);
+                    let r = [
+                        b[BS * k] - ax[0],
+                        b[BS * k + 1] - ax[1],
+                        b[BS * k + 2] - ax[2],
+                        b[BS * k + 3] - ax[3],
+                    ];
+                    block_times(&op.dinv[k], &r).map(|v| damping * v)
+                })
+                .collect();
+            for (k, d) in dx.iter().enumerate() {
+                for f in 0..BS {
+                    x[BS * k + f] += d[f];
+                }
+            }
+        }
+    }
+}
+
+/// The inverse of each node's 4x4 diagonal block (by Cholesky; where a block is not
+/// positive definite, the inverse of its diagonal, a still-symmetric fallback).
+fn block_diagonal_inverses(a: &Bsr) -> Vec<Block> {
+    (0..a.n_nodes())
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|k| {
+            let s = (a.ptr[k]..a.ptr[k + 1]).find(|&s| a.col[s] as usize == k);
+            let d = s.map(|s| load(&a.blk[s])).unwrap_or([0.0; BS * BS]);
+            spd_inverse(&d).unwrap_or_else(|| {
+                let mut inv = [0.0; BS * BS];
+                for f in 0..BS {
+                    let v = d[BS * f + f].abs();
+                    inv[BS * f + f] = if v > 0.0 { 1.0 / v } else { 0.0 };
+                }
+                inv
+            })
+        })
+        .collect()
+}
+
+/// Inverse of a symmetric positive definite 4x4 matrix, `None` if it is not one.
+fn spd_inverse(a: &[f64; BS * BS]) -> Option<[f64; BS * BS]> {
+    // a = L L^T
+    let mut l = [0.0; BS * BS];
+    for i in 0..BS {
+        for j in 0..=i {
+            let mut s = 0.5 * (a[BS * i + j] + a[BS * j + i]);
+            for k in 0..j {
+                s -= l[BS * i + k] * l[BS * j + k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[BS * i + i] = s.sqrt();
+            } else {
+                l[BS * i + j] = s / l[BS * j + j];
+            }
+        }
+    }
+    // Columns of the inverse: solve L L^T x = e_c.
+    let mut inv = [0.0; BS * BS];
+    for c in 0..BS {
+        let mut y = [0.0; BS];
+        for i in 0..BS {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                s -= l[BS * i + k] * y[k];
+            }
+            y[i] = s / l[BS * i + i];
+        }
+        for i in (0..BS).rev() {
+            let mut s = y[i];
+            for k in i + 1..BS {
+                s -= l[BS * k + i] * y[k];
+            }
+            y[i] = s / l[BS * i + i];
+        }
+        for i in 0..BS {
+            inv[BS * i + c] = y[i];
+        }
+    }
+    Some(inv)
+}
+
+/// A_c = P^T A P (module docs), coarse rows in parallel: each fine block A_ij is permuted
+/// on the left once per coarse row, then on the right once per stencil entry of j.
+fn galerkin(a: &Bsr, t: &Transfer) -> Bsr {
+    let nc = t.n_coarse;
+    let rows: Vec<Vec<(u32, Block)>> = (0..nc)
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(
+            || vec![u32::MAX; nc],
+            |marker, ci| {
+                let mut acc: Vec<(u32, Block)> = Vec::with_capacity(49);
+                for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
+                    let i = t.c_fine[s] as usize;
+                    let (pi, si) = PERM[t.c_q[s] as usize];
+                    let wi = t.c_w[s];
+                    for p in a.ptr[i]..a.ptr[i + 1] {
+                        let j = a.col[p] as usize;
+                        let blk = load(&a.blk[p]);
+                        // left[pi[f]][g] = wi si[f] A_ij[f][g]
+                        let mut left = [0.0; BS * BS];
+                        for f in 0..BS {
+                            let w = wi * si[f];
+                            for g in 0..BS {
+                                left[BS * pi[f] + g] = w * blk[BS * f + g];
+                            }
+                        }
+                        for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
+                            let cj = t.f_coarse[sj];
+                            let (pj, sgn) = PERM[t.f_q[sj] as usize];
+                            let wj = t.f_w[sj];
+                            let mut m = marker[cj as usize];
+                            if m == u32::MAX {
+                                m = acc.len() as u32;
+                                marker[cj as usize] = m;
+                                acc.push((cj, [0.0; BS * BS]));
+                            }
+                            let out = &mut acc[m as usize].1;
+                            let ws = [wj * sgn[0], wj * sgn[1], wj * sgn[2], wj * sgn[3]];
+                            for f in 0..BS {
+                                for g in 0..BS {
+                                    out[BS * f + pj[g]] += ws[g] * left[BS * f + g];
+                                }
+                            }
+                        }
+                    }
+                }
+                for (cj, _) in &acc {
+                    marker[*cj as usize] = u32::MAX;
+                }
+                acc.sort_unstable_by_key(|e| e.0);
+                acc
+            },
+        )
+        .collect();
+    let mut out = Bsr {
+        ptr: Vec::with_capacity(nc + 1),
+        col: Vec::new(),
+        blk: Vec::new(),
+    };
+    let nb: usize = rows.iter().map(Vec::len).sum();
+    out.col.reserve_exact(nb);
+    out.blk.reserve_exact(nb);
+    out.ptr.push(0);
+    for row in rows {
+        for (c, b) in row {
+            out.col.push(c);
+            out.blk.push(store(&b));
+        }
+        out.ptr.push(out.col.len());
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spd_inverse_inverts() {
+        let a = [
+            4.0, 1.0, 0.5, 0.0, 1.0, 3.0, 0.2, 0.1, 0.5, 0.2, 2.0, 0.3, 0.0, 0.1, 0.3, 1.5,
+        ];
+        let inv = spd_inverse(&a).unwrap();
+        for i in 0..BS {
+            for j in 0..BS {
+                let s: f64 = (0..BS).map(|k| a[BS * i + k] * inv[BS * k + j]).sum();
+                assert!((s - f64::from(u8::from(i == j))).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn perm_is_permute() {
+        for q in 0..4 {
+            let (u, v) = crate::cross::transition::permute(q, [1.0, 2.0], [3.0, 4.0]);
+            let c = [1.0, 2.0, 3.0, 4.0];
+            let fine = [u[0], u[1], v[0], v[1]];
+            let (perm, sign) = PERM[q as usize];
+            for f in 0..BS {
+                assert_eq!(fine[f], sign[f] * c[perm[f]]);
+            }
+        }
+    }
+}
