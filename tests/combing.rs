@@ -6,10 +6,10 @@
 mod common;
 
 use bendfield::cross::export::{transitions_image, NO_EDGE};
-use bendfield::cross::{best_transition, singularities, Cross};
+use bendfield::cross::singularities;
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::param::comb::{comb, comb_in_place, rotate_frames};
-use common::{bin, ok, Lcg};
+use common::{bin, ok};
 
 fn tmp(name: &str) -> std::path::PathBuf {
     common::tmp("comb", name)
@@ -29,26 +29,7 @@ fn singular_field() -> (PixelGraph, Vec<f64>, Vec<f64>) {
             x * x + y * y < (0.45 * SIDE as f64).powi(2)
         })
         .collect();
-    let mut graph = PixelGraph::new(&Mask::new(SIDE, SIDE, inside));
-    let mut rng = Lcg(7);
-    let crosses: Vec<Cross> = graph
-        .pixels()
-        .iter()
-        .map(|&[col, row]| {
-            let theta = (-(row as f64 - c))
-                .atan2(col as f64 - c)
-                .rem_euclid(std::f64::consts::TAU);
-            let cross = Cross {
-                alpha: theta / 4.0,
-                beta: 0.3 * (theta / 2.0).cos(),
-            };
-            cross.transported((rng.next() * 4.0) as i32)
-        })
-        .collect();
-    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
-        let (p, _) = best_transition(crosses[i as usize], crosses[j as usize]);
-        graph.set_transition(e as u32, bendfield::domain::Transition { p, fixed: true });
-    }
+    let (graph, crosses) = common::quarter_singularity(&Mask::new(SIDE, SIDE, inside), c, c, 7);
     let (mut u, mut v) = (Vec::new(), Vec::new());
     for cr in &crosses {
         let [a, b] = cr.vectors();

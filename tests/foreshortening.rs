@@ -25,7 +25,9 @@ fn scored(kind: &str, pitch: i32) -> serde_json::Value {
     let d = common::tmp("foreshortening", &format!("{kind}-{pitch}"));
     let scene = d.join("scene");
     ok(bin()
-        .args(["--quiet", "synth", "--kind", kind, "--size", "200x200", "--pitch"])
+        .args([
+            "--quiet", "synth", "--kind", kind, "--size", "200x200", "--pitch",
+        ])
         .arg(pitch.to_string())
         .arg("--out")
         .arg(&scene)
@@ -62,9 +64,15 @@ fn foreshortened_views_keep_their_directions_and_bounded_normals() {
         let d = s["directions"]["mean_deg"].as_f64().unwrap();
         eprintln!("{kind} pitch {pitch}: normals {n:.2}, directions {d:.2} deg");
         assert!(d < directions_bound, "{kind} {pitch}: directions {d:.2}");
-        assert!(n < normals_bound, "{kind} {pitch}: normals {n:.2} >= {normals_bound}");
+        assert!(
+            n < normals_bound,
+            "{kind} {pitch}: normals {n:.2} >= {normals_bound}"
+        );
         normals.push(n);
     }
     // The gap the issue names: the steeper view is the worse one, for both shapes.
-    assert!(normals[1] > normals[0] && normals[3] > normals[2], "{normals:?}");
+    assert!(
+        normals[1] > normals[0] && normals[3] > normals[2],
+        "{normals:?}"
+    );
 }

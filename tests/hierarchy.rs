@@ -6,8 +6,8 @@
 
 mod common;
 
+use bendfield::cross::singularities;
 use bendfield::cross::transition::permute;
-use bendfield::cross::{best_transition, singularities, Cross};
 use bendfield::domain::hierarchy::Aggregation;
 use bendfield::domain::{
     Coarsening, CrossStroke, CrossVector, Hierarchy, Lattice, Mask, PixelGraph, StrokeConstraint,
@@ -156,26 +156,7 @@ fn the_round_trip_commutes_with_relabelling() {
 /// A disc with a +1/4 singularity at (x0, y0) (image coordinates, rows down): alpha =
 /// theta / 4 with a skew, random labels, transitions the best matchings (exact integers).
 fn singular_field(side: usize, x0: f64, y0: f64, seed: u64) -> (PixelGraph, Vec<f64>, Vec<f64>) {
-    let mut graph = PixelGraph::new(&disc(side));
-    let mut rng = Lcg(seed);
-    let crosses: Vec<Cross> = graph
-        .pixels()
-        .iter()
-        .map(|&[col, row]| {
-            let theta = (-(row as f64 - y0))
-                .atan2(col as f64 - x0)
-                .rem_euclid(std::f64::consts::TAU);
-            let cross = Cross {
-                alpha: theta / 4.0,
-                beta: 0.3 * (theta / 2.0).cos(),
-            };
-            cross.transported((rng.next() * 4.0) as i32)
-        })
-        .collect();
-    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
-        let (p, _) = best_transition(crosses[i as usize], crosses[j as usize]);
-        graph.set_transition(e as u32, Transition { p, fixed: true });
-    }
+    let (graph, crosses) = common::quarter_singularity(&disc(side), x0, y0, seed);
     let (mut u, mut v) = (Vec::new(), Vec::new());
     for cr in &crosses {
         let [a, b] = cr.vectors();

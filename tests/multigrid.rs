@@ -7,8 +7,8 @@
 mod common;
 
 use bendfield::assembler::Assembler;
-use bendfield::cross::{best_transition, Cross};
-use bendfield::domain::{Coarsening, Hierarchy, Mask, PixelGraph, StrokeConstraint, Transition};
+
+use bendfield::domain::{Coarsening, Hierarchy, Mask, PixelGraph, StrokeConstraint};
 use bendfield::model::Model;
 use bendfield::solvers::multigrid::{
     Multigrid, MultigridGeometry, MultigridParams, Smoother, Transfer,
@@ -37,27 +37,8 @@ fn disc(side: usize) -> Mask {
 /// A disc with a +1/4 singularity off its centre, every node's cross stored under a
 /// random label (so most edges carry p != 0), transitions the best matchings.
 fn singular_scene(side: usize, seed: u64) -> (PixelGraph, Vec<f64>, Vec<f64>) {
-    let mut graph = PixelGraph::new(&disc(side));
     let (x0, y0) = (0.45 * side as f64 + 0.5, 0.55 * side as f64 - 0.5);
-    let mut rng = Lcg(seed);
-    let crosses: Vec<Cross> = graph
-        .pixels()
-        .iter()
-        .map(|&[col, row]| {
-            let theta = (-(row as f64 - y0))
-                .atan2(col as f64 - x0)
-                .rem_euclid(std::f64::consts::TAU);
-            let cross = Cross {
-                alpha: theta / 4.0,
-                beta: 0.3 * (theta / 2.0).cos(),
-            };
-            cross.transported((rng.next() * 4.0) as i32)
-        })
-        .collect();
-    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
-        let (p, _) = best_transition(crosses[i as usize], crosses[j as usize]);
-        graph.set_transition(e as u32, Transition { p, fixed: true });
-    }
+    let (graph, crosses) = common::quarter_singularity(&disc(side), x0, y0, seed);
     let (mut u, mut v) = (Vec::new(), Vec::new());
     for (k, cr) in crosses.iter().enumerate() {
         let [a, b] = cr.vectors();

@@ -73,3 +73,38 @@ pub fn synth(kind: &str, size: &str, dir: &std::path::Path) {
         .output()
         .unwrap());
 }
+
+/// The crosses of a +1/4 singularity at (x0, y0) (image coordinates, rows down) on the
+/// nodes of `mask`: alpha = theta / 4 with a skew, each stored under a random label from
+/// `seed` (so most edges carry p != 0); the graph's transitions are the best matchings
+/// (exact integers). Shared by the combing, hierarchy and multigrid tests.
+#[allow(dead_code)]
+pub fn quarter_singularity(
+    mask: &bendfield::domain::Mask,
+    x0: f64,
+    y0: f64,
+    seed: u64,
+) -> (bendfield::domain::PixelGraph, Vec<bendfield::cross::Cross>) {
+    use bendfield::cross::{best_transition, Cross};
+    let mut graph = bendfield::domain::PixelGraph::new(mask);
+    let mut rng = Lcg(seed);
+    let crosses: Vec<Cross> = graph
+        .pixels()
+        .iter()
+        .map(|&[col, row]| {
+            let theta = (-(row as f64 - y0))
+                .atan2(col as f64 - x0)
+                .rem_euclid(std::f64::consts::TAU);
+            let cross = Cross {
+                alpha: theta / 4.0,
+                beta: 0.3 * (theta / 2.0).cos(),
+            };
+            cross.transported((rng.next() * 4.0) as i32)
+        })
+        .collect();
+    for (e, &[i, j]) in graph.edges().to_vec().iter().enumerate() {
+        let (p, _) = best_transition(crosses[i as usize], crosses[j as usize]);
+        graph.set_transition(e as u32, bendfield::domain::Transition { p, fixed: true });
+    }
+    (graph, crosses)
+}
