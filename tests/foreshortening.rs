@@ -34,17 +34,12 @@ fn scored(kind: &str, pitch: i32) -> serde_json::Value {
         .output()
         .unwrap());
     let out = d.join("run");
-    ok(bin()
-        .args(["--quiet", "run", "--preset", "clean", "--sketch"])
-        .arg(scene.join("sketch.png"))
-        .arg("--mask")
-        .arg(scene.join("mask.png"))
-        .arg("--hints")
-        .arg(scene.join("hints.json"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap());
+    let hints = scene.join("hints.json");
+    common::run_scene(
+        &scene,
+        &out,
+        &["--preset", "clean", "--hints", hints.to_str().unwrap()],
+    );
     let score = bin()
         .args(["score", "--json"])
         .arg(&scene)

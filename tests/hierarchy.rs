@@ -16,18 +16,7 @@ use bendfield::domain::{
 use common::Lcg;
 use std::f64::consts::PI;
 
-/// A disc of diameter ~0.9 `side` in a `side` x `side` image.
-fn disc(side: usize) -> Mask {
-    let c = (side as f64 - 1.0) / 2.0;
-    let r = 0.45 * side as f64;
-    let inside = (0..side * side)
-        .map(|p| {
-            let (x, y) = ((p % side) as f64 - c, (p / side) as f64 - c);
-            x * x + y * y < r * r
-        })
-        .collect();
-    Mask::new(side, side, inside)
-}
+use common::disc;
 
 /// A smooth free-length cross (u, v) at normalized coordinates (x, y) in [-1, 1]^2 (y up).
 fn smooth_cross(x: f64, y: f64) -> ([f64; 2], [f64; 2]) {

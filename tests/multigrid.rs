@@ -8,7 +8,7 @@ mod common;
 
 use bendfield::assembler::Assembler;
 
-use bendfield::domain::{Coarsening, Hierarchy, Mask, PixelGraph, StrokeConstraint};
+use bendfield::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use bendfield::model::Model;
 use bendfield::solvers::multigrid::{
     Multigrid, MultigridGeometry, MultigridParams, Smoother, Transfer,
@@ -21,18 +21,7 @@ use bendfield::terms::{Bend2d, Bend2dMode};
 use bendfield::variables::Variables;
 use common::Lcg;
 
-/// A disc of diameter ~0.9 `side` in a `side` x `side` image.
-fn disc(side: usize) -> Mask {
-    let c = (side as f64 - 1.0) / 2.0;
-    let r = 0.45 * side as f64;
-    let inside = (0..side * side)
-        .map(|p| {
-            let (x, y) = ((p % side) as f64 - c, (p / side) as f64 - c);
-            x * x + y * y < r * r
-        })
-        .collect();
-    Mask::new(side, side, inside)
-}
+use common::disc;
 
 /// A disc with a +1/4 singularity off its centre, every node's cross stored under a
 /// random label (so most edges carry p != 0), transitions the best matchings.

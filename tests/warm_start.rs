@@ -354,15 +354,7 @@ fn bad_warm_starts_are_one_line_errors_without_output() {
     let other = dir.join("other");
     synth("wave", SIZE, &other);
     let other_run = dir.join("other_run");
-    ok(bin()
-        .args(["--quiet", "run", "--stop-after", "bend2d", "--sketch"])
-        .arg(other.join("sketch.png"))
-        .arg("--mask")
-        .arg(other.join("mask.png"))
-        .arg("--out")
-        .arg(&other_run)
-        .output()
-        .unwrap());
+    common::run_scene(&other, &other_run, &["--stop-after", "bend2d"]);
     refused(
         &scene,
         &sketch,
@@ -392,15 +384,7 @@ fn bad_warm_starts_are_one_line_errors_without_output() {
     let small = dir.join("small");
     synth("cylinder", "100x100", &small);
     let small_run = dir.join("small_run");
-    ok(bin()
-        .args(["--quiet", "run", "--stop-after", "bend2d", "--sketch"])
-        .arg(small.join("sketch.png"))
-        .arg("--mask")
-        .arg(small.join("mask.png"))
-        .arg("--out")
-        .arg(&small_run)
-        .output()
-        .unwrap());
+    common::run_scene(&small, &small_run, &["--stop-after", "bend2d"]);
     refused(
         &scene,
         &sketch,

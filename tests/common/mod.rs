@@ -108,3 +108,34 @@ pub fn quarter_singularity(
     }
     (graph, crosses)
 }
+
+/// A disc of diameter ~0.9 `side` in a `side` x `side` image.
+#[allow(dead_code)]
+pub fn disc(side: usize) -> bendfield::domain::Mask {
+    let c = (side as f64 - 1.0) / 2.0;
+    let r = 0.45 * side as f64;
+    let inside = (0..side * side)
+        .map(|p| {
+            let (x, y) = ((p % side) as f64 - c, (p / side) as f64 - c);
+            x * x + y * y < r * r
+        })
+        .collect();
+    bendfield::domain::Mask::new(side, side, inside)
+}
+
+/// `bendfield --quiet run EXTRA... --sketch SCENE/sketch.png --mask SCENE/mask.png --out
+/// OUT`, which must succeed.
+#[allow(dead_code)]
+pub fn run_scene(scene: &std::path::Path, out: &std::path::Path, extra: &[&str]) {
+    ok(bin()
+        .args(["--quiet", "run"])
+        .args(extra)
+        .arg("--sketch")
+        .arg(scene.join("sketch.png"))
+        .arg("--mask")
+        .arg(scene.join("mask.png"))
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap());
+}
