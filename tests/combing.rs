@@ -9,7 +9,7 @@ use bendfield::cross::export::{transitions_image, NO_EDGE};
 use bendfield::cross::singularities;
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::param::comb::{comb, comb_in_place, rotate_frames};
-use common::{bin, ok};
+use common::bin;
 
 fn tmp(name: &str) -> std::path::PathBuf {
     common::tmp("comb", name)
@@ -230,24 +230,9 @@ fn a_run_writes_combed_fields_with_their_transitions() {
     common::synth("wave", "120x90", &scene);
     // The 2D stages of a clean-preset run of the scene into `out`, with `extra` arguments.
     let run_2d = |out: &std::path::Path, extra: &[&str]| {
-        ok(bin()
-            .args([
-                "--quiet",
-                "run",
-                "--preset",
-                "clean",
-                "--stop-after",
-                "bend2d",
-            ])
-            .args(extra)
-            .arg("--sketch")
-            .arg(scene.join("sketch.png"))
-            .arg("--mask")
-            .arg(scene.join("mask.png"))
-            .arg("--out")
-            .arg(out)
-            .output()
-            .unwrap())
+        let mut args = vec!["--preset", "clean", "--stop-after", "bend2d"];
+        args.extend(extra);
+        common::run_scene(&scene, out, &args)
     };
     let out = scene.join("run");
     let hints = scene.join("hints.json");
