@@ -1145,6 +1145,16 @@ fn undetermined_unknowns_are_named_by_pixel() {
     assert!(!err.contains("NonPositivePivot"), "{err}");
 }
 
+/// The row names of a `bench --json` report, in order.
+fn bench_rows(report: &serde_json::Value) -> Vec<&str> {
+    report["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["row"].as_str().unwrap())
+        .collect()
+}
+
 /// `bench --json`: one JSON object with the rows in stage order, the peak memory and the
 /// memory guard's estimate (issue 12).
 #[test]
@@ -1172,12 +1182,7 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
     assert_ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["runs"], 2);
-    let rows: Vec<&str> = v["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["row"].as_str().unwrap())
-        .collect();
+    let rows = bench_rows(&v);
     let pos = |prefix: &str| rows.iter().position(|r| r.starts_with(prefix)).unwrap();
     assert!(pos("cross_field.") < pos("bend2d.") && pos("bend2d.") < pos("bend3d."));
     assert_eq!(*rows.last().unwrap(), "wall_total");
@@ -1221,12 +1226,7 @@ fn bench_layers_reports_rows_per_layer() {
     assert_ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["layers"], 2);
-    let rows: Vec<&str> = v["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["row"].as_str().unwrap())
-        .collect();
+    let rows = bench_rows(&v);
     for row in [
         "l1.bend2d.total",
         "l2.bend2d.total",
