@@ -120,7 +120,7 @@ fn multigrid(
     };
     let r = mg.solve(&pcg, &s.pattern, &s.matrix, &s.rhs, &mut x);
     assert!(r.converged, "multigrid-PCG did not converge: {r:?}");
-    (x, r.iterations, mg.stats.levels)
+    (x, r.iterations, mg.stats().levels)
 }
 
 fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
@@ -328,9 +328,69 @@ fn coarse_operators_kept_from_an_earlier_step_still_give_the_direct_solution() {
         assert!(d < 1e-8, "relative difference {d:e}");
         iterations.push(r.iterations);
     }
-    assert_eq!((mg.stats.setups, mg.stats.coarse_setups), (2, 1));
+    assert_eq!((mg.stats().setups, mg.stats().coarse_setups), (2, 1));
     eprintln!(
         "CG iterations to 1e-13: {} with fresh, {} with kept coarse operators",
         iterations[0], iterations[1]
     );
+}
+
+/// The same preconditioner on bend3d's (u_z, v_z) systems (2 unknowns per node, the
+/// transitions acting on the z parts): Eq. 4's augmented Lagrangian ends at the Cholesky
+/// run's energies and normals.
+#[test]
+fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
+    let scene = common::tmp("multigrid", "scene3d");
+    common::synth("cylinder", "80x80", &scene);
+    let mut outs = Vec::new();
+    for linear in ["cholesky", "multigrid"] {
+        let out = common::tmp("multigrid", &format!("bend3d_{linear}"));
+        common::ok(
+            common::bin()
+                .args(["run", "--preset", "clean", "--sketch"])
+                .arg(scene.join("sketch.png"))
+                .arg("--mask")
+                .arg(scene.join("mask.png"))
+                .arg("--hints")
+                .arg(scene.join("hints.json"))
+                .args(["--stop-after", "bend3d", "--set"])
+                .arg(format!("bend3d.solver.linear={linear}"))
+                .args(["--out"])
+                .arg(&out)
+                .output()
+                .unwrap(),
+        );
+        outs.push(out);
+    }
+    let stage = |out: &std::path::Path| {
+        run_json(out)["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["name"] == "bend3d")
+            .unwrap()
+            .clone()
+    };
+    let (chol, mg) = (stage(&outs[0]), stage(&outs[1]));
+    let (e_chol, e_mg) = (total(&chol["energy_after"]), total(&mg["energy_after"]));
+    assert!(
+        ((e_mg - e_chol) / e_chol).abs() < 1e-6,
+        "Eq. 4 energy {e_mg} with multigrid, {e_chol} with cholesky"
+    );
+    assert!(mg["seconds"]["al_cg_iterations"].as_f64().unwrap() > 0.0, "{mg}");
+    assert!(mg["max_constraint_violation"].as_f64().unwrap() <= 1e-6);
+    let normals = |out: &std::path::Path| {
+        bendfield::io::npy::read_f32(&out.join("normals.npy"))
+            .unwrap()
+            .data
+    };
+    let (a, b) = (normals(&outs[0]), normals(&outs[1]));
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(&b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "normals differ by {worst}");
 }

@@ -29,6 +29,10 @@ pub const BEND2D_ITERATIONS: u64 = 10;
 /// error by less than 0.01 deg (docs/bend2d_solvers.md).
 pub const BEND2D_PLATEAU: f64 = 1e-4;
 
+/// Relative residual of the iterative linear solves of each step: 1e-8 keeps the 2D field
+/// within ~1e-9 of the Cholesky's (docs/bend2d_solvers.md).
+pub const BEND2D_LINEAR_TOL: f64 = 1e-8;
+
 /// Iterations on each coarse level of the coarse-to-fine start (`coarse_levels`): on
 /// vacuum l1 three per level gave the same full-resolution iterations and energy as ten
 /// (docs/bend2d_solvers.md), for about half the coarse time.
@@ -100,8 +104,11 @@ impl Default for Bend2dParams {
             solver: Bend2dSolver::GaussNewton,
             iterations: BEND2D_ITERATIONS,
             plateau: BEND2D_PLATEAU,
-            linear: LinearChoice::Cholesky,
-            linear_tol: 1e-4,
+            // Multigrid-preconditioned CG, as tight as the sparse Cholesky it replaced
+            // (1.6x faster on vacuum l1; looser tolerances move the 3D stages'
+            // branch choices: docs/bend2d_solvers.md).
+            linear: LinearChoice::Multigrid,
+            linear_tol: BEND2D_LINEAR_TOL,
             coarse_levels: 0,
             coarse_iterations: BEND2D_COARSE_ITERATIONS,
         }

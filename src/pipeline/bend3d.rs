@@ -16,7 +16,8 @@ use crate::solvers::branch_newton::{
 use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
-use crate::variables::Variables;
+use crate::solvers::multigrid::{MultigridGeometry, BS_Z};
+use crate::variables::{Block, Variables};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -84,9 +85,9 @@ impl Bend3dParams {
         ("max_outer", "outer iterations of the augmented Lagrangian"),
         (
             "linear",
-            "linear solver of the inner Levenberg-Marquardt steps: cholesky, pcg or amg",
+            "linear solver of the inner Levenberg-Marquardt steps: cholesky, pcg, amg or multigrid",
         ),
-        ("linear_tol", "relative residual tolerance of pcg and amg"),
+        ("linear_tol", "relative residual tolerance of pcg, amg and multigrid"),
         (
             "unit_2d",
             "lift the unit 2D directions instead of the free-length 2D BendField",
@@ -209,6 +210,32 @@ fn restore_to_lift(
     })
 }
 
+/// With `linear = "multigrid"`: the pixel graph's hierarchy and where each node's
+/// (u_z, v_z) are among the system's unknowns, at 2 k + c.
+fn attach_multigrid(problem: &mut ModelProblem, graph: &PixelGraph, z: Block) -> Result<()> {
+    let free_of_var = problem.assembler.free_of_var();
+    let mut node_unknowns = Vec::with_capacity(BS_Z * graph.n_nodes());
+    for k in 0..graph.n_nodes() as u32 {
+        for c in 0..BS_Z {
+            let f = free_of_var[z.index(k, c) as usize];
+            if f == crate::domain::NONE {
+                return Err(Error::input(
+                    "stage bend3d: linear = \"multigrid\" needs every u_z and v_z unknown free",
+                ));
+            }
+            node_unknowns.push(f);
+        }
+    }
+    let linear = &mut problem.linear;
+    linear.multigrid_geometry = Some(MultigridGeometry::new(
+        graph,
+        &[],
+        node_unknowns,
+        &linear.multigrid_params,
+    ));
+    Ok(())
+}
+
 /// Refines the lifted cross (`uu0`, `vv0`: U and V per node) by Eq. 4 with the image-plane
 /// parts `u`, `v` ((x, y) pairs per node, each in its node's chart) held fixed.
 pub fn bend3d(
@@ -259,6 +286,9 @@ pub fn bend3d(
     let (coords, class) =
         crate::variables::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
     problem.linear.cholesky.set_coordinates(coords, class);
+    if params.linear == LinearChoice::Multigrid {
+        attach_multigrid(&mut problem, graph, z)?;
+    }
     let restoration = || restore_to_lift(z.offset, u, v, uu0, vv0, ORTHOGONALITY_TOL);
     let mut solver_name = Vec::new();
     let mut seconds = Vec::new();
@@ -334,6 +364,23 @@ pub fn bend3d(
         t1.elapsed().as_secs_f64(),
     ));
     report.outer_iterations += outer_before;
+    // The augmented Lagrangian's inner Levenberg-Marquardt steps (relaxation and confirmation).
+    let timings = problem.timings;
+    seconds.extend([
+        ("al_assemble".to_string(), timings.assemble),
+        ("al_linear_setup".to_string(), timings.linear_setup),
+        ("al_linear_solve".to_string(), timings.linear_solve),
+        ("al_energy".to_string(), timings.energy),
+        // A count: the linear solves tried (rejected steps included).
+        ("al_linear_solves".to_string(), timings.linear_solves as f64),
+    ]);
+    if timings.cg_iterations > 0 {
+        // Counts: CG iterations of the multigrid-preconditioned solves.
+        seconds.extend([
+            ("al_cg_iterations".to_string(), timings.cg_iterations as f64),
+            ("al_cg_iterations_max".to_string(), timings.cg_iterations_max as f64),
+        ]);
+    }
     let solver_name = solver_name.join(" + ");
     if !(report.max_violation <= ORTHOGONALITY_TOL) {
         let zs = problem.model.vars.block_values(z);

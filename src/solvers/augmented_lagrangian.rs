@@ -27,6 +27,7 @@ use crate::term::Term;
 use argmin::core::{Problem, Solver, TerminationReason, TerminationStatus, KV};
 use serde::Serialize;
 use std::sync::Arc;
+use std::time::Instant;
 
 /// Name prefix of the penalty terms the solver adds to the model.
 pub const PENALTY_PREFIX: &str = "al_penalty.";
@@ -342,6 +343,7 @@ impl AugmentedLagrangian {
         let mut e_old = p.model.energy_at(&x);
         let mut curvature = Vec::new();
         for _ in 0..self.params.inner_iters {
+            let t_assemble = Instant::now();
             p.assembler.assemble(&p.model, &x);
             let pattern = p.assembler.pattern().clone();
             let free = p.assembler.free_of_var().to_vec();
@@ -368,6 +370,7 @@ impl AugmentedLagrangian {
                 (exact, false)
             };
             let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
+            p.timings.assemble += t_assemble.elapsed().as_secs_f64();
             let mut accepted = false;
             while damping < 1e12 {
                 let mut damped = matrix.clone();
@@ -375,7 +378,21 @@ impl AugmentedLagrangian {
                     damped[d] += damping * matrix[d].abs().max(1e-12);
                 }
                 self.inner_iterations += 1;
-                let Ok((dx, _)) = p.linear.solve(&pattern, &damped, &rhs) else {
+                let solved = p.linear.solve(&pattern, &damped, &rhs);
+                p.timings.linear_solves += 1;
+                if let Ok((_, report)) = &solved {
+                    p.timings.linear_setup += report.factor_seconds;
+                    p.timings.linear_solve += report.solve_seconds;
+                    if let Some(r) = report.pcg {
+                        p.timings.cg_iterations += r.iterations as u64;
+                        p.timings.cg_iterations_max =
+                            p.timings.cg_iterations_max.max(r.iterations as u64);
+                    }
+                }
+                // An iterative solve that stops short (CG meets negative curvature) says
+                // what a failed Cholesky says: the matrix is not positive definite.
+                let solved = solved.ok().filter(|(_, r)| r.pcg.map_or(true, |r| r.converged));
+                let Some((dx, _)) = solved else {
                     if !use_projection {
                         // Indefinite: project the constraint curvature per element.
                         use_projection = true;
@@ -388,6 +405,7 @@ impl AugmentedLagrangian {
                 };
                 // The full step, else a half or a quarter of it, before refactorizing with
                 // more damping.
+                let t_energy = Instant::now();
                 let trial = [1.0, 0.5, 0.25].into_iter().find_map(|alpha| {
                     let mut x_try = x.clone();
                     let step: Vec<f64> = dx.iter().map(|d| alpha * d).collect();
@@ -395,6 +413,7 @@ impl AugmentedLagrangian {
                     let e_try = p.model.energy_at(&x_try);
                     (e_try <= e_old).then_some((alpha, x_try, e_try))
                 });
+                p.timings.energy += t_energy.elapsed().as_secs_f64();
                 let Some((alpha, x_new, e_new)) = trial else {
                     damping *= 10.0;
                     continue;

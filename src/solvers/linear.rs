@@ -24,13 +24,13 @@ pub enum LinearMethod {
     AmgPcg { tol: f64, max_iters: usize },
     /// CG preconditioned by one V-cycle of the geometric multigrid on the pixel graph's
     /// hierarchy ([`super::multigrid`]), from zero. Needs [`LinearSolver::multigrid_geometry`]
-    /// (the bend2d stage sets it); the hierarchy is built once per pattern and the Galerkin
+    /// (the bend2d and bend3d stages set it); the hierarchy is built once per pattern and the Galerkin
     /// operators at every new set of values (`factor_seconds`).
     Multigrid { tol: f64, max_iters: usize },
 }
 
 /// The linear solver a spec names (`linear = "cholesky" | "pcg" | "amg" | "multigrid"`,
-/// the last for the bend2d stage only); the stage gives
+/// the last for the bend2d and bend3d stages); the stage gives
 /// the tolerance of the iterative ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -201,7 +201,7 @@ impl LinearSolver {
                     let geometry = self.multigrid_geometry.as_ref().ok_or_else(|| {
                         Error::solver(
                             "multigrid",
-                            "this system has no pixel-graph hierarchy (linear = \"multigrid\" is for the bend2d stage's Levenberg-Marquardt)",
+                            "this system has no pixel-graph hierarchy (linear = \"multigrid\" is for the Levenberg-Marquardt steps of the bend2d and bend3d stages)",
                         )
                     })?;
                     self.multigrid =

@@ -1,14 +1,17 @@
 //! Geometric multigrid on the pixel graph's [`Hierarchy`] as a CG preconditioner for the
-//! coupled (u, v) systems of the bend2d stage (issue 12, `linear = "multigrid"`).
+//! coupled systems of the bend2d stage, (u, v), and of the bend3d stage, (u_z, v_z)
+//! (issue 12, `linear = "multigrid"`).
 //!
-//! **Unknowns.** Four per node, (u_x, u_y, v_x, v_y), in the node's own chart. Level 0 uses
-//! the caller's numbering of the unknowns ([`MultigridGeometry::node_unknowns`]); every
-//! coarse level numbers them node-major, 4 k + c.
+//! **Unknowns.** B per node, the two vectors' components in the node's own chart:
+//! B = 4, (u_x, u_y, v_x, v_y), for bend2d; B = 2, (u_z, v_z), for bend3d (a transition
+//! acts on the z parts as on whole vectors). Level 0 uses the caller's numbering of the
+//! unknowns ([`MultigridGeometry::node_unknowns`]); every coarse level numbers them
+//! node-major, B k + c.
 //!
 //! **Prolongation.** P_l is the matrix of
 //! [`Aggregation::prolongate`](crate::domain::hierarchy::Aggregation::prolongate): the
 //! block of fine node k and coarse node c is the sum over k's stencil entries on c of
-//! w T_q, T_q the 4x4 signed permutation of
+//! w T_q, T_q the BxB signed permutation of
 //! [`crate::cross::transition::permute`] acting on whole vectors (u, v). Fine nodes with
 //! no stencil have a zero row (the coarse correction leaves them to the smoother).
 //! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
@@ -19,11 +22,11 @@
 //! block product 16 multiply-adds). The cell-centred bilinear stencil widens the
 //! 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7 below.
 //!
-//! **Storage.** Every level, level 0 included, is copied into node-major 4x4 blocks stored
+//! **Storage.** Every level, level 0 included, is copied into node-major BxB blocks stored
 //! as f32 (arithmetic in f64): the cycle is memory-bound, and CG multiplies with the exact
 //! f64 matrix, so only the preconditioner is perturbed (relatively ~1e-7).
 //!
-//! **Smoother.** Symmetric block Gauss-Seidel over the 4x4 node blocks (forward sweeps
+//! **Smoother.** Symmetric block Gauss-Seidel over the BxB node blocks (forward sweeps
 //! before the coarse correction, backward after; the first forward sweep skips the blocks
 //! right of the diagonal, which multiply zeros), a multicolour variant whose colours are
 //! updated in parallel, or damped block Jacobi; the inverse diagonal blocks are computed at
@@ -50,8 +53,10 @@ use crate::sparse::Pattern;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// Unknowns per node: (u_x, u_y, v_x, v_y).
+/// Unknowns per node of the bend2d systems: (u_x, u_y, v_x, v_y).
 pub const BS: usize = 4;
+/// Unknowns per node of the bend3d systems: (u_z, v_z).
+pub const BS_Z: usize = 2;
 /// Coarsening stops at this many nodes (4x as many unknowns) or fewer: the coarsest level
 /// is factorized directly.
 pub const COARSEST_NODES: usize = 1000;
@@ -67,7 +72,7 @@ pub enum Smoother {
     /// reach + 1): the nodes of one colour are not coupled, so each colour is updated in
     /// parallel; forward colours before the coarse correction, backward after.
     MulticolorGaussSeidel,
-    /// x += damping D^-1 (b - A x), D the 4x4 node blocks.
+    /// x += damping D^-1 (b - A x), D the node blocks.
     Jacobi { damping: f64 },
 }
 
@@ -98,11 +103,12 @@ impl Default for MultigridParams {
 }
 
 /// What the multigrid needs to know about the system: the hierarchy of its pixel graph and
-/// where each node's four unknowns are in the system's numbering.
+/// where each node's B unknowns are in the system's numbering.
 #[derive(Debug, Clone)]
 pub struct MultigridGeometry {
     pub hierarchy: Hierarchy,
-    /// Unknown index of component c of node k at `4 k + c`.
+    /// Unknown index of component c of node k at `B k + c` (B = [`BS`] or [`BS_Z`], the
+    /// length over the nodes).
     pub node_unknowns: Vec<u32>,
 }
 
@@ -126,14 +132,26 @@ impl MultigridGeometry {
     }
 }
 
-/// Sign and source component of fine component f under T_q (q mod 4): fine (u, v) =
-/// permute(q, U, V), so fine component f = 2 a + x reads coarse component 2 src[a] + x.
-const PERM: [([usize; BS], [f64; BS]); 4] = [
-    ([0, 1, 2, 3], [1.0, 1.0, 1.0, 1.0]),
-    ([2, 3, 0, 1], [1.0, 1.0, -1.0, -1.0]),
-    ([0, 1, 2, 3], [-1.0, -1.0, -1.0, -1.0]),
-    ([2, 3, 0, 1], [-1.0, -1.0, 1.0, 1.0]),
-];
+/// Source component and sign of each fine component under T_q (q mod 4): fine (u, v) =
+/// permute(q, U, V), so with d = B / 2 components per vector, fine component f = d a + x
+/// reads coarse component d src[a] + x, sign[a] (T_1: (U, V) -> (V, -U)).
+type Perm<const B: usize> = ([usize; B], [f64; B]);
+
+fn perm_table<const B: usize>() -> [Perm<B>; 4] {
+    let d = B / 2;
+    std::array::from_fn(|q| {
+        let (src, sign) = match q {
+            0 => ([0, 1], [1.0, 1.0]),
+            1 => ([1, 0], [1.0, -1.0]),
+            2 => ([0, 1], [-1.0, -1.0]),
+            _ => ([1, 0], [-1.0, 1.0]),
+        };
+        (
+            std::array::from_fn(|f| d * src[f / d] + f % d),
+            std::array::from_fn(|f| sign[f / d]),
+        )
+    })
+}
 
 /// P between one level and the next, by fine rows and by coarse columns.
 #[derive(Debug, Clone)]
@@ -197,16 +215,22 @@ impl Transfer {
         }
     }
 
-    /// P as triplets (fine unknown 4 k + c, coarse unknown 4 K + d, value), node-major on
-    /// both levels.
+    /// P of the bend2d systems as triplets (fine unknown 4 k + c, coarse unknown 4 K + d,
+    /// value), node-major on both levels.
     pub fn matrix(&self) -> Vec<(usize, usize, f64)> {
+        self.matrix_for::<BS>()
+    }
+
+    /// P for B unknowns per node (triplets as [`Self::matrix`]).
+    pub fn matrix_for<const B: usize>(&self) -> Vec<(usize, usize, f64)> {
+        let table = perm_table::<B>();
         let mut out = Vec::new();
         for k in 0..self.n_fine {
             for s in self.f_ptr[k] as usize..self.f_ptr[k + 1] as usize {
-                let (perm, sign) = PERM[self.f_q[s] as usize];
+                let (perm, sign) = table[self.f_q[s] as usize];
                 let c = self.f_coarse[s] as usize;
-                for f in 0..BS {
-                    out.push((BS * k + f, BS * c + perm[f], self.f_w[s] * sign[f]));
+                for f in 0..B {
+                    out.push((B * k + f, B * c + perm[f], self.f_w[s] * sign[f]));
                 }
             }
         }
@@ -221,76 +245,73 @@ impl Transfer {
     }
 }
 
-type Block = [f64; BS * BS];
+type Block<const B: usize> = [[f64; B]; B];
 /// Stored blocks: f32 halves the memory traffic of the cycle, which is what it is bound
 /// by; all arithmetic is f64, and CG multiplies with the exact f64 matrix, so only the
 /// preconditioner is perturbed (relatively ~1e-7).
-type Stored = [f32; BS * BS];
+type Stored<const B: usize> = [[f32; B]; B];
 
-fn store(b: &Block) -> Stored {
-    b.map(|v| v as f32)
+fn store<const B: usize>(b: &Block<B>) -> Stored<B> {
+    b.map(|row| row.map(|v| v as f32))
 }
 
-fn load(b: &Stored) -> Block {
-    b.map(f64::from)
+fn load<const B: usize>(b: &Stored<B>) -> Block<B> {
+    b.map(|row| row.map(f64::from))
 }
 
-/// Node-major block CSR (4x4 blocks, both triangles, block columns sorted per row).
+/// Node-major block CSR (BxB blocks, both triangles, block columns sorted per row).
 #[derive(Debug, Clone, Default)]
-struct Bsr {
+struct Bsr<const B: usize> {
     ptr: Vec<usize>,
     col: Vec<u32>,
-    blk: Vec<Stored>,
+    blk: Vec<Stored<B>>,
 }
 
-impl Bsr {
+impl<const B: usize> Bsr<B> {
     fn n_nodes(&self) -> usize {
         self.ptr.len().saturating_sub(1)
     }
 
     /// (A x)_k for node k.
     #[inline]
-    fn row_times(&self, k: usize, x: &[f64]) -> [f64; BS] {
+    fn row_times(&self, k: usize, x: &[f64]) -> [f64; B] {
         self.row_times_range(k, x, self.ptr[k + 1])
     }
 
     /// (A x)_k where x is zero from node k on (a forward sweep from x = 0): only the
     /// blocks left of the diagonal.
     #[inline]
-    fn row_times_lower(&self, k: usize, x: &[f64]) -> [f64; BS] {
+    fn row_times_lower(&self, k: usize, x: &[f64]) -> [f64; B] {
         let cols = &self.col[self.ptr[k]..self.ptr[k + 1]];
         let end = self.ptr[k] + cols.partition_point(|&c| (c as usize) < k);
         self.row_times_range(k, x, end)
     }
 
     #[inline]
-    fn row_times_range(&self, k: usize, x: &[f64], end: usize) -> [f64; BS] {
-        let mut out = [0.0; BS];
+    fn row_times_range(&self, k: usize, x: &[f64], end: usize) -> [f64; B] {
+        let mut out = [0.0; B];
         for s in self.ptr[k]..end {
-            let j = BS * self.col[s] as usize;
+            let j = B * self.col[s] as usize;
             let a = &self.blk[s];
-            let xj = [x[j], x[j + 1], x[j + 2], x[j + 3]];
-            for f in 0..BS {
-                out[f] += f64::from(a[BS * f]) * xj[0]
-                    + f64::from(a[BS * f + 1]) * xj[1]
-                    + f64::from(a[BS * f + 2]) * xj[2]
-                    + f64::from(a[BS * f + 3]) * xj[3];
+            let xj: [f64; B] = std::array::from_fn(|g| x[j + g]);
+            for f in 0..B {
+                out[f] += row_dot(&a[f], &xj);
             }
         }
         out
     }
 
     /// The node blocks of a scalar matrix whose node k's component c is unknown
-    /// `node_unk[4 k + c]` (`unk_node`, `unk_comp` the inverse), rows in parallel.
+    /// `node_unk[B k + c]` (`unk_node`, `unk_comp` the inverse), rows in parallel.
     fn from_scalar(
         pattern: &Pattern,
         values: &[f64],
-        node_unk: &[u32],
-        unk_node: &[u32],
-        unk_comp: &[u8],
-        structure: Option<&Bsr>,
-    ) -> Bsr {
-        let n = node_unk.len() / BS;
+        numbering: &Numbering,
+        structure: Option<&Bsr<B>>,
+    ) -> Bsr<B> {
+        let (node_unk, unk_node, unk_comp) =
+            (&numbering.node_unk, &numbering.unk_node, &numbering.unk_comp);
+        let n = node_unk.len() / B;
         // Block columns of each row (reused when the structure is known).
         let (ptr, col) = match structure {
             Some(s) => (s.ptr.clone(), s.col.clone()),
@@ -300,8 +321,8 @@ impl Bsr {
                     .with_min_len(1024)
                     .map(|k| {
                         let mut c: Vec<u32> = Vec::with_capacity(16);
-                        for f in 0..BS {
-                            let i = node_unk[BS * k + f] as usize;
+                        for f in 0..B {
+                            let i = node_unk[B * k + f] as usize;
                             for &j in &pattern.row_idx[pattern.col_ptr[i]..pattern.col_ptr[i + 1]] {
                                 c.push(unk_node[j]);
                             }
@@ -319,9 +340,9 @@ impl Bsr {
                 (ptr, cols.concat())
             }
         };
-        let mut blk: Vec<Stored> = vec![[0.0; BS * BS]; col.len()];
+        let mut blk: Vec<Stored<B>> = vec![[[0.0; B]; B]; col.len()];
         // Split the blocks by rows for a parallel fill.
-        let mut rows: Vec<&mut [Stored]> = Vec::with_capacity(n);
+        let mut rows: Vec<&mut [Stored<B>]> = Vec::with_capacity(n);
         let mut rest = &mut blk[..];
         for k in 0..n {
             let (head, tail) = rest.split_at_mut(ptr[k + 1] - ptr[k]);
@@ -333,15 +354,15 @@ impl Bsr {
             .enumerate()
             .for_each(|(k, row)| {
                 let cols = &col[ptr[k]..ptr[k + 1]];
-                for f in 0..BS {
-                    let i = node_unk[BS * k + f] as usize;
+                for f in 0..B {
+                    let i = node_unk[B * k + f] as usize;
                     for p in pattern.col_ptr[i]..pattern.col_ptr[i + 1] {
                         let j = pattern.row_idx[p];
                         let s = cols
                             .iter()
                             .position(|&c| c == unk_node[j])
                             .expect("block column present");
-                        row[s][BS * f + unk_comp[j] as usize] = values[p] as f32;
+                        row[s][f][unk_comp[j] as usize] = values[p] as f32;
                     }
                 }
             });
@@ -352,36 +373,42 @@ impl Bsr {
     fn scalar_pattern(&self) -> Option<Pattern> {
         let n = self.n_nodes();
         let mut col_ptr = vec![0usize];
-        let mut row_idx = Vec::with_capacity(BS * BS * self.col.len());
+        let mut row_idx = Vec::with_capacity(B * B * self.col.len());
         for k in 0..n {
-            for _f in 0..BS {
+            for _f in 0..B {
                 for s in self.ptr[k]..self.ptr[k + 1] {
-                    for g in 0..BS {
-                        row_idx.push(BS * self.col[s] as usize + g);
+                    for g in 0..B {
+                        row_idx.push(B * self.col[s] as usize + g);
                     }
                 }
                 col_ptr.push(row_idx.len());
             }
         }
-        Pattern::from_symmetric(BS * n, col_ptr, row_idx)
+        Pattern::from_symmetric(B * n, col_ptr, row_idx)
     }
 
     /// Values in the order of [`Self::scalar_pattern`].
     fn scalar_values(&self) -> Vec<f64> {
-        let mut out = Vec::with_capacity(BS * BS * self.col.len());
+        let mut out = Vec::with_capacity(B * B * self.col.len());
         for k in 0..self.n_nodes() {
-            for f in 0..BS {
+            for f in 0..B {
                 for s in self.ptr[k]..self.ptr[k + 1] {
-                    out.extend(
-                        self.blk[s][BS * f..BS * f + BS]
-                            .iter()
-                            .map(|&v| f64::from(v)),
-                    );
+                    out.extend(self.blk[s][f].iter().map(|&v| f64::from(v)));
                 }
             }
         }
         out
     }
+}
+
+/// sum_g a_g x_g, left to right.
+#[inline]
+fn row_dot<const B: usize>(a: &[f32; B], x: &[f64; B]) -> f64 {
+    let mut acc = f64::from(a[0]) * x[0];
+    for g in 1..B {
+        acc += f64::from(a[g]) * x[g];
+    }
+    acc
 }
 
 /// Where each node's unknowns are in the level-0 system.
@@ -393,7 +420,7 @@ struct Numbering {
 }
 
 impl Numbering {
-    fn new(node_unk: Vec<u32>, n_unknowns: usize) -> Result<Self> {
+    fn new(node_unk: Vec<u32>, n_unknowns: usize, per_node: usize) -> Result<Self> {
         let mut unk_node = vec![u32::MAX; n_unknowns];
         let mut unk_comp = vec![0u8; n_unknowns];
         for (s, &u) in node_unk.iter().enumerate() {
@@ -404,13 +431,13 @@ impl Numbering {
                     "the node unknowns are not a numbering of the system's unknowns",
                 ));
             }
-            unk_node[u] = (s / BS) as u32;
-            unk_comp[u] = (s % BS) as u8;
+            unk_node[u] = (s / per_node) as u32;
+            unk_comp[u] = (s % per_node) as u8;
         }
         if unk_node.contains(&u32::MAX) {
             return Err(Error::solver(
                 "multigrid",
-                "an unknown of the system belongs to no node (4 per node expected)",
+                format!("an unknown of the system belongs to no node ({per_node} per node expected)"),
             ));
         }
         Ok(Numbering {
@@ -423,16 +450,16 @@ impl Numbering {
 
 /// One level of the cycle: its operator (node-major blocks) and inverse diagonal blocks.
 #[derive(Default)]
-struct LevelOp {
-    a: Bsr,
-    dinv: Vec<Block>,
+struct LevelOp<const B: usize> {
+    a: Bsr<B>,
+    dinv: Vec<Block<B>>,
     /// Nodes by colour ([`Smoother::MulticolorGaussSeidel`]), set at the first setup.
     colors: Vec<Vec<u32>>,
 }
 
 /// Colours for a block matrix whose node k sits at `pixels[k]`: (column mod m, row mod
 /// m) with m one more than the largest pixel distance of a coupling.
-fn colors(a: &Bsr, pixels: &[[u32; 2]]) -> Vec<Vec<u32>> {
+fn colors<const B: usize>(a: &Bsr<B>, pixels: &[[u32; 2]]) -> Vec<Vec<u32>> {
     let mut reach = 0u32;
     for k in 0..a.n_nodes() {
         for &j in &a.col[a.ptr[k]..a.ptr[k + 1]] {
@@ -466,23 +493,13 @@ pub struct MultigridStats {
     pub coarsest_seconds: f64,
 }
 
-/// The multigrid preconditioner of one system pattern.
-pub struct Multigrid {
-    pattern_id: u64,
-    params: MultigridParams,
-    fine: Numbering,
-    transfers: Vec<Transfer>,
-    /// levels[0] is the system itself in node-major blocks.
-    levels: Vec<LevelOp>,
-    /// Pixel of each node, per level (for the colours).
-    pixels: Vec<Vec<[u32; 2]>>,
-    coarsest_pattern: Option<Pattern>,
-    cholesky: SparseCholesky,
-    /// CG iterations of the last solve, and of the first solve after the last rebuild of
-    /// the coarse operators.
-    last_iterations: Option<usize>,
-    baseline_iterations: Option<usize>,
-    pub stats: MultigridStats,
+/// The multigrid preconditioner of one system pattern, for 4 ([`BS`], bend2d) or 2
+/// ([`BS_Z`], bend3d) unknowns per node, as [`MultigridGeometry::node_unknowns`] says.
+pub struct Multigrid(Sized_);
+
+enum Sized_ {
+    Vectors(Levels<BS>),
+    Heights(Levels<BS_Z>),
 }
 
 impl Multigrid {
@@ -492,21 +509,106 @@ impl Multigrid {
         geometry: &MultigridGeometry,
         params: &MultigridParams,
     ) -> Result<Self> {
-        let h = &geometry.hierarchy;
-        if geometry.node_unknowns.len() != BS * h.levels[0].graph.n_nodes() {
-            return Err(Error::solver(
-                "multigrid",
-                "4 unknowns per node of the pixel graph expected",
-            ));
+        let nodes = geometry.hierarchy.levels[0].graph.n_nodes();
+        let per_node = match nodes {
+            0 => BS,
+            n => geometry.node_unknowns.len() / n,
+        };
+        Ok(Multigrid(match per_node {
+            BS if geometry.node_unknowns.len() == BS * nodes => {
+                Sized_::Vectors(Levels::new(pattern, geometry, params)?)
+            }
+            BS_Z if geometry.node_unknowns.len() == BS_Z * nodes => {
+                Sized_::Heights(Levels::new(pattern, geometry, params)?)
+            }
+            _ => {
+                return Err(Error::solver(
+                    "multigrid",
+                    "4 (bend2d) or 2 (bend3d) unknowns per node of the pixel graph expected",
+                ))
+            }
+        }))
+    }
+
+    pub fn is_for(&self, pattern: &Pattern) -> bool {
+        match &self.0 {
+            Sized_::Vectors(m) => m.pattern_id == pattern.id,
+            Sized_::Heights(m) => m.pattern_id == pattern.id,
         }
-        let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n)?;
+    }
+
+    /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
+    pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+        match &mut self.0 {
+            Sized_::Vectors(m) => m.refresh(pattern, values),
+            Sized_::Heights(m) => m.refresh(pattern, values),
+        }
+    }
+
+    /// PCG on A x = b preconditioned by one V-cycle, from the given x.
+    pub fn solve(
+        &mut self,
+        pcg: &Pcg,
+        pattern: &Pattern,
+        values: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        match &mut self.0 {
+            Sized_::Vectors(m) => m.solve(pcg, pattern, values, b, x),
+            Sized_::Heights(m) => m.solve(pcg, pattern, values, b, x),
+        }
+    }
+
+    /// One V-cycle z = M^-1 r (after [`Self::refresh`]), in the system's numbering.
+    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        match &self.0 {
+            Sized_::Vectors(m) => Cycle { mg: m }.vcycle0(r, z),
+            Sized_::Heights(m) => Cycle { mg: m }.vcycle0(r, z),
+        }
+    }
+
+    /// Setup and cycle counts.
+    pub fn stats(&self) -> MultigridStats {
+        match &self.0 {
+            Sized_::Vectors(m) => m.stats,
+            Sized_::Heights(m) => m.stats,
+        }
+    }
+}
+
+/// The levels of a [`Multigrid`] with B unknowns per node.
+struct Levels<const B: usize> {
+    pattern_id: u64,
+    params: MultigridParams,
+    fine: Numbering,
+    transfers: Vec<Transfer>,
+    perm: [Perm<B>; 4],
+    /// levels[0] is the system itself in node-major blocks.
+    levels: Vec<LevelOp<B>>,
+    /// Pixel of each node, per level (for the colours).
+    pixels: Vec<Vec<[u32; 2]>>,
+    coarsest_pattern: Option<Pattern>,
+    cholesky: SparseCholesky,
+    /// CG iterations of the last solve, and of the first solve after the last rebuild of
+    /// the coarse operators.
+    last_iterations: Option<usize>,
+    baseline_iterations: Option<usize>,
+    stats: MultigridStats,
+}
+
+impl<const B: usize> Levels<B> {
+    fn new(pattern: &Pattern, geometry: &MultigridGeometry, params: &MultigridParams) -> Result<Self> {
+        let h = &geometry.hierarchy;
+        let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n, B)?;
         let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
         let levels = (0..=transfers.len()).map(|_| LevelOp::default()).collect();
-        Ok(Multigrid {
+        Ok(Levels {
             pattern_id: pattern.id,
             params: *params,
             fine,
             transfers,
+            perm: perm_table::<B>(),
             levels,
             pixels: h.levels.iter().map(|l| l.graph.pixels().to_vec()).collect(),
             coarsest_pattern: None,
@@ -520,23 +622,11 @@ impl Multigrid {
         })
     }
 
-    pub fn is_for(&self, pattern: &Pattern) -> bool {
-        self.pattern_id == pattern.id
-    }
-
-    /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
-    pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+    fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
         let t = Instant::now();
         let old = std::mem::take(&mut self.levels[0].a);
         let structure = (old.n_nodes() > 0).then_some(&old);
-        let a0 = Bsr::from_scalar(
-            pattern,
-            values,
-            &self.fine.node_unk,
-            &self.fine.unk_node,
-            &self.fine.unk_comp,
-            structure,
-        );
+        let a0 = Bsr::from_scalar(pattern, values, &self.fine, structure);
         drop(old);
         self.levels[0].dinv = block_diagonal_inverses(&a0);
         if self.params.smoother == Smoother::MulticolorGaussSeidel
@@ -568,7 +658,7 @@ impl Multigrid {
         let t = Instant::now();
         let mut blocks = self.levels[0].a.col.len();
         for l in 0..self.transfers.len() {
-            let a = galerkin(&self.levels[l].a, &self.transfers[l]);
+            let a = galerkin(&self.levels[l].a, &self.transfers[l], &self.perm);
             blocks += a.col.len();
             let next = &mut self.levels[l + 1];
             next.dinv = block_diagonal_inverses(&a);
@@ -600,8 +690,7 @@ impl Multigrid {
         Ok(())
     }
 
-    /// PCG on A x = b preconditioned by one V-cycle, from the given x.
-    pub fn solve(
+    fn solve(
         &mut self,
         pcg: &Pcg,
         pattern: &Pattern,
@@ -615,24 +704,19 @@ impl Multigrid {
         self.baseline_iterations.get_or_insert(r.iterations.max(1));
         r
     }
-
-    /// One V-cycle z = M^-1 r (after [`Self::refresh`]), in the system's numbering.
-    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        Cycle { mg: self }.vcycle0(r, z)
-    }
 }
 
-struct Cycle<'a> {
-    mg: &'a Multigrid,
+struct Cycle<'a, const B: usize> {
+    mg: &'a Levels<B>,
 }
 
-impl Preconditioner for Cycle<'_> {
+impl<const B: usize> Preconditioner for Cycle<'_, B> {
     fn apply(&mut self, r: &[f64], z: &mut [f64]) {
         self.vcycle0(r, z);
     }
 }
 
-impl Cycle<'_> {
+impl<const B: usize> Cycle<'_, B> {
     fn vcycle0(&self, r: &[f64], z: &mut [f64]) {
         let mg = self.mg;
         let map = &mg.fine.node_unk;
@@ -659,20 +743,20 @@ impl Cycle<'_> {
             smooth(op, b, x, smoother, true, sweep == 0);
         }
         let mut r = vec![0.0; b.len()];
-        r.par_chunks_mut(BS)
+        r.par_chunks_mut(B)
             .enumerate()
             .with_min_len(1024)
             .for_each(|(k, rk)| {
                 let ax = op.a.row_times(k, x);
-                for f in 0..BS {
-                    rk[f] = b[BS * k + f] - ax[f];
+                for f in 0..B {
+                    rk[f] = b[B * k + f] - ax[f];
                 }
             });
         let t = &mg.transfers[l];
-        let bc = restrict(t, &r);
+        let bc = restrict(t, &mg.perm, &r);
         let mut xc = vec![0.0; bc.len()];
         self.level(l + 1, &bc, &mut xc);
-        prolongate_add(t, &xc, x);
+        prolongate_add(t, &mg.perm, &xc, x);
         for _ in 0..sweeps {
             smooth(op, b, x, smoother, false, false);
         }
@@ -680,18 +764,18 @@ impl Cycle<'_> {
 }
 
 /// b_c = P^T r (node-major on both levels).
-fn restrict(t: &Transfer, r: &[f64]) -> Vec<f64> {
-    let mut bc = vec![0.0; BS * t.n_coarse];
-    bc.par_chunks_mut(BS)
+fn restrict<const B: usize>(t: &Transfer, table: &[Perm<B>; 4], r: &[f64]) -> Vec<f64> {
+    let mut bc = vec![0.0; B * t.n_coarse];
+    bc.par_chunks_mut(B)
         .enumerate()
         .with_min_len(256)
         .for_each(|(c, out)| {
             for s in t.c_ptr[c] as usize..t.c_ptr[c + 1] as usize {
                 let k = t.c_fine[s] as usize;
-                let (perm, sign) = PERM[t.c_q[s] as usize];
+                let (perm, sign) = table[t.c_q[s] as usize];
                 let w = t.c_w[s];
-                for f in 0..BS {
-                    out[perm[f]] += w * sign[f] * r[BS * k + f];
+                for f in 0..B {
+                    out[perm[f]] += w * sign[f] * r[B * k + f];
                 }
             }
         });
@@ -699,36 +783,43 @@ fn restrict(t: &Transfer, r: &[f64]) -> Vec<f64> {
 }
 
 /// x += P x_c.
-fn prolongate_add(t: &Transfer, xc: &[f64], x: &mut [f64]) {
-    x.par_chunks_mut(BS)
+fn prolongate_add<const B: usize>(t: &Transfer, table: &[Perm<B>; 4], xc: &[f64], x: &mut [f64]) {
+    x.par_chunks_mut(B)
         .enumerate()
         .with_min_len(1024)
         .for_each(|(k, out)| {
             for s in t.f_ptr[k] as usize..t.f_ptr[k + 1] as usize {
                 let c = t.f_coarse[s] as usize;
-                let (perm, sign) = PERM[t.f_q[s] as usize];
+                let (perm, sign) = table[t.f_q[s] as usize];
                 let w = t.f_w[s];
-                for f in 0..BS {
-                    out[f] += w * sign[f] * xc[BS * c + perm[f]];
+                for f in 0..B {
+                    out[f] += w * sign[f] * xc[B * c + perm[f]];
                 }
             }
         });
 }
 
 #[inline]
-fn block_times(d: &Block, r: &[f64; BS]) -> [f64; BS] {
-    let mut out = [0.0; BS];
-    for f in 0..BS {
-        out[f] =
-            d[BS * f] * r[0] + d[BS * f + 1] * r[1] + d[BS * f + 2] * r[2] + d[BS * f + 3] * r[3];
-    }
-    out
+fn block_times<const B: usize>(d: &Block<B>, r: &[f64; B]) -> [f64; B] {
+    std::array::from_fn(|f| {
+        let mut acc = d[f][0] * r[0];
+        for g in 1..B {
+            acc += d[f][g] * r[g];
+        }
+        acc
+    })
+}
+
+/// b_k - (A x)_k over `ax`.
+#[inline]
+fn residual_at<const B: usize>(b: &[f64], k: usize, ax: &[f64; B]) -> [f64; B] {
+    std::array::from_fn(|f| b[B * k + f] - ax[f])
 }
 
 /// One sweep of the smoother (forward or backward for Gauss-Seidel); `from_zero`: x is
 /// zero on entry.
-fn smooth(
-    op: &LevelOp,
+fn smooth<const B: usize>(
+    op: &LevelOp<B>,
     b: &[f64],
     x: &mut [f64],
     smoother: Smoother,
@@ -744,15 +835,9 @@ fn smooth(
                 } else {
                     op.a.row_times(k, x)
                 };
-                let r = [
-                    b[BS * k] - ax[0],
-                    b[BS * k + 1] - ax[1],
-                    b[BS * k + 2] - ax[2],
-                    b[BS * k + 3] - ax[3],
-                ];
-                let dx = block_times(&op.dinv[k], &r);
-                for f in 0..BS {
-                    x[BS * k + f] += dx[f];
+                let dx = block_times(&op.dinv[k], &residual_at(b, k, &ax));
+                for f in 0..B {
+                    x[B * k + f] += dx[f];
                 }
             };
             if forward {
@@ -766,7 +851,7 @@ fn smooth(
             }
         }
         Smoother::MulticolorGaussSeidel => {
-            let mut dx: Vec<[f64; BS]> = Vec::new();
+            let mut dx: Vec<[f64; B]> = Vec::new();
             let mut sweep = |color: &[u32], x: &mut [f64]| {
                 let xr: &[f64] = x;
                 color
@@ -775,18 +860,12 @@ fn smooth(
                     .map(|&k| {
                         let k = k as usize;
                         let ax = op.a.row_times(k, xr);
-                        let r = [
-                            b[BS * k] - ax[0],
-                            b[BS * k + 1] - ax[1],
-                            b[BS * k + 2] - ax[2],
-                            b[BS * k + 3] - ax[3],
-                        ];
-                        block_times(&op.dinv[k], &r)
+                        block_times(&op.dinv[k], &residual_at(b, k, &ax))
                     })
                     .collect_into_vec(&mut dx);
                 for (&k, d) in color.iter().zip(&dx) {
-                    for f in 0..BS {
-                        x[BS * k as usize + f] += d[f];
+                    for f in 0..B {
+                        x[B * k as usize + f] += d[f];
                     }
                 }
             };
@@ -802,43 +881,37 @@ fn smooth(
         }
         Smoother::Jacobi { damping } => {
             let xr: &[f64] = x;
-            let dx: Vec<[f64; BS]> = (0..n)
+            let dx: Vec<[f64; B]> = (0..n)
                 .into_par_iter()
                 .with_min_len(1024)
                 .map(|k| {
                     let ax = op.a.row_times(k, xr);
-                    let r = [
-                        b[BS * k] - ax[0],
-                        b[BS * k + 1] - ax[1],
-                        b[BS * k + 2] - ax[2],
-                        b[BS * k + 3] - ax[3],
-                    ];
-                    block_times(&op.dinv[k], &r).map(|v| damping * v)
+                    block_times(&op.dinv[k], &residual_at(b, k, &ax)).map(|v| damping * v)
                 })
                 .collect();
             for (k, d) in dx.iter().enumerate() {
-                for f in 0..BS {
-                    x[BS * k + f] += d[f];
+                for f in 0..B {
+                    x[B * k + f] += d[f];
                 }
             }
         }
     }
 }
 
-/// The inverse of each node's 4x4 diagonal block (by Cholesky; where a block is not
+/// The inverse of each node's diagonal block (by Cholesky; where a block is not
 /// positive definite, the inverse of its diagonal, a still-symmetric fallback).
-fn block_diagonal_inverses(a: &Bsr) -> Vec<Block> {
+fn block_diagonal_inverses<const B: usize>(a: &Bsr<B>) -> Vec<Block<B>> {
     (0..a.n_nodes())
         .into_par_iter()
         .with_min_len(1024)
         .map(|k| {
             let s = (a.ptr[k]..a.ptr[k + 1]).find(|&s| a.col[s] as usize == k);
-            let d = s.map(|s| load(&a.blk[s])).unwrap_or([0.0; BS * BS]);
+            let d = s.map(|s| load(&a.blk[s])).unwrap_or([[0.0; B]; B]);
             spd_inverse(&d).unwrap_or_else(|| {
-                let mut inv = [0.0; BS * BS];
-                for f in 0..BS {
-                    let v = d[BS * f + f].abs();
-                    inv[BS * f + f] = if v > 0.0 { 1.0 / v } else { 0.0 };
+                let mut inv = [[0.0; B]; B];
+                for f in 0..B {
+                    let v = d[f][f].abs();
+                    inv[f][f] = if v > 0.0 { 1.0 / v } else { 0.0 };
                 }
                 inv
             })
@@ -846,46 +919,46 @@ fn block_diagonal_inverses(a: &Bsr) -> Vec<Block> {
         .collect()
 }
 
-/// Inverse of a symmetric positive definite 4x4 matrix, `None` if it is not one.
-fn spd_inverse(a: &[f64; BS * BS]) -> Option<[f64; BS * BS]> {
+/// Inverse of a symmetric positive definite BxB matrix, `None` if it is not one.
+fn spd_inverse<const B: usize>(a: &Block<B>) -> Option<Block<B>> {
     // a = L L^T
-    let mut l = [0.0; BS * BS];
-    for i in 0..BS {
+    let mut l = [[0.0; B]; B];
+    for i in 0..B {
         for j in 0..=i {
-            let mut s = 0.5 * (a[BS * i + j] + a[BS * j + i]);
+            let mut s = 0.5 * (a[i][j] + a[j][i]);
             for k in 0..j {
-                s -= l[BS * i + k] * l[BS * j + k];
+                s -= l[i][k] * l[j][k];
             }
             if i == j {
                 if s <= 0.0 || !s.is_finite() {
                     return None;
                 }
-                l[BS * i + i] = s.sqrt();
+                l[i][i] = s.sqrt();
             } else {
-                l[BS * i + j] = s / l[BS * j + j];
+                l[i][j] = s / l[j][j];
             }
         }
     }
     // Columns of the inverse: solve L L^T x = e_c.
-    let mut inv = [0.0; BS * BS];
-    for c in 0..BS {
-        let mut y = [0.0; BS];
-        for i in 0..BS {
+    let mut inv = [[0.0; B]; B];
+    for c in 0..B {
+        let mut y = [0.0; B];
+        for i in 0..B {
             let mut s = if i == c { 1.0 } else { 0.0 };
             for k in 0..i {
-                s -= l[BS * i + k] * y[k];
+                s -= l[i][k] * y[k];
             }
-            y[i] = s / l[BS * i + i];
+            y[i] = s / l[i][i];
         }
-        for i in (0..BS).rev() {
+        for i in (0..B).rev() {
             let mut s = y[i];
-            for k in i + 1..BS {
-                s -= l[BS * k + i] * y[k];
+            for k in i + 1..B {
+                s -= l[k][i] * y[k];
             }
-            y[i] = s / l[BS * i + i];
+            y[i] = s / l[i][i];
         }
-        for i in 0..BS {
-            inv[BS * i + c] = y[i];
+        for i in 0..B {
+            inv[i][c] = y[i];
         }
     }
     Some(inv)
@@ -893,45 +966,45 @@ fn spd_inverse(a: &[f64; BS * BS]) -> Option<[f64; BS * BS]> {
 
 /// A_c = P^T A P (module docs), coarse rows in parallel: each fine block A_ij is permuted
 /// on the left once per coarse row, then on the right once per stencil entry of j.
-fn galerkin(a: &Bsr, t: &Transfer) -> Bsr {
+fn galerkin<const B: usize>(a: &Bsr<B>, t: &Transfer, table: &[Perm<B>; 4]) -> Bsr<B> {
     let nc = t.n_coarse;
-    let rows: Vec<Vec<(u32, Block)>> = (0..nc)
+    let rows: Vec<Vec<(u32, Block<B>)>> = (0..nc)
         .into_par_iter()
         .with_min_len(64)
         .map_init(
             || vec![u32::MAX; nc],
             |marker, ci| {
-                let mut acc: Vec<(u32, Block)> = Vec::with_capacity(49);
+                let mut acc: Vec<(u32, Block<B>)> = Vec::with_capacity(49);
                 for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
                     let i = t.c_fine[s] as usize;
-                    let (pi, si) = PERM[t.c_q[s] as usize];
+                    let (pi, si) = table[t.c_q[s] as usize];
                     let wi = t.c_w[s];
                     for p in a.ptr[i]..a.ptr[i + 1] {
                         let j = a.col[p] as usize;
                         let blk = load(&a.blk[p]);
                         // left[pi[f]][g] = wi si[f] A_ij[f][g]
-                        let mut left = [0.0; BS * BS];
-                        for f in 0..BS {
+                        let mut left = [[0.0; B]; B];
+                        for f in 0..B {
                             let w = wi * si[f];
-                            for g in 0..BS {
-                                left[BS * pi[f] + g] = w * blk[BS * f + g];
+                            for g in 0..B {
+                                left[pi[f]][g] = w * blk[f][g];
                             }
                         }
                         for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
                             let cj = t.f_coarse[sj];
-                            let (pj, sgn) = PERM[t.f_q[sj] as usize];
+                            let (pj, sgn) = table[t.f_q[sj] as usize];
                             let wj = t.f_w[sj];
                             let mut m = marker[cj as usize];
                             if m == u32::MAX {
                                 m = acc.len() as u32;
                                 marker[cj as usize] = m;
-                                acc.push((cj, [0.0; BS * BS]));
+                                acc.push((cj, [[0.0; B]; B]));
                             }
                             let out = &mut acc[m as usize].1;
-                            let ws = [wj * sgn[0], wj * sgn[1], wj * sgn[2], wj * sgn[3]];
-                            for f in 0..BS {
-                                for g in 0..BS {
-                                    out[BS * f + pj[g]] += ws[g] * left[BS * f + g];
+                            let ws: [f64; B] = std::array::from_fn(|g| wj * sgn[g]);
+                            for f in 0..B {
+                                for g in 0..B {
+                                    out[f][pj[g]] += ws[g] * left[f][g];
                                 }
                             }
                         }
@@ -971,12 +1044,15 @@ mod tests {
     #[test]
     fn spd_inverse_inverts() {
         let a = [
-            4.0, 1.0, 0.5, 0.0, 1.0, 3.0, 0.2, 0.1, 0.5, 0.2, 2.0, 0.3, 0.0, 0.1, 0.3, 1.5,
+            [4.0, 1.0, 0.5, 0.0],
+            [1.0, 3.0, 0.2, 0.1],
+            [0.5, 0.2, 2.0, 0.3],
+            [0.0, 0.1, 0.3, 1.5],
         ];
         let inv = spd_inverse(&a).unwrap();
         for i in 0..BS {
             for j in 0..BS {
-                let s: f64 = (0..BS).map(|k| a[BS * i + k] * inv[BS * k + j]).sum();
+                let s: f64 = (0..BS).map(|k| a[i][k] * inv[k][j]).sum();
                 assert!((s - f64::from(u8::from(i == j))).abs() < 1e-12);
             }
         }
@@ -988,9 +1064,16 @@ mod tests {
             let (u, v) = crate::cross::transition::permute(q, [1.0, 2.0], [3.0, 4.0]);
             let c = [1.0, 2.0, 3.0, 4.0];
             let fine = [u[0], u[1], v[0], v[1]];
-            let (perm, sign) = PERM[q as usize];
+            let (perm, sign) = perm_table::<BS>()[q as usize];
             for f in 0..BS {
                 assert_eq!(fine[f], sign[f] * c[perm[f]]);
+            }
+            // The z parts (u_z, v_z) move as the whole vectors do.
+            let (uz, vz) = crate::cross::transition::permute(q, [1.0], [3.0]);
+            let (perm, sign) = perm_table::<BS_Z>()[q as usize];
+            let (cz, fz) = ([1.0, 3.0], [uz[0], vz[0]]);
+            for f in 0..BS_Z {
+                assert_eq!(fz[f], sign[f] * cz[perm[f]]);
             }
         }
     }
