@@ -26,13 +26,17 @@
 //! A program embedding the library (the Python binding's `progress=` callback) installs a
 //! [`set_sink`]: it receives every [`Event`] (each iteration, whatever the mode, quiet or
 //! not), from the thread that runs the stage.
+//!
+//! The running stage and the layer are per thread: the layers of one drawing solved at
+//! once (`run --layers` on several cores) each report their own stages (`level=K`), and
+//! their spinners share the terminal, one line each.
 
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicU8, Ordering};
-use std::sync::Mutex;
+use std::cell::{Cell, RefCell};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
 #[cfg(feature = "cli")]
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 /// The environment variable that forces the progress mode: `lines`, `bars` or `off`.
 pub const PROGRESS_ENV: &str = "BENDFIELD_PROGRESS";
@@ -74,7 +78,6 @@ static QUIET: AtomicBool = AtomicBool::new(false);
 static VERBOSE: AtomicBool = AtomicBool::new(false);
 /// 0: not configured (library use: bars if stderr is a terminal, else lines).
 static MODE: AtomicU8 = AtomicU8::new(0);
-static LEVEL: AtomicU32 = AtomicU32::new(0);
 static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
 /// The stage now running, for the iteration reports of the solvers' observers.
@@ -90,7 +93,23 @@ struct Current {
     bar: Option<ProgressBar>,
 }
 
-static CURRENT: Mutex<Option<Current>> = Mutex::new(None);
+thread_local! {
+    /// The layer this thread solves (layers of one drawing may run on several threads).
+    static LEVEL: Cell<u32> = const { Cell::new(0) };
+    /// The stage this thread runs: each thread of concurrent layers has its own.
+    static CURRENT: RefCell<Option<Current>> = const { RefCell::new(None) };
+}
+
+fn level() -> u32 {
+    LEVEL.with(Cell::get)
+}
+
+/// The spinners of the stages running at once (one per concurrent layer), each on its line.
+#[cfg(feature = "cli")]
+fn spinners() -> &'static MultiProgress {
+    static MULTI: std::sync::OnceLock<MultiProgress> = std::sync::OnceLock::new();
+    MULTI.get_or_init(MultiProgress::new)
+}
 
 /// One progress event, as a [`set_sink`] receives it.
 #[derive(Debug, Clone, PartialEq)]
@@ -161,7 +180,7 @@ pub fn detect_mode() -> std::result::Result<Mode, String> {
 
 /// The layer now being solved (1, 2, ...; 0 for a single drawing), the `level` of the lines.
 pub fn set_level(level: u32) {
-    LEVEL.store(level, Ordering::Relaxed);
+    LEVEL.with(|l| l.set(level));
 }
 
 fn quiet() -> bool {
@@ -234,7 +253,7 @@ impl StageProgress {
     pub fn stage(key: &str, label: &str) -> Self {
         let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
         let mode = mode();
-        let level = LEVEL.load(Ordering::Relaxed);
+        let level = level();
         emit(Event {
             stage: key.to_string(),
             level,
@@ -251,7 +270,7 @@ impl StageProgress {
         }
         #[cfg(feature = "cli")]
         let bar = (mode == Mode::Bars).then(|| {
-            let bar = ProgressBar::new_spinner();
+            let bar = spinners().add(ProgressBar::new_spinner());
             bar.set_style(
                 ProgressStyle::with_template("{spinner} {msg} [{elapsed_precise}]")
                     .unwrap_or_else(|_| ProgressStyle::default_spinner()),
@@ -261,7 +280,7 @@ impl StageProgress {
             bar
         });
         let now = Instant::now();
-        if let Ok(mut current) = CURRENT.lock() {
+        CURRENT.with_borrow_mut(|current| {
             *current = Some(Current {
                 id,
                 key: key.to_string(),
@@ -270,23 +289,24 @@ impl StageProgress {
                 last_line: now,
                 #[cfg(feature = "cli")]
                 bar,
-            });
-        }
+            })
+        });
         StageProgress { id }
     }
 
     /// Ends the stage with a one-line summary (the spinner's last message, or the `done`
     /// line's `summary`).
     pub fn done(self, summary: &str) {
-        let Ok(mut current) = CURRENT.lock() else {
-            return;
-        };
+        CURRENT.with_borrow_mut(|current| self.finish(current, summary));
+    }
+
+    fn finish(&self, current: &mut Option<Current>, summary: &str) {
         let Some(c) = current.as_mut().filter(|c| c.id == self.id) else {
             return;
         };
         emit(Event {
             stage: c.key.clone(),
-            level: LEVEL.load(Ordering::Relaxed),
+            level: level(),
             event: "done",
             iteration: None,
             seconds: c.start.elapsed().as_secs_f64(),
@@ -296,7 +316,7 @@ impl StageProgress {
             line(&format!(
                 "progress stage={} level={} event=done seconds={:.2} summary={}",
                 c.key,
-                LEVEL.load(Ordering::Relaxed),
+                level(),
                 c.start.elapsed().as_secs_f64(),
                 quoted(summary)
             ));
@@ -311,7 +331,9 @@ impl StageProgress {
 
 impl Drop for StageProgress {
     fn drop(&mut self) {
-        if let Ok(mut current) = CURRENT.lock() {
+        // try_with: a stage dropped while its thread ends finds no stage to clear.
+        let _ = CURRENT.try_with(|current| {
+            let mut current = current.borrow_mut();
             if current.as_ref().is_some_and(|c| c.id == self.id) {
                 #[cfg(feature = "cli")]
                 if let Some(bar) = current.as_mut().and_then(|c| c.bar.take()) {
@@ -319,7 +341,7 @@ impl Drop for StageProgress {
                 }
                 *current = None;
             }
-        }
+        });
     }
 }
 
@@ -329,10 +351,16 @@ const ITERATION_LINE_EVERY: Duration = Duration::from_secs(1);
 /// One iteration of the running stage's solver (from [`crate::solvers::EnergyLog`]): its
 /// total energy and the energy of each term.
 pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
+    CURRENT.with_borrow_mut(|current| report_iteration(current, iter, energy, terms));
+}
+
+fn report_iteration(
+    current: &mut Option<Current>,
+    iter: u64,
+    energy: f64,
+    terms: &[(String, f64)],
+) {
     let mode = mode();
-    let Ok(mut current) = CURRENT.lock() else {
-        return;
-    };
     let Some(c) = current.as_mut() else {
         return;
     };
@@ -340,7 +368,7 @@ pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
     let seconds = (now - c.start).as_secs_f64();
     emit(Event {
         stage: c.key.clone(),
-        level: LEVEL.load(Ordering::Relaxed),
+        level: level(),
         event: "iter",
         iteration: Some(iter),
         seconds,
@@ -353,7 +381,7 @@ pub fn iteration(iter: u64, energy: f64, terms: &[(String, f64)]) {
         let mut text = format!(
             "progress stage={} level={} event=iter iter={iter} seconds={seconds:.2} energy={energy:.6e}",
             c.key,
-            LEVEL.load(Ordering::Relaxed)
+            level()
         );
         if verbose() {
             for (name, e) in terms {
@@ -488,7 +516,7 @@ mod tests {
 
     #[test]
     fn a_sink_receives_every_event_of_a_stage() {
-        let seen = std::sync::Arc::new(Mutex::new(Vec::new()));
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let store = seen.clone();
         set_sink(Some(Box::new(move |e: &Event| {
             if e.stage == "sink_test_stage" {

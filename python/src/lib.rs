@@ -15,7 +15,6 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods}
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use std::io::Write;
 use std::path::PathBuf;
 
 fn value_error(msg: impl Into<String>) -> PyErr {
@@ -128,6 +127,7 @@ fn run_args(
         out: PathBuf::from("."),
         force: false,
         json: false,
+        layer_jobs: None,
     })
 }
 

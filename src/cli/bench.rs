@@ -41,6 +41,9 @@ pub struct BenchArgs {
     /// table, for scripts.
     #[arg(long)]
     json: bool,
+    /// Layers of --layers solved at once, as for `run` [default: one per thread].
+    #[arg(long, value_name = "N", value_parser = super::run::parse_layer_jobs)]
+    layer_jobs: Option<usize>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -65,6 +68,7 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
     };
     let doc = spec::with_overrides(doc, &a.set, registry)?;
     let mut params = spec::run_params(&doc, Preset::Default, registry)?;
+    params.layer_jobs = a.layer_jobs.unwrap_or(0);
     params.stop_after(match a.stop_after.as_str() {
         "cross_field" => Stage::CrossField,
         "bend2d" => Stage::Bend2d,

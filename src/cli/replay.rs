@@ -211,6 +211,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         out,
         force: false,
         json: false,
+        layer_jobs: None,
     })
 }
 

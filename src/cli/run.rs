@@ -107,6 +107,22 @@ pub struct RunArgs {
     /// per-stage seconds and energies, warnings, singularity count) instead of the line.
     #[arg(long)]
     pub json: bool,
+    /// Layers of a layered drawing solved at once, each on its own thread [default: one per
+    /// thread of --threads, at most one per layer]. 1 solves them one after another, with
+    /// the peak memory of the largest layer alone. The outputs are the same for any count.
+    #[arg(long, value_name = "N", value_parser = parse_layer_jobs)]
+    pub layer_jobs: Option<usize>,
+}
+
+/// Parses `--layer-jobs`: 1 to [`super::MAX_THREADS`].
+pub fn parse_layer_jobs(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=super::MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "expected 1 to {} layers at once",
+            super::MAX_THREADS
+        )),
+    }
 }
 
 /// The energy spec of a run (file, built-in name or replayed text) with the spec
@@ -287,6 +303,7 @@ pub fn run(a: RunArgs, registry: &Registry) -> Result<()> {
 pub fn execute(a: &RunArgs, registry: &Registry) -> Result<(RunRecord, String)> {
     let (mut params, resolved, origin, text) = params_of(a, registry)?;
     params.hatching_spacing = hatching_spacing(a.hatching_spacing)?;
+    params.layer_jobs = a.layer_jobs.unwrap_or(0);
     if let Some(t) = &a.texture {
         png::read_rgb(t)?; // refused now rather than after the computation
         params.texture = Some(t.clone());

@@ -11,6 +11,93 @@ use crate::io::png::RgbImage;
 use crate::pipeline::inputs::Hint;
 use crate::pipeline::RunRecord;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// How many layers [`solve_layers`] solves at once: `params.layer_jobs`, or (0) one per
+/// thread of the pool, never more than the layers.
+fn layer_jobs(params: &RunParams, layers: usize) -> usize {
+    let jobs = match params.layer_jobs {
+        0 => rayon::current_num_threads(),
+        n => n,
+    };
+    jobs.clamp(1, layers.max(1))
+}
+
+/// Every layer solved into `out/layer_K`, [`layer_jobs`] at a time; the results in layer
+/// order. Concurrent layers go largest mask first (so the workers finish close together):
+/// the sparse factorizations are sequential, so a second layer fills the core that one
+/// layer leaves idle. Each layer's computation is the same whichever thread runs it, so
+/// the outputs are the same bytes for any count. The first failing layer (in layer
+/// order) is the error; the others stop taking new layers.
+fn solve_layers(
+    layers: &[RunInputs],
+    params: &RunParams,
+    out: &Path,
+    record: &RunRecord,
+) -> Result<Vec<(RunRecord, LayerImages)>> {
+    let n = layers.len();
+    let solve = |k: usize| -> Result<(RunRecord, LayerImages)> {
+        let dir = out.join(format!("layer_{}", k + 1));
+        crate::io::ensure_output_dir(&dir)?;
+        crate::progress::set_level(k as u32 + 1);
+        crate::progress::note(&format!("layer {} of {n}", k + 1));
+        let mut layer_record = RunRecord::new(&record.command);
+        layer_record.inputs = record
+            .inputs
+            .iter()
+            .filter(|(key, _)| key.ends_with(&format!("[{}]", k + 1)))
+            .map(|(a, b)| (a.clone(), b.clone()))
+            .collect();
+        let result = run_layer(&layers[k], params, Some(&dir), layer_record, None);
+        crate::progress::set_level(0);
+        result
+    };
+    let jobs = layer_jobs(params, n);
+    if jobs == 1 {
+        return (0..n).map(solve).collect();
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&k| std::cmp::Reverse(layers[k].mask.count()));
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let slots: Vec<Mutex<Option<Result<(RunRecord, LayerImages)>>>> =
+        (0..n).map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                while !failed.load(Ordering::Relaxed) {
+                    let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                        break;
+                    };
+                    let result = solve(k);
+                    if result.is_err() {
+                        failed.store(true, Ordering::Relaxed);
+                    }
+                    if let Ok(mut slot) = slots[k].lock() {
+                        *slot = Some(result);
+                    }
+                }
+            });
+        }
+    });
+    let mut results: Vec<Option<Result<(RunRecord, LayerImages)>>> = slots
+        .into_iter()
+        .map(|s| s.into_inner().unwrap_or_else(|e| e.into_inner()))
+        .collect();
+    if let Some(k) = results.iter().position(|r| matches!(r, Some(Err(_)))) {
+        if let Some(Err(e)) = results[k].take() {
+            return Err(e);
+        }
+    }
+    results
+        .into_iter()
+        .enumerate()
+        .map(|(k, r)| {
+            r.unwrap_or_else(|| Err(Error::solver("layers", format!("layer {} was not solved", k + 1))))
+        })
+        .collect()
+}
 
 /// The pixels inside any of the masks (of the first mask's size): where a hint of a
 /// layered drawing may lie.
@@ -111,19 +198,8 @@ pub fn run_layers_with_images(
     let mut owner = vec![0usize; w * h];
     let mut each = Vec::with_capacity(layers.len());
     let mut sketch = vec![[1.0f32; 3]; w * h];
-    for (k, layer) in layers.iter().enumerate() {
-        let dir = out.join(format!("layer_{}", k + 1));
-        crate::io::ensure_output_dir(&dir)?;
-        crate::progress::note(&format!("layer {} of {}", k + 1, layers.len()));
-        crate::progress::set_level(k as u32 + 1);
-        let mut layer_record = RunRecord::new(&record.command);
-        layer_record.inputs = record
-            .inputs
-            .iter()
-            .filter(|(key, _)| key.ends_with(&format!("[{}]", k + 1)))
-            .map(|(a, b)| (a.clone(), b.clone()))
-            .collect();
-        let (layer_record, images) = run_layer(layer, params, Some(&dir), layer_record, None)?;
+    let solved = solve_layers(layers, params, out, &record)?;
+    for (k, (layer, (layer_record, images))) in layers.iter().zip(solved).enumerate() {
         for p in 0..w * h {
             for (a, b) in sketch[p].iter_mut().zip(layer.sketch.data[p]) {
                 *a = a.min(b);
@@ -169,7 +245,6 @@ pub fn run_layers_with_images(
         record.layers.push(layer_record.clone());
         each.push((layer_record, images));
     }
-    crate::progress::set_level(0);
     record.image_size = [w, h];
     io::npy::write_f32(&out.join("u.npy"), &[h, w, 2], &composite.u)?;
     io::npy::write_f32(&out.join("v.npy"), &[h, w, 2], &composite.v)?;

@@ -97,6 +97,10 @@ pub struct RunParams {
     pub texture: Option<std::path::PathBuf>,
     /// Distance between the streamlines of hatching.png, pixels.
     pub hatching_spacing: f64,
+    /// Layers of one drawing solved at once (0: one per thread of the pool, at most one
+    /// per layer). Not a parameter of the result: every count gives the same bytes.
+    #[serde(skip)]
+    pub layer_jobs: usize,
 }
 
 impl RunParams {

@@ -164,11 +164,15 @@ pub fn run_layers_in_memory(
 
 /// Writes convergence.svg beside run.json when the run has iteration histories, lists it
 /// in the record and rewrites run.json (the last step of `bendfield run`).
+/// Without the `cli` feature (no plotters) there is no plot and the record stays as it is.
 pub fn write_convergence(out: &Path, mut record: RunRecord) -> Result<RunRecord> {
+    #[cfg(feature = "cli")]
     if crate::render::convergence::write_convergence_svg(out, &record.convergence)? {
         record.outputs.push("convergence.svg".into());
         io::json::write_json(&out.join("run.json"), &record)?;
     }
+    #[cfg(not(feature = "cli"))]
+    let _ = (out, &mut record);
     Ok(record)
 }
 

@@ -124,5 +124,6 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         param,
         texture: None,
         hatching_spacing: crate::render::hatching::SPACING,
+        layer_jobs: 0,
     })
 }

@@ -78,6 +78,8 @@ impl BatchArgs {
             out,
             force: false,
             json: false,
+            // Drawings already run side by side with --jobs above 1.
+            layer_jobs: (self.jobs > 1).then_some(1),
         }
     }
 }
