@@ -46,6 +46,12 @@ pub struct BenchArgs {
     layer_jobs: Option<usize>,
 }
 
+/// Rows that count (CG iterations, linear solves) rather than time.
+fn is_count(row: &str) -> bool {
+    let name = row.rsplit('.').next().unwrap_or(row);
+    name.contains("cg_iterations") || name.ends_with("linear_solves")
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -134,9 +140,11 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
         push("wall_total".into(), t.elapsed().as_secs_f64());
     }
     dir.commit()?;
-    // The guard checks one layer at a time: the largest layer is what must fit.
-    let largest = layers.iter().map(|l| l.mask.count()).max().unwrap_or(0);
-    let estimate = largest as u64 * run::RUN_BYTES_PER_PIXEL;
+    // The guard checks one layer at a time: the largest layers solved at once must fit.
+    let mut sizes: Vec<usize> = layers.iter().map(|l| l.mask.count()).collect();
+    sizes.sort_unstable_by(|a, b| b.cmp(a));
+    let at_once = crate::pipeline::layers::layer_jobs(&params, layers.len());
+    let estimate = sizes.iter().take(at_once).sum::<usize>() as u64 * run::RUN_BYTES_PER_PIXEL;
     let peak = crate::memory::peak_resident_bytes();
     let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
     let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
@@ -146,6 +154,7 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
             .map(|(k, v)| {
                 serde_json::json!({
                     "row": k, "median_s": median(v.clone()), "min_s": min(v), "max_s": max(v),
+                    "unit": if is_count(k) { "count" } else { "s" },
                 })
             })
             .collect();
@@ -169,12 +178,12 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
         rayon::current_num_threads()
     );
     for (k, v) in samples {
-        println!(
-            "  {k:<28} {:>8.3} s   (min {:.3}, max {:.3})",
-            median(v.clone()),
-            v.iter().cloned().fold(f64::INFINITY, f64::min),
-            v.iter().cloned().fold(0.0, f64::max)
-        );
+        let (m, lo, hi) = (median(v.clone()), min(&v), max(&v));
+        if is_count(&k) {
+            println!("  {k:<28} {m:>8.0}     (min {lo:.0}, max {hi:.0})");
+        } else {
+            println!("  {k:<28} {m:>8.3} s   (min {lo:.3}, max {hi:.3})");
+        }
     }
     // The memory guard against what the runs really used.
     match peak {

@@ -59,6 +59,9 @@ pub struct Bend3dParams {
     pub branch_switch: f64,
     /// Anchor every sign region in the lift's labeling ([`crate::lift::LiftOptions`]).
     pub anchor_sign_regions: bool,
+    /// Run the augmented Lagrangian after branch Newton even when branch Newton converged
+    /// on feasible branches (it then only confirms the KKT point).
+    pub confirm: bool,
 }
 
 impl Default for Bend3dParams {
@@ -75,6 +78,7 @@ impl Default for Bend3dParams {
             branch_newton: BranchNewtonMode::AfterRelaxation,
             branch_switch: BRANCH_SWITCH_VIOLATION,
             anchor_sign_regions: false,
+            confirm: false,
         }
     }
 }
@@ -103,6 +107,10 @@ impl Bend3dParams {
         (
             "anchor_sign_regions",
             "anchor one node of every sign region of u.v in the lift's TRW-S labeling: the labeling becomes a certified optimum without scan-order seams, but the regions' orientations are then left to the region flips and the convex default, which choose worse on some sketches (docs/bend3d.md); off by default",
+        ),
+        (
+            "confirm",
+            "run the augmented Lagrangian after branch Newton even when branch Newton converged on feasible branches (by default it is skipped then: it only confirms the KKT point)",
         ),
     ];
 }
@@ -210,6 +218,15 @@ fn restore_to_lift(
     })
 }
 
+/// max |U.V| = max |u.v + u_z v_z| over the nodes.
+fn orthogonality_violation(u: &[f64], v: &[f64], z: &[f64]) -> f64 {
+    (0..z.len() / 2)
+        .map(|k| {
+            (u[2 * k] * v[2 * k] + u[2 * k + 1] * v[2 * k + 1] + z[2 * k] * z[2 * k + 1]).abs()
+        })
+        .fold(0.0, f64::max)
+}
+
 /// With `linear = "multigrid"`: the pixel graph's hierarchy and where each node's
 /// (u_z, v_z) are among the system's unknowns, at 2 k + c.
 fn attach_multigrid(problem: &mut ModelProblem, graph: &PixelGraph, z: Block) -> Result<()> {
@@ -312,6 +329,7 @@ pub fn bend3d(
         seconds.push(("relaxation".to_string(), t1.elapsed().as_secs_f64()));
     }
     let mut multipliers = None;
+    let mut branch_converged = false;
     if params.branch_newton != BranchNewtonMode::Off {
         let t1 = Instant::now();
         let zs = problem.model.vars.block_values(z).to_vec();
@@ -346,23 +364,47 @@ pub fn bend3d(
                 report.iterations, report.factorizations
             ));
             seconds.push(("branch_newton".to_string(), t1.elapsed().as_secs_f64()));
+            branch_converged = report.converged;
         }
     }
-    let t1 = Instant::now();
-    let mut solver = AugmentedLagrangian::new(params.al).with_restoration(restoration());
-    if let Some(lambda) = multipliers {
-        solver = solver.with_multipliers(lambda);
-    }
-    let (problem, mut report) =
-        minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
-    solver_name.push(format!(
-        "augmented-lagrangian ({} outer iterations) + levenberg-marquardt",
-        report.outer_iterations
-    ));
-    seconds.push((
-        "augmented_lagrangian".to_string(),
-        t1.elapsed().as_secs_f64(),
-    ));
+    let feasible = {
+        let zs = problem.model.vars.block_values(z);
+        orthogonality_violation(u, v, zs) <= params.al.tol
+    };
+    let (problem, mut report) = if branch_converged && feasible && !params.confirm {
+        // Branch Newton minimized Eq. 4 with the constraint eliminated, its point is
+        // feasible to rounding and stationary on the branches: the augmented Lagrangian
+        // would only confirm it (vacuum l1: 3 outer iterations, 8 s, Eq. 4's energy 1e-9
+        // lower relatively; the ground-truth cylinder 3e-6), so it is skipped unless
+        // `confirm` asks for it.
+        let x = problem.model.vars.values.clone();
+        let zs = problem.model.vars.block_values(z);
+        let report = AlReport {
+            outer_iterations: 0,
+            objective: problem.model.energy_at(&x),
+            max_violation: orthogonality_violation(u, v, zs),
+            converged: true,
+            termination: "branch Newton converged on feasible branches".into(),
+        };
+        (problem, report)
+    } else {
+        let t1 = Instant::now();
+        let mut solver = AugmentedLagrangian::new(params.al).with_restoration(restoration());
+        if let Some(lambda) = multipliers {
+            solver = solver.with_multipliers(lambda);
+        }
+        let (problem, report) =
+            minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;
+        solver_name.push(format!(
+            "augmented-lagrangian ({} outer iterations) + levenberg-marquardt",
+            report.outer_iterations
+        ));
+        seconds.push((
+            "augmented_lagrangian".to_string(),
+            t1.elapsed().as_secs_f64(),
+        ));
+        (problem, report)
+    };
     report.outer_iterations += outer_before;
     // The augmented Lagrangian's inner Levenberg-Marquardt steps (relaxation and confirmation).
     let timings = problem.timings;

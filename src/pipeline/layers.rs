@@ -16,7 +16,7 @@ use std::sync::Mutex;
 
 /// How many layers [`solve_layers`] solves at once: `params.layer_jobs`, or (0) one per
 /// thread of the pool, never more than the layers.
-fn layer_jobs(params: &RunParams, layers: usize) -> usize {
+pub fn layer_jobs(params: &RunParams, layers: usize) -> usize {
     let jobs = match params.layer_jobs {
         0 => rayon::current_num_threads(),
         n => n,

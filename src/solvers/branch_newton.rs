@@ -119,6 +119,9 @@ pub struct BranchNewtonReport {
     pub factorizations: usize,
     pub energy_before: f64,
     pub energy_after: f64,
+    /// Stopped because a step lowered the energy by less than `rel_tol` (not by the
+    /// iteration cap or the damping limit).
+    pub converged: bool,
 }
 
 /// The reduced system's pattern and where each entry of the (u_z, v_z) pattern goes in it.
@@ -224,6 +227,7 @@ pub fn minimize_on_branches(
         factorizations: 0,
         energy_before,
         energy_after: energy_before,
+        converged: false,
     };
     let mut matrix = vec![0.0; red.pattern.row_idx.len()];
     let mut rhs = vec![0.0; n];
@@ -286,6 +290,7 @@ pub fn minimize_on_branches(
                 energy = e_new;
                 damping = (damping / 10.0).max(1e-9);
                 if done {
+                    report.converged = true;
                     break 'outer;
                 }
                 break;
