@@ -233,6 +233,23 @@ fn cg_iterations_stay_bounded_when_the_grid_is_refined() {
     }
 }
 
+/// `bendfield run --preset clean` on a synthetic scene with its hints, up to `stop_after`,
+/// with `--set` for each of `settings`.
+fn run_scene(scene: &std::path::Path, stop_after: &str, settings: &[&str], out: &std::path::Path) {
+    let mut cmd = common::bin();
+    cmd.args(["run", "--preset", "clean", "--sketch"])
+        .arg(scene.join("sketch.png"))
+        .arg("--mask")
+        .arg(scene.join("mask.png"))
+        .arg("--hints")
+        .arg(scene.join("hints.json"))
+        .args(["--stop-after", stop_after]);
+    for s in settings {
+        cmd.args(["--set", s]);
+    }
+    common::ok(cmd.arg("--out").arg(out).output().unwrap());
+}
+
 fn run_json(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
 }
@@ -263,21 +280,8 @@ fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {
     let mut stages = Vec::new();
     for linear in ["cholesky", "multigrid"] {
         let out = common::tmp("multigrid", linear);
-        common::ok(
-            common::bin()
-                .args(["run", "--preset", "clean", "--sketch"])
-                .arg(scene.join("sketch.png"))
-                .arg("--mask")
-                .arg(scene.join("mask.png"))
-                .arg("--hints")
-                .arg(scene.join("hints.json"))
-                .args(["--stop-after", "bend2d", "--set"])
-                .arg(format!("bend2d.solver.linear={linear}"))
-                .args(["--set", "bend2d.solver.linear_tol=1e-10", "--out"])
-                .arg(&out)
-                .output()
-                .unwrap(),
-        );
+        let linear = format!("bend2d.solver.linear={linear}");
+        run_scene(&scene, "bend2d", &[&linear, "bend2d.solver.linear_tol=1e-10"], &out);
         stages.push(bend2d_stage(&run_json(&out)));
     }
     let (e_chol, e_mg) = (
@@ -345,21 +349,7 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
     let mut outs = Vec::new();
     for linear in ["cholesky", "multigrid"] {
         let out = common::tmp("multigrid", &format!("bend3d_{linear}"));
-        common::ok(
-            common::bin()
-                .args(["run", "--preset", "clean", "--sketch"])
-                .arg(scene.join("sketch.png"))
-                .arg("--mask")
-                .arg(scene.join("mask.png"))
-                .arg("--hints")
-                .arg(scene.join("hints.json"))
-                .args(["--stop-after", "bend3d", "--set"])
-                .arg(format!("bend3d.solver.linear={linear}"))
-                .args(["--out"])
-                .arg(&out)
-                .output()
-                .unwrap(),
-        );
+        run_scene(&scene, "bend3d", &[&format!("bend3d.solver.linear={linear}")], &out);
         outs.push(out);
     }
     let stage = |out: &std::path::Path| {
