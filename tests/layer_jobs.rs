@@ -69,7 +69,11 @@ fn layers_side_by_side_write_the_same_bytes_as_layers_in_turn() {
         b.iter().map(|(p, _)| p).collect::<Vec<_>>()
     );
     for ((p, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{} differs between --layer-jobs 1 and 3", p.display());
+        assert!(
+            x == y,
+            "{} differs between --layer-jobs 1 and 3",
+            p.display()
+        );
     }
     // The composite record lists the layers in order, whatever order they finished in.
     let record: serde_json::Value =
@@ -123,7 +127,13 @@ fn layer_jobs_out_of_range_is_a_usage_error() {
     let out = common::tmp("layer_jobs", "usage");
     for bad in ["0", "-1", "many"] {
         let r = common::bin()
-            .args(["run", "--layers", "nowhere", &format!("--layer-jobs={bad}"), "--out"])
+            .args([
+                "run",
+                "--layers",
+                "nowhere",
+                &format!("--layer-jobs={bad}"),
+                "--out",
+            ])
             .arg(&out)
             .output()
             .unwrap();

@@ -281,7 +281,12 @@ fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {
     for linear in ["cholesky", "multigrid"] {
         let out = common::tmp("multigrid", linear);
         let linear = format!("bend2d.solver.linear={linear}");
-        run_scene(&scene, "bend2d", &[&linear, "bend2d.solver.linear_tol=1e-10"], &out);
+        run_scene(
+            &scene,
+            "bend2d",
+            &[&linear, "bend2d.solver.linear_tol=1e-10"],
+            &out,
+        );
         stages.push(bend2d_stage(&run_json(&out)));
     }
     let (e_chol, e_mg) = (
@@ -349,7 +354,12 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
     let mut outs = Vec::new();
     for linear in ["cholesky", "multigrid"] {
         let out = common::tmp("multigrid", &format!("bend3d_{linear}"));
-        run_scene(&scene, "bend3d", &[&format!("bend3d.solver.linear={linear}")], &out);
+        run_scene(
+            &scene,
+            "bend3d",
+            &[&format!("bend3d.solver.linear={linear}")],
+            &out,
+        );
         outs.push(out);
     }
     let stage = |out: &std::path::Path| {
@@ -367,7 +377,10 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
         ((e_mg - e_chol) / e_chol).abs() < 1e-6,
         "Eq. 4 energy {e_mg} with multigrid, {e_chol} with cholesky"
     );
-    assert!(mg["seconds"]["al_cg_iterations"].as_f64().unwrap() > 0.0, "{mg}");
+    assert!(
+        mg["seconds"]["al_cg_iterations"].as_f64().unwrap() > 0.0,
+        "{mg}"
+    );
     assert!(mg["max_constraint_violation"].as_f64().unwrap() <= 1e-6);
     let normals = |out: &std::path::Path| {
         bendfield::io::npy::read_f32(&out.join("normals.npy"))

@@ -14,9 +14,9 @@ use crate::solvers::branch_newton::{
     minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
 };
 use crate::solvers::gauss_newton::ModelProblem;
+use crate::solvers::multigrid::{MultigridGeometry, BS_Z};
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
-use crate::solvers::multigrid::{MultigridGeometry, BS_Z};
 use crate::variables::{Block, Variables};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -420,7 +420,10 @@ pub fn bend3d(
         // Counts: CG iterations of the multigrid-preconditioned solves.
         seconds.extend([
             ("al_cg_iterations".to_string(), timings.cg_iterations as f64),
-            ("al_cg_iterations_max".to_string(), timings.cg_iterations_max as f64),
+            (
+                "al_cg_iterations_max".to_string(),
+                timings.cg_iterations_max as f64,
+            ),
         ]);
     }
     let solver_name = solver_name.join(" + ");

@@ -94,7 +94,12 @@ fn solve_layers(
         .into_iter()
         .enumerate()
         .map(|(k, r)| {
-            r.unwrap_or_else(|| Err(Error::solver("layers", format!("layer {} was not solved", k + 1))))
+            r.unwrap_or_else(|| {
+                Err(Error::solver(
+                    "layers",
+                    format!("layer {} was not solved", k + 1),
+                ))
+            })
         })
         .collect()
 }

@@ -391,7 +391,9 @@ impl AugmentedLagrangian {
                 }
                 // An iterative solve that stops short (CG meets negative curvature) says
                 // what a failed Cholesky says: the matrix is not positive definite.
-                let solved = solved.ok().filter(|(_, r)| r.pcg.map_or(true, |r| r.converged));
+                let solved = solved
+                    .ok()
+                    .filter(|(_, r)| r.pcg.map_or(true, |r| r.converged));
                 let Some((dx, _)) = solved else {
                     if !use_projection {
                         // Indefinite: project the constraint curvature per element.

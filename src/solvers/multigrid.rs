@@ -309,8 +309,11 @@ impl<const B: usize> Bsr<B> {
         numbering: &Numbering,
         structure: Option<&Bsr<B>>,
     ) -> Bsr<B> {
-        let (node_unk, unk_node, unk_comp) =
-            (&numbering.node_unk, &numbering.unk_node, &numbering.unk_comp);
+        let (node_unk, unk_node, unk_comp) = (
+            &numbering.node_unk,
+            &numbering.unk_node,
+            &numbering.unk_comp,
+        );
         let n = node_unk.len() / B;
         // Block columns of each row (reused when the structure is known).
         let (ptr, col) = match structure {
@@ -437,7 +440,9 @@ impl Numbering {
         if unk_node.contains(&u32::MAX) {
             return Err(Error::solver(
                 "multigrid",
-                format!("an unknown of the system belongs to no node ({per_node} per node expected)"),
+                format!(
+                    "an unknown of the system belongs to no node ({per_node} per node expected)"
+                ),
             ));
         }
         Ok(Numbering {
@@ -598,7 +603,11 @@ struct Levels<const B: usize> {
 }
 
 impl<const B: usize> Levels<B> {
-    fn new(pattern: &Pattern, geometry: &MultigridGeometry, params: &MultigridParams) -> Result<Self> {
+    fn new(
+        pattern: &Pattern,
+        geometry: &MultigridGeometry,
+        params: &MultigridParams,
+    ) -> Result<Self> {
         let h = &geometry.hierarchy;
         let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n, B)?;
         let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
