@@ -142,3 +142,46 @@ fn layer_jobs_out_of_range_is_a_usage_error() {
         assert!(err.contains("--layer-jobs"), "{err}");
     }
 }
+
+/// Side by side, the layers' memory needs add up: where the two largest would not fit the
+/// memory the guard sees (BENDFIELD_MAX_MEMORY here), the layers are solved in turn, with a
+/// note, and the outputs are those of `--layer-jobs 1`.
+#[test]
+fn layers_that_would_not_fit_side_by_side_run_in_turn() {
+    let layers = layers("memory");
+    let (turn, capped) = (
+        common::tmp("layer_jobs", "memory_turn"),
+        common::tmp("layer_jobs", "memory_capped"),
+    );
+    common::ok(run(&layers, "1", &turn));
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(turn.join("run.json")).unwrap()).unwrap();
+    let largest = record["layers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["masked_pixels"].as_u64().unwrap())
+        .max()
+        .unwrap();
+    // Room for the largest layer and a half: one layer at a time fits, two do not.
+    let limit = largest * bendfield::pipeline::run::RUN_BYTES_PER_PIXEL * 3 / 2;
+    let r = common::bin()
+        .env("BENDFIELD_MAX_MEMORY", limit.to_string())
+        .args(["--threads", "2", "run", "--layers"])
+        .arg(&layers)
+        .args(["--stop-after", "bend3d", "--layer-jobs", "3", "--out"])
+        .arg(&capped)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("layers solved 1 at a time, not 3"),
+        "{stderr}"
+    );
+    let (a, b) = (files(&turn), files(&capped));
+    assert_eq!(a.len(), b.len());
+    for ((p, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{} differs", p.display());
+    }
+}

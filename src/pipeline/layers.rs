@@ -3,7 +3,7 @@
 
 use super::outputs::write_normal_pictures;
 use super::params::RunParams;
-use super::run::{check_sizes, run_layer, LayerImages, RunInputs};
+use super::run::{check_sizes, run_layer, LayerImages, RunInputs, RUN_BYTES_PER_PIXEL};
 use crate::domain::Mask;
 use crate::error::{Error, Result};
 use crate::io;
@@ -22,6 +22,36 @@ pub fn layer_jobs(params: &RunParams, layers: usize) -> usize {
         n => n,
     };
     jobs.clamp(1, layers.max(1))
+}
+
+/// `jobs`, or fewer where the largest layers solved at once would not fit the memory the
+/// guard sees: each layer is checked alone when it starts, but side by side their needs
+/// add up.
+fn affordable_layer_jobs(layers: &[RunInputs], jobs: usize) -> usize {
+    if jobs <= 1 {
+        return jobs;
+    }
+    // An unreadable limit is reported by the first layer's own check.
+    let Ok(available) = crate::memory::available_bytes() else {
+        return 1;
+    };
+    let mut needs: Vec<u64> = layers
+        .iter()
+        .map(|l| l.mask.count() as u64 * RUN_BYTES_PER_PIXEL)
+        .collect();
+    needs.sort_unstable_by(|a, b| b.cmp(a));
+    let mut fits = jobs;
+    while fits > 1 && needs.iter().take(fits).sum::<u64>() > available {
+        fits -= 1;
+    }
+    if fits < jobs {
+        crate::progress::note(&format!(
+            "note: layers solved {fits} at a time, not {jobs}: {jobs} side by side would need about {} of memory, {} available",
+            crate::memory::human_bytes(needs.iter().take(jobs).sum()),
+            crate::memory::human_bytes(available)
+        ));
+    }
+    fits
 }
 
 /// Every layer solved into `out/layer_K`, [`layer_jobs`] at a time; the results in layer
@@ -53,7 +83,7 @@ fn solve_layers(
         crate::progress::set_level(0);
         result
     };
-    let jobs = layer_jobs(params, n);
+    let jobs = affordable_layer_jobs(layers, layer_jobs(params, n));
     if jobs == 1 {
         return (0..n).map(solve).collect();
     }
