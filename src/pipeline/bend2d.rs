@@ -9,7 +9,6 @@ use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
-use crate::solvers::multigrid::MultigridGeometry;
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::terms::vector_strokes::StrokeConstraint;
@@ -348,8 +347,8 @@ fn solve(
     })
 }
 
-/// With `linear = "multigrid"`: the pixel graph's hierarchy and the numbering of the
-/// problem's unknowns for its linear solver (timed as `multigrid_hierarchy`).
+/// With `linear = "multigrid"`: the pixel graph's hierarchy and where node k's
+/// (u_x, u_y, v_x, v_y) are among the system's unknowns, at 4 k + c.
 fn attach_multigrid(
     problem: &mut ModelProblem,
     graph: &PixelGraph,
@@ -360,39 +359,13 @@ fn attach_multigrid(
     if params.linear != LinearChoice::Multigrid {
         return Ok(());
     }
-    let t = Instant::now();
-    let node_unknowns =
-        multigrid_numbering(graph, (blocks.u, blocks.v), problem.assembler.free_of_var())?;
-    let linear = &mut problem.linear;
-    linear.multigrid_geometry = Some(MultigridGeometry::new(
+    let (u, v) = (blocks.u, blocks.v);
+    problem.attach_multigrid(
         graph,
         constraints,
-        node_unknowns,
-        &linear.multigrid_params,
-    ));
-    problem.timings.hierarchy = t.elapsed().as_secs_f64();
-    Ok(())
-}
-
-/// Where node k's (u_x, u_y, v_x, v_y) are among the system's unknowns, at 4 k + c.
-fn multigrid_numbering(
-    graph: &PixelGraph,
-    (u, v): (Block, Block),
-    free_of_var: &[u32],
-) -> Result<Vec<u32>> {
-    let mut out = Vec::with_capacity(4 * graph.n_nodes());
-    for k in 0..graph.n_nodes() as u32 {
-        for var in [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)] {
-            let f = free_of_var[var as usize];
-            if f == crate::domain::NONE {
-                return Err(Error::input(
-                    "stage bend2d: linear = \"multigrid\" needs every u and v unknown free",
-                ));
-            }
-            out.push(f);
-        }
-    }
-    Ok(out)
+        |k| [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)],
+        "stage bend2d: linear = \"multigrid\" needs every u and v unknown free",
+    )
 }
 
 fn bend_bilinear(graph: &PixelGraph, u: Block, v: Block) -> Bend2d {

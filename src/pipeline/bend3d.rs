@@ -14,10 +14,9 @@ use crate::solvers::branch_newton::{
     minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
 };
 use crate::solvers::gauss_newton::ModelProblem;
-use crate::solvers::multigrid::{MultigridGeometry, BS_Z};
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
-use crate::variables::{Block, Variables};
+use crate::variables::Variables;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -227,32 +226,6 @@ fn orthogonality_violation(u: &[f64], v: &[f64], z: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// With `linear = "multigrid"`: the pixel graph's hierarchy and where each node's
-/// (u_z, v_z) are among the system's unknowns, at 2 k + c.
-fn attach_multigrid(problem: &mut ModelProblem, graph: &PixelGraph, z: Block) -> Result<()> {
-    let free_of_var = problem.assembler.free_of_var();
-    let mut node_unknowns = Vec::with_capacity(BS_Z * graph.n_nodes());
-    for k in 0..graph.n_nodes() as u32 {
-        for c in 0..BS_Z {
-            let f = free_of_var[z.index(k, c) as usize];
-            if f == crate::domain::NONE {
-                return Err(Error::input(
-                    "stage bend3d: linear = \"multigrid\" needs every u_z and v_z unknown free",
-                ));
-            }
-            node_unknowns.push(f);
-        }
-    }
-    let linear = &mut problem.linear;
-    linear.multigrid_geometry = Some(MultigridGeometry::new(
-        graph,
-        &[],
-        node_unknowns,
-        &linear.multigrid_params,
-    ));
-    Ok(())
-}
-
 /// Refines the lifted cross (`uu0`, `vv0`: U and V per node) by Eq. 4 with the image-plane
 /// parts `u`, `v` ((x, y) pairs per node, each in its node's chart) held fixed.
 pub fn bend3d(
@@ -304,7 +277,13 @@ pub fn bend3d(
         crate::variables::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
     problem.linear.cholesky.set_coordinates(coords, class);
     if params.linear == LinearChoice::Multigrid {
-        attach_multigrid(&mut problem, graph, z)?;
+        // (u_z, v_z) of node k at 2 k + c.
+        problem.attach_multigrid(
+            graph,
+            &[],
+            |k| [z.index(k, 0), z.index(k, 1)],
+            "stage bend3d: linear = \"multigrid\" needs every u_z and v_z unknown free",
+        )?;
     }
     let restoration = || restore_to_lift(z.offset, u, v, uu0, vv0, ORTHOGONALITY_TOL);
     let mut solver_name = Vec::new();
@@ -328,8 +307,8 @@ pub fn bend3d(
         ));
         seconds.push(("relaxation".to_string(), t1.elapsed().as_secs_f64()));
     }
-    let mut multipliers = None;
-    let mut branch_converged = false;
+    // Some(converged) once branch Newton has run.
+    let mut branch_newton = None;
     if params.branch_newton != BranchNewtonMode::Off {
         let t1 = Instant::now();
         let zs = problem.model.vars.block_values(z).to_vec();
@@ -355,34 +334,26 @@ pub fn bend3d(
             positions,
             BranchNewtonParams::default(),
         ) {
-            let x = problem.model.vars.values.clone();
-            problem.assembler.assemble(&problem.model, &x);
-            let gradient = problem.assembler.gradient().to_vec();
-            multipliers = Some(vec![hyperbola_multipliers(&problem, z, &gradient)]);
             solver_name.push(format!(
                 "branch-newton ({} iterations, {} factorizations)",
                 report.iterations, report.factorizations
             ));
             seconds.push(("branch_newton".to_string(), t1.elapsed().as_secs_f64()));
-            branch_converged = report.converged;
+            branch_newton = Some(report.converged);
         }
     }
-    let feasible = {
-        let zs = problem.model.vars.block_values(z);
-        orthogonality_violation(u, v, zs) <= params.al.tol
-    };
-    let (problem, mut report) = if branch_converged && feasible && !params.confirm {
+    let violation = orthogonality_violation(u, v, problem.model.vars.block_values(z));
+    let confirmed = branch_newton == Some(true) && violation <= params.al.tol;
+    let (problem, mut report) = if confirmed && !params.confirm {
         // Branch Newton minimized Eq. 4 with the constraint eliminated, its point is
         // feasible to rounding and stationary on the branches: the augmented Lagrangian
         // would only confirm it (vacuum l1: 3 outer iterations, 8 s, Eq. 4's energy 1e-9
         // lower relatively; the ground-truth cylinder 3e-6), so it is skipped unless
         // `confirm` asks for it.
-        let x = problem.model.vars.values.clone();
-        let zs = problem.model.vars.block_values(z);
         let report = AlReport {
             outer_iterations: 0,
-            objective: problem.model.energy_at(&x),
-            max_violation: orthogonality_violation(u, v, zs),
+            objective: problem.model.energy_at(&problem.model.vars.values),
+            max_violation: violation,
             converged: true,
             termination: "branch Newton converged on feasible branches".into(),
         };
@@ -390,8 +361,12 @@ pub fn bend3d(
     } else {
         let t1 = Instant::now();
         let mut solver = AugmentedLagrangian::new(params.al).with_restoration(restoration());
-        if let Some(lambda) = multipliers {
-            solver = solver.with_multipliers(lambda);
+        if branch_newton.is_some() {
+            // At branch Newton's minimizer the multipliers follow per node in closed form.
+            let x = problem.model.vars.values.clone();
+            problem.assembler.assemble(&problem.model, &x);
+            let gradient = problem.assembler.gradient().to_vec();
+            solver = solver.with_multipliers(vec![hyperbola_multipliers(&problem, z, &gradient)]);
         }
         let (problem, report) =
             minimize_constrained_with(problem, solver, params.max_outer, Some(log.clone()))?;

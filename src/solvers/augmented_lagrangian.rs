@@ -379,15 +379,10 @@ impl AugmentedLagrangian {
                 }
                 self.inner_iterations += 1;
                 let solved = p.linear.solve(&pattern, &damped, &rhs);
-                p.timings.linear_solves += 1;
-                if let Ok((_, report)) = &solved {
-                    p.timings.linear_setup += report.factor_seconds;
-                    p.timings.linear_solve += report.solve_seconds;
-                    if let Some(r) = report.pcg {
-                        p.timings.cg_iterations += r.iterations as u64;
-                        p.timings.cg_iterations_max =
-                            p.timings.cg_iterations_max.max(r.iterations as u64);
-                    }
+                match &solved {
+                    Ok((_, report)) => p.timings.add_solve(report),
+                    // A failed factorization is a solve tried all the same.
+                    Err(_) => p.timings.linear_solves += 1,
                 }
                 // An iterative solve that stops short (CG meets negative curvature) says
                 // what a failed Cholesky says: the matrix is not positive definite.

@@ -49,7 +49,53 @@ pub struct StepTimings {
     pub hierarchy: f64,
 }
 
+impl StepTimings {
+    /// Adds one linear solve's times (and its CG iterations, for the iterative solvers).
+    pub fn add_solve(&mut self, report: &super::linear::LinearSolveReport) {
+        self.linear_setup += report.factor_seconds;
+        self.linear_solve += report.solve_seconds;
+        self.linear_solves += 1;
+        if let Some(r) = report.pcg {
+            self.cg_iterations += r.iterations as u64;
+            self.cg_iterations_max = self.cg_iterations_max.max(r.iterations as u64);
+        }
+    }
+}
+
 impl ModelProblem {
+    /// Gives the linear solver the pixel graph's hierarchy for `linear = "multigrid"`
+    /// (timed as `hierarchy`): `vars_of_node(k)` lists node k's B variables in the
+    /// multigrid's order, each of which must be free (else `not_free` is the error).
+    pub fn attach_multigrid<const B: usize>(
+        &mut self,
+        graph: &crate::domain::PixelGraph,
+        strokes: &[crate::domain::StrokeConstraint],
+        vars_of_node: impl Fn(u32) -> [u32; B],
+        not_free: &str,
+    ) -> crate::error::Result<()> {
+        let t = Instant::now();
+        let free_of_var = self.assembler.free_of_var();
+        let mut node_unknowns = Vec::with_capacity(B * graph.n_nodes());
+        for k in 0..graph.n_nodes() as u32 {
+            for var in vars_of_node(k) {
+                let f = free_of_var[var as usize];
+                if f == crate::domain::NONE {
+                    return Err(Error::input(not_free));
+                }
+                node_unknowns.push(f);
+            }
+        }
+        let linear = &mut self.linear;
+        linear.multigrid_geometry = Some(super::multigrid::MultigridGeometry::new(
+            graph,
+            strokes,
+            node_unknowns,
+            &linear.multigrid_params,
+        ));
+        self.timings.hierarchy = t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
     /// Builds the assembler (the sparsity pattern) for the model's current free variables.
     pub fn new(model: Model, method: LinearMethod) -> Self {
         let assembler = Assembler::new(&model);
@@ -178,13 +224,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             }
         }
         let (dx, report) = p.linear.solve(p.assembler.pattern(), &matrix, &rhs)?;
-        p.timings.linear_setup += report.factor_seconds;
-        p.timings.linear_solve += report.solve_seconds;
-        p.timings.linear_solves += 1;
-        if let Some(r) = report.pcg {
-            p.timings.cg_iterations += r.iterations as u64;
-            p.timings.cg_iterations_max = p.timings.cg_iterations_max.max(r.iterations as u64);
-        }
+        p.timings.add_solve(&report);
         let mut x_new = x.clone();
         p.assembler.add_step(&mut x_new, &dx);
         let t = Instant::now();
