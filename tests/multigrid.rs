@@ -357,7 +357,12 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
         run_scene(
             &scene,
             "bend3d",
-            &[&format!("bend3d.solver.linear={linear}")],
+            // At full resolution: the augmented Lagrangian's steps are what the multigrid
+            // solves (the coarse relaxation leaves none there).
+            &[
+                &format!("bend3d.solver.linear={linear}"),
+                "bend3d.solver.coarse_levels=0",
+            ],
             &out,
         );
         outs.push(out);

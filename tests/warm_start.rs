@@ -232,11 +232,18 @@ fn after_an_edit_a_warm_start_lands_near_a_cold_run_of_the_edited_sketch() {
             iterations(&rw, "bend3d")
         );
         // Measured (cylinder 120x120): erased 3 -> 2, added 3 -> 3 bend2d iterations;
-        // bend3d 2 -> 1 outer iterations in both.
+        // bend3d 2 -> 1 outer iterations in both (before the coarse relaxation).
         assert!(iw <= ic, "{name}: warm bend2d {iw} iterations, cold {ic}");
+        // The warm bend3d skips the relaxation (at full resolution or on the coarse levels)
+        // that lets nodes change branch: branch Newton starts from the previous cross.
+        let relaxed = |r: &serde_json::Value| {
+            let s = stage(r, "bend3d");
+            s.get("coarse_levels").is_some() || s["seconds"].get("relaxation").is_some()
+        };
         assert!(
-            iterations(&rw, "bend3d") < iterations(&rc, "bend3d"),
-            "{name}: {}",
+            relaxed(&rc) && !relaxed(&rw),
+            "{name}: cold {}, warm {}",
+            stage(&rc, "bend3d")["solver"],
             stage(&rw, "bend3d")["solver"]
         );
         assert!(

@@ -3,10 +3,11 @@
 //! subject to U . V = 0 at every node, by the augmented Lagrangian solver. Then U and V
 //! are normalized and N = U x V faces the viewer.
 
+use crate::domain::hierarchy::{Coarsening, Hierarchy};
 use crate::domain::PixelGraph;
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::record::StageRecord;
+use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
@@ -61,6 +62,10 @@ pub struct Bend3dParams {
     /// Run the augmented Lagrangian after branch Newton even when branch Newton converged
     /// on feasible branches (it then only confirms the KKT point).
     pub confirm: bool,
+    /// Coarse relaxation (issue 12): relax on this many 2x2-coarsened levels of the pixel
+    /// graph's [`Hierarchy`] instead of at full resolution, and start branch Newton from
+    /// the prolongated branches ([`coarse_start`]); 0 relaxes at full resolution.
+    pub coarse_levels: u64,
 }
 
 impl Default for Bend3dParams {
@@ -78,6 +83,7 @@ impl Default for Bend3dParams {
             branch_switch: BRANCH_SWITCH_VIOLATION,
             anchor_sign_regions: false,
             confirm: false,
+            coarse_levels: BEND3D_COARSE_LEVELS,
         }
     }
 }
@@ -111,6 +117,10 @@ impl Bend3dParams {
             "confirm",
             "run the augmented Lagrangian after branch Newton even when branch Newton converged on feasible branches (by default it is skipped then: it only confirms the KKT point)",
         ),
+        (
+            "coarse_levels",
+            "coarse relaxation: relax on this many 2x2-coarsened levels and start branch Newton from the prolongated branches (0: relax at full resolution; only branch_newton = after_relaxation relaxes)",
+        ),
     ];
 }
 
@@ -136,6 +146,14 @@ impl BranchNewtonMode {
     /// The spec's words.
     pub const WORDS: &'static [&'static str] = &["off", "from_lift", "after_relaxation"];
 }
+
+/// Levels of bend3d's coarse relaxation ([`Bend3dParams::coarse_levels`]). Measured on
+/// both ground-truth scenes and the 11 sketch layers (docs/bend3d.md, "Coarse relaxation"):
+/// with 3 the stage is 5x faster over the 11 layers, the normals of the ground-truth
+/// scenes are unchanged (to 0.001 deg) and every layer's median against the authors' maps
+/// within +0.22 deg of the full-resolution relaxation's (two layers 1.6 and 3.0 deg
+/// lower); 2 levels raised stool l1 by 0.6 deg.
+pub const BEND3D_COARSE_LEVELS: u64 = 3;
 
 /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over to branch Newton.
 /// Measured on both ground-truth scenes and three sketch layers (docs/bend3d.md): 0.1 and
@@ -263,7 +281,18 @@ pub fn bend3d(
             "stage bend3d: the augmented Lagrangian of Eq. 4 needs constraints = [\"orthogonality\"]",
         ));
     }
+    // The coarse levels take the place of the relaxation, so only that mode uses them.
+    let coarse =
+        if params.coarse_levels > 0 && params.branch_newton == BranchNewtonMode::AfterRelaxation {
+            coarse_start(graph, uu0, vv0, params, terms)?
+        } else {
+            None
+        };
+    // Before: at the lift, whether or not the coarse levels then give the start.
     let energy_before = model.energies();
+    if let Some(c) = &coarse {
+        model.vars.block_values_mut(z).copy_from_slice(&c.z);
+    }
     let log = EnergyLog::new(
         model
             .terms()
@@ -290,7 +319,10 @@ pub fn bend3d(
     let mut seconds = Vec::new();
     let mut outer_before = 0;
     let mut problem = problem;
-    if params.branch_newton == BranchNewtonMode::AfterRelaxation {
+    if let Some(c) = &coarse {
+        solver_name.push(format!("coarse relaxation ({} levels)", c.levels.len()));
+        seconds.push(("coarse".to_string(), c.seconds));
+    } else if params.branch_newton == BranchNewtonMode::AfterRelaxation {
         let t1 = Instant::now();
         let al = AlParams {
             stop_violation: params.branch_switch,
@@ -438,6 +470,7 @@ pub fn bend3d(
         energy_after: without_penalties(&problem.model),
         iterations: report.outer_iterations,
         max_constraint_violation: Some(report.max_violation),
+        coarse_levels: coarse.map(|c| c.levels).unwrap_or_default(),
         seconds: seconds
             .into_iter()
             .chain([("total".to_string(), t0.elapsed().as_secs_f64())])
@@ -452,4 +485,109 @@ pub fn bend3d(
         history: log.snapshot(),
         report,
     })
+}
+
+/// What the coarse levels give the full-resolution solve: its (u_z, v_z) start.
+struct CoarseStart {
+    z: Vec<f64>,
+    levels: Vec<LevelRecord>,
+    seconds: f64,
+}
+
+/// Coarse relaxation (issue 12): the relaxation of [`BranchNewtonMode::AfterRelaxation`]
+/// is where nodes change branch of their hyperbola u_z v_z = -u.v, and it costs one sparse
+/// factorization of the (u_z, v_z) system per Levenberg-Marquardt step. Here it runs on
+/// the first 2x2 coarsening of the pixel graph instead (a quarter of the unknowns),
+/// itself solved by this stage with one level fewer, and its result, prolongated with the
+/// transitions ([`crate::domain::hierarchy`]), gives every fine node the branch and the
+/// start of branch Newton.
+///
+/// The coarse lift is the fine lift restricted (3D vectors averaged in the aggregate's
+/// chart) with its (u_z, v_z) moved onto the coarse node's own hyperbola, so the coarse
+/// stage starts feasible as the fine one does. `None` when the graph does not coarsen.
+fn coarse_start(
+    graph: &PixelGraph,
+    uu0: &[[f64; 3]],
+    vv0: &[[f64; 3]],
+    params: &Bend3dParams,
+    terms: &StageModel,
+) -> Result<Option<CoarseStart>> {
+    let t0 = Instant::now();
+    let h = Hierarchy::build(graph, &[], Coarsening::levels(2));
+    let Some(agg) = h.aggregations.first() else {
+        return Ok(None);
+    };
+    let flat = |w: &[[f64; 3]]| w.iter().flatten().copied().collect::<Vec<f64>>();
+    let (fine_u3, fine_v3) = (flat(uu0), flat(vv0));
+    let (cu3, cv3) = agg.restrict::<3>(&fine_u3, &fine_v3);
+    let nc = agg.n_coarse();
+    let xy = |w: &[f64]| -> Vec<f64> { (0..nc).flat_map(|k| [w[3 * k], w[3 * k + 1]]).collect() };
+    let (cu, cv) = (xy(&cu3), xy(&cv3));
+    let (mut cuu, mut cvv) = (Vec::with_capacity(nc), Vec::with_capacity(nc));
+    for k in 0..nc {
+        let c = cu[2 * k] * cv[2 * k] + cu[2 * k + 1] * cv[2 * k + 1];
+        let (branch, t) = HyperbolaBranch::through(c, cu3[3 * k + 2], cv3[3 * k + 2]);
+        let [uz, vz] = branch.eval(t).z;
+        cuu.push([cu[2 * k], cu[2 * k + 1], uz]);
+        cvv.push([cv[2 * k], cv[2 * k + 1], vz]);
+    }
+    let coarse_params = Bend3dParams {
+        coarse_levels: params.coarse_levels - 1,
+        ..params.clone()
+    };
+    let t1 = Instant::now();
+    let solved = bend3d(
+        &h.levels[1].graph,
+        &cu,
+        &cv,
+        &cuu,
+        &cvv,
+        &coarse_params,
+        terms,
+    )
+    .map_err(|e| match e {
+        Error::Solver { stage, msg } => Error::Solver {
+            stage,
+            msg: deeper_level(&msg),
+        },
+        e => e,
+    })?;
+    let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
+    // This level first, then the coarser ones the recursion solved (their levels shifted).
+    let mut levels = vec![LevelRecord {
+        level: 1,
+        nodes: h.levels[1].graph.n_nodes(),
+        iterations: solved.record.iterations,
+        energy_before: total(&solved.record.energy_before),
+        energy_after: total(&solved.record.energy_after),
+        strokes_on_v: 0,
+        seconds: t1.elapsed().as_secs_f64(),
+    }];
+    levels.extend(solved.record.coarse_levels.iter().map(|l| LevelRecord {
+        level: l.level + 1,
+        ..l.clone()
+    }));
+    let (mut fu3, mut fv3) = (fine_u3, fine_v3);
+    agg.prolongate::<3>(&flat(&solved.uu), &flat(&solved.vv), &mut fu3, &mut fv3);
+    let z = (0..graph.n_nodes())
+        .flat_map(|k| [fu3[3 * k + 2], fv3[3 * k + 2]])
+        .collect();
+    Ok(Some(CoarseStart {
+        z,
+        levels,
+        seconds: t0.elapsed().as_secs_f64(),
+    }))
+}
+
+/// A coarse level's error message as the next finer level reports it: "coarse level 1: "
+/// in front, or the level a coarser failure named, one deeper.
+fn deeper_level(msg: &str) -> String {
+    let level = msg
+        .strip_prefix("coarse level ")
+        .and_then(|rest| rest.split_once(": "))
+        .and_then(|(k, rest)| Some((k.parse::<usize>().ok()?, rest)));
+    match level {
+        Some((k, rest)) => format!("coarse level {}: {rest}", k + 1),
+        None => format!("coarse level 1: {msg}"),
+    }
 }
