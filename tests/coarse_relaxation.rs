@@ -12,10 +12,19 @@ use common::bin;
 /// returns the bend3d stage of run.json and the normals' mean error against the scene's
 /// exact normals.
 fn run(scene: &std::path::Path, levels: u32) -> (serde_json::Value, f64) {
+    run_with(scene, levels, 1)
+}
+
+/// [`run`] with `bend3d.solver.coarse_starts=starts`.
+fn run_with(scene: &std::path::Path, levels: u32, starts: u32) -> (serde_json::Value, f64) {
     let out = common::tmp(
         "coarse-relaxation",
-        &format!("{}-{levels}", scene.file_name().unwrap().to_string_lossy()),
+        &format!(
+            "{}-{levels}-{starts}",
+            scene.file_name().unwrap().to_string_lossy()
+        ),
     );
+    let starts = format!("bend3d.solver.coarse_starts={starts}");
     let hints = scene.join("hints.json");
     let set = format!("bend3d.solver.coarse_levels={levels}");
     common::run_scene(
@@ -30,6 +39,8 @@ fn run(scene: &std::path::Path, levels: u32) -> (serde_json::Value, f64) {
             "bend3d",
             "--set",
             &set,
+            "--set",
+            &starts,
         ],
     );
     let run: serde_json::Value =
@@ -135,4 +146,33 @@ fn modes_without_relaxation_ignore_the_coarse_levels() {
         // run.json leaves the list out when no level ran.
         assert!(stage.get("coarse_levels").is_none(), "{mode}: {stage}");
     }
+}
+
+/// `coarse_starts = 3` tries the depths K, K - 1 and K - 2 and goes on from the one whose
+/// first coarse level ends lowest: its result is that depth's own run, and its level-1
+/// energy is the lowest of the three.
+#[test]
+fn several_coarse_starts_keep_the_depth_with_the_lowest_level_one_energy() {
+    let scene = common::tmp("coarse-relaxation", "starts");
+    common::synth("wave", "160x160", &scene);
+    let level1 =
+        |stage: &serde_json::Value| stage["coarse_levels"][0]["energy_after"].as_f64().unwrap();
+    let singles: Vec<(serde_json::Value, f64)> =
+        [4, 3, 2].iter().map(|&k| run(&scene, k)).collect();
+    let (tried, tried_error) = run_with(&scene, 4, 3);
+    let best = singles
+        .iter()
+        .min_by(|a, b| level1(&a.0).total_cmp(&level1(&b.0)))
+        .unwrap();
+    eprintln!(
+        "level-1 energies {:?}; chosen {} levels",
+        singles.iter().map(|s| level1(&s.0)).collect::<Vec<_>>(),
+        tried["coarse_levels"].as_array().unwrap().len()
+    );
+    assert_eq!(tried["energy_after"], best.0["energy_after"]);
+    assert_eq!(
+        tried["coarse_levels"].as_array().unwrap().len(),
+        best.0["coarse_levels"].as_array().unwrap().len()
+    );
+    assert_eq!(tried_error, best.1);
 }

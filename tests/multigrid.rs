@@ -402,3 +402,62 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
         .fold(0.0f32, f32::max);
     assert!(worst < 1e-4, "normals differ by {worst}");
 }
+
+/// Inexact Newton (`bend2d.solver.linear_forcing`): the early steps' CG stops at a looser
+/// residual, the last ones as tight as before, so the stage ends at the exact-step result
+/// with fewer CG iterations.
+#[test]
+fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
+    let scene = common::tmp("multigrid", "forcing-scene");
+    common::synth("wave", "120x120", &scene);
+    let mut runs = Vec::new();
+    for forcing in ["0", "1e-4"] {
+        let out = common::tmp("multigrid", &format!("forcing-{forcing}"));
+        run_scene(
+            &scene,
+            "bend2d",
+            &[&format!("bend2d.solver.linear_forcing={forcing}")],
+            &out,
+        );
+        runs.push(out);
+    }
+    let (exact, inexact) = (
+        bend2d_stage(&run_json(&runs[0])),
+        bend2d_stage(&run_json(&runs[1])),
+    );
+    let (e0, e1) = (
+        total(&exact["energy_after"]),
+        total(&inexact["energy_after"]),
+    );
+    let cg = |s: &serde_json::Value| s["seconds"]["cg_iterations"].as_f64().unwrap();
+    eprintln!(
+        "exact steps: {} iterations, {} CG, E {e0}; forcing: {} iterations, {} CG, E {e1}",
+        exact["iterations"],
+        cg(&exact),
+        inexact["iterations"],
+        cg(&inexact)
+    );
+    assert!(
+        ((e1 - e0) / e0).abs() < 1e-7,
+        "E_bend2d {e1} with forcing, {e0} without"
+    );
+    assert_eq!(exact["iterations"], inexact["iterations"]);
+    assert!(
+        cg(&inexact) < cg(&exact),
+        "{} vs {}",
+        cg(&inexact),
+        cg(&exact)
+    );
+    let field = |out: &std::path::Path| {
+        bendfield::io::npy::read_f32(&out.join("u.npy"))
+            .unwrap()
+            .data
+    };
+    let worst = field(&runs[0])
+        .iter()
+        .zip(&field(&runs[1]))
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "u differs by {worst}");
+}

@@ -8,6 +8,7 @@ use crate::model::{Model, TermId};
 use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
+use crate::solvers::gauss_newton::Forcing;
 use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
@@ -31,6 +32,12 @@ pub const BEND2D_PLATEAU: f64 = 1e-4;
 /// Relative residual of the iterative linear solves of each step: 1e-8 keeps the 2D field
 /// within ~1e-9 of the Cholesky's (docs/bend2d_solvers.md).
 pub const BEND2D_LINEAR_TOL: f64 = 1e-8;
+/// eta_max of the inexact Newton steps ([`Bend2dParams::linear_forcing`]): the first steps
+/// solve to 1e-4, later ones to the square of the last relative energy decrease, never
+/// looser than 1e-4 nor tighter than [`BEND2D_LINEAR_TOL`]. On vacuum l1 the 2D field ends
+/// within 3.6e-7 of the exact-step one (f32 output rounding) with 51 CG iterations instead
+/// of 89 (docs/bend2d_solvers.md, "Inexact Newton").
+pub const BEND2D_LINEAR_FORCING: f64 = 1e-4;
 
 /// Iterations on each coarse level of the coarse-to-fine start (`coarse_levels`): on
 /// vacuum l1 three per level gave the same full-resolution iterations and energy as ten
@@ -95,6 +102,10 @@ pub struct Bend2dParams {
     pub coarse_levels: u64,
     /// Iterations on each coarse level ([`BEND2D_COARSE_ITERATIONS`]).
     pub coarse_iterations: u64,
+    /// Inexact Newton: the first steps' iterative solves only to this relative residual,
+    /// tightening to `linear_tol` as the energy's decrease slows
+    /// ([`crate::solvers::gauss_newton::Forcing`]); 0 solves every step to `linear_tol`.
+    pub linear_forcing: f64,
 }
 
 impl Default for Bend2dParams {
@@ -110,6 +121,7 @@ impl Default for Bend2dParams {
             linear_tol: BEND2D_LINEAR_TOL,
             coarse_levels: 0,
             coarse_iterations: BEND2D_COARSE_ITERATIONS,
+            linear_forcing: BEND2D_LINEAR_FORCING,
         }
     }
 }
@@ -135,6 +147,10 @@ impl Bend2dParams {
             "coarse-to-fine start: solve first on this many 2x2-coarsened levels (0: off)",
         ),
         ("coarse_iterations", "iterations on each coarse level"),
+        (
+            "linear_forcing",
+            "inexact Newton: the first steps' iterative solves only to this relative residual, tightening to linear_tol as the energy's decrease slows (the last step's relative decrease, squared); 0: every step to linear_tol",
+        ),
     ];
 }
 
@@ -256,7 +272,11 @@ fn solve(
             attach_multigrid(&mut problem, graph, constraints, &blocks, params)?;
             minimize(
                 problem,
-                GaussNewton::default().with_rel_tol(params.plateau),
+                GaussNewton::default()
+                    .with_rel_tol(params.plateau)
+                    .with_forcing((params.linear_forcing > 0.0).then_some(Forcing {
+                        eta_max: params.linear_forcing,
+                    })),
                 params.iterations,
                 Some(log.clone()),
             )?

@@ -66,6 +66,10 @@ pub struct Bend3dParams {
     /// graph's [`Hierarchy`] instead of at full resolution, and start branch Newton from
     /// the prolongated branches ([`coarse_start`]); 0 relaxes at full resolution.
     pub coarse_levels: u64,
+    /// How many coarse depths to try (`coarse_levels`, `coarse_levels - 1`, ...): each
+    /// gives level 1 a start, and the one with the lowest level-1 energy goes on to full
+    /// resolution.
+    pub coarse_starts: u64,
 }
 
 impl Default for Bend3dParams {
@@ -84,6 +88,7 @@ impl Default for Bend3dParams {
             anchor_sign_regions: false,
             confirm: false,
             coarse_levels: BEND3D_COARSE_LEVELS,
+            coarse_starts: BEND3D_COARSE_STARTS,
         }
     }
 }
@@ -121,6 +126,10 @@ impl Bend3dParams {
             "coarse_levels",
             "coarse relaxation: relax on this many 2x2-coarsened levels and start branch Newton from the prolongated branches (0: relax at full resolution; only branch_newton = after_relaxation relaxes)",
         ),
+        (
+            "coarse_starts",
+            "coarse depths tried (coarse_levels, coarse_levels - 1, ...): the one whose start ends lowest in Eq. 4's energy on the first coarse level goes on to full resolution",
+        ),
     ];
 }
 
@@ -147,13 +156,18 @@ impl BranchNewtonMode {
     pub const WORDS: &'static [&'static str] = &["off", "from_lift", "after_relaxation"];
 }
 
-/// Levels of bend3d's coarse relaxation ([`Bend3dParams::coarse_levels`]). Measured on
-/// both ground-truth scenes and the 11 sketch layers (docs/bend3d.md, "Coarse relaxation"):
-/// with 3 the stage is 5x faster over the 11 layers, the normals of the ground-truth
-/// scenes are unchanged (to 0.001 deg) and every layer's median against the authors' maps
-/// within +0.22 deg of the full-resolution relaxation's (two layers 1.6 and 3.0 deg
-/// lower); 2 levels raised stool l1 by 0.6 deg.
-pub const BEND3D_COARSE_LEVELS: u64 = 3;
+/// Levels of bend3d's coarse relaxation ([`Bend3dParams::coarse_levels`]) and the depths
+/// tried ([`Bend3dParams::coarse_starts`]: 5, 4 and 3). Measured on both ground-truth
+/// scenes and the 11 sketch layers (docs/bend3d.md, "Coarse relaxation"): the relaxation's
+/// branch choice is not stable (one depth, or a 1e-7 change of the 2D field, can end at a
+/// minimum of Eq. 4 five times higher), and of the three depths the lowest level-1 energy
+/// gave the lowest final energy of the three on every layer. Against the full-resolution
+/// relaxation: Eq. 4's energy lower on 9 of 11 layers (equal on the other two), bend3d 3x
+/// faster over the 11 layers, ground-truth normals unchanged to 0.001 deg, every layer's
+/// median within +0.31 deg (bag l1 2.0 and vacuum l4 2.7 deg lower).
+pub const BEND3D_COARSE_LEVELS: u64 = 5;
+/// See [`BEND3D_COARSE_LEVELS`].
+pub const BEND3D_COARSE_STARTS: u64 = 3;
 
 /// max |U.V| at which [`BranchNewtonMode::AfterRelaxation`] hands over to branch Newton.
 /// Measured on both ground-truth scenes and three sketch layers (docs/bend3d.md): 0.1 and
@@ -531,28 +545,47 @@ fn coarse_start(
         cuu.push([cu[2 * k], cu[2 * k + 1], uz]);
         cvv.push([cv[2 * k], cv[2 * k + 1], vz]);
     }
-    let coarse_params = Bend3dParams {
-        coarse_levels: params.coarse_levels - 1,
-        ..params.clone()
-    };
-    let t1 = Instant::now();
-    let solved = bend3d(
-        &h.levels[1].graph,
-        &cu,
-        &cv,
-        &cuu,
-        &cvv,
-        &coarse_params,
-        terms,
-    )
-    .map_err(|e| match e {
-        Error::Solver { stage, msg } => Error::Solver {
-            stage,
-            msg: deeper_level(&msg),
-        },
-        e => e,
-    })?;
     let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
+    let t1 = Instant::now();
+    // One solve of level 1 per depth tried (K, K - 1, ...; `coarse_starts` of them, at
+    // least one coarse level each); the lowest level-1 energy wins, ties (to 1e-9 relative) to
+    // the deeper.
+    let depths = (1..=params.coarse_levels)
+        .rev()
+        .take(params.coarse_starts.max(1) as usize);
+    let mut best: Option<(f64, Bend3dResult)> = None;
+    for depth in depths {
+        let coarse_params = Bend3dParams {
+            coarse_levels: depth - 1,
+            coarse_starts: 1,
+            ..params.clone()
+        };
+        let solved = bend3d(
+            &h.levels[1].graph,
+            &cu,
+            &cv,
+            &cuu,
+            &cvv,
+            &coarse_params,
+            terms,
+        )
+        .map_err(|e| match e {
+            Error::Solver { stage, msg } => Error::Solver {
+                stage,
+                msg: deeper_level(&msg),
+            },
+            e => e,
+        })?;
+        let energy = total(&solved.record.energy_after);
+        // Lower by more than rounding: depths that reach the same minimum tie.
+        if best
+            .as_ref()
+            .is_none_or(|(e, _)| energy < *e - 1e-9 * e.abs())
+        {
+            best = Some((energy, solved));
+        }
+    }
+    let (_, solved) = best.expect("at least one depth is tried");
     // This level first, then the coarser ones the recursion solved (their levels shifted).
     let mut levels = vec![LevelRecord {
         level: 1,

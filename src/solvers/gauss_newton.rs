@@ -119,8 +119,28 @@ pub struct GaussNewton {
     pub lambda_factor: f64,
     /// Converged when the energy decreases by less than `rel_tol * energy`.
     pub rel_tol: f64,
+    /// Inexact steps for the iterative linear solvers ([`Forcing`]); None solves every
+    /// step to the method's own tolerance.
+    pub forcing: Option<Forcing>,
     #[serde(skip)]
     converged: bool,
+    /// Relative energy decrease of the last accepted step.
+    #[serde(skip)]
+    last_decrease: Option<f64>,
+}
+
+/// The forcing terms of an inexact Newton method (after Eisenstat and Walker 1996): step k's
+/// linear system is solved to the relative residual
+///
+///   eta_k = clamp(d_{k-1}^2, eta_min, eta_max),  d = (E_old - E_new) / E_old
+///
+/// of the last accepted step (eta_max for the first step), eta_min the method's own
+/// tolerance. Far from the minimum a step's exact direction is no better than a rough one;
+/// near it (small d) the steps are solved as tightly as without forcing, so the loop ends
+/// where the exact one does.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Forcing {
+    pub eta_max: f64,
 }
 
 impl Default for GaussNewton {
@@ -130,7 +150,9 @@ impl Default for GaussNewton {
             lambda: 1e-4,
             lambda_factor: 10.0,
             rel_tol: 1e-10,
+            forcing: None,
             converged: false,
+            last_decrease: None,
         }
     }
 }
@@ -140,6 +162,11 @@ impl GaussNewton {
     /// relative.
     pub fn with_rel_tol(self, rel_tol: f64) -> Self {
         GaussNewton { rel_tol, ..self }
+    }
+
+    /// The same loop with inexact linear solves ([`Forcing`]).
+    pub fn with_forcing(self, forcing: Option<Forcing>) -> Self {
+        GaussNewton { forcing, ..self }
     }
 
     pub fn gauss_newton() -> Self {
@@ -200,6 +227,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             .unwrap_or_else(|| p.model.vars.values.clone());
         let (e, kv) = energy_kv(&p.model, &x, self.lambda);
         self.converged = false;
+        self.last_decrease = None;
         Ok((state.param(x).cost(e), Some(kv)))
     }
 
@@ -223,7 +251,16 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
                 matrix[d] += self.lambda * matrix[d].abs().max(1e-12);
             }
         }
-        let (dx, report) = p.linear.solve(p.assembler.pattern(), &matrix, &rhs)?;
+        let exact = p.linear.method;
+        if let (Some(f), Some(eta_min)) = (self.forcing, exact.tol()) {
+            let eta = self.last_decrease.map_or(f.eta_max, |d| {
+                (d * d).clamp(eta_min, f.eta_max.max(eta_min))
+            });
+            p.linear.method = exact.with_tol(eta);
+        }
+        let solved = p.linear.solve(p.assembler.pattern(), &matrix, &rhs);
+        p.linear.method = exact;
+        let (dx, report) = solved?;
         p.timings.add_solve(&report);
         let mut x_new = x.clone();
         p.assembler.add_step(&mut x_new, &dx);
@@ -238,6 +275,9 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             } else {
                 self.lambda * self.lambda_factor
             };
+        }
+        if accept {
+            self.last_decrease = Some((e_old - e_new).abs() / e_old.abs().max(f64::MIN_POSITIVE));
         }
         if accept && (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
             self.converged = true;

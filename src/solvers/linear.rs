@@ -42,6 +42,28 @@ pub enum LinearChoice {
     Multigrid,
 }
 
+impl LinearMethod {
+    /// The same method with relative residual tolerance `tol` (the direct one unchanged).
+    pub fn with_tol(self, tol: f64) -> Self {
+        match self {
+            LinearMethod::Cholesky => LinearMethod::Cholesky,
+            LinearMethod::Pcg { max_iters, .. } => LinearMethod::Pcg { tol, max_iters },
+            LinearMethod::AmgPcg { max_iters, .. } => LinearMethod::AmgPcg { tol, max_iters },
+            LinearMethod::Multigrid { max_iters, .. } => LinearMethod::Multigrid { tol, max_iters },
+        }
+    }
+
+    /// The relative residual tolerance of the iterative methods (None for Cholesky).
+    pub fn tol(&self) -> Option<f64> {
+        match *self {
+            LinearMethod::Cholesky => None,
+            LinearMethod::Pcg { tol, .. }
+            | LinearMethod::AmgPcg { tol, .. }
+            | LinearMethod::Multigrid { tol, .. } => Some(tol),
+        }
+    }
+}
+
 impl LinearChoice {
     /// The words a spec may use.
     pub const WORDS: &'static [&'static str] = &["cholesky", "pcg", "amg", "multigrid"];
