@@ -36,6 +36,8 @@ pub struct LevelRecord {
     pub energy_after: f64,
     /// Strokes the restriction put on v (the stage's stroke terms, copied onto v).
     pub strokes_on_v: usize,
+    /// Seconds of the solves on this level (bend3d: every coarse depth tried there, the
+    /// coarser levels below excluded).
     pub seconds: f64,
 }
 

@@ -149,24 +149,27 @@ fn modes_without_relaxation_ignore_the_coarse_levels() {
 }
 
 /// `coarse_starts = 3` tries the depths K, K - 1 and K - 2 and goes on from the one whose
-/// first coarse level ends lowest: its result is that depth's own run, and its level-1
+/// second coarse level ends lowest: its result is that depth's own run, and its level-2
 /// energy is the lowest of the three.
 #[test]
-fn several_coarse_starts_keep_the_depth_with_the_lowest_level_one_energy() {
+fn several_coarse_starts_keep_the_depth_with_the_lowest_level_two_energy() {
     let scene = common::tmp("coarse-relaxation", "starts");
     common::synth("wave", "160x160", &scene);
-    let level1 =
-        |stage: &serde_json::Value| stage["coarse_levels"][0]["energy_after"].as_f64().unwrap();
+    let level2 = |stage: &serde_json::Value| {
+        let levels = stage["coarse_levels"].as_array().unwrap();
+        assert_eq!(levels[1]["level"], 2);
+        levels[1]["energy_after"].as_f64().unwrap()
+    };
     let singles: Vec<(serde_json::Value, f64)> =
         [4, 3, 2].iter().map(|&k| run(&scene, k)).collect();
     let (tried, tried_error) = run_with(&scene, 4, 3);
     let best = singles
         .iter()
-        .min_by(|a, b| level1(&a.0).total_cmp(&level1(&b.0)))
+        .min_by(|a, b| level2(&a.0).total_cmp(&level2(&b.0)))
         .unwrap();
     eprintln!(
-        "level-1 energies {:?}; chosen {} levels",
-        singles.iter().map(|s| level1(&s.0)).collect::<Vec<_>>(),
+        "level-2 energies {:?}; chosen {} levels",
+        singles.iter().map(|s| level2(&s.0)).collect::<Vec<_>>(),
         tried["coarse_levels"].as_array().unwrap().len()
     );
     assert_eq!(tried["energy_after"], best.0["energy_after"]);

@@ -131,6 +131,13 @@ pub fn run(a: BenchArgs, registry: &Registry) -> Result<()> {
                 for (k, v) in &stage.seconds {
                     push(format!("{prefix}{}.{}", stage.name, k), *v);
                 }
+                // The coarse levels of a coarse-to-fine stage, each on its own.
+                for level in &stage.coarse_levels {
+                    push(
+                        format!("{prefix}{}.level{}", stage.name, level.level),
+                        level.seconds,
+                    );
+                }
             }
         };
         rows("", &record);

@@ -67,8 +67,8 @@ pub struct Bend3dParams {
     /// the prolongated branches ([`coarse_start`]); 0 relaxes at full resolution.
     pub coarse_levels: u64,
     /// How many coarse depths to try (`coarse_levels`, `coarse_levels - 1`, ...): each
-    /// gives level 1 a start, and the one with the lowest level-1 energy goes on to full
-    /// resolution.
+    /// gives level 2 a start, and the one with the lowest level-2 energy goes on to full
+    /// resolution (level 1 where it is the only coarse level).
     pub coarse_starts: u64,
 }
 
@@ -128,7 +128,7 @@ impl Bend3dParams {
         ),
         (
             "coarse_starts",
-            "coarse depths tried (coarse_levels, coarse_levels - 1, ...): the one whose start ends lowest in Eq. 4's energy on the first coarse level goes on to full resolution",
+            "coarse depths tried (coarse_levels, coarse_levels - 1, ...): the one whose start ends lowest in Eq. 4's energy on the second coarse level goes on to full resolution",
         ),
     ];
 }
@@ -160,7 +160,7 @@ impl BranchNewtonMode {
 /// tried ([`Bend3dParams::coarse_starts`]: 5, 4 and 3). Measured on both ground-truth
 /// scenes and the 11 sketch layers (docs/bend3d.md, "Coarse relaxation"): the relaxation's
 /// branch choice is not stable (one depth, or a 1e-7 change of the 2D field, can end at a
-/// minimum of Eq. 4 five times higher), and of the three depths the lowest level-1 energy
+/// minimum of Eq. 4 five times higher), and of the three depths the lowest level-2 energy
 /// gave the lowest final energy of the three on every layer. Against the full-resolution
 /// relaxation: Eq. 4's energy lower on 9 of 11 layers (equal on the other two), bend3d 3x
 /// faster over the 11 layers, ground-truth normals unchanged to 0.001 deg, every layer's
@@ -269,6 +269,27 @@ pub fn bend3d(
     params: &Bend3dParams,
     terms: &StageModel,
 ) -> Result<Bend3dResult> {
+    solve(graph, u, v, uu0, vv0, params, terms, SELECT_LEVEL)
+}
+
+/// The coarse level on which the depths of `coarse_starts` are compared: level 2 has a
+/// sixteenth of the pixels, and its energy ranked the depths as their full-resolution
+/// energies do on all 11 sketch layers (as level 1's did; docs/bend3d.md).
+const SELECT_LEVEL: usize = 2;
+
+/// [`bend3d`] with the depths of `coarse_starts` compared `select_in` levels below this
+/// one (at the first coarse level when it is the coarsest left).
+#[allow(clippy::too_many_arguments)]
+fn solve(
+    graph: &PixelGraph,
+    u: &[f64],
+    v: &[f64],
+    uu0: &[[f64; 3]],
+    vv0: &[[f64; 3]],
+    params: &Bend3dParams,
+    terms: &StageModel,
+    select_in: usize,
+) -> Result<Bend3dResult> {
     let t0 = Instant::now();
     let n = graph.n_nodes();
     let mut vars = Variables::new(n);
@@ -298,7 +319,7 @@ pub fn bend3d(
     // The coarse levels take the place of the relaxation, so only that mode uses them.
     let coarse =
         if params.coarse_levels > 0 && params.branch_newton == BranchNewtonMode::AfterRelaxation {
-            coarse_start(graph, uu0, vv0, params, terms)?
+            coarse_start(graph, uu0, vv0, params, terms, select_in)?
         } else {
             None
         };
@@ -525,6 +546,7 @@ fn coarse_start(
     vv0: &[[f64; 3]],
     params: &Bend3dParams,
     terms: &StageModel,
+    select_in: usize,
 ) -> Result<Option<CoarseStart>> {
     let t0 = Instant::now();
     let h = Hierarchy::build(graph, &[], Coarsening::levels(2));
@@ -546,21 +568,32 @@ fn coarse_start(
         cvv.push([cv[2 * k], cv[2 * k + 1], vz]);
     }
     let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
-    let t1 = Instant::now();
-    // One solve of level 1 per depth tried (K, K - 1, ...; `coarse_starts` of them, at
-    // least one coarse level each); the lowest level-1 energy wins, ties (to 1e-9 relative) to
-    // the deeper.
-    let depths = (1..=params.coarse_levels)
-        .rev()
-        .take(params.coarse_starts.max(1) as usize);
+    // Where the depths are compared: one solve of the next coarser level per depth tried
+    // (K, K - 1, ...; `coarse_starts` of them, at least one coarse level each), the lowest
+    // energy there wins, ties (to 1e-9 relative) to the deeper. Elsewhere one solve of the
+    // next coarser level, which compares them further down.
+    let compare_here = select_in <= 1 || params.coarse_levels <= 1;
+    let depths: Vec<(u64, u64)> = if compare_here {
+        (1..=params.coarse_levels)
+            .rev()
+            .take(params.coarse_starts.max(1) as usize)
+            .map(|depth| (depth, 1))
+            .collect()
+    } else {
+        vec![(params.coarse_levels, params.coarse_starts)]
+    };
     let mut best: Option<(f64, Bend3dResult)> = None;
-    for depth in depths {
+    // Seconds of the solves on this coarse level itself (every depth tried), without the
+    // coarser levels below each.
+    let mut level_seconds = 0.0;
+    for (depth, starts) in depths {
+        let t_solve = Instant::now();
         let coarse_params = Bend3dParams {
             coarse_levels: depth - 1,
-            coarse_starts: 1,
+            coarse_starts: starts,
             ..params.clone()
         };
-        let solved = bend3d(
+        let solved = solve(
             &h.levels[1].graph,
             &cu,
             &cv,
@@ -568,6 +601,7 @@ fn coarse_start(
             &cvv,
             &coarse_params,
             terms,
+            select_in.saturating_sub(1),
         )
         .map_err(|e| match e {
             Error::Solver { stage, msg } => Error::Solver {
@@ -576,6 +610,8 @@ fn coarse_start(
             },
             e => e,
         })?;
+        let below = solved.record.seconds.get("coarse").copied().unwrap_or(0.0);
+        level_seconds += t_solve.elapsed().as_secs_f64() - below;
         let energy = total(&solved.record.energy_after);
         // Lower by more than rounding: depths that reach the same minimum tie.
         if best
@@ -594,7 +630,7 @@ fn coarse_start(
         energy_before: total(&solved.record.energy_before),
         energy_after: total(&solved.record.energy_after),
         strokes_on_v: 0,
-        seconds: t1.elapsed().as_secs_f64(),
+        seconds: level_seconds,
     }];
     levels.extend(solved.record.coarse_levels.iter().map(|l| LevelRecord {
         level: l.level + 1,
