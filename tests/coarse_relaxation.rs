@@ -43,15 +43,7 @@ fn run_with(scene: &std::path::Path, levels: u32, starts: u32) -> (serde_json::V
             &starts,
         ],
     );
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
-    let stage = run["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "bend3d")
-        .unwrap()
-        .clone();
+    let stage = common::run_stage(&out, "bend3d");
     let score = bin()
         .args(["score", "--json"])
         .arg(scene)
@@ -63,15 +55,6 @@ fn run_with(scene: &std::path::Path, levels: u32, starts: u32) -> (serde_json::V
     (stage, score["normals"]["mean_deg"].as_f64().unwrap())
 }
 
-fn total(energies: &serde_json::Value) -> f64 {
-    energies
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["energy"].as_f64().unwrap())
-        .sum()
-}
-
 #[test]
 fn coarse_relaxation_ends_at_the_full_resolution_result() {
     for kind in ["cylinder", "wave"] {
@@ -80,8 +63,8 @@ fn coarse_relaxation_ends_at_the_full_resolution_result() {
         let (single, single_error) = run(&scene, 0);
         let (coarse, coarse_error) = run(&scene, 3);
         let (e_single, e_coarse) = (
-            total(&single["energy_after"]),
-            total(&coarse["energy_after"]),
+            common::total_energy(&single["energy_after"]),
+            common::total_energy(&coarse["energy_after"]),
         );
         eprintln!(
             "{kind}: single level E {e_single:.6} normals {single_error:.3}; coarse E {e_coarse:.6} normals {coarse_error:.3}; levels {}",
@@ -135,14 +118,7 @@ fn modes_without_relaxation_ignore_the_coarse_levels() {
                 &mode,
             ],
         );
-        let run: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
-        let stage = run["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|s| s["name"] == "bend3d")
-            .unwrap();
+        let stage = common::run_stage(&out, "bend3d");
         // run.json leaves the list out when no level ran.
         assert!(stage.get("coarse_levels").is_none(), "{mode}: {stage}");
     }

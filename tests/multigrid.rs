@@ -264,14 +264,7 @@ fn bend2d_stage(run: &serde_json::Value) -> serde_json::Value {
         .clone()
 }
 
-fn total(energies: &serde_json::Value) -> f64 {
-    energies
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["energy"].as_f64().unwrap())
-        .sum()
-}
+use common::total_energy as total;
 
 #[test]
 fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {

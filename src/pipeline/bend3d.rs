@@ -510,8 +510,6 @@ fn solve(
             .into_iter()
             .chain([("total".to_string(), t0.elapsed().as_secs_f64())])
             .collect(),
-
-        ..Default::default()
     };
     Ok(Bend3dResult {
         uu,

@@ -139,3 +139,28 @@ pub fn run_scene(scene: &std::path::Path, out: &std::path::Path, extra: &[&str])
         .output()
         .unwrap());
 }
+
+/// The stage `name` of OUT/run.json.
+#[allow(dead_code)]
+pub fn run_stage(out: &std::path::Path, name: &str) -> serde_json::Value {
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    run["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("no stage {name} in {}", out.display()))
+        .clone()
+}
+
+/// The sum of a run.json energy list (`energy_before` or `energy_after`).
+#[allow(dead_code)]
+pub fn total_energy(energies: &serde_json::Value) -> f64 {
+    energies
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["energy"].as_f64().unwrap())
+        .sum()
+}
