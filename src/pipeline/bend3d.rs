@@ -162,7 +162,7 @@ impl BranchNewtonMode {
 /// branch choice is not stable (one depth, or a 1e-7 change of the 2D field, can end at a
 /// minimum of Eq. 4 five times higher), and of the three depths the lowest level-2 energy
 /// gave the lowest final energy of the three on every layer. Against the full-resolution
-/// relaxation: Eq. 4's energy lower on 9 of 11 layers (equal on the other two), bend3d 3x
+/// relaxation: Eq. 4's energy lower on 9 of 11 layers (equal on the other two), bend3d 5x
 /// faster over the 11 layers, ground-truth normals unchanged to 0.001 deg, every layer's
 /// median within +0.31 deg (bag l1 2.0 and vacuum l4 2.7 deg lower).
 pub const BEND3D_COARSE_LEVELS: u64 = 5;
