@@ -279,7 +279,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         if accept {
             self.last_decrease = Some((e_old - e_new).abs() / e_old.abs().max(f64::MIN_POSITIVE));
         }
-        if accept && (e_old - e_new).abs() <= self.rel_tol * e_old.abs().max(f64::MIN_POSITIVE) {
+        if accept && converged(e_old, e_new, self.rel_tol) {
             self.converged = true;
         }
         if !accept && self.lambda > 1e12 {
