@@ -73,6 +73,11 @@ pub struct GreedyParams {
     /// Pairs of opposite singularities closer than this (in cells) are tried for
     /// cancellation; 0 disables it.
     pub dipole_radius: usize,
+    /// Coarse-to-fine (issue 12, opt-in): the greedy phase runs first on this many 2x2
+    /// coarsenings of the pixel graph, coarsest first, and each finer level starts from the
+    /// coarser one's transitions ([`crate::pipeline::cross_field`]); 0 solves on the pixel
+    /// graph alone.
+    pub coarse_levels: usize,
 }
 
 /// The intermediate global solves: Jacobi-PCG to 1e-3, as the released code does.
@@ -120,6 +125,10 @@ impl GreedyParams {
             "dipole_radius",
             "singularity pairs closer than this (cells) are tried for cancellation; 0: never",
         ),
+        (
+            "coarse_levels",
+            "coarse-to-fine: solve first on this many 2x2-coarsened levels, each finer level starting from the coarser one's transitions (0: off)",
+        ),
     ];
 }
 
@@ -137,6 +146,7 @@ impl Default for GreedyParams {
             final_solve: LinearMethod::Cholesky,
             polish_rounds: 8,
             dipole_radius: 24,
+            coarse_levels: 0,
         }
     }
 }
@@ -705,6 +715,27 @@ pub fn solve(
     params: &GreedyParams,
     ordering: Option<UnknownCoordinates>,
 ) -> Result<(Vec<Cross>, GreedyReport)> {
+    solve_from(graph, model, params, ordering, None)
+}
+
+/// A start for the greedy phase in place of the forest (step 1): a cross per node and the
+/// edges whose transitions are already decided (a coarse level's solution prolongated,
+/// [`crate::pipeline::cross_field`]). The other edges are activated greedily as usual.
+#[derive(Debug, Clone)]
+pub struct GreedyStart {
+    pub crosses: Vec<Cross>,
+    /// Per edge: `Some(p)` fixes the edge's transition to p from the start.
+    pub fixed: Vec<Option<i32>>,
+}
+
+/// [`solve`] from `start` instead of the forest initialization (`None`: the forest).
+pub fn solve_from(
+    graph: &mut PixelGraph,
+    model: Model,
+    params: &GreedyParams,
+    ordering: Option<UnknownCoordinates>,
+    start: Option<GreedyStart>,
+) -> Result<(Vec<Cross>, GreedyReport)> {
     let t0 = Instant::now();
     let n = graph.n_nodes();
     let mut report = GreedyReport {
@@ -722,53 +753,11 @@ pub fn solve(
     if anchors.is_empty() {
         return Err(Error::solver("cross_field", "no stroke constraint"));
     }
-    // 1. Forest: multi-source BFS from the anchors in their order.
-    let mut root = vec![NONE; n];
-    let mut queue = VecDeque::new();
-    for (k, &(node, _)) in anchors.iter().enumerate() {
-        if root[node as usize] == NONE {
-            root[node as usize] = k as u32;
-            queue.push_back(node);
-        }
-    }
-    while let Some(i) = queue.pop_front() {
-        for &m in &graph.neighbours()[i as usize] {
-            if m != NONE && root[m as usize] == NONE {
-                root[m as usize] = root[i as usize];
-                queue.push_back(m);
-            }
-        }
-    }
-    if let Some(orphan) = root.iter().position(|&r| r == NONE) {
-        let [col, row] = graph.pixel(orphan as u32);
-        return Err(Error::solver(
-            "cross_field",
-            format!("pixel [{col}, {row}] is in a patch without any stroke constraint"),
-        ));
-    }
     let graph_ro: &PixelGraph = graph;
-    let crosses: Vec<Cross> = root
-        .iter()
-        .map(|&r| Cross {
-            alpha: anchors[r as usize].1,
-            beta: 0.0,
-        })
-        .collect();
-    let mut state = State {
-        graph: graph_ro,
-        alpha: layout.alpha,
-        beta: layout.beta,
-        crosses,
-        active: vec![false; graph_ro.n_edges()],
-        p: vec![0; graph_ro.n_edges()],
-        queued: vec![false; n],
+    let mut state = match start {
+        Some(start) => started_state(graph_ro, layout, start, &mut report)?,
+        None => forest_state(graph_ro, layout, &anchors, &mut report)?,
     };
-    for (e, &[i, j]) in graph_ro.edges().iter().enumerate() {
-        if root[i as usize] == root[j as usize] {
-            state.active[e] = true;
-            report.forest_edges += 1;
-        }
-    }
     report
         .seconds
         .insert("forest".into(), t0.elapsed().as_secs_f64());
@@ -900,4 +889,100 @@ pub fn solve(
         .seconds
         .insert("total".into(), t0.elapsed().as_secs_f64());
     Ok((crosses, report))
+}
+
+/// Step 1, the forest initialization (module docs): every node takes the cross of its
+/// nearest anchor, edges between nodes of the same tree are fixed at p = 0.
+fn forest_state<'a>(
+    graph: &'a PixelGraph,
+    layout: Layout,
+    anchors: &[(u32, f64)],
+    report: &mut GreedyReport,
+) -> Result<State<'a>> {
+    let n = graph.n_nodes();
+    // 1. Forest: multi-source BFS from the anchors in their order.
+    let mut root = vec![NONE; n];
+    let mut queue = VecDeque::new();
+    for (k, &(node, _)) in anchors.iter().enumerate() {
+        if root[node as usize] == NONE {
+            root[node as usize] = k as u32;
+            queue.push_back(node);
+        }
+    }
+    while let Some(i) = queue.pop_front() {
+        for &m in &graph.neighbours()[i as usize] {
+            if m != NONE && root[m as usize] == NONE {
+                root[m as usize] = root[i as usize];
+                queue.push_back(m);
+            }
+        }
+    }
+    if let Some(orphan) = root.iter().position(|&r| r == NONE) {
+        let [col, row] = graph.pixel(orphan as u32);
+        return Err(Error::solver(
+            "cross_field",
+            format!("pixel [{col}, {row}] is in a patch without any stroke constraint"),
+        ));
+    }
+    let crosses: Vec<Cross> = root
+        .iter()
+        .map(|&r| Cross {
+            alpha: anchors[r as usize].1,
+            beta: 0.0,
+        })
+        .collect();
+    let mut state = State {
+        graph: graph,
+        alpha: layout.alpha,
+        beta: layout.beta,
+        crosses,
+        active: vec![false; graph.n_edges()],
+        p: vec![0; graph.n_edges()],
+        queued: vec![false; n],
+    };
+    for (e, &[i, j]) in graph.edges().iter().enumerate() {
+        if root[i as usize] == root[j as usize] {
+            state.active[e] = true;
+            report.forest_edges += 1;
+        }
+    }
+    Ok(state)
+}
+
+/// The greedy phase's state from a given start: its crosses, and its fixed edges active.
+fn started_state<'a>(
+    graph: &'a PixelGraph,
+    layout: Layout,
+    start: GreedyStart,
+    report: &mut GreedyReport,
+) -> Result<State<'a>> {
+    let n = graph.n_nodes();
+    if start.crosses.len() != n || start.fixed.len() != graph.n_edges() {
+        return Err(Error::solver(
+            "cross_field",
+            format!(
+                "the start has {} crosses and {} edges, the graph {n} nodes and {} edges",
+                start.crosses.len(),
+                start.fixed.len(),
+                graph.n_edges()
+            ),
+        ));
+    }
+    let mut state = State {
+        graph: graph,
+        alpha: layout.alpha,
+        beta: layout.beta,
+        crosses: start.crosses,
+        active: vec![false; graph.n_edges()],
+        p: vec![0; graph.n_edges()],
+        queued: vec![false; n],
+    };
+    for (e, fixed) in start.fixed.iter().enumerate() {
+        if let Some(p) = *fixed {
+            state.active[e] = true;
+            state.p[e] = p;
+            report.forest_edges += 1;
+        }
+    }
+    Ok(state)
 }
