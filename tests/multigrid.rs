@@ -454,3 +454,53 @@ fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
         .fold(0.0f32, f32::max);
     assert!(worst < 1e-5, "u differs by {worst}");
 }
+
+#[test]
+fn rediscretized_coarse_operators_end_at_the_galerkin_result() {
+    let scene = common::tmp("multigrid", "rediscretized-scene");
+    common::synth("wave", "120x120", &scene);
+    let mut runs = Vec::new();
+    for op in ["galerkin", "rediscretized"] {
+        let out = common::tmp("multigrid", &format!("coarse-operator-{op}"));
+        run_scene(
+            &scene,
+            "bend2d",
+            &[
+                &format!("bend2d.solver.coarse_operator=\"{op}\""),
+                "bend2d.solver.linear_forcing=0",
+            ],
+            &out,
+        );
+        runs.push(bend2d_stage(&run_json(&out)));
+    }
+    let (e_g, e_r) = (total(&runs[0]["energy_after"]), total(&runs[1]["energy_after"]));
+    let cg = |s: &serde_json::Value| s["seconds"]["cg_iterations"].as_f64().unwrap();
+    eprintln!(
+        "galerkin: {} CG, E {e_g}; rediscretized: {} CG, E {e_r}",
+        cg(&runs[0]),
+        cg(&runs[1])
+    );
+    assert!(((e_r - e_g) / e_g).abs() < 1e-7, "E {e_r} rediscretized, {e_g} Galerkin");
+    assert_eq!(runs[0]["iterations"], runs[1]["iterations"]);
+    // A preconditioner, not a solver: CG still converges in a bounded number of steps.
+    assert!(cg(&runs[1]) > 0.0 && cg(&runs[1]) <= 4.0 * cg(&runs[0]));
+}
+
+#[test]
+fn rediscretized_coarse_operators_are_ignored_by_a_direct_solver() {
+    let scene = common::tmp("multigrid", "rediscretized-cholesky");
+    common::synth("cylinder", "40x40", &scene);
+    // With a direct solver the setting has nothing to do: the run is the Cholesky run.
+    let out = common::tmp("multigrid", "rediscretized-cholesky-out");
+    run_scene(
+        &scene,
+        "bend2d",
+        &[
+            "bend2d.solver.linear=\"cholesky\"",
+            "bend2d.solver.coarse_operator=\"rediscretized\"",
+        ],
+        &out,
+    );
+    let stage = bend2d_stage(&run_json(&out));
+    assert!(stage["seconds"].get("cg_iterations").is_none(), "{stage}");
+}

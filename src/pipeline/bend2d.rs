@@ -8,7 +8,7 @@ use crate::model::{Model, TermId};
 use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
-use crate::solvers::gauss_newton::{minimize, Forcing, GaussNewton, ModelProblem};
+use crate::solvers::gauss_newton::{minimize, CoarseOperators, Forcing, GaussNewton, ModelProblem};
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::terms::vector_strokes::StrokeConstraint;
@@ -79,6 +79,18 @@ impl Bend2dSolver {
     }
 }
 
+/// How the multigrid of `linear = "multigrid"` gets its coarse operators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CoarseOperator {
+    /// P^T A P on every level (the default).
+    #[default]
+    Galerkin,
+    /// The stage's terms assembled on each coarse level's graph at the restriction of the
+    /// current iterate (issue 12, opt-in).
+    Rediscretized,
+}
+
 /// Settings of the bend2d stage: the spec's `solver` table (its `kind` is [`Self::solver`]).
 /// The `Default` impl is the only place their defaults are written.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -105,6 +117,8 @@ pub struct Bend2dParams {
     /// tightening to `linear_tol` as the energy's decrease slows
     /// ([`crate::solvers::gauss_newton::Forcing`]); 0 solves every step to `linear_tol`.
     pub linear_forcing: f64,
+    /// The multigrid's coarse operators: Galerkin products or rediscretized terms.
+    pub coarse_operator: CoarseOperator,
 }
 
 impl Default for Bend2dParams {
@@ -121,6 +135,7 @@ impl Default for Bend2dParams {
             coarse_levels: 0,
             coarse_iterations: BEND2D_COARSE_ITERATIONS,
             linear_forcing: BEND2D_LINEAR_FORCING,
+            coarse_operator: CoarseOperator::Galerkin,
         }
     }
 }
@@ -149,6 +164,10 @@ impl Bend2dParams {
         (
             "linear_forcing",
             "inexact Newton: the first steps' iterative solves only to this relative residual, tightening to linear_tol as the energy's decrease slows (the last step's relative decrease, squared); 0: every step to linear_tol",
+        ),
+        (
+            "coarse_operator",
+            "linear = \"multigrid\": galerkin (P^T A P) or rediscretized (the stage's terms assembled on each coarse level at the restricted iterate)",
         ),
     ];
 }
@@ -269,6 +288,11 @@ fn solve(
             );
             problem.linear.cholesky.set_coordinates(coords, class);
             attach_multigrid(&mut problem, graph, constraints, &blocks, params)?;
+            if params.linear == LinearChoice::Multigrid
+                && params.coarse_operator == CoarseOperator::Rediscretized
+            {
+                attach_rediscretized(&mut problem, &blocks, terms)?;
+            }
             minimize(
                 problem,
                 GaussNewton::default()
@@ -290,6 +314,7 @@ fn solve(
                 linear: crate::solvers::LinearSolver::new(linear),
                 model,
                 timings: Default::default(),
+                coarse: None,
             };
             minimize(problem, solver, params.iterations, Some(log.clone()))?
         }
@@ -385,6 +410,109 @@ fn attach_multigrid(
         |k| [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)],
         "stage bend2d: linear = \"multigrid\" needs every u and v unknown free",
     )
+}
+
+/// The stage's model on every coarse level of the multigrid's hierarchy, each assembled
+/// at the restriction of the fine iterate ([`CoarseOperators`]).
+struct RediscretizedLevels {
+    fine: (Block, Block),
+    aggregations: Vec<crate::domain::hierarchy::Aggregation>,
+    levels: Vec<CoarseLevel>,
+}
+
+struct CoarseLevel {
+    model: Model,
+    blocks: (Block, Block),
+    assembler: crate::assembler::Assembler,
+    values: Vec<f64>,
+}
+
+impl CoarseOperators for RediscretizedLevels {
+    fn assemble(&mut self, x: &[f64], lambda: f64) {
+        let block = |b: Block, x: &[f64]| -> Vec<f64> {
+            (0..b.n_nodes as u32)
+                .flat_map(|k| [x[b.index(k, 0) as usize], x[b.index(k, 1) as usize]])
+                .collect()
+        };
+        let (mut u, mut v) = (block(self.fine.0, x), block(self.fine.1, x));
+        for (agg, level) in self.aggregations.iter().zip(&mut self.levels) {
+            (u, v) = agg.restrict::<2>(&u, &v);
+            let (ub, vb) = level.blocks;
+            level.model.vars.block_values_mut(ub).copy_from_slice(&u);
+            level.model.vars.block_values_mut(vb).copy_from_slice(&v);
+            let values = level.model.vars.values.clone();
+            level.assembler.assemble(&level.model, &values);
+            level.values.clear();
+            level.values.extend_from_slice(level.assembler.matrix());
+            if lambda > 0.0 {
+                for &d in &level.assembler.pattern().diag {
+                    level.values[d] += lambda * level.values[d].abs().max(1e-12);
+                }
+            }
+        }
+    }
+
+    fn operators(&self) -> Vec<(&crate::sparse::Pattern, &[f64])> {
+        self.levels
+            .iter()
+            .map(|l| (l.assembler.pattern(), &l.values[..]))
+            .collect()
+    }
+}
+
+/// Builds the stage's model on each coarse level of the attached multigrid's hierarchy
+/// (its graph, transitions and restricted strokes on u and v) and gives the multigrid their
+/// numberings, so that each step's coarse operators are assembled rather than P^T A P.
+fn attach_rediscretized(problem: &mut ModelProblem, blocks: &Blocks, terms: &StageModel) -> Result<()> {
+    let geometry = problem
+        .linear
+        .multigrid_geometry
+        .as_mut()
+        .ok_or_else(|| Error::solver("bend2d", "coarse_operator = \"rediscretized\" needs linear = \"multigrid\""))?;
+    let h = &geometry.hierarchy;
+    let mut levels = Vec::new();
+    let mut numberings = Vec::new();
+    for level in &h.levels[1..] {
+        let n = level.graph.n_nodes();
+        let zeros = vec![0.0; 2 * n];
+        let (model, b) = build(
+            &level.graph,
+            &level.strokes_on(CrossVector::U),
+            &level.strokes_on(CrossVector::V),
+            &zeros,
+            &zeros,
+            terms,
+        )?;
+        let assembler = crate::assembler::Assembler::new(&model);
+        let free = assembler.free_of_var();
+        let mut node_unknowns = Vec::with_capacity(4 * n);
+        for k in 0..n as u32 {
+            for var in [b.u.index(k, 0), b.u.index(k, 1), b.v.index(k, 0), b.v.index(k, 1)] {
+                let f = free[var as usize];
+                if f == crate::domain::NONE {
+                    return Err(Error::input(
+                        "stage bend2d: coarse_operator = \"rediscretized\" needs every coarse u and v unknown free",
+                    ));
+                }
+                node_unknowns.push(f);
+            }
+        }
+        numberings.push(node_unknowns);
+        levels.push(CoarseLevel {
+            model,
+            blocks: (b.u, b.v),
+            assembler,
+            values: Vec::new(),
+        });
+    }
+    let aggregations = h.aggregations.clone();
+    geometry.coarse_node_unknowns = numberings;
+    problem.coarse = Some(Box::new(RediscretizedLevels {
+        fine: (blocks.u, blocks.v),
+        aggregations,
+        levels,
+    }));
+    Ok(())
 }
 
 fn bend_bilinear(graph: &PixelGraph, u: Block, v: Block) -> Bend2d {

@@ -26,6 +26,21 @@ pub struct ModelProblem {
     pub linear: LinearSolver,
     /// Where the solver's time went, summed over its iterations.
     pub timings: StepTimings,
+    /// The multigrid's coarse operators assembled from the model's own terms on each coarse
+    /// level (`None`: Galerkin products, or no multigrid).
+    pub coarse: Option<Box<dyn CoarseOperators>>,
+}
+
+/// Operators of the multigrid's coarse levels assembled by rediscretization: the terms of
+/// the model built on each coarse level's graph, linearized at the restriction of the
+/// current iterate, in place of the Galerkin products P^T A P (the bend2d stage's
+/// `coarse_operator = "rediscretized"`). Each is damped as the fine system is.
+pub trait CoarseOperators: Send {
+    /// Assembles every coarse level at the restriction of `x` (the fine model's variable
+    /// values); `lambda` is the Levenberg-Marquardt damping of the diagonal (0: none).
+    fn assemble(&mut self, x: &[f64], lambda: f64);
+    /// The operators of the last [`Self::assemble`], level 1 first.
+    fn operators(&self) -> Vec<(&crate::sparse::Pattern, &[f64])>;
 }
 
 /// Seconds spent in each part of the nonlinear iterations (reported per stage by
@@ -104,6 +119,7 @@ impl ModelProblem {
             assembler,
             linear: LinearSolver::new(method),
             timings: StepTimings::default(),
+            coarse: None,
         }
     }
 }
@@ -258,7 +274,16 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             });
             p.linear.method = exact.with_tol(eta);
         }
-        let solved = p.linear.solve(p.assembler.pattern(), &matrix, &rhs);
+        let damping = if self.levenberg_marquardt { self.lambda } else { 0.0 };
+        if let Some(coarse) = p.coarse.as_mut() {
+            let t = Instant::now();
+            coarse.assemble(&x, damping);
+            p.timings.linear_setup += t.elapsed().as_secs_f64();
+        }
+        let operators = p.coarse.as_ref().map(|c| c.operators());
+        let solved =
+            p.linear
+                .solve_with_coarse(p.assembler.pattern(), &matrix, &rhs, operators.as_deref());
         p.linear.method = exact;
         let (dx, report) = solved?;
         p.timings.add_solve(&report);

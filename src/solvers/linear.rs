@@ -157,6 +157,18 @@ impl LinearSolver {
         values: &[f64],
         rhs: &[f64],
     ) -> Result<(Vec<f64>, LinearSolveReport)> {
+        self.solve_with_coarse(pattern, values, rhs, None)
+    }
+
+    /// [`Self::solve`]; with `coarse`, the multigrid takes those coarse-level operators
+    /// ([`Multigrid::refresh_with`]) instead of Galerkin products (other methods ignore it).
+    pub fn solve_with_coarse(
+        &mut self,
+        pattern: &Pattern,
+        values: &[f64],
+        rhs: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<(Vec<f64>, LinearSolveReport)> {
         let mut report = LinearSolveReport {
             unknowns: pattern.n,
             nonzeros: pattern.nnz(),
@@ -230,7 +242,7 @@ impl LinearSolver {
                         Some(Multigrid::new(pattern, geometry, &self.multigrid_params)?);
                 }
                 let mg = self.multigrid.as_mut().expect("built above");
-                mg.refresh(pattern, values)?;
+                mg.refresh_with(pattern, values, coarse)?;
                 report.factor_seconds = t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 let mut x = vec![0.0; rhs.len()];

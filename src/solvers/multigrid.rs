@@ -110,6 +110,10 @@ pub struct MultigridGeometry {
     /// Unknown index of component c of node k at `B k + c` (B = [`BS`] or [`BS_Z`], the
     /// length over the nodes).
     pub node_unknowns: Vec<u32>,
+    /// Empty: the coarse operators are Galerkin products. Otherwise, per coarse level
+    /// l = 1, 2, ..., the same numbering for the system that the caller assembles on that
+    /// level's graph ([`Multigrid::refresh_with`]: rediscretized coarse operators).
+    pub coarse_node_unknowns: Vec<Vec<u32>>,
 }
 
 impl MultigridGeometry {
@@ -128,6 +132,7 @@ impl MultigridGeometry {
         MultigridGeometry {
             hierarchy: Hierarchy::build(graph, strokes, coarsening),
             node_unknowns,
+            coarse_node_unknowns: Vec::new(),
         }
     }
 }
@@ -544,9 +549,21 @@ impl Multigrid {
 
     /// Galerkin operators, diagonal blocks and coarsest factorization for new values.
     pub fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+        self.refresh_with(pattern, values, None)
+    }
+
+    /// [`Self::refresh`] with the coarse levels' operators given (`Some`: one (pattern,
+    /// values) per coarse level, numbered as [`MultigridGeometry::coarse_node_unknowns`]
+    /// says) instead of Galerkin products.
+    pub fn refresh_with(
+        &mut self,
+        pattern: &Pattern,
+        values: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<()> {
         match &mut self.0 {
-            Sized_::Vectors(m) => m.refresh(pattern, values),
-            Sized_::Heights(m) => m.refresh(pattern, values),
+            Sized_::Vectors(m) => m.refresh(pattern, values, coarse),
+            Sized_::Heights(m) => m.refresh(pattern, values, coarse),
         }
     }
 
@@ -587,6 +604,9 @@ struct Levels<const B: usize> {
     pattern_id: u64,
     params: MultigridParams,
     fine: Numbering,
+    /// The numberings of the caller's coarse systems (rediscretized operators); empty for
+    /// Galerkin products.
+    coarse_numberings: Vec<Numbering>,
     transfers: Vec<Transfer>,
     perm: [Perm<B>; 4],
     /// levels[0] is the system itself in node-major blocks.
@@ -611,11 +631,29 @@ impl<const B: usize> Levels<B> {
         let h = &geometry.hierarchy;
         let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n, B)?;
         let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
+        if !geometry.coarse_node_unknowns.is_empty()
+            && geometry.coarse_node_unknowns.len() != transfers.len()
+        {
+            return Err(Error::solver(
+                "multigrid",
+                format!(
+                    "{} coarse numberings for {} coarse levels",
+                    geometry.coarse_node_unknowns.len(),
+                    transfers.len()
+                ),
+            ));
+        }
+        let coarse_numberings = geometry
+            .coarse_node_unknowns
+            .iter()
+            .map(|nu| Numbering::new(nu.clone(), nu.len(), B))
+            .collect::<Result<Vec<_>>>()?;
         let levels = (0..=transfers.len()).map(|_| LevelOp::default()).collect();
         Ok(Levels {
             pattern_id: pattern.id,
             params: *params,
             fine,
+            coarse_numberings,
             transfers,
             perm: perm_table::<B>(),
             levels,
@@ -631,7 +669,12 @@ impl<const B: usize> Levels<B> {
         })
     }
 
-    fn refresh(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+    fn refresh(
+        &mut self,
+        pattern: &Pattern,
+        values: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<()> {
         let t = Instant::now();
         let old = std::mem::take(&mut self.levels[0].a);
         let structure = (old.n_nodes() > 0).then_some(&old);
@@ -646,6 +689,9 @@ impl<const B: usize> Levels<B> {
         self.levels[0].a = a0;
         self.stats.fill_seconds = t.elapsed().as_secs_f64();
         self.stats.setups += 1;
+        if let Some(coarse) = coarse {
+            return self.set_coarse(coarse);
+        }
         let keep = match (
             self.params.keep_coarse,
             self.last_iterations,
@@ -677,6 +723,54 @@ impl<const B: usize> Levels<B> {
             next.a = a;
         }
         self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
+        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
+        self.factorize_coarsest()
+    }
+
+    /// The caller's operators of the coarse levels (one per level, in the numberings of
+    /// [`MultigridGeometry::coarse_node_unknowns`]) in place of Galerkin products.
+    fn set_coarse(&mut self, coarse: &[(&Pattern, &[f64])]) -> Result<()> {
+        if coarse.len() != self.transfers.len() || self.coarse_numberings.len() != coarse.len() {
+            return Err(Error::solver(
+                "multigrid",
+                format!(
+                    "{} coarse operators for {} coarse levels ({} numberings)",
+                    coarse.len(),
+                    self.transfers.len(),
+                    self.coarse_numberings.len()
+                ),
+            ));
+        }
+        self.stats.coarse_setups += 1;
+        let t = Instant::now();
+        let mut blocks = self.levels[0].a.col.len();
+        for (l, &(pattern, values)) in coarse.iter().enumerate() {
+            let numbering = &self.coarse_numberings[l];
+            if pattern.n != numbering.node_unk.len() || values.len() != pattern.nnz() {
+                return Err(Error::solver(
+                    "multigrid",
+                    format!("coarse level {}: the operator does not fit its numbering", l + 1),
+                ));
+            }
+            let next = &mut self.levels[l + 1];
+            let old = std::mem::take(&mut next.a);
+            let structure = (old.n_nodes() > 0).then_some(&old);
+            let a = Bsr::from_scalar(pattern, values, numbering, structure);
+            drop(old);
+            blocks += a.col.len();
+            next.dinv = block_diagonal_inverses(&a);
+            if self.params.smoother == Smoother::MulticolorGaussSeidel && next.colors.is_empty() {
+                next.colors = colors(&a, &self.pixels[l + 1]);
+            }
+            next.a = a;
+        }
+        self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
+        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
+        self.factorize_coarsest()
+    }
+
+    /// Sparse Cholesky of the coarsest operator (symbolic phase once per pattern).
+    fn factorize_coarsest(&mut self) -> Result<()> {
         let t = Instant::now();
         let coarsest = &self.levels.last().expect("level 0").a;
         // The block structure of every level is fixed by level 0's pattern and the
@@ -695,7 +789,6 @@ impl<const B: usize> Levels<B> {
         if std::env::var_os("BENDFIELD_MULTIGRID_TRACE").is_some() {
             eprintln!("multigrid setup: {:?}", self.stats);
         }
-        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
         Ok(())
     }
 
