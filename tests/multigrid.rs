@@ -473,14 +473,20 @@ fn rediscretized_coarse_operators_end_at_the_galerkin_result() {
         );
         runs.push(bend2d_stage(&run_json(&out)));
     }
-    let (e_g, e_r) = (total(&runs[0]["energy_after"]), total(&runs[1]["energy_after"]));
+    let (e_g, e_r) = (
+        total(&runs[0]["energy_after"]),
+        total(&runs[1]["energy_after"]),
+    );
     let cg = |s: &serde_json::Value| s["seconds"]["cg_iterations"].as_f64().unwrap();
     eprintln!(
         "galerkin: {} CG, E {e_g}; rediscretized: {} CG, E {e_r}",
         cg(&runs[0]),
         cg(&runs[1])
     );
-    assert!(((e_r - e_g) / e_g).abs() < 1e-7, "E {e_r} rediscretized, {e_g} Galerkin");
+    assert!(
+        ((e_r - e_g) / e_g).abs() < 1e-7,
+        "E {e_r} rediscretized, {e_g} Galerkin"
+    );
     assert_eq!(runs[0]["iterations"], runs[1]["iterations"]);
     // A preconditioner, not a solver: CG still converges in a bounded number of steps.
     assert!(cg(&runs[1]) > 0.0 && cg(&runs[1]) <= 4.0 * cg(&runs[0]));

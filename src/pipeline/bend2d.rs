@@ -463,12 +463,17 @@ impl CoarseOperators for RediscretizedLevels {
 /// Builds the stage's model on each coarse level of the attached multigrid's hierarchy
 /// (its graph, transitions and restricted strokes on u and v) and gives the multigrid their
 /// numberings, so that each step's coarse operators are assembled rather than P^T A P.
-fn attach_rediscretized(problem: &mut ModelProblem, blocks: &Blocks, terms: &StageModel) -> Result<()> {
-    let geometry = problem
-        .linear
-        .multigrid_geometry
-        .as_mut()
-        .ok_or_else(|| Error::solver("bend2d", "coarse_operator = \"rediscretized\" needs linear = \"multigrid\""))?;
+fn attach_rediscretized(
+    problem: &mut ModelProblem,
+    blocks: &Blocks,
+    terms: &StageModel,
+) -> Result<()> {
+    let geometry = problem.linear.multigrid_geometry.as_mut().ok_or_else(|| {
+        Error::solver(
+            "bend2d",
+            "coarse_operator = \"rediscretized\" needs linear = \"multigrid\"",
+        )
+    })?;
     let h = &geometry.hierarchy;
     let mut levels = Vec::new();
     let mut numberings = Vec::new();
@@ -487,7 +492,12 @@ fn attach_rediscretized(problem: &mut ModelProblem, blocks: &Blocks, terms: &Sta
         let free = assembler.free_of_var();
         let mut node_unknowns = Vec::with_capacity(4 * n);
         for k in 0..n as u32 {
-            for var in [b.u.index(k, 0), b.u.index(k, 1), b.v.index(k, 0), b.v.index(k, 1)] {
+            for var in [
+                b.u.index(k, 0),
+                b.u.index(k, 1),
+                b.v.index(k, 0),
+                b.v.index(k, 1),
+            ] {
                 let f = free[var as usize];
                 if f == crate::domain::NONE {
                     return Err(Error::input(

@@ -274,7 +274,11 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             });
             p.linear.method = exact.with_tol(eta);
         }
-        let damping = if self.levenberg_marquardt { self.lambda } else { 0.0 };
+        let damping = if self.levenberg_marquardt {
+            self.lambda
+        } else {
+            0.0
+        };
         if let Some(coarse) = p.coarse.as_mut() {
             let t = Instant::now();
             coarse.assemble(&x, damping);

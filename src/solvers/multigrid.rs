@@ -749,7 +749,10 @@ impl<const B: usize> Levels<B> {
             if pattern.n != numbering.node_unk.len() || values.len() != pattern.nnz() {
                 return Err(Error::solver(
                     "multigrid",
-                    format!("coarse level {}: the operator does not fit its numbering", l + 1),
+                    format!(
+                        "coarse level {}: the operator does not fit its numbering",
+                        l + 1
+                    ),
                 ));
             }
             let next = &mut self.levels[l + 1];
