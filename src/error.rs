@@ -49,6 +49,18 @@ impl Error {
             msg: one_line(msg.into()),
         }
     }
+
+    /// A solver error of a coarse-to-fine stage's level `level` of `top`: the message says
+    /// which level failed ("coarse level 2 of 3: ..."); other errors pass unchanged.
+    pub fn at_coarse_level(self, level: usize, top: usize) -> Self {
+        match self {
+            Error::Solver { stage, msg } => Error::Solver {
+                stage,
+                msg: format!("coarse level {level} of {top}: {msg}"),
+            },
+            e => e,
+        }
+    }
 }
 
 /// A message on one line: line breaks of wrapped library messages (a .npy parser's, say)

@@ -592,13 +592,7 @@ fn coarse_start(
             &single,
             terms,
         )
-        .map_err(|e| match e {
-            Error::Solver { stage, msg } => Error::Solver {
-                stage,
-                msg: format!("coarse level {l} of {top}: {msg}"),
-            },
-            e => e,
-        })?;
+        .map_err(|e| e.at_coarse_level(l, top))?;
         let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
         records.push(LevelRecord {
             level: l,

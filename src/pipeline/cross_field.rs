@@ -5,7 +5,7 @@
 use crate::cross::{singularities, Cross};
 use crate::domain::hierarchy::{Aggregation, Coarsening, Hierarchy};
 use crate::domain::{PixelGraph, NONE};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::Model;
 use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::greedy_miq::{self, GreedyParams, GreedyReport, GreedyStart};
@@ -69,8 +69,10 @@ pub fn cross_field(
     let mut field = solve_model(graph, model, settings, start)?;
     field.record.coarse_levels = levels;
     if let Some(s) = coarse_seconds {
-        field.record.seconds.insert("coarse".into(), s);
-        *field.record.seconds.entry("total".into()).or_default() += s;
+        for seconds in [&mut field.record.seconds, &mut field.report.seconds] {
+            seconds.insert("coarse".into(), s);
+            *seconds.entry("total".into()).or_default() += s;
+        }
     }
     Ok(field)
 }
@@ -211,13 +213,7 @@ fn coarse_start(
             Some(&crate::pipeline::unknown_pixels),
             start.take(),
         )
-        .map_err(|e| match e {
-            Error::Solver { stage, msg } => Error::Solver {
-                stage,
-                msg: format!("coarse level {l} of {top}: {msg}"),
-            },
-            e => e,
-        })?;
+        .map_err(|e| e.at_coarse_level(l, top))?;
         let total: f64 = report.energy.iter().map(|t| t.energy).sum();
         records.push(LevelRecord {
             level: l,

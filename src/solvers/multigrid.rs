@@ -680,13 +680,7 @@ impl<const B: usize> Levels<B> {
         let structure = (old.n_nodes() > 0).then_some(&old);
         let a0 = Bsr::from_scalar(pattern, values, &self.fine, structure);
         drop(old);
-        self.levels[0].dinv = block_diagonal_inverses(&a0);
-        if self.params.smoother == Smoother::MulticolorGaussSeidel
-            && self.levels[0].colors.is_empty()
-        {
-            self.levels[0].colors = colors(&a0, &self.pixels[0]);
-        }
-        self.levels[0].a = a0;
+        self.install(0, a0);
         self.stats.fill_seconds = t.elapsed().as_secs_f64();
         self.stats.setups += 1;
         if let Some(coarse) = coarse {
@@ -715,12 +709,7 @@ impl<const B: usize> Levels<B> {
         for l in 0..self.transfers.len() {
             let a = galerkin(&self.levels[l].a, &self.transfers[l], &self.perm);
             blocks += a.col.len();
-            let next = &mut self.levels[l + 1];
-            next.dinv = block_diagonal_inverses(&a);
-            if self.params.smoother == Smoother::MulticolorGaussSeidel && next.colors.is_empty() {
-                next.colors = colors(&a, &self.pixels[l + 1]);
-            }
-            next.a = a;
+            self.install(l + 1, a);
         }
         self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
         self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
@@ -761,15 +750,22 @@ impl<const B: usize> Levels<B> {
             let a = Bsr::from_scalar(pattern, values, numbering, structure);
             drop(old);
             blocks += a.col.len();
-            next.dinv = block_diagonal_inverses(&a);
-            if self.params.smoother == Smoother::MulticolorGaussSeidel && next.colors.is_empty() {
-                next.colors = colors(&a, &self.pixels[l + 1]);
-            }
-            next.a = a;
+            self.install(l + 1, a);
         }
         self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
         self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
         self.factorize_coarsest()
+    }
+
+    /// Makes `a` the operator of `level`, with its inverse diagonal blocks (and colours,
+    /// once, for the multicolour smoother).
+    fn install(&mut self, level: usize, a: Bsr<B>) {
+        let op = &mut self.levels[level];
+        op.dinv = block_diagonal_inverses(&a);
+        if self.params.smoother == Smoother::MulticolorGaussSeidel && op.colors.is_empty() {
+            op.colors = colors(&a, &self.pixels[level]);
+        }
+        op.a = a;
     }
 
     /// Sparse Cholesky of the coarsest operator (symbolic phase once per pattern).
