@@ -250,6 +250,29 @@ fn run_scene(scene: &std::path::Path, stop_after: &str, settings: &[&str], out: 
     common::ok(cmd.arg("--out").arg(out).output().unwrap());
 }
 
+/// The synthetic scene `kind` (`size`, generated under `tag`) run up to `stop_after` once per
+/// entry of `variants` (its `--set` values); the output folders, in that order.
+fn run_variants(
+    tag: &str,
+    kind: &str,
+    size: &str,
+    stop_after: &str,
+    variants: &[Vec<String>],
+) -> Vec<std::path::PathBuf> {
+    let scene = common::tmp("multigrid", &format!("{tag}-scene"));
+    common::synth(kind, size, &scene);
+    variants
+        .iter()
+        .enumerate()
+        .map(|(k, settings)| {
+            let out = common::tmp("multigrid", &format!("{tag}-{k}"));
+            let settings: Vec<&str> = settings.iter().map(String::as_str).collect();
+            run_scene(&scene, stop_after, &settings, &out);
+            out
+        })
+        .collect()
+}
+
 fn run_json(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
 }
@@ -268,20 +291,20 @@ use common::total_energy as total;
 
 #[test]
 fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {
-    let scene = common::tmp("multigrid", "scene");
-    common::synth("cylinder", "80x80", &scene);
-    let mut stages = Vec::new();
-    for linear in ["cholesky", "multigrid"] {
-        let out = common::tmp("multigrid", linear);
-        let linear = format!("bend2d.solver.linear={linear}");
-        run_scene(
-            &scene,
-            "bend2d",
-            &[&linear, "bend2d.solver.linear_tol=1e-10"],
-            &out,
-        );
-        stages.push(bend2d_stage(&run_json(&out)));
-    }
+    let variants: Vec<Vec<String>> = ["cholesky", "multigrid"]
+        .iter()
+        .map(|linear| {
+            vec![
+                format!("bend2d.solver.linear={linear}"),
+                "bend2d.solver.linear_tol=1e-10".into(),
+            ]
+        })
+        .collect();
+    let stages: Vec<serde_json::Value> =
+        run_variants("linear", "cylinder", "80x80", "bend2d", &variants)
+            .iter()
+            .map(|out| bend2d_stage(&run_json(out)))
+            .collect();
     let (e_chol, e_mg) = (
         total(&stages[0]["energy_after"]),
         total(&stages[1]["energy_after"]),
@@ -342,24 +365,18 @@ fn coarse_operators_kept_from_an_earlier_step_still_give_the_direct_solution() {
 /// run's energies and normals.
 #[test]
 fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
-    let scene = common::tmp("multigrid", "scene3d");
-    common::synth("cylinder", "80x80", &scene);
-    let mut outs = Vec::new();
-    for linear in ["cholesky", "multigrid"] {
-        let out = common::tmp("multigrid", &format!("bend3d_{linear}"));
-        run_scene(
-            &scene,
-            "bend3d",
-            // At full resolution: the augmented Lagrangian's steps are what the multigrid
-            // solves (the coarse relaxation leaves none there).
-            &[
-                &format!("bend3d.solver.linear={linear}"),
-                "bend3d.solver.coarse_levels=0",
-            ],
-            &out,
-        );
-        outs.push(out);
-    }
+    // At full resolution: the augmented Lagrangian's steps are what the multigrid solves
+    // (the coarse relaxation leaves none there).
+    let variants: Vec<Vec<String>> = ["cholesky", "multigrid"]
+        .iter()
+        .map(|linear| {
+            vec![
+                format!("bend3d.solver.linear={linear}"),
+                "bend3d.solver.coarse_levels=0".into(),
+            ]
+        })
+        .collect();
+    let outs = run_variants("bend3d", "cylinder", "80x80", "bend3d", &variants);
     let stage = |out: &std::path::Path| {
         run_json(out)["stages"]
             .as_array()
@@ -401,19 +418,11 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
 /// with fewer CG iterations.
 #[test]
 fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
-    let scene = common::tmp("multigrid", "forcing-scene");
-    common::synth("wave", "120x120", &scene);
-    let mut runs = Vec::new();
-    for forcing in ["0", "1e-4"] {
-        let out = common::tmp("multigrid", &format!("forcing-{forcing}"));
-        run_scene(
-            &scene,
-            "bend2d",
-            &[&format!("bend2d.solver.linear_forcing={forcing}")],
-            &out,
-        );
-        runs.push(out);
-    }
+    let variants: Vec<Vec<String>> = ["0", "1e-4"]
+        .iter()
+        .map(|forcing| vec![format!("bend2d.solver.linear_forcing={forcing}")])
+        .collect();
+    let runs = run_variants("forcing", "wave", "120x120", "bend2d", &variants);
     let (exact, inexact) = (
         bend2d_stage(&run_json(&runs[0])),
         bend2d_stage(&run_json(&runs[1])),
@@ -457,22 +466,20 @@ fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
 
 #[test]
 fn rediscretized_coarse_operators_end_at_the_galerkin_result() {
-    let scene = common::tmp("multigrid", "rediscretized-scene");
-    common::synth("wave", "120x120", &scene);
-    let mut runs = Vec::new();
-    for op in ["galerkin", "rediscretized"] {
-        let out = common::tmp("multigrid", &format!("coarse-operator-{op}"));
-        run_scene(
-            &scene,
-            "bend2d",
-            &[
-                &format!("bend2d.solver.coarse_operator=\"{op}\""),
-                "bend2d.solver.linear_forcing=0",
-            ],
-            &out,
-        );
-        runs.push(bend2d_stage(&run_json(&out)));
-    }
+    let variants: Vec<Vec<String>> = ["galerkin", "rediscretized"]
+        .iter()
+        .map(|op| {
+            vec![
+                format!("bend2d.solver.coarse_operator=\"{op}\""),
+                "bend2d.solver.linear_forcing=0".into(),
+            ]
+        })
+        .collect();
+    let runs: Vec<serde_json::Value> =
+        run_variants("coarse-operator", "wave", "120x120", "bend2d", &variants)
+            .iter()
+            .map(|out| bend2d_stage(&run_json(out)))
+            .collect();
     let (e_g, e_r) = (
         total(&runs[0]["energy_after"]),
         total(&runs[1]["energy_after"]),

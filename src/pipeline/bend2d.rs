@@ -8,7 +8,9 @@ use crate::model::{Model, TermId};
 use crate::record::{LevelRecord, StageRecord};
 use crate::solvers::alternating::AlternatingBlocks;
 use crate::solvers::frozen::FrozenIteration;
-use crate::solvers::gauss_newton::{minimize, CoarseOperators, Forcing, GaussNewton, ModelProblem};
+use crate::solvers::gauss_newton::{
+    damp_diagonal, minimize, node_unknowns, CoarseOperators, Forcing, GaussNewton, ModelProblem,
+};
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::terms::vector_strokes::StrokeConstraint;
@@ -429,12 +431,10 @@ struct CoarseLevel {
 
 impl CoarseOperators for RediscretizedLevels {
     fn assemble(&mut self, x: &[f64], lambda: f64) {
-        let block = |b: Block, x: &[f64]| -> Vec<f64> {
-            (0..b.n_nodes as u32)
-                .flat_map(|k| [x[b.index(k, 0) as usize], x[b.index(k, 1) as usize]])
-                .collect()
-        };
-        let (mut u, mut v) = (block(self.fine.0, x), block(self.fine.1, x));
+        let (mut u, mut v) = (
+            x[self.fine.0.range()].to_vec(),
+            x[self.fine.1.range()].to_vec(),
+        );
         for (agg, level) in self.aggregations.iter().zip(&mut self.levels) {
             (u, v) = agg.restrict::<2>(&u, &v);
             let (ub, vb) = level.blocks;
@@ -444,11 +444,7 @@ impl CoarseOperators for RediscretizedLevels {
             level.assembler.assemble(&level.model, &values);
             level.values.clear();
             level.values.extend_from_slice(level.assembler.matrix());
-            if lambda > 0.0 {
-                for &d in &level.assembler.pattern().diag {
-                    level.values[d] += lambda * level.values[d].abs().max(1e-12);
-                }
-            }
+            damp_diagonal(level.assembler.pattern(), &mut level.values, lambda);
         }
     }
 
@@ -489,25 +485,12 @@ fn attach_rediscretized(
             terms,
         )?;
         let assembler = crate::assembler::Assembler::new(&model);
-        let free = assembler.free_of_var();
-        let mut node_unknowns = Vec::with_capacity(4 * n);
-        for k in 0..n as u32 {
-            for var in [
-                b.u.index(k, 0),
-                b.u.index(k, 1),
-                b.v.index(k, 0),
-                b.v.index(k, 1),
-            ] {
-                let f = free[var as usize];
-                if f == crate::domain::NONE {
-                    return Err(Error::input(
-                        "stage bend2d: coarse_operator = \"rediscretized\" needs every coarse u and v unknown free",
-                    ));
-                }
-                node_unknowns.push(f);
-            }
-        }
-        numberings.push(node_unknowns);
+        numberings.push(node_unknowns(
+            &assembler,
+            n,
+            |k| [b.u.index(k, 0), b.u.index(k, 1), b.v.index(k, 0), b.v.index(k, 1)],
+            "stage bend2d: coarse_operator = \"rediscretized\" needs every coarse u and v unknown free",
+        )?);
         levels.push(CoarseLevel {
             model,
             blocks: (b.u, b.v),

@@ -89,17 +89,8 @@ impl ModelProblem {
         not_free: &str,
     ) -> crate::error::Result<()> {
         let t = Instant::now();
-        let free_of_var = self.assembler.free_of_var();
-        let mut node_unknowns = Vec::with_capacity(B * graph.n_nodes());
-        for k in 0..graph.n_nodes() as u32 {
-            for var in vars_of_node(k) {
-                let f = free_of_var[var as usize];
-                if f == crate::domain::NONE {
-                    return Err(Error::input(not_free));
-                }
-                node_unknowns.push(f);
-            }
-        }
+        let node_unknowns =
+            node_unknowns(&self.assembler, graph.n_nodes(), vars_of_node, not_free)?;
         let linear = &mut self.linear;
         linear.multigrid_geometry = Some(super::multigrid::MultigridGeometry::new(
             graph,
@@ -120,6 +111,39 @@ impl ModelProblem {
             linear: LinearSolver::new(method),
             timings: StepTimings::default(),
             coarse: None,
+        }
+    }
+}
+
+/// Where node k's B variables (`vars_of_node(k)`, in the multigrid's order) are among the
+/// free unknowns of `assembler`'s system, at B k + c; each must be free (else `not_free` is
+/// the error).
+pub fn node_unknowns<const B: usize>(
+    assembler: &Assembler,
+    n_nodes: usize,
+    vars_of_node: impl Fn(u32) -> [u32; B],
+    not_free: &str,
+) -> crate::error::Result<Vec<u32>> {
+    let free_of_var = assembler.free_of_var();
+    let mut out = Vec::with_capacity(B * n_nodes);
+    for k in 0..n_nodes as u32 {
+        for var in vars_of_node(k) {
+            let f = free_of_var[var as usize];
+            if f == crate::domain::NONE {
+                return Err(Error::input(not_free));
+            }
+            out.push(f);
+        }
+    }
+    Ok(out)
+}
+
+/// Marquardt's damping of a system's diagonal: A_dd += lambda max(|A_dd|, 1e-12); nothing
+/// for lambda = 0.
+pub fn damp_diagonal(pattern: &crate::sparse::Pattern, values: &mut [f64], lambda: f64) {
+    if lambda > 0.0 {
+        for &d in &pattern.diag {
+            values[d] += lambda * values[d].abs().max(1e-12);
         }
     }
 }
@@ -262,11 +286,12 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         p.timings.assemble += t.elapsed().as_secs_f64();
         let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
         let mut matrix = p.assembler.matrix().to_vec();
-        if self.levenberg_marquardt && self.lambda > 0.0 {
-            for &d in &p.assembler.pattern().diag {
-                matrix[d] += self.lambda * matrix[d].abs().max(1e-12);
-            }
-        }
+        let damping = if self.levenberg_marquardt {
+            self.lambda
+        } else {
+            0.0
+        };
+        damp_diagonal(p.assembler.pattern(), &mut matrix, damping);
         let exact = p.linear.method;
         if let (Some(f), Some(eta_min)) = (self.forcing, exact.tol()) {
             let eta = self.last_decrease.map_or(f.eta_max, |d| {
@@ -274,11 +299,6 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             });
             p.linear.method = exact.with_tol(eta);
         }
-        let damping = if self.levenberg_marquardt {
-            self.lambda
-        } else {
-            0.0
-        };
         if let Some(coarse) = p.coarse.as_mut() {
             let t = Instant::now();
             coarse.assemble(&x, damping);
