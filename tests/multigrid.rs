@@ -129,6 +129,9 @@ fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
     (d / n).sqrt()
 }
 
+/// Bands of 256 nodes: the 48 x 48 scene's level 0 is cut into 8, level 1 into 2.
+const BANDED: Smoother = Smoother::BandedGaussSeidel { band_nodes: 256 };
+
 /// Small levels, so that a 48 x 48 scene has several.
 fn params(smoother: Smoother) -> MultigridParams {
     MultigridParams {
@@ -195,6 +198,7 @@ fn multigrid_pcg_gives_the_direct_solution() {
         Smoother::SymmetricGaussSeidel,
         Smoother::MulticolorGaussSeidel,
         Smoother::Jacobi { damping: 0.6 },
+        BANDED,
     ] {
         let (x, iterations, levels) = multigrid(&graph, &s, &params(smoother), 1e-13);
         let d = relative_difference(&x, &exact);
@@ -211,6 +215,7 @@ fn cg_iterations_stay_bounded_when_the_grid_is_refined() {
     for smoother in [
         Smoother::SymmetricGaussSeidel,
         Smoother::MulticolorGaussSeidel,
+        BANDED,
     ] {
         let mut counts = Vec::new();
         for side in [48, 96] {
@@ -516,4 +521,45 @@ fn rediscretized_coarse_operators_are_ignored_by_a_direct_solver() {
     );
     let stage = bend2d_stage(&run_json(&out));
     assert!(stage["seconds"].get("cg_iterations").is_none(), "{stage}");
+}
+
+/// The banded smoother's cycle is a symmetric operator (CG needs one) and its result does
+/// not depend on the number of threads (the bands are fixed by the level's size).
+#[test]
+fn the_banded_cycle_is_symmetric_and_independent_of_the_threads() {
+    let (graph, u, v) = singular_scene(48, 5);
+    let s = system(&graph, &u, &v);
+    let params = params(BANDED);
+    let geometry = MultigridGeometry::new(&graph, &s.strokes, s.node_unknowns.clone(), &params);
+    let mut mg = Multigrid::new(&s.pattern, &geometry, &params).unwrap();
+    mg.refresh(&s.pattern, &s.matrix).unwrap();
+    let mut rng = Lcg(17);
+    let n = s.rhs.len();
+    let r1: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let r2: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let apply = |r: &[f64], threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut z = vec![0.0; n];
+        pool.install(|| mg.apply(r, &mut z));
+        z
+    };
+    let (z1, z2) = (apply(&r1, 2), apply(&r2, 2));
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let (a, b) = (dot(&r2, &z1), dot(&r1, &z2));
+    eprintln!("r2 . M r1 = {a:.15e}, r1 . M r2 = {b:.15e}");
+    assert!(
+        (a - b).abs() <= 1e-10 * a.abs().max(b.abs()),
+        "the cycle is not symmetric: {a:e} against {b:e}"
+    );
+    assert!(dot(&r1, &z1) > 0.0, "the cycle is not positive");
+    let z1_serial = apply(&r1, 1);
+    assert!(
+        z1.iter()
+            .zip(&z1_serial)
+            .all(|(x, y)| x.to_bits() == y.to_bits()),
+        "one thread and two threads give different cycles"
+    );
 }

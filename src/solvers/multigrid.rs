@@ -17,20 +17,23 @@
 //! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
 //!
 //! **Coarse operators.** Galerkin, A_{l+1} = P^T A_l P, computed row by row of the coarse
-//! level in parallel (each coarse row I sums w_i w_j T_{q_i}^T A_ij T_{q_j} over the fine
-//! nodes i that I prolongates to and their neighbours j; signed permutations make each
-//! block product 16 multiply-adds). The cell-centred bilinear stencil widens the
+//! level in parallel: each coarse row I sums w_i w_j T_{q_i}^T A_ij T_{q_j} over the fine
+//! nodes i that I prolongates to and their neighbours j, first over i per column j
+//! (T_j = sum_i w_i T_{q_i}^T A_ij), then T_j T_{q_j} once per j and coarse neighbour J;
+//! signed permutations make each block product 16 multiply-adds. The cell-centred bilinear stencil widens the
 //! 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7 below.
 //!
 //! **Storage.** Every level, level 0 included, is copied into node-major BxB blocks stored
 //! as f32 (arithmetic in f64): the cycle is memory-bound, and CG multiplies with the exact
 //! f64 matrix, so only the preconditioner is perturbed (relatively ~1e-7).
 //!
-//! **Smoother.** Symmetric block Gauss-Seidel over the BxB node blocks (forward sweeps
-//! before the coarse correction, backward after; the first forward sweep skips the blocks
-//! right of the diagonal, which multiply zeros), a multicolour variant whose colours are
-//! updated in parallel, or damped block Jacobi; the inverse diagonal blocks are computed at
-//! each setup. **Coarsest level**: sparse Cholesky ([`SparseCholesky`], AMD), symbolic
+//! **Smoother.** Block Gauss-Seidel over the BxB node blocks (forward sweeps before the
+//! coarse correction, backward after; the first forward sweep skips the blocks right of
+//! the diagonal, which multiply zeros). The default runs it in bands of nodes swept in
+//! parallel (hybrid Gauss-Seidel: Jacobi across the cuts, bands fixed by the level's size,
+//! so the bits do not depend on the threads); a plain sequential sweep, a multicolour
+//! variant whose colours are updated in parallel, and damped block Jacobi are options. The
+//! inverse diagonal blocks are computed at each setup. **Coarsest level**: sparse Cholesky ([`SparseCholesky`], AMD), symbolic
 //! phase once. **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric positive definite
 //! operator, so CG may use it.
 //!
@@ -42,8 +45,8 @@
 //! l1, docs/bend2d_solvers.md).
 //!
 //! Measured on vacuum l1 (822,680 unknowns, 5 levels, 1.92x the blocks of level 0 in all):
-//! 7 CG iterations per LM step at 1e-4, setup ~0.85 s per step (Galerkin 0.7 s), one
-//! V-cycle ~0.22 s; the bend2d stage 1.6x faster than with Cholesky (docs/bend2d_solvers.md).
+//! 56 CG iterations to 1e-8 over the stage's 6 LM steps, Galerkin products ~0.5 s per
+//! step, one CG iteration ~0.21 s (docs/bend2d_solvers.md, 2026-12-22).
 
 use super::cholesky::SparseCholesky;
 use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner};
@@ -74,7 +77,21 @@ pub enum Smoother {
     MulticolorGaussSeidel,
     /// x += damping D^-1 (b - A x), D the node blocks.
     Jacobi { damping: f64 },
+    /// Hybrid Gauss-Seidel: the nodes cut into contiguous bands of at least `band_nodes`
+    /// nodes, at most [`GS_MAX_BANDS`] (their number fixed by the level's size, not by the threads),
+    /// block Gauss-Seidel inside each band, the bands swept in parallel, each reading its
+    /// neighbours' values as they were before the sweep (Jacobi across the cuts). Forward
+    /// before the coarse correction, backward after, with the same bands: the cycle stays
+    /// symmetric. The default ([`GS_BAND_NODES`]); measured on vacuum l1 in
+    /// docs/bend2d_solvers.md.
+    BandedGaussSeidel { band_nodes: usize },
 }
+
+/// Fewest nodes of one band of the default [`Smoother::BandedGaussSeidel`]: smaller levels
+/// are swept as one band (plain Gauss-Seidel).
+pub const GS_BAND_NODES: usize = 4_096;
+/// Most bands of [`Smoother::BandedGaussSeidel`] on one level.
+pub const GS_MAX_BANDS: usize = 16;
 
 /// Settings of the cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,7 +110,9 @@ pub struct MultigridParams {
 impl Default for MultigridParams {
     fn default() -> Self {
         MultigridParams {
-            smoother: Smoother::SymmetricGaussSeidel,
+            smoother: Smoother::BandedGaussSeidel {
+                band_nodes: GS_BAND_NODES,
+            },
             sweeps: 1,
             coarsest_nodes: COARSEST_NODES,
             max_levels: MAX_LEVELS,
@@ -290,6 +309,33 @@ impl<const B: usize> Bsr<B> {
         let cols = &self.col[self.ptr[k]..self.ptr[k + 1]];
         let end = self.ptr[k] + cols.partition_point(|&c| (c as usize) < k);
         self.row_times_range(k, x, end)
+    }
+
+    /// (A x)_k over the blocks [ptr_k, end) with x read from `local` (nodes lo.., a band's
+    /// own values) inside [lo, hi) and from `outside` elsewhere.
+    #[inline]
+    fn row_times_split(
+        &self,
+        k: usize,
+        end: usize,
+        (lo, hi): (usize, usize),
+        local: &[f64],
+        outside: &[f64],
+    ) -> [f64; B] {
+        let mut out = [0.0; B];
+        for s in self.ptr[k]..end {
+            let c = self.col[s] as usize;
+            let xj: [f64; B] = if (lo..hi).contains(&c) {
+                std::array::from_fn(|g| local[B * (c - lo) + g])
+            } else {
+                std::array::from_fn(|g| outside[B * c + g])
+            };
+            let a = &self.blk[s];
+            for f in 0..B {
+                out[f] += row_dot(&a[f], &xj);
+            }
+        }
+        out
     }
 
     #[inline]
@@ -980,6 +1026,44 @@ fn smooth<const B: usize>(
                 }
             }
         }
+        Smoother::BandedGaussSeidel { band_nodes } => {
+            let bands = (n / band_nodes.max(1)).clamp(1, GS_MAX_BANDS);
+            if bands == 1 {
+                return smooth(op, b, x, Smoother::SymmetricGaussSeidel, forward, from_zero);
+            }
+            let before = x.to_vec();
+            let bounds: Vec<usize> = (0..=bands).map(|p| p * n / bands).collect();
+            let mut parts: Vec<(usize, &mut [f64])> = Vec::with_capacity(bands);
+            let mut rest = &mut x[..];
+            for p in 0..bands {
+                let (head, tail) = rest.split_at_mut(B * (bounds[p + 1] - bounds[p]));
+                parts.push((p, head));
+                rest = tail;
+            }
+            parts.par_iter_mut().for_each(|(p, xs)| {
+                let (lo, hi) = (bounds[*p], bounds[*p + 1]);
+                let mut step = |k: usize| {
+                    let cols = &op.a.col[op.a.ptr[k]..op.a.ptr[k + 1]];
+                    // From x = 0 forward: the blocks right of the diagonal multiply zeros
+                    // (later nodes of the band, and every other band before its sweep).
+                    let end = if from_zero && forward {
+                        op.a.ptr[k] + cols.partition_point(|&c| (c as usize) < k)
+                    } else {
+                        op.a.ptr[k + 1]
+                    };
+                    let ax = op.a.row_times_split(k, end, (lo, hi), xs, &before);
+                    let dx = block_times(&op.dinv[k], &residual_at(b, k, &ax));
+                    for f in 0..B {
+                        xs[B * (k - lo) + f] += dx[f];
+                    }
+                };
+                if forward {
+                    (lo..hi).for_each(&mut step);
+                } else {
+                    (lo..hi).rev().for_each(&mut step);
+                }
+            });
+        }
         Smoother::Jacobi { damping } => {
             let xr: &[f64] = x;
             let dx: Vec<[f64; B]> = (0..n)
@@ -1065,17 +1149,22 @@ fn spd_inverse<const B: usize>(a: &Block<B>) -> Option<Block<B>> {
     Some(inv)
 }
 
-/// A_c = P^T A P (module docs), coarse rows in parallel: each fine block A_ij is permuted
-/// on the left once per coarse row, then on the right once per stencil entry of j.
+/// A_c = P^T A P (module docs), coarse rows in parallel, in two passes per coarse row I:
+/// first T_j = sum_i P_iI^T A_ij over the fine columns j that row reaches (each block
+/// permuted on the left once), then A_IJ += T_j P_jJ once per column j and coarse node J of
+/// its stencil. Applying P on the right per column j rather than per product A_ij halves
+/// the block operations of the bilinear transfers (each fine column is reached from
+/// several fine rows of one aggregate's support).
 fn galerkin<const B: usize>(a: &Bsr<B>, t: &Transfer, table: &[Perm<B>; 4]) -> Bsr<B> {
-    let nc = t.n_coarse;
+    let (nc, nf) = (t.n_coarse, t.n_fine);
     let rows: Vec<Vec<(u32, Block<B>)>> = (0..nc)
         .into_par_iter()
         .with_min_len(64)
         .map_init(
-            || vec![u32::MAX; nc],
-            |marker, ci| {
-                let mut acc: Vec<(u32, Block<B>)> = Vec::with_capacity(49);
+            || (vec![u32::MAX; nc], vec![u32::MAX; nf]),
+            |(coarse_slot, fine_slot), ci| {
+                // Pass 1: T_j[pi[f]][g] += wi si[f] A_ij[f][g].
+                let mut partial: Vec<(u32, Block<B>)> = Vec::with_capacity(64);
                 for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
                     let i = t.c_fine[s] as usize;
                     let (pi, si) = table[t.c_q[s] as usize];
@@ -1083,36 +1172,47 @@ fn galerkin<const B: usize>(a: &Bsr<B>, t: &Transfer, table: &[Perm<B>; 4]) -> B
                     for p in a.ptr[i]..a.ptr[i + 1] {
                         let j = a.col[p] as usize;
                         let blk = load(&a.blk[p]);
-                        // left[pi[f]][g] = wi si[f] A_ij[f][g]
-                        let mut left = [[0.0; B]; B];
+                        let mut m = fine_slot[j];
+                        if m == u32::MAX {
+                            m = partial.len() as u32;
+                            fine_slot[j] = m;
+                            partial.push((j as u32, [[0.0; B]; B]));
+                        }
+                        let out = &mut partial[m as usize].1;
                         for f in 0..B {
                             let w = wi * si[f];
                             for g in 0..B {
-                                left[pi[f]][g] = w * blk[f][g];
+                                out[pi[f]][g] += w * blk[f][g];
                             }
                         }
-                        for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
-                            let cj = t.f_coarse[sj];
-                            let (pj, sgn) = table[t.f_q[sj] as usize];
-                            let wj = t.f_w[sj];
-                            let mut m = marker[cj as usize];
-                            if m == u32::MAX {
-                                m = acc.len() as u32;
-                                marker[cj as usize] = m;
-                                acc.push((cj, [[0.0; B]; B]));
-                            }
-                            let out = &mut acc[m as usize].1;
-                            let ws: [f64; B] = std::array::from_fn(|g| wj * sgn[g]);
-                            for f in 0..B {
-                                for g in 0..B {
-                                    out[f][pj[g]] += ws[g] * left[f][g];
-                                }
+                    }
+                }
+                // Pass 2: A_IJ[f][pj[g]] += wj sgn[g] T_j[f][g].
+                let mut acc: Vec<(u32, Block<B>)> = Vec::with_capacity(49);
+                for (j, tj) in &partial {
+                    let j = *j as usize;
+                    fine_slot[j] = u32::MAX;
+                    for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
+                        let cj = t.f_coarse[sj];
+                        let (pj, sgn) = table[t.f_q[sj] as usize];
+                        let wj = t.f_w[sj];
+                        let mut m = coarse_slot[cj as usize];
+                        if m == u32::MAX {
+                            m = acc.len() as u32;
+                            coarse_slot[cj as usize] = m;
+                            acc.push((cj, [[0.0; B]; B]));
+                        }
+                        let out = &mut acc[m as usize].1;
+                        let ws: [f64; B] = std::array::from_fn(|g| wj * sgn[g]);
+                        for f in 0..B {
+                            for g in 0..B {
+                                out[f][pj[g]] += ws[g] * tj[f][g];
                             }
                         }
                     }
                 }
                 for (cj, _) in &acc {
-                    marker[*cj as usize] = u32::MAX;
+                    coarse_slot[*cj as usize] = u32::MAX;
                 }
                 acc.sort_unstable_by_key(|e| e.0);
                 acc
