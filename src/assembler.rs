@@ -72,6 +72,8 @@ pub struct Assembler {
     linear: Option<LinearCache>,
     matrix: Vec<f64>,
     gradient: Vec<f64>,
+    /// The upper entries' sums of the last gather (storage reused by every fill).
+    upper: Vec<f64>,
     stats: AssemblerStats,
 }
 
@@ -263,6 +265,7 @@ impl Assembler {
             linear: None,
             matrix: vec![0.0; nnz],
             gradient: vec![0.0; n],
+            upper: Vec::new(),
             stats: AssemblerStats {
                 pattern_builds: 1,
                 ..Default::default()
@@ -397,14 +400,17 @@ impl Assembler {
     }
 
     /// Sums group `group`'s hessian slots into full symmetric values `out`.
-    fn gather_matrix(&self, group: usize, out: &mut [f64]) {
+    fn gather_matrix(&mut self, group: usize, out: &mut [f64]) {
         let g = &self.hess_gather[group];
         let slots = &self.hess_slots;
-        let upper: Vec<f64> = (0..self.n_upper)
-            .into_par_iter()
+        let upper = &mut self.upper;
+        upper.resize(self.n_upper, 0.0);
+        upper
+            .par_iter_mut()
+            .enumerate()
             .with_min_len(CHUNK)
-            .map(|k| g.sum(k, slots))
-            .collect();
+            .for_each(|(k, u)| *u = g.sum(k, slots));
+        let upper = &self.upper;
         let src = &self.full_source;
         out.par_iter_mut()
             .zip(src.par_iter())

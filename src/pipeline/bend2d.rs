@@ -317,6 +317,7 @@ fn solve(
                 model,
                 timings: Default::default(),
                 coarse: None,
+                damped: Vec::new(),
             };
             minimize(problem, solver, params.iterations, Some(log.clone()))?
         }

@@ -29,6 +29,8 @@ pub struct ModelProblem {
     /// The multigrid's coarse operators assembled from the model's own terms on each coarse
     /// level (`None`: Galerkin products, or no multigrid).
     pub coarse: Option<Box<dyn CoarseOperators>>,
+    /// Storage of the damped matrix, refilled at every step (not reallocated).
+    pub damped: Vec<f64>,
 }
 
 /// Operators of the multigrid's coarse levels assembled by rediscretization: the terms of
@@ -111,6 +113,7 @@ impl ModelProblem {
             linear: LinearSolver::new(method),
             timings: StepTimings::default(),
             coarse: None,
+            damped: Vec::new(),
         }
     }
 }
@@ -285,7 +288,9 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         p.assembler.assemble(&p.model, &x);
         p.timings.assemble += t.elapsed().as_secs_f64();
         let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
-        let mut matrix = p.assembler.matrix().to_vec();
+        let mut matrix = std::mem::take(&mut p.damped);
+        matrix.clear();
+        matrix.extend_from_slice(p.assembler.matrix());
         let damping = if self.levenberg_marquardt {
             self.lambda
         } else {
@@ -309,6 +314,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             p.linear
                 .solve_with_coarse(p.assembler.pattern(), &matrix, &rhs, operators.as_deref());
         p.linear.method = exact;
+        p.damped = matrix;
         let (dx, report) = solved?;
         p.timings.add_solve(&report);
         let mut x_new = x.clone();

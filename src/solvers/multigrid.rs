@@ -358,7 +358,7 @@ impl<const B: usize> Bsr<B> {
         pattern: &Pattern,
         values: &[f64],
         numbering: &Numbering,
-        structure: Option<&Bsr<B>>,
+        structure: Option<Bsr<B>>,
     ) -> Bsr<B> {
         let (node_unk, unk_node, unk_comp) = (
             &numbering.node_unk,
@@ -366,9 +366,10 @@ impl<const B: usize> Bsr<B> {
             &numbering.unk_comp,
         );
         let n = node_unk.len() / B;
-        // Block columns of each row (reused when the structure is known).
-        let (ptr, col) = match structure {
-            Some(s) => (s.ptr.clone(), s.col.clone()),
+        // Block columns of each row, and the storage of the blocks, reused when the
+        // structure is known (each LM step refills the same pattern).
+        let (ptr, col, mut blk) = match structure {
+            Some(s) => (s.ptr, s.col, s.blk),
             None => {
                 let cols: Vec<Vec<u32>> = (0..n)
                     .into_par_iter()
@@ -391,10 +392,10 @@ impl<const B: usize> Bsr<B> {
                 for c in &cols {
                     ptr.push(ptr.last().unwrap() + c.len());
                 }
-                (ptr, cols.concat())
+                (ptr, cols.concat(), Vec::new())
             }
         };
-        let mut blk: Vec<Stored<B>> = vec![[[0.0; B]; B]; col.len()];
+        blk.resize(col.len(), [[0.0; B]; B]);
         // Split the blocks by rows for a parallel fill.
         let mut rows: Vec<&mut [Stored<B>]> = Vec::with_capacity(n);
         let mut rest = &mut blk[..];
@@ -408,6 +409,7 @@ impl<const B: usize> Bsr<B> {
             .enumerate()
             .for_each(|(k, row)| {
                 let cols = &col[ptr[k]..ptr[k + 1]];
+                row.iter_mut().for_each(|b| *b = [[0.0; B]; B]);
                 for f in 0..B {
                     let i = node_unk[B * k + f] as usize;
                     for p in pattern.col_ptr[i]..pattern.col_ptr[i + 1] {
@@ -723,9 +725,8 @@ impl<const B: usize> Levels<B> {
     ) -> Result<()> {
         let t = Instant::now();
         let old = std::mem::take(&mut self.levels[0].a);
-        let structure = (old.n_nodes() > 0).then_some(&old);
+        let structure = (old.n_nodes() > 0).then_some(old);
         let a0 = Bsr::from_scalar(pattern, values, &self.fine, structure);
-        drop(old);
         self.install(0, a0);
         self.stats.fill_seconds = t.elapsed().as_secs_f64();
         self.stats.setups += 1;
@@ -753,7 +754,8 @@ impl<const B: usize> Levels<B> {
         let t = Instant::now();
         let mut blocks = self.levels[0].a.col.len();
         for l in 0..self.transfers.len() {
-            let a = galerkin(&self.levels[l].a, &self.transfers[l], &self.perm);
+            let old = std::mem::take(&mut self.levels[l + 1].a);
+            let a = galerkin(&self.levels[l].a, &self.transfers[l], &self.perm, old);
             blocks += a.col.len();
             self.install(l + 1, a);
         }
@@ -792,9 +794,8 @@ impl<const B: usize> Levels<B> {
             }
             let next = &mut self.levels[l + 1];
             let old = std::mem::take(&mut next.a);
-            let structure = (old.n_nodes() > 0).then_some(&old);
+            let structure = (old.n_nodes() > 0).then_some(old);
             let a = Bsr::from_scalar(pattern, values, numbering, structure);
-            drop(old);
             blocks += a.col.len();
             self.install(l + 1, a);
         }
@@ -1154,70 +1155,56 @@ fn spd_inverse<const B: usize>(a: &Block<B>) -> Option<Block<B>> {
 /// permuted on the left once), then A_IJ += T_j P_jJ once per column j and coarse node J of
 /// its stencil. Applying P on the right per column j rather than per product A_ij halves
 /// the block operations of the bilinear transfers (each fine column is reached from
-/// several fine rows of one aggregate's support).
-fn galerkin<const B: usize>(a: &Bsr<B>, t: &Transfer, table: &[Perm<B>; 4]) -> Bsr<B> {
+/// several fine rows of one aggregate's support). `previous` is the coarse matrix of the
+/// last set of values (empty at the first): its storage is refilled when the structure is
+/// the same.
+fn galerkin<const B: usize>(
+    a: &Bsr<B>,
+    t: &Transfer,
+    table: &[Perm<B>; 4],
+    previous: Bsr<B>,
+) -> Bsr<B> {
     let (nc, nf) = (t.n_coarse, t.n_fine);
+    let markers = || (vec![u32::MAX; nc], vec![u32::MAX; nf]);
+    // The block structure depends only on A's structure and the transfer: from the second
+    // LM step on, the previous step's coarse matrix is refilled in place.
+    if previous.ptr.len() == nc + 1 {
+        let mut out = previous;
+        let mismatch = std::sync::atomic::AtomicBool::new(false);
+        {
+            let mut rows: Vec<&mut [Stored<B>]> = Vec::with_capacity(nc);
+            let mut rest = &mut out.blk[..];
+            for ci in 0..nc {
+                let (head, tail) = rest.split_at_mut(out.ptr[ci + 1] - out.ptr[ci]);
+                rows.push(head);
+                rest = tail;
+            }
+            let (ptr, col) = (&out.ptr, &out.col);
+            rows.into_par_iter()
+                .enumerate()
+                .with_min_len(64)
+                .for_each_init(markers, |(coarse_slot, fine_slot), (ci, row)| {
+                    let acc = galerkin_row(a, t, table, coarse_slot, fine_slot, ci);
+                    let cols = &col[ptr[ci]..ptr[ci + 1]];
+                    if acc.len() != cols.len() || acc.iter().zip(cols).any(|(e, &c)| e.0 != c) {
+                        mismatch.store(true, std::sync::atomic::Ordering::Relaxed);
+                        return;
+                    }
+                    for (slot, (_, b)) in row.iter_mut().zip(&acc) {
+                        *slot = store(b);
+                    }
+                });
+        }
+        if !mismatch.into_inner() {
+            return out;
+        }
+    }
     let rows: Vec<Vec<(u32, Block<B>)>> = (0..nc)
         .into_par_iter()
         .with_min_len(64)
-        .map_init(
-            || (vec![u32::MAX; nc], vec![u32::MAX; nf]),
-            |(coarse_slot, fine_slot), ci| {
-                // Pass 1: T_j[pi[f]][g] += wi si[f] A_ij[f][g].
-                let mut partial: Vec<(u32, Block<B>)> = Vec::with_capacity(64);
-                for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
-                    let i = t.c_fine[s] as usize;
-                    let (pi, si) = table[t.c_q[s] as usize];
-                    let wi = t.c_w[s];
-                    for p in a.ptr[i]..a.ptr[i + 1] {
-                        let j = a.col[p] as usize;
-                        let blk = load(&a.blk[p]);
-                        let mut m = fine_slot[j];
-                        if m == u32::MAX {
-                            m = partial.len() as u32;
-                            fine_slot[j] = m;
-                            partial.push((j as u32, [[0.0; B]; B]));
-                        }
-                        let out = &mut partial[m as usize].1;
-                        for f in 0..B {
-                            let w = wi * si[f];
-                            for g in 0..B {
-                                out[pi[f]][g] += w * blk[f][g];
-                            }
-                        }
-                    }
-                }
-                // Pass 2: A_IJ[f][pj[g]] += wj sgn[g] T_j[f][g].
-                let mut acc: Vec<(u32, Block<B>)> = Vec::with_capacity(49);
-                for (j, tj) in &partial {
-                    let j = *j as usize;
-                    fine_slot[j] = u32::MAX;
-                    for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
-                        let cj = t.f_coarse[sj];
-                        let (pj, sgn) = table[t.f_q[sj] as usize];
-                        let wj = t.f_w[sj];
-                        let mut m = coarse_slot[cj as usize];
-                        if m == u32::MAX {
-                            m = acc.len() as u32;
-                            coarse_slot[cj as usize] = m;
-                            acc.push((cj, [[0.0; B]; B]));
-                        }
-                        let out = &mut acc[m as usize].1;
-                        let ws: [f64; B] = std::array::from_fn(|g| wj * sgn[g]);
-                        for f in 0..B {
-                            for g in 0..B {
-                                out[f][pj[g]] += ws[g] * tj[f][g];
-                            }
-                        }
-                    }
-                }
-                for (cj, _) in &acc {
-                    coarse_slot[*cj as usize] = u32::MAX;
-                }
-                acc.sort_unstable_by_key(|e| e.0);
-                acc
-            },
-        )
+        .map_init(markers, |(coarse_slot, fine_slot), ci| {
+            galerkin_row(a, t, table, coarse_slot, fine_slot, ci)
+        })
         .collect();
     let mut out = Bsr {
         ptr: Vec::with_capacity(nc + 1),
@@ -1236,6 +1223,71 @@ fn galerkin<const B: usize>(a: &Bsr<B>, t: &Transfer, table: &[Perm<B>; 4]) -> B
         out.ptr.push(out.col.len());
     }
     out
+}
+
+/// Row `ci` of P^T A P ([`galerkin`]), its blocks sorted by column; `coarse_slot` and
+/// `fine_slot` are all `u32::MAX` on entry and on return.
+fn galerkin_row<const B: usize>(
+    a: &Bsr<B>,
+    t: &Transfer,
+    table: &[Perm<B>; 4],
+    coarse_slot: &mut [u32],
+    fine_slot: &mut [u32],
+    ci: usize,
+) -> Vec<(u32, Block<B>)> {
+    // Pass 1: T_j[pi[f]][g] += wi si[f] A_ij[f][g].
+    let mut partial: Vec<(u32, Block<B>)> = Vec::with_capacity(64);
+    for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
+        let i = t.c_fine[s] as usize;
+        let (pi, si) = table[t.c_q[s] as usize];
+        let wi = t.c_w[s];
+        for p in a.ptr[i]..a.ptr[i + 1] {
+            let j = a.col[p] as usize;
+            let blk = load(&a.blk[p]);
+            let mut m = fine_slot[j];
+            if m == u32::MAX {
+                m = partial.len() as u32;
+                fine_slot[j] = m;
+                partial.push((j as u32, [[0.0; B]; B]));
+            }
+            let out = &mut partial[m as usize].1;
+            for f in 0..B {
+                let w = wi * si[f];
+                for g in 0..B {
+                    out[pi[f]][g] += w * blk[f][g];
+                }
+            }
+        }
+    }
+    // Pass 2: A_IJ[f][pj[g]] += wj sgn[g] T_j[f][g].
+    let mut acc: Vec<(u32, Block<B>)> = Vec::with_capacity(49);
+    for (j, tj) in &partial {
+        let j = *j as usize;
+        fine_slot[j] = u32::MAX;
+        for sj in t.f_ptr[j] as usize..t.f_ptr[j + 1] as usize {
+            let cj = t.f_coarse[sj];
+            let (pj, sgn) = table[t.f_q[sj] as usize];
+            let wj = t.f_w[sj];
+            let mut m = coarse_slot[cj as usize];
+            if m == u32::MAX {
+                m = acc.len() as u32;
+                coarse_slot[cj as usize] = m;
+                acc.push((cj, [[0.0; B]; B]));
+            }
+            let out = &mut acc[m as usize].1;
+            let ws: [f64; B] = std::array::from_fn(|g| wj * sgn[g]);
+            for f in 0..B {
+                for g in 0..B {
+                    out[f][pj[g]] += ws[g] * tj[f][g];
+                }
+            }
+        }
+    }
+    for (cj, _) in &acc {
+        coarse_slot[*cj as usize] = u32::MAX;
+    }
+    acc.sort_unstable_by_key(|e| e.0);
+    acc
 }
 
 #[cfg(test)]
