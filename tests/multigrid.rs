@@ -129,7 +129,8 @@ fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
     (d / n).sqrt()
 }
 
-/// Bands of 256 nodes: the 48 x 48 scene's level 0 is cut into 8, level 1 into 2.
+/// Bands of 256 nodes, so that the finer levels of the small test scenes are cut into
+/// several bands.
 const BANDED: Smoother = Smoother::BandedGaussSeidel { band_nodes: 256 };
 
 /// Small levels, so that a 48 x 48 scene has several.

@@ -20,8 +20,9 @@
 //! level in parallel: each coarse row I sums w_i w_j T_{q_i}^T A_ij T_{q_j} over the fine
 //! nodes i that I prolongates to and their neighbours j, first over i per column j
 //! (T_j = sum_i w_i T_{q_i}^T A_ij), then T_j T_{q_j} once per j and coarse neighbour J;
-//! signed permutations make each block product 16 multiply-adds. The cell-centred bilinear stencil widens the
-//! 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7 below.
+//! signed permutations make each block product 16 multiply-adds. The cell-centred
+//! bilinear stencil widens the 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7
+//! below.
 //!
 //! **Storage.** Every level, level 0 included, is copied into node-major BxB blocks stored
 //! as f32 (arithmetic in f64): the cycle is memory-bound, and CG multiplies with the exact
@@ -33,8 +34,8 @@
 //! parallel (hybrid Gauss-Seidel: Jacobi across the cuts, bands fixed by the level's size,
 //! so the bits do not depend on the threads); a plain sequential sweep, a multicolour
 //! variant whose colours are updated in parallel, and damped block Jacobi are options. The
-//! inverse diagonal blocks are computed at each setup. **Coarsest level**: sparse Cholesky ([`SparseCholesky`], AMD), symbolic
-//! phase once. **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric positive definite
+//! inverse diagonal blocks are computed at each setup. **Coarsest level**: sparse
+//! Cholesky ([`SparseCholesky`], AMD), symbolic phase once. **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric positive definite
 //! operator, so CG may use it.
 //!
 //! **Reuse.** The hierarchy (aggregates, stencils, transposes) depends only on the graph
@@ -78,13 +79,26 @@ pub enum Smoother {
     /// x += damping D^-1 (b - A x), D the node blocks.
     Jacobi { damping: f64 },
     /// Hybrid Gauss-Seidel: the nodes cut into contiguous bands of at least `band_nodes`
-    /// nodes, at most [`GS_MAX_BANDS`] (their number fixed by the level's size, not by the threads),
-    /// block Gauss-Seidel inside each band, the bands swept in parallel, each reading its
+    /// nodes, at most [`GS_MAX_BANDS`] (their number fixed by the level's size, not by the
+    /// threads), block Gauss-Seidel inside each band, the bands swept in parallel, each reading its
     /// neighbours' values as they were before the sweep (Jacobi across the cuts). Forward
     /// before the coarse correction, backward after, with the same bands: the cycle stays
     /// symmetric. The default ([`GS_BAND_NODES`]); measured on vacuum l1 in
     /// docs/bend2d_solvers.md.
     BandedGaussSeidel { band_nodes: usize },
+}
+
+/// `data` cut at the offsets `ptr` (ptr[0] = 0, ascending; ptr.last() = data.len()) into
+/// one mutable slice per range, for filling rows or bands in parallel.
+fn split_at_offsets<'a, T>(data: &'a mut [T], ptr: &[usize]) -> Vec<&'a mut [T]> {
+    let mut parts = Vec::with_capacity(ptr.len().saturating_sub(1));
+    let mut rest = data;
+    for w in ptr.windows(2) {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+        parts.push(head);
+        rest = tail;
+    }
+    parts
 }
 
 /// Fewest nodes of one band of the default [`Smoother::BandedGaussSeidel`]: smaller levels
@@ -396,15 +410,8 @@ impl<const B: usize> Bsr<B> {
             }
         };
         blk.resize(col.len(), [[0.0; B]; B]);
-        // Split the blocks by rows for a parallel fill.
-        let mut rows: Vec<&mut [Stored<B>]> = Vec::with_capacity(n);
-        let mut rest = &mut blk[..];
-        for k in 0..n {
-            let (head, tail) = rest.split_at_mut(ptr[k + 1] - ptr[k]);
-            rows.push(head);
-            rest = tail;
-        }
-        rows.into_par_iter()
+        split_at_offsets(&mut blk, &ptr)
+            .into_par_iter()
             .with_min_len(1024)
             .enumerate()
             .for_each(|(k, row)| {
@@ -1034,15 +1041,10 @@ fn smooth<const B: usize>(
             }
             let before = x.to_vec();
             let bounds: Vec<usize> = (0..=bands).map(|p| p * n / bands).collect();
-            let mut parts: Vec<(usize, &mut [f64])> = Vec::with_capacity(bands);
-            let mut rest = &mut x[..];
-            for p in 0..bands {
-                let (head, tail) = rest.split_at_mut(B * (bounds[p + 1] - bounds[p]));
-                parts.push((p, head));
-                rest = tail;
-            }
-            parts.par_iter_mut().for_each(|(p, xs)| {
-                let (lo, hi) = (bounds[*p], bounds[*p + 1]);
+            let offsets: Vec<usize> = bounds.iter().map(|&k| B * k).collect();
+            let parts = split_at_offsets(x, &offsets);
+            parts.into_par_iter().enumerate().for_each(|(p, xs)| {
+                let (lo, hi) = (bounds[p], bounds[p + 1]);
                 let mut step = |k: usize| {
                     let cols = &op.a.col[op.a.ptr[k]..op.a.ptr[k + 1]];
                     // From x = 0 forward: the blocks right of the diagonal multiply zeros
@@ -1172,15 +1174,9 @@ fn galerkin<const B: usize>(
         let mut out = previous;
         let mismatch = std::sync::atomic::AtomicBool::new(false);
         {
-            let mut rows: Vec<&mut [Stored<B>]> = Vec::with_capacity(nc);
-            let mut rest = &mut out.blk[..];
-            for ci in 0..nc {
-                let (head, tail) = rest.split_at_mut(out.ptr[ci + 1] - out.ptr[ci]);
-                rows.push(head);
-                rest = tail;
-            }
             let (ptr, col) = (&out.ptr, &out.col);
-            rows.into_par_iter()
+            split_at_offsets(&mut out.blk, ptr)
+                .into_par_iter()
                 .enumerate()
                 .with_min_len(64)
                 .for_each_init(markers, |(coarse_slot, fine_slot), (ci, row)| {
