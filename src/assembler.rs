@@ -10,7 +10,7 @@
 use crate::domain::NONE;
 use crate::model::Model;
 use crate::reduce::CHUNK;
-use crate::sparse::Pattern;
+use crate::sparse::{split_at_offsets, Pattern};
 use crate::term::{Term, MAX_ARITY};
 use rayon::prelude::*;
 
@@ -82,6 +82,159 @@ fn n_pairs(n: usize) -> usize {
     n * (n + 1) / 2
 }
 
+/// Index of the local pair (a, b), a <= b, in an element with `n` variables (pairs
+/// enumerated a = 0.., b = a..n, as the slots are laid out).
+fn pair_index(n: usize, a: usize, b: usize) -> usize {
+    a * (2 * n - a + 1) / 2 + (b - a)
+}
+
+/// Columns of the upper pattern a task builds at once.
+const COLUMN_BLOCK: usize = 2048;
+
+/// Where the Hessian slots of the model's elements sum: the upper pattern (rows of each
+/// column, ascending) and, per group (linear terms or not), the slots of every entry.
+struct UpperPattern {
+    ptr: Vec<usize>,
+    rows: Vec<u32>,
+    gather: [Gather; 2],
+}
+
+/// A free variable's occurrences, read through the gradient slots that name them.
+struct Occurrences<'a> {
+    plans: &'a [TermPlan],
+    /// (first gradient slot, plan) of every plan with elements, ascending.
+    starts: Vec<(usize, usize)>,
+    start: &'a [usize],
+    flat: &'a [(u8, u32)],
+}
+
+impl Occurrences<'_> {
+    /// Calls `emit(row, group, slot)` for every local pair of column `c`'s variable with a
+    /// variable <= c: a pair of two occurrences of c is met from both sides, as its two
+    /// entries of the symmetric sum.
+    fn for_each_pair(&self, c: usize, mut emit: impl FnMut(u32, u8, u32)) {
+        for &(group, s) in &self.flat[self.start[c]..self.start[c + 1]] {
+            let s = s as usize;
+            let k = self.starts.partition_point(|&(first, _)| first <= s) - 1;
+            let p = &self.plans[self.starts[k].1];
+            let (e, a) = ((s - p.grad_offset) / p.arity, (s - p.grad_offset) % p.arity);
+            let base = p.hess_offset + e * n_pairs(p.arity);
+            for (b, &vb) in p.free_vars[e * p.arity..(e + 1) * p.arity]
+                .iter()
+                .enumerate()
+            {
+                if vb != NONE && vb as usize <= c {
+                    emit(
+                        vb,
+                        group,
+                        (base + pair_index(p.arity, a.min(b), a.max(b))) as u32,
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The upper pattern column by column, in parallel, in two passes: the slots each column
+/// receives are counted, then every block of columns sorts its (row, group, slot) triples
+/// and writes its slots in place. The result is a function of the model only.
+fn upper_pattern(occ: &Occurrences) -> UpperPattern {
+    let n = occ.start.len() - 1;
+    let blocks: Vec<std::ops::Range<usize>> = (0..n.div_ceil(COLUMN_BLOCK))
+        .map(|k| k * COLUMN_BLOCK..((k + 1) * COLUMN_BLOCK).min(n))
+        .collect();
+    // Slots per block and group.
+    let counts: Vec<[usize; 2]> = blocks
+        .par_iter()
+        .map(|columns| {
+            let mut count = [0usize; 2];
+            for c in columns.clone() {
+                occ.for_each_pair(c, |_, g, _| count[g as usize] += 1);
+            }
+            count
+        })
+        .collect();
+    let mut gather = [Gather::default(), Gather::default()];
+    let mut parts: [Vec<&mut [u32]>; 2] = [Vec::new(), Vec::new()];
+    let mut bases = vec![[0u32; 2]; blocks.len()];
+    for (g, (gather, part)) in gather.iter_mut().zip(parts.iter_mut()).enumerate() {
+        let mut offsets = vec![0usize];
+        for (count, base) in counts.iter().zip(bases.iter_mut()) {
+            base[g] = *offsets.last().expect("pushed above") as u32;
+            offsets.push(offsets.last().expect("pushed above") + count[g]);
+        }
+        gather.slots = vec![0; *offsets.last().expect("pushed above")];
+        *part = split_at_offsets(&mut gather.slots, &offsets);
+    }
+    let [part0, part1] = parts;
+    // Per block: entries per column, rows, and the end of each entry's slots per group.
+    type Block = (Vec<u32>, Vec<u32>, [Vec<u32>; 2]);
+    let built: Vec<Block> = blocks
+        .into_par_iter()
+        .zip(part0.into_par_iter().zip(part1))
+        .zip(bases)
+        .map(|((columns, (out0, out1)), base)| {
+            let out = [out0, out1];
+            let mut len = [0usize; 2];
+            let (mut column_len, mut rows) = (Vec::with_capacity(columns.len()), Vec::new());
+            let mut ends = [Vec::new(), Vec::new()];
+            // (row, group, slot) packed into one key: sorting by it is sorting the triples.
+            let mut triples: Vec<u64> = Vec::new();
+            for c in columns {
+                triples.clear();
+                occ.for_each_pair(c, |r, g, s| {
+                    triples.push(((r as u64) << 33) | ((g as u64) << 32) | s as u64)
+                });
+                triples.sort_unstable();
+                let before = rows.len();
+                // One pattern entry per run of equal rows.
+                let mut k = 0;
+                while k < triples.len() {
+                    let r = (triples[k] >> 33) as u32;
+                    rows.push(r);
+                    while k < triples.len() && (triples[k] >> 33) as u32 == r {
+                        let (g, s) = ((triples[k] >> 32) as usize & 1, triples[k] as u32);
+                        out[g][len[g]] = s;
+                        len[g] += 1;
+                        k += 1;
+                    }
+                    for g in 0..2 {
+                        ends[g].push(base[g] + len[g] as u32);
+                    }
+                }
+                // Every free variable gets a diagonal entry, so the pattern is structurally
+                // complete even where a variable appears in no term.
+                if triples.last().is_none_or(|&t| (t >> 33) as usize != c) {
+                    rows.push(c as u32);
+                    for g in 0..2 {
+                        ends[g].push(base[g] + len[g] as u32);
+                    }
+                }
+                column_len.push((rows.len() - before) as u32);
+            }
+            (column_len, rows, ends)
+        })
+        .collect();
+    let n_entries: usize = built.iter().map(|b| b.1.len()).sum();
+    let mut ptr = Vec::with_capacity(n + 1);
+    ptr.push(0usize);
+    let mut rows = Vec::with_capacity(n_entries);
+    for g in gather.iter_mut() {
+        g.ptr.reserve_exact(n_entries + 1);
+        g.ptr.push(0);
+    }
+    for (column_len, block_rows, ends) in built {
+        for len in column_len {
+            ptr.push(ptr.last().expect("pushed above") + len as usize);
+        }
+        rows.extend_from_slice(&block_rows);
+        for (g, e) in gather.iter_mut().zip(ends) {
+            g.ptr.extend_from_slice(&e);
+        }
+    }
+    UpperPattern { ptr, rows, gather }
+}
+
 impl Assembler {
     /// Builds the pattern of `model` over its currently free variables.
     pub fn new(model: &Model) -> Self {
@@ -126,115 +279,49 @@ impl Assembler {
             hess_total += ne * n_pairs(arity);
             grad_total += ne * arity;
         }
-        // Entries (row, slot, group) bucketed by column: counting sort, then rows sorted
-        // within each column. The order is a function of the model only.
-        let mut col_count = vec![0u32; n + 1];
+        // Occurrences of each free variable: its gradient slots, ascending (counting sort
+        // over the elements in order). A slot names its term, element and local variable.
         let mut var_count = vec![0u32; n + 1];
         for p in &plans {
-            for el in p.free_vars.chunks(p.arity.max(1)) {
-                for a in 0..p.arity {
-                    if el[a] == NONE {
-                        continue;
-                    }
-                    var_count[el[a] as usize] += 1;
-                    for b in a..p.arity {
-                        if el[b] != NONE {
-                            let c = el[a].max(el[b]);
-                            col_count[c as usize] += if a != b && el[a] == el[b] { 2 } else { 1 };
-                        }
-                    }
+            for &v in &p.free_vars {
+                if v != NONE {
+                    var_count[v as usize] += 1;
                 }
             }
         }
-        let mut col_start = vec![0usize; n + 1];
-        for c in 0..n {
-            col_start[c + 1] = col_start[c] + col_count[c] as usize;
-        }
-        // Each entry: (row, group, slot) packed for sorting.
-        let mut entries = vec![(0u32, 0u8, 0u32); col_start[n]];
-        let mut fill = col_start[..n].to_vec();
         let mut grad_start = vec![0usize; n + 1];
         for v in 0..n {
             grad_start[v + 1] = grad_start[v] + var_count[v] as usize;
         }
+        drop(var_count);
         let mut grad_flat = vec![(0u8, 0u32); grad_start[n]];
         let mut grad_fill = grad_start[..n].to_vec();
         for p in &plans {
             let group = p.linear as u8;
-            let np = n_pairs(p.arity);
-            if p.arity == 0 {
-                continue;
-            }
-            for (e, el) in p.free_vars.chunks(p.arity).enumerate() {
-                let mut pair = 0;
-                for a in 0..p.arity {
-                    if el[a] != NONE {
-                        let s = (p.grad_offset + e * p.arity + a) as u32;
-                        let v = el[a] as usize;
-                        grad_flat[grad_fill[v]] = (group, s);
-                        grad_fill[v] += 1;
-                    }
-                    for b in a..p.arity {
-                        if el[a] != NONE && el[b] != NONE {
-                            let (r, c) = (el[a].min(el[b]), el[a].max(el[b]) as usize);
-                            let s = (p.hess_offset + e * np + pair) as u32;
-                            let times = if a != b && el[a] == el[b] { 2 } else { 1 };
-                            for _ in 0..times {
-                                entries[fill[c]] = (r, group, s);
-                                fill[c] += 1;
-                            }
-                        }
-                        pair += 1;
-                    }
+            for (k, &v) in p.free_vars.iter().enumerate() {
+                if v != NONE {
+                    grad_flat[grad_fill[v as usize]] = (group, (p.grad_offset + k) as u32);
+                    grad_fill[v as usize] += 1;
                 }
             }
         }
-        // Sort rows within each column (parallel; each column is independent).
-        {
-            let mut cols: Vec<&mut [(u32, u8, u32)]> = Vec::with_capacity(n);
-            let mut rest = &mut entries[..];
-            for c in 0..n {
-                let (head, tail) = rest.split_at_mut(col_start[c + 1] - col_start[c]);
-                cols.push(head);
-                rest = tail;
-            }
-            cols.par_iter_mut().for_each(|col| col.sort_unstable());
-        }
-        // Unique upper rows per column, plus the gather lists per group.
-        let mut upper_ptr = vec![0usize; n + 1];
-        let mut upper_rows: Vec<u32> = Vec::new();
-        let mut hess_gather = [Gather::default(), Gather::default()];
-        for g in hess_gather.iter_mut() {
-            g.ptr.push(0);
-        }
-        for c in 0..n {
-            let col = &entries[col_start[c]..col_start[c + 1]];
-            // Rows are sorted and all <= c; one pattern entry per run of equal rows.
-            let mut k = 0;
-            while k < col.len() {
-                let r = col[k].0;
-                upper_rows.push(r);
-                while k < col.len() && col[k].0 == r {
-                    hess_gather[col[k].1 as usize].slots.push(col[k].2);
-                    k += 1;
-                }
-                for g in hess_gather.iter_mut() {
-                    let len = g.slots.len() as u32;
-                    g.ptr.push(len);
-                }
-            }
-            // Every free variable gets a diagonal entry, so the pattern is structurally
-            // complete even where a variable appears in no term.
-            if col.last().is_none_or(|e| e.0 as usize != c) {
-                upper_rows.push(c as u32);
-                for g in hess_gather.iter_mut() {
-                    let len = g.slots.len() as u32;
-                    g.ptr.push(len);
-                }
-            }
-            upper_ptr[c + 1] = upper_rows.len();
-        }
-        drop(entries);
+        drop(grad_fill);
+        let starts = plans
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| !p.free_vars.is_empty())
+            .map(|(k, p)| (p.grad_offset, k))
+            .collect();
+        let UpperPattern {
+            ptr: upper_ptr,
+            rows: upper_rows,
+            gather: hess_gather,
+        } = upper_pattern(&Occurrences {
+            plans: &plans,
+            starts,
+            start: &grad_start,
+            flat: &grad_flat,
+        });
         let mut grad_gather = [Gather::default(), Gather::default()];
         for g in grad_gather.iter_mut() {
             g.ptr.push(0);
@@ -248,6 +335,7 @@ impl Assembler {
                 g.ptr.push(len);
             }
         }
+        drop(grad_flat);
         let (pattern, full_source) = Pattern::from_upper(n, &upper_ptr, &upper_rows);
         let nnz = pattern.nnz();
         let n_upper = upper_rows.len();

@@ -39,30 +39,59 @@ impl Pattern {
         let nnz = col_ptr[n];
         let mut row_idx = vec![0usize; nnz];
         let mut source = vec![0u32; nnz];
-        let mut diag = vec![0usize; n];
-        // Upper rows go first in each column; lower rows (> c) after them, ascending.
-        let mut fill = col_ptr[..n].to_vec();
-        for c in 0..n {
-            for k in upper_ptr[c]..upper_ptr[c + 1] {
-                let r = upper_rows[k] as usize;
-                row_idx[fill[c]] = r;
-                source[fill[c]] = k as u32;
-                if r == c {
-                    diag[c] = fill[c];
+        // Upper rows go first in each column (columns in parallel).
+        let diag: Vec<usize> = split_at_offsets(&mut row_idx, &col_ptr)
+            .into_par_iter()
+            .zip(split_at_offsets(&mut source, &col_ptr))
+            .enumerate()
+            .with_min_len(1024)
+            .map(|(c, (rows, src))| {
+                let mut diag = 0;
+                for (j, k) in (upper_ptr[c]..upper_ptr[c + 1]).enumerate() {
+                    rows[j] = upper_rows[k] as usize;
+                    src[j] = k as u32;
+                    if rows[j] == c {
+                        diag = col_ptr[c] + j;
+                    }
                 }
-                fill[c] += 1;
+                diag
+            })
+            .collect();
+        // Lower rows (> c) after them, ascending: a transpose, cut into ranges of target
+        // columns of about equal size, each range scanning the upper entries. Every range
+        // writes its columns in ascending source column, so the result does not depend on
+        // the cut.
+        let ranges = rayon::current_num_threads().clamp(1, 64);
+        let mut cuts = vec![0usize];
+        for t in 1..ranges {
+            let target = nnz * t / ranges;
+            let c = col_ptr.partition_point(|&p| p < target).min(n);
+            if c > *cuts.last().expect("pushed above") {
+                cuts.push(c);
             }
         }
-        for c in 0..n {
-            for k in upper_ptr[c]..upper_ptr[c + 1] {
-                let r = upper_rows[k] as usize;
-                if r < c {
-                    row_idx[fill[r]] = c;
-                    source[fill[r]] = k as u32;
-                    fill[r] += 1;
+        cuts.push(n);
+        let offsets: Vec<usize> = cuts.iter().map(|&c| col_ptr[c]).collect();
+        split_at_offsets(&mut row_idx, &offsets)
+            .into_par_iter()
+            .zip(split_at_offsets(&mut source, &offsets))
+            .zip(cuts.par_windows(2))
+            .for_each(|((rows, src), w)| {
+                let (lo, hi, base) = (w[0], w[1], col_ptr[w[0]]);
+                let mut fill: Vec<usize> = (lo..hi)
+                    .map(|r| col_ptr[r] + upper_ptr[r + 1] - upper_ptr[r] - base)
+                    .collect();
+                for c in lo + 1..n {
+                    for k in upper_ptr[c]..upper_ptr[c + 1] {
+                        let r = upper_rows[k] as usize;
+                        if r >= lo && r < hi && r < c {
+                            rows[fill[r - lo]] = c;
+                            src[fill[r - lo]] = k as u32;
+                            fill[r - lo] += 1;
+                        }
+                    }
                 }
-            }
-        }
+            });
         let id = NEXT_PATTERN_ID.fetch_add(1, Ordering::Relaxed);
         (
             Pattern {
@@ -126,4 +155,17 @@ impl Pattern {
         }
         a
     }
+}
+
+/// `data` cut at the offsets `ptr` (ptr[0] = 0, ascending; ptr.last() = data.len()) into
+/// one mutable slice per range, for filling rows or bands in parallel.
+pub(crate) fn split_at_offsets<'a, T>(data: &'a mut [T], ptr: &[usize]) -> Vec<&'a mut [T]> {
+    let mut parts = Vec::with_capacity(ptr.len().saturating_sub(1));
+    let mut rest = data;
+    for w in ptr.windows(2) {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+        parts.push(head);
+        rest = tail;
+    }
+    parts
 }

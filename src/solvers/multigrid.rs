@@ -53,7 +53,7 @@ use super::cholesky::SparseCholesky;
 use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner};
 use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
-use crate::sparse::Pattern;
+use crate::sparse::{split_at_offsets, Pattern};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -86,19 +86,6 @@ pub enum Smoother {
     /// symmetric. The default ([`GS_BAND_NODES`]); measured on vacuum l1 in
     /// docs/bend2d_solvers.md.
     BandedGaussSeidel { band_nodes: usize },
-}
-
-/// `data` cut at the offsets `ptr` (ptr[0] = 0, ascending; ptr.last() = data.len()) into
-/// one mutable slice per range, for filling rows or bands in parallel.
-fn split_at_offsets<'a, T>(data: &'a mut [T], ptr: &[usize]) -> Vec<&'a mut [T]> {
-    let mut parts = Vec::with_capacity(ptr.len().saturating_sub(1));
-    let mut rest = data;
-    for w in ptr.windows(2) {
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
-        parts.push(head);
-        rest = tail;
-    }
-    parts
 }
 
 /// Fewest nodes of one band of the default [`Smoother::BandedGaussSeidel`]: smaller levels
