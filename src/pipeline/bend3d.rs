@@ -18,6 +18,7 @@ use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::variables::Variables;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -580,36 +581,39 @@ fn coarse_start(
     } else {
         vec![(params.coarse_levels, params.coarse_starts)]
     };
+    // The depths are independent solves: side by side on the pool's threads, compared in
+    // their order afterwards, so the choice does not depend on the thread count.
+    let t_solves = Instant::now();
+    let solved: Vec<Result<Bend3dResult>> = depths
+        .into_par_iter()
+        .map(|(depth, starts)| {
+            let coarse_params = Bend3dParams {
+                coarse_levels: depth - 1,
+                coarse_starts: starts,
+                ..params.clone()
+            };
+            solve(
+                &h.levels[1].graph,
+                &cu,
+                &cv,
+                &cuu,
+                &cvv,
+                &coarse_params,
+                terms,
+                select_in.saturating_sub(1),
+            )
+            .map_err(|e| match e {
+                Error::Solver { stage, msg } => Error::Solver {
+                    stage,
+                    msg: deeper_level(&msg),
+                },
+                e => e,
+            })
+        })
+        .collect();
     let mut best: Option<(f64, Bend3dResult)> = None;
-    // Seconds of the solves on this coarse level itself (every depth tried), without the
-    // coarser levels below each.
-    let mut level_seconds = 0.0;
-    for (depth, starts) in depths {
-        let t_solve = Instant::now();
-        let coarse_params = Bend3dParams {
-            coarse_levels: depth - 1,
-            coarse_starts: starts,
-            ..params.clone()
-        };
-        let solved = solve(
-            &h.levels[1].graph,
-            &cu,
-            &cv,
-            &cuu,
-            &cvv,
-            &coarse_params,
-            terms,
-            select_in.saturating_sub(1),
-        )
-        .map_err(|e| match e {
-            Error::Solver { stage, msg } => Error::Solver {
-                stage,
-                msg: deeper_level(&msg),
-            },
-            e => e,
-        })?;
-        let below = solved.record.seconds.get("coarse").copied().unwrap_or(0.0);
-        level_seconds += t_solve.elapsed().as_secs_f64() - below;
+    for solved in solved {
+        let solved = solved?;
         let energy = total(&solved.record.energy_after);
         // Lower by more than rounding: depths that reach the same minimum tie.
         if best
@@ -620,6 +624,10 @@ fn coarse_start(
         }
     }
     let (_, solved) = best.expect("at least one depth is tried");
+    // Wall seconds of the solves on this coarse level (every depth tried, side by side),
+    // without the coarser levels below the one kept.
+    let below = solved.record.seconds.get("coarse").copied().unwrap_or(0.0);
+    let level_seconds = (t_solves.elapsed().as_secs_f64() - below).max(0.0);
     // This level first, then the coarser ones the recursion solved (their levels shifted).
     let mut levels = vec![LevelRecord {
         level: 1,
