@@ -415,3 +415,108 @@ fn assembly_is_bitwise_identical_across_thread_counts() {
     assert_eq!(e1.to_bits(), e2.to_bits());
     assert_eq!(e1.to_bits(), e3.to_bits());
 }
+
+/// A term whose elements name one unknown twice (x0 and x2 are the same variable): each
+/// pair of the two occurrences is two entries of the symmetric sum, which the pattern
+/// build must count from both sides.
+struct RepeatedVariable {
+    n: u32,
+    u: Block,
+}
+impl Residual for RepeatedVariable {
+    fn name(&self) -> &str {
+        "repeated"
+    }
+    fn n_elements(&self) -> usize {
+        self.n as usize - 1
+    }
+    fn arity(&self) -> usize {
+        3
+    }
+    fn n_residuals(&self) -> usize {
+        2
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        let e = e as u32;
+        out.copy_from_slice(&[
+            self.u.index(e, 0),
+            self.u.index(e + 1, 1),
+            self.u.index(e, 0),
+        ]);
+    }
+    fn eval<D: Scalar>(&self, _e: usize, x: &[D], r: &mut [D]) {
+        r[0] = x[0] * x[2] + x[1].sin();
+        r[1] = x[2] * x[1] - x[0] * 0.5;
+    }
+}
+
+#[test]
+fn repeated_and_fixed_variables_assemble_as_the_finite_differences() {
+    let mut rng = Lcg(19);
+    let graph = PixelGraph::new(&blob_mask());
+    let mut vars = Variables::new(graph.n_nodes());
+    let u = vars.add_block("u", 2);
+    vars.values
+        .iter_mut()
+        .for_each(|v| *v = rng.range(-1.0, 1.0));
+    // Every fifth unknown fixed: elements then hold fixed slots among free ones.
+    for v in (0..vars.len() as u32).step_by(5) {
+        vars.set_fixed(v, true);
+    }
+    let mut model = Model::new(vars);
+    model.add_term(1.0, Harmonic::new(&graph, u));
+    model.add_residual(
+        0.8,
+        RepeatedVariable {
+            n: graph.n_nodes() as u32,
+            u,
+        },
+    );
+    let x = model.vars.values.clone();
+    let mut asm = Assembler::new(&model);
+    asm.assemble(&model, &x);
+    let free = asm.free_vars().to_vec();
+    assert!(free.len() < x.len() && !free.is_empty());
+    let h = 1e-6;
+    for (k, &var) in free.iter().enumerate() {
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        xp[var as usize] += h;
+        xm[var as usize] -= h;
+        let fd = (model.energy_at(&xp) - model.energy_at(&xm)) / (2.0 * h);
+        let g = 2.0 * asm.gradient()[k];
+        assert!(
+            (fd - g).abs() < 1e-6 * (1.0 + g.abs()),
+            "grad of unknown {var}: fd {fd} vs {g}"
+        );
+    }
+    // v^T (J^T W J) v against the second derivative of the Gauss-Newton model along v.
+    let dense = asm.pattern().to_dense(asm.matrix());
+    let weights = residual_weights(&model);
+    for _ in 0..8 {
+        let v: Vec<f64> = free.iter().map(|_| rng.range(-1.0, 1.0)).collect();
+        let quad: f64 = (0..free.len())
+            .map(|i| {
+                (0..free.len())
+                    .map(|j| v[i] * dense[i][j] * v[j])
+                    .sum::<f64>()
+            })
+            .sum();
+        let t = 1e-5;
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        for (i, &var) in free.iter().enumerate() {
+            xp[var as usize] += t * v[i];
+            xm[var as usize] -= t * v[i];
+        }
+        let (rp, rm) = (residual_vector(&model, &xp), residual_vector(&model, &xm));
+        let jv2: f64 = rp
+            .iter()
+            .zip(&rm)
+            .zip(&weights)
+            .map(|((a, b), w)| w * ((a - b) / (2.0 * t)).powi(2))
+            .sum();
+        assert!(
+            (jv2 - quad).abs() < 1e-5 * (1.0 + quad.abs()),
+            "v^T JtWJ v: fd {jv2} vs {quad}"
+        );
+    }
+}
