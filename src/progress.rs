@@ -191,6 +191,13 @@ fn verbose() -> bool {
     VERBOSE.load(Ordering::Relaxed)
 }
 
+/// Whether every solver iteration is shown (`--verbose`, progress on). A stage's progress
+/// belongs to the thread that runs it, so work that must report its iterations stays on
+/// that thread rather than on the pool's.
+pub fn every_iteration_shown() -> bool {
+    verbose() && mode() != Mode::Off
+}
+
 /// The mode in force, `Off` when quiet.
 pub fn mode() -> Mode {
     if quiet() {

@@ -582,35 +582,38 @@ fn coarse_start(
         vec![(params.coarse_levels, params.coarse_starts)]
     };
     // The depths are independent solves: side by side on the pool's threads, compared in
-    // their order afterwards, so the choice does not depend on the thread count.
+    // their order afterwards, so the choice does not depend on the thread count. When every
+    // iteration is shown they run in turn on this thread, whose stage reports them.
     let t_solves = Instant::now();
-    let solved: Vec<Result<Bend3dResult>> = depths
-        .into_par_iter()
-        .map(|(depth, starts)| {
-            let coarse_params = Bend3dParams {
-                coarse_levels: depth - 1,
-                coarse_starts: starts,
-                ..params.clone()
-            };
-            solve(
-                &h.levels[1].graph,
-                &cu,
-                &cv,
-                &cuu,
-                &cvv,
-                &coarse_params,
-                terms,
-                select_in.saturating_sub(1),
-            )
-            .map_err(|e| match e {
-                Error::Solver { stage, msg } => Error::Solver {
-                    stage,
-                    msg: deeper_level(&msg),
-                },
-                e => e,
-            })
+    let solve_depth = |(depth, starts): (u64, u64)| {
+        let coarse_params = Bend3dParams {
+            coarse_levels: depth - 1,
+            coarse_starts: starts,
+            ..params.clone()
+        };
+        solve(
+            &h.levels[1].graph,
+            &cu,
+            &cv,
+            &cuu,
+            &cvv,
+            &coarse_params,
+            terms,
+            select_in.saturating_sub(1),
+        )
+        .map_err(|e| match e {
+            Error::Solver { stage, msg } => Error::Solver {
+                stage,
+                msg: deeper_level(&msg),
+            },
+            e => e,
         })
-        .collect();
+    };
+    let solved: Vec<Result<Bend3dResult>> = if crate::progress::every_iteration_shown() {
+        depths.into_iter().map(solve_depth).collect()
+    } else {
+        depths.into_par_iter().map(solve_depth).collect()
+    };
     let mut best: Option<(f64, Bend3dResult)> = None;
     for solved in solved {
         let solved = solved?;
