@@ -191,11 +191,13 @@ fn verbose() -> bool {
     VERBOSE.load(Ordering::Relaxed)
 }
 
-/// Whether every solver iteration is shown (`--verbose`, progress on). A stage's progress
+/// Whether every solver iteration is reported: to a receiver ([`set_sink`], e.g. the Python
+/// package's progress callback) or as lines (`--verbose`, progress on). A stage's progress
 /// belongs to the thread that runs it, so work that must report its iterations stays on
 /// that thread rather than on the pool's.
 pub fn every_iteration_shown() -> bool {
-    verbose() && mode() != Mode::Off
+    let sink = SINK.read().map(|s| s.is_some()).unwrap_or(false);
+    sink || (verbose() && mode() != Mode::Off)
 }
 
 /// The mode in force, `Off` when quiet.
