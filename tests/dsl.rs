@@ -89,54 +89,60 @@ fn gradient_and_gauss_newton_matrix_match_finite_differences() {
     let mut rng = Lcg(7);
     for _trial in 0..3 {
         let model = nonlinear_model(&mut rng);
-        let x = model.vars.values.clone();
-        let mut asm = Assembler::new(&model);
-        asm.assemble(&model, &x);
-        let n = asm.n_free();
-        // grad E = 2 J^T W r.
-        let h = 1e-6;
-        for k in 0..n {
-            let (mut xp, mut xm) = (x.clone(), x.clone());
-            xp[k] += h;
-            xm[k] -= h;
-            let fd = (model.energy_at(&xp) - model.energy_at(&xm)) / (2.0 * h);
-            let g = 2.0 * asm.gradient()[k];
-            assert!(
-                (fd - g).abs() < 1e-6 * (1.0 + g.abs()),
-                "grad[{k}]: fd {fd} vs {g}"
-            );
+        assert_assembly_matches_finite_differences(&model, &mut rng, 5);
+    }
+}
+
+/// Assembles `model` at its values and checks, over the free unknowns, grad E = 2 J^T W r
+/// against central differences of the energy and, along `directions` random v,
+/// v^T (J^T W J) v against the second derivative of the Gauss-Newton model
+/// q(t) = sum w |r + t J v|^2, with J v from central differences of the residuals (J^T W J
+/// is not the Hessian of E for nonlinear terms, so the energy cannot check it).
+fn assert_assembly_matches_finite_differences(model: &Model, rng: &mut Lcg, directions: usize) {
+    let x = model.vars.values.clone();
+    let mut asm = Assembler::new(model);
+    asm.assemble(model, &x);
+    let free = asm.free_vars().to_vec();
+    let h = 1e-6;
+    for (k, &var) in free.iter().enumerate() {
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        xp[var as usize] += h;
+        xm[var as usize] -= h;
+        let fd = (model.energy_at(&xp) - model.energy_at(&xm)) / (2.0 * h);
+        let g = 2.0 * asm.gradient()[k];
+        assert!(
+            (fd - g).abs() < 1e-6 * (1.0 + g.abs()),
+            "grad of unknown {var}: fd {fd} vs {g}"
+        );
+    }
+    let dense = asm.pattern().to_dense(asm.matrix());
+    let weights = residual_weights(model);
+    for _ in 0..directions {
+        let v: Vec<f64> = free.iter().map(|_| rng.range(-1.0, 1.0)).collect();
+        let quad: f64 = (0..free.len())
+            .map(|i| {
+                (0..free.len())
+                    .map(|j| v[i] * dense[i][j] * v[j])
+                    .sum::<f64>()
+            })
+            .sum();
+        let t = 1e-5;
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        for (i, &var) in free.iter().enumerate() {
+            xp[var as usize] += t * v[i];
+            xm[var as usize] -= t * v[i];
         }
-        // J^T W J: the Jacobian of the gradient of the residual model linearized at x equals
-        // the FD Jacobian of J^T W r only for linear terms; check J^T W J via
-        // sum_k w |J_k v|^2 = v^T (J^T W J) v with J v from finite differences of residuals.
-        let dense = asm.pattern().to_dense(asm.matrix());
-        for _ in 0..5 {
-            let v: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
-            let quad: f64 = (0..n)
-                .map(|i| (0..n).map(|j| v[i] * dense[i][j] * v[j]).sum::<f64>())
-                .sum();
-            // Directional FD of each residual: E(x + t v) - ... use the Gauss-Newton model:
-            // q(t) = sum w |r + t J v|^2, whose second derivative is 2 v^T J^T W J v.
-            let t = 1e-5;
-            let rs = |xx: &[f64]| -> Vec<f64> { residual_vector(&model, xx) };
-            let (mut xp, mut xm) = (x.clone(), x.clone());
-            for i in 0..n {
-                xp[i] += t * v[i];
-                xm[i] -= t * v[i];
-            }
-            let (rp, rm) = (rs(&xp), rs(&xm));
-            let weights = residual_weights(&model);
-            let jv2: f64 = rp
-                .iter()
-                .zip(&rm)
-                .zip(&weights)
-                .map(|((a, b), w)| w * ((a - b) / (2.0 * t)).powi(2))
-                .sum();
-            assert!(
-                (jv2 - quad).abs() < 1e-5 * (1.0 + quad.abs()),
-                "v^T JtWJ v: fd {jv2} vs {quad}"
-            );
-        }
+        let (rp, rm) = (residual_vector(model, &xp), residual_vector(model, &xm));
+        let jv2: f64 = rp
+            .iter()
+            .zip(&rm)
+            .zip(&weights)
+            .map(|((a, b), w)| w * ((a - b) / (2.0 * t)).powi(2))
+            .sum();
+        assert!(
+            (jv2 - quad).abs() < 1e-5 * (1.0 + quad.abs()),
+            "v^T JtWJ v: fd {jv2} vs {quad}"
+        );
     }
 }
 
@@ -472,51 +478,7 @@ fn repeated_and_fixed_variables_assemble_as_the_finite_differences() {
             u,
         },
     );
-    let x = model.vars.values.clone();
-    let mut asm = Assembler::new(&model);
-    asm.assemble(&model, &x);
-    let free = asm.free_vars().to_vec();
-    assert!(free.len() < x.len() && !free.is_empty());
-    let h = 1e-6;
-    for (k, &var) in free.iter().enumerate() {
-        let (mut xp, mut xm) = (x.clone(), x.clone());
-        xp[var as usize] += h;
-        xm[var as usize] -= h;
-        let fd = (model.energy_at(&xp) - model.energy_at(&xm)) / (2.0 * h);
-        let g = 2.0 * asm.gradient()[k];
-        assert!(
-            (fd - g).abs() < 1e-6 * (1.0 + g.abs()),
-            "grad of unknown {var}: fd {fd} vs {g}"
-        );
-    }
-    // v^T (J^T W J) v against the second derivative of the Gauss-Newton model along v.
-    let dense = asm.pattern().to_dense(asm.matrix());
-    let weights = residual_weights(&model);
-    for _ in 0..8 {
-        let v: Vec<f64> = free.iter().map(|_| rng.range(-1.0, 1.0)).collect();
-        let quad: f64 = (0..free.len())
-            .map(|i| {
-                (0..free.len())
-                    .map(|j| v[i] * dense[i][j] * v[j])
-                    .sum::<f64>()
-            })
-            .sum();
-        let t = 1e-5;
-        let (mut xp, mut xm) = (x.clone(), x.clone());
-        for (i, &var) in free.iter().enumerate() {
-            xp[var as usize] += t * v[i];
-            xm[var as usize] -= t * v[i];
-        }
-        let (rp, rm) = (residual_vector(&model, &xp), residual_vector(&model, &xm));
-        let jv2: f64 = rp
-            .iter()
-            .zip(&rm)
-            .zip(&weights)
-            .map(|((a, b), w)| w * ((a - b) / (2.0 * t)).powi(2))
-            .sum();
-        assert!(
-            (jv2 - quad).abs() < 1e-5 * (1.0 + quad.abs()),
-            "v^T JtWJ v: fd {jv2} vs {quad}"
-        );
-    }
+    let n_free = Assembler::new(&model).n_free();
+    assert!(n_free < model.vars.len() && n_free > 0);
+    assert_assembly_matches_finite_differences(&model, &mut rng, 8);
 }
