@@ -35,8 +35,8 @@
 //! so the bits do not depend on the threads); a plain sequential sweep, a multicolour
 //! variant whose colours are updated in parallel, and damped block Jacobi are options. The
 //! inverse diagonal blocks are computed at each setup. **Coarsest level**: sparse
-//! Cholesky ([`SparseCholesky`], AMD), symbolic phase once. **Cycle**: a V(nu, nu) cycle from x = 0; it is a symmetric positive definite
-//! operator, so CG may use it.
+//! Cholesky ([`SparseCholesky`], AMD), symbolic phase once. **Cycle**: a V(nu, nu) cycle
+//! from x = 0; it is a symmetric positive definite operator, so CG may use it.
 //!
 //! **Reuse.** The hierarchy (aggregates, stencils, transposes) depends only on the graph
 //! and is built once per pattern, and so are all block structures; every new set of values
