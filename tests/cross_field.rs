@@ -346,6 +346,63 @@ fn triangular_patch_gets_exactly_one_interior_singularity() {
 }
 
 #[test]
+fn a_rejected_dipole_trial_reports_the_kept_state() {
+    // The triangle's one singularity is genuine: pushing it out through the border (in
+    // reach with a wide dipole radius) is tried and rejected, and the state is put back
+    // without solving it again. The reported energies must then be the kept field's, not
+    // the rejected trial's.
+    let (mask, theta) = triangle_scene(160);
+    let mut g = PixelGraph::new(&mask);
+    let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &theta);
+    let model = eq5_model(
+        &g,
+        &c,
+        1.0,
+        default_weight("angle_strokes"),
+        default_weight("beta"),
+    );
+    let params = GreedyParams {
+        dipole_radius: 160,
+        ..Default::default()
+    };
+    let (crosses, report) =
+        greedy_miq::solve(&mut g, model, &params, Some(&unknown_pixels)).unwrap();
+    assert_eq!(singularities::find(&g).len(), 1);
+    assert!(
+        report.dipoles_tried > report.dipoles_cancelled,
+        "no trial was rejected: {report:?}"
+    );
+    // E_angle of the returned crosses under the transitions the solver left in the graph.
+    let mut kept = eq5_model(
+        &g,
+        &c,
+        1.0,
+        default_weight("angle_strokes"),
+        default_weight("beta"),
+    );
+    let (a, b) = (
+        kept.vars.block("alpha").unwrap(),
+        kept.vars.block("beta").unwrap(),
+    );
+    for (k, x) in crosses.iter().enumerate() {
+        kept.vars.values[a.index(k as u32, 0) as usize] = x.alpha;
+        kept.vars.values[b.index(k as u32, 0) as usize] = x.beta;
+    }
+    let expected = kept.energies();
+    assert_eq!(report.energy.len(), expected.len());
+    for (r, e) in report.energy.iter().zip(&expected) {
+        assert_eq!(r.name, e.name);
+        assert!(
+            (r.energy - e.energy).abs() <= 1e-12 * e.energy.abs().max(1e-12),
+            "{}: reported {} for a kept state of {}",
+            r.name,
+            r.energy,
+            e.energy
+        );
+    }
+}
+
+#[test]
 fn synthetic_cylinder_and_wave_have_no_singularity() {
     for kind in [SceneKind::Cylinder, SceneKind::Wave] {
         let scene = generate(&SceneParams::new(kind, 200, 200)).unwrap();

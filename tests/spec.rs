@@ -446,7 +446,7 @@ fn extreme_weights_and_settings_are_refused() {
     for (from, to) in [
         ("weight = 0.1\n", "weight = 1e-310\n"),
         ("weight = 0.1\n", "weight = 1e13\n"),
-        ("plateau = 1e-4", "plateau = 1e-200"),
+        ("plateau = 1e-3", "plateau = 1e-200"),
     ] {
         assert!(DEFAULT.contains(from), "{from}");
         let text = DEFAULT.replacen(from, to, 1);

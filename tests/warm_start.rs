@@ -162,14 +162,15 @@ fn a_warm_start_from_the_exact_previous_result_converges_at_once() {
         std::fs::read(warm.join("transitions.npy")).unwrap(),
         "an unchanged graph combs into the previous transitions"
     );
-    // The cold bend2d stops at its plateau (1e-4 relative), so the one warm iteration
-    // still moves the field a little: measured 0.00025 deg mean, 0.0033 deg max.
+    // The cold bend2d stops at its plateau (1e-3 relative; measured 0.00025 deg mean,
+    // 0.0033 deg max at 1e-4), so the one warm iteration still moves the field a little:
+    // measured 0.0016 deg mean, 0.015 deg max.
     let (mean, max) = normal_difference(&cold, &warm);
     eprintln!(
         "exact restart: bend2d {} -> {it} iterations, normals {mean:.4} deg mean, {max:.3} deg max",
         iterations(&rc, "bend2d")
     );
-    assert!(mean < 1e-3 && max < 0.05, "{mean} {max}");
+    assert!(mean < 5e-3 && max < 0.05, "{mean} {max}");
     // A warm start into its own folder (the edit loop) works too.
     ok(run(
         &scene,

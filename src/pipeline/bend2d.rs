@@ -25,10 +25,12 @@ pub const EPS_H: f64 = 0.1;
 pub const BEND2D_ITERATIONS: u64 = 10;
 /// The plateau of Table I ("the energy decreases quickly during the first 3 iterations,
 /// then converges to a plateau value"): iterations stop once one decreases E_vector by
-/// less than this fraction. Levenberg-Marquardt reaches it in 3-5 steps on the GT scenes,
-/// where iterations 5-10 changed E_vector by less than 1e-5 relative and the direction
-/// error by less than 0.01 deg (docs/bend2d_solvers.md).
-pub const BEND2D_PLATEAU: f64 = 1e-4;
+/// less than this fraction. Levenberg-Marquardt's steps converge linearly there, each
+/// gaining a fraction of the last, so 1e-3 ends within ~0.05% of the limit: on the 11
+/// sketch layers and both ground-truth scenes the energy ends at most 0.041% above the
+/// 1e-4 rule's (one to three steps fewer) and the normals move by at most 0.03 deg
+/// median (docs/bend2d_solvers.md, "Stopping rule").
+pub const BEND2D_PLATEAU: f64 = 1e-3;
 
 /// Relative residual of the iterative linear solves of each step: 1e-8 keeps the 2D field
 /// within ~1e-9 of the Cholesky's (docs/bend2d_solvers.md).
@@ -40,6 +42,12 @@ pub const BEND2D_LINEAR_TOL: f64 = 1e-8;
 /// of 89 (docs/bend2d_solvers.md, "Inexact Newton").
 pub const BEND2D_LINEAR_FORCING: f64 = 1e-4;
 
+/// Levels of the coarse-to-fine start ([`Bend2dParams::coarse_levels`]): from two
+/// 2x2-coarsened levels the full resolution needs 2-3 Levenberg-Marquardt steps instead of
+/// 4-8 on the 11 sketch layers, ending at most 0.008% above the single level's energy with
+/// the same normals (medians within 0.06 deg); one level moved an inverted layer by 2 deg
+/// (docs/bend2d_solvers.md, "Stopping rule and the coarse start together").
+pub const BEND2D_COARSE_LEVELS: u64 = 2;
 /// Iterations on each coarse level of the coarse-to-fine start (`coarse_levels`): on
 /// vacuum l1 three per level gave the same full-resolution iterations and energy as ten
 /// (docs/bend2d_solvers.md), for about half the coarse time.
@@ -109,9 +117,9 @@ pub struct Bend2dParams {
     pub linear: LinearChoice,
     /// Relative residual tolerance of the iterative linear solvers.
     pub linear_tol: f64,
-    /// Coarse-to-fine start (issue 12, opt-in): solve first on this many coarse levels of
-    /// the pixel graph's [`Hierarchy`], coarsest first, each prolongated as the start of
-    /// the next; 0 (the default) solves on the pixel graph alone.
+    /// Coarse-to-fine start (issue 12): solve first on this many coarse levels of the
+    /// pixel graph's [`Hierarchy`], coarsest first, each prolongated as the start of the
+    /// next ([`BEND2D_COARSE_LEVELS`]); 0 solves on the pixel graph alone.
     pub coarse_levels: u64,
     /// Iterations on each coarse level ([`BEND2D_COARSE_ITERATIONS`]).
     pub coarse_iterations: u64,
@@ -134,7 +142,7 @@ impl Default for Bend2dParams {
             // branch choices: docs/bend2d_solvers.md).
             linear: LinearChoice::Multigrid,
             linear_tol: BEND2D_LINEAR_TOL,
-            coarse_levels: 0,
+            coarse_levels: BEND2D_COARSE_LEVELS,
             coarse_iterations: BEND2D_COARSE_ITERATIONS,
             linear_forcing: BEND2D_LINEAR_FORCING,
             coarse_operator: CoarseOperator::Galerkin,

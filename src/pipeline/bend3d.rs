@@ -37,6 +37,11 @@ pub const EPS_F_PAPER: f64 = 0.005;
 pub const EPS_F_EXACT_2D: f64 = 0.25;
 /// Target of max |U . V| before normalization (the tolerance).
 pub const ORTHOGONALITY_TOL: f64 = 1e-6;
+/// Branch Newton's stopping rule ([`Bend3dParams::branch_tol`]). Its steps converge
+/// linearly once the energy has settled (each lowers it by about a fifth of the last), so
+/// stopping at a relative decrease of 1e-6 leaves it within ~3e-7 of the limit: vacuum l1
+/// stops after 8 instead of 13 steps at full resolution (docs/bend3d.md).
+pub const BRANCH_NEWTON_REL_TOL: f64 = 1e-6;
 
 /// Settings of the bend3d stage: the spec's `solver` table. The `Default` impl is the
 /// only place their defaults are written.
@@ -71,6 +76,9 @@ pub struct Bend3dParams {
     /// gives level 2 a start, and the one with the lowest level-2 energy goes on to full
     /// resolution (level 1 where it is the only coarse level).
     pub coarse_starts: u64,
+    /// Branch Newton stops once an accepted step lowers Eq. 4's energy by less than this
+    /// fraction ([`BRANCH_NEWTON_REL_TOL`]).
+    pub branch_tol: f64,
 }
 
 impl Default for Bend3dParams {
@@ -90,6 +98,7 @@ impl Default for Bend3dParams {
             confirm: false,
             coarse_levels: BEND3D_COARSE_LEVELS,
             coarse_starts: BEND3D_COARSE_STARTS,
+            branch_tol: BRANCH_NEWTON_REL_TOL,
         }
     }
 }
@@ -130,6 +139,10 @@ impl Bend3dParams {
         (
             "coarse_starts",
             "coarse depths tried (coarse_levels, coarse_levels - 1, ...): the one whose start ends lowest in Eq. 4's energy on the second coarse level goes on to full resolution",
+        ),
+        (
+            "branch_tol",
+            "branch Newton stops once a step lowers Eq. 4's energy by less than this fraction",
         ),
     ];
 }
@@ -400,7 +413,10 @@ fn solve(
             &branches,
             &mut t,
             positions,
-            BranchNewtonParams::default(),
+            BranchNewtonParams {
+                rel_tol: params.branch_tol,
+                ..Default::default()
+            },
         ) {
             solver_name.push(format!(
                 "branch-newton ({} iterations, {} factorizations)",

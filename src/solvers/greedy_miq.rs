@@ -417,6 +417,15 @@ impl AngleSystem {
         }
     }
 
+    /// Puts back a state this system held before (a rejected trial's): the coupling of
+    /// `p` and the unknowns' values, so the reported energies are the kept state's without
+    /// solving it again (a factorization of the whole angle system).
+    fn restore(&mut self, graph: &PixelGraph, p: &[i32], active: &[bool], values: Vec<f64>) {
+        let activated = Self::coupling_of(&self.model, self.smooth).activated(graph, p, active);
+        self.model.replace_boxed(self.smooth, activated);
+        self.model.vars.values = values;
+    }
+
     fn coupling_of(model: &Model, smooth: TermId) -> &dyn TransitionCoupling {
         model.terms()[smooth.0]
             .term
@@ -526,7 +535,6 @@ fn cancel_dipoles(
     const MAX_TRIES: usize = 32;
     let mut energy = system.model.energy_at(&system.model.vars.values.clone());
     let mut rejected: Vec<(u32, u32)> = Vec::new();
-    let mut stale = false;
     for _ in 0..MAX_TRIES {
         let cells: Vec<(u32, i32)> = (0..graph.n_nodes() as u32)
             .filter_map(|i| cell_sum(graph, p, i).filter(|&s| s != 0).map(|s| (i, s)))
@@ -579,6 +587,7 @@ fn cancel_dipoles(
         report.dipoles_tried += 1;
         let saved_p = p.clone();
         let saved_x = crosses.clone();
+        let saved_values = system.model.vars.values.clone();
         for (edge, delta) in flips {
             p[edge as usize] += delta;
         }
@@ -588,17 +597,12 @@ fn cancel_dipoles(
         if e_new < energy - 1e-9 {
             energy = e_new;
             report.dipoles_cancelled += 1;
-            stale = false;
         } else {
             *p = saved_p;
             *crosses = saved_x;
+            system.restore(graph, p, all, saved_values);
             rejected.push((from, to));
-            stale = true;
         }
-    }
-    // Leave the system holding the kept state (it holds the last trial otherwise).
-    if stale {
-        system.solve(graph, p, all, params.final_solve, crosses)?;
     }
     Ok(())
 }
