@@ -14,6 +14,8 @@
 //!   progress stage=bend2d level=0 event=done seconds=3.52 summary="bend2d: 14 iterations, 3.52 s"
 //!   ```
 //!
+//!   `iter` counts a stage's iterations on across its coarse levels (bend2d solves two
+//!   coarsened levels first, so its numbers start after theirs).
 //!   `level` is the layer being solved (1, 2, ... in a layered run; 0 for one drawing),
 //!   `seconds` the time since the stage started. Iteration lines are throttled to about
 //!   one a second unless `--verbose`, which prints every iteration with its per-term

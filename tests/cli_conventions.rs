@@ -142,6 +142,20 @@ fn progress_lines_off_a_terminal() {
         );
         assert!(f.iter().any(|(k, _)| k.starts_with("term.")), "{l}");
     }
+    // The stage counts on across its coarse levels: the numbers never go back.
+    let numbers: Vec<u64> = iters
+        .iter()
+        .map(|l| {
+            let f = fields(l);
+            f.iter()
+                .find(|(k, _)| k == "iter")
+                .unwrap()
+                .1
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    assert!(numbers.windows(2).all(|w| w[0] <= w[1]), "{numbers:?}");
     assert!(
         err.contains("progress stage=bend3d level=0 event=iter"),
         "{err}"

@@ -259,10 +259,12 @@ pub fn bend2d(
     params: &Bend2dParams,
     terms: &StageModel,
 ) -> Result<Bend2dResult> {
-    solve(graph, constraints, &[], u0, v0, params, terms)
+    solve(graph, constraints, &[], u0, v0, params, terms, 0)
 }
 
-/// [`bend2d`] with strokes on v as well (a coarse level's, [`coarse_start`]).
+/// [`bend2d`] with strokes on v as well (a coarse level's, [`coarse_start`]); the stage's
+/// progress counts iterations from `first_iteration` (coarse levels first).
+#[allow(clippy::too_many_arguments)]
 fn solve(
     graph: &PixelGraph,
     constraints: &[StrokeConstraint],
@@ -271,13 +273,25 @@ fn solve(
     v0: &[f64],
     params: &Bend2dParams,
     terms: &StageModel,
+    first_iteration: u64,
 ) -> Result<Bend2dResult> {
     let t0 = Instant::now();
     let coarse = if params.coarse_levels > 0 {
-        Some(coarse_start(graph, constraints, u0, v0, params, terms)?)
+        Some(coarse_start(
+            graph,
+            constraints,
+            u0,
+            v0,
+            params,
+            terms,
+            first_iteration,
+        )?)
     } else {
         None
     };
+    let first_iteration = coarse
+        .as_ref()
+        .map_or(first_iteration, |c| c.next_iteration);
     let (u0, v0) = match &coarse {
         Some(c) => (&c.u[..], &c.v[..]),
         None => (u0, v0),
@@ -286,7 +300,7 @@ fn solve(
     let (model, blocks) = build(graph, constraints, v_constraints, u0, v0, terms)?;
     let energy_before = model.energies();
     let names: Vec<String> = model.terms().iter().map(|t| t.name.clone()).collect();
-    let log = EnergyLog::new(names);
+    let log = EnergyLog::new(names).with_progress_offset(first_iteration);
     let (problem, report) = match params.solver {
         Bend2dSolver::GaussNewton => {
             let mut problem = ModelProblem::new(model, linear);
@@ -546,6 +560,8 @@ struct CoarseStart {
     v: Vec<f64>,
     levels: Vec<LevelRecord>,
     seconds: f64,
+    /// The stage's next iteration number for its progress (after the coarse levels').
+    next_iteration: u64,
 }
 
 /// Coarse-to-fine start: the hierarchy of `graph` with `params.coarse_levels` coarse
@@ -560,8 +576,10 @@ fn coarse_start(
     v0: &[f64],
     params: &Bend2dParams,
     terms: &StageModel,
+    first_iteration: u64,
 ) -> Result<CoarseStart> {
     let t0 = Instant::now();
+    let mut next_iteration = first_iteration;
     let levels = params.coarse_levels.min(usize::MAX as u64 - 1) as usize + 1;
     let h = Hierarchy::build(graph, constraints, Coarsening::levels(levels));
     let top = h.n_levels() - 1;
@@ -583,8 +601,10 @@ fn coarse_start(
             &v,
             &single,
             terms,
+            next_iteration,
         )
         .map_err(|e| e.at_coarse_level(l, top))?;
+        next_iteration += solved.record.iterations;
         let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
         records.push(LevelRecord {
             level: l,
@@ -605,5 +625,6 @@ fn coarse_start(
         v,
         levels: records,
         seconds: t0.elapsed().as_secs_f64(),
+        next_iteration,
     })
 }

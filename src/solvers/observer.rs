@@ -22,6 +22,9 @@ pub struct IterationRecord {
 pub struct EnergyLog {
     pub records: Arc<Mutex<Vec<IterationRecord>>>,
     pub term_order: Vec<String>,
+    /// Added to the iteration numbers reported to the stage's progress (not to the
+    /// records): a stage that solves coarse levels first counts on across them.
+    pub progress_offset: u64,
 }
 
 impl EnergyLog {
@@ -29,6 +32,15 @@ impl EnergyLog {
         EnergyLog {
             records: Arc::default(),
             term_order,
+            progress_offset: 0,
+        }
+    }
+
+    /// The same log, reporting iteration k to the progress as `offset + k`.
+    pub fn with_progress_offset(self, offset: u64) -> Self {
+        EnergyLog {
+            progress_offset: offset,
+            ..self
         }
     }
 
@@ -50,7 +62,7 @@ impl EnergyLog {
             lambda: get("lambda"),
         };
         // The running stage's progress report (`--verbose` prints every iteration).
-        crate::progress::iteration(rec.iter, rec.total, &rec.terms);
+        crate::progress::iteration(rec.iter + self.progress_offset, rec.total, &rec.terms);
         if let Ok(mut r) = self.records.lock() {
             r.push(rec);
         }
