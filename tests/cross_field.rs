@@ -135,14 +135,19 @@ fn two_candidates_find_the_true_minimizer() {
 }
 
 /// The greedy solver on Eq. 5 with the default weights, as the pipeline runs it.
-fn greedy(graph: &mut PixelGraph, c: &[StrokeConstraint]) -> Vec<Cross> {
-    let model = eq5_model(
+/// Eq. 5 with the default spec's weights.
+fn default_eq5(graph: &PixelGraph, c: &[StrokeConstraint]) -> Model {
+    eq5_model(
         graph,
         c,
         1.0,
         default_weight("angle_strokes"),
         default_weight("beta"),
-    );
+    )
+}
+
+fn greedy(graph: &mut PixelGraph, c: &[StrokeConstraint]) -> Vec<Cross> {
+    let model = default_eq5(graph, c);
     let (crosses, _) = greedy_miq::solve(
         graph,
         model,
@@ -155,13 +160,7 @@ fn greedy(graph: &mut PixelGraph, c: &[StrokeConstraint]) -> Vec<Cross> {
 
 /// Total E_angle after re-solving the continuous variables with the transitions fixed.
 fn resolved_energy(graph: &PixelGraph, c: &[StrokeConstraint]) -> f64 {
-    let mut m = eq5_model(
-        graph,
-        c,
-        1.0,
-        default_weight("angle_strokes"),
-        default_weight("beta"),
-    );
+    let mut m = default_eq5(graph, c);
     let mut asm = bendfield::assembler::Assembler::new(&m);
     bendfield::solvers::LinearSolver::new(bendfield::solvers::LinearMethod::Cholesky)
         .minimize_linear(&mut m, &mut asm)
@@ -354,13 +353,7 @@ fn a_rejected_dipole_trial_reports_the_kept_state() {
     let (mask, theta) = triangle_scene(160);
     let mut g = PixelGraph::new(&mask);
     let c = bendfield::pipeline::inputs::constraints_from_theta(&g, &theta);
-    let model = eq5_model(
-        &g,
-        &c,
-        1.0,
-        default_weight("angle_strokes"),
-        default_weight("beta"),
-    );
+    let model = default_eq5(&g, &c);
     let params = GreedyParams {
         dipole_radius: 160,
         ..Default::default()
@@ -373,13 +366,7 @@ fn a_rejected_dipole_trial_reports_the_kept_state() {
         "no trial was rejected: {report:?}"
     );
     // E_angle of the returned crosses under the transitions the solver left in the graph.
-    let mut kept = eq5_model(
-        &g,
-        &c,
-        1.0,
-        default_weight("angle_strokes"),
-        default_weight("beta"),
-    );
+    let mut kept = default_eq5(&g, &c);
     let (a, b) = (
         kept.vars.block("alpha").unwrap(),
         kept.vars.block("beta").unwrap(),
@@ -569,13 +556,7 @@ fn intermediate_global_solves_rebuild_the_coupling_term() {
         global_solve_fraction: 0.05,
         ..Default::default()
     };
-    let model = eq5_model(
-        &g,
-        &c,
-        1.0,
-        default_weight("angle_strokes"),
-        default_weight("beta"),
-    );
+    let model = default_eq5(&g, &c);
     let (_, report) = greedy_miq::solve(&mut g, model, &params, Some(&unknown_pixels)).unwrap();
     assert!(report.global_solves > 0, "{report:?}");
     assert!(singularities::find(&g).is_empty());
