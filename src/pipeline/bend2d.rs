@@ -28,8 +28,8 @@ pub const BEND2D_ITERATIONS: u64 = 10;
 /// less than this fraction. Levenberg-Marquardt's steps converge linearly there, each
 /// gaining a fraction of the last, so 1e-3 ends within ~0.05% of the limit: on the 11
 /// sketch layers and both ground-truth scenes the energy ends at most 0.041% above the
-/// 1e-4 rule's (one to three steps fewer) and the normals move by at most 0.03 deg
-/// median (docs/bend2d_solvers.md, "Stopping rule").
+/// 1e-4 rule's (one to three steps fewer), no median more than 0.03 deg worse
+/// (docs/bend2d_solvers.md, "Stopping rule and the coarse start together").
 pub const BEND2D_PLATEAU: f64 = 1e-3;
 
 /// Relative residual of the iterative linear solves of each step: 1e-8 keeps the 2D field
