@@ -1,11 +1,14 @@
 //! The assembler: from a [`Model`] to the Gauss-Newton system J^T W J dx = -J^T W r.
 //!
 //! The sparsity pattern is built once per model structure. Each fill evaluates residuals
-//! and local Jacobians element by element in parallel, writing every element's local
-//! products into its own slots, then sums the slots of each matrix entry in a fixed order
-//! (a gather). No atomics and no order that depends on threads: the same inputs give the
-//! same bits with any number of threads. Terms whose residuals are linear are filled once;
-//! later fills reuse their part of the matrix and update their gradient by one product.
+//! and local Jacobians element by element and adds every element's local products
+//! straight into the matrix and gradient. The elements of each term are colored once, so
+//! that no two elements of one color share a free variable: a color's elements run in
+//! parallel without writing the same entry, and every entry receives its contributions in
+//! a fixed order (term by term, color by color). No atomics, no per-element slots, and no
+//! order that depends on threads: the same inputs give the same bits with any number of
+//! threads. Terms whose residuals are linear are filled once; later fills add their cached
+//! part of the matrix and update their gradient by one product.
 
 use crate::domain::NONE;
 use crate::model::Model;
@@ -14,33 +17,37 @@ use crate::sparse::{split_at_offsets, Pattern};
 use crate::term::{Term, MAX_ARITY};
 use rayon::prelude::*;
 
-/// Per-term bookkeeping: where the term's element slots start.
+/// Per-term bookkeeping: the term's elements cut into contiguous chunks, the chunks
+/// grouped by color.
 struct TermPlan {
     arity: usize,
-    /// Free index per (element, local variable), [`NONE`] for fixed variables.
-    free_vars: Vec<u32>,
-    hess_offset: usize,
-    grad_offset: usize,
     linear: bool,
+    /// Chunk indices, color after color (ascending within a color); chunk k holds the
+    /// elements [k ELEMENT_CHUNK, (k + 1) ELEMENT_CHUNK).
+    order: Vec<u32>,
+    /// Where each color starts in `order`.
+    color_ptr: Vec<usize>,
+    /// Whether the last range of `color_ptr` holds the chunks that found no color: they
+    /// are filled one after another.
+    serial_tail: bool,
+    n_elements: usize,
 }
 
-/// Which slots sum into which entry, for one group of terms (linear or not).
-#[derive(Default)]
-struct Gather {
-    ptr: Vec<u32>,
-    slots: Vec<u32>,
-}
+/// Colors a chunk may take (one bit each in a variable's mask); chunks that find none
+/// free are filled serially after the others.
+const N_COLORS: usize = 64;
 
-impl Gather {
-    fn sum(&self, k: usize, slots: &[f64]) -> f64 {
-        let range = self.ptr[k] as usize..self.ptr[k + 1] as usize;
-        self.slots[range].iter().map(|&s| slots[s as usize]).sum()
-    }
-}
+/// Elements of a chunk: consecutive elements (neighbours in the image for the stencil
+/// terms) are filled by one task, so the matrix columns they share stay in cache.
+const ELEMENT_CHUNK: usize = 2048;
 
-/// The cached part of the linear terms: matrix values and gradient at a reference point.
+/// The cached part of the linear terms: their nonzero matrix entries (by column, as
+/// positions in the pattern) and the gradient at a reference point.
 struct LinearCache {
-    matrix: Vec<f64>,
+    /// Start of each column's cached entries in `pos` / `val`.
+    col_ptr: Vec<usize>,
+    pos: Vec<u32>,
+    val: Vec<f64>,
     grad0: Vec<f64>,
     x0: Vec<f64>,
     /// What the cache depends on besides x: term weights and the fixed variables' values.
@@ -61,179 +68,141 @@ pub struct Assembler {
     free_of_var: Vec<u32>,
     var_of_free: Vec<u32>,
     pattern: Pattern,
-    /// For every full position, the upper entry whose value it holds.
-    full_source: Vec<u32>,
-    n_upper: usize,
     plans: Vec<TermPlan>,
-    hess_gather: [Gather; 2],
-    grad_gather: [Gather; 2],
-    hess_slots: Vec<f64>,
-    grad_slots: Vec<f64>,
     linear: Option<LinearCache>,
     matrix: Vec<f64>,
     gradient: Vec<f64>,
-    /// The upper entries' sums of the last gather (storage reused by every fill).
-    upper: Vec<f64>,
     stats: AssemblerStats,
-}
-
-/// Number of local (a <= b) pairs of an element with `n` variables.
-fn n_pairs(n: usize) -> usize {
-    n * (n + 1) / 2
-}
-
-/// Index of the local pair (a, b), a <= b, in an element with `n` variables (pairs
-/// enumerated a = 0.., b = a..n, as the slots are laid out).
-fn pair_index(n: usize, a: usize, b: usize) -> usize {
-    a * (2 * n - a + 1) / 2 + (b - a)
 }
 
 /// Columns of the upper pattern a task builds at once.
 const COLUMN_BLOCK: usize = 2048;
 
-/// Where the Hessian slots of the model's elements sum: the upper pattern (rows of each
-/// column, ascending) and, per group (linear terms or not), the slots of every entry.
-struct UpperPattern {
-    ptr: Vec<usize>,
-    rows: Vec<u32>,
-    gather: [Gather; 2],
+/// The free variables of element `e` of `term` (`NONE` for fixed ones).
+#[inline]
+fn element_free_vars(term: &dyn Term, e: usize, free_of_var: &[u32], out: &mut [u32]) {
+    term.variables(e, out);
+    out.iter_mut().for_each(|v| *v = free_of_var[*v as usize]);
 }
 
-/// A free variable's occurrences, read through the gradient slots that name them.
-struct Occurrences<'a> {
-    plans: &'a [TermPlan],
-    /// (first gradient slot, plan) of every plan with elements, ascending.
-    starts: Vec<(usize, usize)>,
-    start: &'a [usize],
-    flat: &'a [(u8, u32)],
+/// Cuts a term's elements into chunks and colors the chunks greedily over their free
+/// variables (in chunk order, each takes the lowest color none of its variables has yet),
+/// so that the chunks of one color share no free variable.
+fn color_chunks(term: &dyn Term, free_of_var: &[u32], n_free: usize) -> TermPlan {
+    let arity = term.arity();
+    let ne = term.n_elements();
+    let n_chunks = ne.div_ceil(ELEMENT_CHUNK);
+    let mut used = vec![0u64; n_free];
+    let mut color = vec![0u8; n_chunks];
+    let mut count = [0usize; N_COLORS + 1];
+    let mut vars = [0u32; MAX_ARITY];
+    let mut chunk_vars: Vec<u32> = Vec::new();
+    for (k, c) in color.iter_mut().enumerate() {
+        chunk_vars.clear();
+        for e in k * ELEMENT_CHUNK..((k + 1) * ELEMENT_CHUNK).min(ne) {
+            element_free_vars(term, e, free_of_var, &mut vars[..arity]);
+            chunk_vars.extend(vars[..arity].iter().filter(|&&v| v != NONE));
+        }
+        let taken = chunk_vars.iter().fold(0u64, |m, &v| m | used[v as usize]);
+        let col = (!taken).trailing_zeros() as usize;
+        if col < N_COLORS {
+            for &v in &chunk_vars {
+                used[v as usize] |= 1 << col;
+            }
+        }
+        *c = col.min(N_COLORS) as u8;
+        count[col.min(N_COLORS)] += 1;
+    }
+    let mut color_ptr = vec![0usize];
+    for &k in &count {
+        if k > 0 {
+            color_ptr.push(color_ptr.last().expect("pushed above") + k);
+        }
+    }
+    let mut start = [0usize; N_COLORS + 1];
+    let mut acc = 0;
+    for (s, &k) in start.iter_mut().zip(&count) {
+        *s = acc;
+        acc += k;
+    }
+    let mut order = vec![0u32; n_chunks];
+    for (k, &c) in color.iter().enumerate() {
+        order[start[c as usize]] = k as u32;
+        start[c as usize] += 1;
+    }
+    TermPlan {
+        arity,
+        linear: term.is_linear(),
+        order,
+        color_ptr,
+        serial_tail: count[N_COLORS] > 0,
+        n_elements: ne,
+    }
 }
 
-impl Occurrences<'_> {
-    /// Calls `emit(row, group, slot)` for every local pair of column `c`'s variable with a
-    /// variable <= c: a pair of two occurrences of c is met from both sides, as its two
-    /// entries of the symmetric sum.
-    fn for_each_pair(&self, c: usize, mut emit: impl FnMut(u32, u8, u32)) {
-        for &(group, s) in &self.flat[self.start[c]..self.start[c + 1]] {
-            let s = s as usize;
-            let k = self.starts.partition_point(|&(first, _)| first <= s) - 1;
-            let p = &self.plans[self.starts[k].1];
-            let (e, a) = ((s - p.grad_offset) / p.arity, (s - p.grad_offset) % p.arity);
-            let base = p.hess_offset + e * n_pairs(p.arity);
-            for (b, &vb) in p.free_vars[e * p.arity..(e + 1) * p.arity]
-                .iter()
-                .enumerate()
-            {
-                if vb != NONE && vb as usize <= c {
-                    emit(
-                        vb,
-                        group,
-                        (base + pair_index(p.arity, a.min(b), a.max(b))) as u32,
+/// The upper pattern (rows <= column, ascending, diagonal always present) column by column,
+/// in parallel: a column's rows are the free variables that share an element with it.
+/// `occ_start` / `occ` list every free variable's occurrences as (term, element).
+fn upper_pattern(
+    model: &Model,
+    free_of_var: &[u32],
+    occ_start: &[usize],
+    occ: &[(u32, u32)],
+) -> (Vec<usize>, Vec<u32>) {
+    let n = occ_start.len() - 1;
+    let terms = model.terms();
+    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(COLUMN_BLOCK))
+        .into_par_iter()
+        .map(|k| {
+            let mut vars = [0u32; MAX_ARITY];
+            let (mut column_len, mut rows) = (Vec::new(), Vec::new());
+            let mut col: Vec<u32> = Vec::new();
+            for c in k * COLUMN_BLOCK..((k + 1) * COLUMN_BLOCK).min(n) {
+                col.clear();
+                col.push(c as u32);
+                for &(t, e) in &occ[occ_start[c]..occ_start[c + 1]] {
+                    let term = terms[t as usize].term.as_ref();
+                    let arity = term.arity();
+                    element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
+                    col.extend(
+                        vars[..arity]
+                            .iter()
+                            .filter(|&&v| v != NONE && v as usize <= c),
                     );
                 }
+                col.sort_unstable();
+                col.dedup();
+                column_len.push(col.len() as u32);
+                rows.extend_from_slice(&col);
             }
-        }
-    }
-}
-
-/// The upper pattern column by column, in parallel, in two passes: the slots each column
-/// receives are counted, then every block of columns sorts its (row, group, slot) triples
-/// and writes its slots in place. The result is a function of the model only.
-fn upper_pattern(occ: &Occurrences) -> UpperPattern {
-    let n = occ.start.len() - 1;
-    let blocks: Vec<std::ops::Range<usize>> = (0..n.div_ceil(COLUMN_BLOCK))
-        .map(|k| k * COLUMN_BLOCK..((k + 1) * COLUMN_BLOCK).min(n))
-        .collect();
-    // Slots per block and group.
-    let counts: Vec<[usize; 2]> = blocks
-        .par_iter()
-        .map(|columns| {
-            let mut count = [0usize; 2];
-            for c in columns.clone() {
-                occ.for_each_pair(c, |_, g, _| count[g as usize] += 1);
-            }
-            count
+            (column_len, rows)
         })
         .collect();
-    let mut gather = [Gather::default(), Gather::default()];
-    let mut parts: [Vec<&mut [u32]>; 2] = [Vec::new(), Vec::new()];
-    let mut bases = vec![[0u32; 2]; blocks.len()];
-    for (g, (gather, part)) in gather.iter_mut().zip(parts.iter_mut()).enumerate() {
-        let mut offsets = vec![0usize];
-        for (count, base) in counts.iter().zip(bases.iter_mut()) {
-            base[g] = *offsets.last().expect("pushed above") as u32;
-            offsets.push(offsets.last().expect("pushed above") + count[g]);
-        }
-        gather.slots = vec![0; *offsets.last().expect("pushed above")];
-        *part = split_at_offsets(&mut gather.slots, &offsets);
-    }
-    let [part0, part1] = parts;
-    // Per block: entries per column, rows, and the end of each entry's slots per group.
-    type Block = (Vec<u32>, Vec<u32>, [Vec<u32>; 2]);
-    let built: Vec<Block> = blocks
-        .into_par_iter()
-        .zip(part0.into_par_iter().zip(part1))
-        .zip(bases)
-        .map(|((columns, (out0, out1)), base)| {
-            let out = [out0, out1];
-            let mut len = [0usize; 2];
-            let (mut column_len, mut rows) = (Vec::with_capacity(columns.len()), Vec::new());
-            let mut ends = [Vec::new(), Vec::new()];
-            // (row, group, slot) packed into one key: sorting by it is sorting the triples.
-            let mut triples: Vec<u64> = Vec::new();
-            for c in columns {
-                triples.clear();
-                occ.for_each_pair(c, |r, g, s| {
-                    triples.push(((r as u64) << 33) | ((g as u64) << 32) | s as u64)
-                });
-                triples.sort_unstable();
-                let before = rows.len();
-                // One pattern entry per run of equal rows.
-                let mut k = 0;
-                while k < triples.len() {
-                    let r = (triples[k] >> 33) as u32;
-                    rows.push(r);
-                    while k < triples.len() && (triples[k] >> 33) as u32 == r {
-                        let (g, s) = ((triples[k] >> 32) as usize & 1, triples[k] as u32);
-                        out[g][len[g]] = s;
-                        len[g] += 1;
-                        k += 1;
-                    }
-                    for g in 0..2 {
-                        ends[g].push(base[g] + len[g] as u32);
-                    }
-                }
-                // Every free variable gets a diagonal entry, so the pattern is structurally
-                // complete even where a variable appears in no term.
-                if triples.last().is_none_or(|&t| (t >> 33) as usize != c) {
-                    rows.push(c as u32);
-                    for g in 0..2 {
-                        ends[g].push(base[g] + len[g] as u32);
-                    }
-                }
-                column_len.push((rows.len() - before) as u32);
-            }
-            (column_len, rows, ends)
-        })
-        .collect();
-    let n_entries: usize = built.iter().map(|b| b.1.len()).sum();
     let mut ptr = Vec::with_capacity(n + 1);
     ptr.push(0usize);
-    let mut rows = Vec::with_capacity(n_entries);
-    for g in gather.iter_mut() {
-        g.ptr.reserve_exact(n_entries + 1);
-        g.ptr.push(0);
-    }
-    for (column_len, block_rows, ends) in built {
+    let mut rows = Vec::with_capacity(built.iter().map(|b| b.1.len()).sum());
+    for (column_len, block_rows) in built {
         for len in column_len {
             ptr.push(ptr.last().expect("pushed above") + len as usize);
         }
         rows.extend_from_slice(&block_rows);
-        for (g, e) in gather.iter_mut().zip(ends) {
-            g.ptr.extend_from_slice(&e);
-        }
     }
-    UpperPattern { ptr, rows, gather }
+    (ptr, rows)
 }
+
+/// A shared view of the matrix and gradient that the elements of one color write into:
+/// they touch disjoint entries (disjoint free variables, so disjoint columns and rows of
+/// the gradient).
+#[derive(Clone, Copy)]
+struct Target {
+    matrix: *mut f64,
+    gradient: *mut f64,
+}
+
+// SAFETY: a `Target` is only used inside one color's parallel loop, whose elements share
+// no free variable, so no two threads write the same matrix entry or gradient row.
+unsafe impl Send for Target {}
+unsafe impl Sync for Target {}
 
 impl Assembler {
     /// Builds the pattern of `model` over its currently free variables.
@@ -248,112 +217,61 @@ impl Assembler {
             }
         }
         let n = var_of_free.len();
-        let mut plans = Vec::new();
-        let (mut hess_total, mut grad_total) = (0usize, 0usize);
         for wt in model.terms() {
             let t = wt.term.as_ref();
-            let arity = t.arity();
             assert!(
-                arity <= MAX_ARITY && t.n_residuals() <= MAX_ARITY,
+                t.arity() <= MAX_ARITY && t.n_residuals() <= MAX_ARITY,
                 "term {}: arity too large",
                 t.name()
             );
-            let ne = t.n_elements();
-            let mut free_vars = vec![0u32; ne * arity];
-            free_vars
-                .par_chunks_mut(arity.max(1))
-                .enumerate()
-                .for_each(|(e, out)| {
-                    if arity > 0 {
-                        t.variables(e, out);
-                        out.iter_mut().for_each(|v| *v = free_of_var[*v as usize]);
-                    }
-                });
-            plans.push(TermPlan {
-                arity,
-                free_vars,
-                hess_offset: hess_total,
-                grad_offset: grad_total,
-                linear: t.is_linear(),
-            });
-            hess_total += ne * n_pairs(arity);
-            grad_total += ne * arity;
         }
-        // Occurrences of each free variable: its gradient slots, ascending (counting sort
-        // over the elements in order). A slot names its term, element and local variable.
-        let mut var_count = vec![0u32; n + 1];
-        for p in &plans {
-            for &v in &p.free_vars {
-                if v != NONE {
-                    var_count[v as usize] += 1;
+        // Occurrences of each free variable as (term, element), ascending (counting sort
+        // over the elements in order).
+        let mut vars = [0u32; MAX_ARITY];
+        let mut occ_start = vec![0usize; n + 1];
+        for wt in model.terms() {
+            let t = wt.term.as_ref();
+            for e in 0..t.n_elements() {
+                element_free_vars(t, e, &free_of_var, &mut vars[..t.arity()]);
+                for &v in vars[..t.arity()].iter().filter(|&&v| v != NONE) {
+                    occ_start[v as usize + 1] += 1;
                 }
             }
         }
-        let mut grad_start = vec![0usize; n + 1];
         for v in 0..n {
-            grad_start[v + 1] = grad_start[v] + var_count[v] as usize;
+            occ_start[v + 1] += occ_start[v];
         }
-        drop(var_count);
-        let mut grad_flat = vec![(0u8, 0u32); grad_start[n]];
-        let mut grad_fill = grad_start[..n].to_vec();
-        for p in &plans {
-            let group = p.linear as u8;
-            for (k, &v) in p.free_vars.iter().enumerate() {
-                if v != NONE {
-                    grad_flat[grad_fill[v as usize]] = (group, (p.grad_offset + k) as u32);
-                    grad_fill[v as usize] += 1;
+        let mut occ = vec![(0u32, 0u32); occ_start[n]];
+        let mut fill = occ_start[..n].to_vec();
+        for (k, wt) in model.terms().iter().enumerate() {
+            let t = wt.term.as_ref();
+            for e in 0..t.n_elements() {
+                element_free_vars(t, e, &free_of_var, &mut vars[..t.arity()]);
+                for &v in vars[..t.arity()].iter().filter(|&&v| v != NONE) {
+                    occ[fill[v as usize]] = (k as u32, e as u32);
+                    fill[v as usize] += 1;
                 }
             }
         }
-        drop(grad_fill);
-        let starts = plans
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| !p.free_vars.is_empty())
-            .map(|(k, p)| (p.grad_offset, k))
+        drop(fill);
+        let (upper_ptr, upper_rows) = upper_pattern(model, &free_of_var, &occ_start, &occ);
+        drop((occ, occ_start));
+        let (pattern, _) = Pattern::from_upper(n, &upper_ptr, &upper_rows);
+        drop((upper_ptr, upper_rows));
+        let plans = model
+            .terms()
+            .par_iter()
+            .map(|wt| color_chunks(wt.term.as_ref(), &free_of_var, n))
             .collect();
-        let UpperPattern {
-            ptr: upper_ptr,
-            rows: upper_rows,
-            gather: hess_gather,
-        } = upper_pattern(&Occurrences {
-            plans: &plans,
-            starts,
-            start: &grad_start,
-            flat: &grad_flat,
-        });
-        let mut grad_gather = [Gather::default(), Gather::default()];
-        for g in grad_gather.iter_mut() {
-            g.ptr.push(0);
-        }
-        for v in 0..n {
-            for &(group, s) in &grad_flat[grad_start[v]..grad_start[v + 1]] {
-                grad_gather[group as usize].slots.push(s);
-            }
-            for g in grad_gather.iter_mut() {
-                let len = g.slots.len() as u32;
-                g.ptr.push(len);
-            }
-        }
-        drop(grad_flat);
-        let (pattern, full_source) = Pattern::from_upper(n, &upper_ptr, &upper_rows);
         let nnz = pattern.nnz();
-        let n_upper = upper_rows.len();
         Assembler {
             free_of_var,
             var_of_free,
             pattern,
-            full_source,
-            n_upper,
             plans,
-            hess_gather,
-            grad_gather,
-            hess_slots: vec![0.0; hess_total],
-            grad_slots: vec![0.0; grad_total],
             linear: None,
             matrix: vec![0.0; nnz],
             gradient: vec![0.0; n],
-            upper: Vec::new(),
             stats: AssemblerStats {
                 pattern_builds: 1,
                 ..Default::default()
@@ -411,99 +329,204 @@ impl Assembler {
             self.plans.len(),
             "model structure changed; rebuild the assembler"
         );
-        let key = self.linear_key(model, x);
-        let linear_valid = self.linear.as_ref().is_some_and(|c| c.key == key);
         for (plan, wt) in self.plans.iter().zip(model.terms()) {
             assert_eq!(
-                wt.term.n_elements() * plan.arity,
-                plan.free_vars.len(),
+                wt.term.n_elements(),
+                plan.n_elements,
                 "term {} changed its elements; rebuild the assembler",
                 wt.term.name()
             );
-            if plan.linear && linear_valid {
-                continue;
-            }
-            fill_term_slots(
-                plan,
-                wt.term.as_ref(),
-                wt.weight,
-                x,
-                &mut self.hess_slots,
-                &mut self.grad_slots,
-            );
         }
-        let n = self.n_free();
+        let key = self.linear_key(model, x);
+        let linear_valid = self.linear.as_ref().is_some_and(|c| c.key == key);
+        let mut matrix = std::mem::take(&mut self.matrix);
+        let mut gradient = std::mem::take(&mut self.gradient);
         if !linear_valid && self.plans.iter().any(|p| p.linear) {
-            let mut lin_matrix = vec![0.0; self.pattern.nnz()];
-            self.gather_matrix(1, &mut lin_matrix);
-            let mut grad0 = vec![0.0; n];
-            let g = &self.grad_gather[1];
-            let slots = &self.grad_slots;
-            grad0
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(CHUNK)
-                .for_each(|(v, out)| *out = g.sum(v, slots));
-            self.linear = Some(LinearCache {
-                matrix: lin_matrix,
-                grad0,
-                x0: self.gather_free(x),
-                key,
-            });
+            // The linear terms alone, kept as their nonzero entries column by column.
+            zero(&mut matrix);
+            zero(&mut gradient);
+            self.fill_group(model, true, x, &mut matrix, &mut gradient);
+            self.linear = Some(self.linear_cache(&matrix, &gradient, x, key));
             self.stats.linear_fills += 1;
         }
-        // Matrix: nonlinear gather plus cached linear part.
-        let mut matrix = std::mem::take(&mut self.matrix);
-        self.gather_matrix(0, &mut matrix);
-        let mut gradient = std::mem::take(&mut self.gradient);
-        {
-            let g = &self.grad_gather[0];
-            let slots = &self.grad_slots;
+        zero(&mut matrix);
+        zero(&mut gradient);
+        self.fill_group(model, false, x, &mut matrix, &mut gradient);
+        if let Some(cache) = &self.linear {
+            // Matrix: nonlinear part plus the cached linear part, column by column.
+            let col_ptr = &self.pattern.col_ptr;
+            split_at_offsets(&mut matrix, col_ptr)
+                .into_par_iter()
+                .enumerate()
+                .with_min_len(1024)
+                .for_each(|(c, col)| {
+                    for k in cache.col_ptr[c]..cache.col_ptr[c + 1] {
+                        col[cache.pos[k] as usize - col_ptr[c]] += cache.val[k];
+                    }
+                });
+            // g_lin(x) = g_lin(x0) + H_lin (x - x0): exact for affine residuals.
+            let dx: Vec<f64> = self
+                .var_of_free
+                .par_iter()
+                .zip(&cache.x0)
+                .with_min_len(CHUNK)
+                .map(|(&v, b)| x[v as usize] - b)
+                .collect();
+            let rows = &self.pattern.row_idx;
             gradient
                 .par_iter_mut()
+                .zip(&cache.grad0)
                 .enumerate()
                 .with_min_len(CHUNK)
-                .for_each(|(v, out)| *out = g.sum(v, slots));
-        }
-        if let Some(cache) = &self.linear {
-            matrix
-                .par_iter_mut()
-                .zip(&cache.matrix)
-                .with_min_len(CHUNK)
-                .for_each(|(m, l)| *m += l);
-            // g_lin(x) = g_lin(x0) + H_lin (x - x0): exact for affine residuals.
-            let xf = self.gather_free(x);
-            let dx: Vec<f64> = xf.iter().zip(&cache.x0).map(|(a, b)| a - b).collect();
-            let mut hdx = vec![0.0; n];
-            self.pattern.spmv(&cache.matrix, &dx, &mut hdx);
-            gradient
-                .par_iter_mut()
-                .zip(cache.grad0.par_iter().zip(&hdx))
-                .with_min_len(CHUNK)
-                .for_each(|(g, (g0, h))| *g += g0 + h);
+                .for_each(|(c, (g, g0))| {
+                    let h: f64 = (cache.col_ptr[c]..cache.col_ptr[c + 1])
+                        .map(|k| cache.val[k] * dx[rows[cache.pos[k] as usize]])
+                        .sum();
+                    *g += g0 + h;
+                });
         }
         self.matrix = matrix;
         self.gradient = gradient;
         self.stats.fills += 1;
     }
 
-    /// Sums group `group`'s hessian slots into full symmetric values `out`.
-    fn gather_matrix(&mut self, group: usize, out: &mut [f64]) {
-        let g = &self.hess_gather[group];
-        let slots = &self.hess_slots;
-        let upper = &mut self.upper;
-        upper.resize(self.n_upper, 0.0);
-        upper
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(CHUNK)
-            .for_each(|(k, u)| *u = g.sum(k, slots));
-        let upper = &self.upper;
-        let src = &self.full_source;
-        out.par_iter_mut()
-            .zip(src.par_iter())
-            .with_min_len(CHUNK)
-            .for_each(|(o, &k)| *o = upper[k as usize]);
+    /// Adds the terms of one group (linear or not) into `matrix` and `gradient`, color by
+    /// color.
+    fn fill_group(
+        &self,
+        model: &Model,
+        linear: bool,
+        x: &[f64],
+        matrix: &mut [f64],
+        gradient: &mut [f64],
+    ) {
+        let target = Target {
+            matrix: matrix.as_mut_ptr(),
+            gradient: gradient.as_mut_ptr(),
+        };
+        for (plan, wt) in self.plans.iter().zip(model.terms()) {
+            if plan.linear != linear || plan.arity == 0 {
+                continue;
+            }
+            let term = wt.term.as_ref();
+            let last = plan.color_ptr.len().saturating_sub(2);
+            for (k, w) in plan.color_ptr.windows(2).enumerate() {
+                let add = |&chunk: &u32| {
+                    let mut scratch = ElementScratch::new();
+                    let first = chunk as usize * ELEMENT_CHUNK;
+                    for e in first..(first + ELEMENT_CHUNK).min(plan.n_elements) {
+                        // SAFETY: the chunks of one color share no free variable (see
+                        // `Target`); the serial tail runs on this thread alone.
+                        unsafe { self.add_element(term, wt.weight, e, x, target, &mut scratch) };
+                    }
+                };
+                let chunks = &plan.order[w[0]..w[1]];
+                if plan.serial_tail && k == last {
+                    chunks.iter().for_each(add);
+                } else {
+                    chunks.par_iter().for_each(add);
+                }
+            }
+        }
+    }
+
+    /// Adds element `e`'s w J^T J (both triangles) and w J^T r.
+    ///
+    /// # Safety
+    /// No other thread may touch the entries of `e`'s free variables meanwhile.
+    #[inline]
+    unsafe fn add_element(
+        &self,
+        term: &dyn Term,
+        weight: f64,
+        e: usize,
+        x: &[f64],
+        target: Target,
+        s: &mut ElementScratch,
+    ) {
+        let (n, m) = (term.arity(), term.n_residuals());
+        term.variables(e, &mut s.vars[..n]);
+        for a in 0..n {
+            s.xl[a] = x[s.vars[a] as usize];
+            s.free[a] = self.free_of_var[s.vars[a] as usize];
+        }
+        term.jacobian(e, &s.xl[..n], &mut s.r[..m], &mut s.jac[..m * n]);
+        // Free local variables sorted by unknown: one pass over a column finds all rows.
+        let mut n_sorted = 0;
+        for a in 0..n {
+            if s.free[a] != NONE {
+                s.sorted[n_sorted] = (s.free[a], a as u8);
+                n_sorted += 1;
+            }
+        }
+        let sorted = &mut s.sorted[..n_sorted];
+        sorted.sort_unstable();
+        // Local products once per pair (a <= b).
+        for &(_, a) in sorted.iter() {
+            let a = a as usize;
+            let mut g = 0.0;
+            for i in 0..m {
+                g += s.jac[i * n + a] * s.r[i];
+            }
+            s.grad[a] = weight * g;
+            for &(_, b) in sorted.iter() {
+                let b = b as usize;
+                if a <= b {
+                    let mut h = 0.0;
+                    for i in 0..m {
+                        h += s.jac[i * n + a] * s.jac[i * n + b];
+                    }
+                    s.hess[a * n + b] = weight * h;
+                }
+            }
+        }
+        let (col_ptr, row_idx) = (&self.pattern.col_ptr, &self.pattern.row_idx);
+        for &(fa, a) in sorted.iter() {
+            let a = a as usize;
+            // SAFETY: row fa of the gradient belongs to this element's color slot.
+            unsafe { *target.gradient.add(fa as usize) += s.grad[a] };
+            let start = col_ptr[fa as usize];
+            let rows = &row_idx[start..col_ptr[fa as usize + 1]];
+            let mut p = 0;
+            for &(fb, b) in sorted.iter() {
+                while rows[p] != fb as usize {
+                    p += 1;
+                }
+                let (lo, hi) = (a.min(b as usize), a.max(b as usize));
+                // SAFETY: column fa belongs to this element's color slot.
+                unsafe { *target.matrix.add(start + p) += s.hess[lo * n + hi] };
+            }
+        }
+    }
+
+    /// The nonzero entries of a matrix holding the linear terms alone, by column.
+    fn linear_cache(
+        &self,
+        matrix: &[f64],
+        gradient: &[f64],
+        x: &[f64],
+        key: Vec<f64>,
+    ) -> LinearCache {
+        let mut col_ptr = Vec::with_capacity(self.n_free() + 1);
+        col_ptr.push(0);
+        let (mut pos, mut val) = (Vec::new(), Vec::new());
+        for c in 0..self.n_free() {
+            for p in self.pattern.col_ptr[c]..self.pattern.col_ptr[c + 1] {
+                if matrix[p] != 0.0 {
+                    pos.push(p as u32);
+                    val.push(matrix[p]);
+                }
+            }
+            col_ptr.push(pos.len());
+        }
+        LinearCache {
+            col_ptr,
+            pos,
+            val,
+            grad0: gradient.to_vec(),
+            x0: self.gather_free(x),
+            key,
+        }
     }
 
     fn linear_key(&self, model: &Model, x: &[f64]) -> Vec<f64> {
@@ -520,55 +543,33 @@ impl Assembler {
     }
 }
 
-/// Evaluates one term's elements in parallel into their slots:
-/// hess slot (a <= b) = w sum_r J_ra J_rb, grad slot a = w sum_r J_ra r_r.
-fn fill_term_slots(
-    plan: &TermPlan,
-    term: &dyn Term,
-    weight: f64,
-    x: &[f64],
-    hess: &mut [f64],
-    grad: &mut [f64],
-) {
-    let (n, m) = (plan.arity, term.n_residuals());
-    if n == 0 {
-        return;
+/// Per-task storage of one element's evaluation.
+struct ElementScratch {
+    vars: [u32; MAX_ARITY],
+    free: [u32; MAX_ARITY],
+    sorted: [(u32, u8); MAX_ARITY],
+    xl: [f64; MAX_ARITY],
+    r: [f64; MAX_ARITY],
+    jac: [f64; MAX_ARITY * MAX_ARITY],
+    grad: [f64; MAX_ARITY],
+    hess: [f64; MAX_ARITY * MAX_ARITY],
+}
+
+impl ElementScratch {
+    fn new() -> Self {
+        ElementScratch {
+            vars: [0; MAX_ARITY],
+            free: [0; MAX_ARITY],
+            sorted: [(0, 0); MAX_ARITY],
+            xl: [0.0; MAX_ARITY],
+            r: [0.0; MAX_ARITY],
+            jac: [0.0; MAX_ARITY * MAX_ARITY],
+            grad: [0.0; MAX_ARITY],
+            hess: [0.0; MAX_ARITY * MAX_ARITY],
+        }
     }
-    let np = n_pairs(n);
-    let ne = term.n_elements();
-    let hess = &mut hess[plan.hess_offset..plan.hess_offset + ne * np];
-    let grad = &mut grad[plan.grad_offset..plan.grad_offset + ne * n];
-    hess.par_chunks_mut(np * CHUNK)
-        .zip(grad.par_chunks_mut(n * CHUNK))
-        .enumerate()
-        .for_each(|(chunk, (hc, gc))| {
-            let mut vars = [0u32; MAX_ARITY];
-            let mut xl = [0.0; MAX_ARITY];
-            let mut r = [0.0; MAX_ARITY];
-            let mut jac = [0.0; MAX_ARITY * MAX_ARITY];
-            for (k, (he, ge)) in hc.chunks_mut(np).zip(gc.chunks_mut(n)).enumerate() {
-                let e = chunk * CHUNK + k;
-                term.variables(e, &mut vars[..n]);
-                for a in 0..n {
-                    xl[a] = x[vars[a] as usize];
-                }
-                term.jacobian(e, &xl[..n], &mut r[..m], &mut jac[..m * n]);
-                let mut pair = 0;
-                for a in 0..n {
-                    let mut g = 0.0;
-                    for i in 0..m {
-                        g += jac[i * n + a] * r[i];
-                    }
-                    ge[a] = weight * g;
-                    for b in a..n {
-                        let mut h = 0.0;
-                        for i in 0..m {
-                            h += jac[i * n + a] * jac[i * n + b];
-                        }
-                        he[pair] = weight * h;
-                        pair += 1;
-                    }
-                }
-            }
-        });
+}
+
+fn zero(v: &mut [f64]) {
+    v.par_iter_mut().with_min_len(CHUNK).for_each(|x| *x = 0.0);
 }

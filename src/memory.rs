@@ -2,9 +2,9 @@
 
 use crate::error::{Error, Result};
 
-/// Bytes needed per masked pixel by the harmonic vector stage: variables, assembler slots
-/// and gathers, the symmetric pattern and the sparse Cholesky factor (measured at about
-/// 1.6 kB a pixel on 900x800; doubled for headroom).
+/// Bytes needed per masked pixel by the harmonic vector stage: variables, the assembler's
+/// pattern and values and the sparse Cholesky factor (measured at about 1.6 kB a pixel on
+/// 900x800 when the assembler still kept per-element slots; doubled for headroom).
 pub const HARMONIC_BYTES_PER_PIXEL: u64 = 3_200;
 
 /// Bytes per image pixel for decoding an input image (RGBA float while converting).

@@ -13,7 +13,7 @@ use bendfield::terms::{Harmonic, SquaredNorm, VectorStrokes};
 use bendfield::variables::{Block, Variables};
 
 mod common;
-use common::Lcg;
+use common::{Lcg, Xorshift};
 
 /// A nonlinear test term over forward cells: r = (u_right . u_up) - sin(u_i[0]) * u_i[1].
 struct CellCoupling {
@@ -481,4 +481,112 @@ fn repeated_and_fixed_variables_assemble_as_the_finite_differences() {
     let n_free = Assembler::new(&model).n_free();
     assert!(n_free < model.vars.len() && n_free > 0);
     assert_assembly_matches_finite_differences(&model, &mut rng, 8);
+}
+
+/// Elements that all share one hub unknown and otherwise pick two pseudo-random unknowns:
+/// every chunk of elements conflicts with every other, so the assembler's coloring runs
+/// out of colors and fills the rest serially. r_e = x_hub x_a + 0.5 x_b^2.
+struct HubTerm {
+    pairs: Vec<[u32; 2]>,
+    x: Block,
+}
+impl Residual for HubTerm {
+    fn name(&self) -> &str {
+        "hub"
+    }
+    fn n_elements(&self) -> usize {
+        self.pairs.len()
+    }
+    fn arity(&self) -> usize {
+        3
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, e: usize, out: &mut [u32]) {
+        let [a, b] = self.pairs[e];
+        out.copy_from_slice(&[self.x.index(0, 0), self.x.index(a, 0), self.x.index(b, 0)]);
+    }
+    fn eval<D: Scalar>(&self, _e: usize, x: &[D], r: &mut [D]) {
+        r[0] = x[0] * x[1] + x[2] * x[2] * 0.5;
+    }
+}
+
+#[test]
+fn conflicting_element_chunks_assemble_every_contribution_once() {
+    let (n_vars, n_elements) = (3000u32, 150_000usize);
+    let mut rng = Xorshift(77);
+    let pairs: Vec<[u32; 2]> = (0..n_elements)
+        .map(|_| {
+            let a = 1 + rng.below(n_vars as usize - 1) as u32;
+            let b = 1 + rng.below(n_vars as usize - 1) as u32;
+            [a, b]
+        })
+        .collect();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut vars = Variables::new(n_vars as usize);
+            let x = vars.add_block("x", 1);
+            let mut lcg = Lcg(5);
+            vars.values
+                .iter_mut()
+                .for_each(|v| *v = lcg.range(-1.0, 1.0));
+            let mut model = Model::new(vars);
+            model.add_residual(
+                0.7,
+                HubTerm {
+                    pairs: pairs.clone(),
+                    x,
+                },
+            );
+            let values = model.vars.values.clone();
+            let mut asm = Assembler::new(&model);
+            asm.assemble(&model, &values);
+            let dense = asm.pattern().to_dense(asm.matrix());
+            (dense, asm.gradient().to_vec(), values)
+        })
+    };
+    let (a1, g1, x) = run(1);
+    let (a2, g2, _) = run(2);
+    assert!(a1
+        .iter()
+        .flatten()
+        .zip(a2.iter().flatten())
+        .chain(g1.iter().zip(&g2))
+        .all(|(p, q)| p.to_bits() == q.to_bits()));
+    // Reference sums, element by element (the variables are all free, index = unknown).
+    let n = n_vars as usize;
+    let mut h = vec![vec![0.0; n]; n];
+    let mut g = vec![0.0; n];
+    let mut scale = vec![vec![0.0; n]; n];
+    for &[a, b] in &pairs {
+        let (a, b) = (a as usize, b as usize);
+        let r = x[0] * x[a] + 0.5 * x[b] * x[b];
+        let jac = [(0, x[a]), (a, x[0]), (b, x[b])];
+        for &(i, ji) in &jac {
+            g[i] += 0.7 * ji * r;
+            for &(j, jj) in &jac {
+                h[i][j] += 0.7 * ji * jj;
+                scale[i][j] += (0.7 * ji * jj).abs();
+            }
+        }
+    }
+    for i in 0..n {
+        assert!(
+            (g1[i] - g[i]).abs() <= 1e-12 * (1.0 + g[i].abs()),
+            "gradient {i}"
+        );
+        for j in 0..n {
+            assert!(
+                (a1[i][j] - h[i][j]).abs() <= 1e-12 * (1.0 + scale[i][j]),
+                "entry ({i}, {j}): {} vs {}",
+                a1[i][j],
+                h[i][j]
+            );
+        }
+    }
 }
