@@ -141,7 +141,8 @@ fn color_chunks(term: &dyn Term, free_of_var: &[u32], n_free: usize) -> TermPlan
 }
 
 /// The upper pattern (rows <= column, ascending, diagonal always present) column by column,
-/// in parallel: a column's rows are the free variables that share an element with it.
+/// in parallel over ranges of columns: a column's rows are the free variables that share an
+/// element with it.
 /// `occ_start` / `occ` list every free variable's occurrences as (term, element).
 fn upper_pattern(
     model: &Model,
@@ -151,27 +152,33 @@ fn upper_pattern(
 ) -> (Vec<usize>, Vec<u32>) {
     let n = occ_start.len() - 1;
     let terms = model.terms();
-    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(COLUMN_BLOCK))
+    // Few large ranges of columns, so that each task's marks (one per unknown) are
+    // allocated rarely.
+    let ranges = (rayon::current_num_threads() * 4).clamp(1, n.div_ceil(COLUMN_BLOCK).max(1));
+    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..ranges)
         .into_par_iter()
         .map(|k| {
             let mut vars = [0u32; MAX_ARITY];
             let (mut column_len, mut rows) = (Vec::new(), Vec::new());
             let mut col: Vec<u32> = Vec::new();
-            for c in k * COLUMN_BLOCK..((k + 1) * COLUMN_BLOCK).min(n) {
+            // mark[v] == c + 1: v is already a row of column c.
+            let mut mark = vec![0u32; n];
+            for c in n * k / ranges..n * (k + 1) / ranges {
                 col.clear();
                 col.push(c as u32);
+                mark[c] = c as u32 + 1;
                 for &(t, e) in &occ[occ_start[c]..occ_start[c + 1]] {
                     let term = terms[t as usize].term.as_ref();
                     let arity = term.arity();
                     element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
-                    col.extend(
-                        vars[..arity]
-                            .iter()
-                            .filter(|&&v| v != NONE && v as usize <= c),
-                    );
+                    for &v in &vars[..arity] {
+                        if v != NONE && v as usize <= c && mark[v as usize] != c as u32 + 1 {
+                            mark[v as usize] = c as u32 + 1;
+                            col.push(v);
+                        }
+                    }
                 }
                 col.sort_unstable();
-                col.dedup();
                 column_len.push(col.len() as u32);
                 rows.extend_from_slice(&col);
             }
@@ -225,38 +232,56 @@ impl Assembler {
                 t.name()
             );
         }
-        // Occurrences of each free variable as (term, element), ascending (counting sort
-        // over the elements in order).
-        let mut vars = [0u32; MAX_ARITY];
+        // Occurrences of each free variable as (term, element), ascending: counted and
+        // placed in parallel, then each variable's list sorted (so the order does not
+        // depend on the threads).
+        use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+        let counts: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let for_each_occurrence = |f: &(dyn Fn(u32, u32, u32) + Sync)| {
+            for (k, wt) in model.terms().iter().enumerate() {
+                let t = wt.term.as_ref();
+                (0..t.n_elements())
+                    .into_par_iter()
+                    .with_min_len(CHUNK)
+                    .for_each_init(
+                        || [0u32; MAX_ARITY],
+                        |vars, e| {
+                            element_free_vars(t, e, &free_of_var, &mut vars[..t.arity()]);
+                            for &v in vars[..t.arity()].iter().filter(|&&v| v != NONE) {
+                                f(v, k as u32, e as u32);
+                            }
+                        },
+                    );
+            }
+        };
+        for_each_occurrence(&|v, _, _| {
+            counts[v as usize].fetch_add(1, Relaxed);
+        });
         let mut occ_start = vec![0usize; n + 1];
-        for wt in model.terms() {
-            let t = wt.term.as_ref();
-            for e in 0..t.n_elements() {
-                element_free_vars(t, e, &free_of_var, &mut vars[..t.arity()]);
-                for &v in vars[..t.arity()].iter().filter(|&&v| v != NONE) {
-                    occ_start[v as usize + 1] += 1;
-                }
-            }
-        }
         for v in 0..n {
-            occ_start[v + 1] += occ_start[v];
+            occ_start[v + 1] = occ_start[v] + counts[v].load(Relaxed) as usize;
         }
-        let mut occ = vec![(0u32, 0u32); occ_start[n]];
-        let mut fill = occ_start[..n].to_vec();
-        for (k, wt) in model.terms().iter().enumerate() {
-            let t = wt.term.as_ref();
-            for e in 0..t.n_elements() {
-                element_free_vars(t, e, &free_of_var, &mut vars[..t.arity()]);
-                for &v in vars[..t.arity()].iter().filter(|&&v| v != NONE) {
-                    occ[fill[v as usize]] = (k as u32, e as u32);
-                    fill[v as usize] += 1;
-                }
-            }
-        }
-        drop(fill);
+        counts.iter().for_each(|c| c.store(0, Relaxed));
+        let packed: Vec<std::sync::atomic::AtomicU64> = (0..occ_start[n])
+            .map(|_| std::sync::atomic::AtomicU64::new(0))
+            .collect();
+        for_each_occurrence(&|v, k, e| {
+            let at = occ_start[v as usize] + counts[v as usize].fetch_add(1, Relaxed) as usize;
+            packed[at].store(((k as u64) << 32) | e as u64, Relaxed);
+        });
+        drop(counts);
+        let mut occ: Vec<u64> = packed.into_iter().map(|p| p.into_inner()).collect();
+        split_at_offsets(&mut occ, &occ_start)
+            .into_par_iter()
+            .with_min_len(1024)
+            .for_each(|list| list.sort_unstable());
+        let occ: Vec<(u32, u32)> = occ
+            .into_iter()
+            .map(|p| ((p >> 32) as u32, p as u32))
+            .collect();
         let (upper_ptr, upper_rows) = upper_pattern(model, &free_of_var, &occ_start, &occ);
         drop((occ, occ_start));
-        let (pattern, _) = Pattern::from_upper(n, &upper_ptr, &upper_rows);
+        let pattern = Pattern::from_upper(n, &upper_ptr, &upper_rows);
         drop((upper_ptr, upper_rows));
         let plans = model
             .terms()
@@ -380,7 +405,7 @@ impl Assembler {
                 .with_min_len(CHUNK)
                 .for_each(|(c, (g, g0))| {
                     let h: f64 = (cache.col_ptr[c]..cache.col_ptr[c + 1])
-                        .map(|k| cache.val[k] * dx[rows[cache.pos[k] as usize]])
+                        .map(|k| cache.val[k] * dx[rows[cache.pos[k] as usize] as usize])
                         .sum();
                     *g += g0 + h;
                 });
@@ -489,7 +514,7 @@ impl Assembler {
             let rows = &row_idx[start..col_ptr[fa as usize + 1]];
             let mut p = 0;
             for &(fb, b) in sorted.iter() {
-                while rows[p] != fb as usize {
+                while rows[p] != fb {
                     p += 1;
                 }
                 let (lo, hi) = (a.min(b as usize), a.max(b as usize));

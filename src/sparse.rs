@@ -12,7 +12,9 @@ static NEXT_PATTERN_ID: AtomicU64 = AtomicU64::new(1);
 pub struct Pattern {
     pub n: usize,
     pub col_ptr: Vec<usize>,
-    pub row_idx: Vec<usize>,
+    /// Row of each entry: 32 bits, a quarter of the memory traffic of every product
+    /// (the unknowns of one system stay far below 2^32).
+    pub row_idx: Vec<u32>,
     /// Position of each diagonal entry.
     pub diag: Vec<usize>,
     /// A process-unique id: solvers key their symbolic factorizations on it.
@@ -21,9 +23,8 @@ pub struct Pattern {
 
 impl Pattern {
     /// Builds the full pattern from the upper triangle given column by column (rows sorted,
-    /// all <= the column, diagonal present). Returns the pattern and, for every position of
-    /// the full pattern, the index of the upper entry it mirrors (itself for upper entries).
-    pub fn from_upper(n: usize, upper_ptr: &[usize], upper_rows: &[u32]) -> (Self, Vec<u32>) {
+    /// all <= the column, diagonal present).
+    pub fn from_upper(n: usize, upper_ptr: &[usize], upper_rows: &[u32]) -> Self {
         // Lower part of column c: the columns r > c whose upper rows contain c, ascending.
         let mut lower_count = vec![0usize; n];
         for &r in upper_rows {
@@ -37,20 +38,17 @@ impl Pattern {
             col_ptr[c + 1] = col_ptr[c] + (upper_ptr[c + 1] - upper_ptr[c]) + lower_count[c];
         }
         let nnz = col_ptr[n];
-        let mut row_idx = vec![0usize; nnz];
-        let mut source = vec![0u32; nnz];
+        let mut row_idx = vec![0u32; nnz];
         // Upper rows go first in each column (columns in parallel).
         let diag: Vec<usize> = split_at_offsets(&mut row_idx, &col_ptr)
             .into_par_iter()
-            .zip(split_at_offsets(&mut source, &col_ptr))
             .enumerate()
             .with_min_len(1024)
-            .map(|(c, (rows, src))| {
+            .map(|(c, rows)| {
                 let mut diag = 0;
                 for (j, k) in (upper_ptr[c]..upper_ptr[c + 1]).enumerate() {
-                    rows[j] = upper_rows[k] as usize;
-                    src[j] = k as u32;
-                    if rows[j] == c {
+                    rows[j] = upper_rows[k];
+                    if rows[j] as usize == c {
                         diag = col_ptr[c] + j;
                     }
                 }
@@ -74,9 +72,8 @@ impl Pattern {
         let offsets: Vec<usize> = cuts.iter().map(|&c| col_ptr[c]).collect();
         split_at_offsets(&mut row_idx, &offsets)
             .into_par_iter()
-            .zip(split_at_offsets(&mut source, &offsets))
             .zip(cuts.par_windows(2))
-            .for_each(|((rows, src), w)| {
+            .for_each(|(rows, w)| {
                 let (lo, hi, base) = (w[0], w[1], col_ptr[w[0]]);
                 let mut fill: Vec<usize> = (lo..hi)
                     .map(|r| col_ptr[r] + upper_ptr[r + 1] - upper_ptr[r] - base)
@@ -85,34 +82,30 @@ impl Pattern {
                     for k in upper_ptr[c]..upper_ptr[c + 1] {
                         let r = upper_rows[k] as usize;
                         if r >= lo && r < hi && r < c {
-                            rows[fill[r - lo]] = c;
-                            src[fill[r - lo]] = k as u32;
+                            rows[fill[r - lo]] = c as u32;
                             fill[r - lo] += 1;
                         }
                     }
                 }
             });
         let id = NEXT_PATTERN_ID.fetch_add(1, Ordering::Relaxed);
-        (
-            Pattern {
-                n,
-                col_ptr,
-                row_idx,
-                diag,
-                id,
-            },
-            source,
-        )
+        Pattern {
+            n,
+            col_ptr,
+            row_idx,
+            diag,
+            id,
+        }
     }
 
     /// A pattern from both triangles column by column (rows sorted within each column),
     /// e.g. a matrix built by a solver rather than the assembler; `None` if a diagonal
     /// entry is missing.
-    pub fn from_symmetric(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> Option<Self> {
+    pub fn from_symmetric(n: usize, col_ptr: Vec<usize>, row_idx: Vec<u32>) -> Option<Self> {
         let diag = (0..n)
             .map(|c| {
                 let range = col_ptr[c]..col_ptr[c + 1];
-                let q = row_idx[range.clone()].binary_search(&c).ok()?;
+                let q = row_idx[range.clone()].binary_search(&(c as u32)).ok()?;
                 Some(range.start + q)
             })
             .collect::<Option<Vec<_>>>()?;
@@ -140,7 +133,7 @@ impl Pattern {
                 *yc = self.row_idx[range.clone()]
                     .iter()
                     .zip(&values[range])
-                    .map(|(&r, v)| v * x[r])
+                    .map(|(&r, v)| v * x[r as usize])
                     .sum();
             });
     }
@@ -150,7 +143,7 @@ impl Pattern {
         let mut a = vec![vec![0.0; self.n]; self.n];
         for c in 0..self.n {
             for p in self.col_ptr[c]..self.col_ptr[c + 1] {
-                a[self.row_idx[p]][c] = values[p];
+                a[self.row_idx[p] as usize][c] = values[p];
             }
         }
         a

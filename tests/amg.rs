@@ -371,7 +371,7 @@ fn a_zero_row_is_an_error_not_a_panic() {
 
 #[test]
 fn an_empty_system_is_solved_trivially() {
-    let (pattern, _) = Pattern::from_upper(0, &[0], &[]);
+    let pattern = Pattern::from_upper(0, &[0], &[]);
     let mut amg = Amg::new(&pattern, &[], &AmgParams::default()).unwrap();
     let r = amg.solve(&Pcg::default(), &pattern, &[], &[], &mut []);
     assert!(r.converged && r.iterations == 0, "{r:?}");

@@ -276,7 +276,7 @@ fn add_element_blocks(
                 let range = pattern.col_ptr[col]..pattern.col_ptr[col + 1];
                 if let Some(pos) = pattern.row_idx[range.clone()]
                     .iter()
-                    .position(|&r| r == row)
+                    .position(|&r| r as usize == row)
                 {
                     matrix[range.start + pos] += h;
                 }

@@ -138,7 +138,7 @@ fn reduction(full: &Pattern, node_comp: Vec<(u32, u8)>, n: usize) -> Reduction {
     for col in 0..full.n {
         let j = node_comp[col].0;
         for &row in &full.row_idx[full.col_ptr[col]..full.col_ptr[col + 1]] {
-            let i = node_comp[row].0;
+            let i = node_comp[row as usize].0;
             if i <= j {
                 upper[j as usize].push(i);
             }
@@ -153,13 +153,13 @@ fn reduction(full: &Pattern, node_comp: Vec<(u32, u8)>, n: usize) -> Reduction {
         rows.extend_from_slice(col);
         ptr[j + 1] = rows.len();
     }
-    let (pattern, _) = Pattern::from_upper(n, &ptr, &rows);
+    let pattern = Pattern::from_upper(n, &ptr, &rows);
     let mut target = vec![0usize; full.row_idx.len()];
     for col in 0..full.n {
         let j = node_comp[col].0 as usize;
         let range = pattern.col_ptr[j]..pattern.col_ptr[j + 1];
         for k in full.col_ptr[col]..full.col_ptr[col + 1] {
-            let i = node_comp[full.row_idx[k]].0 as usize;
+            let i = node_comp[full.row_idx[k] as usize].0;
             let at = pattern.row_idx[range.clone()]
                 .binary_search(&i)
                 .expect("every coupled node pair is in the reduced pattern");
@@ -245,7 +245,7 @@ pub fn minimize_on_branches(
         for col in 0..full.n {
             let dc = d(col);
             for k in full.col_ptr[col]..full.col_ptr[col + 1] {
-                matrix[red.target[k]] += d(full.row_idx[k]) * m[k] * dc;
+                matrix[red.target[k]] += d(full.row_idx[k] as usize) * m[k] * dc;
             }
             let (node, c) = red.node_comp[col];
             let p = &points[node as usize];

@@ -21,6 +21,8 @@ use faer::{Conj, MatMut, Par, Side};
 #[derive(Default)]
 pub struct SparseCholesky {
     symbolic: Option<(u64, SymbolicCholesky<usize>)>,
+    /// The pattern's rows as faer's index type, for the pattern of `symbolic`.
+    rows: Vec<usize>,
     numeric: Vec<f64>,
     factored: bool,
     /// Position of each unknown (e.g. its pixel), enabling nested dissection.
@@ -45,18 +47,21 @@ impl SparseCholesky {
     /// Factorizes the symmetric positive definite matrix `values` on `pattern` (only the
     /// upper triangle is read).
     pub fn factorize(&mut self, pattern: &Pattern, values: &[f64]) -> Result<()> {
+        let new_pattern = self
+            .symbolic
+            .as_ref()
+            .is_none_or(|(id, _)| *id != pattern.id);
+        if new_pattern {
+            self.rows = pattern.row_idx.iter().map(|&r| r as usize).collect();
+        }
         let a = SymbolicSparseColMatRef::new_checked(
             pattern.n,
             pattern.n,
             &pattern.col_ptr,
             None,
-            &pattern.row_idx,
+            &self.rows,
         );
-        if self
-            .symbolic
-            .as_ref()
-            .is_none_or(|(id, _)| *id != pattern.id)
-        {
+        if new_pattern {
             let fail =
                 |e| Error::solver("cholesky", format!("symbolic factorization failed: {e:?}"));
             let symbolic = match self.coordinates.as_ref().filter(|c| c.0.len() == pattern.n) {

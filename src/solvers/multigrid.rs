@@ -376,11 +376,17 @@ impl<const B: usize> Bsr<B> {
                     .into_par_iter()
                     .with_min_len(1024)
                     .map(|k| {
-                        let mut c: Vec<u32> = Vec::with_capacity(16);
+                        let mut c: Vec<u32> = Vec::with_capacity(64);
                         for f in 0..B {
                             let i = node_unk[B * k + f] as usize;
+                            // A node's unknowns are neighbours in a column: skip repeats.
+                            let mut last = u32::MAX;
                             for &j in &pattern.row_idx[pattern.col_ptr[i]..pattern.col_ptr[i + 1]] {
-                                c.push(unk_node[j]);
+                                let node = unk_node[j as usize];
+                                if node != last {
+                                    c.push(node);
+                                    last = node;
+                                }
                             }
                         }
                         c.sort_unstable();
@@ -407,7 +413,7 @@ impl<const B: usize> Bsr<B> {
                 for f in 0..B {
                     let i = node_unk[B * k + f] as usize;
                     for p in pattern.col_ptr[i]..pattern.col_ptr[i + 1] {
-                        let j = pattern.row_idx[p];
+                        let j = pattern.row_idx[p] as usize;
                         let s = cols
                             .iter()
                             .position(|&c| c == unk_node[j])
@@ -428,7 +434,7 @@ impl<const B: usize> Bsr<B> {
             for _f in 0..B {
                 for s in self.ptr[k]..self.ptr[k + 1] {
                     for g in 0..B {
-                        row_idx.push(B * self.col[s] as usize + g);
+                        row_idx.push(B as u32 * self.col[s] + g as u32);
                     }
                 }
                 col_ptr.push(row_idx.len());

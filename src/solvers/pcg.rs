@@ -92,7 +92,7 @@ impl RowOperator for PatternMatrix<'_> {
         self.pattern.row_idx[range.clone()]
             .iter()
             .zip(&self.values[range])
-            .map(|(&r, v)| v * x[r])
+            .map(|(&r, v)| v * x[r as usize])
             .sum()
     }
 }

@@ -95,7 +95,7 @@ fn cholesky_with_shifts<T: Value>(
     diag: &Diagonal,
 ) -> Option<(SparseCholesky, usize)> {
     let n = a.n_rows();
-    let rows: Vec<usize> = a.cols.iter().map(|&c| c as usize).collect();
+    let rows: Vec<u32> = a.cols.to_vec();
     let pattern = Pattern::from_symmetric(n, a.ptr.to_vec(), rows)?;
     let values: Vec<f64> = a.vals.iter().map(|v| v.get()).collect();
     // mean(diag) from sqrt(a_ii)^2, as the setup has it (not bitwise a_ii).
