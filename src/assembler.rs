@@ -323,6 +323,11 @@ impl Assembler {
     pub fn matrix(&self) -> &[f64] {
         &self.matrix
     }
+    /// The pattern, and the values of the last fill for a solver to change in place (e.g. a
+    /// damped diagonal): the next fill overwrites them.
+    pub fn pattern_and_matrix_mut(&mut self) -> (&Pattern, &mut [f64]) {
+        (&self.pattern, &mut self.matrix)
+    }
     /// J^T W r of the last fill (half the energy gradient).
     pub fn gradient(&self) -> &[f64] {
         &self.gradient

@@ -339,7 +339,6 @@ fn solve(
                 model,
                 timings: Default::default(),
                 coarse: None,
-                damped: Vec::new(),
             };
             minimize(problem, solver, params.iterations, Some(log.clone()))?
         }

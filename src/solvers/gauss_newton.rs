@@ -29,8 +29,6 @@ pub struct ModelProblem {
     /// The multigrid's coarse operators assembled from the model's own terms on each coarse
     /// level (`None`: Galerkin products, or no multigrid).
     pub coarse: Option<Box<dyn CoarseOperators>>,
-    /// Storage of the damped matrix, refilled at every step (not reallocated).
-    pub damped: Vec<f64>,
 }
 
 /// Operators of the multigrid's coarse levels assembled by rediscretization: the terms of
@@ -113,7 +111,6 @@ impl ModelProblem {
             linear: LinearSolver::new(method),
             timings: StepTimings::default(),
             coarse: None,
-            damped: Vec::new(),
         }
     }
 }
@@ -288,15 +285,14 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         p.assembler.assemble(&p.model, &x);
         p.timings.assemble += t.elapsed().as_secs_f64();
         let rhs: Vec<f64> = p.assembler.gradient().iter().map(|g| -g).collect();
-        let mut matrix = std::mem::take(&mut p.damped);
-        matrix.clear();
-        matrix.extend_from_slice(p.assembler.matrix());
         let damping = if self.levenberg_marquardt {
             self.lambda
         } else {
             0.0
         };
-        damp_diagonal(p.assembler.pattern(), &mut matrix, damping);
+        // Damped in place: every step fills the matrix again before it is read.
+        let (pattern, matrix) = p.assembler.pattern_and_matrix_mut();
+        damp_diagonal(pattern, matrix, damping);
         let exact = p.linear.method;
         if let (Some(f), Some(eta_min)) = (self.forcing, exact.tol()) {
             let eta = self.last_decrease.map_or(f.eta_max, |d| {
@@ -310,11 +306,13 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             p.timings.linear_setup += t.elapsed().as_secs_f64();
         }
         let operators = p.coarse.as_ref().map(|c| c.operators());
-        let solved =
-            p.linear
-                .solve_with_coarse(p.assembler.pattern(), &matrix, &rhs, operators.as_deref());
+        let solved = p.linear.solve_with_coarse(
+            p.assembler.pattern(),
+            p.assembler.matrix(),
+            &rhs,
+            operators.as_deref(),
+        );
         p.linear.method = exact;
-        p.damped = matrix;
         let (dx, report) = solved?;
         p.timings.add_solve(&report);
         let mut x_new = x.clone();
