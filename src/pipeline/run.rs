@@ -58,13 +58,14 @@ impl RunInputs {
 }
 
 /// Bytes a run of the default spec needs per masked pixel: the peak resident memory
-/// measured by `bendfield bench --stop-after param` (VmHWM) was 19.8, 20.3 and 21.1 kiB a
-/// pixel on the Rust-generated cylinder at 200, 300 and 400 px (10.8k to 43k pixels), 20.8
-/// on bag l3, 20.1 on bag l1 and 21.5 on vacuum l2 (105k pixels): the bend2d and bend3d
-/// Cholesky factors dominate and grow slightly faster than the pixel count. 22,000 bytes
-/// a pixel is within 25% of all six (docs/reliability.md). Specs with the refine3d stage
-/// need more (6 unknowns per node); the guard does not model them.
-pub const RUN_BYTES_PER_PIXEL: u64 = 22_000;
+/// measured by `bendfield bench --repeat 1 --stop-after param` (VmHWM) was 9.0, 7.8 and
+/// 7.8 kB a pixel on the Rust-generated cylinder at 200, 300 and 400 px (10.8k to 43k
+/// pixels), 8.2 on bag l3, 6.5 on bag l1, 6.9 on vacuum l2 and 6.5 on vacuum l1 (206k
+/// pixels), since the assembler keeps no per-element slots (2026-12-22; 20-21.5 kB
+/// before). 10,000 bytes a pixel is above all seven, by 11-54% (docs/reliability.md).
+/// Specs with the refine3d stage (6 unknowns per node) or a Cholesky-solved bend2d need
+/// more; the guard does not model them.
+pub const RUN_BYTES_PER_PIXEL: u64 = 10_000;
 
 /// Per-pixel arrays of one layer's result (NaN where the layer has no value), kept for
 /// compositing layers.
