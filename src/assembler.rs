@@ -2,13 +2,14 @@
 //!
 //! The sparsity pattern is built once per model structure. Each fill evaluates residuals
 //! and local Jacobians element by element and adds every element's local products
-//! straight into the matrix and gradient. The elements of each term are colored once, so
-//! that no two elements of one color share a free variable: a color's elements run in
-//! parallel without writing the same entry, and every entry receives its contributions in
-//! a fixed order (term by term, color by color). No atomics, no per-element slots, and no
-//! order that depends on threads: the same inputs give the same bits with any number of
-//! threads. Terms whose residuals are linear are filled once; later fills add their cached
-//! part of the matrix and update their gradient by one product.
+//! straight into the matrix and gradient. The elements of each term are cut into chunks
+//! of consecutive elements, and the chunks are colored once, so that no two chunks of one
+//! color share a free variable: a color's chunks run in parallel without writing the same
+//! entry, and every entry receives its contributions in a fixed order (term by term, color
+//! by color, element by element). No atomics, no per-element slots, and no order that
+//! depends on threads: the same inputs give the same bits with any number of threads.
+//! Terms whose residuals are linear are filled once; later fills add their cached part of
+//! the matrix and update their gradient by one product.
 
 use crate::domain::NONE;
 use crate::model::Model;
@@ -42,7 +43,8 @@ const N_COLORS: usize = 64;
 const ELEMENT_CHUNK: usize = 2048;
 
 /// The cached part of the linear terms: their nonzero matrix entries (by column, as
-/// positions in the pattern) and the gradient at a reference point.
+/// 32-bit positions in the pattern, as the pattern's rows are 32-bit) and the gradient at a
+/// reference point.
 struct LinearCache {
     /// Start of each column's cached entries in `pos` / `val`.
     col_ptr: Vec<usize>,
