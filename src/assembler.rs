@@ -77,7 +77,7 @@ pub struct Assembler {
     stats: AssemblerStats,
 }
 
-/// Columns of the upper pattern a task builds at once.
+/// The fewest columns of the upper pattern one task builds.
 const COLUMN_BLOCK: usize = 2048;
 
 /// The free variables of element `e` of `term` (`NONE` for fixed ones).
@@ -145,12 +145,12 @@ fn color_chunks(term: &dyn Term, free_of_var: &[u32], n_free: usize) -> TermPlan
 /// The upper pattern (rows <= column, ascending, diagonal always present) column by column,
 /// in parallel over ranges of columns: a column's rows are the free variables that share an
 /// element with it.
-/// `occ_start` / `occ` list every free variable's occurrences as (term, element).
+/// `occ_start` / `occ` list every free variable's occurrences as term << 32 | element.
 fn upper_pattern(
     model: &Model,
     free_of_var: &[u32],
     occ_start: &[usize],
-    occ: &[(u32, u32)],
+    occ: &[u64],
 ) -> (Vec<usize>, Vec<u32>) {
     let n = occ_start.len() - 1;
     let terms = model.terms();
@@ -169,8 +169,9 @@ fn upper_pattern(
                 col.clear();
                 col.push(c as u32);
                 mark[c] = c as u32 + 1;
-                for &(t, e) in &occ[occ_start[c]..occ_start[c + 1]] {
-                    let term = terms[t as usize].term.as_ref();
+                for &packed in &occ[occ_start[c]..occ_start[c + 1]] {
+                    let (t, e) = ((packed >> 32) as usize, packed as u32);
+                    let term = terms[t].term.as_ref();
                     let arity = term.arity();
                     element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
                     for &v in &vars[..arity] {
@@ -237,7 +238,7 @@ impl Assembler {
         // Occurrences of each free variable as (term, element), ascending: counted and
         // placed in parallel, then each variable's list sorted (so the order does not
         // depend on the threads).
-        use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+        use std::sync::atomic::{AtomicU32, AtomicU64, Ordering::Relaxed};
         let counts: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
         let for_each_occurrence = |f: &(dyn Fn(u32, u32, u32) + Sync)| {
             for (k, wt) in model.terms().iter().enumerate() {
@@ -264,9 +265,7 @@ impl Assembler {
             occ_start[v + 1] = occ_start[v] + counts[v].load(Relaxed) as usize;
         }
         counts.iter().for_each(|c| c.store(0, Relaxed));
-        let packed: Vec<std::sync::atomic::AtomicU64> = (0..occ_start[n])
-            .map(|_| std::sync::atomic::AtomicU64::new(0))
-            .collect();
+        let packed: Vec<AtomicU64> = (0..occ_start[n]).map(|_| AtomicU64::new(0)).collect();
         for_each_occurrence(&|v, k, e| {
             let at = occ_start[v as usize] + counts[v as usize].fetch_add(1, Relaxed) as usize;
             packed[at].store(((k as u64) << 32) | e as u64, Relaxed);
@@ -277,10 +276,6 @@ impl Assembler {
             .into_par_iter()
             .with_min_len(1024)
             .for_each(|list| list.sort_unstable());
-        let occ: Vec<(u32, u32)> = occ
-            .into_iter()
-            .map(|p| ((p >> 32) as u32, p as u32))
-            .collect();
         let (upper_ptr, upper_rows) = upper_pattern(model, &free_of_var, &occ_start, &occ);
         drop((occ, occ_start));
         let pattern = Pattern::from_upper(n, &upper_ptr, &upper_rows);
