@@ -12,11 +12,13 @@
 //! the matrix and update their gradient by one product.
 
 use crate::domain::NONE;
+use crate::error::{Error, Result};
 use crate::model::Model;
 use crate::reduce::CHUNK;
-use crate::sparse::{split_at_offsets, Pattern};
+use crate::sparse::{split_at_offsets, BlockPattern, Pattern, Structure};
 use crate::term::{Term, MAX_ARITY};
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 /// Per-term bookkeeping: the term's elements cut into contiguous chunks, the chunks
 /// grouped by color.
@@ -42,11 +44,11 @@ const N_COLORS: usize = 64;
 /// terms) are filled by one task, so the matrix columns they share stay in cache.
 const ELEMENT_CHUNK: usize = 2048;
 
-/// The cached part of the linear terms: their nonzero matrix entries (by column, as
-/// 32-bit positions in the pattern, as the pattern's rows are 32-bit) and the gradient at a
-/// reference point.
+/// The cached part of the linear terms: their nonzero matrix entries (by group of values:
+/// a column of a scalar pattern, a block row of a block pattern; as 32-bit positions) and
+/// the gradient at a reference point.
 struct LinearCache {
-    /// Start of each column's cached entries in `pos` / `val`.
+    /// Start of each group's cached entries in `pos` / `val`.
     col_ptr: Vec<usize>,
     pos: Vec<u32>,
     val: Vec<f64>,
@@ -64,12 +66,13 @@ pub struct AssemblerStats {
     pub linear_fills: usize,
 }
 
-/// Builds and fills J^T W J (full symmetric values on [`Pattern`]) and J^T W r over the
-/// free variables of a model.
+/// Builds and fills J^T W J (full symmetric values on a [`Structure`]: a scalar
+/// [`Pattern`], or node-major blocks with [`Assembler::with_node_blocks`]) and J^T W r
+/// over the free variables of a model.
 pub struct Assembler {
     free_of_var: Vec<u32>,
     var_of_free: Vec<u32>,
-    pattern: Pattern,
+    structure: Structure,
     plans: Vec<TermPlan>,
     linear: Option<LinearCache>,
     matrix: Vec<f64>,
@@ -200,6 +203,67 @@ fn upper_pattern(
     (ptr, rows)
 }
 
+/// The block rows (both triangles, block columns ascending, the diagonal block always
+/// present) of a system whose unknowns are numbered node-major, b per node: node k's row
+/// lists the nodes of every free variable that shares an element with one of its
+/// unknowns. Parallel over ranges of nodes, as [`upper_pattern`].
+fn block_rows(
+    model: &Model,
+    free_of_var: &[u32],
+    occ_start: &[usize],
+    occ: &[u64],
+    b: usize,
+) -> (Vec<usize>, Vec<u32>) {
+    let n_nodes = (occ_start.len() - 1) / b;
+    let terms = model.terms();
+    let ranges = (rayon::current_num_threads() * 4).clamp(1, n_nodes.div_ceil(COLUMN_BLOCK).max(1));
+    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..ranges)
+        .into_par_iter()
+        .map(|r| {
+            let mut vars = [0u32; MAX_ARITY];
+            let (mut row_len, mut cols) = (Vec::new(), Vec::new());
+            let mut row: Vec<u32> = Vec::new();
+            // mark[node] == k + 1: node is already a block column of row k.
+            let mut mark = vec![0u32; n_nodes];
+            for k in n_nodes * r / ranges..n_nodes * (r + 1) / ranges {
+                row.clear();
+                row.push(k as u32);
+                mark[k] = k as u32 + 1;
+                for &packed in &occ[occ_start[b * k]..occ_start[b * k + b]] {
+                    let (t, e) = ((packed >> 32) as usize, packed as u32);
+                    let term = terms[t].term.as_ref();
+                    let arity = term.arity();
+                    element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
+                    for &v in &vars[..arity] {
+                        if v == NONE {
+                            continue;
+                        }
+                        let node = v as usize / b;
+                        if mark[node] != k as u32 + 1 {
+                            mark[node] = k as u32 + 1;
+                            row.push(node as u32);
+                        }
+                    }
+                }
+                row.sort_unstable();
+                row_len.push(row.len() as u32);
+                cols.extend_from_slice(&row);
+            }
+            (row_len, cols)
+        })
+        .collect();
+    let mut ptr = Vec::with_capacity(n_nodes + 1);
+    ptr.push(0usize);
+    let mut cols = Vec::with_capacity(built.iter().map(|b| b.1.len()).sum());
+    for (row_len, part) in built {
+        for len in row_len {
+            ptr.push(ptr.last().expect("pushed above") + len as usize);
+        }
+        cols.extend_from_slice(&part);
+    }
+    (ptr, cols)
+}
+
 /// A shared view of the matrix and gradient that the elements of one color write into:
 /// they touch disjoint entries (disjoint free variables, so disjoint columns and rows of
 /// the gradient).
@@ -215,7 +279,8 @@ unsafe impl Send for Target {}
 unsafe impl Sync for Target {}
 
 impl Assembler {
-    /// Builds the pattern of `model` over its currently free variables.
+    /// Builds the pattern of `model` over its currently free variables (scalar, unknowns
+    /// in the order of the variables).
     pub fn new(model: &Model) -> Self {
         let fixed = model.vars.fixed_flags();
         let mut free_of_var = vec![NONE; fixed.len()];
@@ -226,6 +291,47 @@ impl Assembler {
                 var_of_free.push(v as u32);
             }
         }
+        Self::build(model, free_of_var, var_of_free, None)
+    }
+
+    /// Builds a node-major block system ([`BlockPattern`], b unknowns per node): unknown
+    /// b k + c is variable `vars[b k + c]`. The variables listed must be exactly the
+    /// model's free variables, each once (else an error naming the first that is not).
+    /// The systems of the pixel-graph stages are dense in their node blocks, so this
+    /// stores the values of the scalar pattern with 1/b^2 of its indices, and a block
+    /// preconditioner reads them as they are.
+    pub fn with_node_blocks(model: &Model, b: usize, vars: &[u32]) -> Result<Self> {
+        let fixed = model.vars.fixed_flags();
+        let bad = |what: String| Error::solver("assembler", what);
+        if b == 0 || b > MAX_ARITY || vars.len() % b != 0 {
+            return Err(bad(format!(
+                "{} variables do not make nodes of {b} unknowns",
+                vars.len()
+            )));
+        }
+        let mut free_of_var = vec![NONE; fixed.len()];
+        for (i, &v) in vars.iter().enumerate() {
+            match fixed.get(v as usize) {
+                None => return Err(bad(format!("variable {v} does not exist"))),
+                Some(true) => return Err(bad(format!("variable {v} is fixed"))),
+                Some(false) if free_of_var[v as usize] != NONE => {
+                    return Err(bad(format!("variable {v} is listed twice")))
+                }
+                Some(false) => free_of_var[v as usize] = i as u32,
+            }
+        }
+        if let Some(v) = (0..fixed.len()).find(|&v| !fixed[v] && free_of_var[v] == NONE) {
+            return Err(bad(format!("free variable {v} belongs to no node")));
+        }
+        Ok(Self::build(model, free_of_var, vars.to_vec(), Some(b)))
+    }
+
+    fn build(
+        model: &Model,
+        free_of_var: Vec<u32>,
+        var_of_free: Vec<u32>,
+        block: Option<usize>,
+    ) -> Self {
         let n = var_of_free.len();
         for wt in model.terms() {
             let t = wt.term.as_ref();
@@ -276,20 +382,30 @@ impl Assembler {
             .into_par_iter()
             .with_min_len(1024)
             .for_each(|list| list.sort_unstable());
-        let (upper_ptr, upper_rows) = upper_pattern(model, &free_of_var, &occ_start, &occ);
-        drop((occ, occ_start));
-        let pattern = Pattern::from_upper(n, &upper_ptr, &upper_rows);
-        drop((upper_ptr, upper_rows));
+        let structure = match block {
+            None => {
+                let (upper_ptr, upper_rows) = upper_pattern(model, &free_of_var, &occ_start, &occ);
+                drop((occ, occ_start));
+                Structure::Scalar(Pattern::from_upper(n, &upper_ptr, &upper_rows))
+            }
+            Some(b) => {
+                let (ptr, col) = block_rows(model, &free_of_var, &occ_start, &occ, b);
+                drop((occ, occ_start));
+                Structure::Blocks(
+                    BlockPattern::new(b, ptr, col).expect("every node's row holds its own block"),
+                )
+            }
+        };
         let plans = model
             .terms()
             .par_iter()
             .map(|wt| color_chunks(wt.term.as_ref(), &free_of_var, n))
             .collect();
-        let nnz = pattern.nnz();
+        let nnz = structure.nnz();
         Assembler {
             free_of_var,
             var_of_free,
-            pattern,
+            structure,
             plans,
             linear: None,
             matrix: vec![0.0; nnz],
@@ -301,8 +417,19 @@ impl Assembler {
         }
     }
 
+    /// The scalar pattern of an assembler built by [`Assembler::new`].
+    ///
+    /// # Panics
+    /// On a block assembler ([`Assembler::with_node_blocks`]): read [`Self::structure`].
     pub fn pattern(&self) -> &Pattern {
-        &self.pattern
+        match &self.structure {
+            Structure::Scalar(p) => p,
+            Structure::Blocks(_) => panic!("a block assembler has no scalar pattern"),
+        }
+    }
+    /// The structure of the system: scalar pattern or node blocks.
+    pub fn structure(&self) -> &Structure {
+        &self.structure
     }
     /// Number of free variables (unknowns of the linear systems).
     pub fn n_free(&self) -> usize {
@@ -316,14 +443,14 @@ impl Assembler {
     pub fn free_of_var(&self) -> &[u32] {
         &self.free_of_var
     }
-    /// J^T W J of the last fill: full symmetric values on [`Self::pattern`].
+    /// J^T W J of the last fill: full symmetric values on [`Self::structure`].
     pub fn matrix(&self) -> &[f64] {
         &self.matrix
     }
     /// The pattern, and the values of the last fill for a solver to change in place (e.g. a
     /// damped diagonal): the next fill overwrites them.
-    pub fn pattern_and_matrix_mut(&mut self) -> (&Pattern, &mut [f64]) {
-        (&self.pattern, &mut self.matrix)
+    pub fn structure_and_matrix_mut(&mut self) -> (&Structure, &mut [f64]) {
+        (&self.structure, &mut self.matrix)
     }
     /// J^T W r of the last fill (half the energy gradient).
     pub fn gradient(&self) -> &[f64] {
@@ -380,15 +507,15 @@ impl Assembler {
         zero(&mut gradient);
         self.fill_group(model, false, x, &mut matrix, &mut gradient);
         if let Some(cache) = &self.linear {
-            // Matrix: nonlinear part plus the cached linear part, column by column.
-            let col_ptr = &self.pattern.col_ptr;
-            split_at_offsets(&mut matrix, col_ptr)
+            // Matrix: nonlinear part plus the cached linear part, group by group.
+            let offsets = self.value_groups();
+            split_at_offsets(&mut matrix, &offsets)
                 .into_par_iter()
                 .enumerate()
                 .with_min_len(1024)
-                .for_each(|(c, col)| {
+                .for_each(|(c, group)| {
                     for k in cache.col_ptr[c]..cache.col_ptr[c + 1] {
-                        col[cache.pos[k] as usize - col_ptr[c]] += cache.val[k];
+                        group[cache.pos[k] as usize - offsets[c]] += cache.val[k];
                     }
                 });
             // g_lin(x) = g_lin(x0) + H_lin (x - x0): exact for affine residuals.
@@ -399,18 +526,42 @@ impl Assembler {
                 .with_min_len(CHUNK)
                 .map(|(&v, b)| x[v as usize] - b)
                 .collect();
-            let rows = &self.pattern.row_idx;
-            gradient
-                .par_iter_mut()
-                .zip(&cache.grad0)
-                .enumerate()
-                .with_min_len(CHUNK)
-                .for_each(|(c, (g, g0))| {
-                    let h: f64 = (cache.col_ptr[c]..cache.col_ptr[c + 1])
-                        .map(|k| cache.val[k] * dx[rows[cache.pos[k] as usize] as usize])
-                        .sum();
-                    *g += g0 + h;
-                });
+            match &self.structure {
+                Structure::Scalar(pattern) => {
+                    let rows = &pattern.row_idx;
+                    gradient
+                        .par_iter_mut()
+                        .zip(&cache.grad0)
+                        .enumerate()
+                        .with_min_len(CHUNK)
+                        .for_each(|(c, (g, g0))| {
+                            let h: f64 = (cache.col_ptr[c]..cache.col_ptr[c + 1])
+                                .map(|k| cache.val[k] * dx[rows[cache.pos[k] as usize] as usize])
+                                .sum();
+                            *g += g0 + h;
+                        });
+                }
+                Structure::Blocks(bp) => {
+                    let (b, bb) = (bp.b, bp.b * bp.b);
+                    gradient
+                        .par_chunks_mut(b)
+                        .zip(cache.grad0.par_chunks(b))
+                        .enumerate()
+                        .with_min_len(CHUNK / b)
+                        .for_each(|(node, (g, g0))| {
+                            let mut h = [0.0; MAX_ARITY];
+                            for k in cache.col_ptr[node]..cache.col_ptr[node + 1] {
+                                let p = cache.pos[k] as usize;
+                                let within = p % bb;
+                                let j = b * bp.col[p / bb] as usize + within % b;
+                                h[within / b] += cache.val[k] * dx[j];
+                            }
+                            for f in 0..b {
+                                g[f] += g0[f] + h[f];
+                            }
+                        });
+                }
+            }
         }
         self.matrix = matrix;
         self.gradient = gradient;
@@ -507,21 +658,47 @@ impl Assembler {
                 }
             }
         }
-        let (col_ptr, row_idx) = (&self.pattern.col_ptr, &self.pattern.row_idx);
-        for &(fa, a) in sorted.iter() {
-            let a = a as usize;
-            // SAFETY: row fa of the gradient belongs to this element's color slot.
-            unsafe { *target.gradient.add(fa as usize) += s.grad[a] };
-            let start = col_ptr[fa as usize];
-            let rows = &row_idx[start..col_ptr[fa as usize + 1]];
-            let mut p = 0;
-            for &(fb, b) in sorted.iter() {
-                while rows[p] != fb {
-                    p += 1;
+        match &self.structure {
+            Structure::Scalar(pattern) => {
+                let (col_ptr, row_idx) = (&pattern.col_ptr, &pattern.row_idx);
+                for &(fa, a) in sorted.iter() {
+                    let a = a as usize;
+                    // SAFETY: row fa of the gradient belongs to this element's color slot.
+                    unsafe { *target.gradient.add(fa as usize) += s.grad[a] };
+                    let start = col_ptr[fa as usize];
+                    let rows = &row_idx[start..col_ptr[fa as usize + 1]];
+                    let mut p = 0;
+                    for &(fb, b) in sorted.iter() {
+                        while rows[p] != fb {
+                            p += 1;
+                        }
+                        let (lo, hi) = (a.min(b as usize), a.max(b as usize));
+                        // SAFETY: column fa belongs to this element's color slot.
+                        unsafe { *target.matrix.add(start + p) += s.hess[lo * n + hi] };
+                    }
                 }
-                let (lo, hi) = (a.min(b as usize), a.max(b as usize));
-                // SAFETY: column fa belongs to this element's color slot.
-                unsafe { *target.matrix.add(start + p) += s.hess[lo * n + hi] };
+            }
+            Structure::Blocks(bp) => {
+                let (nb, bb) = (bp.b as u32, bp.b * bp.b);
+                for &(fa, a) in sorted.iter() {
+                    let a = a as usize;
+                    // SAFETY: row fa of the gradient belongs to this element's color slot.
+                    unsafe { *target.gradient.add(fa as usize) += s.grad[a] };
+                    let (node, ca) = ((fa / nb) as usize, (fa % nb) as usize);
+                    let start = bp.ptr[node];
+                    let cols = &bp.col[start..bp.ptr[node + 1]];
+                    let mut p = 0;
+                    // Sorted by unknown, so by node: one pass over the block row.
+                    for &(fb, b) in sorted.iter() {
+                        while cols[p] != fb / nb {
+                            p += 1;
+                        }
+                        let at = bb * (start + p) + bp.b * ca + (fb % nb) as usize;
+                        let (lo, hi) = (a.min(b as usize), a.max(b as usize));
+                        // SAFETY: the entries of row fa belong to this element's color slot.
+                        unsafe { *target.matrix.add(at) += s.hess[lo * n + hi] };
+                    }
+                }
             }
         }
     }
@@ -534,11 +711,12 @@ impl Assembler {
         x: &[f64],
         key: Vec<f64>,
     ) -> LinearCache {
-        let mut col_ptr = Vec::with_capacity(self.n_free() + 1);
+        let offsets = self.value_groups();
+        let mut col_ptr = Vec::with_capacity(offsets.len());
         col_ptr.push(0);
         let (mut pos, mut val) = (Vec::new(), Vec::new());
-        for c in 0..self.n_free() {
-            for p in self.pattern.col_ptr[c]..self.pattern.col_ptr[c + 1] {
+        for c in 0..offsets.len() - 1 {
+            for p in offsets[c]..offsets[c + 1] {
                 if matrix[p] != 0.0 {
                     pos.push(p as u32);
                     val.push(matrix[p]);
@@ -553,6 +731,18 @@ impl Assembler {
             grad0: gradient.to_vec(),
             x0: self.gather_free(x),
             key,
+        }
+    }
+
+    /// Where each group of values starts (and the end): the columns of a scalar pattern,
+    /// the block rows of a block pattern. A group's values belong to its unknowns' rows.
+    fn value_groups(&self) -> Cow<'_, [usize]> {
+        match &self.structure {
+            Structure::Scalar(p) => Cow::Borrowed(&p.col_ptr),
+            Structure::Blocks(p) => {
+                let bb = p.b * p.b;
+                Cow::Owned(p.ptr.iter().map(|&s| bb * s).collect())
+            }
         }
     }
 

@@ -162,3 +162,168 @@ pub(crate) fn split_at_offsets<'a, T>(data: &'a mut [T], ptr: &[usize]) -> Vec<&
     }
     parts
 }
+
+/// Both triangles of a symmetric matrix in node-major blocks: node k's `b` unknowns are
+/// b k .. b k + b, block row k lists its block columns (ascending), and block s holds its
+/// b x b values row-major at `values[b^2 s ..]`. The systems of the pixel-graph stages
+/// have dense blocks (every unknown of a node couples with every unknown of its
+/// neighbours), so this stores the same values as a [`Pattern`] with 1/b^2 of its indices.
+#[derive(Debug, Clone)]
+pub struct BlockPattern {
+    /// Unknowns per node.
+    pub b: usize,
+    /// Start of each block row in `col`.
+    pub ptr: Vec<usize>,
+    /// Block column of each block.
+    pub col: Vec<u32>,
+    /// Value position of each unknown's diagonal entry.
+    pub diag: Vec<usize>,
+    /// A process-unique id, as [`Pattern::id`].
+    pub id: u64,
+}
+
+impl BlockPattern {
+    /// From block rows (columns ascending, the diagonal block present in every row);
+    /// `None` if a diagonal block is missing.
+    pub fn new(b: usize, ptr: Vec<usize>, col: Vec<u32>) -> Option<Self> {
+        let n_nodes = ptr.len().saturating_sub(1);
+        let mut diag = Vec::with_capacity(b * n_nodes);
+        for k in 0..n_nodes {
+            let q = col[ptr[k]..ptr[k + 1]].binary_search(&(k as u32)).ok()?;
+            let s = ptr[k] + q;
+            diag.extend((0..b).map(|f| b * b * s + b * f + f));
+        }
+        let id = NEXT_PATTERN_ID.fetch_add(1, Ordering::Relaxed);
+        Some(BlockPattern {
+            b,
+            ptr,
+            col,
+            diag,
+            id,
+        })
+    }
+
+    pub fn n_nodes(&self) -> usize {
+        self.ptr.len().saturating_sub(1)
+    }
+
+    /// Unknowns.
+    pub fn n(&self) -> usize {
+        self.b * self.n_nodes()
+    }
+
+    /// Stored values (b^2 per block).
+    pub fn nnz(&self) -> usize {
+        self.b * self.b * self.col.len()
+    }
+
+    /// Unknowns (row, column) of the value at position `p`.
+    #[inline]
+    pub fn entry(&self, p: usize) -> (usize, usize) {
+        let (b, s) = (self.b, p / (self.b * self.b));
+        let k = self.ptr.partition_point(|&q| q <= s) - 1;
+        let within = p % (b * b);
+        (b * k + within / b, b * self.col[s] as usize + within % b)
+    }
+
+    /// (A x)_i, over its row left to right.
+    #[inline]
+    pub fn row_dot(&self, values: &[f64], i: usize, x: &[f64]) -> f64 {
+        let (b, k, f) = (self.b, i / self.b, i % self.b);
+        let mut acc = 0.0;
+        for s in self.ptr[k]..self.ptr[k + 1] {
+            let row = &values[b * b * s + b * f..b * b * s + b * f + b];
+            let xj = &x[b * self.col[s] as usize..][..b];
+            for g in 0..b {
+                acc += row[g] * xj[g];
+            }
+        }
+        acc
+    }
+
+    /// y = A x; parallel over rows, deterministic.
+    pub fn spmv(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
+        y.par_iter_mut()
+            .enumerate()
+            .with_min_len(1024)
+            .for_each(|(i, yi)| *yi = self.row_dot(values, i, x));
+    }
+
+    /// The same matrix on a scalar [`Pattern`] (for the direct solvers and tests).
+    pub fn to_scalar(&self, values: &[f64]) -> (Pattern, Vec<f64>) {
+        let b = self.b;
+        let mut col_ptr = Vec::with_capacity(self.n() + 1);
+        col_ptr.push(0);
+        let mut row_idx = Vec::with_capacity(self.nnz());
+        let mut out = Vec::with_capacity(self.nnz());
+        for k in 0..self.n_nodes() {
+            for f in 0..b {
+                for s in self.ptr[k]..self.ptr[k + 1] {
+                    for g in 0..b {
+                        row_idx.push((b * self.col[s] as usize + g) as u32);
+                        out.push(values[b * b * s + b * f + g]);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let pattern = Pattern::from_symmetric(self.n(), col_ptr, row_idx)
+            .expect("every block row holds its diagonal block");
+        (pattern, out)
+    }
+
+    /// Dense copy (tests and tiny problems only).
+    pub fn to_dense(&self, values: &[f64]) -> Vec<Vec<f64>> {
+        let (p, v) = self.to_scalar(values);
+        p.to_dense(&v)
+    }
+}
+
+/// The structure of an assembled system: scalar entries, or node-major blocks.
+#[derive(Debug, Clone)]
+pub enum Structure {
+    Scalar(Pattern),
+    Blocks(BlockPattern),
+}
+
+impl Structure {
+    pub fn n(&self) -> usize {
+        match self {
+            Structure::Scalar(p) => p.n,
+            Structure::Blocks(p) => p.n(),
+        }
+    }
+    pub fn nnz(&self) -> usize {
+        match self {
+            Structure::Scalar(p) => p.nnz(),
+            Structure::Blocks(p) => p.nnz(),
+        }
+    }
+    /// Value position of each unknown's diagonal entry.
+    pub fn diag(&self) -> &[usize] {
+        match self {
+            Structure::Scalar(p) => &p.diag,
+            Structure::Blocks(p) => &p.diag,
+        }
+    }
+    pub fn id(&self) -> u64 {
+        match self {
+            Structure::Scalar(p) => p.id,
+            Structure::Blocks(p) => p.id,
+        }
+    }
+    /// y = A x.
+    pub fn spmv(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
+        match self {
+            Structure::Scalar(p) => p.spmv(values, x, y),
+            Structure::Blocks(p) => p.spmv(values, x, y),
+        }
+    }
+    /// Dense copy (tests and tiny problems only).
+    pub fn to_dense(&self, values: &[f64]) -> Vec<Vec<f64>> {
+        match self {
+            Structure::Scalar(p) => p.to_dense(values),
+            Structure::Blocks(p) => p.to_dense(values),
+        }
+    }
+}

@@ -49,7 +49,17 @@ struct System {
     strokes: Vec<StrokeConstraint>,
 }
 
-fn system(graph: &PixelGraph, u0: &[f64], v0: &[f64]) -> System {
+/// The model of [`system`] and its (u, v) blocks and strokes.
+fn model(
+    graph: &PixelGraph,
+    u0: &[f64],
+    v0: &[f64],
+) -> (
+    Model,
+    bendfield::variables::Block,
+    bendfield::variables::Block,
+    Vec<StrokeConstraint>,
+) {
     let n = graph.n_nodes();
     let mut vars = Variables::new(n);
     let u = vars.add_block("u", 2);
@@ -74,6 +84,12 @@ fn system(graph: &PixelGraph, u0: &[f64], v0: &[f64]) -> System {
     );
     model.add_named("strokes", 0.1, Box::new(VectorStrokes::new(u, &strokes)));
     model.add_named("h", 0.1, Box::new(CrossHarmonic::new(graph, u, v)));
+    (model, u, v, strokes)
+}
+
+fn system(graph: &PixelGraph, u0: &[f64], v0: &[f64]) -> System {
+    let n = graph.n_nodes();
+    let (model, u, v, strokes) = model(graph, u0, v0);
     let mut asm = Assembler::new(&model);
     let x = model.vars.values.clone();
     asm.assemble(&model, &x);
@@ -562,5 +578,155 @@ fn the_banded_cycle_is_symmetric_and_independent_of_the_threads() {
             .zip(&z1_serial)
             .all(|(x, y)| x.to_bits() == y.to_bits()),
         "one thread and two threads give different cycles"
+    );
+}
+
+/// Node k's (u_x, u_y, v_x, v_y) variables, node-major.
+fn node_major_vars(
+    n: usize,
+    u: bendfield::variables::Block,
+    v: bendfield::variables::Block,
+) -> Vec<u32> {
+    (0..n as u32)
+        .flat_map(|k| [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)])
+        .collect()
+}
+
+#[test]
+fn the_block_assembler_fills_the_scalar_assemblers_system() {
+    let (graph, u0, v0) = singular_scene(24, 7);
+    let (mut model, u, v, _) = model(&graph, &u0, &v0);
+    let n = graph.n_nodes();
+    let mut scalar = Assembler::new(&model);
+    let mut blocks = Assembler::with_node_blocks(&model, 4, &node_major_vars(n, u, v)).unwrap();
+    let structure = blocks.structure();
+    assert!(matches!(structure, bendfield::sparse::Structure::Blocks(_)));
+    // 16 values per block and no more blocks than 3x3 neighbours per node.
+    assert_eq!(structure.nnz() % 16, 0);
+    assert!(structure.nnz() <= 16 * 9 * n, "{} values", structure.nnz());
+    let mut rng = Lcg(23);
+    // Two fills: the second adds the linear terms' cached part (strokes, harmonic).
+    for fill in 0..2 {
+        let x = model.vars.values.clone();
+        scalar.assemble(&model, &x);
+        blocks.assemble(&model, &x);
+        let to_block: Vec<usize> = scalar
+            .free_vars()
+            .iter()
+            .map(|&var| blocks.free_of_var()[var as usize] as usize)
+            .collect();
+        let a = scalar.pattern().to_dense(scalar.matrix());
+        let b = blocks.structure().to_dense(blocks.matrix());
+        let scale = a.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+        let mut worst = 0.0f64;
+        for i in 0..a.len() {
+            for j in 0..a.len() {
+                worst = worst.max((a[i][j] - b[to_block[i]][to_block[j]]).abs());
+            }
+            let g = (scalar.gradient()[i] - blocks.gradient()[to_block[i]]).abs();
+            worst = worst.max(g);
+        }
+        eprintln!("fill {fill}: max difference {worst:.2e} (largest entry {scale:.2e})");
+        assert!(
+            worst <= 1e-12 * scale,
+            "fill {fill}: block and scalar systems differ by {worst:e}"
+        );
+        // The product of the block structure is the dense product.
+        let x: Vec<f64> = (0..b.len()).map(|_| rng.range(-1.0, 1.0)).collect();
+        let mut y = vec![0.0; b.len()];
+        blocks.structure().spmv(blocks.matrix(), &x, &mut y);
+        for (i, row) in b.iter().enumerate() {
+            let want: f64 = row.iter().zip(&x).map(|(a, x)| a * x).sum();
+            assert!((y[i] - want).abs() <= 1e-12 * scale * b.len() as f64);
+        }
+        for val in model.vars.values.iter_mut() {
+            *val += rng.range(-0.05, 0.05);
+        }
+    }
+    assert_eq!(
+        blocks.stats().linear_fills,
+        1,
+        "the linear terms are filled once"
+    );
+}
+
+#[test]
+fn the_block_system_with_multigrid_gives_the_direct_solution() {
+    use bendfield::solvers::{LinearMethod, LinearSolver};
+    let (graph, u0, v0) = singular_scene(48, 5);
+    let (model, u, v, strokes) = model(&graph, &u0, &v0);
+    let n = graph.n_nodes();
+    let mut asm = Assembler::with_node_blocks(&model, 4, &node_major_vars(n, u, v)).unwrap();
+    let x = model.vars.values.clone();
+    asm.assemble(&model, &x);
+    let (structure, matrix) = asm.structure_and_matrix_mut();
+    bendfield::solvers::gauss_newton::damp_diagonal(structure.diag(), matrix, 1e-4);
+    let rhs: Vec<f64> = asm.gradient().iter().map(|g| -g).collect();
+    let bendfield::sparse::Structure::Blocks(bp) = asm.structure() else {
+        panic!("a block structure");
+    };
+    let (pattern, scalar) = bp.to_scalar(asm.matrix());
+    let mut chol = SparseCholesky::new();
+    chol.factorize(&pattern, &scalar).unwrap();
+    let mut exact = rhs.clone();
+    chol.solve_in_place(&mut exact).unwrap();
+    for level0_copy in [false, true] {
+        let params = MultigridParams {
+            level0_copy,
+            ..params(BANDED)
+        };
+        let identity: Vec<u32> = (0..4 * n as u32).collect();
+        let mut linear = LinearSolver::new(LinearMethod::Multigrid {
+            tol: 1e-12,
+            max_iters: 500,
+        });
+        linear.multigrid_params = params;
+        linear.multigrid_geometry =
+            Some(MultigridGeometry::new(&graph, &strokes, identity, &params));
+        let (dx, report) = linear
+            .solve_system(asm.structure(), asm.matrix(), &rhs, None)
+            .unwrap();
+        let d = relative_difference(&dx, &exact);
+        let r = report.pcg.unwrap();
+        eprintln!(
+            "level 0 {}: {} CG iterations, |x - x_direct| / |x_direct| = {d:.2e}",
+            if level0_copy {
+                "copied to f32"
+            } else {
+                "read in place"
+            },
+            r.iterations
+        );
+        assert!(r.converged && r.iterations < 60, "{r:?}");
+        assert!(d < 1e-8, "relative difference {d:e}");
+    }
+}
+
+#[test]
+fn a_block_assembler_needs_every_free_variable_once() {
+    let (graph, u0, v0) = singular_scene(16, 3);
+    let (mut model, u, v, _) = model(&graph, &u0, &v0);
+    let n = graph.n_nodes();
+    let vars = node_major_vars(n, u, v);
+    let err = |vars: &[u32], model: &Model| {
+        Assembler::with_node_blocks(model, 4, vars)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    };
+    let mut twice = vars.clone();
+    twice[5] = twice[4];
+    assert!(
+        err(&twice, &model).contains("listed twice"),
+        "{}",
+        err(&twice, &model)
+    );
+    assert!(err(&vars[..vars.len() - 4], &model).contains("belongs to no node"));
+    assert!(err(&vars[..vars.len() - 1], &model).contains("nodes of 4"));
+    model.vars.set_fixed(vars[0], true);
+    assert!(
+        err(&vars, &model).contains("is fixed"),
+        "{}",
+        err(&vars, &model)
     );
 }

@@ -303,7 +303,26 @@ fn solve(
     let log = EnergyLog::new(names).with_progress_offset(first_iteration);
     let (problem, report) = match params.solver {
         Bend2dSolver::GaussNewton => {
-            let mut problem = ModelProblem::new(model, linear);
+            let mut problem = if params.linear == LinearChoice::Multigrid {
+                // Node blocks (u_x, u_y, v_x, v_y), the multigrid's own layout: no scalar
+                // pattern, and level 0 of the cycle is a copy of the blocks. A model whose
+                // free variables are not exactly u and v keeps the scalar layout.
+                let (u, v) = (blocks.u, blocks.v);
+                let vars = |k| [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)];
+                let blocked = crate::assembler::Assembler::with_node_blocks(
+                    &model,
+                    4,
+                    &(0..graph.n_nodes() as u32)
+                        .flat_map(vars)
+                        .collect::<Vec<_>>(),
+                );
+                match blocked {
+                    Ok(assembler) => ModelProblem::with_assembler(model, assembler, linear),
+                    Err(_) => ModelProblem::new(model, linear),
+                }
+            } else {
+                ModelProblem::new(model, linear)
+            };
             // Pixel positions give the Cholesky a nested-dissection ordering.
             let (coords, class) = crate::variables::unknown_pixels(
                 graph,
@@ -466,7 +485,7 @@ impl CoarseOperators for RediscretizedLevels {
             level.assembler.assemble(&level.model, &values);
             level.values.clear();
             level.values.extend_from_slice(level.assembler.matrix());
-            damp_diagonal(level.assembler.pattern(), &mut level.values, lambda);
+            damp_diagonal(&level.assembler.pattern().diag, &mut level.values, lambda);
         }
     }
 

@@ -105,6 +105,11 @@ impl ModelProblem {
     /// Builds the assembler (the sparsity pattern) for the model's current free variables.
     pub fn new(model: Model, method: LinearMethod) -> Self {
         let assembler = Assembler::new(&model);
+        Self::with_assembler(model, assembler, method)
+    }
+
+    /// A problem on an assembler built for `model` (e.g. [`Assembler::with_node_blocks`]).
+    pub fn with_assembler(model: Model, assembler: Assembler, method: LinearMethod) -> Self {
         ModelProblem {
             model,
             assembler,
@@ -140,9 +145,10 @@ pub fn node_unknowns<const B: usize>(
 
 /// Marquardt's damping of a system's diagonal: A_dd += lambda max(|A_dd|, 1e-12); nothing
 /// for lambda = 0.
-pub fn damp_diagonal(pattern: &crate::sparse::Pattern, values: &mut [f64], lambda: f64) {
+/// `diag` holds the value position of each diagonal entry ([`crate::sparse::Structure::diag`]).
+pub fn damp_diagonal(diag: &[usize], values: &mut [f64], lambda: f64) {
     if lambda > 0.0 {
-        for &d in &pattern.diag {
+        for &d in diag {
             values[d] += lambda * values[d].abs().max(1e-12);
         }
     }
@@ -291,8 +297,8 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             0.0
         };
         // Damped in place: every step fills the matrix again before it is read.
-        let (pattern, matrix) = p.assembler.pattern_and_matrix_mut();
-        damp_diagonal(pattern, matrix, damping);
+        let (structure, matrix) = p.assembler.structure_and_matrix_mut();
+        damp_diagonal(structure.diag(), matrix, damping);
         let exact = p.linear.method;
         if let (Some(f), Some(eta_min)) = (self.forcing, exact.tol()) {
             let eta = self.last_decrease.map_or(f.eta_max, |d| {
@@ -306,8 +312,8 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             p.timings.linear_setup += t.elapsed().as_secs_f64();
         }
         let operators = p.coarse.as_ref().map(|c| c.operators());
-        let solved = p.linear.solve_with_coarse(
-            p.assembler.pattern(),
+        let solved = p.linear.solve_system(
+            p.assembler.structure(),
             p.assembler.matrix(),
             &rhs,
             operators.as_deref(),

@@ -6,7 +6,7 @@ use super::{Amg, AmgHints, AmgParams, Pcg, PcgReport, SparseCholesky};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::sparse::Pattern;
+use crate::sparse::{Pattern, Structure};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -259,6 +259,65 @@ impl LinearSolver {
         Ok((dx, report))
     }
 
+    /// [`Self::solve_with_coarse`] for a system on any [`Structure`]. A block system is
+    /// solved as it is by the multigrid; the other methods solve its scalar copy.
+    pub fn solve_system(
+        &mut self,
+        structure: &Structure,
+        values: &[f64],
+        rhs: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<(Vec<f64>, LinearSolveReport)> {
+        let blocks = match structure {
+            Structure::Scalar(pattern) => {
+                return self.solve_with_coarse(pattern, values, rhs, coarse)
+            }
+            Structure::Blocks(blocks) => blocks,
+        };
+        let LinearMethod::Multigrid { tol, max_iters } = self.method else {
+            let (pattern, scalar) = blocks.to_scalar(values);
+            return self.solve_with_coarse(&pattern, &scalar, rhs, coarse);
+        };
+        let mut report = LinearSolveReport {
+            unknowns: blocks.n(),
+            nonzeros: blocks.nnz(),
+            ..Default::default()
+        };
+        let t = Instant::now();
+        if !self
+            .multigrid
+            .as_ref()
+            .is_some_and(|m| m.is_for_id(blocks.id))
+        {
+            self.multigrid = None;
+            let geometry = self.multigrid_geometry.as_ref().ok_or_else(|| {
+                Error::solver(
+                    "multigrid",
+                    "this block system has no pixel-graph hierarchy",
+                )
+            })?;
+            self.multigrid = Some(Multigrid::for_structure(
+                blocks.n(),
+                blocks.id,
+                geometry,
+                &self.multigrid_params,
+            )?);
+        }
+        let mg = self.multigrid.as_mut().expect("built above");
+        mg.refresh_structure(structure, values, coarse)?;
+        report.factor_seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let mut x = vec![0.0; rhs.len()];
+        let r = mg.solve_structure(&Pcg { tol, max_iters }, structure, values, rhs, &mut x);
+        report.solve_seconds = t.elapsed().as_secs_f64();
+        report.pcg = Some(r);
+        if !r.relative_residual.is_finite() {
+            return Err(Error::solver("multigrid", "residual is not finite"));
+        }
+        self.last_step.clone_from(&x);
+        Ok((x, report))
+    }
+
     /// The previous step when its size matches (warm start), else zero.
     fn warm_start(&self, n: usize) -> Vec<f64> {
         if self.last_step.len() == n {
@@ -280,7 +339,8 @@ impl LinearSolver {
         let rhs: Vec<f64> = assembler.gradient().iter().map(|g| -g).collect();
         // The current point is the warm start: iterative solvers begin from dx = 0.
         self.last_step.clear();
-        let (dx, report) = self.solve(assembler.pattern(), assembler.matrix(), &rhs)?;
+        let (dx, report) =
+            self.solve_system(assembler.structure(), assembler.matrix(), &rhs, None)?;
         assembler.add_step(&mut model.vars.values, &dx);
         Ok(report)
     }

@@ -50,10 +50,10 @@
 //! step, one CG iteration ~0.21 s (docs/bend2d_solvers.md, 2026-12-22).
 
 use super::cholesky::SparseCholesky;
-use super::pcg::{PatternMatrix, Pcg, PcgReport, Preconditioner};
+use super::pcg::{BlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
-use crate::sparse::{split_at_offsets, Pattern};
+use crate::sparse::{split_at_offsets, BlockPattern, Pattern, Structure};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -106,6 +106,10 @@ pub struct MultigridParams {
     /// only) while the last solve took at most f times the CG iterations of the first
     /// solve after the last rebuild; `None`: rebuild them for every new set of values.
     pub keep_coarse: Option<f64>,
+    /// For a [`BlockPattern`] system: copy level 0 into f32 blocks as the coarse levels are
+    /// (half the memory traffic of its sweeps) rather than read the system's f64 values in
+    /// place (no copy).
+    pub level0_copy: bool,
 }
 
 impl Default for MultigridParams {
@@ -118,6 +122,7 @@ impl Default for MultigridParams {
             coarsest_nodes: COARSEST_NODES,
             max_levels: MAX_LEVELS,
             keep_coarse: None,
+            level0_copy: false,
         }
     }
 }
@@ -292,23 +297,34 @@ struct Bsr<const B: usize> {
     blk: Vec<Stored<B>>,
 }
 
-impl<const B: usize> Bsr<B> {
+/// Node-major block rows (both triangles, block columns ascending per row), read by the
+/// cycle: the stored f32 levels ([`Bsr`]) or a block system's own f64 values
+/// ([`Blocks64`]).
+trait Rows<const B: usize>: Sync {
+    fn ptr(&self) -> &[usize];
+    fn col(&self) -> &[u32];
+    /// Block s in f64.
+    fn block(&self, s: usize) -> Block<B>;
+    /// Row f of block s times xj, left to right.
+    fn dot(&self, s: usize, f: usize, xj: &[f64; B]) -> f64;
+
     fn n_nodes(&self) -> usize {
-        self.ptr.len().saturating_sub(1)
+        self.ptr().len().saturating_sub(1)
     }
 
     /// (A x)_k for node k.
     #[inline]
     fn row_times(&self, k: usize, x: &[f64]) -> [f64; B] {
-        self.row_times_range(k, x, self.ptr[k + 1])
+        self.row_times_range(k, x, self.ptr()[k + 1])
     }
 
     /// (A x)_k where x is zero from node k on (a forward sweep from x = 0): only the
     /// blocks left of the diagonal.
     #[inline]
     fn row_times_lower(&self, k: usize, x: &[f64]) -> [f64; B] {
-        let cols = &self.col[self.ptr[k]..self.ptr[k + 1]];
-        let end = self.ptr[k] + cols.partition_point(|&c| (c as usize) < k);
+        let ptr = self.ptr();
+        let cols = &self.col()[ptr[k]..ptr[k + 1]];
+        let end = ptr[k] + cols.partition_point(|&c| (c as usize) < k);
         self.row_times_range(k, x, end)
     }
 
@@ -324,16 +340,16 @@ impl<const B: usize> Bsr<B> {
         outside: &[f64],
     ) -> [f64; B] {
         let mut out = [0.0; B];
-        for s in self.ptr[k]..end {
-            let c = self.col[s] as usize;
+        let col = self.col();
+        for s in self.ptr()[k]..end {
+            let c = col[s] as usize;
             let xj: [f64; B] = if (lo..hi).contains(&c) {
                 std::array::from_fn(|g| local[B * (c - lo) + g])
             } else {
                 std::array::from_fn(|g| outside[B * c + g])
             };
-            let a = &self.blk[s];
             for f in 0..B {
-                out[f] += row_dot(&a[f], &xj);
+                out[f] += self.dot(s, f, &xj);
             }
         }
         out
@@ -342,17 +358,68 @@ impl<const B: usize> Bsr<B> {
     #[inline]
     fn row_times_range(&self, k: usize, x: &[f64], end: usize) -> [f64; B] {
         let mut out = [0.0; B];
-        for s in self.ptr[k]..end {
-            let j = B * self.col[s] as usize;
-            let a = &self.blk[s];
+        let col = self.col();
+        for s in self.ptr()[k]..end {
+            let j = B * col[s] as usize;
             let xj: [f64; B] = std::array::from_fn(|g| x[j + g]);
             for f in 0..B {
-                out[f] += row_dot(&a[f], &xj);
+                out[f] += self.dot(s, f, &xj);
             }
         }
         out
     }
+}
 
+impl<const B: usize> Rows<B> for Bsr<B> {
+    #[inline]
+    fn ptr(&self) -> &[usize] {
+        &self.ptr
+    }
+    #[inline]
+    fn col(&self) -> &[u32] {
+        &self.col
+    }
+    #[inline]
+    fn block(&self, s: usize) -> Block<B> {
+        load(&self.blk[s])
+    }
+    #[inline]
+    fn dot(&self, s: usize, f: usize, xj: &[f64; B]) -> f64 {
+        row_dot(&self.blk[s][f], xj)
+    }
+}
+
+/// A [`BlockPattern`] system's f64 values read in place as level 0 (no copy).
+struct Blocks64<'a, const B: usize> {
+    pattern: &'a BlockPattern,
+    values: &'a [f64],
+}
+
+impl<const B: usize> Rows<B> for Blocks64<'_, B> {
+    #[inline]
+    fn ptr(&self) -> &[usize] {
+        &self.pattern.ptr
+    }
+    #[inline]
+    fn col(&self) -> &[u32] {
+        &self.pattern.col
+    }
+    #[inline]
+    fn block(&self, s: usize) -> Block<B> {
+        std::array::from_fn(|f| std::array::from_fn(|g| self.values[B * B * s + B * f + g]))
+    }
+    #[inline]
+    fn dot(&self, s: usize, f: usize, xj: &[f64; B]) -> f64 {
+        let a = &self.values[B * B * s + B * f..][..B];
+        let mut acc = a[0] * xj[0];
+        for g in 1..B {
+            acc += a[g] * xj[g];
+        }
+        acc
+    }
+}
+
+impl<const B: usize> Bsr<B> {
     /// The node blocks of a scalar matrix whose node k's component c is unknown
     /// `node_unk[B k + c]` (`unk_node`, `unk_comp` the inverse), rows in parallel.
     fn from_scalar(
@@ -421,6 +488,23 @@ impl<const B: usize> Bsr<B> {
                         row[s][f][unk_comp[j] as usize] = values[p] as f32;
                     }
                 }
+            });
+        Bsr { ptr, col, blk }
+    }
+
+    /// The blocks of a node-major [`BlockPattern`] system (the same block structure), as
+    /// stored blocks; `structure`'s storage is reused.
+    fn from_blocks(pattern: &BlockPattern, values: &[f64], structure: Option<Bsr<B>>) -> Bsr<B> {
+        let (ptr, col, mut blk) = match structure {
+            Some(s) if s.col.len() == pattern.col.len() => (s.ptr, s.col, s.blk),
+            _ => (pattern.ptr.clone(), pattern.col.clone(), Vec::new()),
+        };
+        blk.resize(col.len(), [[0.0; B]; B]);
+        blk.par_iter_mut()
+            .zip(values.par_chunks_exact(B * B))
+            .with_min_len(4096)
+            .for_each(|(out, v)| {
+                *out = std::array::from_fn(|f| std::array::from_fn(|g| v[B * f + g] as f32))
             });
         Bsr { ptr, col, blk }
     }
@@ -517,10 +601,11 @@ struct LevelOp<const B: usize> {
 
 /// Colours for a block matrix whose node k sits at `pixels[k]`: (column mod m, row mod
 /// m) with m one more than the largest pixel distance of a coupling.
-fn colors<const B: usize>(a: &Bsr<B>, pixels: &[[u32; 2]]) -> Vec<Vec<u32>> {
+fn colors<const B: usize>(a: &impl Rows<B>, pixels: &[[u32; 2]]) -> Vec<Vec<u32>> {
     let mut reach = 0u32;
+    let (ptr, col) = (a.ptr(), a.col());
     for k in 0..a.n_nodes() {
-        for &j in &a.col[a.ptr[k]..a.ptr[k + 1]] {
+        for &j in &col[ptr[k]..ptr[k + 1]] {
             let (p, q) = (pixels[k], pixels[j as usize]);
             reach = reach.max(p[0].abs_diff(q[0])).max(p[1].abs_diff(q[1]));
         }
@@ -567,6 +652,18 @@ impl Multigrid {
         geometry: &MultigridGeometry,
         params: &MultigridParams,
     ) -> Result<Self> {
+        Self::for_structure(pattern.n, pattern.id, geometry, params)
+    }
+
+    /// [`Self::new`] for a system of `n` unknowns on the structure with id `id` (a scalar
+    /// [`Pattern`] or a [`BlockPattern`], whose node-major numbering must then be the
+    /// geometry's).
+    pub fn for_structure(
+        n: usize,
+        id: u64,
+        geometry: &MultigridGeometry,
+        params: &MultigridParams,
+    ) -> Result<Self> {
         let nodes = geometry.hierarchy.levels[0].graph.n_nodes();
         let per_node = match nodes {
             0 => BS,
@@ -574,10 +671,10 @@ impl Multigrid {
         };
         Ok(Multigrid(match per_node {
             BS if geometry.node_unknowns.len() == BS * nodes => {
-                Sized_::Vectors(Levels::new(pattern, geometry, params)?)
+                Sized_::Vectors(Levels::new(n, id, geometry, params)?)
             }
             BS_Z if geometry.node_unknowns.len() == BS_Z * nodes => {
-                Sized_::Heights(Levels::new(pattern, geometry, params)?)
+                Sized_::Heights(Levels::new(n, id, geometry, params)?)
             }
             _ => {
                 return Err(Error::solver(
@@ -589,9 +686,14 @@ impl Multigrid {
     }
 
     pub fn is_for(&self, pattern: &Pattern) -> bool {
+        self.is_for_id(pattern.id)
+    }
+
+    /// Whether this multigrid was built for the structure with id `id`.
+    pub fn is_for_id(&self, id: u64) -> bool {
         match &self.0 {
-            Sized_::Vectors(m) => m.pattern_id == pattern.id,
-            Sized_::Heights(m) => m.pattern_id == pattern.id,
+            Sized_::Vectors(m) => m.pattern_id == id,
+            Sized_::Heights(m) => m.pattern_id == id,
         }
     }
 
@@ -610,8 +712,44 @@ impl Multigrid {
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
         match &mut self.0 {
-            Sized_::Vectors(m) => m.refresh(pattern, values, coarse),
-            Sized_::Heights(m) => m.refresh(pattern, values, coarse),
+            Sized_::Vectors(m) => m.refresh(Structure_::Scalar(pattern), values, coarse),
+            Sized_::Heights(m) => m.refresh(Structure_::Scalar(pattern), values, coarse),
+        }
+    }
+
+    /// [`Self::refresh_with`] for a system on any [`Structure`]; a [`BlockPattern`]'s
+    /// blocks are copied as they are (its numbering must be the geometry's).
+    pub fn refresh_structure(
+        &mut self,
+        structure: &Structure,
+        values: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<()> {
+        let level0 = match structure {
+            Structure::Scalar(p) => Structure_::Scalar(p),
+            Structure::Blocks(p) => Structure_::Blocks(p),
+        };
+        match &mut self.0 {
+            Sized_::Vectors(m) => m.refresh(level0, values, coarse),
+            Sized_::Heights(m) => m.refresh(level0, values, coarse),
+        }
+    }
+
+    /// PCG on A x = b (A on a [`Structure`]) preconditioned by one V-cycle, from the given x.
+    pub fn solve_structure(
+        &mut self,
+        pcg: &Pcg,
+        structure: &Structure,
+        values: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        match structure {
+            Structure::Scalar(pattern) => self.solve(pcg, pattern, values, b, x),
+            Structure::Blocks(pattern) => match &mut self.0 {
+                Sized_::Vectors(m) => m.solve_blocks(pcg, pattern, values, b, x),
+                Sized_::Heights(m) => m.solve_blocks(pcg, pattern, values, b, x),
+            },
         }
     }
 
@@ -633,8 +771,8 @@ impl Multigrid {
     /// One V-cycle z = M^-1 r (after [`Self::refresh`]), in the system's numbering.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
         match &self.0 {
-            Sized_::Vectors(m) => Cycle { mg: m }.vcycle0(r, z),
-            Sized_::Heights(m) => Cycle { mg: m }.vcycle0(r, z),
+            Sized_::Vectors(m) => Cycle { mg: m, a0: None }.vcycle0(r, z),
+            Sized_::Heights(m) => Cycle { mg: m, a0: None }.vcycle0(r, z),
         }
     }
 
@@ -645,6 +783,12 @@ impl Multigrid {
             Sized_::Heights(m) => m.stats,
         }
     }
+}
+
+/// The level-0 system a setup reads.
+enum Structure_<'a> {
+    Scalar(&'a Pattern),
+    Blocks(&'a BlockPattern),
 }
 
 /// The levels of a [`Multigrid`] with B unknowns per node.
@@ -663,6 +807,11 @@ struct Levels<const B: usize> {
     pixels: Vec<Vec<[u32; 2]>>,
     coarsest_pattern: Option<Pattern>,
     cholesky: SparseCholesky,
+    /// Level 0 is the block system's own values, read in place by the cycle (the last
+    /// refresh had a [`BlockPattern`] and no `level0_copy`); `levels[0]` then holds only
+    /// its inverse diagonal blocks.
+    level0_in_place: bool,
+    level0_blocks: usize,
     /// CG iterations of the last solve, and of the first solve after the last rebuild of
     /// the coarse operators.
     last_iterations: Option<usize>,
@@ -672,12 +821,13 @@ struct Levels<const B: usize> {
 
 impl<const B: usize> Levels<B> {
     fn new(
-        pattern: &Pattern,
+        n: usize,
+        pattern_id: u64,
         geometry: &MultigridGeometry,
         params: &MultigridParams,
     ) -> Result<Self> {
         let h = &geometry.hierarchy;
-        let fine = Numbering::new(geometry.node_unknowns.clone(), pattern.n, B)?;
+        let fine = Numbering::new(geometry.node_unknowns.clone(), n, B)?;
         let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
         if !geometry.coarse_node_unknowns.is_empty()
             && geometry.coarse_node_unknowns.len() != transfers.len()
@@ -698,7 +848,7 @@ impl<const B: usize> Levels<B> {
             .collect::<Result<Vec<_>>>()?;
         let levels = (0..=transfers.len()).map(|_| LevelOp::default()).collect();
         Ok(Levels {
-            pattern_id: pattern.id,
+            pattern_id,
             params: *params,
             fine,
             coarse_numberings,
@@ -708,6 +858,8 @@ impl<const B: usize> Levels<B> {
             pixels: h.levels.iter().map(|l| l.graph.pixels().to_vec()).collect(),
             coarsest_pattern: None,
             cholesky: SparseCholesky::new(),
+            level0_in_place: false,
+            level0_blocks: 0,
             last_iterations: None,
             baseline_iterations: None,
             stats: MultigridStats {
@@ -719,15 +871,57 @@ impl<const B: usize> Levels<B> {
 
     fn refresh(
         &mut self,
-        pattern: &Pattern,
+        level0: Structure_<'_>,
         values: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
         let t = Instant::now();
         let old = std::mem::take(&mut self.levels[0].a);
         let structure = (old.n_nodes() > 0).then_some(old);
-        let a0 = Bsr::from_scalar(pattern, values, &self.fine, structure);
-        self.install(0, a0);
+        let mut in_place = None;
+        let a0 = match level0 {
+            Structure_::Scalar(pattern) => {
+                Some(Bsr::from_scalar(pattern, values, &self.fine, structure))
+            }
+            Structure_::Blocks(pattern) => {
+                let identity = pattern.b == B
+                    && self.fine.node_unk.len() == pattern.n()
+                    && self
+                        .fine
+                        .node_unk
+                        .iter()
+                        .enumerate()
+                        .all(|(i, &u)| u as usize == i);
+                if !identity || values.len() != pattern.nnz() {
+                    return Err(Error::solver(
+                        "multigrid",
+                        "the block system is not numbered node-major as the hierarchy's nodes",
+                    ));
+                }
+                if self.params.level0_copy || self.transfers.is_empty() {
+                    Some(Bsr::from_blocks(pattern, values, structure))
+                } else {
+                    in_place = Some(Blocks64::<B> { pattern, values });
+                    None
+                }
+            }
+        };
+        match (a0, &in_place) {
+            (Some(a0), _) => {
+                self.level0_blocks = a0.col.len();
+                self.install(0, a0);
+            }
+            (None, Some(view)) => {
+                self.level0_blocks = view.pattern.col.len();
+                let op = &mut self.levels[0];
+                op.dinv = block_diagonal_inverses(view);
+                if self.params.smoother == Smoother::MulticolorGaussSeidel && op.colors.is_empty() {
+                    op.colors = colors(view, &self.pixels[0]);
+                }
+            }
+            (None, None) => unreachable!("level 0 is copied or read in place"),
+        }
+        self.level0_in_place = in_place.is_some();
         self.stats.fill_seconds = t.elapsed().as_secs_f64();
         self.stats.setups += 1;
         if let Some(coarse) = coarse {
@@ -752,15 +946,18 @@ impl<const B: usize> Levels<B> {
         self.baseline_iterations = None;
         self.stats.coarse_setups += 1;
         let t = Instant::now();
-        let mut blocks = self.levels[0].a.col.len();
+        let mut blocks = self.level0_blocks;
         for l in 0..self.transfers.len() {
             let old = std::mem::take(&mut self.levels[l + 1].a);
-            let a = galerkin(&self.levels[l].a, &self.transfers[l], &self.perm, old);
+            let a = match (l, &in_place) {
+                (0, Some(view)) => galerkin(view, &self.transfers[0], &self.perm, old),
+                _ => galerkin(&self.levels[l].a, &self.transfers[l], &self.perm, old),
+            };
             blocks += a.col.len();
             self.install(l + 1, a);
         }
         self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
-        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
+        self.stats.operator_complexity = blocks as f64 / self.level0_blocks.max(1) as f64;
         self.factorize_coarsest()
     }
 
@@ -780,7 +977,7 @@ impl<const B: usize> Levels<B> {
         }
         self.stats.coarse_setups += 1;
         let t = Instant::now();
-        let mut blocks = self.levels[0].a.col.len();
+        let mut blocks = self.level0_blocks;
         for (l, &(pattern, values)) in coarse.iter().enumerate() {
             let numbering = &self.coarse_numberings[l];
             if pattern.n != numbering.node_unk.len() || values.len() != pattern.nnz() {
@@ -800,7 +997,7 @@ impl<const B: usize> Levels<B> {
             self.install(l + 1, a);
         }
         self.stats.galerkin_seconds = t.elapsed().as_secs_f64();
-        self.stats.operator_complexity = blocks as f64 / self.levels[0].a.col.len().max(1) as f64;
+        self.stats.operator_complexity = blocks as f64 / self.level0_blocks.max(1) as f64;
         self.factorize_coarsest()
     }
 
@@ -846,8 +1043,35 @@ impl<const B: usize> Levels<B> {
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
-        let a = PatternMatrix { pattern, values };
-        let r = pcg.solve_with(&a, b, x, &mut Cycle { mg: self });
+        self.solve_operator(pcg, &PatternMatrix { pattern, values }, b, x)
+    }
+
+    fn solve_operator<A: RowOperator>(
+        &mut self,
+        pcg: &Pcg,
+        a: &A,
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        let r = pcg.solve_with(a, b, x, &mut Cycle { mg: self, a0: None });
+        self.last_iterations = Some(r.iterations);
+        self.baseline_iterations.get_or_insert(r.iterations.max(1));
+        r
+    }
+
+    /// [`Self::solve_operator`] on a block system, whose values the last refresh read in
+    /// place as level 0 (or copied).
+    fn solve_blocks(
+        &mut self,
+        pcg: &Pcg,
+        pattern: &BlockPattern,
+        values: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
+        let a = BlockMatrix { pattern, values };
+        let a0 = self.level0_in_place.then_some(Blocks64 { pattern, values });
+        let r = pcg.solve_with(&a, b, x, &mut Cycle { mg: self, a0 });
         self.last_iterations = Some(r.iterations);
         self.baseline_iterations.get_or_insert(r.iterations.max(1));
         r
@@ -856,6 +1080,8 @@ impl<const B: usize> Levels<B> {
 
 struct Cycle<'a, const B: usize> {
     mg: &'a Levels<B>,
+    /// Level 0 read in place from the block system (else `mg.levels[0]`'s copy).
+    a0: Option<Blocks64<'a, B>>,
 }
 
 impl<const B: usize> Preconditioner for Cycle<'_, B> {
@@ -884,18 +1110,28 @@ impl<const B: usize> Cycle<'_, B> {
             let _ = mg.cholesky.solve_in_place(x);
             return;
         }
+        match (l, &self.a0) {
+            (0, Some(a0)) => self.smooth_and_correct(l, a0, b, x),
+            _ => self.smooth_and_correct(l, &mg.levels[l].a, b, x),
+        }
+    }
+
+    /// Level `l` of the cycle, its operator `a`: pre-smoothing, coarse correction,
+    /// post-smoothing.
+    fn smooth_and_correct(&self, l: usize, a: &impl Rows<B>, b: &[f64], x: &mut [f64]) {
+        let mg = self.mg;
         let op = &mg.levels[l];
         let (sweeps, smoother) = (mg.params.sweeps, mg.params.smoother);
         x.iter_mut().for_each(|v| *v = 0.0);
         for sweep in 0..sweeps {
-            smooth(op, b, x, smoother, true, sweep == 0);
+            smooth(op, a, b, x, smoother, true, sweep == 0);
         }
         let mut r = vec![0.0; b.len()];
         r.par_chunks_mut(B)
             .enumerate()
             .with_min_len(1024)
             .for_each(|(k, rk)| {
-                let ax = op.a.row_times(k, x);
+                let ax = a.row_times(k, x);
                 for f in 0..B {
                     rk[f] = b[B * k + f] - ax[f];
                 }
@@ -906,7 +1142,7 @@ impl<const B: usize> Cycle<'_, B> {
         self.level(l + 1, &bc, &mut xc);
         prolongate_add(t, &mg.perm, &xc, x);
         for _ in 0..sweeps {
-            smooth(op, b, x, smoother, false, false);
+            smooth(op, a, b, x, smoother, false, false);
         }
     }
 }
@@ -968,20 +1204,21 @@ fn residual_at<const B: usize>(b: &[f64], k: usize, ax: &[f64; B]) -> [f64; B] {
 /// zero on entry.
 fn smooth<const B: usize>(
     op: &LevelOp<B>,
+    a: &impl Rows<B>,
     b: &[f64],
     x: &mut [f64],
     smoother: Smoother,
     forward: bool,
     from_zero: bool,
 ) {
-    let n = op.a.n_nodes();
+    let n = a.n_nodes();
     match smoother {
         Smoother::SymmetricGaussSeidel => {
             let step = |k: usize, x: &mut [f64]| {
                 let ax = if from_zero && forward {
-                    op.a.row_times_lower(k, x)
+                    a.row_times_lower(k, x)
                 } else {
-                    op.a.row_times(k, x)
+                    a.row_times(k, x)
                 };
                 let dx = block_times(&op.dinv[k], &residual_at(b, k, &ax));
                 for f in 0..B {
@@ -1007,7 +1244,7 @@ fn smooth<const B: usize>(
                     .with_min_len(512)
                     .map(|&k| {
                         let k = k as usize;
-                        let ax = op.a.row_times(k, xr);
+                        let ax = a.row_times(k, xr);
                         block_times(&op.dinv[k], &residual_at(b, k, &ax))
                     })
                     .collect_into_vec(&mut dx);
@@ -1030,7 +1267,15 @@ fn smooth<const B: usize>(
         Smoother::BandedGaussSeidel { band_nodes } => {
             let bands = (n / band_nodes.max(1)).clamp(1, GS_MAX_BANDS);
             if bands == 1 {
-                return smooth(op, b, x, Smoother::SymmetricGaussSeidel, forward, from_zero);
+                return smooth(
+                    op,
+                    a,
+                    b,
+                    x,
+                    Smoother::SymmetricGaussSeidel,
+                    forward,
+                    from_zero,
+                );
             }
             let before = x.to_vec();
             let bounds: Vec<usize> = (0..=bands).map(|p| p * n / bands).collect();
@@ -1039,15 +1284,16 @@ fn smooth<const B: usize>(
             parts.into_par_iter().enumerate().for_each(|(p, xs)| {
                 let (lo, hi) = (bounds[p], bounds[p + 1]);
                 let mut step = |k: usize| {
-                    let cols = &op.a.col[op.a.ptr[k]..op.a.ptr[k + 1]];
+                    let (ptr, col) = (a.ptr(), a.col());
+                    let cols = &col[ptr[k]..ptr[k + 1]];
                     // From x = 0 forward: the blocks right of the diagonal multiply zeros
                     // (later nodes of the band, and every other band before its sweep).
                     let end = if from_zero && forward {
-                        op.a.ptr[k] + cols.partition_point(|&c| (c as usize) < k)
+                        ptr[k] + cols.partition_point(|&c| (c as usize) < k)
                     } else {
-                        op.a.ptr[k + 1]
+                        ptr[k + 1]
                     };
-                    let ax = op.a.row_times_split(k, end, (lo, hi), xs, &before);
+                    let ax = a.row_times_split(k, end, (lo, hi), xs, &before);
                     let dx = block_times(&op.dinv[k], &residual_at(b, k, &ax));
                     for f in 0..B {
                         xs[B * (k - lo) + f] += dx[f];
@@ -1066,7 +1312,7 @@ fn smooth<const B: usize>(
                 .into_par_iter()
                 .with_min_len(1024)
                 .map(|k| {
-                    let ax = op.a.row_times(k, xr);
+                    let ax = a.row_times(k, xr);
                     block_times(&op.dinv[k], &residual_at(b, k, &ax)).map(|v| damping * v)
                 })
                 .collect();
@@ -1081,13 +1327,14 @@ fn smooth<const B: usize>(
 
 /// The inverse of each node's diagonal block (by Cholesky; where a block is not
 /// positive definite, the inverse of its diagonal, a still-symmetric fallback).
-fn block_diagonal_inverses<const B: usize>(a: &Bsr<B>) -> Vec<Block<B>> {
+fn block_diagonal_inverses<const B: usize>(a: &impl Rows<B>) -> Vec<Block<B>> {
+    let (ptr, col) = (a.ptr(), a.col());
     (0..a.n_nodes())
         .into_par_iter()
         .with_min_len(1024)
         .map(|k| {
-            let s = (a.ptr[k]..a.ptr[k + 1]).find(|&s| a.col[s] as usize == k);
-            let d = s.map(|s| load(&a.blk[s])).unwrap_or([[0.0; B]; B]);
+            let s = (ptr[k]..ptr[k + 1]).find(|&s| col[s] as usize == k);
+            let d = s.map(|s| a.block(s)).unwrap_or([[0.0; B]; B]);
             spd_inverse(&d).unwrap_or_else(|| {
                 let mut inv = [[0.0; B]; B];
                 for f in 0..B {
@@ -1154,7 +1401,7 @@ fn spd_inverse<const B: usize>(a: &Block<B>) -> Option<Block<B>> {
 /// last set of values (empty at the first): its storage is refilled when the structure is
 /// the same.
 fn galerkin<const B: usize>(
-    a: &Bsr<B>,
+    a: &impl Rows<B>,
     t: &Transfer,
     table: &[Perm<B>; 4],
     previous: Bsr<B>,
@@ -1217,7 +1464,7 @@ fn galerkin<const B: usize>(
 /// Row `ci` of P^T A P ([`galerkin`]), its blocks sorted by column; `coarse_slot` and
 /// `fine_slot` are all `u32::MAX` on entry and on return.
 fn galerkin_row<const B: usize>(
-    a: &Bsr<B>,
+    a: &impl Rows<B>,
     t: &Transfer,
     table: &[Perm<B>; 4],
     coarse_slot: &mut [u32],
@@ -1230,9 +1477,10 @@ fn galerkin_row<const B: usize>(
         let i = t.c_fine[s] as usize;
         let (pi, si) = table[t.c_q[s] as usize];
         let wi = t.c_w[s];
-        for p in a.ptr[i]..a.ptr[i + 1] {
-            let j = a.col[p] as usize;
-            let blk = load(&a.blk[p]);
+        let (ptr, col) = (a.ptr(), a.col());
+        for p in ptr[i]..ptr[i + 1] {
+            let j = col[p] as usize;
+            let blk = a.block(p);
             let mut m = fine_slot[j];
             if m == u32::MAX {
                 m = partial.len() as u32;

@@ -5,7 +5,7 @@
 //! product runs on rayon; every reduction is deterministic ([`crate::reduce`]).
 
 use crate::reduce::{dot, CHUNK};
-use crate::sparse::Pattern;
+use crate::sparse::{BlockPattern, Pattern};
 use rayon::prelude::*;
 
 /// Preconditioned CG (Jacobi by default, any [`Preconditioner`] via
@@ -94,6 +94,20 @@ impl RowOperator for PatternMatrix<'_> {
             .zip(&self.values[range])
             .map(|(&r, v)| v * x[r as usize])
             .sum()
+    }
+}
+
+/// Symmetric values on a [`BlockPattern`] (a block assembler's matrix).
+#[derive(Clone, Copy)]
+pub struct BlockMatrix<'a> {
+    pub pattern: &'a BlockPattern,
+    pub values: &'a [f64],
+}
+
+impl RowOperator for BlockMatrix<'_> {
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        self.pattern.row_dot(self.values, i, x)
     }
 }
 
