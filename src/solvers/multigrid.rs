@@ -24,9 +24,13 @@
 //! bilinear stencil widens the 3x3-block fine stencil to 5x5 blocks on level 1 and 7x7
 //! below.
 //!
-//! **Storage.** Every level, level 0 included, is copied into node-major BxB blocks stored
-//! as f32 (arithmetic in f64): the cycle is memory-bound, and CG multiplies with the exact
-//! f64 matrix, so only the preconditioner is perturbed (relatively ~1e-7).
+//! **Storage.** The coarse levels are node-major BxB blocks stored as f32 (arithmetic in
+//! f64): the cycle is memory-bound, and CG multiplies with the exact f64 matrix, so only
+//! the preconditioner is perturbed (relatively ~1e-7). Level 0 of a system assembled in
+//! node blocks ([`crate::sparse::BlockPattern`], the bend2d stage) is read in place, f64,
+//! with no copy ([`MultigridParams::level0_copy`] copies it to f32 instead: 0.13 GiB more
+//! on vacuum l1, its sweeps a little faster); a scalar [`Pattern`] system is copied into
+//! f32 blocks.
 //!
 //! **Smoother.** Block Gauss-Seidel over the BxB node blocks (forward sweeps before the
 //! coarse correction, backward after; the first forward sweep skips the blocks right of
@@ -1408,57 +1412,117 @@ fn galerkin<const B: usize>(
 ) -> Bsr<B> {
     let (nc, nf) = (t.n_coarse, t.n_fine);
     let markers = || (vec![u32::MAX; nc], vec![u32::MAX; nf]);
-    // The block structure depends only on A's structure and the transfer: from the second
-    // LM step on, the previous step's coarse matrix is refilled in place.
-    if previous.ptr.len() == nc + 1 {
-        let mut out = previous;
-        let mismatch = std::sync::atomic::AtomicBool::new(false);
-        {
-            let (ptr, col) = (&out.ptr, &out.col);
-            split_at_offsets(&mut out.blk, ptr)
-                .into_par_iter()
-                .enumerate()
-                .with_min_len(64)
-                .for_each_init(markers, |(coarse_slot, fine_slot), (ci, row)| {
-                    let acc = galerkin_row(a, t, table, coarse_slot, fine_slot, ci);
-                    let cols = &col[ptr[ci]..ptr[ci + 1]];
-                    if acc.len() != cols.len() || acc.iter().zip(cols).any(|(e, &c)| e.0 != c) {
-                        mismatch.store(true, std::sync::atomic::Ordering::Relaxed);
-                        return;
-                    }
-                    for (slot, (_, b)) in row.iter_mut().zip(&acc) {
-                        *slot = store(b);
-                    }
-                });
-        }
-        if !mismatch.into_inner() {
-            return out;
-        }
+    // The block structure depends only on A's structure and the transfer: it is built once
+    // (without the block products, so the first product does not hold every row's blocks
+    // in f64 beside the stored result), and every set of values refills it in place.
+    let mut out = if previous.ptr.len() == nc + 1 {
+        previous
+    } else {
+        let (ptr, col) = galerkin_structure(a, t);
+        let blk = vec![[[0.0; B]; B]; col.len()];
+        Bsr { ptr, col, blk }
+    };
+    let mismatch = std::sync::atomic::AtomicBool::new(false);
+    {
+        let (ptr, col) = (&out.ptr, &out.col);
+        split_at_offsets(&mut out.blk, ptr)
+            .into_par_iter()
+            .enumerate()
+            .with_min_len(64)
+            .for_each_init(markers, |(coarse_slot, fine_slot), (ci, row)| {
+                let acc = galerkin_row(a, t, table, coarse_slot, fine_slot, ci);
+                let cols = &col[ptr[ci]..ptr[ci + 1]];
+                if acc.len() != cols.len() || acc.iter().zip(cols).any(|(e, &c)| e.0 != c) {
+                    mismatch.store(true, std::sync::atomic::Ordering::Relaxed);
+                    return;
+                }
+                for (slot, (_, b)) in row.iter_mut().zip(&acc) {
+                    *slot = store(b);
+                }
+            });
     }
-    let rows: Vec<Vec<(u32, Block<B>)>> = (0..nc)
+    if !mismatch.into_inner() {
+        return out;
+    }
+    // A previous structure that does not fit (another operator's): built with the rows.
+    drop(out);
+    galerkin_collect(a, t, table)
+}
+
+/// [`galerkin`] row by row into new storage.
+fn galerkin_collect<const B: usize>(
+    a: &impl Rows<B>,
+    t: &Transfer,
+    table: &[Perm<B>; 4],
+) -> Bsr<B> {
+    let (nc, nf) = (t.n_coarse, t.n_fine);
+    let markers = || (vec![u32::MAX; nc], vec![u32::MAX; nf]);
+    let rows: Vec<Vec<(u32, Stored<B>)>> = (0..nc)
         .into_par_iter()
         .with_min_len(64)
         .map_init(markers, |(coarse_slot, fine_slot), ci| {
-            galerkin_row(a, t, table, coarse_slot, fine_slot, ci)
+            let row = galerkin_row(a, t, table, coarse_slot, fine_slot, ci);
+            row.iter().map(|(c, b)| (*c, store(b))).collect()
         })
         .collect();
-    let mut out = Bsr {
-        ptr: Vec::with_capacity(nc + 1),
-        col: Vec::new(),
-        blk: Vec::new(),
-    };
-    let nb: usize = rows.iter().map(Vec::len).sum();
-    out.col.reserve_exact(nb);
-    out.blk.reserve_exact(nb);
+    let mut out = Bsr::default();
     out.ptr.push(0);
     for row in rows {
         for (c, b) in row {
             out.col.push(c);
-            out.blk.push(store(&b));
+            out.blk.push(b);
         }
         out.ptr.push(out.col.len());
     }
     out
+}
+
+/// The block structure of P^T A P ([`galerkin`]): per coarse row, the coarse nodes of the
+/// stencils of every fine column its fine rows reach, ascending.
+fn galerkin_structure<const B: usize>(a: &impl Rows<B>, t: &Transfer) -> (Vec<usize>, Vec<u32>) {
+    let (nc, nf) = (t.n_coarse, t.n_fine);
+    let (ptr, col) = (a.ptr(), a.col());
+    let rows: Vec<Vec<u32>> = (0..nc)
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(
+            || (vec![false; nc], vec![false; nf], Vec::new()),
+            |(coarse_seen, fine_seen, fine), ci| {
+                fine.clear();
+                for s in t.c_ptr[ci] as usize..t.c_ptr[ci + 1] as usize {
+                    let i = t.c_fine[s] as usize;
+                    for &j in &col[ptr[i]..ptr[i + 1]] {
+                        if !fine_seen[j as usize] {
+                            fine_seen[j as usize] = true;
+                            fine.push(j);
+                        }
+                    }
+                }
+                let mut out = Vec::with_capacity(49);
+                for &j in fine.iter() {
+                    fine_seen[j as usize] = false;
+                    for sj in t.f_ptr[j as usize] as usize..t.f_ptr[j as usize + 1] as usize {
+                        let cj = t.f_coarse[sj];
+                        if !coarse_seen[cj as usize] {
+                            coarse_seen[cj as usize] = true;
+                            out.push(cj);
+                        }
+                    }
+                }
+                for &cj in &out {
+                    coarse_seen[cj as usize] = false;
+                }
+                out.sort_unstable();
+                out
+            },
+        )
+        .collect();
+    let mut ptr = Vec::with_capacity(nc + 1);
+    ptr.push(0);
+    for r in &rows {
+        ptr.push(ptr.last().expect("pushed above") + r.len());
+    }
+    (ptr, rows.concat())
 }
 
 /// Row `ci` of P^T A P ([`galerkin`]), its blocks sorted by column; `coarse_slot` and
