@@ -58,14 +58,15 @@ impl RunInputs {
 }
 
 /// Bytes a run of the default spec needs per masked pixel: the peak resident memory
-/// measured by `bendfield bench --repeat 1 --stop-after param` (VmHWM) was 9.0, 7.8 and
-/// 7.8 kB a pixel on the Rust-generated cylinder at 200, 300 and 400 px (10.8k to 43k
-/// pixels), 8.2 on bag l3, 6.5 on bag l1, 6.9 on vacuum l2 and 6.5 on vacuum l1 (206k
-/// pixels), since the assembler keeps no per-element slots (2026-12-22; 20-21.5 kB
-/// before). 10,000 bytes a pixel is above all seven, by 11-54% (docs/reliability.md).
-/// Specs with the refine3d stage (6 unknowns per node) or a Cholesky-solved bend2d need
-/// more; the guard does not model them.
-pub const RUN_BYTES_PER_PIXEL: u64 = 10_000;
+/// measured by `bendfield bench --repeat 1 --stop-after param` (VmHWM) was 6.8, 5.3 and
+/// 5.0 kB a pixel on the Rust-generated cylinder at 200, 300 and 400 px (10.8k to 43k
+/// pixels), 5.3 on bag l3, 4.7 on bag l1, 5.0 on vacuum l2 and 4.7 on vacuum l1 (206k
+/// pixels), since bend2d assembles in node blocks (2026-12-23; 6.5-9.0 kB with the scalar
+/// pattern, 20-21.5 kB with per-element slots). 7,500 bytes a pixel is above all seven,
+/// by 11-61% (docs/reliability.md). Specs with the refine3d stage (6 unknowns per node),
+/// a Cholesky-solved bend2d or a bend2d model with unknowns of its own (scalar layout)
+/// need more; the guard does not model them.
+pub const RUN_BYTES_PER_PIXEL: u64 = 7_500;
 
 /// Per-pixel arrays of one layer's result (NaN where the layer has no value), kept for
 /// compositing layers.
