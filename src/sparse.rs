@@ -226,6 +226,39 @@ impl BlockPattern {
         (b * k + within / b, b * self.col[s] as usize + within % b)
     }
 
+    /// The values as B x B blocks (B = `self.b`, checked), for loops whose block size is
+    /// known at compile time.
+    pub fn blocks<'v, const B: usize>(&self, values: &'v [f64]) -> &'v [[[f64; B]; B]] {
+        assert!(
+            B == self.b && values.len() == self.nnz(),
+            "{B}x{B} blocks of this pattern"
+        );
+        // SAFETY: [[f64; B]; B] is B * B f64 in a row, with f64's alignment and no padding,
+        // and `values` holds exactly col.len() such blocks.
+        unsafe { std::slice::from_raw_parts(values.as_ptr().cast(), self.col.len()) }
+    }
+
+    /// (A x)_i with B = `self.b` known at compile time: the bits of [`Self::row_dot`].
+    #[inline]
+    pub fn row_dot_blocks<const B: usize>(
+        &self,
+        blocks: &[[[f64; B]; B]],
+        i: usize,
+        x: &[f64],
+    ) -> f64 {
+        let (k, f) = (i / B, i % B);
+        let mut acc = 0.0;
+        for s in self.ptr[k]..self.ptr[k + 1] {
+            let row = &blocks[s][f];
+            let j = B * self.col[s] as usize;
+            let xj = &x[j..j + B];
+            for g in 0..B {
+                acc += row[g] * xj[g];
+            }
+        }
+        acc
+    }
+
     /// (A x)_i, over its row left to right.
     #[inline]
     pub fn row_dot(&self, values: &[f64], i: usize, x: &[f64]) -> f64 {

@@ -54,7 +54,7 @@
 //! step, one CG iteration ~0.21 s (docs/bend2d_solvers.md, 2026-12-22).
 
 use super::cholesky::SparseCholesky;
-use super::pcg::{BlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
+use super::pcg::{FixedBlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
 use crate::sparse::{split_at_offsets, BlockPattern, Pattern, Structure};
@@ -396,7 +396,16 @@ impl<const B: usize> Rows<B> for Bsr<B> {
 /// A [`BlockPattern`] system's f64 values read in place as level 0 (no copy).
 struct Blocks64<'a, const B: usize> {
     pattern: &'a BlockPattern,
-    values: &'a [f64],
+    blocks: &'a [Block<B>],
+}
+
+impl<'a, const B: usize> Blocks64<'a, B> {
+    fn new(pattern: &'a BlockPattern, values: &'a [f64]) -> Self {
+        Blocks64 {
+            pattern,
+            blocks: pattern.blocks::<B>(values),
+        }
+    }
 }
 
 impl<const B: usize> Rows<B> for Blocks64<'_, B> {
@@ -410,11 +419,11 @@ impl<const B: usize> Rows<B> for Blocks64<'_, B> {
     }
     #[inline]
     fn block(&self, s: usize) -> Block<B> {
-        std::array::from_fn(|f| std::array::from_fn(|g| self.values[B * B * s + B * f + g]))
+        self.blocks[s]
     }
     #[inline]
     fn dot(&self, s: usize, f: usize, xj: &[f64; B]) -> f64 {
-        let a = &self.values[B * B * s + B * f..][..B];
+        let a = &self.blocks[s][f];
         let mut acc = a[0] * xj[0];
         for g in 1..B {
             acc += a[g] * xj[g];
@@ -905,7 +914,7 @@ impl<const B: usize> Levels<B> {
                 if self.params.level0_copy || self.transfers.is_empty() {
                     Some(Bsr::from_blocks(pattern, values, structure))
                 } else {
-                    in_place = Some(Blocks64::<B> { pattern, values });
+                    in_place = Some(Blocks64::<B>::new(pattern, values));
                     None
                 }
             }
@@ -1073,8 +1082,11 @@ impl<const B: usize> Levels<B> {
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
-        let a = BlockMatrix { pattern, values };
-        let a0 = self.level0_in_place.then_some(Blocks64 { pattern, values });
+        let a = FixedBlockMatrix::<B> {
+            pattern,
+            blocks: pattern.blocks::<B>(values),
+        };
+        let a0 = self.level0_in_place.then(|| Blocks64::new(pattern, values));
         let r = pcg.solve_with(&a, b, x, &mut Cycle { mg: self, a0 });
         self.last_iterations = Some(r.iterations);
         self.baseline_iterations.get_or_insert(r.iterations.max(1));

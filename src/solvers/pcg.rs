@@ -104,10 +104,25 @@ pub struct BlockMatrix<'a> {
     pub values: &'a [f64],
 }
 
+/// A [`BlockMatrix`] whose block size B is known at compile time (the bend2d and bend3d
+/// systems' 4 and 2): the same products without runtime-sized inner loops.
+#[derive(Clone, Copy)]
+pub struct FixedBlockMatrix<'a, const B: usize> {
+    pub pattern: &'a BlockPattern,
+    pub blocks: &'a [[[f64; B]; B]],
+}
+
 impl RowOperator for BlockMatrix<'_> {
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         self.pattern.row_dot(self.values, i, x)
+    }
+}
+
+impl<const B: usize> RowOperator for FixedBlockMatrix<'_, B> {
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        self.pattern.row_dot_blocks(self.blocks, i, x)
     }
 }
 
