@@ -145,10 +145,70 @@ fn color_chunks(term: &dyn Term, free_of_var: &[u32], n_free: usize) -> TermPlan
     }
 }
 
-/// The upper pattern (rows <= column, ascending, diagonal always present) column by column,
-/// in parallel over ranges of columns: a column's rows are the free variables that share an
-/// element with it.
-/// `occ_start` / `occ` list every free variable's occurrences as term << 32 | element.
+/// Sparsity rows built from the occurrences of the free variables, in parallel over
+/// ranges of rows: row r holds r itself and every `entry(r, v)` (an index of the same
+/// space as the rows, `None` to skip) over the free variables v of the elements in which
+/// the variables of `occurrences(r)` occur; ascending, without repeats. `occ` lists every
+/// free variable's occurrences as term << 32 | element.
+fn rows_from_occurrences(
+    model: &Model,
+    free_of_var: &[u32],
+    occ: &[u64],
+    n_rows: usize,
+    occurrences: impl Fn(usize) -> std::ops::Range<usize> + Sync,
+    entry: impl Fn(usize, u32) -> Option<u32> + Sync,
+) -> (Vec<usize>, Vec<u32>) {
+    let terms = model.terms();
+    // Few large ranges of rows, so that each task's marks (one per row) are allocated
+    // rarely.
+    let ranges = (rayon::current_num_threads() * 4).clamp(1, n_rows.div_ceil(COLUMN_BLOCK).max(1));
+    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..ranges)
+        .into_par_iter()
+        .map(|k| {
+            let mut vars = [0u32; MAX_ARITY];
+            let (mut row_len, mut entries) = (Vec::new(), Vec::new());
+            let mut row: Vec<u32> = Vec::new();
+            // mark[i] == r + 1: i is already an entry of row r.
+            let mut mark = vec![0u32; n_rows];
+            for r in n_rows * k / ranges..n_rows * (k + 1) / ranges {
+                row.clear();
+                row.push(r as u32);
+                mark[r] = r as u32 + 1;
+                for &packed in &occ[occurrences(r)] {
+                    let (t, e) = ((packed >> 32) as usize, packed as u32);
+                    let term = terms[t].term.as_ref();
+                    let arity = term.arity();
+                    element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
+                    for &v in vars[..arity].iter().filter(|&&v| v != NONE) {
+                        if let Some(i) = entry(r, v) {
+                            if mark[i as usize] != r as u32 + 1 {
+                                mark[i as usize] = r as u32 + 1;
+                                row.push(i);
+                            }
+                        }
+                    }
+                }
+                row.sort_unstable();
+                row_len.push(row.len() as u32);
+                entries.extend_from_slice(&row);
+            }
+            (row_len, entries)
+        })
+        .collect();
+    let mut ptr = Vec::with_capacity(n_rows + 1);
+    ptr.push(0usize);
+    let mut entries = Vec::with_capacity(built.iter().map(|b| b.1.len()).sum());
+    for (row_len, part) in built {
+        for len in row_len {
+            ptr.push(ptr.last().expect("pushed above") + len as usize);
+        }
+        entries.extend_from_slice(&part);
+    }
+    (ptr, entries)
+}
+
+/// The upper pattern (rows <= column, ascending, diagonal always present) column by column:
+/// a column's rows are the free variables that share an element with it.
 fn upper_pattern(
     model: &Model,
     free_of_var: &[u32],
@@ -156,57 +216,20 @@ fn upper_pattern(
     occ: &[u64],
 ) -> (Vec<usize>, Vec<u32>) {
     let n = occ_start.len() - 1;
-    let terms = model.terms();
-    // Few large ranges of columns, so that each task's marks (one per unknown) are
-    // allocated rarely.
-    let ranges = (rayon::current_num_threads() * 4).clamp(1, n.div_ceil(COLUMN_BLOCK).max(1));
-    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..ranges)
-        .into_par_iter()
-        .map(|k| {
-            let mut vars = [0u32; MAX_ARITY];
-            let (mut column_len, mut rows) = (Vec::new(), Vec::new());
-            let mut col: Vec<u32> = Vec::new();
-            // mark[v] == c + 1: v is already a row of column c.
-            let mut mark = vec![0u32; n];
-            for c in n * k / ranges..n * (k + 1) / ranges {
-                col.clear();
-                col.push(c as u32);
-                mark[c] = c as u32 + 1;
-                for &packed in &occ[occ_start[c]..occ_start[c + 1]] {
-                    let (t, e) = ((packed >> 32) as usize, packed as u32);
-                    let term = terms[t].term.as_ref();
-                    let arity = term.arity();
-                    element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
-                    for &v in &vars[..arity] {
-                        if v != NONE && v as usize <= c && mark[v as usize] != c as u32 + 1 {
-                            mark[v as usize] = c as u32 + 1;
-                            col.push(v);
-                        }
-                    }
-                }
-                col.sort_unstable();
-                column_len.push(col.len() as u32);
-                rows.extend_from_slice(&col);
-            }
-            (column_len, rows)
-        })
-        .collect();
-    let mut ptr = Vec::with_capacity(n + 1);
-    ptr.push(0usize);
-    let mut rows = Vec::with_capacity(built.iter().map(|b| b.1.len()).sum());
-    for (column_len, block_rows) in built {
-        for len in column_len {
-            ptr.push(ptr.last().expect("pushed above") + len as usize);
-        }
-        rows.extend_from_slice(&block_rows);
-    }
-    (ptr, rows)
+    rows_from_occurrences(
+        model,
+        free_of_var,
+        occ,
+        n,
+        |c| occ_start[c]..occ_start[c + 1],
+        |c, v| (v as usize <= c).then_some(v),
+    )
 }
 
 /// The block rows (both triangles, block columns ascending, the diagonal block always
 /// present) of a system whose unknowns are numbered node-major, b per node: node k's row
 /// lists the nodes of every free variable that shares an element with one of its
-/// unknowns. Parallel over ranges of nodes, as [`upper_pattern`].
+/// unknowns.
 fn block_rows(
     model: &Model,
     free_of_var: &[u32],
@@ -215,53 +238,14 @@ fn block_rows(
     b: usize,
 ) -> (Vec<usize>, Vec<u32>) {
     let n_nodes = (occ_start.len() - 1) / b;
-    let terms = model.terms();
-    let ranges = (rayon::current_num_threads() * 4).clamp(1, n_nodes.div_ceil(COLUMN_BLOCK).max(1));
-    let built: Vec<(Vec<u32>, Vec<u32>)> = (0..ranges)
-        .into_par_iter()
-        .map(|r| {
-            let mut vars = [0u32; MAX_ARITY];
-            let (mut row_len, mut cols) = (Vec::new(), Vec::new());
-            let mut row: Vec<u32> = Vec::new();
-            // mark[node] == k + 1: node is already a block column of row k.
-            let mut mark = vec![0u32; n_nodes];
-            for k in n_nodes * r / ranges..n_nodes * (r + 1) / ranges {
-                row.clear();
-                row.push(k as u32);
-                mark[k] = k as u32 + 1;
-                for &packed in &occ[occ_start[b * k]..occ_start[b * k + b]] {
-                    let (t, e) = ((packed >> 32) as usize, packed as u32);
-                    let term = terms[t].term.as_ref();
-                    let arity = term.arity();
-                    element_free_vars(term, e as usize, free_of_var, &mut vars[..arity]);
-                    for &v in &vars[..arity] {
-                        if v == NONE {
-                            continue;
-                        }
-                        let node = v as usize / b;
-                        if mark[node] != k as u32 + 1 {
-                            mark[node] = k as u32 + 1;
-                            row.push(node as u32);
-                        }
-                    }
-                }
-                row.sort_unstable();
-                row_len.push(row.len() as u32);
-                cols.extend_from_slice(&row);
-            }
-            (row_len, cols)
-        })
-        .collect();
-    let mut ptr = Vec::with_capacity(n_nodes + 1);
-    ptr.push(0usize);
-    let mut cols = Vec::with_capacity(built.iter().map(|b| b.1.len()).sum());
-    for (row_len, part) in built {
-        for len in row_len {
-            ptr.push(ptr.last().expect("pushed above") + len as usize);
-        }
-        cols.extend_from_slice(&part);
-    }
-    (ptr, cols)
+    rows_from_occurrences(
+        model,
+        free_of_var,
+        occ,
+        n_nodes,
+        |k| occ_start[b * k]..occ_start[b * k + b],
+        |_, v| Some(v / b as u32),
+    )
 }
 
 /// A shared view of the matrix and gradient that the elements of one color write into:

@@ -319,7 +319,21 @@ pub enum Structure {
     Blocks(BlockPattern),
 }
 
+/// A borrowed [`Structure`]: what a solver reads.
+#[derive(Debug, Clone, Copy)]
+pub enum StructureRef<'a> {
+    Scalar(&'a Pattern),
+    Blocks(&'a BlockPattern),
+}
+
 impl Structure {
+    pub fn as_ref(&self) -> StructureRef<'_> {
+        match self {
+            Structure::Scalar(p) => StructureRef::Scalar(p),
+            Structure::Blocks(p) => StructureRef::Blocks(p),
+        }
+    }
+
     pub fn n(&self) -> usize {
         match self {
             Structure::Scalar(p) => p.n,

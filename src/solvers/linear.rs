@@ -6,7 +6,7 @@ use super::{Amg, AmgHints, AmgParams, Pcg, PcgReport, SparseCholesky};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::sparse::{Pattern, Structure};
+use crate::sparse::{Pattern, Structure, StructureRef};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -228,32 +228,14 @@ impl LinearSolver {
                 }
                 x
             }
-            LinearMethod::Multigrid { tol, max_iters } => {
-                let t = Instant::now();
-                if !self.multigrid.as_ref().is_some_and(|m| m.is_for(pattern)) {
-                    self.multigrid = None;
-                    let geometry = self.multigrid_geometry.as_ref().ok_or_else(|| {
-                        Error::solver(
-                            "multigrid",
-                            "this system has no pixel-graph hierarchy (linear = \"multigrid\" is for the Levenberg-Marquardt steps of the bend2d and bend3d stages)",
-                        )
-                    })?;
-                    self.multigrid =
-                        Some(Multigrid::new(pattern, geometry, &self.multigrid_params)?);
-                }
-                let mg = self.multigrid.as_mut().expect("built above");
-                mg.refresh_with(pattern, values, coarse)?;
-                report.factor_seconds = t.elapsed().as_secs_f64();
-                let t = Instant::now();
-                let mut x = vec![0.0; rhs.len()];
-                let r = mg.solve(&Pcg { tol, max_iters }, pattern, values, rhs, &mut x);
-                report.solve_seconds = t.elapsed().as_secs_f64();
-                report.pcg = Some(r);
-                if !r.relative_residual.is_finite() {
-                    return Err(Error::solver("multigrid", "residual is not finite"));
-                }
-                x
-            }
+            LinearMethod::Multigrid { tol, max_iters } => self.solve_multigrid(
+                StructureRef::Scalar(pattern),
+                values,
+                rhs,
+                coarse,
+                Pcg { tol, max_iters },
+                &mut report,
+            )?,
         };
         self.last_step.clone_from(&dx);
         Ok((dx, report))
@@ -283,22 +265,45 @@ impl LinearSolver {
             nonzeros: blocks.nnz(),
             ..Default::default()
         };
+        let x = self.solve_multigrid(
+            structure.as_ref(),
+            values,
+            rhs,
+            coarse,
+            Pcg { tol, max_iters },
+            &mut report,
+        )?;
+        self.last_step.clone_from(&x);
+        Ok((x, report))
+    }
+
+    /// Multigrid-preconditioned CG from zero (the multigrid built once per structure,
+    /// refreshed for these values), timed into `report`.
+    fn solve_multigrid(
+        &mut self,
+        structure: StructureRef<'_>,
+        values: &[f64],
+        rhs: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+        pcg: Pcg,
+        report: &mut LinearSolveReport,
+    ) -> Result<Vec<f64>> {
         let t = Instant::now();
-        if !self
-            .multigrid
-            .as_ref()
-            .is_some_and(|m| m.is_for_id(blocks.id))
-        {
+        let (n, id) = match structure {
+            StructureRef::Scalar(p) => (p.n, p.id),
+            StructureRef::Blocks(p) => (p.n(), p.id),
+        };
+        if !self.multigrid.as_ref().is_some_and(|m| m.is_for_id(id)) {
             self.multigrid = None;
             let geometry = self.multigrid_geometry.as_ref().ok_or_else(|| {
                 Error::solver(
                     "multigrid",
-                    "this block system has no pixel-graph hierarchy",
+                    "this system has no pixel-graph hierarchy (linear = \"multigrid\" is for the Levenberg-Marquardt steps of the bend2d and bend3d stages)",
                 )
             })?;
             self.multigrid = Some(Multigrid::for_structure(
-                blocks.n(),
-                blocks.id,
+                n,
+                id,
                 geometry,
                 &self.multigrid_params,
             )?);
@@ -308,14 +313,13 @@ impl LinearSolver {
         report.factor_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let mut x = vec![0.0; rhs.len()];
-        let r = mg.solve_structure(&Pcg { tol, max_iters }, structure, values, rhs, &mut x);
+        let r = mg.solve_structure(&pcg, structure, values, rhs, &mut x);
         report.solve_seconds = t.elapsed().as_secs_f64();
         report.pcg = Some(r);
         if !r.relative_residual.is_finite() {
             return Err(Error::solver("multigrid", "residual is not finite"));
         }
-        self.last_step.clone_from(&x);
-        Ok((x, report))
+        Ok(x)
     }
 
     /// The previous step when its size matches (warm start), else zero.

@@ -57,7 +57,7 @@ use super::cholesky::SparseCholesky;
 use super::pcg::{FixedBlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
-use crate::sparse::{split_at_offsets, BlockPattern, Pattern, Structure};
+use crate::sparse::{split_at_offsets, BlockPattern, Pattern, StructureRef};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -724,42 +724,38 @@ impl Multigrid {
         values: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
-        match &mut self.0 {
-            Sized_::Vectors(m) => m.refresh(Structure_::Scalar(pattern), values, coarse),
-            Sized_::Heights(m) => m.refresh(Structure_::Scalar(pattern), values, coarse),
-        }
+        self.refresh_structure(StructureRef::Scalar(pattern), values, coarse)
     }
 
-    /// [`Self::refresh_with`] for a system on any [`Structure`]; a [`BlockPattern`]'s
-    /// blocks are copied as they are (its numbering must be the geometry's).
+    /// [`Self::refresh_with`] for a system on a scalar pattern or in node blocks; a
+    /// [`BlockPattern`] system (numbered node-major as the geometry's nodes) becomes
+    /// level 0 as it is, read in place by the cycle, or copied to f32 with
+    /// [`MultigridParams::level0_copy`].
     pub fn refresh_structure(
         &mut self,
-        structure: &Structure,
+        structure: StructureRef<'_>,
         values: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
-        let level0 = match structure {
-            Structure::Scalar(p) => Structure_::Scalar(p),
-            Structure::Blocks(p) => Structure_::Blocks(p),
-        };
         match &mut self.0 {
-            Sized_::Vectors(m) => m.refresh(level0, values, coarse),
-            Sized_::Heights(m) => m.refresh(level0, values, coarse),
+            Sized_::Vectors(m) => m.refresh(structure, values, coarse),
+            Sized_::Heights(m) => m.refresh(structure, values, coarse),
         }
     }
 
-    /// PCG on A x = b (A on a [`Structure`]) preconditioned by one V-cycle, from the given x.
+    /// PCG on A x = b (A on a scalar pattern or in node blocks, as refreshed) preconditioned
+    /// by one V-cycle, from the given x.
     pub fn solve_structure(
         &mut self,
         pcg: &Pcg,
-        structure: &Structure,
+        structure: StructureRef<'_>,
         values: &[f64],
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
         match structure {
-            Structure::Scalar(pattern) => self.solve(pcg, pattern, values, b, x),
-            Structure::Blocks(pattern) => match &mut self.0 {
+            StructureRef::Scalar(pattern) => self.solve(pcg, pattern, values, b, x),
+            StructureRef::Blocks(pattern) => match &mut self.0 {
                 Sized_::Vectors(m) => m.solve_blocks(pcg, pattern, values, b, x),
                 Sized_::Heights(m) => m.solve_blocks(pcg, pattern, values, b, x),
             },
@@ -796,12 +792,6 @@ impl Multigrid {
             Sized_::Heights(m) => m.stats,
         }
     }
-}
-
-/// The level-0 system a setup reads.
-enum Structure_<'a> {
-    Scalar(&'a Pattern),
-    Blocks(&'a BlockPattern),
 }
 
 /// The levels of a [`Multigrid`] with B unknowns per node.
@@ -884,7 +874,7 @@ impl<const B: usize> Levels<B> {
 
     fn refresh(
         &mut self,
-        level0: Structure_<'_>,
+        level0: StructureRef<'_>,
         values: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
@@ -893,10 +883,10 @@ impl<const B: usize> Levels<B> {
         let structure = (old.n_nodes() > 0).then_some(old);
         let mut in_place = None;
         let a0 = match level0 {
-            Structure_::Scalar(pattern) => {
+            StructureRef::Scalar(pattern) => {
                 Some(Bsr::from_scalar(pattern, values, &self.fine, structure))
             }
-            Structure_::Blocks(pattern) => {
+            StructureRef::Blocks(pattern) => {
                 let identity = pattern.b == B
                     && self.fine.node_unk.len() == pattern.n()
                     && self
