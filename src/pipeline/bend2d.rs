@@ -305,8 +305,8 @@ fn solve(
         Bend2dSolver::GaussNewton => {
             let mut problem = if params.linear == LinearChoice::Multigrid {
                 // Node blocks (u_x, u_y, v_x, v_y), the multigrid's own layout: no scalar
-                // pattern, and level 0 of the cycle is a copy of the blocks. A model whose
-                // free variables are not exactly u and v keeps the scalar layout.
+                // pattern, and the cycle reads level 0 in place. A model whose free
+                // variables are not exactly u and v keeps the scalar layout.
                 let (u, v) = (blocks.u, blocks.v);
                 let vars = |k| [u.index(k, 0), u.index(k, 1), v.index(k, 0), v.index(k, 1)];
                 let blocked = crate::assembler::Assembler::with_node_blocks(
