@@ -217,15 +217,6 @@ impl BlockPattern {
         self.b * self.b * self.col.len()
     }
 
-    /// Unknowns (row, column) of the value at position `p`.
-    #[inline]
-    pub fn entry(&self, p: usize) -> (usize, usize) {
-        let (b, s) = (self.b, p / (self.b * self.b));
-        let k = self.ptr.partition_point(|&q| q <= s) - 1;
-        let within = p % (b * b);
-        (b * k + within / b, b * self.col[s] as usize + within % b)
-    }
-
     /// The values as B x B blocks (B = `self.b`, checked), for loops whose block size is
     /// known at compile time.
     pub fn blocks<'v, const B: usize>(&self, values: &'v [f64]) -> &'v [[[f64; B]; B]] {

@@ -14,10 +14,7 @@ pub use cholesky::SparseCholesky;
 pub use gauss_newton::{GaussNewton, GaussNewtonReport, ModelProblem};
 pub use linear::{LinearChoice, LinearMethod, LinearSolveReport, LinearSolver};
 pub use observer::{EnergyLog, IterationRecord};
-pub use pcg::{
-    BlockMatrix, FixedBlockMatrix, Jacobi, PatternMatrix, Pcg, PcgReport, Preconditioner,
-    RowOperator,
-};
+pub use pcg::{BlockMatrix, Jacobi, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 pub mod alternating;
 pub mod augmented_lagrangian;
 pub mod branch_newton;

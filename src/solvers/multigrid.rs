@@ -54,7 +54,7 @@
 //! step, one CG iteration ~0.21 s (docs/bend2d_solvers.md, 2026-12-22).
 
 use super::cholesky::SparseCholesky;
-use super::pcg::{FixedBlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
+use super::pcg::{BlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
 use crate::sparse::{split_at_offsets, BlockPattern, Pattern, StructureRef};
@@ -815,6 +815,8 @@ struct Levels<const B: usize> {
     /// its inverse diagonal blocks.
     level0_in_place: bool,
     level0_blocks: usize,
+    /// The level-0 numbering is node-major (B k + c): a block system may be level 0.
+    fine_is_node_major: bool,
     /// CG iterations of the last solve, and of the first solve after the last rebuild of
     /// the coarse operators.
     last_iterations: Option<usize>,
@@ -831,6 +833,11 @@ impl<const B: usize> Levels<B> {
     ) -> Result<Self> {
         let h = &geometry.hierarchy;
         let fine = Numbering::new(geometry.node_unknowns.clone(), n, B)?;
+        let fine_is_node_major = fine
+            .node_unk
+            .iter()
+            .enumerate()
+            .all(|(i, &u)| u as usize == i);
         let transfers: Vec<Transfer> = h.aggregations.iter().map(Transfer::new).collect();
         if !geometry.coarse_node_unknowns.is_empty()
             && geometry.coarse_node_unknowns.len() != transfers.len()
@@ -863,6 +870,7 @@ impl<const B: usize> Levels<B> {
             cholesky: SparseCholesky::new(),
             level0_in_place: false,
             level0_blocks: 0,
+            fine_is_node_major,
             last_iterations: None,
             baseline_iterations: None,
             stats: MultigridStats {
@@ -881,40 +889,25 @@ impl<const B: usize> Levels<B> {
         let t = Instant::now();
         let old = std::mem::take(&mut self.levels[0].a);
         let structure = (old.n_nodes() > 0).then_some(old);
-        let mut in_place = None;
-        let a0 = match level0 {
-            StructureRef::Scalar(pattern) => {
-                Some(Bsr::from_scalar(pattern, values, &self.fine, structure))
+        if let StructureRef::Blocks(pattern) = level0 {
+            if !self.fine_is_node_major || pattern.b != B || values.len() != pattern.nnz() {
+                return Err(Error::solver(
+                    "multigrid",
+                    "the block system is not numbered node-major as the hierarchy's nodes",
+                ));
             }
-            StructureRef::Blocks(pattern) => {
-                let identity = pattern.b == B
-                    && self.fine.node_unk.len() == pattern.n()
-                    && self
-                        .fine
-                        .node_unk
-                        .iter()
-                        .enumerate()
-                        .all(|(i, &u)| u as usize == i);
-                if !identity || values.len() != pattern.nnz() {
-                    return Err(Error::solver(
-                        "multigrid",
-                        "the block system is not numbered node-major as the hierarchy's nodes",
-                    ));
-                }
-                if self.params.level0_copy || self.transfers.is_empty() {
-                    Some(Bsr::from_blocks(pattern, values, structure))
-                } else {
-                    in_place = Some(Blocks64::<B>::new(pattern, values));
-                    None
-                }
+        }
+        // Level 0 read in place: a block system with coarse levels, unless copied.
+        let in_place = match level0 {
+            StructureRef::Blocks(pattern)
+                if !self.params.level0_copy && !self.transfers.is_empty() =>
+            {
+                Some(Blocks64::<B>::new(pattern, values))
             }
+            _ => None,
         };
-        match (a0, &in_place) {
-            (Some(a0), _) => {
-                self.level0_blocks = a0.col.len();
-                self.install(0, a0);
-            }
-            (None, Some(view)) => {
+        match (&in_place, level0) {
+            (Some(view), _) => {
                 self.level0_blocks = view.pattern.col.len();
                 let op = &mut self.levels[0];
                 op.dinv = block_diagonal_inverses(view);
@@ -922,7 +915,16 @@ impl<const B: usize> Levels<B> {
                     op.colors = colors(view, &self.pixels[0]);
                 }
             }
-            (None, None) => unreachable!("level 0 is copied or read in place"),
+            (None, level0) => {
+                let a0 = match level0 {
+                    StructureRef::Scalar(pattern) => {
+                        Bsr::from_scalar(pattern, values, &self.fine, structure)
+                    }
+                    StructureRef::Blocks(pattern) => Bsr::from_blocks(pattern, values, structure),
+                };
+                self.level0_blocks = a0.col.len();
+                self.install(0, a0);
+            }
         }
         self.level0_in_place = in_place.is_some();
         self.stats.fill_seconds = t.elapsed().as_secs_f64();
@@ -1046,17 +1048,19 @@ impl<const B: usize> Levels<B> {
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
-        self.solve_operator(pcg, &PatternMatrix { pattern, values }, b, x)
+        self.solve_operator(pcg, &PatternMatrix { pattern, values }, None, b, x)
     }
 
+    /// PCG with the cycle, level 0 read from `a0` where given (else the stored copy).
     fn solve_operator<A: RowOperator>(
         &mut self,
         pcg: &Pcg,
         a: &A,
+        a0: Option<Blocks64<'_, B>>,
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
-        let r = pcg.solve_with(a, b, x, &mut Cycle { mg: self, a0: None });
+        let r = pcg.solve_with(a, b, x, &mut Cycle { mg: self, a0 });
         self.last_iterations = Some(r.iterations);
         self.baseline_iterations.get_or_insert(r.iterations.max(1));
         r
@@ -1072,15 +1076,12 @@ impl<const B: usize> Levels<B> {
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
-        let a = FixedBlockMatrix::<B> {
+        let a = BlockMatrix::<B> {
             pattern,
             blocks: pattern.blocks::<B>(values),
         };
         let a0 = self.level0_in_place.then(|| Blocks64::new(pattern, values));
-        let r = pcg.solve_with(&a, b, x, &mut Cycle { mg: self, a0 });
-        self.last_iterations = Some(r.iterations);
-        self.baseline_iterations.get_or_insert(r.iterations.max(1));
-        r
+        self.solve_operator(pcg, &a, a0, b, x)
     }
 }
 

@@ -97,29 +97,15 @@ impl RowOperator for PatternMatrix<'_> {
     }
 }
 
-/// Symmetric values on a [`BlockPattern`] (a block assembler's matrix).
+/// Symmetric values on a [`BlockPattern`] (a block assembler's matrix) as B x B blocks,
+/// B known at compile time (the bend2d and bend3d systems' 4 and 2).
 #[derive(Clone, Copy)]
-pub struct BlockMatrix<'a> {
-    pub pattern: &'a BlockPattern,
-    pub values: &'a [f64],
-}
-
-/// A [`BlockMatrix`] whose block size B is known at compile time (the bend2d and bend3d
-/// systems' 4 and 2): the same products without runtime-sized inner loops.
-#[derive(Clone, Copy)]
-pub struct FixedBlockMatrix<'a, const B: usize> {
+pub struct BlockMatrix<'a, const B: usize> {
     pub pattern: &'a BlockPattern,
     pub blocks: &'a [[[f64; B]; B]],
 }
 
-impl RowOperator for BlockMatrix<'_> {
-    #[inline]
-    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        self.pattern.row_dot(self.values, i, x)
-    }
-}
-
-impl<const B: usize> RowOperator for FixedBlockMatrix<'_, B> {
+impl<const B: usize> RowOperator for BlockMatrix<'_, B> {
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         self.pattern.row_dot_blocks(self.blocks, i, x)
