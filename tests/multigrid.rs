@@ -2,7 +2,8 @@
 //! prolongation matrix is the hierarchy's prolongation, multigrid-preconditioned CG gives
 //! the direct solution of a Levenberg-Marquardt system across transitions and a
 //! singularity, its iteration count stays bounded when the grid is refined, and
-//! `linear = "multigrid"` in the bend2d stage ends at the energy of the Cholesky run.
+//! `linear = "multigrid"` in the bend2d stage ends at the energy of the Cholesky run; the
+//! same for the angle system of Eq. 5 (the cross_field stage), whose transitions negate beta.
 
 mod common;
 
@@ -729,4 +730,136 @@ fn a_block_assembler_needs_every_free_variable_once() {
         "{}",
         err(&vars, &model)
     );
+}
+
+/// The quadratic system of Eq. 5 (E_smooth with the graph's transitions, E_strokes,
+/// E_beta) at the crosses of `crosses`, with the numbering of each node's (alpha, beta).
+fn angle_system(graph: &PixelGraph, crosses: &[bendfield::cross::Cross]) -> System {
+    use bendfield::pipeline::cross_field::eq5_model;
+    let n = graph.n_nodes();
+    // Strokes along the middle row, family 0 along the cross's own phi_0, others off by 0.1.
+    let mid = graph.height as u32 / 2;
+    let strokes: Vec<StrokeConstraint> = (0..n as u32)
+        .filter(|&k| graph.pixel(k)[1] == mid && k % 2 == 0)
+        .map(|k| StrokeConstraint {
+            node: k,
+            theta: crosses[k as usize].phi(0) + 0.1 * (k % 3) as f64,
+            weight: 1.0,
+        })
+        .collect();
+    let mut model = eq5_model(graph, &strokes, 1.0, 0.1, 0.01);
+    let alpha = model.vars.block("alpha").unwrap();
+    let beta = model.vars.block("beta").unwrap();
+    for (k, c) in crosses.iter().enumerate() {
+        model.vars.values[alpha.index(k as u32, 0) as usize] = c.alpha;
+        model.vars.values[beta.index(k as u32, 0) as usize] = c.beta;
+    }
+    let mut asm = Assembler::new(&model);
+    let x = model.vars.values.clone();
+    asm.assemble(&model, &x);
+    let free = asm.free_of_var();
+    let node_unknowns = (0..n as u32)
+        .flat_map(|k| [alpha.index(k, 0), beta.index(k, 0)])
+        .map(|var| free[var as usize])
+        .collect();
+    System {
+        pattern: asm.pattern().clone(),
+        matrix: asm.matrix().to_vec(),
+        rhs: asm.gradient().iter().map(|g| -g).collect(),
+        node_unknowns,
+        strokes,
+    }
+}
+
+/// Multigrid-PCG on the angle system with the transitions acting as `action` says.
+fn angle_multigrid(
+    graph: &PixelGraph,
+    s: &System,
+    action: bendfield::solvers::multigrid::TransitionAction,
+) -> (Vec<f64>, usize, usize) {
+    let params = params(BANDED);
+    let mut geometry = MultigridGeometry::for_angles(graph, s.node_unknowns.clone(), &params);
+    geometry.action = action;
+    let mut mg = Multigrid::new(&s.pattern, &geometry, &params).unwrap();
+    mg.refresh(&s.pattern, &s.matrix).unwrap();
+    let mut x = vec![0.0; s.rhs.len()];
+    let pcg = Pcg {
+        tol: 1e-13,
+        max_iters: 2000,
+    };
+    let r = mg.solve(&pcg, &s.pattern, &s.matrix, &s.rhs, &mut x);
+    assert!(r.converged, "multigrid-PCG did not converge: {r:?}");
+    (x, r.iterations, mg.stats().levels)
+}
+
+#[test]
+fn the_angle_system_with_multigrid_gives_the_direct_solution() {
+    use bendfield::solvers::multigrid::TransitionAction;
+    // Crosses stored under random labels: about half the edges carry an odd p_ij, across
+    // which beta changes sign.
+    let (graph, crosses) = common::quarter_singularity(&disc(48), 22.1, 25.9, 11);
+    let odd = graph
+        .transitions()
+        .iter()
+        .filter(|p| p.rem_euclid(2) == 1)
+        .count();
+    assert!(odd * 4 > graph.n_edges(), "{odd} odd transitions");
+    assert_eq!(bendfield::cross::singularities::find(&graph).len(), 1);
+    let s = angle_system(&graph, &crosses);
+    let exact = direct(&s);
+    let (x, iterations, levels) = angle_multigrid(&graph, &s, TransitionAction::Angles);
+    let d = relative_difference(&x, &exact);
+    // The same cycle with the vector action (swaps alpha and beta on odd p_ij) is a valid
+    // preconditioner too, but its coarse corrections mix the two angles.
+    let (_, wrong, _) = angle_multigrid(&graph, &s, TransitionAction::Vectors);
+    eprintln!(
+        "{levels} levels, {iterations} CG iterations to 1e-13 ({wrong} with the vector action), |x - x_direct| / |x_direct| = {d:.2e}"
+    );
+    assert!(levels >= 3, "{levels} levels");
+    assert!(d < 1e-8, "relative difference {d:e}");
+    assert!(
+        iterations < wrong,
+        "{iterations} iterations with the angle action, {wrong} with the vector action"
+    );
+}
+
+fn cross_field_stage(run: &serde_json::Value) -> serde_json::Value {
+    run["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "cross_field")
+        .unwrap()
+        .clone()
+}
+
+#[test]
+fn the_cross_field_stage_with_multigrid_ends_at_the_cholesky_result() {
+    let variants: Vec<Vec<String>> = ["cholesky", "multigrid"]
+        .iter()
+        .map(|linear| vec![format!("cross_field.solver.linear={linear}")])
+        .collect();
+    let outs = run_variants("angles", "cylinder", "96x96", "cross_field", &variants);
+    let runs: Vec<serde_json::Value> = outs.iter().map(|o| run_json(o)).collect();
+    let (e_chol, e_mg) = (
+        total(&cross_field_stage(&runs[0])["energy_after"]),
+        total(&cross_field_stage(&runs[1])["energy_after"]),
+    );
+    eprintln!("E_angle: cholesky {e_chol}, multigrid {e_mg}");
+    assert!(
+        ((e_mg - e_chol) / e_chol).abs() < 1e-9,
+        "E_angle {e_mg} with multigrid, {e_chol} with cholesky"
+    );
+    assert_eq!(runs[0]["singularities"], runs[1]["singularities"]);
+    let u: Vec<Vec<f32>> = outs
+        .iter()
+        .map(|o| bendfield::io::npy::read_f32(&o.join("u.npy")).unwrap().data)
+        .collect();
+    let worst = u[0]
+        .iter()
+        .zip(&u[1])
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-5, "u differs by {worst:e}");
 }

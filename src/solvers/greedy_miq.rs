@@ -24,6 +24,7 @@ use crate::cross::Cross;
 use crate::domain::{PixelGraph, Transition, NONE};
 use crate::error::{Error, Result};
 use crate::model::{Model, TermEnergy, TermId, WeightedTerm};
+use crate::solvers::multigrid::MultigridGeometry;
 use crate::solvers::{LinearMethod, LinearSolver};
 use crate::term::cross_field::{
     CrossFieldState, CrossFieldTerm, LocalQuadratic, TransitionCoupling,
@@ -115,7 +116,7 @@ impl GreedyParams {
         ("batch", "edges activated per greedy round (the paper: 1)"),
         (
             "linear",
-            "final linear solve of Eq. 5 with every transition fixed: cholesky, pcg or amg",
+            "final linear solve of Eq. 5 with every transition fixed: multigrid (the default), cholesky, pcg or amg",
         ),
         (
             "polish_rounds",
@@ -143,7 +144,10 @@ impl Default for GreedyParams {
             global_solve_fraction: 1.0,
             batch: 1,
             intermediate: intermediate_solve(),
-            final_solve: LinearMethod::Cholesky,
+            final_solve: LinearMethod::Multigrid {
+                tol: crate::solvers::linear::as_word::TOL,
+                max_iters: crate::solvers::linear::LinearChoice::MULTIGRID_MAX_ITERS,
+            },
             polish_rounds: 8,
             dipole_radius: 24,
             coarse_levels: 0,
@@ -165,6 +169,8 @@ pub struct GreedyReport {
     /// Singularity pairs tried for cancellation, and cancelled (energy lowered).
     pub dipoles_tried: usize,
     pub dipoles_cancelled: usize,
+    /// Final solves by multigrid that did not converge and were redone by Cholesky.
+    pub multigrid_fallbacks: usize,
     pub energy: Vec<TermEnergy>,
     pub seconds: std::collections::BTreeMap<String, f64>,
 }
@@ -381,6 +387,8 @@ struct AngleSystem {
     smooth: TermId,
     alpha: Block,
     beta: Block,
+    /// Multigrid solves that did not converge and were redone by Cholesky.
+    multigrid_fallbacks: usize,
 }
 
 impl AngleSystem {
@@ -414,6 +422,7 @@ impl AngleSystem {
             smooth,
             alpha,
             beta,
+            multigrid_fallbacks: 0,
         }
     }
 
@@ -438,6 +447,38 @@ impl AngleSystem {
         LocalTerms::of(&self.model, self.smooth)
     }
 
+    /// The multigrid's hierarchy for `linear = "multigrid"`, built once, on the first such
+    /// solve (the final one, every p_ij known), with the transitions `p`: later solves
+    /// (polishing, dipole trials) change p on a few edges, where the transfers then carry
+    /// a stale sign of beta; the cycle stays a symmetric positive definite preconditioner
+    /// and CG still converges to the system's own solution.
+    fn attach_multigrid(&mut self, graph: &PixelGraph, p: &[i32]) -> Result<()> {
+        let mut with_p = graph.clone();
+        for (e, &pe) in p.iter().enumerate() {
+            with_p.set_transition(e as u32, Transition { p: pe, fixed: true });
+        }
+        let free = self.assembler.free_of_var();
+        let mut node_unknowns = Vec::with_capacity(2 * graph.n_nodes());
+        for k in 0..graph.n_nodes() as u32 {
+            for var in [self.alpha.index(k, 0), self.beta.index(k, 0)] {
+                let f = free[var as usize];
+                if f == NONE {
+                    return Err(Error::solver(
+                        "cross_field",
+                        "linear = \"multigrid\" needs every node's alpha and beta free",
+                    ));
+                }
+                node_unknowns.push(f);
+            }
+        }
+        self.solver.multigrid_geometry = Some(MultigridGeometry::for_angles(
+            &with_p,
+            node_unknowns,
+            &self.solver.multigrid_params,
+        ));
+        Ok(())
+    }
+
     /// Minimizes the energy for the given activation state, starting from `crosses`.
     fn solve(
         &mut self,
@@ -454,8 +495,31 @@ impl AngleSystem {
             self.model.vars.values[self.beta.index(k as u32, 0) as usize] = c.beta;
         }
         self.solver.method = method;
-        self.solver
-            .minimize_linear(&mut self.model, &mut self.assembler)?;
+        if matches!(method, LinearMethod::Multigrid { .. })
+            && self.solver.multigrid_geometry.is_none()
+        {
+            self.attach_multigrid(graph, p)?;
+        }
+        let start = self.model.vars.values.clone();
+        let outcome = self
+            .solver
+            .minimize_linear(&mut self.model, &mut self.assembler);
+        let converged = match &outcome {
+            Ok(report) => report.pcg.is_none_or(|r| r.converged),
+            Err(_) => false,
+        };
+        if matches!(method, LinearMethod::Multigrid { .. }) && !converged {
+            // A system the cycle cannot precondition (a patch that no term determines, whose
+            // coarsest level is singular) or did not solve in time: the direct solve
+            // either solves it or names the undetermined pixel.
+            self.multigrid_fallbacks += 1;
+            self.model.vars.values = start;
+            self.solver.method = LinearMethod::Cholesky;
+            self.solver
+                .minimize_linear(&mut self.model, &mut self.assembler)?;
+        } else {
+            outcome?;
+        }
         let (av, bv) = (
             self.model.vars.block_values(self.alpha),
             self.model.vars.block_values(self.beta),
@@ -889,6 +953,7 @@ pub fn solve_from(
         .seconds
         .insert("final".into(), t.elapsed().as_secs_f64());
     report.energy = system.model.energies();
+    report.multigrid_fallbacks = system.multigrid_fallbacks;
     report
         .seconds
         .insert("total".into(), t0.elapsed().as_secs_f64());

@@ -1,10 +1,12 @@
 //! Geometric multigrid on the pixel graph's [`Hierarchy`] as a CG preconditioner for the
-//! coupled systems of the bend2d stage, (u, v), and of the bend3d stage, (u_z, v_z)
-//! (issue 12, `linear = "multigrid"`).
+//! coupled systems of the bend2d stage, (u, v), of the bend3d stage, (u_z, v_z), and of
+//! the cross_field stage, (alpha, beta) (issue 12, `linear = "multigrid"`).
 //!
 //! **Unknowns.** B per node, the two vectors' components in the node's own chart:
 //! B = 4, (u_x, u_y, v_x, v_y), for bend2d; B = 2, (u_z, v_z), for bend3d (a transition
-//! acts on the z parts as on whole vectors). Level 0 uses the caller's numbering of the
+//! acts on the z parts as on whole vectors); or B = 2, the changes of the angles
+//! (alpha, beta) of Eq. 5 in the cross_field stage's final solves, on which a transition q
+//! acts by keeping alpha and negating beta on odd q ([`TransitionAction::Angles`]). Level 0 uses the caller's numbering of the
 //! unknowns ([`MultigridGeometry::node_unknowns`]); every coarse level numbers them
 //! node-major, B k + c.
 //!
@@ -12,7 +14,7 @@
 //! [`Aggregation::prolongate`](crate::domain::hierarchy::Aggregation::prolongate): the
 //! block of fine node k and coarse node c is the sum over k's stencil entries on c of
 //! w T_q, T_q the BxB signed permutation of
-//! [`crate::cross::transition::permute`] acting on whole vectors (u, v). Fine nodes with
+//! [`crate::cross::transition::permute`] acting on whole vectors (u, v) (for the angles: the sign of beta). Fine nodes with
 //! no stencil have a zero row (the coarse correction leaves them to the smoother).
 //! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
 //!
@@ -143,6 +145,23 @@ pub struct MultigridGeometry {
     /// l = 1, 2, ..., the same numbering for the system that the caller assembles on that
     /// level's graph ([`Multigrid::refresh_with`]: rediscretized coarse operators).
     pub coarse_node_unknowns: Vec<Vec<u32>>,
+    /// How a transition acts on a node's unknowns (and so on the transfers).
+    pub action: TransitionAction,
+}
+
+/// How a transition of q quarter turns maps a node's unknowns into a neighbour's chart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TransitionAction {
+    /// The unknowns are components of the two cross vectors (u, v) (B = 4, bend2d) or their
+    /// z parts (B = 2, bend3d): T_q permutes and negates them as whole vectors
+    /// ([`crate::cross::transition::permute`]).
+    #[default]
+    Vectors,
+    /// The unknowns are changes of a cross's angles (alpha, beta) (B = 2, the
+    /// cross_field stage's Eq. 5): transporting a cross by q adds q pi/2 to alpha and
+    /// multiplies beta by (-1)^q ([`crate::cross::Cross::transported`]), so a change keeps
+    /// its alpha part and flips its beta part on odd q.
+    Angles,
 }
 
 impl MultigridGeometry {
@@ -162,6 +181,20 @@ impl MultigridGeometry {
             hierarchy: Hierarchy::build(graph, strokes, coarsening),
             node_unknowns,
             coarse_node_unknowns: Vec::new(),
+            action: TransitionAction::Vectors,
+        }
+    }
+
+    /// [`Self::new`] for the angle system of Eq. 5: `node_unknowns` lists (alpha, beta) of
+    /// each node, and the transitions act as [`TransitionAction::Angles`] says.
+    pub fn for_angles(
+        graph: &PixelGraph,
+        node_unknowns: Vec<u32>,
+        params: &MultigridParams,
+    ) -> Self {
+        MultigridGeometry {
+            action: TransitionAction::Angles,
+            ..Self::new(graph, &[], node_unknowns, params)
         }
     }
 }
@@ -171,7 +204,18 @@ impl MultigridGeometry {
 /// reads coarse component d src[a] + x, sign[a] (T_1: (U, V) -> (V, -U)).
 type Perm<const B: usize> = ([usize; B], [f64; B]);
 
-fn perm_table<const B: usize>() -> [Perm<B>; 4] {
+/// For [`TransitionAction::Angles`] (B = 2) each component stays in place and beta is
+/// negated on odd q.
+fn perm_table_for<const B: usize>(action: TransitionAction) -> [Perm<B>; 4] {
+    if action == TransitionAction::Angles {
+        return std::array::from_fn(|q| {
+            let beta_sign = if q % 2 == 0 { 1.0 } else { -1.0 };
+            (
+                std::array::from_fn(|f| f),
+                std::array::from_fn(|f| if f == 0 { 1.0 } else { beta_sign }),
+            )
+        });
+    }
     let d = B / 2;
     std::array::from_fn(|q| {
         let (src, sign) = match q {
@@ -257,7 +301,15 @@ impl Transfer {
 
     /// P for B unknowns per node (triplets as [`Self::matrix`]).
     pub fn matrix_for<const B: usize>(&self) -> Vec<(usize, usize, f64)> {
-        let table = perm_table::<B>();
+        self.matrix_acting::<B>(TransitionAction::Vectors)
+    }
+
+    /// [`Self::matrix_for`] with the transitions acting as `action` says.
+    pub fn matrix_acting<const B: usize>(
+        &self,
+        action: TransitionAction,
+    ) -> Vec<(usize, usize, f64)> {
+        let table = perm_table_for::<B>(action);
         let mut out = Vec::new();
         for k in 0..self.n_fine {
             for s in self.f_ptr[k] as usize..self.f_ptr[k + 1] as usize {
@@ -655,7 +707,8 @@ pub struct Multigrid(Sized_);
 
 enum Sized_ {
     Vectors(Levels<BS>),
-    Heights(Levels<BS_Z>),
+    /// bend3d's (u_z, v_z) or the angle system's (alpha, beta).
+    Pairs(Levels<BS_Z>),
 }
 
 impl Multigrid {
@@ -682,17 +735,23 @@ impl Multigrid {
             0 => BS,
             n => geometry.node_unknowns.len() / n,
         };
+        if geometry.action == TransitionAction::Angles && per_node != BS_Z {
+            return Err(Error::solver(
+                "multigrid",
+                "the angle system has 2 unknowns (alpha, beta) per node of the pixel graph",
+            ));
+        }
         Ok(Multigrid(match per_node {
             BS if geometry.node_unknowns.len() == BS * nodes => {
                 Sized_::Vectors(Levels::new(n, id, geometry, params)?)
             }
             BS_Z if geometry.node_unknowns.len() == BS_Z * nodes => {
-                Sized_::Heights(Levels::new(n, id, geometry, params)?)
+                Sized_::Pairs(Levels::new(n, id, geometry, params)?)
             }
             _ => {
                 return Err(Error::solver(
                     "multigrid",
-                    "4 (bend2d) or 2 (bend3d) unknowns per node of the pixel graph expected",
+                    "4 (bend2d) or 2 (bend3d, cross_field) unknowns per node of the pixel graph expected",
                 ))
             }
         }))
@@ -706,7 +765,7 @@ impl Multigrid {
     pub fn is_for_id(&self, id: u64) -> bool {
         match &self.0 {
             Sized_::Vectors(m) => m.pattern_id == id,
-            Sized_::Heights(m) => m.pattern_id == id,
+            Sized_::Pairs(m) => m.pattern_id == id,
         }
     }
 
@@ -739,7 +798,7 @@ impl Multigrid {
     ) -> Result<()> {
         match &mut self.0 {
             Sized_::Vectors(m) => m.refresh(structure, values, coarse),
-            Sized_::Heights(m) => m.refresh(structure, values, coarse),
+            Sized_::Pairs(m) => m.refresh(structure, values, coarse),
         }
     }
 
@@ -757,7 +816,7 @@ impl Multigrid {
             StructureRef::Scalar(pattern) => self.solve(pcg, pattern, values, b, x),
             StructureRef::Blocks(pattern) => match &mut self.0 {
                 Sized_::Vectors(m) => m.solve_blocks(pcg, pattern, values, b, x),
-                Sized_::Heights(m) => m.solve_blocks(pcg, pattern, values, b, x),
+                Sized_::Pairs(m) => m.solve_blocks(pcg, pattern, values, b, x),
             },
         }
     }
@@ -773,7 +832,7 @@ impl Multigrid {
     ) -> PcgReport {
         match &mut self.0 {
             Sized_::Vectors(m) => m.solve(pcg, pattern, values, b, x),
-            Sized_::Heights(m) => m.solve(pcg, pattern, values, b, x),
+            Sized_::Pairs(m) => m.solve(pcg, pattern, values, b, x),
         }
     }
 
@@ -781,7 +840,7 @@ impl Multigrid {
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
         match &self.0 {
             Sized_::Vectors(m) => Cycle { mg: m, a0: None }.vcycle0(r, z),
-            Sized_::Heights(m) => Cycle { mg: m, a0: None }.vcycle0(r, z),
+            Sized_::Pairs(m) => Cycle { mg: m, a0: None }.vcycle0(r, z),
         }
     }
 
@@ -789,7 +848,7 @@ impl Multigrid {
     pub fn stats(&self) -> MultigridStats {
         match &self.0 {
             Sized_::Vectors(m) => m.stats,
-            Sized_::Heights(m) => m.stats,
+            Sized_::Pairs(m) => m.stats,
         }
     }
 }
@@ -863,7 +922,7 @@ impl<const B: usize> Levels<B> {
             fine,
             coarse_numberings,
             transfers,
-            perm: perm_table::<B>(),
+            perm: perm_table_for::<B>(geometry.action),
             levels,
             pixels: h.levels.iter().map(|l| l.graph.pixels().to_vec()).collect(),
             coarsest_pattern: None,
@@ -1621,16 +1680,32 @@ mod tests {
             let (u, v) = crate::cross::transition::permute(q, [1.0, 2.0], [3.0, 4.0]);
             let c = [1.0, 2.0, 3.0, 4.0];
             let fine = [u[0], u[1], v[0], v[1]];
-            let (perm, sign) = perm_table::<BS>()[q as usize];
+            let (perm, sign) = perm_table_for::<BS>(TransitionAction::Vectors)[q as usize];
             for f in 0..BS {
                 assert_eq!(fine[f], sign[f] * c[perm[f]]);
             }
             // The z parts (u_z, v_z) move as the whole vectors do.
             let (uz, vz) = crate::cross::transition::permute(q, [1.0], [3.0]);
-            let (perm, sign) = perm_table::<BS_Z>()[q as usize];
+            let (perm, sign) = perm_table_for::<BS_Z>(TransitionAction::Vectors)[q as usize];
             let (cz, fz) = ([1.0, 3.0], [uz[0], vz[0]]);
             for f in 0..BS_Z {
                 assert_eq!(fz[f], sign[f] * cz[perm[f]]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_angle_action_is_the_change_of_a_transported_cross() {
+        use crate::cross::Cross;
+        let (c, dc) = ([0.3, -0.2], [0.01, 0.02]);
+        for q in -3..5 {
+            let at = |a: f64, b: f64| Cross { alpha: a, beta: b }.transported(q);
+            let (c0, c1) = (at(c[0], c[1]), at(c[0] + dc[0], c[1] + dc[1]));
+            let fine = [c1.alpha - c0.alpha, c1.beta - c0.beta];
+            let (perm, sign) =
+                perm_table_for::<BS_Z>(TransitionAction::Angles)[q.rem_euclid(4) as usize];
+            for f in 0..BS_Z {
+                assert!((fine[f] - sign[f] * dc[perm[f]]).abs() < 1e-15, "q {q}");
             }
         }
     }
