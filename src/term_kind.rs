@@ -45,9 +45,31 @@ impl Value {
         match self {
             Value::Bool(b) => b.to_string(),
             Value::Number(x) => format_number(*x),
-            Value::Text(s) => format!("{s:?}"),
+            Value::Text(s) => toml_string(s),
         }
     }
+}
+
+/// `s` as a TOML basic string: quotes, backslashes and control characters escaped as TOML
+/// spells them (Rust's `{:?}` writes `\u{8}`, which TOML does not read).
+pub fn toml_string(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            '\u{8}' => out.push_str("\\b"),
+            '\u{c}' => out.push_str("\\f"),
+            c if c.is_control() => out.push_str(&format!("\\u{:04X}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
 }
 
 /// A number as TOML writes it (`nan`, `inf` included).
@@ -483,5 +505,25 @@ impl ConstraintKind for SimpleConstraint {
     }
     fn build(&self, ctx: &StageContext) -> Result<Box<dyn Term>> {
         (self.build)(ctx)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::toml_string;
+
+    #[test]
+    fn toml_strings_read_back_as_written() {
+        for s in [
+            "plain",
+            "quote \" and backslash \\",
+            "tab\tnewline\nreturn\r",
+            "backspace \u{8} form feed \u{c} nul \u{0} escape \u{1b} delete \u{7f} next line \u{85}",
+            "unicode: é, 中, 🙂",
+        ] {
+            let text = format!("x = {}", toml_string(s));
+            let back: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{text}: {e}"));
+            assert_eq!(back["x"].as_str(), Some(s), "{text}");
+        }
     }
 }

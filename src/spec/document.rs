@@ -3,7 +3,7 @@
 //! can say where the problem is.
 
 use crate::error::{Error, Result};
-use crate::term_kind::{format_number, Value};
+use crate::term_kind::{format_number, toml_string, Value};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use toml::Spanned;
@@ -277,8 +277,8 @@ impl SpecDoc {
     /// The spec as TOML (what `run.json` keeps and `replay` reads back).
     pub fn to_toml(&self) -> String {
         let mut s = String::new();
-        s.push_str(&format!("name = {:?}\n", self.name));
-        s.push_str(&format!("description = {:?}\n", self.description));
+        s.push_str(&format!("name = {}\n", toml_string(&self.name)));
+        s.push_str(&format!("description = {}\n", toml_string(&self.description)));
         if !self.strokes.is_empty() {
             s.push_str("\n[strokes]\n");
             for (k, v) in &self.strokes {
@@ -286,22 +286,22 @@ impl SpecDoc {
             }
         }
         for st in &self.stages {
-            s.push_str(&format!("\n[[stage]]\nname = {:?}\n", st.name.value));
+            s.push_str(&format!("\n[[stage]]\nname = {}\n", toml_string(&st.name.value)));
             let vars: Vec<String> = st
                 .variables
                 .iter()
-                .map(|v| format!("{:?}", v.value))
+                .map(|v| toml_string(&v.value))
                 .collect();
             s.push_str(&format!("variables = [{}]\n", vars.join(", ")));
             if !st.constraints.is_empty() {
                 let c: Vec<String> = st
                     .constraints
                     .iter()
-                    .map(|v| format!("{:?}", v.value))
+                    .map(|v| toml_string(&v.value))
                     .collect();
                 s.push_str(&format!("constraints = [{}]\n", c.join(", ")));
             }
-            let mut solver = vec![format!("kind = {:?}", st.solver.kind.value)];
+            let mut solver = vec![format!("kind = {}", toml_string(&st.solver.kind.value))];
             for (k, v) in &st.solver.settings {
                 solver.push(format!("{} = {}", k.value, v.value.to_toml()));
             }
@@ -309,11 +309,11 @@ impl SpecDoc {
             for t in &st.terms {
                 s.push_str("\n[[stage.term]]\n");
                 if let Some(n) = &t.name {
-                    s.push_str(&format!("name = {:?}\n", n.value));
+                    s.push_str(&format!("name = {}\n", toml_string(&n.value)));
                 }
                 s.push_str(&format!(
-                    "kind = {:?}\nweight = {}\n",
-                    t.kind.value,
+                    "kind = {}\nweight = {}\n",
+                    toml_string(&t.kind.value),
                     t.weight.value.to_toml()
                 ));
                 if !t.params.is_empty() {
