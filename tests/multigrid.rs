@@ -296,18 +296,28 @@ fn run_variants(
         .collect()
 }
 
+/// One variant per value: `--set KEY=VALUE`.
+fn one_setting(key: &str, values: &[&str]) -> Vec<Vec<String>> {
+    values.iter().map(|v| vec![format!("{key}={v}")]).collect()
+}
+
 fn run_json(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
 }
 
-fn bend2d_stage(run: &serde_json::Value) -> serde_json::Value {
+/// The record of the stage `name` in a run.json.
+fn stage(run: &serde_json::Value, name: &str) -> serde_json::Value {
     run["stages"]
         .as_array()
         .unwrap()
         .iter()
-        .find(|s| s["name"] == "bend2d")
+        .find(|s| s["name"] == name)
         .unwrap()
         .clone()
+}
+
+fn bend2d_stage(run: &serde_json::Value) -> serde_json::Value {
+    stage(run, "bend2d")
 }
 
 use common::total_energy as total;
@@ -441,10 +451,7 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
 /// with fewer CG iterations.
 #[test]
 fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
-    let variants: Vec<Vec<String>> = ["0", "1e-4"]
-        .iter()
-        .map(|forcing| vec![format!("bend2d.solver.linear_forcing={forcing}")])
-        .collect();
+    let variants = one_setting("bend2d.solver.linear_forcing", &["0", "1e-4"]);
     let runs = run_variants("forcing", "wave", "120x120", "bend2d", &variants);
     let (exact, inexact) = (
         bend2d_stage(&run_json(&runs[0])),
@@ -823,27 +830,14 @@ fn the_angle_system_with_multigrid_gives_the_direct_solution() {
     );
 }
 
-fn cross_field_stage(run: &serde_json::Value) -> serde_json::Value {
-    run["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "cross_field")
-        .unwrap()
-        .clone()
-}
-
 #[test]
 fn the_cross_field_stage_with_multigrid_ends_at_the_cholesky_result() {
-    let variants: Vec<Vec<String>> = ["cholesky", "multigrid"]
-        .iter()
-        .map(|linear| vec![format!("cross_field.solver.linear={linear}")])
-        .collect();
+    let variants = one_setting("cross_field.solver.linear", &["cholesky", "multigrid"]);
     let outs = run_variants("angles", "cylinder", "96x96", "cross_field", &variants);
     let runs: Vec<serde_json::Value> = outs.iter().map(|o| run_json(o)).collect();
     let (e_chol, e_mg) = (
-        total(&cross_field_stage(&runs[0])["energy_after"]),
-        total(&cross_field_stage(&runs[1])["energy_after"]),
+        total(&stage(&runs[0], "cross_field")["energy_after"]),
+        total(&stage(&runs[1], "cross_field")["energy_after"]),
     );
     eprintln!("E_angle: cholesky {e_chol}, multigrid {e_mg}");
     assert!(

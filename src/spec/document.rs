@@ -278,7 +278,10 @@ impl SpecDoc {
     pub fn to_toml(&self) -> String {
         let mut s = String::new();
         s.push_str(&format!("name = {}\n", toml_string(&self.name)));
-        s.push_str(&format!("description = {}\n", toml_string(&self.description)));
+        s.push_str(&format!(
+            "description = {}\n",
+            toml_string(&self.description)
+        ));
         if !self.strokes.is_empty() {
             s.push_str("\n[strokes]\n");
             for (k, v) in &self.strokes {
@@ -286,12 +289,11 @@ impl SpecDoc {
             }
         }
         for st in &self.stages {
-            s.push_str(&format!("\n[[stage]]\nname = {}\n", toml_string(&st.name.value)));
-            let vars: Vec<String> = st
-                .variables
-                .iter()
-                .map(|v| toml_string(&v.value))
-                .collect();
+            s.push_str(&format!(
+                "\n[[stage]]\nname = {}\n",
+                toml_string(&st.name.value)
+            ));
+            let vars: Vec<String> = st.variables.iter().map(|v| toml_string(&v.value)).collect();
             s.push_str(&format!("variables = [{}]\n", vars.join(", ")));
             if !st.constraints.is_empty() {
                 let c: Vec<String> = st
