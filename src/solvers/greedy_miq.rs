@@ -451,32 +451,29 @@ impl AngleSystem {
     /// solve (the final one, every p_ij known), with the transitions `p`: later solves
     /// (polishing, dipole trials) change p on a few edges, where the transfers then carry
     /// a stale sign of beta; the cycle stays a symmetric positive definite preconditioner
-    /// and CG still converges to the system's own solution.
-    fn attach_multigrid(&mut self, graph: &PixelGraph, p: &[i32]) -> Result<()> {
-        let mut with_p = graph.clone();
-        for (e, &pe) in p.iter().enumerate() {
-            with_p.set_transition(e as u32, Transition { p: pe, fixed: true });
-        }
+    /// and CG still converges to the system's own solution. `false` (nothing attached)
+    /// when some node's alpha or beta is not a free unknown: the cycle needs both.
+    fn attach_multigrid(&mut self, graph: &PixelGraph, p: &[i32]) -> bool {
         let free = self.assembler.free_of_var();
         let mut node_unknowns = Vec::with_capacity(2 * graph.n_nodes());
         for k in 0..graph.n_nodes() as u32 {
             for var in [self.alpha.index(k, 0), self.beta.index(k, 0)] {
-                let f = free[var as usize];
-                if f == NONE {
-                    return Err(Error::solver(
-                        "cross_field",
-                        "linear = \"multigrid\" needs every node's alpha and beta free",
-                    ));
+                match free[var as usize] {
+                    NONE => return false,
+                    f => node_unknowns.push(f),
                 }
-                node_unknowns.push(f);
             }
+        }
+        let mut with_p = graph.clone();
+        for (e, &pe) in p.iter().enumerate() {
+            with_p.set_transition(e as u32, Transition { p: pe, fixed: true });
         }
         self.solver.multigrid_geometry = Some(MultigridGeometry::for_angles(
             &with_p,
             node_unknowns,
             &self.solver.multigrid_params,
         ));
-        Ok(())
+        true
     }
 
     /// Minimizes the energy for the given activation state, starting from `crosses`.
@@ -494,12 +491,15 @@ impl AngleSystem {
             self.model.vars.values[self.alpha.index(k as u32, 0) as usize] = c.alpha;
             self.model.vars.values[self.beta.index(k as u32, 0) as usize] = c.beta;
         }
-        self.solver.method = method;
-        if matches!(method, LinearMethod::Multigrid { .. })
-            && self.solver.multigrid_geometry.is_none()
-        {
-            self.attach_multigrid(graph, p)?;
-        }
+        let wants_multigrid = matches!(method, LinearMethod::Multigrid { .. });
+        let multigrid = wants_multigrid
+            && (self.solver.multigrid_geometry.is_some() || self.attach_multigrid(graph, p));
+        // Without the cycle's unknowns, the direct solve.
+        self.solver.method = if wants_multigrid && !multigrid {
+            LinearMethod::Cholesky
+        } else {
+            method
+        };
         let start = self.model.vars.values.clone();
         let outcome = self
             .solver
@@ -508,7 +508,7 @@ impl AngleSystem {
             Ok(report) => report.pcg.is_none_or(|r| r.converged),
             Err(_) => false,
         };
-        if matches!(method, LinearMethod::Multigrid { .. }) && !converged {
+        if multigrid && !converged {
             // A system the cycle cannot precondition (a patch that no term determines, whose
             // coarsest level is singular) or did not solve in time: the direct solve
             // either solves it or names the undetermined pixel.

@@ -6,16 +6,18 @@
 //! B = 4, (u_x, u_y, v_x, v_y), for bend2d; B = 2, (u_z, v_z), for bend3d (a transition
 //! acts on the z parts as on whole vectors); or B = 2, the changes of the angles
 //! (alpha, beta) of Eq. 5 in the cross_field stage's final solves, on which a transition q
-//! acts by keeping alpha and negating beta on odd q ([`TransitionAction::Angles`]). Level 0 uses the caller's numbering of the
-//! unknowns ([`MultigridGeometry::node_unknowns`]); every coarse level numbers them
-//! node-major, B k + c.
+//! acts by keeping alpha and negating beta on odd q ([`TransitionAction::Angles`]).
+//! Level 0 uses the caller's numbering of the unknowns
+//! ([`MultigridGeometry::node_unknowns`]); every coarse level numbers them node-major,
+//! B k + c.
 //!
 //! **Prolongation.** P_l is the matrix of
 //! [`Aggregation::prolongate`](crate::domain::hierarchy::Aggregation::prolongate): the
 //! block of fine node k and coarse node c is the sum over k's stencil entries on c of
 //! w T_q, T_q the BxB signed permutation of
-//! [`crate::cross::transition::permute`] acting on whole vectors (u, v) (for the angles: the sign of beta). Fine nodes with
-//! no stencil have a zero row (the coarse correction leaves them to the smoother).
+//! [`crate::cross::transition::permute`] acting on whole vectors (u, v) (for the angles:
+//! the sign of beta). Fine nodes with no stencil have a zero row (the coarse correction
+//! leaves them to the smoother).
 //! [`Transfer::matrix`] writes P out; tests compare it with the hierarchy's map.
 //!
 //! **Coarse operators.** Galerkin, A_{l+1} = P^T A_l P, computed row by row of the coarse
@@ -301,15 +303,7 @@ impl Transfer {
 
     /// P for B unknowns per node (triplets as [`Self::matrix`]).
     pub fn matrix_for<const B: usize>(&self) -> Vec<(usize, usize, f64)> {
-        self.matrix_acting::<B>(TransitionAction::Vectors)
-    }
-
-    /// [`Self::matrix_for`] with the transitions acting as `action` says.
-    pub fn matrix_acting<const B: usize>(
-        &self,
-        action: TransitionAction,
-    ) -> Vec<(usize, usize, f64)> {
-        let table = perm_table_for::<B>(action);
+        let table = perm_table_for::<B>(TransitionAction::Vectors);
         let mut out = Vec::new();
         for k in 0..self.n_fine {
             for s in self.f_ptr[k] as usize..self.f_ptr[k + 1] as usize {
