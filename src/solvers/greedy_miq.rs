@@ -19,6 +19,7 @@
 //!    the best for the final crosses is switched and the system re-solved (each switch lowers
 //!    E_angle), so the result is a local optimum in every single p_ij.
 
+use super::min_heap::MinHeap;
 use crate::assembler::Assembler;
 use crate::cross::Cross;
 use crate::domain::{PixelGraph, Transition, NONE};
@@ -31,8 +32,7 @@ use crate::term::cross_field::{
 };
 use crate::variables::{Block, Variables};
 use serde::Serialize;
-use std::cmp::Reverse;
-use std::collections::{BinaryHeap, VecDeque};
+use std::collections::VecDeque;
 use std::time::Instant;
 
 /// The pixel and class of every free unknown of an assembled system (arguments: the graph,
@@ -842,10 +842,10 @@ pub fn solve_from(
     );
     // The model's terms for the local updates and activation costs.
     let mut terms = system.local_terms();
-    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
+    let mut heap: MinHeap<(u64, u32)> = MinHeap::new();
     for e in 0..graph_ro.n_edges() as u32 {
         if !state.active[e as usize] {
-            heap.push(Reverse((state.cost(&terms, e).1.to_bits(), e)));
+            heap.push((state.cost(&terms, e).1.to_bits(), e));
         }
     }
     let undetermined = heap.len();
@@ -855,16 +855,16 @@ pub fn solve_from(
     let mut cost_of_batch = 0.0;
     let mut changed = Vec::new();
     let mut batch: Vec<u32> = Vec::with_capacity(params.batch.max(1));
-    while let Some(Reverse((bits, e))) = heap.pop() {
+    while let Some((bits, e)) = heap.pop() {
         if state.active[e as usize] {
             continue;
         }
         let (p, cost) = state.cost(&terms, e);
         // Lazy re-evaluation: the cost may have grown since it was queued.
         if cost > f64::from_bits(bits) + 1e-12 {
-            if let Some(Reverse((top, _))) = heap.peek() {
+            if let Some((top, _)) = heap.peek() {
                 if cost > f64::from_bits(*top) {
-                    heap.push(Reverse((cost.to_bits(), e)));
+                    heap.push((cost.to_bits(), e));
                     continue;
                 }
             }
@@ -918,7 +918,7 @@ pub fn solve_from(
         for &k in &changed {
             for &e2 in &graph_ro.node_edges()[k as usize] {
                 if e2 != NONE && !state.active[e2 as usize] {
-                    heap.push(Reverse((state.cost(&terms, e2).1.to_bits(), e2)));
+                    heap.push((state.cost(&terms, e2).1.to_bits(), e2));
                 }
             }
         }

@@ -4,6 +4,7 @@ pub mod amg;
 pub mod cholesky;
 pub mod gauss_newton;
 pub mod linear;
+pub mod min_heap;
 pub mod multigrid;
 pub mod observer;
 pub mod ordering;
