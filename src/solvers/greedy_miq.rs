@@ -25,6 +25,7 @@ use crate::cross::Cross;
 use crate::domain::{PixelGraph, Transition, NONE};
 use crate::error::{Error, Result};
 use crate::model::{Model, TermEnergy, TermId, WeightedTerm};
+use crate::solvers::gauss_newton::node_unknowns;
 use crate::solvers::multigrid::MultigridGeometry;
 use crate::solvers::{LinearMethod, LinearSolver};
 use crate::term::cross_field::{
@@ -454,16 +455,15 @@ impl AngleSystem {
     /// and CG still converges to the system's own solution. `false` (nothing attached)
     /// when some node's alpha or beta is not a free unknown: the cycle needs both.
     fn attach_multigrid(&mut self, graph: &PixelGraph, p: &[i32]) -> bool {
-        let free = self.assembler.free_of_var();
-        let mut node_unknowns = Vec::with_capacity(2 * graph.n_nodes());
-        for k in 0..graph.n_nodes() as u32 {
-            for var in [self.alpha.index(k, 0), self.beta.index(k, 0)] {
-                match free[var as usize] {
-                    NONE => return false,
-                    f => node_unknowns.push(f),
-                }
-            }
-        }
+        let (alpha, beta) = (self.alpha, self.beta);
+        let Ok(node_unknowns) = node_unknowns::<2>(
+            &self.assembler,
+            graph.n_nodes(),
+            |k| [alpha.index(k, 0), beta.index(k, 0)],
+            "",
+        ) else {
+            return false;
+        };
         let mut with_p = graph.clone();
         for (e, &pe) in p.iter().enumerate() {
             with_p.set_transition(e as u32, Transition { p: pe, fixed: true });
@@ -500,7 +500,8 @@ impl AngleSystem {
         } else {
             method
         };
-        let start = self.model.vars.values.clone();
+        // The start, for a direct re-solve should the cycle fail.
+        let start = multigrid.then(|| self.model.vars.values.clone());
         let outcome = self
             .solver
             .minimize_linear(&mut self.model, &mut self.assembler);
@@ -508,7 +509,7 @@ impl AngleSystem {
             Ok(report) => report.pcg.is_none_or(|r| r.converged),
             Err(_) => false,
         };
-        if multigrid && !converged {
+        if let (Some(start), false) = (start, converged) {
             // A system the cycle cannot precondition (a patch that no term determines, whose
             // coarsest level is singular) or did not solve in time: the direct solve
             // either solves it or names the undetermined pixel.
