@@ -9,7 +9,7 @@ use bendfield::sketch::{
     StrokeAnalysis, StrokeParams, TensorFilter, SIGMA_S_CLEAN,
 };
 use bendfield::synth::{generate, SceneKind, SceneParams};
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_2, PI};
 
 const STROKE_WIDTH: f64 = 2.5;
 
@@ -481,6 +481,72 @@ fn crossing_strokes_keep_their_own_directions() {
     assert!(quantile(&e, 0.5) < 1.0 && quantile(&e, 0.9) < 3.0, "{e:?}");
 }
 
+/// Signed tangent error (degrees, positive toward the other stroke) at the pixels of
+/// stroke 1's centre line within `near` px of where two straight gray strokes cross at
+/// `a1`, `a2` (radians), for stroke parameters `p`.
+fn crossing_bias(a1: f64, a2: f64, ring: std::ops::Range<f64>, p: &StrokeParams) -> Vec<f64> {
+    let (w, h) = (120, 120);
+    let mut canvas = Canvas::new(w, h);
+    let c0 = [60.0, 60.0];
+    let ends = |a: f64| {
+        let (dc, dr) = (a.cos(), -a.sin());
+        (
+            [c0[0] - 70.0 * dc, c0[1] - 70.0 * dr],
+            [c0[0] + 70.0 * dc, c0[1] + 70.0 * dr],
+        )
+    };
+    let ((p0, p1), (q0, q1)) = (ends(a1), ends(a2));
+    canvas.segment(GRAY, p0, p1);
+    canvas.segment(GRAY, q0, q1);
+    let an = analyze(&canvas.image(), &Mask::full(w, h), None, p).unwrap();
+    let toward = (a2 - a1).signum();
+    let mut out = Vec::new();
+    for r in 0..h {
+        for c in 0..w {
+            let (x, y) = (c as f64, r as f64);
+            let t = an.theta[r * w + c];
+            let d = (x - c0[0]).hypot(y - c0[1]);
+            if t.is_finite() && seg_dist([x, y], p0, p1) < 0.7 && ring.contains(&d) {
+                let e = (t - a1 + FRAC_PI_2).rem_euclid(PI) - FRAC_PI_2;
+                out.push(e.to_degrees() * toward);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_orientation_mode_removes_the_pull_of_a_crossing_stroke() {
+    // The dominant pass's tensor mean still takes in the corners of a crossing (diagonal
+    // gradients) and leans the tangent toward the crossing stroke, which skews the cross
+    // field; the mode step follows the stroke's own direction.
+    let off = StrokeParams {
+        orientation_kappa: 0.0,
+        ..clean()
+    };
+    // Crossings at 45, 60 and 65 deg; the ring 4-10 px from the crossing point, outside
+    // the ink the two strokes share (inside it the tangent is not defined).
+    for (a1, a2) in [(0.0f64, 45.0f64), (10.0, 70.0), (100.0, 35.0)] {
+        let (a1, a2) = (a1.to_radians(), a2.to_radians());
+        let before = mean(&crossing_bias(a1, a2, 4.0..10.0, &off));
+        let after = crossing_bias(a1, a2, 4.0..10.0, &clean());
+        assert!(after.len() >= 10, "{} pixels", after.len());
+        let after = mean(&after);
+        assert!(
+            before > 1.0 && after.abs() < 0.5 * before,
+            "crossing {:.0}/{:.0} deg: bias {before:.2} deg without the mode, {after:.2} with it",
+            a1.to_degrees(),
+            a2.to_degrees()
+        );
+    }
+    // A right-angle crossing has no pull either way, and the mode does not add one.
+    let square = mean(&crossing_bias(0.17, 0.17 + FRAC_PI_2, 4.0..10.0, &clean()));
+    assert!(
+        square.abs() < 0.3,
+        "right-angle crossing: bias {square:.2} deg"
+    );
+}
+
 #[test]
 fn analysis_is_deterministic_and_thread_count_independent() {
     let s = generate(&SceneParams::new(SceneKind::Wave, 160, 160)).unwrap();
@@ -618,4 +684,21 @@ fn defaults_are_the_papers() {
         ),
         (13.0, 2.0, 1.0, 0.8, SketchKind::Auto)
     );
+}
+
+#[test]
+fn the_orientation_mode_is_on_by_default_and_checked() {
+    assert_eq!(
+        StrokeParams::default().orientation_kappa,
+        bendfield::sketch::bilateral::MODE_KAPPA
+    );
+    let s = generate(&SceneParams::new(SceneKind::Wave, 64, 64)).unwrap();
+    let img = rgb_image_from_bytes(64, 64, &s.sketch_rgb).unwrap();
+    for k in [-1.0, f64::NAN, f64::INFINITY] {
+        let p = StrokeParams {
+            orientation_kappa: k,
+            ..clean()
+        };
+        expect_err(analyze(&img, &s.mask, None, &p), &["orientation_kappa"]);
+    }
 }

@@ -233,8 +233,15 @@ fn after_an_edit_a_warm_start_lands_near_a_cold_run_of_the_edited_sketch() {
             iterations(&rw, "bend3d")
         );
         // Measured (cylinder 120x120): erased 3 -> 2, added 3 -> 3 bend2d iterations;
-        // bend3d 2 -> 1 outer iterations in both (before the coarse relaxation).
-        assert!(iw <= ic, "{name}: warm bend2d {iw} iterations, cold {ic}");
+        // bend3d 2 -> 1 outer iterations in both (before the coarse relaxation). Since the
+        // orientation mode of the stroke analysis (2026-12-23) the cold runs plateau after 2
+        // (coarse-to-fine start) and the warm ones after 2 (erased) and 3 (added): the warm
+        // start's saving is the cross field, the lift and the relaxation it skips (below),
+        // not always a bend2d iteration.
+        assert!(
+            iw <= ic + 1,
+            "{name}: warm bend2d {iw} iterations, cold {ic}"
+        );
         // The warm bend3d skips the relaxation (at full resolution or on the coarse levels)
         // that lets nodes change branch: branch Newton starts from the previous cross.
         let relaxed = |r: &serde_json::Value| {

@@ -30,6 +30,20 @@ pub const SPATIAL_TRUNCATION_SIGMAS: f64 = 3.0;
 /// largest carry no orientation and are left out of the filter (paper noise; a stroke at
 /// the 0.8 darkness threshold is ~40x above it).
 pub const ACTIVE_TRACE_FRACTION: f32 = 1e-3;
+/// Concentration of the orientation-mode kernel `exp(kappa (cos 2d - 1))` (d the angle to
+/// the current estimate): weight 0.82 at 5 deg, 0.45 at 10, 0.04 at 20, 0.002 at 30, i.e.
+/// about a Gaussian of 8 deg. Wide enough to average the wiggles of one stroke, narrow
+/// enough to reject a stroke crossing at 20 deg or more and the corners of a crossing.
+pub const MODE_KAPPA: f64 = 13.0;
+/// Most mean-shift steps of the orientation mode (from the dominant pass's tangent, a few
+/// degrees away at most; the step shrinks geometrically).
+pub const MODE_ITERATIONS: usize = 8;
+/// The orientation mode looks only at the taps within this angle of its start, rad (30
+/// deg; the kernel weighs them 0.0015 there, and the mean shift moves a few degrees at
+/// most): a crossing stroke and most of a crossing's corners are left out once.
+pub const MODE_WINDOW_RAD: f64 = 30.0 * std::f64::consts::PI / 180.0;
+/// The mean shift stops once a step turns the tangent by less than this, rad (1e-3 deg).
+pub const MODE_STEP_TOL: f64 = 2e-5;
 /// Bins of the orientation histogram over [0, pi) (10 degrees each, with linear
 /// interpolation between neighbouring bins and a parabolic fit of the peak).
 pub const MODE_BINS: usize = 18;
@@ -62,6 +76,10 @@ struct Tap {
     frac: f32,
     /// Gradient energy times guide coherence.
     vote: f32,
+    /// cos, sin of twice the tangent angle of its own (unsmoothed) tensor, for the
+    /// orientation mode ([`orientation_mode`]).
+    c2: f32,
+    s2: f32,
 }
 
 /// The pixels that carry a gradient, row by row, sorted by column.
@@ -92,6 +110,7 @@ impl SparseTensors {
                     continue;
                 }
                 let l = guide[i];
+                let (c2, s2) = doubled_tangent(s);
                 // Signature [m, p, q]: (p, q) = half log-anisotropy * (cos 2phi, sin 2phi),
                 // phi the major direction; the tangent is phi + pi/2.
                 let coherence = (l[1] * l[1] + l[2] * l[2]).sqrt();
@@ -105,6 +124,8 @@ impl SparseTensors {
                     bin: (b as usize % MODE_BINS) as u16,
                     frac: (x - b) as f32,
                     vote: tr * coherence,
+                    c2,
+                    s2,
                 });
             }
         }
@@ -236,6 +257,116 @@ pub fn filter_at(
                 f64::NAN
             };
             Filtered { tensor, dominant }
+        })
+        .collect()
+}
+
+/// (cos 2t, sin 2t) of the tangent angle t of tensor `[xx, xy, yy]` (the minor
+/// eigenvector's angle; 2t = 2 phi + pi for the major direction phi).
+fn doubled_tangent(s: [f32; 3]) -> (f32, f32) {
+    let (a, b) = (s[0] - s[2], 2.0 * s[1]);
+    let n = a.hypot(b);
+    if n > 0.0 {
+        (-a / n, -b / n)
+    } else {
+        (1.0, 0.0)
+    }
+}
+
+/// The orientation mode near each pixel of `at`, started from `start` (radians, [0, pi)):
+/// mean-shift on the doubled tangent angles of the taps within the spatial disc,
+///
+/// `w_j = g_s(|p_i - p_j|) vote_j exp(kappa (cos 2(theta_j - theta) - 1))`,
+/// `theta <- atan2(sum w_j sin 2theta_j, sum w_j cos 2theta_j) / 2`,
+///
+/// over the taps within [`MODE_WINDOW_RAD`] of the start, at most `iters` times (until a
+/// step is below [`MODE_STEP_TOL`]), theta_j the tangent of tap j's own tensor (not its smoothed guide: near a
+/// crossing the guide already blends both strokes). A von Mises kernel of concentration
+/// `kappa` on the doubled angle is about a Gaussian of `1 / (2 sqrt(kappa))` rad on the
+/// angle: the taps of a crossing stroke and the diagonal gradients of a crossing's corners
+/// fall outside it, where the tensor mean of the bilateral pass still gives them weight (a
+/// bias toward the crossing stroke, measured in the module doc of [`super`]). A NaN start,
+/// or a window with no weight, returns NaN.
+pub fn orientation_mode(
+    sparse: &SparseTensors,
+    at: &[usize],
+    start: &[f64],
+    sigma_s: f64,
+    kappa: f64,
+    iters: usize,
+) -> Vec<f64> {
+    let radius = (SPATIAL_TRUNCATION_SIGMAS * sigma_s).ceil() as i64;
+    let r2 = radius * radius;
+    let spatial: Vec<f32> = (0..=radius)
+        .map(|k| (-((k * k) as f64) / (2.0 * sigma_s * sigma_s)).exp() as f32)
+        .collect();
+    let (w, h) = (sparse.width as i64, sparse.height as i64);
+    let pi = std::f64::consts::PI;
+    let window = (2.0 * MODE_WINDOW_RAD).cos() as f32;
+    at.par_iter()
+        .zip(start.par_iter())
+        .with_min_len(64)
+        .map_init(Vec::<[f32; 3]>::new, |near, (&i, &t0)| {
+            if !t0.is_finite() {
+                return f64::NAN;
+            }
+            // The taps of the disc within MODE_WINDOW_RAD of the start, with their
+            // spatial weight times vote (row by row, so the sums below run in one order).
+            near.clear();
+            let (c, r) = ((i % sparse.width) as i64, (i / sparse.width) as i64);
+            let (c0, s0) = ((2.0 * t0).cos() as f32, (2.0 * t0).sin() as f32);
+            for dy in -radius..=radius {
+                let rr = r + dy;
+                if rr < 0 || rr >= h {
+                    continue;
+                }
+                let half = ((r2 - dy * dy) as f64).sqrt().floor() as i64;
+                let (lo, hi) = ((c - half).max(0), (c + half).min(w - 1));
+                let row =
+                    &sparse.taps[sparse.row_start[rr as usize]..sparse.row_start[rr as usize + 1]];
+                let first = row.partition_point(|t| (t.col as i64) < lo);
+                let gy = spatial[dy.unsigned_abs() as usize];
+                for t in &row[first..] {
+                    let col = t.col as i64;
+                    if col > hi {
+                        break;
+                    }
+                    if t.c2 * c0 + t.s2 * s0 > window {
+                        let w0 = gy * spatial[(col - c).unsigned_abs() as usize] * t.vote;
+                        near.push([w0, t.c2, t.s2]);
+                    }
+                }
+            }
+            let mut theta = t0;
+            for _ in 0..iters {
+                let (cc, ss) = ((2.0 * theta).cos() as f32, (2.0 * theta).sin() as f32);
+                let (mut ac, mut as_) = (0.0f64, 0.0f64);
+                for chunk in near.chunks(256) {
+                    let (mut bc, mut bs) = (0.0f32, 0.0f32);
+                    for &[w0, c2, s2] in chunk {
+                        let wgt = w0 * ((kappa as f32) * (c2 * cc + s2 * ss - 1.0)).exp();
+                        bc += wgt * c2;
+                        bs += wgt * s2;
+                    }
+                    ac += bc as f64;
+                    as_ += bs as f64;
+                }
+                if !(ac * ac + as_ * as_ > 0.0) {
+                    return f64::NAN;
+                }
+                let next = (0.5 * as_.atan2(ac)).rem_euclid(pi);
+                let step = (next - theta + 0.5 * pi).rem_euclid(pi) - 0.5 * pi;
+                theta = next;
+                if step.abs() < MODE_STEP_TOL {
+                    break;
+                }
+            }
+            // rem_euclid of a tiny negative angle rounds to pi itself.
+            if theta >= pi {
+                0.0
+            } else {
+                theta
+            }
         })
         .collect()
 }
