@@ -450,12 +450,10 @@ fn weights_are_in_unit_range_and_low_at_crossings_and_junctions() {
     }
 }
 
-#[test]
-fn crossing_strokes_keep_their_own_directions() {
-    // Two strokes crossing at 60 degrees: near the crossing each keeps its direction.
-    let (w, h) = (120, 120);
-    let mut canvas = Canvas::new(w, h);
-    let (a1, a2) = (10.0f64.to_radians(), 70.0f64.to_radians());
+/// A 120x120 canvas with two straight gray strokes through its centre at angles `a1`, `a2`
+/// (radians, y up): the canvas, stroke 1's end points and the crossing point.
+fn crossing_strokes(a1: f64, a2: f64) -> (Canvas, [[f64; 2]; 2], [f64; 2]) {
+    let mut canvas = Canvas::new(120, 120);
     let c0 = [60.0, 60.0];
     let ends = |a: f64| {
         let (dc, dr) = (a.cos(), -a.sin());
@@ -467,7 +465,15 @@ fn crossing_strokes_keep_their_own_directions() {
     let ((p0, p1), (q0, q1)) = (ends(a1), ends(a2));
     canvas.segment(GRAY, p0, p1);
     canvas.segment(GRAY, q0, q1);
-    let an = analyze(&canvas.image(), &Mask::full(w, h), None, &clean()).unwrap();
+    (canvas, [p0, p1], c0)
+}
+
+#[test]
+fn crossing_strokes_keep_their_own_directions() {
+    // Two strokes crossing at 60 degrees: near the crossing each keeps its direction.
+    let (a1, a2) = (10.0f64.to_radians(), 70.0f64.to_radians());
+    let (canvas, [p0, p1], c0) = crossing_strokes(a1, a2);
+    let an = analyze(&canvas.image(), &Mask::full(120, 120), None, &clean()).unwrap();
     // Pixels on stroke 1's centre line, 4 to 25 px from the crossing.
     let e = errors(
         &an,
@@ -486,18 +492,7 @@ fn crossing_strokes_keep_their_own_directions() {
 /// `a1`, `a2` (radians), for stroke parameters `p`.
 fn crossing_bias(a1: f64, a2: f64, ring: std::ops::Range<f64>, p: &StrokeParams) -> Vec<f64> {
     let (w, h) = (120, 120);
-    let mut canvas = Canvas::new(w, h);
-    let c0 = [60.0, 60.0];
-    let ends = |a: f64| {
-        let (dc, dr) = (a.cos(), -a.sin());
-        (
-            [c0[0] - 70.0 * dc, c0[1] - 70.0 * dr],
-            [c0[0] + 70.0 * dc, c0[1] + 70.0 * dr],
-        )
-    };
-    let ((p0, p1), (q0, q1)) = (ends(a1), ends(a2));
-    canvas.segment(GRAY, p0, p1);
-    canvas.segment(GRAY, q0, q1);
+    let (canvas, [p0, p1], c0) = crossing_strokes(a1, a2);
     let an = analyze(&canvas.image(), &Mask::full(w, h), None, p).unwrap();
     let toward = (a2 - a1).signum();
     let mut out = Vec::new();

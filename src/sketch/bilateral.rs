@@ -158,6 +158,36 @@ pub struct Filtered {
     pub dominant: f64,
 }
 
+/// The rows of the disc of `radius` around pixel (c, r): for each row within the image,
+/// its spatial weight `spatial[|dy|]` and the taps of that row inside the disc, in column
+/// order (the filters sum each row's taps, then the rows, in this order).
+fn disc_rows<'a>(
+    sparse: &'a SparseTensors,
+    spatial: &'a [f32],
+    c: i64,
+    r: i64,
+    radius: i64,
+) -> impl Iterator<Item = (f32, &'a [Tap])> + 'a {
+    let (w, h) = (sparse.width as i64, sparse.height as i64);
+    let r2 = radius * radius;
+    (-radius..=radius).filter_map(move |dy| {
+        let rr = r + dy;
+        if rr < 0 || rr >= h {
+            return None;
+        }
+        // Half-width of the disc on this row.
+        let half = ((r2 - dy * dy) as f64).sqrt().floor() as i64;
+        let (lo, hi) = ((c - half).max(0), (c + half).min(w - 1));
+        let row = &sparse.taps[sparse.row_start[rr as usize]..sparse.row_start[rr as usize + 1]];
+        let first = row.partition_point(|t| (t.col as i64) < lo);
+        let last = row.partition_point(|t| (t.col as i64) <= hi);
+        Some((
+            spatial[dy.unsigned_abs() as usize],
+            &row[first..last.max(first)],
+        ))
+    })
+}
+
 /// Filters the tensor at each pixel of `at` (row-major indices), in the order of `at`:
 ///
 /// `S'(i) = sum_j g_s(|p_i - p_j|) g_r(i, j) S(j) / sum_j g_s g_r`,
@@ -178,7 +208,6 @@ pub fn filter_at(
     modes: bool,
 ) -> Vec<Filtered> {
     let radius = (SPATIAL_TRUNCATION_SIGMAS * sigma_s).ceil() as i64;
-    let r2 = radius * radius;
     let spatial: Vec<f32> = (0..=radius)
         .map(|k| (-((k * k) as f64) / (2.0 * sigma_s * sigma_s)).exp() as f32)
         .collect();
@@ -197,7 +226,6 @@ pub fn filter_at(
         let f = x - k as f32;
         table[k] + f * (table[k + 1] - table[k])
     };
-    let (w, h) = (sparse.width as i64, sparse.height as i64);
     at.par_iter()
         .zip(centre.par_iter())
         .with_min_len(64)
@@ -205,24 +233,10 @@ pub fn filter_at(
             let (c, r) = ((i % sparse.width) as i64, (i / sparse.width) as i64);
             let (mut a0, mut a1, mut a2, mut wsum) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
             let mut hist = [0.0f32; MODE_BINS];
-            for dy in -radius..=radius {
-                let rr = r + dy;
-                if rr < 0 || rr >= h {
-                    continue;
-                }
-                // Half-width of the disc on this row.
-                let half = ((r2 - dy * dy) as f64).sqrt().floor() as i64;
-                let (lo, hi) = ((c - half).max(0), (c + half).min(w - 1));
-                let row =
-                    &sparse.taps[sparse.row_start[rr as usize]..sparse.row_start[rr as usize + 1]];
-                let start = row.partition_point(|t| (t.col as i64) < lo);
-                let gy = spatial[dy.unsigned_abs() as usize];
+            for (gy, taps) in disc_rows(sparse, &spatial, c, r, radius) {
                 let (mut b0, mut b1, mut b2, mut bw) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-                for t in &row[start..] {
+                for t in taps {
                     let col = t.col as i64;
-                    if col > hi {
-                        break;
-                    }
                     let mut wgt = gy * spatial[(col - c).unsigned_abs() as usize];
                     if range {
                         let d0 = t.l[0] - li[0];
@@ -296,11 +310,9 @@ pub fn orientation_mode(
     iters: usize,
 ) -> Vec<f64> {
     let radius = (SPATIAL_TRUNCATION_SIGMAS * sigma_s).ceil() as i64;
-    let r2 = radius * radius;
     let spatial: Vec<f32> = (0..=radius)
         .map(|k| (-((k * k) as f64) / (2.0 * sigma_s * sigma_s)).exp() as f32)
         .collect();
-    let (w, h) = (sparse.width as i64, sparse.height as i64);
     let pi = std::f64::consts::PI;
     let window = (2.0 * MODE_WINDOW_RAD).cos() as f32;
     at.par_iter()
@@ -315,22 +327,9 @@ pub fn orientation_mode(
             near.clear();
             let (c, r) = ((i % sparse.width) as i64, (i / sparse.width) as i64);
             let (c0, s0) = ((2.0 * t0).cos() as f32, (2.0 * t0).sin() as f32);
-            for dy in -radius..=radius {
-                let rr = r + dy;
-                if rr < 0 || rr >= h {
-                    continue;
-                }
-                let half = ((r2 - dy * dy) as f64).sqrt().floor() as i64;
-                let (lo, hi) = ((c - half).max(0), (c + half).min(w - 1));
-                let row =
-                    &sparse.taps[sparse.row_start[rr as usize]..sparse.row_start[rr as usize + 1]];
-                let first = row.partition_point(|t| (t.col as i64) < lo);
-                let gy = spatial[dy.unsigned_abs() as usize];
-                for t in &row[first..] {
+            for (gy, taps) in disc_rows(sparse, &spatial, c, r, radius) {
+                for t in taps {
                     let col = t.col as i64;
-                    if col > hi {
-                        break;
-                    }
                     if t.c2 * c0 + t.s2 * s0 > window {
                         let w0 = gy * spatial[(col - c).unsigned_abs() as usize] * t.vote;
                         near.push([w0, t.c2, t.s2]);
