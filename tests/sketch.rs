@@ -488,8 +488,8 @@ fn crossing_strokes_keep_their_own_directions() {
 }
 
 /// Signed tangent error (degrees, positive toward the other stroke) at the pixels of
-/// stroke 1's centre line within `near` px of where two straight gray strokes cross at
-/// `a1`, `a2` (radians), for stroke parameters `p`.
+/// stroke 1's centre line whose distance to the crossing of the two strokes of
+/// [`crossing_strokes`] lies in `ring` (px), for stroke parameters `p`.
 fn crossing_bias(a1: f64, a2: f64, ring: std::ops::Range<f64>, p: &StrokeParams) -> Vec<f64> {
     let (w, h) = (120, 120);
     let (canvas, [p0, p1], c0) = crossing_strokes(a1, a2);

@@ -31,7 +31,7 @@ pub const SPATIAL_TRUNCATION_SIGMAS: f64 = 3.0;
 /// the 0.8 darkness threshold is ~40x above it).
 pub const ACTIVE_TRACE_FRACTION: f32 = 1e-3;
 /// Concentration of the orientation-mode kernel `exp(kappa (cos 2d - 1))` (d the angle to
-/// the current estimate): weight 0.82 at 5 deg, 0.45 at 10, 0.04 at 20, 0.002 at 30, i.e.
+/// the current estimate): weight 0.82 at 5 deg, 0.46 at 10, 0.05 at 20, 0.0015 at 30, i.e.
 /// about a Gaussian of 8 deg. Wide enough to average the wiggles of one stroke, narrow
 /// enough to reject a stroke crossing at 20 deg or more and the corners of a crossing.
 pub const MODE_KAPPA: f64 = 13.0;
@@ -158,6 +158,16 @@ pub struct Filtered {
     pub dominant: f64,
 }
 
+/// The radius of the truncated spatial Gaussian of `sigma_s` and its weights at distances
+/// 0..=radius (one axis; the disc's weight is the product of two).
+fn spatial_kernel(sigma_s: f64) -> (i64, Vec<f32>) {
+    let radius = (SPATIAL_TRUNCATION_SIGMAS * sigma_s).ceil() as i64;
+    let spatial = (0..=radius)
+        .map(|k| (-((k * k) as f64) / (2.0 * sigma_s * sigma_s)).exp() as f32)
+        .collect();
+    (radius, spatial)
+}
+
 /// The rows of the disc of `radius` around pixel (c, r): for each row within the image,
 /// its spatial weight `spatial[|dy|]` and the taps of that row inside the disc, in column
 /// order (the filters sum each row's taps, then the rows, in this order).
@@ -207,10 +217,7 @@ pub fn filter_at(
     range: bool,
     modes: bool,
 ) -> Vec<Filtered> {
-    let radius = (SPATIAL_TRUNCATION_SIGMAS * sigma_s).ceil() as i64;
-    let spatial: Vec<f32> = (0..=radius)
-        .map(|k| (-((k * k) as f64) / (2.0 * sigma_s * sigma_s)).exp() as f32)
-        .collect();
+    let (radius, spatial) = spatial_kernel(sigma_s);
     // Range weight exp(-x) tabulated on x = |dL|^2 / (2 sigma_r^2) (linear interpolation).
     let table: Vec<f32> = (0..=RANGE_TABLE_SIZE + 1)
         .map(|k| (-(k as f64) * RANGE_TABLE_MAX as f64 / RANGE_TABLE_SIZE as f64).exp() as f32)
@@ -294,8 +301,9 @@ fn doubled_tangent(s: [f32; 3]) -> (f32, f32) {
 /// `theta <- atan2(sum w_j sin 2theta_j, sum w_j cos 2theta_j) / 2`,
 ///
 /// over the taps within [`MODE_WINDOW_RAD`] of the start, at most `iters` times (until a
-/// step is below [`MODE_STEP_TOL`]), theta_j the tangent of tap j's own tensor (not its smoothed guide: near a
-/// crossing the guide already blends both strokes). A von Mises kernel of concentration
+/// step is below [`MODE_STEP_TOL`]), theta_j the tangent of tap j's own tensor (not its
+/// smoothed guide: near a crossing the guide already blends both strokes), vote_j its
+/// gradient energy times guide coherence. A von Mises kernel of concentration
 /// `kappa` on the doubled angle is about a Gaussian of `1 / (2 sqrt(kappa))` rad on the
 /// angle: the taps of a crossing stroke and the diagonal gradients of a crossing's corners
 /// fall outside it, where the tensor mean of the bilateral pass still gives them weight (a
@@ -309,10 +317,7 @@ pub fn orientation_mode(
     kappa: f64,
     iters: usize,
 ) -> Vec<f64> {
-    let radius = (SPATIAL_TRUNCATION_SIGMAS * sigma_s).ceil() as i64;
-    let spatial: Vec<f32> = (0..=radius)
-        .map(|k| (-((k * k) as f64) / (2.0 * sigma_s * sigma_s)).exp() as f32)
-        .collect();
+    let (radius, spatial) = spatial_kernel(sigma_s);
     let pi = std::f64::consts::PI;
     let window = (2.0 * MODE_WINDOW_RAD).cos() as f32;
     at.par_iter()
