@@ -94,10 +94,10 @@
 //!
 //! | distance to a crossing | cylinder | wave |
 //! |---|---|---|
-//! | < 1 px | +6.63 / +2.6 | +6.58 / +2.5 |
-//! | 1-2 px | +2.35 / +0.4 | +1.94 / +0.0 |
-//! | 2-4 px | +0.62 / -0.0 | +0.31 / -0.1 |
-//! | >= 4 px | +0.1 / 0.0 | 0.0 / 0.0 |
+//! | < 1 px | +6.63 / +2.44 | +6.58 / +2.34 |
+//! | 1-2 px | +2.35 / +0.61 | +1.94 / +0.31 |
+//! | 2-4 px | +0.62 / +0.09 | +0.31 / -0.06 |
+//! | 4-8 px | +0.11 / +0.01 | -0.09 / -0.09 |
 //!
 //! The tensor mean of the dominant pass still takes in the crossing's corners, whose
 //! gradients are diagonal and pass the range kernel in part. Every crossing pulls both
@@ -113,7 +113,7 @@
 //! far off for the mode to help.
 //!
 //! Mean error at the stroke pixels with 6b, median / mean in degrees: sigma_s = 3, cylinder
-//! 0.17 / 1.25 (1.85 without), wave 0.22 / 1.58 (2.18); sigma_s = 13, 0.54 / 2.91 and
+//! 0.17 / 1.23 (1.85 without), wave 0.22 / 1.58 (2.18); sigma_s = 13, 0.54 / 2.91 and
 //! 0.75 / 3.01 (medians 0.85 / 1.48 without). Downstream, on the same scenes (clean preset,
 //! hints, normals / directions mean): cylinder 4.82 / 2.27 -> 3.85 / 1.51, wave 3.14 / 1.11
 //! -> 2.65 / 0.67 deg (docs/refine3d.md has the sketches and the other scenes). Cost: one
