@@ -114,7 +114,7 @@
 //!
 //! Mean error at the stroke pixels with 6b, median / mean in degrees: sigma_s = 3, cylinder
 //! 0.17 / 1.23 (1.85 without), wave 0.22 / 1.58 (2.18); sigma_s = 13, 0.54 / 2.91 and
-//! 0.75 / 3.01 (medians 0.85 / 1.48 without). Downstream, on the same scenes (clean preset,
+//! 0.75 / 3.03 (0.85 / 3.29 and 1.48 / 3.20 without). Downstream, on the same scenes (clean preset,
 //! hints, normals / directions mean): cylinder 4.82 / 2.27 -> 3.85 / 1.51, wave 3.14 / 1.11
 //! -> 2.65 / 0.67 deg (docs/refine3d.md has the sketches and the other scenes). Cost: one
 //! more pass over the disc per stroke pixel and up to [`bilateral::MODE_ITERATIONS`]
