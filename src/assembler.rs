@@ -638,7 +638,9 @@ impl Assembler {
                     for i in 0..m {
                         h += s.jac[i * n + a] * s.jac[i * n + b];
                     }
+                    // Both triangles, so the scatter below reads without min/max.
                     s.hess[a * n + b] = weight * h;
+                    s.hess[b * n + a] = weight * h;
                 }
             }
         }
@@ -656,31 +658,37 @@ impl Assembler {
                         while rows[p] != fb {
                             p += 1;
                         }
-                        let (lo, hi) = (a.min(b as usize), a.max(b as usize));
                         // SAFETY: column fa belongs to this element's color slot.
-                        unsafe { *target.matrix.add(start + p) += s.hess[lo * n + hi] };
+                        unsafe { *target.matrix.add(start + p) += s.hess[a * n + b as usize] };
                     }
                 }
             }
             Structure::Blocks(bp) => {
                 let (nb, bb) = (bp.b as u32, bp.b * bp.b);
-                for &(fa, a) in sorted.iter() {
+                // Node and component of each sorted unknown, divided once per element
+                // rather than once per pair.
+                for (k, &(f, _)) in sorted.iter().enumerate() {
+                    s.node[k] = f / nb;
+                    s.comp[k] = (f % nb) as u8;
+                }
+                let (nodes, comps) = (&s.node[..n_sorted], &s.comp[..n_sorted]);
+                for (ka, &(fa, a)) in sorted.iter().enumerate() {
                     let a = a as usize;
                     // SAFETY: row fa of the gradient belongs to this element's color slot.
                     unsafe { *target.gradient.add(fa as usize) += s.grad[a] };
-                    let (node, ca) = ((fa / nb) as usize, (fa % nb) as usize);
+                    let node = nodes[ka] as usize;
                     let start = bp.ptr[node];
                     let cols = &bp.col[start..bp.ptr[node + 1]];
+                    let row = bp.b * comps[ka] as usize;
                     let mut p = 0;
                     // Sorted by unknown, so by node: one pass over the block row.
-                    for &(fb, b) in sorted.iter() {
-                        while cols[p] != fb / nb {
+                    for (kb, &(_, b)) in sorted.iter().enumerate() {
+                        while cols[p] != nodes[kb] {
                             p += 1;
                         }
-                        let at = bb * (start + p) + bp.b * ca + (fb % nb) as usize;
-                        let (lo, hi) = (a.min(b as usize), a.max(b as usize));
+                        let at = bb * (start + p) + row + comps[kb] as usize;
                         // SAFETY: the entries of row fa belong to this element's color slot.
-                        unsafe { *target.matrix.add(at) += s.hess[lo * n + hi] };
+                        unsafe { *target.matrix.add(at) += s.hess[a * n + b as usize] };
                     }
                 }
             }
@@ -754,6 +762,9 @@ struct ElementScratch {
     jac: [f64; MAX_ARITY * MAX_ARITY],
     grad: [f64; MAX_ARITY],
     hess: [f64; MAX_ARITY * MAX_ARITY],
+    /// Node and component within the node of each sorted unknown (node-block layout).
+    node: [u32; MAX_ARITY],
+    comp: [u8; MAX_ARITY],
 }
 
 impl ElementScratch {
@@ -767,6 +778,8 @@ impl ElementScratch {
             jac: [0.0; MAX_ARITY * MAX_ARITY],
             grad: [0.0; MAX_ARITY],
             hess: [0.0; MAX_ARITY * MAX_ARITY],
+            node: [0; MAX_ARITY],
+            comp: [0; MAX_ARITY],
         }
     }
 }

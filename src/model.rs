@@ -196,10 +196,10 @@ impl Model {
 /// sum_e |r_e(x)|^2 of one term, deterministic.
 pub fn squared_residuals(term: &dyn Term, x: &[f64]) -> f64 {
     let (n, m) = (term.arity(), term.n_residuals());
-    reduce::sum(term.n_elements(), |e| {
-        let mut vars = [0u32; MAX_ARITY];
-        let mut xl = [0.0; MAX_ARITY];
-        let mut r = [0.0; MAX_ARITY];
+    // The scratch arrays once per chunk: zeroing them per element cost more than many
+    // terms' residuals.
+    let scratch = || ([0u32; MAX_ARITY], [0.0; MAX_ARITY], [0.0; MAX_ARITY]);
+    reduce::sum_with(term.n_elements(), scratch, |(vars, xl, r), e| {
         term.variables(e, &mut vars[..n]);
         for k in 0..n {
             xl[k] = x[vars[k] as usize];

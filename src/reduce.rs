@@ -20,6 +20,26 @@ where
     partial.iter().sum()
 }
 
+/// [`sum`] with a scratch value made once per chunk (by `init`) instead of once per
+/// term: the same chunks and order, so the same bits.
+pub fn sum_with<S, I, F>(n: usize, init: I, f: F) -> f64
+where
+    I: Fn() -> S + Sync,
+    F: Fn(&mut S, usize) -> f64 + Sync,
+{
+    let n_chunks = n.div_ceil(CHUNK);
+    let partial: Vec<f64> = (0..n_chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut scratch = init();
+            (c * CHUNK..((c + 1) * CHUNK).min(n))
+                .map(|k| f(&mut scratch, k))
+                .sum()
+        })
+        .collect();
+    partial.iter().sum()
+}
+
 /// Dot product a . b, deterministically.
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     debug_assert_eq!(a.len(), b.len());
@@ -29,4 +49,34 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum())
         .collect();
     partial.iter().sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scratch variant cuts the same chunks and adds in the same order as [`sum`],
+    /// so it gives the same bits whatever the thread count, and each chunk starts from a
+    /// fresh scratch (a value carried over would change the sum below).
+    #[test]
+    fn sum_with_gives_the_bits_of_sum() {
+        let n = 3 * CHUNK + 17;
+        let term = |k: usize| ((k as f64) * 0.37).sin() / (1.0 + k as f64);
+        let plain = sum(n, term);
+        let with = sum_with(
+            n,
+            || 0usize,
+            |calls: &mut usize, k| {
+                *calls += 1;
+                assert!(*calls <= CHUNK, "scratch shared across chunks");
+                term(k)
+            },
+        );
+        assert_eq!(plain.to_bits(), with.to_bits());
+        let serial: f64 = (0..n.div_ceil(CHUNK))
+            .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(term).sum::<f64>())
+            .sum();
+        assert_eq!(plain.to_bits(), serial.to_bits());
+        assert_ne!(plain, 0.0);
+    }
 }

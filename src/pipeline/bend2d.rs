@@ -50,8 +50,10 @@ pub const BEND2D_LINEAR_FORCING: f64 = 1e-4;
 pub const BEND2D_COARSE_LEVELS: u64 = 2;
 /// Iterations on each coarse level of the coarse-to-fine start (`coarse_levels`): on
 /// vacuum l1 three per level gave the same full-resolution iterations and energy as ten
-/// (docs/bend2d_solvers.md), for about half the coarse time.
-pub const BEND2D_COARSE_ITERATIONS: u64 = 3;
+/// (docs/bend2d_solvers.md), for about half the coarse time; two (since 2026-12-23) the
+/// same full-resolution iterations on 12 of the 13 measured inputs, energies within
+/// 0.007% of three's, for 30% less coarse time.
+pub const BEND2D_COARSE_ITERATIONS: u64 = 2;
 
 /// How E_vector is minimized (compared in docs/bend2d_solvers.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
