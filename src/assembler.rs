@@ -665,28 +665,20 @@ impl Assembler {
             }
             Structure::Blocks(bp) => {
                 let (nb, bb) = (bp.b as u32, bp.b * bp.b);
-                // Node and component of each sorted unknown, divided once per element
-                // rather than once per pair.
-                for (k, &(f, _)) in sorted.iter().enumerate() {
-                    s.node[k] = f / nb;
-                    s.comp[k] = (f % nb) as u8;
-                }
-                let (nodes, comps) = (&s.node[..n_sorted], &s.comp[..n_sorted]);
-                for (ka, &(fa, a)) in sorted.iter().enumerate() {
+                for &(fa, a) in sorted.iter() {
                     let a = a as usize;
                     // SAFETY: row fa of the gradient belongs to this element's color slot.
                     unsafe { *target.gradient.add(fa as usize) += s.grad[a] };
-                    let node = nodes[ka] as usize;
+                    let (node, ca) = ((fa / nb) as usize, (fa % nb) as usize);
                     let start = bp.ptr[node];
                     let cols = &bp.col[start..bp.ptr[node + 1]];
-                    let row = bp.b * comps[ka] as usize;
                     let mut p = 0;
                     // Sorted by unknown, so by node: one pass over the block row.
-                    for (kb, &(_, b)) in sorted.iter().enumerate() {
-                        while cols[p] != nodes[kb] {
+                    for &(fb, b) in sorted.iter() {
+                        while cols[p] != fb / nb {
                             p += 1;
                         }
-                        let at = bb * (start + p) + row + comps[kb] as usize;
+                        let at = bb * (start + p) + bp.b * ca + (fb % nb) as usize;
                         // SAFETY: the entries of row fa belong to this element's color slot.
                         unsafe { *target.matrix.add(at) += s.hess[a * n + b as usize] };
                     }
@@ -762,9 +754,6 @@ struct ElementScratch {
     jac: [f64; MAX_ARITY * MAX_ARITY],
     grad: [f64; MAX_ARITY],
     hess: [f64; MAX_ARITY * MAX_ARITY],
-    /// Node and component within the node of each sorted unknown (node-block layout).
-    node: [u32; MAX_ARITY],
-    comp: [u8; MAX_ARITY],
 }
 
 impl ElementScratch {
@@ -778,8 +767,6 @@ impl ElementScratch {
             jac: [0.0; MAX_ARITY * MAX_ARITY],
             grad: [0.0; MAX_ARITY],
             hess: [0.0; MAX_ARITY * MAX_ARITY],
-            node: [0; MAX_ARITY],
-            comp: [0; MAX_ARITY],
         }
     }
 }

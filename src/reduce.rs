@@ -12,12 +12,7 @@ pub fn sum<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync,
 {
-    let n_chunks = n.div_ceil(CHUNK);
-    let partial: Vec<f64> = (0..n_chunks)
-        .into_par_iter()
-        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum())
-        .collect();
-    partial.iter().sum()
+    sum_with(n, || (), |_, k| f(k))
 }
 
 /// [`sum`] with a scratch value made once per chunk (by `init`) instead of once per
@@ -55,9 +50,9 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
-    /// The scratch variant cuts the same chunks and adds in the same order as [`sum`],
-    /// so it gives the same bits whatever the thread count, and each chunk starts from a
-    /// fresh scratch (a value carried over would change the sum below).
+    /// [`sum`] (the scratch variant without scratch) gives the bits of the chunked serial
+    /// sum whatever the thread count, and each chunk of [`sum_with`] starts from a fresh
+    /// scratch.
     #[test]
     fn sum_with_gives_the_bits_of_sum() {
         let n = 3 * CHUNK + 17;
