@@ -33,6 +33,15 @@ pub const HINT_COST: f64 = 1.0;
 /// Pixels within this distance (in graph steps) of the patch border vote for the convex
 /// default.
 pub const BORDER_BAND: usize = 3;
+/// Default of [`LiftOptions::silhouette_cost`]: off. At an occluding contour the normal
+/// points out of the silhouette, so a unary cost on the label leaning into the mask near
+/// its border is a cue the pairwise costs lack. Measured at 0.03, 0.2 and 1.0 over the 11
+/// sketch layers (docs/bend3d.md, "Silhouette cost in the lift"): it breaks the labeling's
+/// ties (TRW-S then ends near its lower bound) and fixes water_jug l1's lid (17.8 -> 11.4
+/// deg median) and vacuum l1 (11.9 -> 10.7), but turns water_jug l2's handle (18.8 ->
+/// 43.2) and stool l1 (16.2 -> 19.4): not every mask border is a contour, so it stays
+/// opt-in.
+pub const SILHOUETTE_COST: f64 = 0.0;
 /// TRW-S iterations (the lift's costs are smooth; a handful suffices, see labeling docs).
 pub const LIFT_TRWS_ITERS: usize = 20;
 /// Passes of the greedy region-flip search (each pass tries every region once).
@@ -106,7 +115,7 @@ pub fn lift(
 }
 
 /// How the lift labels its candidates.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct LiftOptions {
     /// Give one node of every sign region of u.v without a hint (the one with the largest
     /// |u.v|) a unary cost on one label. The pairwise costs are symmetric under flipping
@@ -115,6 +124,57 @@ pub struct LiftOptions {
     /// above its lower bound); with it the labeling reaches the bound. The orientation of
     /// each region is then left to the region flips and the convex default.
     pub anchor_sign_regions: bool,
+    /// Per node, the unit outward direction of the mask border within [`BORDER_BAND`]
+    /// pixels (field frame, y up), zero elsewhere ([`silhouette_outward`]); empty: none.
+    pub outward: Vec<[f64; 2]>,
+    /// Unary cost per node with an outward direction o on the label whose normal leans into
+    /// the mask: `silhouette_cost * max(0, -n_xy . o)` ([`SILHOUETTE_COST`]). Hints replace
+    /// it at their nodes.
+    pub silhouette_cost: f64,
+}
+
+/// Per node of `graph`, the unit direction from the node toward the pixels outside `mask`
+/// (or the image) within a disc of `radius` px, the sum of their offsets normalized (a
+/// disc, not a square, which would pull the directions toward the diagonals)
+/// (field frame, y up); zero where the window lies inside. Pixels of discontinuity strokes
+/// or dropped patches are inside the mask, so their borders are not taken for contours.
+pub fn silhouette_outward(
+    graph: &PixelGraph,
+    mask: &crate::domain::Mask,
+    radius: usize,
+) -> Vec<[f64; 2]> {
+    let (w, h) = (mask.width as i64, mask.height as i64);
+    let rr = radius as i64;
+    graph
+        .pixels()
+        .iter()
+        .map(|&[c, r]| {
+            let (mut ox, mut oy) = (0.0f64, 0.0f64);
+            for dr in -rr..=rr {
+                for dc in -rr..=rr {
+                    if dc * dc + dr * dr > rr * rr + rr {
+                        continue;
+                    }
+                    let (cc, rw) = (c as i64 + dc, r as i64 + dr);
+                    let outside = cc < 0
+                        || rw < 0
+                        || cc >= w
+                        || rw >= h
+                        || !mask.inside[(rw * w + cc) as usize];
+                    if outside {
+                        ox += dc as f64;
+                        oy -= dr as f64;
+                    }
+                }
+            }
+            let len = ox.hypot(oy);
+            if len > 0.0 {
+                [ox / len, oy / len]
+            } else {
+                [0.0, 0.0]
+            }
+        })
+        .collect()
 }
 
 /// [`lift`] with options.
@@ -146,6 +206,22 @@ pub fn lift_with(
             }
         }
         mrf.add_edge(i as usize, j as usize, costs);
+    }
+    if options.silhouette_cost > 0.0 {
+        for (k, o) in options.outward.iter().enumerate() {
+            if o[0] == 0.0 && o[1] == 0.0 {
+                continue;
+            }
+            let (a, b) = uv(k);
+            let mut unary = [0.0; 2];
+            for label in 0..2u8 {
+                let (uu, vv) = candidate(a, b, label);
+                let nn = normal(uu, vv);
+                let lean = nn[0] * o[0] + nn[1] * o[1];
+                unary[label as usize] = options.silhouette_cost * (-lean).max(0.0);
+            }
+            mrf.set_unary(k, unary);
+        }
     }
     let mut hinted = vec![false; graph.n_components()];
     for h in hints {

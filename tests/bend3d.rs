@@ -251,24 +251,30 @@ fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
     assert!(report.max_violation < 1e-10);
 }
 
+/// Branch Newton on the closed-form problem from (1, 1), on the branch of u_z v_z = 1
+/// (u.v = -1) through it.
+fn closed_form_on_its_branch(
+    problem: &mut ModelProblem,
+    zb: bendfield::variables::Block,
+    params: BranchNewtonParams,
+) -> bendfield::solvers::branch_newton::BranchNewtonReport {
+    let (branch, t0) = HyperbolaBranch::through(-1.0, 1.0, 1.0);
+    let mut t = vec![t0];
+    minimize_on_branches(problem, zb, &[branch], &mut t, vec![[0.0, 0.0]], params).unwrap()
+}
+
 #[test]
 fn branch_newton_and_its_multipliers_match_the_closed_form_optimum() {
     let (mut problem, zb, x_star, f_star) = closed_form_problem();
-    // u.v = -1: the branch of u_z v_z = 1 through the start (1, 1).
-    let (branch, t0) = HyperbolaBranch::through(-1.0, 1.0, 1.0);
-    let mut t = vec![t0];
-    let report = minimize_on_branches(
+    let report = closed_form_on_its_branch(
         &mut problem,
         zb,
-        &[branch],
-        &mut t,
-        vec![[0.0, 0.0]],
         BranchNewtonParams {
             max_iters: 100,
             rel_tol: 1e-15,
+            ..Default::default()
         },
-    )
-    .unwrap();
+    );
     let x = problem.model.vars.values.clone();
     assert!(
         (x[0] - x_star).abs() < 1e-6,
@@ -454,4 +460,36 @@ fn a_hint_the_3d_stages_turn_over_is_reported_and_kept_hints_are_not() {
         w[1]
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Near the minimum the exact Hessian (the map's curvature of either sign) converges
+/// quadratically where its positive part alone converges linearly: the same optimum in
+/// fewer steps.
+#[test]
+fn exact_hessian_steps_reach_the_optimum_in_fewer_iterations() {
+    let run = |exact_hessian_below: f64| {
+        let (mut problem, zb, x_star, f_star) = closed_form_problem();
+        let report = closed_form_on_its_branch(
+            &mut problem,
+            zb,
+            BranchNewtonParams {
+                max_iters: 100,
+                rel_tol: 1e-13,
+                exact_hessian_below,
+            },
+        );
+        let x = problem.model.vars.values[0];
+        assert!(
+            (x - x_star).abs() < 1e-6,
+            "x = {x} vs {x_star} ({report:?})"
+        );
+        assert!((report.energy_after - f_star).abs() < 1e-10);
+        report.iterations
+    };
+    let (safeguarded, exact) = (
+        run(0.0),
+        run(bendfield::solvers::branch_newton::EXACT_HESSIAN_BELOW),
+    );
+    eprintln!("iterations: safeguarded {safeguarded}, exact near the minimum {exact}");
+    assert!(exact < safeguarded, "{exact} against {safeguarded}");
 }

@@ -89,6 +89,7 @@ fn unhinted_labeling_is_a_certified_optimum() {
         let (_, graph, u, v) = estimated_field(kind, 160);
         let anchored = LiftOptions {
             anchor_sign_regions: true,
+            ..Default::default()
         };
         let (_, _, report) = lift_with(&graph, &u, &v, &[], &anchored).unwrap();
         let t = report.trws;
@@ -109,4 +110,79 @@ fn unhinted_labeling_is_a_certified_optimum() {
             t.iterations
         );
     }
+}
+
+/// The lift's silhouette directions point out of the mask: on a disc, along the radius at
+/// the border, and nowhere deeper inside than the window.
+#[test]
+fn silhouette_directions_point_out_of_a_disc() {
+    let (size, radius) = (61usize, 25.0f64);
+    let centre = (size / 2) as f64;
+    let inside: Vec<bool> = (0..size * size)
+        .map(|p| {
+            let (c, r) = ((p % size) as f64, (p / size) as f64);
+            (c - centre).hypot(r - centre) <= radius
+        })
+        .collect();
+    let mask = bendfield::domain::Mask::new(size, size, inside);
+    let graph = PixelGraph::new(&mask);
+    let outward = bendfield::lift::silhouette_outward(&graph, &mask, bendfield::lift::BORDER_BAND);
+    let (mut border, mut cos_sum) = (0, 0.0);
+    for (k, o) in outward.iter().enumerate() {
+        let [c, r] = graph.pixel(k as u32);
+        let (dx, dy) = (c as f64 - centre, centre - r as f64);
+        let dist = dx.hypot(dy);
+        if dist < radius - 5.0 {
+            assert_eq!(*o, [0.0, 0.0], "pixel [{c}, {r}] is deep inside");
+        } else if o != &[0.0, 0.0] {
+            border += 1;
+            let cos = (o[0] * dx + o[1] * dy) / dist;
+            cos_sum += cos;
+            // A 3 px disc window on a digital circle: within about 25 deg at every pixel.
+            assert!(
+                cos > 0.9,
+                "pixel [{c}, {r}]: outward {o:?} against the radius ({dx}, {dy})"
+            );
+        }
+    }
+    assert!(border > 400, "{border} border nodes");
+    let mean_cos = cos_sum / border as f64;
+    assert!(mean_cos > 0.98, "mean cosine {mean_cos}");
+}
+
+/// The silhouette cost gives the unhinted labeling something to propagate: TRW-S ends
+/// nearer its lower bound than without it, and the cylinder's lift stays oriented.
+#[test]
+fn silhouette_cost_breaks_the_labeling_ties() {
+    let (scene, graph, u, v) = estimated_field(SceneKind::Cylinder, 160);
+    let options = LiftOptions {
+        outward: bendfield::lift::silhouette_outward(
+            &graph,
+            &scene.mask,
+            bendfield::lift::BORDER_BAND,
+        ),
+        silhouette_cost: 0.2,
+        ..Default::default()
+    };
+    let (uu, vv, report) = lift_with(&graph, &u, &v, &[], &options).unwrap();
+    let (_, _, plain) = lift(&graph, &u, &v, &[]).unwrap();
+    let gap = |r: &bendfield::lift::LiftReport| r.trws.energy - r.trws.lower_bound;
+    eprintln!("gap with {} without {}", gap(&report), gap(&plain));
+    assert!(
+        gap(&report) < gap(&plain),
+        "gap {} against {}",
+        gap(&report),
+        gap(&plain)
+    );
+    let mut sum = 0.0;
+    for (k, (a, b)) in uu.iter().zip(&vv).enumerate() {
+        let [col, row] = graph.pixel(k as u32);
+        sum += angle(
+            normal(*a, *b),
+            scene.normals[row as usize * scene.width + col as usize],
+        );
+    }
+    let mean = sum / uu.len() as f64;
+    eprintln!("mean normal error {mean}");
+    assert!(mean < 20.0, "mean normal error {mean}");
 }

@@ -37,10 +37,13 @@ pub const EPS_F_PAPER: f64 = 0.005;
 pub const EPS_F_EXACT_2D: f64 = 0.25;
 /// Target of max |U . V| before normalization (the tolerance).
 pub const ORTHOGONALITY_TOL: f64 = 1e-6;
-/// Branch Newton's stopping rule ([`Bend3dParams::branch_tol`]). Its steps converge
-/// linearly once the energy has settled (each lowers it by about a fifth of the last), so
-/// stopping at a relative decrease of 1e-6 leaves it within ~3e-7 of the limit: vacuum l1
-/// stops after 8 instead of 13 steps at full resolution (docs/bend3d.md).
+/// Branch Newton's stopping rule ([`Bend3dParams::branch_tol`]). With the safeguarded
+/// Hessian alone its steps converge linearly once the energy has settled (each lowers it by
+/// about a fifth of the last), so stopping at a relative decrease of 1e-6 leaves it within
+/// ~3e-7 of the limit: vacuum l1 stopped after 8 instead of 13 steps at full resolution
+/// (docs/bend3d.md). With the exact-Hessian steps near the minimum
+/// ([`Bend3dParams::branch_exact_hessian`]) the last step's decrease bounds the remaining
+/// one far more tightly: vacuum l1 stops after 5 steps, 6e-7 below the 8 steps' energy.
 pub const BRANCH_NEWTON_REL_TOL: f64 = 1e-6;
 
 /// Settings of the bend3d stage: the spec's `solver` table. The `Default` impl is the
@@ -65,6 +68,9 @@ pub struct Bend3dParams {
     pub branch_switch: f64,
     /// Anchor every sign region in the lift's labeling ([`crate::lift::LiftOptions`]).
     pub anchor_sign_regions: bool,
+    /// The lift's silhouette cost ([`crate::lift::SILHOUETTE_COST`]): a unary cost per
+    /// node near the mask border on the label whose normal leans into the mask; 0: none.
+    pub silhouette_cost: f64,
     /// Run the augmented Lagrangian after branch Newton even when branch Newton converged
     /// on feasible branches (it then only confirms the KKT point).
     pub confirm: bool,
@@ -79,6 +85,9 @@ pub struct Bend3dParams {
     /// Branch Newton stops once an accepted step lowers Eq. 4's energy by less than this
     /// fraction ([`BRANCH_NEWTON_REL_TOL`]).
     pub branch_tol: f64,
+    /// Branch Newton takes exact-Hessian steps once a step lowers the energy by less than
+    /// this fraction ([`crate::solvers::branch_newton::EXACT_HESSIAN_BELOW`]); 0: never.
+    pub branch_exact_hessian: f64,
 }
 
 impl Default for Bend3dParams {
@@ -95,10 +104,12 @@ impl Default for Bend3dParams {
             branch_newton: BranchNewtonMode::AfterRelaxation,
             branch_switch: BRANCH_SWITCH_VIOLATION,
             anchor_sign_regions: false,
+            silhouette_cost: crate::lift::SILHOUETTE_COST,
             confirm: false,
             coarse_levels: BEND3D_COARSE_LEVELS,
             coarse_starts: BEND3D_COARSE_STARTS,
             branch_tol: BRANCH_NEWTON_REL_TOL,
+            branch_exact_hessian: crate::solvers::branch_newton::EXACT_HESSIAN_BELOW,
         }
     }
 }
@@ -129,6 +140,10 @@ impl Bend3dParams {
             "anchor one node of every sign region of u.v in the lift's TRW-S labeling: the labeling becomes a certified optimum without scan-order seams, but the regions' orientations are then left to the region flips and the convex default, which choose worse on some sketches (docs/bend3d.md); off by default",
         ),
         (
+            "silhouette_cost",
+            "the lift's unary cost, per node within 3 px of the mask border, on the label whose normal leans into the mask (times the lean |n_xy . o|, o the border's outward direction): at an occluding contour the normal points out of the silhouette; 0 switches it off (docs/bend3d.md)",
+        ),
+        (
             "confirm",
             "run the augmented Lagrangian after branch Newton even when branch Newton converged on feasible branches (by default it is skipped then: it only confirms the KKT point)",
         ),
@@ -143,6 +158,10 @@ impl Bend3dParams {
         (
             "branch_tol",
             "branch Newton stops once a step lowers Eq. 4's energy by less than this fraction",
+        ),
+        (
+            "branch_exact_hessian",
+            "once a branch Newton step lowers Eq. 4's energy by less than this fraction, the steps take the exact Hessian (the branch map's curvature of either sign; its positive part where the exact one is not positive definite): quadratic instead of linear convergence near the minimum; 0: the positive part always",
         ),
     ];
 }
@@ -415,6 +434,7 @@ fn solve(
             positions,
             BranchNewtonParams {
                 rel_tol: params.branch_tol,
+                exact_hessian_below: params.branch_exact_hessian,
                 ..Default::default()
             },
         ) {

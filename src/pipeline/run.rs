@@ -358,11 +358,21 @@ pub(super) fn run_layer(
             u = bend3d::unit_directions(&u);
             v = bend3d::unit_directions(&v);
         }
+        let silhouette_cost = params
+            .bend3d
+            .as_ref()
+            .map_or(0.0, |b| b.settings.silhouette_cost);
         let lift_options = crate::lift::LiftOptions {
             anchor_sign_regions: params
                 .bend3d
                 .as_ref()
                 .is_some_and(|b| b.settings.anchor_sign_regions),
+            outward: if silhouette_cost > 0.0 {
+                crate::lift::silhouette_outward(&graph, &inputs.mask, crate::lift::BORDER_BAND)
+            } else {
+                Vec::new()
+            },
+            silhouette_cost,
         };
         // A warm start with the same hints carries the previous 3D cross over.
         let warm_lift = prepared

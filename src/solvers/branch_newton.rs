@@ -19,7 +19,13 @@
 //!   (P^T (J^T W J) P + diag(max(0, (J^T W r) . z''))) dt = -P^T J^T W r,  P = dz/dt,
 //!
 //! Levenberg-Marquardt damped, on the node adjacency pattern (a quarter of the nonzeros of
-//! the (u_z, v_z) system, so each sparse Cholesky costs far less). It is the feasible start
+//! the (u_z, v_z) system, so each sparse Cholesky costs far less). E_bend3D's residuals are
+//! linear in z, so the only second-order term the Gauss-Newton part lacks is the map's
+//! curvature (J^T W r) . z''; its positive part keeps the system positive definite far
+//! from the minimum, and near it (once a step gains less than
+//! [`BranchNewtonParams::exact_hessian_below`]) the steps take the whole term, the exact
+//! Hessian, falling back to the positive part where that is not positive definite or does
+//! not descend. It is the feasible start
 //! of the augmented Lagrangian ([`super::augmented_lagrangian`]), which then only has to
 //! confirm the KKT point; [`multipliers`] gives it the matching Lagrange multipliers.
 
@@ -101,13 +107,33 @@ pub struct BranchNewtonParams {
     pub max_iters: usize,
     /// Stop when one accepted step lowers the energy by less than this fraction.
     pub rel_tol: f64,
+    /// Once an accepted step lowers the energy by less than this fraction, the steps try
+    /// the exact Hessian, whose curvature term may be negative, before the safeguarded one
+    /// ([`EXACT_HESSIAN_BELOW`]); 0: the safeguarded Hessian always.
+    pub exact_hessian_below: f64,
 }
+
+/// Default of [`BranchNewtonParams::exact_hessian_below`]. With the curvature term's
+/// negative part dropped the steps converge linearly near the minimum (each lowers the
+/// energy by about a fifth of the last); the exact Hessian converges quadratically there.
+/// Far from it the exact Hessian is often indefinite (vacuum l1: five failed
+/// factorizations on the first step), hence the switch once steps gain less than 10%, and
+/// a failed exact step (not positive definite, or gaining less than
+/// [`EXACT_STEP_MIN_RATIO`] of its prediction) ends the exact steps of that run.
+/// Vacuum l1: 5 instead of 8 full-resolution factorizations, Eq. 4's energy 42.71038
+/// against 42.71099 (docs/bend3d.md, "Exact Hessian near the minimum").
+pub const EXACT_HESSIAN_BELOW: f64 = 0.1;
+/// The least fraction of its predicted decrease an exact-Hessian step must gain to be
+/// taken (a trust-region ratio test); otherwise the step is solved again with the
+/// safeguarded Hessian, which branch Newton then keeps.
+pub const EXACT_STEP_MIN_RATIO: f64 = 0.25;
 
 impl Default for BranchNewtonParams {
     fn default() -> Self {
         BranchNewtonParams {
             max_iters: 50,
             rel_tol: 1e-9,
+            exact_hessian_below: EXACT_HESSIAN_BELOW,
         }
     }
 }
@@ -231,6 +257,12 @@ pub fn minimize_on_branches(
     };
     let mut matrix = vec![0.0; red.pattern.row_idx.len()];
     let mut rhs = vec![0.0; n];
+    // Whether steps try the exact Hessian (the map's curvature of either sign), and whether
+    // an exact step has failed: then the safeguarded Hessian for the rest of the run, so
+    // the switch costs at most one factorization over it. (Trying again a decade of gains
+    // later was measured: water_jug l1's exact Hessian stays indefinite at the same node,
+    // and each retry cost a factorization, 11 -> 15.)
+    let (mut full_curvature, mut exact_failed) = (false, false);
     'outer: for _ in 0..params.max_iters {
         report.iterations += 1;
         problem.assembler.assemble(&problem.model, &x);
@@ -261,8 +293,14 @@ pub fn minimize_on_branches(
         for (k, &dk) in red.pattern.diag.iter().enumerate() {
             matrix[dk] += curvature[k].max(0.0);
         }
+        let mut use_full = full_curvature;
         loop {
             let mut damped = matrix.clone();
+            if use_full {
+                for (k, &dk) in red.pattern.diag.iter().enumerate() {
+                    damped[dk] += curvature[k].min(0.0);
+                }
+            }
             for &dk in &red.pattern.diag {
                 damped[dk] += damping * matrix[dk].abs().max(1e-12);
             }
@@ -272,18 +310,33 @@ pub fn minimize_on_branches(
                 cholesky.solve_in_place(&mut dt).map(|_| dt)
             });
             let Ok(dt) = solved else {
+                if use_full {
+                    (use_full, full_curvature, exact_failed) = (false, false, true);
+                    continue;
+                }
                 damping *= 10.0;
                 if damping > 1e12 {
                     break 'outer;
                 }
                 continue;
             };
+            // An exact step counts only where its quadratic model held: it gained at least
+            // EXACT_STEP_MIN_RATIO of the decrease the model predicted (rhs . dt for
+            // E = r^T W r).
+            let predicted: f64 = rhs.iter().zip(&dt).map(|(a, b)| a * b).sum();
             let t_new: Vec<f64> = t.iter().zip(&dt).map(|(a, b)| a + b).collect();
             let mut x_new = x.clone();
             let points_new = place(&mut x_new, &t_new);
             let e_new = problem.model.energy_at(&x_new);
+            if use_full && !(energy - e_new >= EXACT_STEP_MIN_RATIO * predicted) {
+                (use_full, full_curvature, exact_failed) = (false, false, true);
+                continue;
+            }
             if e_new <= energy {
                 let done = energy - e_new <= params.rel_tol * energy.abs();
+                if !exact_failed && energy - e_new <= params.exact_hessian_below * energy.abs() {
+                    full_curvature = true;
+                }
                 t.copy_from_slice(&t_new);
                 x = x_new;
                 points = points_new;
