@@ -39,8 +39,8 @@ pub const BORDER_BAND: usize = 3;
 /// sketch layers (docs/bend3d.md, "Silhouette cost in the lift"): it breaks the labeling's
 /// ties (TRW-S then ends near its lower bound) and fixes water_jug l1's lid (17.8 -> 11.4
 /// deg median) and vacuum l1 (11.9 -> 10.7), but turns water_jug l2's handle (18.8 ->
-/// 43.2) and stool l1 (16.2 -> 19.4): not every mask border is a contour, so it stays
-/// opt-in.
+/// 43.2) and worsens bag l2, vacuum l4 and the clicked chair l1: not every mask border is
+/// a contour, so it stays opt-in.
 pub const SILHOUETTE_COST: f64 = 0.0;
 /// TRW-S iterations (the lift's costs are smooth; a handful suffices, see labeling docs).
 pub const LIFT_TRWS_ITERS: usize = 20;

@@ -261,7 +261,7 @@ pub fn minimize_on_branches(
     // an exact step has failed: then the safeguarded Hessian for the rest of the run, so
     // the switch costs at most one factorization over it. (Trying again a decade of gains
     // later was measured: water_jug l1's exact Hessian stays indefinite at the same node,
-    // and each retry cost a factorization, 11 -> 15.)
+    // and each retry cost a factorization; docs/bend3d.md.)
     let (mut full_curvature, mut exact_failed) = (false, false);
     'outer: for _ in 0..params.max_iters {
         report.iterations += 1;
