@@ -42,6 +42,12 @@ pub const BORDER_BAND: usize = 3;
 /// 43.2) and worsens bag l2, vacuum l4 and the clicked chair l1: not every mask border is
 /// a contour, so it stays opt-in.
 pub const SILHOUETTE_COST: f64 = 0.0;
+/// Default of [`LiftOptions::silhouette_tangency`]: 0, the silhouette cost unweighted. With
+/// the cost at 0.2, p = 4 keeps the cost off bag l2's cut borders (14.5 -> 12.6 deg median)
+/// and gains more on stool l1 (13.7 against 15.4 unweighted, 16.2 without the cost), but
+/// water_jug l2 and vacuum l4 stay worse than without the cost (docs/bend3d.md, "The contour
+/// weight"), so like the cost it is opt-in.
+pub const SILHOUETTE_TANGENCY: f64 = 0.0;
 /// TRW-S iterations (the lift's costs are smooth; a handful suffices, see labeling docs).
 pub const LIFT_TRWS_ITERS: usize = 20;
 /// Passes of the greedy region-flip search (each pass tries every region once).
@@ -131,6 +137,11 @@ pub struct LiftOptions {
     /// the mask: `silhouette_cost * max(0, -n_xy . o)` ([`SILHOUETTE_COST`]). Hints replace
     /// it at their nodes.
     pub silhouette_cost: f64,
+    /// Exponent p of the contour weight of the silhouette cost: at an occluding contour
+    /// the tangent plane holds the view direction, so both directions of the cross project
+    /// onto the border's tangent t; the cost at a node is scaled by (|u^ . t| |v^ . t|)^p
+    /// (u^, v^ the unit 2D directions). 0: every border node counts alike.
+    pub silhouette_tangency: f64,
 }
 
 /// Per node of `graph`, the unit direction from the node toward the pixels outside `mask`
@@ -177,6 +188,25 @@ pub fn silhouette_outward(
         .collect()
 }
 
+/// (|u^ . t| |v^ . t|)^p with t the border tangent (o turned a quarter), u^, v^ the unit
+/// directions: 1 where both families run along the border (an occluding contour), small
+/// where they cross it (a cut). p = 0 gives 1.
+pub fn contour_weight(u: [f64; 2], v: [f64; 2], o: [f64; 2], p: f64) -> f64 {
+    if p == 0.0 {
+        return 1.0;
+    }
+    let t = [-o[1], o[0]];
+    let along = |a: [f64; 2]| {
+        let len = a[0].hypot(a[1]);
+        if len > 0.0 {
+            (a[0] * t[0] + a[1] * t[1]).abs() / len
+        } else {
+            0.0
+        }
+    };
+    (along(u) * along(v)).powf(p)
+}
+
 /// [`lift`] with options.
 pub fn lift_with(
     graph: &PixelGraph,
@@ -213,12 +243,13 @@ pub fn lift_with(
                 continue;
             }
             let (a, b) = uv(k);
+            let contour = contour_weight(a, b, *o, options.silhouette_tangency);
             let mut unary = [0.0; 2];
             for label in 0..2u8 {
                 let (uu, vv) = candidate(a, b, label);
                 let nn = normal(uu, vv);
                 let lean = nn[0] * o[0] + nn[1] * o[1];
-                unary[label as usize] = options.silhouette_cost * (-lean).max(0.0);
+                unary[label as usize] = options.silhouette_cost * contour * (-lean).max(0.0);
             }
             mrf.set_unary(k, unary);
         }

@@ -147,18 +147,8 @@ fn bend3d_energy_is_invariant_under_a_quarter_turn_of_the_image() {
     let graph = PixelGraph::new(&mask);
     // The image turned by 90 degrees counter-clockwise: pixel (c, r) goes to (r, W-1-c),
     // vectors (x, y) to (-y, x).
-    let (w, h) = (mask.width, mask.height);
-    let turned = Mask::new(
-        h,
-        w,
-        (0..w * h)
-            .map(|p| {
-                let (c2, r2) = (p % h, p / h);
-                let (c, r) = (w - 1 - r2, c2);
-                mask.get(c, r)
-            })
-            .collect(),
-    );
+    let w = mask.width;
+    let turned = common::turned_a_quarter(&mask);
     let graph2 = PixelGraph::new(&turned);
     let mut rng = Lcg(3);
     let (u, v, z) = field(graph.n_nodes(), &mut rng);

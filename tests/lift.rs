@@ -186,3 +186,51 @@ fn silhouette_cost_breaks_the_labeling_ties() {
     eprintln!("mean normal error {mean}");
     assert!(mean < 20.0, "mean normal error {mean}");
 }
+
+/// The contour weight of the silhouette cost: at the cylinder's sides (occluding contours,
+/// the true normal in the image plane) both directions of the cross run along the border;
+/// at its two ends (cuts along a circle, the rulings crossing the border) they do not.
+#[test]
+fn contour_weight_separates_silhouettes_from_cuts() {
+    let (scene, graph, u, v) = estimated_field(SceneKind::Cylinder, 160);
+    let outward = bendfield::lift::silhouette_outward(&graph, &scene.mask, 2);
+    let (mut sides, mut ends) = (Vec::new(), Vec::new());
+    for (k, o) in outward.iter().enumerate() {
+        if o == &[0.0, 0.0] {
+            continue;
+        }
+        let [c, r] = graph.pixel(k as u32);
+        let n = scene.normals[r as usize * scene.width + c as usize];
+        let w = bendfield::lift::contour_weight(
+            [u[2 * k], u[2 * k + 1]],
+            [v[2 * k], v[2 * k + 1]],
+            *o,
+            1.0,
+        );
+        if n[2] < 0.3 {
+            sides.push(w);
+        } else if n[2] > 0.6 {
+            ends.push(w);
+        }
+    }
+    let mean = |a: &[f64]| a.iter().sum::<f64>() / a.len() as f64;
+    eprintln!(
+        "sides {} nodes mean {}, ends {} nodes mean {}",
+        sides.len(),
+        mean(&sides),
+        ends.len(),
+        mean(&ends)
+    );
+    assert!(
+        sides.len() > 50 && ends.len() > 50,
+        "{} / {}",
+        sides.len(),
+        ends.len()
+    );
+    assert!(
+        mean(&sides) > 0.6 && mean(&ends) < 0.3,
+        "sides {} ends {}",
+        mean(&sides),
+        mean(&ends)
+    );
+}

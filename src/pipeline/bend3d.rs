@@ -71,6 +71,8 @@ pub struct Bend3dParams {
     /// The lift's silhouette cost ([`crate::lift::SILHOUETTE_COST`]): a unary cost per
     /// node near the mask border on the label whose normal leans into the mask; 0: none.
     pub silhouette_cost: f64,
+    /// Exponent of the silhouette cost's contour weight ([`crate::lift::LiftOptions::silhouette_tangency`]).
+    pub silhouette_tangency: f64,
     /// Run the augmented Lagrangian after branch Newton even when branch Newton converged
     /// on feasible branches (it then only confirms the KKT point).
     pub confirm: bool,
@@ -105,6 +107,7 @@ impl Default for Bend3dParams {
             branch_switch: BRANCH_SWITCH_VIOLATION,
             anchor_sign_regions: false,
             silhouette_cost: crate::lift::SILHOUETTE_COST,
+            silhouette_tangency: crate::lift::SILHOUETTE_TANGENCY,
             confirm: false,
             coarse_levels: BEND3D_COARSE_LEVELS,
             coarse_starts: BEND3D_COARSE_STARTS,
@@ -142,6 +145,10 @@ impl Bend3dParams {
         (
             "silhouette_cost",
             "the lift's unary cost, per node within 3 px of the mask border, on the label whose normal leans into the mask (times the lean |n_xy . o|, o the border's outward direction): at an occluding contour the normal points out of the silhouette; 0 switches it off (docs/bend3d.md)",
+        ),
+        (
+            "silhouette_tangency",
+            "exponent p of the silhouette cost's contour weight (|u^ . t| |v^ . t|)^p, t the border tangent: at an occluding contour both directions of the cross run along the border, at a cut they cross it; 0: every border node alike (docs/bend3d.md)",
         ),
         (
             "confirm",

@@ -373,6 +373,10 @@ pub(super) fn run_layer(
                 Vec::new()
             },
             silhouette_cost,
+            silhouette_tangency: params
+                .bend3d
+                .as_ref()
+                .map_or(0.0, |b| b.settings.silhouette_tangency),
         };
         // A warm start with the same hints carries the previous 3D cross over.
         let warm_lift = prepared

@@ -64,11 +64,20 @@ impl Bend3d {
     }
 }
 
-fn lift3<D: Scalar>(a: [f64; 2], z: D) -> [D; 3] {
+pub(crate) fn lift3<D: Scalar>(a: [f64; 2], z: D) -> [D; 3] {
     [D::from(a[0]), D::from(a[1]), z]
 }
 
-fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
+/// The quadrant's (u_z, v_z) unknowns at node, n1, n2: the 6 local variables of every
+/// term over bend3d's block `z` on the quadrant stencils.
+pub(crate) fn quadrant_z_variables(z: &Block, q: &Quadrant, out: &mut [u32]) {
+    for (k, n) in [q.node, q.n1, q.n2].into_iter().enumerate() {
+        out[2 * k] = z.index(n, 0);
+        out[2 * k + 1] = z.index(n, 1);
+    }
+}
+
+pub(crate) fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
@@ -95,11 +104,7 @@ impl Residual for Bend3d {
     }
     /// (u_z, v_z) at node, n1, n2.
     fn variables(&self, e: usize, out: &mut [u32]) {
-        let q = &self.quads[e];
-        for (k, n) in [q.node, q.n1, q.n2].into_iter().enumerate() {
-            out[2 * k] = self.z.index(n, 0);
-            out[2 * k + 1] = self.z.index(n, 1);
-        }
+        quadrant_z_variables(&self.z, &self.quads[e], out);
     }
     /// r = sqrt(A/4) (N . grad_u V, N . grad_v U) at the node, from one quadrant.
     fn eval<D: Scalar>(&self, e: usize, x: &[D], r: &mut [D]) {

@@ -11,6 +11,7 @@ pub mod cross_smooth;
 pub mod expr;
 pub mod harmonic;
 pub mod height_slope;
+pub mod integrability;
 pub mod orthogonality;
 pub mod orthonormal_frame;
 pub mod param;
@@ -51,6 +52,8 @@ pub fn builtin_kinds() -> Vec<Arc<dyn TermKind>> {
         Arc::new(cross_harmonic::KIND),
         Arc::new(bend3d::KIND),
         Arc::new(squared_norm::FORESHORTENING_KIND),
+        Arc::new(integrability::KIND),
+        Arc::new(integrability::SLOPE_CURL_KIND),
         Arc::new(z_harmonic::KIND),
         Arc::new(bend3d_full::KIND),
         Arc::new(projected_alignment::STROKES_KIND),

@@ -39,6 +39,23 @@ impl Xorshift {
     }
 }
 
+/// The mask turned by 90 degrees counter-clockwise: pixel (c, r) goes to (r, W-1-c) (and
+/// vectors (x, y) to (-y, x)).
+#[allow(dead_code)]
+pub fn turned_a_quarter(mask: &bendfield::domain::Mask) -> bendfield::domain::Mask {
+    let (w, h) = (mask.width, mask.height);
+    bendfield::domain::Mask::new(
+        h,
+        w,
+        (0..w * h)
+            .map(|p| {
+                let (c2, r2) = (p % h, p / h);
+                mask.get(w - 1 - r2, c2)
+            })
+            .collect(),
+    )
+}
+
 /// The `bendfield` binary of this build.
 #[allow(dead_code)]
 pub fn bin() -> std::process::Command {
