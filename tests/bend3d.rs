@@ -152,18 +152,7 @@ fn bend3d_energy_is_invariant_under_a_quarter_turn_of_the_image() {
     let graph2 = PixelGraph::new(&turned);
     let mut rng = Lcg(3);
     let (u, v, z) = field(graph.n_nodes(), &mut rng);
-    let (mut u2, mut v2, mut z2) = (vec![0.0; u.len()], vec![0.0; v.len()], vec![0.0; z.len()]);
-    for k in 0..graph.n_nodes() {
-        let [c, r] = graph.pixel(k as u32);
-        let (c2, r2) = (r as usize, w - 1 - c as usize);
-        let k2 = graph2.node_at(c2, r2).unwrap() as usize;
-        u2[2 * k2] = -u[2 * k + 1];
-        u2[2 * k2 + 1] = u[2 * k];
-        v2[2 * k2] = -v[2 * k + 1];
-        v2[2 * k2 + 1] = v[2 * k];
-        z2[2 * k2] = z[2 * k];
-        z2[2 * k2 + 1] = z[2 * k + 1];
-    }
+    let (u2, v2, z2) = common::turned_z_field(&graph, &graph2, w, (&u, &v, &z));
     let (a, b) = (
         energy_of(&graph, &u, &v, &z),
         energy_of(&graph2, &u2, &v2, &z2),

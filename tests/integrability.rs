@@ -120,18 +120,7 @@ fn integrability_is_invariant_under_a_quarter_turn_of_the_image() {
     let u: Vec<f64> = (0..2 * n).map(|_| rnd()).collect();
     let v: Vec<f64> = (0..2 * n).map(|_| rnd()).collect();
     let z: Vec<f64> = (0..2 * n).map(|_| rnd()).collect();
-    let (mut u2, mut v2, mut z2) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
-    for k in 0..n {
-        let [c, r] = graph.pixel(k as u32);
-        let k2 = graph2.node_at(r as usize, w - 1 - c as usize).unwrap() as usize;
-        // Vectors turn by a quarter, (x, y) -> (-y, x); z is the view axis.
-        u2[2 * k2] = -u[2 * k + 1];
-        u2[2 * k2 + 1] = u[2 * k];
-        v2[2 * k2] = -v[2 * k + 1];
-        v2[2 * k2 + 1] = v[2 * k];
-        z2[2 * k2] = z[2 * k];
-        z2[2 * k2 + 1] = z[2 * k + 1];
-    }
+    let (u2, v2, z2) = common::turned_z_field(&graph, &graph2, w, (&u, &v, &z));
     for prior in PRIORS {
         let a = energy_of(prior, &graph, &u, &v, &z);
         let b = energy_of(prior, &graph2, &u2, &v2, &z2);

@@ -156,11 +156,12 @@ impl Residual for Integrability {
                 n0[0] * nz_y - n0[1] * nz_x + n0[2] * (ny_x - nx_y)
             }
             IntegrabilityForm::SlopeCurl => {
-                let p = comp(&|a| -a[0] / a[2]);
-                let s = comp(&|a| -a[1] / a[2]);
-                let (_, p_y) = self.derivatives(q, p);
-                let (s_x, _) = self.derivatives(q, s);
-                p_y - s_x
+                // The slopes (p, q) = -(N_x, N_y) / N_z at the three nodes.
+                let slope_x = comp(&|a| -a[0] / a[2]);
+                let slope_y = comp(&|a| -a[1] / a[2]);
+                let (_, p_y) = self.derivatives(q, slope_x);
+                let (q_x, _) = self.derivatives(q, slope_y);
+                p_y - q_x
             }
         } * w;
     }

@@ -56,6 +56,30 @@ pub fn turned_a_quarter(mask: &bendfield::domain::Mask) -> bendfield::domain::Ma
     )
 }
 
+/// A field of bend3d's kind ((u, v) image-plane parts and (u_z, v_z), two values per node)
+/// on `graph` carried to `turned`, the graph of [`turned_a_quarter`] of its mask of width
+/// `width`: node (c, r) goes to (r, W-1-c), image-plane vectors (x, y) to (-y, x), z stays.
+#[allow(dead_code)]
+pub fn turned_z_field(
+    graph: &bendfield::domain::PixelGraph,
+    turned: &bendfield::domain::PixelGraph,
+    width: usize,
+    (u, v, z): (&[f64], &[f64], &[f64]),
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (mut u2, mut v2, mut z2) = (vec![0.0; u.len()], vec![0.0; v.len()], vec![0.0; z.len()]);
+    for k in 0..graph.n_nodes() {
+        let [c, r] = graph.pixel(k as u32);
+        let k2 = turned.node_at(r as usize, width - 1 - c as usize).unwrap() as usize;
+        u2[2 * k2] = -u[2 * k + 1];
+        u2[2 * k2 + 1] = u[2 * k];
+        v2[2 * k2] = -v[2 * k + 1];
+        v2[2 * k2 + 1] = v[2 * k];
+        z2[2 * k2] = z[2 * k];
+        z2[2 * k2 + 1] = z[2 * k + 1];
+    }
+    (u2, v2, z2)
+}
+
 /// The `bendfield` binary of this build.
 #[allow(dead_code)]
 pub fn bin() -> std::process::Command {
