@@ -9,13 +9,14 @@
 //! by color, element by element). No atomics, no per-element slots, and no order that
 //! depends on threads: the same inputs give the same bits with any number of threads.
 //! Terms whose residuals are linear are filled once; later fills add their cached part of
-//! the matrix and update their gradient by one product.
+//! the matrix and update their gradient by one product (or, for values stored as f32,
+//! evaluate their gradient alone).
 
 use crate::domain::NONE;
 use crate::error::{Error, Result};
 use crate::model::Model;
 use crate::reduce::CHUNK;
-use crate::sparse::{split_at_offsets, BlockPattern, Pattern, Structure};
+use crate::sparse::{split_at_offsets, BlockPattern, Entry, Pattern, Structure, Values};
 use crate::term::{Term, MAX_ARITY};
 use rayon::prelude::*;
 use std::borrow::Cow;
@@ -75,7 +76,11 @@ pub struct Assembler {
     structure: Structure,
     plans: Vec<TermPlan>,
     linear: Option<LinearCache>,
+    /// The values of the last fill, f64 (empty when `f32_values`).
     matrix: Vec<f64>,
+    /// The values of the last fill stored as f32 ([`Assembler::with_f32_values`]).
+    matrix32: Vec<f32>,
+    f32_values: bool,
     gradient: Vec<f64>,
     stats: AssemblerStats,
 }
@@ -252,15 +257,15 @@ fn block_rows(
 /// they touch disjoint entries (disjoint free variables, so disjoint columns and rows of
 /// the gradient).
 #[derive(Clone, Copy)]
-struct Target {
-    matrix: *mut f64,
+struct Target<T> {
+    matrix: *mut T,
     gradient: *mut f64,
 }
 
 // SAFETY: a `Target` is only used inside one color's parallel loop, whose elements share
 // no free variable, so no two threads write the same matrix entry or gradient row.
-unsafe impl Send for Target {}
-unsafe impl Sync for Target {}
+unsafe impl<T> Send for Target<T> {}
+unsafe impl<T> Sync for Target<T> {}
 
 impl Assembler {
     /// Builds the pattern of `model` over its currently free variables (scalar, unknowns
@@ -393,6 +398,8 @@ impl Assembler {
             plans,
             linear: None,
             matrix: vec![0.0; nnz],
+            matrix32: Vec::new(),
+            f32_values: false,
             gradient: vec![0.0; n],
             stats: AssemblerStats {
                 pattern_builds: 1,
@@ -427,14 +434,55 @@ impl Assembler {
     pub fn free_of_var(&self) -> &[u32] {
         &self.free_of_var
     }
+    /// Stores the values of a block system ([`Self::with_node_blocks`]) as f32: half the
+    /// memory and half the bytes each product and smoothing sweep reads. Each element's
+    /// contribution is added to its entry in f64 and the sum rounded to f32, so an entry
+    /// carries a few roundings relative to the size of its terms (~1e-7). The gradient
+    /// stays f64 (the linear terms' part is evaluated each fill instead of being updated
+    /// from their rounded cached entries), so the stationary points of a Gauss-Newton loop
+    /// are those of the f64 system. A scalar assembler is returned as it is (its direct
+    /// solvers want f64).
+    pub fn with_f32_values(mut self) -> Self {
+        if let Structure::Blocks(_) = self.structure {
+            self.matrix32 = vec![0.0; self.matrix.len()];
+            self.matrix = Vec::new();
+            self.f32_values = true;
+        }
+        self
+    }
     /// J^T W J of the last fill: full symmetric values on [`Self::structure`].
+    ///
+    /// # Panics
+    /// On an assembler with f32 values ([`Self::with_f32_values`]): read [`Self::values`].
     pub fn matrix(&self) -> &[f64] {
+        assert!(!self.f32_values, "an f32 assembler: read values()");
         &self.matrix
+    }
+    /// J^T W J of the last fill, as stored (f64, or f32 after [`Self::with_f32_values`]).
+    pub fn values(&self) -> Values<'_> {
+        if self.f32_values {
+            Values::F32(&self.matrix32)
+        } else {
+            Values::F64(&self.matrix)
+        }
     }
     /// The pattern, and the values of the last fill for a solver to change in place (e.g. a
     /// damped diagonal): the next fill overwrites them.
+    ///
+    /// # Panics
+    /// On an assembler with f32 values: use [`Self::damp_diagonal`].
     pub fn structure_and_matrix_mut(&mut self) -> (&Structure, &mut [f64]) {
+        assert!(!self.f32_values, "an f32 assembler: use damp_diagonal()");
         (&self.structure, &mut self.matrix)
+    }
+    /// Levenberg-Marquardt damping of the last fill, in place: each diagonal entry d
+    /// becomes d + lambda max(|d|, 1e-12) (the next fill overwrites it).
+    pub fn damp_diagonal(&mut self, lambda: f64) {
+        if self.f32_values {
+            damp_diagonal(self.structure.diag(), &mut self.matrix32, lambda);
+        } else {
+            damp_diagonal(self.structure.diag(), &mut self.matrix, lambda);
+        }
     }
     /// J^T W r of the last fill (half the energy gradient).
     pub fn gradient(&self) -> &[f64] {
@@ -475,33 +523,54 @@ impl Assembler {
                 wt.term.name()
             );
         }
+        if self.f32_values {
+            let mut matrix = std::mem::take(&mut self.matrix32);
+            self.assemble_into(model, x, &mut matrix);
+            self.matrix32 = matrix;
+        } else {
+            let mut matrix = std::mem::take(&mut self.matrix);
+            self.assemble_into(model, x, &mut matrix);
+            self.matrix = matrix;
+        }
+        self.stats.fills += 1;
+    }
+
+    /// The body of [`Self::assemble`] for values stored as T.
+    fn assemble_into<T: Entry>(&mut self, model: &Model, x: &[f64], matrix: &mut [T]) {
         let key = self.linear_key(model, x);
         let linear_valid = self.linear.as_ref().is_some_and(|c| c.key == key);
-        let mut matrix = std::mem::take(&mut self.matrix);
         let mut gradient = std::mem::take(&mut self.gradient);
         if !linear_valid && self.plans.iter().any(|p| p.linear) {
             // The linear terms alone, kept as their nonzero entries column by column.
-            zero(&mut matrix);
+            zero(matrix);
             zero(&mut gradient);
-            self.fill_group(model, true, x, &mut matrix, &mut gradient);
-            self.linear = Some(self.linear_cache(&matrix, &gradient, x, key));
+            self.fill_group(model, true, x, matrix, &mut gradient);
+            self.linear = Some(self.linear_cache(matrix, &gradient, x, key));
             self.stats.linear_fills += 1;
         }
-        zero(&mut matrix);
+        zero(matrix);
         zero(&mut gradient);
-        self.fill_group(model, false, x, &mut matrix, &mut gradient);
+        self.fill_group(model, false, x, matrix, &mut gradient);
         if let Some(cache) = &self.linear {
             // Matrix: nonlinear part plus the cached linear part, group by group.
             let offsets = self.value_groups();
-            split_at_offsets(&mut matrix, &offsets)
+            split_at_offsets(matrix, &offsets)
                 .into_par_iter()
                 .enumerate()
                 .with_min_len(1024)
                 .for_each(|(c, group)| {
                     for k in cache.col_ptr[c]..cache.col_ptr[c + 1] {
-                        group[cache.pos[k] as usize - offsets[c]] += cache.val[k];
+                        let entry = &mut group[cache.pos[k] as usize - offsets[c]];
+                        *entry = T::from_f64(entry.to_f64() + cache.val[k]);
                     }
                 });
+            if self.f32_values {
+                // The cached entries are rounded to f32, so the linear terms' gradient is
+                // evaluated (J^T W r alone, no products), which keeps the gradient f64.
+                self.fill_gradient(model, x, &mut gradient);
+                self.gradient = gradient;
+                return;
+            }
             // g_lin(x) = g_lin(x0) + H_lin (x - x0): exact for affine residuals.
             let dx: Vec<f64> = self
                 .var_of_free
@@ -547,25 +616,37 @@ impl Assembler {
                 }
             }
         }
-        self.matrix = matrix;
         self.gradient = gradient;
-        self.stats.fills += 1;
     }
 
     /// Adds the terms of one group (linear or not) into `matrix` and `gradient`, color by
     /// color.
-    fn fill_group(
+    fn fill_group<T: Entry>(
         &self,
         model: &Model,
         linear: bool,
         x: &[f64],
-        matrix: &mut [f64],
+        matrix: &mut [T],
         gradient: &mut [f64],
     ) {
         let target = Target {
             matrix: matrix.as_mut_ptr(),
             gradient: gradient.as_mut_ptr(),
         };
+        self.fill_target(model, linear, x, target);
+    }
+
+    /// Adds the linear terms' J^T W r into `gradient` (no matrix products).
+    fn fill_gradient(&self, model: &Model, x: &[f64], gradient: &mut [f64]) {
+        let target = Target::<f64> {
+            matrix: std::ptr::null_mut(),
+            gradient: gradient.as_mut_ptr(),
+        };
+        self.fill_target(model, true, x, target);
+    }
+
+    /// [`Self::fill_group`] into a target (a null matrix: the gradient alone).
+    fn fill_target<T: Entry>(&self, model: &Model, linear: bool, x: &[f64], target: Target<T>) {
         for (plan, wt) in self.plans.iter().zip(model.terms()) {
             if plan.linear != linear || plan.arity == 0 {
                 continue;
@@ -597,13 +678,13 @@ impl Assembler {
     /// # Safety
     /// No other thread may touch the entries of `e`'s free variables meanwhile.
     #[inline]
-    unsafe fn add_element(
+    unsafe fn add_element<T: Entry>(
         &self,
         term: &dyn Term,
         weight: f64,
         e: usize,
         x: &[f64],
-        target: Target,
+        target: Target<T>,
         s: &mut ElementScratch,
     ) {
         let (n, m) = (term.arity(), term.n_residuals());
@@ -623,6 +704,18 @@ impl Assembler {
         }
         let sorted = &mut s.sorted[..n_sorted];
         sorted.sort_unstable();
+        if target.matrix.is_null() {
+            for &(fa, a) in sorted.iter() {
+                let a = a as usize;
+                let mut g = 0.0;
+                for i in 0..m {
+                    g += s.jac[i * n + a] * s.r[i];
+                }
+                // SAFETY: row fa of the gradient belongs to this element's color slot.
+                unsafe { *target.gradient.add(fa as usize) += weight * g };
+            }
+            return;
+        }
         // Local products once per pair (a <= b).
         for &(_, a) in sorted.iter() {
             let a = a as usize;
@@ -659,7 +752,7 @@ impl Assembler {
                             p += 1;
                         }
                         // SAFETY: column fa belongs to this element's color slot.
-                        unsafe { *target.matrix.add(start + p) += s.hess[a * n + b as usize] };
+                        unsafe { add_to(target.matrix.add(start + p), s.hess[a * n + b as usize]) };
                     }
                 }
             }
@@ -680,7 +773,7 @@ impl Assembler {
                         }
                         let at = bb * (start + p) + bp.b * ca + (fb % nb) as usize;
                         // SAFETY: the entries of row fa belong to this element's color slot.
-                        unsafe { *target.matrix.add(at) += s.hess[a * n + b as usize] };
+                        unsafe { add_to(target.matrix.add(at), s.hess[a * n + b as usize]) };
                     }
                 }
             }
@@ -688,9 +781,9 @@ impl Assembler {
     }
 
     /// The nonzero entries of a matrix holding the linear terms alone, by column.
-    fn linear_cache(
+    fn linear_cache<T: Entry>(
         &self,
-        matrix: &[f64],
+        matrix: &[T],
         gradient: &[f64],
         x: &[f64],
         key: Vec<f64>,
@@ -701,9 +794,10 @@ impl Assembler {
         let (mut pos, mut val) = (Vec::new(), Vec::new());
         for c in 0..offsets.len() - 1 {
             for p in offsets[c]..offsets[c + 1] {
-                if matrix[p] != 0.0 {
+                let v = matrix[p].to_f64();
+                if v != 0.0 {
                     pos.push(p as u32);
-                    val.push(matrix[p]);
+                    val.push(v);
                 }
             }
             col_ptr.push(pos.len());
@@ -771,6 +865,28 @@ impl ElementScratch {
     }
 }
 
-fn zero(v: &mut [f64]) {
-    v.par_iter_mut().with_min_len(CHUNK).for_each(|x| *x = 0.0);
+/// Marquardt's damping in place: each diagonal entry d (value positions `diag`) becomes
+/// d + lambda max(|d|, 1e-12), summed in f64; nothing for lambda <= 0.
+pub fn damp_diagonal<T: Entry>(diag: &[usize], values: &mut [T], lambda: f64) {
+    if lambda > 0.0 {
+        for &d in diag {
+            let v = values[d].to_f64();
+            values[d] = T::from_f64(v + lambda * v.abs().max(1e-12));
+        }
+    }
+}
+
+fn zero<T: Entry>(v: &mut [T]) {
+    v.par_iter_mut()
+        .with_min_len(CHUNK)
+        .for_each(|x| *x = T::default());
+}
+
+/// *entry += h, the sum in f64 and stored once (the same bits as `+=` for f64).
+///
+/// # Safety
+/// `entry` is valid and no other thread touches it meanwhile.
+#[inline(always)]
+unsafe fn add_to<T: Entry>(entry: *mut T, h: f64) {
+    unsafe { *entry = T::from_f64((*entry).to_f64() + h) };
 }

@@ -6,6 +6,63 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 static NEXT_PATTERN_ID: AtomicU64 = AtomicU64::new(1);
 
+/// A stored matrix entry: f64, or f32 where the solver that reads it is bound by memory
+/// traffic and tolerates a relative perturbation of ~1e-7 (issue 12: "f32 storage where it
+/// does not change the result"). Arithmetic on stored entries is always f64.
+pub trait Entry: Copy + Send + Sync + Default + 'static {
+    fn to_f64(self) -> f64;
+    /// The nearest stored value (exact for f64).
+    fn from_f64(v: f64) -> Self;
+}
+
+impl Entry for f64 {
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+}
+
+impl Entry for f32 {
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+}
+
+/// The values of an assembled system on its [`Structure`], f64 or f32 ([`Entry`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Values<'a> {
+    F64(&'a [f64]),
+    F32(&'a [f32]),
+}
+
+impl Values<'_> {
+    pub fn len(&self) -> usize {
+        match self {
+            Values::F64(v) => v.len(),
+            Values::F32(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The values in f64 (borrowed when they are f64).
+    pub fn to_f64(&self) -> std::borrow::Cow<'_, [f64]> {
+        match *self {
+            Values::F64(v) => std::borrow::Cow::Borrowed(v),
+            Values::F32(v) => std::borrow::Cow::Owned(v.iter().map(|&x| f64::from(x)).collect()),
+        }
+    }
+}
+
 /// Both triangles of a symmetric n x n pattern in compressed sparse column form, rows
 /// sorted within each column (the layout faer reads; symmetric, so it is also CSR).
 #[derive(Debug, Clone)]
@@ -219,21 +276,21 @@ impl BlockPattern {
 
     /// The values as B x B blocks (B = `self.b`, checked), for loops whose block size is
     /// known at compile time.
-    pub fn blocks<'v, const B: usize>(&self, values: &'v [f64]) -> &'v [[[f64; B]; B]] {
+    pub fn blocks<'v, const B: usize, T: Entry>(&self, values: &'v [T]) -> &'v [[[T; B]; B]] {
         assert!(
             B == self.b && values.len() == self.nnz(),
             "{B}x{B} blocks of this pattern"
         );
-        // SAFETY: [[f64; B]; B] is B * B f64 in a row, with f64's alignment and no padding,
+        // SAFETY: [[T; B]; B] is B * B T in a row, with T's alignment and no padding,
         // and `values` holds exactly col.len() such blocks.
         unsafe { std::slice::from_raw_parts(values.as_ptr().cast(), self.col.len()) }
     }
 
     /// (A x)_i with B = `self.b` known at compile time: the bits of [`Self::row_dot`].
     #[inline]
-    pub fn row_dot_blocks<const B: usize>(
+    pub fn row_dot_blocks<const B: usize, T: Entry>(
         &self,
-        blocks: &[[[f64; B]; B]],
+        blocks: &[[[T; B]; B]],
         i: usize,
         x: &[f64],
     ) -> f64 {
@@ -244,7 +301,7 @@ impl BlockPattern {
             let j = B * self.col[s] as usize;
             let xj = &x[j..j + B];
             for g in 0..B {
-                acc += row[g] * xj[g];
+                acc += row[g].to_f64() * xj[g];
             }
         }
         acc

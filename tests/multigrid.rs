@@ -322,6 +322,21 @@ fn bend2d_stage(run: &serde_json::Value) -> serde_json::Value {
 
 use common::total_energy as total;
 
+/// The largest difference between the u.npy of two runs (pixels defined in both).
+fn max_u_difference(a: &std::path::Path, b: &std::path::Path) -> f32 {
+    let field = |out: &std::path::Path| {
+        bendfield::io::npy::read_f32(&out.join("u.npy"))
+            .unwrap()
+            .data
+    };
+    field(a)
+        .iter()
+        .zip(&field(b))
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max)
+}
+
 #[test]
 fn the_bend2d_stage_with_multigrid_ends_at_the_cholesky_energy() {
     let variants: Vec<Vec<String>> = ["cholesky", "multigrid"]
@@ -480,17 +495,7 @@ fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
         cg(&inexact),
         cg(&exact)
     );
-    let field = |out: &std::path::Path| {
-        bendfield::io::npy::read_f32(&out.join("u.npy"))
-            .unwrap()
-            .data
-    };
-    let worst = field(&runs[0])
-        .iter()
-        .zip(&field(&runs[1]))
-        .filter(|(a, b)| a.is_finite() && b.is_finite())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst = max_u_difference(&runs[0], &runs[1]);
     assert!(worst < 1e-5, "u differs by {worst}");
 }
 
@@ -708,6 +713,147 @@ fn the_block_system_with_multigrid_gives_the_direct_solution() {
         assert!(r.converged && r.iterations < 60, "{r:?}");
         assert!(d < 1e-8, "relative difference {d:e}");
     }
+}
+
+#[test]
+fn an_f32_block_assembler_stores_the_f64_system_rounded_once() {
+    let (graph, u0, v0) = singular_scene(24, 7);
+    let (mut model, u, v, _) = model(&graph, &u0, &v0);
+    let vars = node_major_vars(graph.n_nodes(), u, v);
+    let mut exact = Assembler::with_node_blocks(&model, 4, &vars).unwrap();
+    let mut single = Assembler::with_node_blocks(&model, 4, &vars)
+        .unwrap()
+        .with_f32_values();
+    let mut rng = Lcg(29);
+    // Two fills: the second adds the linear terms' cached part to the f32 values.
+    for fill in 0..2 {
+        let x = model.vars.values.clone();
+        exact.assemble(&model, &x);
+        single.assemble(&model, &x);
+        let bendfield::sparse::Values::F32(v32) = single.values() else {
+            panic!("f32 values");
+        };
+        let v64 = exact.matrix();
+        assert_eq!(v32.len(), v64.len());
+        // Each entry a_ij is within a few f32 roundings of its f64 value, relative to
+        // sqrt(a_ii a_jj) (a bound on it and on its terms' partial sums, J^T W J being
+        // positive semidefinite; an entry alone may be a small difference of large ones).
+        let bendfield::sparse::Structure::Blocks(bp) = exact.structure() else {
+            panic!("a block structure");
+        };
+        let diag: Vec<f64> = bp.diag.iter().map(|&d| v64[d]).collect();
+        let mut worst = 0.0f64;
+        for k in 0..bp.n_nodes() {
+            for s in bp.ptr[k]..bp.ptr[k + 1] {
+                for f in 0..4 {
+                    for g in 0..4 {
+                        let p = 16 * s + 4 * f + g;
+                        let (i, j) = (4 * k + f, 4 * bp.col[s] as usize + g);
+                        let scale = (diag[i] * diag[j]).sqrt();
+                        worst = worst.max((v64[p] - f64::from(v32[p])).abs() / scale);
+                    }
+                }
+            }
+        }
+        eprintln!("fill {fill}: worst |a32 - a64| / sqrt(a_ii a_jj) = {worst:.2e}");
+        assert!(worst < 8.0 * f64::from(f32::EPSILON), "{worst:e}");
+        assert!(worst > 0.0, "the values were not rounded");
+        // The gradient is assembled in f64 either way (the f32 assembler evaluates the
+        // linear terms' part instead of multiplying with their rounded cached entries).
+        let g_scale = exact.gradient().iter().fold(0.0f64, |m, g| m.max(g.abs()));
+        let g_worst = exact
+            .gradient()
+            .iter()
+            .zip(single.gradient())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max);
+        eprintln!("fill {fill}: gradients differ by {g_worst:.2e} (largest {g_scale:.2e})");
+        assert!(g_worst <= 1e-13 * g_scale, "{g_worst:e}");
+        for val in model.vars.values.iter_mut() {
+            *val += rng.range(-0.05, 0.05);
+        }
+    }
+}
+
+#[test]
+fn the_f32_block_system_with_multigrid_gives_its_direct_solution() {
+    use bendfield::solvers::{LinearMethod, LinearSolver};
+    let (graph, u0, v0) = singular_scene(48, 5);
+    let (model, u, v, strokes) = model(&graph, &u0, &v0);
+    let n = graph.n_nodes();
+    let vars = node_major_vars(n, u, v);
+    let x = model.vars.values.clone();
+    let mut asm = Assembler::with_node_blocks(&model, 4, &vars)
+        .unwrap()
+        .with_f32_values();
+    asm.assemble(&model, &x);
+    asm.damp_diagonal(1e-4);
+    let rhs: Vec<f64> = asm.gradient().iter().map(|g| -g).collect();
+    let bendfield::sparse::Structure::Blocks(bp) = asm.structure() else {
+        panic!("a block structure");
+    };
+    // The direct solution of the same (rounded) system, and of the f64 one.
+    let direct = |values: &[f64]| {
+        let (pattern, scalar) = bp.to_scalar(values);
+        let mut chol = SparseCholesky::new();
+        chol.factorize(&pattern, &scalar).unwrap();
+        let mut x = rhs.clone();
+        chol.solve_in_place(&mut x).unwrap();
+        x
+    };
+    let exact_rounded = direct(&asm.values().to_f64());
+    let mut asm64 = Assembler::with_node_blocks(&model, 4, &vars).unwrap();
+    asm64.assemble(&model, &x);
+    asm64.damp_diagonal(1e-4);
+    let exact64 = direct(asm64.matrix());
+    let identity: Vec<u32> = (0..4 * n as u32).collect();
+    let params = params(BANDED);
+    let mut linear = LinearSolver::new(LinearMethod::Multigrid {
+        tol: 1e-12,
+        max_iters: 500,
+    });
+    linear.multigrid_params = params;
+    linear.multigrid_geometry = Some(MultigridGeometry::new(&graph, &strokes, identity, &params));
+    let (dx, report) = linear
+        .solve_values(asm.structure(), asm.values(), &rhs, None)
+        .unwrap();
+    let r = report.pcg.unwrap();
+    let (d, d64) = (
+        relative_difference(&dx, &exact_rounded),
+        relative_difference(&dx, &exact64),
+    );
+    eprintln!(
+        "{} CG iterations; |x - x_direct| / |x_direct| = {d:.2e} (the f64 system's: {d64:.2e})",
+        r.iterations
+    );
+    assert!(r.converged && r.iterations < 60, "{r:?}");
+    assert!(d < 1e-8, "relative difference {d:e}");
+    assert!(
+        d64 < 1e-4,
+        "the rounded system's step is {d64:e} from the f64 one"
+    );
+}
+
+#[test]
+fn the_bend2d_stage_with_f32_values_ends_at_the_f64_result() {
+    let variants = one_setting("bend2d.solver.matrix_precision", &["f64", "f32"]);
+    let runs = run_variants("precision", "wave", "120x120", "bend2d", &variants);
+    let (s64, s32) = (
+        bend2d_stage(&run_json(&runs[0])),
+        bend2d_stage(&run_json(&runs[1])),
+    );
+    let (e64, e32) = (total(&s64["energy_after"]), total(&s32["energy_after"]));
+    eprintln!(
+        "f64: {} iterations, E {e64}; f32: {} iterations, E {e32}",
+        s64["iterations"], s32["iterations"]
+    );
+    assert!(
+        ((e32 - e64) / e64).abs() < 1e-7,
+        "E {e32} with f32, {e64} with f64"
+    );
+    assert_eq!(s64["iterations"], s32["iterations"]);
+    let worst = max_u_difference(&runs[0], &runs[1]);
+    assert!(worst < 1e-5, "u differs by {worst}");
 }
 
 #[test]

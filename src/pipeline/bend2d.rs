@@ -103,6 +103,18 @@ pub enum CoarseOperator {
     Rediscretized,
 }
 
+/// How the Levenberg-Marquardt system of `linear = "multigrid"` stores its values
+/// ([`crate::assembler::Assembler::with_f32_values`]; the gradient is f64 either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MatrixPrecision {
+    F64,
+    /// Half the bytes per product and smoothing sweep (issue 12; the default since
+    /// 2026-12-24: the stage's energies equal the f64 run's to 1e-9, docs/bend2d_solvers.md).
+    #[default]
+    F32,
+}
+
 /// Settings of the bend2d stage: the spec's `solver` table (its `kind` is [`Self::solver`]).
 /// The `Default` impl is the only place their defaults are written.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -131,6 +143,8 @@ pub struct Bend2dParams {
     pub linear_forcing: f64,
     /// The multigrid's coarse operators: Galerkin products or rediscretized terms.
     pub coarse_operator: CoarseOperator,
+    /// Storage of the node-block system's values with `linear = "multigrid"`.
+    pub matrix_precision: MatrixPrecision,
 }
 
 impl Default for Bend2dParams {
@@ -148,6 +162,7 @@ impl Default for Bend2dParams {
             coarse_iterations: BEND2D_COARSE_ITERATIONS,
             linear_forcing: BEND2D_LINEAR_FORCING,
             coarse_operator: CoarseOperator::Galerkin,
+            matrix_precision: MatrixPrecision::F32,
         }
     }
 }
@@ -180,6 +195,10 @@ impl Bend2dParams {
         (
             "coarse_operator",
             "linear = \"multigrid\": galerkin (P^T A P) or rediscretized (the stage's terms assembled on each coarse level at the restricted iterate)",
+        ),
+        (
+            "matrix_precision",
+            "linear = \"multigrid\": f64 or f32 storage of the system's node blocks (f32: half the memory traffic; each entry rounded once, the gradient stays f64)",
         ),
     ];
 }
@@ -319,7 +338,13 @@ fn solve(
                         .collect::<Vec<_>>(),
                 );
                 match blocked {
-                    Ok(assembler) => ModelProblem::with_assembler(model, assembler, linear),
+                    Ok(assembler) => {
+                        let assembler = match params.matrix_precision {
+                            MatrixPrecision::F64 => assembler,
+                            MatrixPrecision::F32 => assembler.with_f32_values(),
+                        };
+                        ModelProblem::with_assembler(model, assembler, linear)
+                    }
                     Err(_) => ModelProblem::new(model, linear),
                 }
             } else {

@@ -144,15 +144,9 @@ pub fn node_unknowns<const B: usize>(
 }
 
 /// Marquardt's damping of a system's diagonal: A_dd += lambda max(|A_dd|, 1e-12); nothing
-/// for lambda = 0.
-/// `diag` holds the value position of each diagonal entry ([`crate::sparse::Structure::diag`]).
-pub fn damp_diagonal(diag: &[usize], values: &mut [f64], lambda: f64) {
-    if lambda > 0.0 {
-        for &d in diag {
-            values[d] += lambda * values[d].abs().max(1e-12);
-        }
-    }
-}
+/// for lambda = 0. `diag` holds the value position of each diagonal entry
+/// ([`crate::sparse::Structure::diag`]); the values may be f64 or f32.
+pub use crate::assembler::damp_diagonal;
 
 /// Settings of the loop. `levenberg_marquardt = false` gives plain Gauss-Newton (every step
 /// accepted), which is exact in one step on linear models.
@@ -297,8 +291,7 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             0.0
         };
         // Damped in place: every step fills the matrix again before it is read.
-        let (structure, matrix) = p.assembler.structure_and_matrix_mut();
-        damp_diagonal(structure.diag(), matrix, damping);
+        p.assembler.damp_diagonal(damping);
         let exact = p.linear.method;
         if let (Some(f), Some(eta_min)) = (self.forcing, exact.tol()) {
             let eta = self.last_decrease.map_or(f.eta_max, |d| {
@@ -312,9 +305,9 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
             p.timings.linear_setup += t.elapsed().as_secs_f64();
         }
         let operators = p.coarse.as_ref().map(|c| c.operators());
-        let solved = p.linear.solve_system(
+        let solved = p.linear.solve_values(
             p.assembler.structure(),
-            p.assembler.matrix(),
+            p.assembler.values(),
             &rhs,
             operators.as_deref(),
         );

@@ -6,7 +6,7 @@ use super::{Amg, AmgHints, AmgParams, Pcg, PcgReport, SparseCholesky};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::sparse::{Pattern, Structure, StructureRef};
+use crate::sparse::{Pattern, Structure, StructureRef, Values};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -230,7 +230,7 @@ impl LinearSolver {
             }
             LinearMethod::Multigrid { tol, max_iters } => self.solve_multigrid(
                 StructureRef::Scalar(pattern),
-                values,
+                Values::F64(values),
                 rhs,
                 coarse,
                 Pcg { tol, max_iters },
@@ -250,14 +250,27 @@ impl LinearSolver {
         rhs: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<(Vec<f64>, LinearSolveReport)> {
+        self.solve_values(structure, Values::F64(values), rhs, coarse)
+    }
+
+    /// [`Self::solve_system`] with the values stored as f64 or f32 (an assembler's
+    /// [`Assembler::values`]). The multigrid reads f32 block values as they are; the other
+    /// methods solve their f64 copy.
+    pub fn solve_values(
+        &mut self,
+        structure: &Structure,
+        values: Values<'_>,
+        rhs: &[f64],
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<(Vec<f64>, LinearSolveReport)> {
         let blocks = match structure {
             Structure::Scalar(pattern) => {
-                return self.solve_with_coarse(pattern, values, rhs, coarse)
+                return self.solve_with_coarse(pattern, &values.to_f64(), rhs, coarse)
             }
             Structure::Blocks(blocks) => blocks,
         };
         let LinearMethod::Multigrid { tol, max_iters } = self.method else {
-            let (pattern, scalar) = blocks.to_scalar(values);
+            let (pattern, scalar) = blocks.to_scalar(&values.to_f64());
             return self.solve_with_coarse(&pattern, &scalar, rhs, coarse);
         };
         let mut report = LinearSolveReport {
@@ -282,7 +295,7 @@ impl LinearSolver {
     fn solve_multigrid(
         &mut self,
         structure: StructureRef<'_>,
-        values: &[f64],
+        values: Values<'_>,
         rhs: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
         pcg: Pcg,
@@ -309,11 +322,11 @@ impl LinearSolver {
             )?);
         }
         let mg = self.multigrid.as_mut().expect("built above");
-        mg.refresh_structure(structure, values, coarse)?;
+        mg.refresh_values(structure, values, coarse)?;
         report.factor_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let mut x = vec![0.0; rhs.len()];
-        let r = mg.solve_structure(&pcg, structure, values, rhs, &mut x);
+        let r = mg.solve_values(&pcg, structure, values, rhs, &mut x);
         report.solve_seconds = t.elapsed().as_secs_f64();
         report.pcg = Some(r);
         if !r.relative_residual.is_finite() {
@@ -344,7 +357,7 @@ impl LinearSolver {
         // The current point is the warm start: iterative solvers begin from dx = 0.
         self.last_step.clear();
         let (dx, report) =
-            self.solve_system(assembler.structure(), assembler.matrix(), &rhs, None)?;
+            self.solve_values(assembler.structure(), assembler.values(), &rhs, None)?;
         assembler.add_step(&mut model.vars.values, &dx);
         Ok(report)
     }

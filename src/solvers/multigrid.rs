@@ -29,12 +29,12 @@
 //! below.
 //!
 //! **Storage.** The coarse levels are node-major BxB blocks stored as f32 (arithmetic in
-//! f64): the cycle is memory-bound, and CG multiplies with the exact f64 matrix, so only
-//! the preconditioner is perturbed (relatively ~1e-7). Level 0 of a system assembled in
-//! node blocks ([`crate::sparse::BlockPattern`], the bend2d stage) is read in place, f64,
-//! with no copy ([`MultigridParams::level0_copy`] copies it to f32 instead: 0.13 GiB more
-//! on vacuum l1, its sweeps a little faster); a scalar [`Pattern`] system is copied into
-//! f32 blocks.
+//! f64): the cycle is memory-bound, and CG multiplies with the system's own matrix, so
+//! only the preconditioner is perturbed (relatively ~1e-7). Level 0 of a system assembled
+//! in node blocks ([`crate::sparse::BlockPattern`], the bend2d stage) is read in place with
+//! no copy, in the precision the assembler stored it ([`crate::sparse::Values`]: f32 by
+//! default in bend2d, `matrix_precision`; [`MultigridParams::level0_copy`] copies it to
+//! f32 blocks instead); a scalar [`Pattern`] system is copied into f32 blocks.
 //!
 //! **Smoother.** Block Gauss-Seidel over the BxB node blocks (forward sweeps before the
 //! coarse correction, backward after; the first forward sweep skips the blocks right of
@@ -61,7 +61,7 @@ use super::cholesky::SparseCholesky;
 use super::pcg::{BlockMatrix, PatternMatrix, Pcg, PcgReport, Preconditioner, RowOperator};
 use crate::domain::{Coarsening, Hierarchy, PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
-use crate::sparse::{split_at_offsets, BlockPattern, Pattern, StructureRef};
+use crate::sparse::{split_at_offsets, BlockPattern, Entry, Pattern, StructureRef, Values};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -348,8 +348,8 @@ struct Bsr<const B: usize> {
 }
 
 /// Node-major block rows (both triangles, block columns ascending per row), read by the
-/// cycle: the stored f32 levels ([`Bsr`]) or a block system's own f64 values
-/// ([`Blocks64`]).
+/// cycle: the stored f32 levels ([`Bsr`]) or a block system's own f64 or f32 values
+/// ([`BlockView`]).
 trait Rows<const B: usize>: Sync {
     fn ptr(&self) -> &[usize];
     fn col(&self) -> &[u32];
@@ -439,22 +439,22 @@ impl<const B: usize> Rows<B> for Bsr<B> {
     }
 }
 
-/// A [`BlockPattern`] system's f64 values read in place as level 0 (no copy).
-struct Blocks64<'a, const B: usize> {
+/// A [`BlockPattern`] system's values (f64 or f32) read in place as level 0 (no copy).
+struct BlockView<'a, const B: usize, T: Entry> {
     pattern: &'a BlockPattern,
-    blocks: &'a [Block<B>],
+    blocks: &'a [[[T; B]; B]],
 }
 
-impl<'a, const B: usize> Blocks64<'a, B> {
-    fn new(pattern: &'a BlockPattern, values: &'a [f64]) -> Self {
-        Blocks64 {
+impl<'a, const B: usize, T: Entry> BlockView<'a, B, T> {
+    fn new(pattern: &'a BlockPattern, values: &'a [T]) -> Self {
+        BlockView {
             pattern,
-            blocks: pattern.blocks::<B>(values),
+            blocks: pattern.blocks::<B, T>(values),
         }
     }
 }
 
-impl<const B: usize> Rows<B> for Blocks64<'_, B> {
+impl<const B: usize, T: Entry> Rows<B> for BlockView<'_, B, T> {
     #[inline]
     fn ptr(&self) -> &[usize] {
         &self.pattern.ptr
@@ -465,17 +465,48 @@ impl<const B: usize> Rows<B> for Blocks64<'_, B> {
     }
     #[inline]
     fn block(&self, s: usize) -> Block<B> {
-        self.blocks[s]
+        self.blocks[s].map(|row| row.map(T::to_f64))
     }
     #[inline]
     fn dot(&self, s: usize, f: usize, xj: &[f64; B]) -> f64 {
         let a = &self.blocks[s][f];
-        let mut acc = a[0] * xj[0];
+        let mut acc = a[0].to_f64() * xj[0];
         for g in 1..B {
-            acc += a[g] * xj[g];
+            acc += a[g].to_f64() * xj[g];
         }
         acc
     }
+}
+
+/// Level 0 read in place: the block system's f64 or f32 values.
+enum Level0<'a, const B: usize> {
+    F64(BlockView<'a, B, f64>),
+    F32(BlockView<'a, B, f32>),
+}
+
+impl<'a, const B: usize> Level0<'a, B> {
+    fn new(pattern: &'a BlockPattern, values: Values<'a>) -> Self {
+        match values {
+            Values::F64(v) => Level0::F64(BlockView::new(pattern, v)),
+            Values::F32(v) => Level0::F32(BlockView::new(pattern, v)),
+        }
+    }
+    fn pattern(&self) -> &'a BlockPattern {
+        match self {
+            Level0::F64(v) => v.pattern,
+            Level0::F32(v) => v.pattern,
+        }
+    }
+}
+
+/// `$body` with `$v` bound to the view inside a [`Level0`] (monomorphized per type).
+macro_rules! with_level0 {
+    ($level0:expr, |$v:ident| $body:expr) => {
+        match $level0 {
+            Level0::F64($v) => $body,
+            Level0::F32($v) => $body,
+        }
+    };
 }
 
 impl<const B: usize> Bsr<B> {
@@ -790,6 +821,17 @@ impl Multigrid {
         values: &[f64],
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
+        self.refresh_values(structure, Values::F64(values), coarse)
+    }
+
+    /// [`Self::refresh_structure`] with values stored as f64 or f32 (f32 only on a
+    /// [`BlockPattern`]).
+    pub fn refresh_values(
+        &mut self,
+        structure: StructureRef<'_>,
+        values: Values<'_>,
+        coarse: Option<&[(&Pattern, &[f64])]>,
+    ) -> Result<()> {
         match &mut self.0 {
             Sized_::Vectors(m) => m.refresh(structure, values, coarse),
             Sized_::Pairs(m) => m.refresh(structure, values, coarse),
@@ -806,8 +848,28 @@ impl Multigrid {
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
+        self.solve_values(pcg, structure, Values::F64(values), b, x)
+    }
+
+    /// [`Self::solve_structure`] with values stored as f64 or f32 (as refreshed).
+    ///
+    /// # Panics
+    /// On f32 values of a scalar pattern ([`Self::refresh_values`] refuses them).
+    pub fn solve_values(
+        &mut self,
+        pcg: &Pcg,
+        structure: StructureRef<'_>,
+        values: Values<'_>,
+        b: &[f64],
+        x: &mut [f64],
+    ) -> PcgReport {
         match structure {
-            StructureRef::Scalar(pattern) => self.solve(pcg, pattern, values, b, x),
+            StructureRef::Scalar(pattern) => {
+                let Values::F64(values) = values else {
+                    panic!("f32 values are for block systems");
+                };
+                self.solve(pcg, pattern, values, b, x)
+            }
             StructureRef::Blocks(pattern) => match &mut self.0 {
                 Sized_::Vectors(m) => m.solve_blocks(pcg, pattern, values, b, x),
                 Sized_::Pairs(m) => m.solve_blocks(pcg, pattern, values, b, x),
@@ -936,10 +998,16 @@ impl<const B: usize> Levels<B> {
     fn refresh(
         &mut self,
         level0: StructureRef<'_>,
-        values: &[f64],
+        values: Values<'_>,
         coarse: Option<&[(&Pattern, &[f64])]>,
     ) -> Result<()> {
         let t = Instant::now();
+        if let (StructureRef::Scalar(_), Values::F32(_)) = (level0, values) {
+            return Err(Error::solver(
+                "multigrid",
+                "f32 values are for systems assembled in node blocks",
+            ));
+        }
         let old = std::mem::take(&mut self.levels[0].a);
         let structure = (old.n_nodes() > 0).then_some(old);
         if let StructureRef::Blocks(pattern) = level0 {
@@ -955,25 +1023,27 @@ impl<const B: usize> Levels<B> {
             StructureRef::Blocks(pattern)
                 if !self.params.level0_copy && !self.transfers.is_empty() =>
             {
-                Some(Blocks64::<B>::new(pattern, values))
+                Some(Level0::<B>::new(pattern, values))
             }
             _ => None,
         };
         match (&in_place, level0) {
             (Some(view), _) => {
-                self.level0_blocks = view.pattern.col.len();
+                self.level0_blocks = view.pattern().col.len();
+                let multicolor = self.params.smoother == Smoother::MulticolorGaussSeidel;
                 let op = &mut self.levels[0];
-                op.dinv = block_diagonal_inverses(view);
-                if self.params.smoother == Smoother::MulticolorGaussSeidel && op.colors.is_empty() {
-                    op.colors = colors(view, &self.pixels[0]);
+                op.dinv = with_level0!(view, |v| block_diagonal_inverses(v));
+                if multicolor && op.colors.is_empty() {
+                    op.colors = with_level0!(view, |v| colors(v, &self.pixels[0]));
                 }
             }
             (None, level0) => {
+                let values = values.to_f64();
                 let a0 = match level0 {
                     StructureRef::Scalar(pattern) => {
-                        Bsr::from_scalar(pattern, values, &self.fine, structure)
+                        Bsr::from_scalar(pattern, &values, &self.fine, structure)
                     }
-                    StructureRef::Blocks(pattern) => Bsr::from_blocks(pattern, values, structure),
+                    StructureRef::Blocks(pattern) => Bsr::from_blocks(pattern, &values, structure),
                 };
                 self.level0_blocks = a0.col.len();
                 self.install(0, a0);
@@ -1008,7 +1078,9 @@ impl<const B: usize> Levels<B> {
         for l in 0..self.transfers.len() {
             let old = std::mem::take(&mut self.levels[l + 1].a);
             let a = match (l, &in_place) {
-                (0, Some(view)) => galerkin(view, &self.transfers[0], &self.perm, old),
+                (0, Some(view)) => {
+                    with_level0!(view, |v| galerkin(v, &self.transfers[0], &self.perm, old))
+                }
                 _ => galerkin(&self.levels[l].a, &self.transfers[l], &self.perm, old),
             };
             blocks += a.col.len();
@@ -1109,7 +1181,7 @@ impl<const B: usize> Levels<B> {
         &mut self,
         pcg: &Pcg,
         a: &A,
-        a0: Option<Blocks64<'_, B>>,
+        a0: Option<Level0<'_, B>>,
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
@@ -1125,23 +1197,34 @@ impl<const B: usize> Levels<B> {
         &mut self,
         pcg: &Pcg,
         pattern: &BlockPattern,
-        values: &[f64],
+        values: Values<'_>,
         b: &[f64],
         x: &mut [f64],
     ) -> PcgReport {
-        let a = BlockMatrix::<B> {
-            pattern,
-            blocks: pattern.blocks::<B>(values),
-        };
-        let a0 = self.level0_in_place.then(|| Blocks64::new(pattern, values));
-        self.solve_operator(pcg, &a, a0, b, x)
+        let a0 = self.level0_in_place.then(|| Level0::new(pattern, values));
+        match values {
+            Values::F64(v) => {
+                let a = BlockMatrix::<B, f64> {
+                    pattern,
+                    blocks: pattern.blocks::<B, f64>(v),
+                };
+                self.solve_operator(pcg, &a, a0, b, x)
+            }
+            Values::F32(v) => {
+                let a = BlockMatrix::<B, f32> {
+                    pattern,
+                    blocks: pattern.blocks::<B, f32>(v),
+                };
+                self.solve_operator(pcg, &a, a0, b, x)
+            }
+        }
     }
 }
 
 struct Cycle<'a, const B: usize> {
     mg: &'a Levels<B>,
     /// Level 0 read in place from the block system (else `mg.levels[0]`'s copy).
-    a0: Option<Blocks64<'a, B>>,
+    a0: Option<Level0<'a, B>>,
 }
 
 impl<const B: usize> Preconditioner for Cycle<'_, B> {
@@ -1171,7 +1254,7 @@ impl<const B: usize> Cycle<'_, B> {
             return;
         }
         match (l, &self.a0) {
-            (0, Some(a0)) => self.smooth_and_correct(l, a0, b, x),
+            (0, Some(a0)) => with_level0!(a0, |v| self.smooth_and_correct(l, v, b, x)),
             _ => self.smooth_and_correct(l, &mg.levels[l].a, b, x),
         }
     }

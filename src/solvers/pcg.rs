@@ -5,7 +5,7 @@
 //! product runs on rayon; every reduction is deterministic ([`crate::reduce`]).
 
 use crate::reduce::{dot, CHUNK};
-use crate::sparse::{BlockPattern, Pattern};
+use crate::sparse::{BlockPattern, Entry, Pattern};
 use rayon::prelude::*;
 
 /// Preconditioned CG (Jacobi by default, any [`Preconditioner`] via
@@ -98,14 +98,15 @@ impl RowOperator for PatternMatrix<'_> {
 }
 
 /// Symmetric values on a [`BlockPattern`] (a block assembler's matrix) as B x B blocks,
-/// B known at compile time (the bend2d and bend3d systems' 4 and 2).
+/// B known at compile time (the bend2d and bend3d systems' 4 and 2), stored as f64 or f32
+/// (products in f64 either way).
 #[derive(Clone, Copy)]
-pub struct BlockMatrix<'a, const B: usize> {
+pub struct BlockMatrix<'a, const B: usize, T: Entry = f64> {
     pub pattern: &'a BlockPattern,
-    pub blocks: &'a [[[f64; B]; B]],
+    pub blocks: &'a [[[T; B]; B]],
 }
 
-impl<const B: usize> RowOperator for BlockMatrix<'_, B> {
+impl<const B: usize, T: Entry> RowOperator for BlockMatrix<'_, B, T> {
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         self.pattern.row_dot_blocks(self.blocks, i, x)
