@@ -198,7 +198,7 @@ impl Bend2dParams {
         ),
         (
             "matrix_precision",
-            "linear = \"multigrid\": f64 or f32 storage of the system's node blocks (f32: half the memory traffic; each entry rounded once, the gradient stays f64)",
+            "linear = \"multigrid\": f64 or f32 storage of the system's node blocks (f32: half the memory traffic; each contribution summed in f64 and rounded to f32, the gradient stays f64)",
         ),
     ];
 }
