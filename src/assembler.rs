@@ -716,7 +716,6 @@ impl Assembler {
             }
             return;
         }
-        // Local products once per pair (a <= b).
         for &(_, a) in sorted.iter() {
             let a = a as usize;
             let mut g = 0.0;
@@ -724,19 +723,21 @@ impl Assembler {
                 g += s.jac[i * n + a] * s.r[i];
             }
             s.grad[a] = weight * g;
-            for &(_, b) in sorted.iter() {
-                let b = b as usize;
-                if a <= b {
-                    let mut h = 0.0;
-                    for i in 0..m {
-                        h += s.jac[i * n + a] * s.jac[i * n + b];
-                    }
-                    // Both triangles, so the scatter below reads without min/max.
-                    s.hess[a * n + b] = weight * h;
-                    s.hess[b * n + a] = weight * h;
+        }
+        // The local J^T J, both triangles (the scatter reads them without min/max), one
+        // residual row at a time: the inner loop runs over contiguous entries, so it
+        // vectorizes, and each entry still sums its residuals in order from 0, the bits of
+        // a per-pair sum.
+        let hess = &mut s.hess[..n * n];
+        hess.fill(0.0);
+        for row in s.jac[..m * n].chunks_exact(n) {
+            for (a, &ja) in row.iter().enumerate() {
+                for (h, &jb) in hess[a * n..(a + 1) * n].iter_mut().zip(row) {
+                    *h += ja * jb;
                 }
             }
         }
+        hess.iter_mut().for_each(|h| *h *= weight);
         match &self.structure {
             Structure::Scalar(pattern) => {
                 let (col_ptr, row_idx) = (&pattern.col_ptr, &pattern.row_idx);
