@@ -469,12 +469,7 @@ impl<const B: usize, T: Entry> Rows<B> for BlockView<'_, B, T> {
     }
     #[inline]
     fn dot(&self, s: usize, f: usize, xj: &[f64; B]) -> f64 {
-        let a = &self.blocks[s][f];
-        let mut acc = a[0].to_f64() * xj[0];
-        for g in 1..B {
-            acc += a[g].to_f64() * xj[g];
-        }
-        acc
+        row_dot(&self.blocks[s][f], xj)
     }
 }
 
@@ -633,10 +628,10 @@ impl<const B: usize> Bsr<B> {
 
 /// sum_g a_g x_g, left to right.
 #[inline]
-fn row_dot<const B: usize>(a: &[f32; B], x: &[f64; B]) -> f64 {
-    let mut acc = f64::from(a[0]) * x[0];
+fn row_dot<const B: usize, T: Entry>(a: &[T; B], x: &[f64; B]) -> f64 {
+    let mut acc = a[0].to_f64() * x[0];
     for g in 1..B {
-        acc += f64::from(a[g]) * x[g];
+        acc += a[g].to_f64() * x[g];
     }
     acc
 }
