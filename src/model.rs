@@ -154,6 +154,12 @@ impl Model {
         self.terms[id.0].weight = weight;
     }
 
+    /// The layout, the weighted terms and the constraints, by value (to rewrap the terms
+    /// over other unknowns, as [`crate::terms::rotation_chart`] does).
+    pub fn into_parts(self) -> (Variables, Vec<WeightedTerm>, Vec<Arc<dyn Term>>) {
+        (self.vars, self.terms, self.constraints)
+    }
+
     pub fn terms(&self) -> &[WeightedTerm] {
         &self.terms
     }

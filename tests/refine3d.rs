@@ -6,7 +6,7 @@
 use bendfield::domain::{Mask, PixelGraph, StrokeConstraint, Transition};
 use bendfield::lift::{lift, normal, NodeHint};
 use bendfield::pipeline::bend3d::{bend3d, Bend3dParams, EPS_F_EXACT_2D};
-use bendfield::pipeline::refine3d::{refine3d, Refine3dParams};
+use bendfield::pipeline::refine3d::{refine3d, Refine3dParams, Refine3dSolver};
 use bendfield::pipeline::run::Preset;
 use bendfield::spec::Registry;
 use bendfield::synth::{generate, SceneKind, SceneParams};
@@ -89,6 +89,93 @@ fn bend3d_full_jacobian_matches_finite_differences() {
     for term in [term.clone(), term.with_surface_area()] {
         let err = finite_difference_error(&term, &x);
         assert!(err < 1e-7, "autodiff vs central differences: {err}");
+        // The hand Jacobian (image measure; the surface measure delegates to autodiff).
+        let err = check_jacobian(&term, &term, &x);
+        assert!(err < 1e-12, "hand vs autodiff: {err}");
+    }
+}
+
+/// The rotation chart's Jacobian (the wrapped term's, chained through d Exp(omega) x / d omega)
+/// against central differences of its own residuals, at random rotations up to 1 rad, on
+/// the torsion term over random transitions and on a one-node term.
+#[test]
+fn a_term_over_rotations_matches_finite_differences() {
+    use bendfield::terms::rotation_chart::{FrameLayout, RotationChart};
+    let (graph, _, _) = random_setup(21);
+    let n = graph.n_nodes();
+    let (_, ub, vb) = blocks(n);
+    let mut rng = Lcg(22);
+    // Unit orthogonal start frames.
+    let start: Vec<[f64; 6]> = (0..n)
+        .map(|_| {
+            let a = [
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(0.2, 1.0),
+            ];
+            let la = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            let u = a.map(|c| c / la);
+            let t = [
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            ];
+            let d = t[0] * u[0] + t[1] * u[1] + t[2] * u[2];
+            let w = [t[0] - d * u[0], t[1] - d * u[1], t[2] - d * u[2]];
+            let lw = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+            [u[0], u[1], u[2], w[0] / lw, w[1] / lw, w[2] / lw]
+        })
+        .collect();
+    let mut rvars = Variables::new(n);
+    let omega = rvars.add_block("omega", 3);
+    let layout = FrameLayout {
+        uu: ub,
+        vv: vb,
+        omega,
+        start: std::sync::Arc::new(start),
+    };
+    let x: Vec<f64> = (0..3 * n).map(|_| rng.range(-0.6, 0.6)).collect();
+    let inner: [Box<dyn Term>; 2] = [
+        Box::new(Bend3dFull::new(&graph, ub, vb)),
+        Box::new(AutoDiff(FrameConstraint::new(
+            ub,
+            vb,
+            FrameCondition::Orthogonal,
+        ))),
+    ];
+    for inner in inner {
+        let name = inner.name().to_string();
+        let chart = RotationChart::new(inner, layout.clone()).unwrap();
+        let (k, m) = (chart.arity(), chart.n_residuals());
+        let mut worst: f64 = 0.0;
+        let mut vars = vec![0u32; k];
+        for e in 0..chart.n_elements() {
+            chart.variables(e, &mut vars);
+            let xl: Vec<f64> = vars.iter().map(|&v| x[v as usize]).collect();
+            let (mut r, mut jac) = (vec![0.0; m], vec![0.0; m * k]);
+            chart.jacobian(e, &xl, &mut r, &mut jac);
+            let h = 1e-6;
+            for a in 0..k {
+                let (mut xp, mut xm) = (xl.clone(), xl.clone());
+                xp[a] += h;
+                xm[a] -= h;
+                let (mut rp, mut rm) = (vec![0.0; m], vec![0.0; m]);
+                chart.residuals(e, &xp, &mut rp);
+                chart.residuals(e, &xm, &mut rm);
+                for i in 0..m {
+                    let fd = (rp[i] - rm[i]) / (2.0 * h);
+                    worst = worst.max((fd - jac[i * k + a]).abs());
+                }
+            }
+            if name == "frame_orthogonality" {
+                // U . V of a rotated orthonormal frame: zero, whatever the rotation.
+                assert!(r[0].abs() < 1e-14, "{}", r[0]);
+            }
+        }
+        assert!(
+            worst < 1e-7,
+            "{name}: chain rule vs central differences {worst}"
+        );
     }
 }
 
@@ -116,8 +203,8 @@ fn bend3d_full_equals_eq4_where_the_image_plane_parts_agree() {
     for e in 0..Residual::n_elements(&full) {
         let mut a = [0u32; 18];
         let mut b = [0u32; 6];
-        full.variables(e, &mut a);
-        eq4.variables(e, &mut b);
+        Residual::variables(&full, e, &mut a);
+        Residual::variables(&eq4, e, &mut b);
         let xa: Vec<f64> = a.iter().map(|&i| x[i as usize]).collect();
         let xb: Vec<f64> = b.iter().map(|&i| z[i as usize]).collect();
         let (mut ra, mut rb) = ([0.0; 2], [0.0; 2]);
@@ -220,7 +307,8 @@ fn normal_change(uu: &[[f64; 3]], vv: &[[f64; 3]], reference: &[[f64; 3]]) -> (f
     (mean, errs.iter().copied().fold(0.0, f64::max))
 }
 
-fn refine3d_model() -> (Refine3dParams, StageModel) {
+/// The built-in refine3d stage with `solver` as its kind.
+fn refine3d_model(solver: Refine3dSolver) -> (Refine3dParams, StageModel) {
     let registry = Registry::builtin();
     let doc = bendfield::spec::load_builtin("refine3d", &registry).unwrap();
     let plan = bendfield::spec::run_params(&doc, Preset::Clean, &registry)
@@ -228,6 +316,8 @@ fn refine3d_model() -> (Refine3dParams, StageModel) {
         .refine3d
         .expect("the refine3d spec lists the stage");
     let mut model = plan.model;
+    let mut settings = plan.settings;
+    settings.solver = solver;
     // Exact input needs less of the minimal-foreshortening prior (as bend3d's tests).
     model
         .set_weight("frame_foreshortening", EPS_F_EXACT_2D)
@@ -237,8 +327,13 @@ fn refine3d_model() -> (Refine3dParams, StageModel) {
             .set_weight("projected_directions", w.parse().unwrap())
             .unwrap();
     }
-    (plan.settings, model)
+    (settings, model)
 }
+
+const SOLVERS: [Refine3dSolver; 2] = [
+    Refine3dSolver::AugmentedLagrangian,
+    Refine3dSolver::Rotations,
+];
 
 fn projections(f: &[[f64; 3]]) -> Vec<f64> {
     f.iter().flat_map(|a| [a[0], a[1]]).collect()
@@ -256,14 +351,17 @@ fn max_dot(uu: &[[f64; 3]], vv: &[[f64; 3]]) -> f64 {
 
 #[test]
 fn refine3d_stays_at_the_exact_field() {
-    let (params, model) = refine3d_model();
-    for kind in [SceneKind::Cylinder, SceneKind::Wave] {
+    for (kind, solver) in [SceneKind::Cylinder, SceneKind::Wave]
+        .into_iter()
+        .flat_map(|k| SOLVERS.map(|s| (k, s)))
+    {
+        let (params, model) = refine3d_model(solver);
         let s = exact(kind, 120);
         let t = std::time::Instant::now();
         let r = refine3d(&s.graph, &s.strokes, &s.uu, &s.vv, &params, &model).unwrap();
         let (mean, max) = normal_change(&r.uu, &r.vv, &s.normals);
         eprintln!(
-            "{kind:?} exact start: normals moved {mean:.4} deg mean, {max:.4} max; max |c| {:.1e}; {} outer, {:.2} s",
+            "{kind:?} {solver:?} exact start: normals moved {mean:.4} deg mean, {max:.4} max; max |c| {:.1e}; {} iterations, {:.2} s",
             r.report.max_violation,
             r.report.outer_iterations,
             t.elapsed().as_secs_f64()
@@ -274,7 +372,10 @@ fn refine3d_stays_at_the_exact_field() {
         // (0.84); without frame_foreshortening 0.16 and 0.16. The issue's
         // 0.05 is not reached: the quadrant differences' error at the truth is balanced
         // only by the data term (docs/refine3d.md).
-        assert!(mean < 0.3, "{kind:?}: the exact field moved by {mean} deg");
+        assert!(
+            mean < 0.3,
+            "{kind:?} {solver:?}: the exact field moved by {mean} deg"
+        );
     }
 }
 
@@ -302,7 +403,6 @@ fn perturbed(f: &[f64], graph: &PixelGraph, deg: f64, seed: u64, size: usize) ->
 /// 1.02 -> 0.82 deg (1.22 and 0.79 without frame_foreshortening).
 #[test]
 fn refine3d_moves_toward_the_truth_from_a_perturbed_2d_field() {
-    let (params, model) = refine3d_model();
     let mut bend3d_model = bendfield::spec::default_params(Preset::Clean)
         .bend3d
         .unwrap()
@@ -327,17 +427,36 @@ fn refine3d_moves_toward_the_truth_from_a_perturbed_2d_field() {
             &bend3d_model,
         )
         .unwrap();
-        let t = std::time::Instant::now();
-        let r = refine3d(&s.graph, &s.strokes, &b.uu, &b.vv, &params, &model).unwrap();
-        let (before, _) = normal_change(&b.uu, &b.vv, &s.normals);
-        let (after, _) = normal_change(&r.uu, &r.vv, &s.normals);
-        eprintln!(
-            "{kind:?} 2D angle off by 2 deg: bend3d {before:.3} deg -> refine3d {after:.3} deg ({} outer, {:.2} s)",
-            r.report.outer_iterations,
-            t.elapsed().as_secs_f64()
+        let mut results = Vec::new();
+        for solver in SOLVERS {
+            let (params, model) = refine3d_model(solver);
+            let t = std::time::Instant::now();
+            let r = refine3d(&s.graph, &s.strokes, &b.uu, &b.vv, &params, &model).unwrap();
+            let (before, _) = normal_change(&b.uu, &b.vv, &s.normals);
+            let (after, _) = normal_change(&r.uu, &r.vv, &s.normals);
+            eprintln!(
+                "{kind:?} {solver:?} 2D angle off by 2 deg: bend3d {before:.3} deg -> refine3d {after:.3} deg ({} iterations, {:.2} s)",
+                r.report.outer_iterations,
+                t.elapsed().as_secs_f64()
+            );
+            assert!(r.report.max_violation <= 1e-6);
+            assert!(max_dot(&r.uu, &r.vv) <= 1e-6);
+            assert!(after < before, "{kind:?} {solver:?}: {before} -> {after}");
+            results.push(r);
+        }
+        // Both parametrizations minimize the same energy on the same manifold.
+        let normals: Vec<[f64; 3]> = results[0]
+            .uu
+            .iter()
+            .zip(&results[0].vv)
+            .map(|(a, b)| normal(*a, *b))
+            .collect();
+        let (apart, _) = normal_change(&results[1].uu, &results[1].vv, &normals);
+        eprintln!("{kind:?}: augmented Lagrangian and rotations {apart:.4} deg apart");
+        assert!(
+            apart < 0.05,
+            "{kind:?}: the two solvers end {apart} deg apart"
         );
-        assert!(r.report.max_violation <= 1e-6);
-        assert!(after < before, "{kind:?}: {before} -> {after}");
     }
 }
 

@@ -5,10 +5,14 @@
 //! parts (u, v), so the angle error of the 2D field becomes tilt error; here they are
 //! free, held only by the strokes and a weak pull toward the 2D BendField.
 //!
-//! Unknowns: blocks `U` and `V` of dimension 3 per node, in each node's chart. The
-//! constraints (`unit_length`, `frame_orthogonality`) go to the augmented Lagrangian with
-//! its inner Levenberg-Marquardt, as in bend3d; a parametrization by a rotation per pixel
-//! would make them exact but needs a retraction step the DSL's solvers do not have.
+//! Unknowns: blocks `U` and `V` of dimension 3 per node, in each node's chart. Two solvers
+//! (the spec's `kind`):
+//! - `augmented_lagrangian`: the six components free, the constraints (`unit_length`,
+//!   `frame_orthogonality`) to the augmented Lagrangian with its inner
+//!   Levenberg-Marquardt, as in bend3d;
+//! - `rotations`: one rotation vector per node, U = Exp(omega) U0, V = Exp(omega) V0
+//!   ([`crate::terms::rotation_chart`]), Levenberg-Marquardt on the 3 unknowns per node;
+//!   the constraints hold by construction and are only checked at the end.
 
 use crate::domain::{PixelGraph, StrokeConstraint};
 use crate::error::{Error, Result};
@@ -17,7 +21,7 @@ use crate::record::StageRecord;
 use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
-use crate::solvers::gauss_newton::ModelProblem;
+use crate::solvers::gauss_newton::{minimize, GaussNewton, ModelProblem};
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
 use crate::term_kind::{StageContext, StageModel};
 use crate::variables::Variables;
@@ -27,11 +31,47 @@ use std::time::Instant;
 /// max |c| the stage must reach over its constraints (the tolerance).
 pub const FRAME_TOL: f64 = 1e-6;
 
-/// Settings of the refine3d stage: the spec's `solver` table. The `Default` impl is the
-/// only place their defaults are written.
+/// Iterations of the `rotations` solver's Levenberg-Marquardt loop at most.
+pub const ROTATION_ITERATIONS: u64 = 100;
+/// The `rotations` solver stops once a step lowers the energy by less than this fraction.
+/// Gauss-Newton's tail is linear here (a nonzero-residual problem): on the 400 px
+/// ground-truth cylinder 1e-5 stops after 22 iterations instead of 39 (1e-7) with the
+/// energy 0.0035% higher and the same normals to 0.001 deg; on bag l1 after 7 instead of
+/// 84, 0.09% higher, median against the authors' normals 10.63 against 10.61 deg
+/// (docs/refine3d.md, "One rotation per pixel").
+pub const ROTATION_PLATEAU: f64 = 1e-5;
+
+/// How the refine3d stage keeps the cross an orthonormal frame (the spec's solver kind).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Refine3dSolver {
+    /// Six components per node and the frame constraints to an augmented Lagrangian.
+    #[default]
+    AugmentedLagrangian,
+    /// One rotation per node ([`crate::terms::rotation_chart`]): the frame exactly.
+    Rotations,
+}
+
+impl Refine3dSolver {
+    /// The spec words, in the order of [`Refine3dSolver::from_word`].
+    pub const WORDS: &'static [&'static str] = &["augmented_lagrangian", "rotations"];
+
+    pub fn from_word(kind: &str) -> Option<Self> {
+        match kind {
+            "augmented_lagrangian" => Some(Refine3dSolver::AugmentedLagrangian),
+            "rotations" => Some(Refine3dSolver::Rotations),
+            _ => None,
+        }
+    }
+}
+
+/// Settings of the refine3d stage: the spec's `solver` table (its `kind` is
+/// [`Self::solver`]). The `Default` impl is the only place their defaults are written.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Refine3dParams {
+    /// The spec's solver kind.
+    #[serde(skip)]
+    pub solver: Refine3dSolver,
     /// Outer iterations of the augmented Lagrangian.
     pub max_outer: u64,
     /// Levenberg-Marquardt iterations per outer iteration.
@@ -40,6 +80,11 @@ pub struct Refine3dParams {
     pub linear: LinearChoice,
     /// Relative residual tolerance of the iterative linear solvers.
     pub linear_tol: f64,
+    /// `rotations`: Levenberg-Marquardt iterations at most ([`ROTATION_ITERATIONS`]).
+    pub iterations: u64,
+    /// `rotations`: stop once a step lowers the energy by less than this fraction
+    /// ([`ROTATION_PLATEAU`]).
+    pub plateau: f64,
 }
 
 impl Default for Refine3dParams {
@@ -47,8 +92,11 @@ impl Default for Refine3dParams {
         Refine3dParams {
             max_outer: 30,
             inner_iters: 10,
+            solver: Refine3dSolver::default(),
             linear: LinearChoice::Cholesky,
             linear_tol: 1e-8,
+            iterations: ROTATION_ITERATIONS,
+            plateau: ROTATION_PLATEAU,
         }
     }
 }
@@ -56,16 +104,27 @@ impl Default for Refine3dParams {
 impl Refine3dParams {
     /// One line per setting, for `bendfield energies` and docs/spec_reference.md.
     pub const DOCS: &'static [(&'static str, &'static str)] = &[
-        ("max_outer", "outer iterations of the augmented Lagrangian"),
+        (
+            "max_outer",
+            "augmented_lagrangian: outer iterations of the augmented Lagrangian",
+        ),
         (
             "inner_iters",
-            "Levenberg-Marquardt iterations per outer iteration",
+            "augmented_lagrangian: Levenberg-Marquardt iterations per outer iteration",
         ),
         (
             "linear",
-            "linear solver of the inner Levenberg-Marquardt steps: cholesky, pcg or amg",
+            "linear solver of the Levenberg-Marquardt steps: cholesky, pcg or amg",
         ),
         ("linear_tol", "relative residual tolerance of pcg and amg"),
+        (
+            "iterations",
+            "rotations: Levenberg-Marquardt iterations at most",
+        ),
+        (
+            "plateau",
+            "rotations: stop once a step lowers the energy by less than this fraction",
+        ),
     ];
 
     fn al(&self) -> AlParams {
@@ -146,6 +205,9 @@ pub fn refine3d(
         }
     }
     let energy_before = model.energies();
+    if params.solver == Refine3dSolver::Rotations {
+        return refine_by_rotations(graph, model, ub, vb, energy_before, params, t0);
+    }
     let log = EnergyLog::new(
         model
             .terms()
@@ -223,5 +285,115 @@ pub fn refine3d(
         record,
         history: log.snapshot(),
         report,
+    })
+}
+
+/// The `rotations` solver: the stage's terms rewrapped over one rotation vector per node
+/// (started at zero, i.e. at the normalized start frame), Levenberg-Marquardt to the
+/// plateau; the model's constraints are evaluated on the result.
+fn refine_by_rotations(
+    graph: &PixelGraph,
+    model: Model,
+    ub: crate::variables::Block,
+    vb: crate::variables::Block,
+    energy_before: Vec<crate::model::TermEnergy>,
+    params: &Refine3dParams,
+    t0: Instant,
+) -> Result<Refine3dResult> {
+    use crate::terms::rotation_chart::{FrameLayout, RotationChart};
+    let n = graph.n_nodes();
+    let (vars, terms, constraints) = model.into_parts();
+    let start: Vec<[f64; 6]> = (0..n)
+        .map(|k| {
+            let (u, v) = (
+                &vars.block_values(ub)[3 * k..3 * k + 3],
+                &vars.block_values(vb)[3 * k..3 * k + 3],
+            );
+            [u[0], u[1], u[2], v[0], v[1], v[2]]
+        })
+        .collect();
+    let mut rotations = Variables::new(n);
+    let omega = rotations.add_block("omega", 3);
+    let layout = FrameLayout {
+        uu: ub,
+        vv: vb,
+        omega,
+        start: std::sync::Arc::new(start),
+    };
+    let mut rmodel = Model::new(rotations);
+    for t in terms {
+        let chart = RotationChart::new(t.term, layout.clone())
+            .map_err(|e| Error::input(format!("stage refine3d, solver rotations: {e}")))?;
+        rmodel.add_named(&t.name, t.weight, Box::new(chart));
+    }
+    let log = EnergyLog::new(rmodel.terms().iter().map(|t| t.name.clone()).collect());
+    let mut problem = ModelProblem::new(rmodel, params.linear.method(params.linear_tol));
+    let (coords, class) =
+        crate::variables::unknown_pixels(graph, &problem.model.vars, problem.assembler.free_vars());
+    problem.linear.cholesky.set_coordinates(coords, class);
+    let (problem, report) = minimize(
+        problem,
+        GaussNewton::default().with_rel_tol(params.plateau),
+        params.iterations,
+        Some(log.clone()),
+    )?;
+    let w = problem.model.vars.block_values(omega);
+    let (uu, vv): (Vec<[f64; 3]>, Vec<[f64; 3]>) = (0..n)
+        .map(|k| layout.frame(k as u32, [w[3 * k], w[3 * k + 1], w[3 * k + 2]]))
+        .unzip();
+    // The constraints on the frames themselves (they hold by construction: rounding only).
+    let mut x = vars.values.clone();
+    for k in 0..n {
+        x[ub.offset + 3 * k..ub.offset + 3 * k + 3].copy_from_slice(&uu[k]);
+        x[vb.offset + 3 * k..vb.offset + 3 * k + 3].copy_from_slice(&vv[k]);
+    }
+    let max_violation = constraints
+        .iter()
+        .map(|c| crate::model::max_abs_residual(c.as_ref(), &x))
+        .fold(0.0f64, f64::max);
+    if !(max_violation <= FRAME_TOL) {
+        return Err(Error::solver(
+            "refine3d",
+            format!(
+                "after {} Levenberg-Marquardt iterations over rotations the frame constraints are off by {max_violation:.3e}, above the tolerance {FRAME_TOL:e} (a non-finite rotation?); no normals were written",
+                report.iterations
+            ),
+        ));
+    }
+    let record = StageRecord {
+        name: "refine3d".into(),
+        solver: format!(
+            "levenberg-marquardt over one rotation per node ({} iterations, {})",
+            report.iterations, report.termination
+        ),
+        unknowns: 3 * n,
+        energy_before,
+        energy_after: problem.model.energies(),
+        iterations: report.iterations,
+        max_constraint_violation: Some(max_violation),
+        seconds: [
+            ("total", t0.elapsed().as_secs_f64()),
+            ("assemble", problem.timings.assemble),
+            ("linear_setup", problem.timings.linear_setup),
+            ("linear_solve", problem.timings.linear_solve),
+            ("energy", problem.timings.energy),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect(),
+        ..Default::default()
+    };
+    Ok(Refine3dResult {
+        uu,
+        vv,
+        record,
+        history: log.snapshot(),
+        report: AlReport {
+            outer_iterations: report.iterations,
+            objective: report.energy,
+            max_violation,
+            converged: true,
+            termination: report.termination,
+        },
     })
 }

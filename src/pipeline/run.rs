@@ -442,10 +442,8 @@ pub(super) fn run_layer(
             let chosen = match &params.refine3d {
                 // (3ii') The full 3D refinement (issue 13): its cross replaces bend3d's.
                 Some(stage) => {
-                    let progress = StageProgress::stage(
-                        "refine3d",
-                        "full 3D refinement (Sec. 5.2, augmented Lagrangian)",
-                    );
+                    let progress =
+                        StageProgress::stage("refine3d", "full 3D refinement (Sec. 5.2)");
                     let full = refine3d::refine3d(
                         &graph,
                         &constraints,
@@ -455,7 +453,7 @@ pub(super) fn run_layer(
                         &stage.model,
                     )?;
                     progress.done(&format!(
-                        "refine3d: {} outer iterations, max |c| = {:.1e}, {:.2} s",
+                        "refine3d: {} iterations, max |c| = {:.1e}, {:.2} s",
                         full.record.iterations,
                         full.report.max_violation,
                         full.record.seconds["total"]

@@ -12,7 +12,7 @@ use crate::height::HeightParams;
 use crate::param::ParamParams;
 use crate::pipeline::bend2d::Bend2dParams;
 use crate::pipeline::bend3d::Bend3dParams;
-use crate::pipeline::refine3d::Refine3dParams;
+use crate::pipeline::refine3d::{Refine3dParams, Refine3dSolver};
 use crate::pipeline::run::{Preset, RunParams, StagePlan};
 use crate::sketch::StrokeParams;
 use crate::solvers::greedy_miq::GreedyParams;
@@ -88,7 +88,14 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
                 bend3d = Some(StagePlan { settings, model });
             }
             "refine3d" => {
-                let settings = overlay(&Refine3dParams::default(), given, &what)?;
+                let mut settings = overlay(&Refine3dParams::default(), given, &what)?;
+                settings.solver =
+                    Refine3dSolver::from_word(&st.solver.kind.value).ok_or_else(|| {
+                        st.solver.kind.at.error(format!(
+                            "unknown refine3d solver {:?}",
+                            st.solver.kind.value
+                        ))
+                    })?;
                 refine3d = Some(StagePlan { settings, model });
             }
             "integrate" => {

@@ -100,6 +100,9 @@ pub const STAGES: &[StageInfo] = &[
         solvers: &[SolverInfo {
             kind: "augmented_lagrangian",
             doc: "augmented Lagrangian on the unit-length and orthogonality constraints with inner Levenberg-Marquardt",
+        }, SolverInfo {
+            kind: "rotations",
+            doc: "Levenberg-Marquardt over one rotation vector per pixel, U = Exp(omega) U0, V = Exp(omega) V0: the frame stays orthonormal exactly (the constraints are checked at the end)",
         }],
         settings: SettingsInfo {
             docs: Refine3dParams::DOCS,

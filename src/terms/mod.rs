@@ -16,6 +16,7 @@ pub mod orthogonality;
 pub mod orthonormal_frame;
 pub mod param;
 pub mod projected_alignment;
+pub mod rotation_chart;
 pub mod squared_norm;
 pub mod vector_strokes;
 pub mod z_harmonic;
