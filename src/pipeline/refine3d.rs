@@ -52,9 +52,7 @@ pub enum Refine3dSolver {
 }
 
 impl Refine3dSolver {
-    /// The spec words, in the order of [`Refine3dSolver::from_word`].
-    pub const WORDS: &'static [&'static str] = &["augmented_lagrangian", "rotations"];
-
+    /// The solver of a spec's `kind` word.
     pub fn from_word(kind: &str) -> Option<Self> {
         match kind {
             "augmented_lagrangian" => Some(Refine3dSolver::AugmentedLagrangian),
@@ -392,7 +390,8 @@ fn refine_by_rotations(
             outer_iterations: report.iterations,
             objective: report.energy,
             max_violation,
-            converged: true,
+            // Stopped at the plateau, not at the iteration cap.
+            converged: report.iterations < params.iterations,
             termination: report.termination,
         },
     })
