@@ -301,14 +301,11 @@ fn refine_by_rotations(
     use crate::terms::rotation_chart::{FrameLayout, RotationChart};
     let n = graph.n_nodes();
     let (vars, terms, constraints) = model.into_parts();
-    let start: Vec<[f64; 6]> = (0..n)
-        .map(|k| {
-            let (u, v) = (
-                &vars.block_values(ub)[3 * k..3 * k + 3],
-                &vars.block_values(vb)[3 * k..3 * k + 3],
-            );
-            [u[0], u[1], u[2], v[0], v[1], v[2]]
-        })
+    let start: Vec<[f64; 6]> = vars
+        .block_values(ub)
+        .chunks_exact(3)
+        .zip(vars.block_values(vb).chunks_exact(3))
+        .map(|(u, v)| [u[0], u[1], u[2], v[0], v[1], v[2]])
         .collect();
     let mut rotations = Variables::new(n);
     let omega = rotations.add_block("omega", 3);

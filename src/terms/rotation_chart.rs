@@ -65,9 +65,8 @@ fn left_jacobian(w: [f64; 3]) -> [[f64; 3]; 3] {
     j
 }
 
-/// d Exp(w) x / d w = -[y]_x J_l(w), y = Exp(w) x (row-major 3x3).
-fn rotate_derivative(w: [f64; 3], y: [f64; 3]) -> [[f64; 3]; 3] {
-    let jl = left_jacobian(w);
+/// d Exp(w) x / d w = -[y]_x J_l(w), y = Exp(w) x (row-major 3x3), from `jl` = J_l(w).
+fn rotate_derivative(jl: &[[f64; 3]; 3], y: [f64; 3]) -> [[f64; 3]; 3] {
     // -[y]_x rows: (0, y2, -y1), (-y2, 0, y0), (y1, -y0, 0).
     let m = [[0.0, y[2], -y[1]], [-y[2], 0.0, y[0]], [y[1], -y[0], 0.0]];
     let mut d = [[0.0; 3]; 3];
@@ -252,9 +251,10 @@ impl Term for RotationChart {
         // d x_in[i] / d omega_slot = row `comp` of -[X]_x J_l(omega_slot).
         let mut d = [[[[0.0; 3]; 3]; 2]; MAX_NODES];
         for (s, ds) in d.iter_mut().enumerate().take(self.nodes_per_element) {
-            let w = [x[3 * s], x[3 * s + 1], x[3 * s + 2]];
+            // One J_l per node: U and V turn by the same rotation.
+            let jl = left_jacobian([x[3 * s], x[3 * s + 1], x[3 * s + 2]]);
             for which in 0..2 {
-                ds[which] = rotate_derivative(w, frames[s][which]);
+                ds[which] = rotate_derivative(&jl, frames[s][which]);
             }
         }
         jac[..m * n_out].fill(0.0);
@@ -288,7 +288,7 @@ mod tests {
             [0.2, -0.4, 0.1],
             [1.5, 0.3, -2.0],
         ] {
-            let d = rotate_derivative(w, rotate(w, x));
+            let d = rotate_derivative(&left_jacobian(w), rotate(w, x));
             for c in 0..3 {
                 let h = 1e-6;
                 let (mut wp, mut wm) = (w, w);
