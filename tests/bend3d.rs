@@ -10,7 +10,7 @@ use bendfield::solvers::augmented_lagrangian::{
     minimize_constrained, minimize_constrained_with, AlParams, AugmentedLagrangian,
 };
 use bendfield::solvers::branch_newton::{
-    minimize_on_branches, multipliers, BranchNewtonParams, HyperbolaBranch,
+    minimize_on_branches, multipliers, BranchNewtonParams, HyperbolaBranch, BACKTRACKING_STEPS,
 };
 use bendfield::solvers::gauss_newton::ModelProblem;
 use bendfield::solvers::LinearMethod;
@@ -296,6 +296,82 @@ fn branch_newton_and_its_multipliers_match_the_closed_form_optimum() {
     assert!((problem.model.vars.values[0] - x_star).abs() < 1e-6);
 }
 
+/// One saturating residual tanh(u_z - a): far from its root, Gauss-Newton's step is many
+/// times too long (s = 2: the step -sinh(s) cosh(s) = -13.6 lands where tanh^2 is ~1).
+struct Saturating(f64);
+
+impl Term for Saturating {
+    fn name(&self) -> &str {
+        "saturating"
+    }
+    fn n_elements(&self) -> usize {
+        1
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, _e: usize, out: &mut [u32]) {
+        out[0] = 0;
+    }
+    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
+        r[0] = (x[0] - self.0).tanh();
+    }
+    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        let t = (x[0] - self.0).tanh();
+        r[0] = t;
+        jac[0] = 1.0 - t * t;
+    }
+}
+
+/// Branch Newton on tanh(u_z - 1)^2 along u_z v_z = 1 from u_z = 3: the first steps raise
+/// the energy; shortening them along their direction reaches the same optimum (u_z = 1)
+/// with fewer factorizations than raising the damping alone.
+#[test]
+fn branch_newton_shortens_a_step_that_raises_the_energy() {
+    let run = |backtracking_steps: usize| {
+        let mut vars = Variables::new(1);
+        let zb = vars.add_block("z", 2);
+        vars.block_values_mut(zb).copy_from_slice(&[3.0, 1.0 / 3.0]);
+        let mut model = Model::new(vars);
+        model.add_term(1.0, Saturating(1.0));
+        model.add_constraint(Orthogonality::new(zb, &[1.0, 0.0], &[-1.0, 0.0]));
+        let mut problem = ModelProblem::new(model, LinearMethod::Cholesky);
+        let (branch, t0) = HyperbolaBranch::through(-1.0, 3.0, 1.0 / 3.0);
+        let mut t = vec![t0];
+        let params = BranchNewtonParams {
+            max_iters: 100,
+            rel_tol: 1e-12,
+            exact_hessian_below: 0.0,
+            backtracking_steps,
+            ..Default::default()
+        };
+        let report = minimize_on_branches(
+            &mut problem,
+            zb,
+            &[branch],
+            &mut t,
+            vec![[0.0, 0.0]],
+            params,
+        )
+        .unwrap();
+        let x = problem.model.vars.values.clone();
+        eprintln!("backtracking {backtracking_steps}: {report:?}, z {x:?}");
+        assert!((x[0] - 1.0).abs() < 1e-5, "{x:?} ({report:?})");
+        assert!((x[0] * x[1] - 1.0).abs() < 1e-12, "feasible");
+        report
+    };
+    let (plain, shortened) = (run(0), run(BACKTRACKING_STEPS));
+    assert!(shortened.backtracked > 0, "{shortened:?}");
+    assert_eq!(plain.backtracked, 0);
+    assert!(
+        shortened.factorizations < plain.factorizations,
+        "{shortened:?} vs {plain:?}"
+    );
+}
+
 fn exact_projection_error(kind: SceneKind, size: usize, params: &Bend3dParams) -> (f64, f64, f64) {
     let scene = generate(&SceneParams::new(kind, size, size)).unwrap();
     let graph = PixelGraph::new(&scene.mask);
@@ -384,6 +460,102 @@ fn bend3d_recovers_synthetic_normals_from_exact_projections() {
     }
 }
 
+/// Branch Newton's reduced systems solved by AMG-preconditioned CG (inexact steps) reach
+/// the normals of the Cholesky steps; the default backtracking and none agree too.
+#[test]
+fn branch_newton_linear_solvers_and_backtracking_reach_the_same_normals() {
+    use bendfield::solvers::LinearChoice;
+    for kind in [SceneKind::Cylinder, SceneKind::Wave] {
+        let base = exact_params(BranchNewtonMode::AfterRelaxation);
+        let (_, cholesky, _) = exact_projection_error(kind, 120, &base);
+        let amg = Bend3dParams {
+            branch_linear: LinearChoice::Amg,
+            ..base.clone()
+        };
+        let (_, by_amg, max_dot) = exact_projection_error(kind, 120, &amg);
+        let plain = Bend3dParams {
+            branch_backtracking: 0,
+            ..base.clone()
+        };
+        let (_, no_backtracking, _) = exact_projection_error(kind, 120, &plain);
+        eprintln!("{kind:?}: cholesky {cholesky:.5}, amg {by_amg:.5}, no backtracking {no_backtracking:.5}");
+        assert!(
+            (by_amg - cholesky).abs() < 0.01,
+            "{kind:?}: {by_amg} vs {cholesky}"
+        );
+        assert!(max_dot <= 1e-6, "{kind:?}: max |U.V| = {max_dot}");
+        assert!((no_backtracking - cholesky).abs() < 0.01);
+    }
+}
+
+/// The closed-form problem started far out on its branch, where full steps overshoot
+/// (docs/bend3d.md, "Shortened steps"): shortening them costs no more factorizations than
+/// raising the damping alone.
+#[test]
+fn shortened_steps_cost_no_more_factorizations_far_out_on_the_branch() {
+    for start in [8.0, 30.0, 100.0] {
+        let mut counts = Vec::new();
+        for backtracking_steps in [0, BACKTRACKING_STEPS] {
+            let (mut problem, zb, x_star, f_star) = closed_form_problem();
+            problem
+                .model
+                .vars
+                .values
+                .copy_from_slice(&[start, 1.0 / start]);
+            let (branch, t0) = HyperbolaBranch::through(-1.0, start, 1.0 / start);
+            let mut t = vec![t0];
+            let params = BranchNewtonParams {
+                max_iters: 1000,
+                rel_tol: 1e-13,
+                backtracking_steps,
+                ..Default::default()
+            };
+            let report = minimize_on_branches(
+                &mut problem,
+                zb,
+                &[branch],
+                &mut t,
+                vec![[0.0, 0.0]],
+                params,
+            )
+            .unwrap();
+            let x = problem.model.vars.values[0];
+            eprintln!("from {start}, backtracking {backtracking_steps}: {report:?}");
+            assert!(
+                (x - x_star).abs() < 1e-6,
+                "x = {x} vs {x_star} ({report:?})"
+            );
+            assert!((report.energy_after - f_star).abs() < 1e-10);
+            counts.push(report.factorizations);
+        }
+        assert!(counts[1] <= counts[0], "from {start}: {counts:?}");
+    }
+}
+
+#[test]
+fn branch_newton_rejects_a_linear_solver_it_cannot_use() {
+    use bendfield::solvers::LinearChoice;
+    let scene = generate(&SceneParams::new(SceneKind::Cylinder, 32, 32)).unwrap();
+    let graph = PixelGraph::new(&scene.mask);
+    let n = graph.n_nodes();
+    let (u, v) = (vec![1.0; 2 * n], vec![0.5; 2 * n]);
+    let (uu, vv) = (vec![[1.0, 0.0, 0.0]; n], vec![[0.0, 1.0, 0.0]; n]);
+    for choice in [LinearChoice::Pcg, LinearChoice::Multigrid] {
+        let params = Bend3dParams {
+            branch_linear: choice,
+            ..Default::default()
+        };
+        let Err(e) = bend3d(&graph, &u, &v, &uu, &vv, &params, &exact_model()) else {
+            panic!("{choice:?} accepted");
+        };
+        let m = e.to_string();
+        assert!(
+            m.contains("branch_linear") && m.contains("cholesky or amg"),
+            "{m}"
+        );
+    }
+}
+
 #[test]
 fn a_hint_the_3d_stages_turn_over_is_reported_and_kept_hints_are_not() {
     use bendfield::pipeline::run::{run, Preset, RunInputs};
@@ -455,6 +627,7 @@ fn exact_hessian_steps_reach_the_optimum_in_fewer_iterations() {
                 max_iters: 100,
                 rel_tol: 1e-13,
                 exact_hessian_below,
+                ..Default::default()
             },
         );
         let x = problem.model.vars.values[0];

@@ -12,7 +12,8 @@ use crate::solvers::augmented_lagrangian::{
     minimize_constrained_with, AlParams, AlReport, AugmentedLagrangian, PENALTY_PREFIX,
 };
 use crate::solvers::branch_newton::{
-    minimize_on_branches, multipliers as hyperbola_multipliers, BranchNewtonParams, HyperbolaBranch,
+    minimize_on_branches, multipliers as hyperbola_multipliers, BranchLinear, BranchNewtonParams,
+    HyperbolaBranch,
 };
 use crate::solvers::gauss_newton::ModelProblem;
 use crate::solvers::{EnergyLog, IterationRecord, LinearChoice};
@@ -90,7 +91,17 @@ pub struct Bend3dParams {
     /// Branch Newton takes exact-Hessian steps once a step lowers the energy by less than
     /// this fraction ([`crate::solvers::branch_newton::EXACT_HESSIAN_BELOW`]); 0: never.
     pub branch_exact_hessian: f64,
+    /// Shortened trials along a branch Newton step that raised the energy before the
+    /// damping is raised ([`crate::solvers::branch_newton::BACKTRACKING_STEPS`]; 0: none).
+    pub branch_backtracking: u64,
+    /// Linear solver of branch Newton's reduced systems: cholesky or amg.
+    pub branch_linear: LinearChoice,
+    /// Relative residual tolerance of `branch_linear = "amg"` ([`BRANCH_AMG_TOL`]).
+    pub branch_linear_tol: f64,
 }
+
+/// Default of [`Bend3dParams::branch_linear_tol`].
+pub const BRANCH_AMG_TOL: f64 = 1e-6;
 
 impl Default for Bend3dParams {
     fn default() -> Self {
@@ -113,6 +124,9 @@ impl Default for Bend3dParams {
             coarse_starts: BEND3D_COARSE_STARTS,
             branch_tol: BRANCH_NEWTON_REL_TOL,
             branch_exact_hessian: crate::solvers::branch_newton::EXACT_HESSIAN_BELOW,
+            branch_backtracking: crate::solvers::branch_newton::BACKTRACKING_STEPS as u64,
+            branch_linear: LinearChoice::Cholesky,
+            branch_linear_tol: BRANCH_AMG_TOL,
         }
     }
 }
@@ -169,6 +183,18 @@ impl Bend3dParams {
         (
             "branch_exact_hessian",
             "once a branch Newton step lowers Eq. 4's energy by less than this fraction, the steps take the exact Hessian (the branch map's curvature of either sign; its positive part where the exact one is not positive definite): quadratic instead of linear convergence near the minimum; 0: the positive part always",
+        ),
+        (
+            "branch_backtracking",
+            "shortened trials along a branch Newton step that raised Eq. 4's energy (each at the minimum of the quadratic through the energy, its slope and the last trial, within 0.1-0.5 of the last length) before the damping is raised and the system solved again; 0: none",
+        ),
+        (
+            "branch_linear",
+            "linear solver of branch Newton's reduced systems (one unknown per node): cholesky (exact steps) or amg (AMG-preconditioned CG to branch_linear_tol, an inexact Newton step)",
+        ),
+        (
+            "branch_linear_tol",
+            "relative residual tolerance of branch_linear = \"amg\"",
         ),
     ];
 }
@@ -309,7 +335,31 @@ pub fn bend3d(
     params: &Bend3dParams,
     terms: &StageModel,
 ) -> Result<Bend3dResult> {
+    branch_linear(params)?;
     solve(graph, u, v, uu0, vv0, params, terms, SELECT_LEVEL)
+}
+
+/// ", K shortened steps" for the solver line when branch Newton shortened any.
+fn shortened(steps: usize) -> String {
+    match steps {
+        0 => String::new(),
+        1 => ", 1 shortened step".into(),
+        k => format!(", {k} shortened steps"),
+    }
+}
+
+/// Branch Newton's linear solver as the spec names it (`branch_linear`).
+fn branch_linear(params: &Bend3dParams) -> Result<BranchLinear> {
+    match params.branch_linear {
+        LinearChoice::Cholesky => Ok(BranchLinear::Cholesky),
+        LinearChoice::Amg => Ok(BranchLinear::Amg {
+            tol: params.branch_linear_tol,
+        }),
+        LinearChoice::Pcg | LinearChoice::Multigrid => Err(Error::input(format!(
+            "stage bend3d: branch_linear = \"{}\" is not available for branch Newton's one unknown per node (cholesky or amg)",
+            if params.branch_linear == LinearChoice::Pcg { "pcg" } else { "multigrid" }
+        ))),
+    }
 }
 
 /// The coarse level on which the depths of `coarse_starts` are compared: level 2 has a
@@ -431,6 +481,7 @@ fn solve(
                 [c as f32, r as f32]
             })
             .collect();
+        let branch_linear = branch_linear(params)?;
         // Spec terms on other blocks make the reduction inapplicable: the augmented
         // Lagrangian then goes on alone.
         if let Ok(report) = minimize_on_branches(
@@ -442,13 +493,27 @@ fn solve(
             BranchNewtonParams {
                 rel_tol: params.branch_tol,
                 exact_hessian_below: params.branch_exact_hessian,
+                linear: branch_linear,
+                backtracking_steps: params.branch_backtracking as usize,
                 ..Default::default()
             },
         ) {
-            solver_name.push(format!(
-                "branch-newton ({} iterations, {} factorizations)",
-                report.iterations, report.factorizations
-            ));
+            solver_name.push(if branch_linear.is_direct() {
+                format!(
+                    "branch-newton ({} iterations, {} factorizations{})",
+                    report.iterations,
+                    report.factorizations,
+                    shortened(report.backtracked)
+                )
+            } else {
+                format!(
+                    "branch-newton ({} iterations, {} AMG-CG solves, {} CG iterations{})",
+                    report.iterations,
+                    report.factorizations,
+                    report.cg_iterations,
+                    shortened(report.backtracked)
+                )
+            });
             seconds.push(("branch_newton".to_string(), t1.elapsed().as_secs_f64()));
             branch_newton = Some(report.converged);
         }

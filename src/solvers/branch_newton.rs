@@ -18,8 +18,10 @@
 //!
 //!   (P^T (J^T W J) P + diag(max(0, (J^T W r) . z''))) dt = -P^T J^T W r,  P = dz/dt,
 //!
-//! Levenberg-Marquardt damped, on the node adjacency pattern (a quarter of the nonzeros of
-//! the (u_z, v_z) system, so each sparse Cholesky costs far less). E_bend3D's residuals are
+//! Levenberg-Marquardt damped (a step that raises the energy is first shortened along its
+//! direction, [`BranchNewtonParams::backtracking_steps`]), on the node adjacency pattern
+//! (a quarter of the nonzeros of the (u_z, v_z) system, so each sparse Cholesky costs far
+//! less). E_bend3D's residuals are
 //! linear in z, so the only second-order term the Gauss-Newton part lacks is the map's
 //! curvature (J^T W r) . z''; its positive part keeps the system positive definite far
 //! from the minimum, and near it (once a step gains less than
@@ -29,13 +31,15 @@
 //! of the augmented Lagrangian ([`super::augmented_lagrangian`]), which then only has to
 //! confirm the KKT point; [`multipliers`] gives it the matching Lagrange multipliers.
 
+use super::amg::{Amg, AmgParams};
 use super::cholesky::SparseCholesky;
 use super::gauss_newton::ModelProblem;
+use super::pcg::Pcg;
 use crate::domain::NONE;
 use crate::error::{Error, Result};
 use crate::sparse::Pattern;
 use crate::variables::Block;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Smallest |u . v| a branch is built for: below it the hyperbola is that of +-C_MIN.
 pub const C_MIN: f64 = 1e-12;
@@ -111,6 +115,44 @@ pub struct BranchNewtonParams {
     /// the exact Hessian, whose curvature term may be negative, before the safeguarded one
     /// ([`EXACT_HESSIAN_BELOW`]); 0: the safeguarded Hessian always.
     pub exact_hessian_below: f64,
+    /// How each step's reduced system is solved.
+    pub linear: BranchLinear,
+    /// Shortened trials along a safeguarded step that raised the energy, before the
+    /// damping is raised and the system solved again ([`BACKTRACKING_STEPS`]; 0: none).
+    pub backtracking_steps: usize,
+}
+
+/// Default of [`BranchNewtonParams::backtracking_steps`]. On water_jug l1 the first
+/// safeguarded step at full resolution raises Eq. 4's energy (the branch map's curvature:
+/// gain ratio -0.02); raising the damping by 10x five times did not change that step, so
+/// it cost five factorizations (0.3 s each), where one shortened step (to 0.49) gains 95%
+/// of its prediction: 17 -> 7 factorizations, branch Newton 10.0 -> 3.9 s (bench medians),
+/// Eq. 4's energy 1e-6 lower (docs/bend3d.md, "Shortened steps"). The other inputs of the
+/// quality set keep their figures.
+pub const BACKTRACKING_STEPS: usize = 4;
+
+/// The linear solver of branch Newton's reduced systems (one unknown per node).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BranchLinear {
+    /// Sparse Cholesky (nested dissection on the node positions): exact steps, and a
+    /// failed factorization is the test of positive definiteness.
+    Cholesky,
+    /// CG preconditioned by smoothed-aggregation AMG ([`super::amg`]), built for each
+    /// damped matrix, to relative residual `tol`: an inexact Newton step. CG's breakdown
+    /// (p^T A p <= 0) or an AMG setup failure stands for a failed factorization.
+    Amg { tol: f64 },
+}
+
+/// Iteration cap of [`BranchLinear::Amg`]'s CG (water_jug l1's reduced systems took about
+/// 104): hitting it counts as a failed factorization.
+pub const BRANCH_AMG_MAX_ITERS: usize = 200;
+
+impl BranchLinear {
+    /// Whether each step's system is solved exactly (up to rounding).
+    pub fn is_direct(&self) -> bool {
+        matches!(self, BranchLinear::Cholesky)
+    }
 }
 
 /// Default of [`BranchNewtonParams::exact_hessian_below`]. With the curvature term's
@@ -134,6 +176,8 @@ impl Default for BranchNewtonParams {
             max_iters: 50,
             rel_tol: 1e-9,
             exact_hessian_below: EXACT_HESSIAN_BELOW,
+            linear: BranchLinear::Cholesky,
+            backtracking_steps: BACKTRACKING_STEPS,
         }
     }
 }
@@ -143,6 +187,10 @@ impl Default for BranchNewtonParams {
 pub struct BranchNewtonReport {
     pub iterations: usize,
     pub factorizations: usize,
+    /// CG iterations summed over the steps ([`BranchLinear::Amg`]; 0 for Cholesky).
+    pub cg_iterations: usize,
+    /// Steps taken shortened ([`BranchNewtonParams::backtracking_steps`]).
+    pub backtracked: usize,
     pub energy_before: f64,
     pub energy_after: f64,
     /// Stopped because a step lowered the energy by less than `rel_tol` (not by the
@@ -251,6 +299,8 @@ pub fn minimize_on_branches(
     let mut report = BranchNewtonReport {
         iterations: 0,
         factorizations: 0,
+        cg_iterations: 0,
+        backtracked: 0,
         energy_before,
         energy_after: energy_before,
         converged: false,
@@ -304,11 +354,43 @@ pub fn minimize_on_branches(
             for &dk in &red.pattern.diag {
                 damped[dk] += damping * matrix[dk].abs().max(1e-12);
             }
+            // A diagonal entry <= 0 rules out positive definiteness, so the exact Hessian
+            // fails without a factorization (water_jug l1: a node whose Gauss-Newton
+            // diagonal is 0 and whose curvature is negative).
+            if use_full
+                && red
+                    .pattern
+                    .diag
+                    .iter()
+                    .any(|&dk| damped[dk] <= 0.0 || damped[dk].is_nan())
+            {
+                (use_full, full_curvature, exact_failed) = (false, false, true);
+                continue;
+            }
             report.factorizations += 1;
-            let solved = cholesky.factorize(&red.pattern, &damped).and_then(|_| {
-                let mut dt = rhs.clone();
-                cholesky.solve_in_place(&mut dt).map(|_| dt)
-            });
+            let solved = match params.linear {
+                BranchLinear::Cholesky => {
+                    cholesky.factorize(&red.pattern, &damped).and_then(|_| {
+                        let mut dt = rhs.clone();
+                        cholesky.solve_in_place(&mut dt).map(|_| dt)
+                    })
+                }
+                BranchLinear::Amg { tol } => Amg::new(&red.pattern, &damped, &AmgParams::default())
+                    .and_then(|mut amg| {
+                        let pcg = Pcg {
+                            tol,
+                            max_iters: BRANCH_AMG_MAX_ITERS,
+                        };
+                        let mut dt = vec![0.0; n];
+                        let r = amg.solve(&pcg, &red.pattern, &damped, &rhs, &mut dt);
+                        report.cg_iterations += r.iterations;
+                        if r.converged {
+                            Ok(dt)
+                        } else {
+                            Err(Error::solver("branch-newton", "CG did not converge"))
+                        }
+                    }),
+            };
             let Ok(dt) = solved else {
                 if use_full {
                     (use_full, full_curvature, exact_failed) = (false, false, true);
@@ -324,16 +406,41 @@ pub fn minimize_on_branches(
             // EXACT_STEP_MIN_RATIO of the decrease the model predicted (rhs . dt for
             // E = r^T W r).
             let predicted: f64 = rhs.iter().zip(&dt).map(|(a, b)| a * b).sum();
-            let t_new: Vec<f64> = t.iter().zip(&dt).map(|(a, b)| a + b).collect();
+            let mut t_new: Vec<f64> = t.iter().zip(&dt).map(|(a, b)| a + b).collect();
             let mut x_new = x.clone();
-            let points_new = place(&mut x_new, &t_new);
-            let e_new = problem.model.energy_at(&x_new);
+            let mut points_new = place(&mut x_new, &t_new);
+            let mut e_new = problem.model.energy_at(&x_new);
+            // A safeguarded step that raises the energy is shortened along its direction
+            // (a descent direction: the safeguarded Hessian is positive definite) before
+            // the damping is raised, since an energy costs a fraction of a factorization.
+            // Each trial length minimizes the quadratic through E, its slope -2 predicted
+            // (E = r^T W r) and the last trial, kept within [0.1, 0.5] of the last length
+            // (Nocedal & Wright, Sec. 3.5).
+            let mut step = 1.0;
+            if !use_full && e_new > energy {
+                let mut e_trial = e_new;
+                for _ in 0..params.backtracking_steps {
+                    let k = (e_trial - energy + 2.0 * predicted * step) / (step * step);
+                    let a = if k > 0.0 { predicted / k } else { 0.5 * step };
+                    step = a.clamp(0.1 * step, 0.5 * step);
+                    let t_try: Vec<f64> = t.iter().zip(&dt).map(|(a, b)| a + step * b).collect();
+                    let mut x_try = x.clone();
+                    let points_try = place(&mut x_try, &t_try);
+                    let e_try = problem.model.energy_at(&x_try);
+                    e_trial = e_try;
+                    if e_try < energy {
+                        (t_new, x_new, points_new, e_new) = (t_try, x_try, points_try, e_try);
+                        break;
+                    }
+                }
+            }
             if use_full && !(energy - e_new >= EXACT_STEP_MIN_RATIO * predicted) {
                 (use_full, full_curvature, exact_failed) = (false, false, true);
                 continue;
             }
             if e_new <= energy {
-                let done = energy - e_new <= params.rel_tol * energy.abs();
+                // A shortened step's small gain says nothing of convergence.
+                let done = step == 1.0 && energy - e_new <= params.rel_tol * energy.abs();
                 if !exact_failed && energy - e_new <= params.exact_hessian_below * energy.abs() {
                     full_curvature = true;
                 }
@@ -341,7 +448,11 @@ pub fn minimize_on_branches(
                 x = x_new;
                 points = points_new;
                 energy = e_new;
-                damping = (damping / 10.0).max(1e-9);
+                if step < 1.0 {
+                    report.backtracked += 1;
+                } else {
+                    damping = (damping / 10.0).max(1e-9);
+                }
                 if done {
                     report.converged = true;
                     break 'outer;
