@@ -590,3 +590,73 @@ fn conflicting_element_chunks_assemble_every_contribution_once() {
         }
     }
 }
+
+/// One saturating residual tanh(x - 1) from x = 3: Gauss-Newton's step -sinh(2) cosh(2) =
+/// -13.6 lands where tanh^2 is ~1, so Levenberg-Marquardt rejects it until the damping
+/// has grown; a shortened step gains at once.
+struct Saturating;
+
+impl bendfield::term::Term for Saturating {
+    fn name(&self) -> &str {
+        "saturating"
+    }
+    fn n_elements(&self) -> usize {
+        1
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, _e: usize, out: &mut [u32]) {
+        out[0] = 0;
+    }
+    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
+        r[0] = (x[0] - 1.0).tanh();
+    }
+    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        let t = (x[0] - 1.0).tanh();
+        r[0] = t;
+        jac[0] = 1.0 - t * t;
+    }
+}
+
+fn saturating_run(lambda_min: f64, backtracking: usize) -> (f64, usize, Vec<f64>) {
+    let mut vars = Variables::new(1);
+    let b = vars.add_block("x", 1);
+    vars.block_values_mut(b)[0] = 3.0;
+    let mut model = Model::new(vars);
+    model.add_term(1.0, Saturating);
+    let problem = ModelProblem::new(model, LinearMethod::Cholesky);
+    let log = EnergyLog::new(vec!["saturating".into()]);
+    let solver = GaussNewton::default()
+        .with_rel_tol(1e-14)
+        .with_safeguards(lambda_min, backtracking);
+    let (problem, _) = minimize(problem, solver, 200, Some(log.clone())).unwrap();
+    let lambdas = log.snapshot().iter().map(|r| r.lambda).collect();
+    (
+        problem.model.vars.values[0],
+        problem.linear.cholesky.numeric_factorizations,
+        lambdas,
+    )
+}
+
+#[test]
+fn levenberg_marquardt_shortens_a_step_that_raises_the_energy() {
+    use bendfield::solvers::gauss_newton::{BACKTRACKING_STEPS, LAMBDA_MIN};
+    let (x_plain, plain, _) = saturating_run(LAMBDA_MIN, 0);
+    let (x_short, short, _) = saturating_run(LAMBDA_MIN, BACKTRACKING_STEPS);
+    eprintln!("factorizations: {plain} rejecting, {short} shortening");
+    assert!((x_plain - 1.0).abs() < 1e-6 && (x_short - 1.0).abs() < 1e-6);
+    assert!(short < plain, "{short} vs {plain}");
+}
+
+#[test]
+fn levenberg_marquardt_damping_stays_above_its_floor() {
+    use bendfield::solvers::gauss_newton::{BACKTRACKING_STEPS, LAMBDA_MIN};
+    let (_, _, floored) = saturating_run(LAMBDA_MIN, BACKTRACKING_STEPS);
+    let (_, _, unfloored) = saturating_run(0.0, BACKTRACKING_STEPS);
+    assert!(floored.iter().all(|&l| l >= LAMBDA_MIN), "{floored:?}");
+    assert!(unfloored.iter().any(|&l| l < LAMBDA_MIN), "{unfloored:?}");
+}

@@ -49,7 +49,7 @@ pub struct BenchArgs {
 /// Rows that count (CG iterations, linear solves) rather than time.
 fn is_count(row: &str) -> bool {
     let name = row.rsplit('.').next().unwrap_or(row);
-    name.contains("cg_iterations") || name.ends_with("linear_solves")
+    name.contains("cg_iterations") || name.ends_with("linear_solves") || name.ends_with("_steps")
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

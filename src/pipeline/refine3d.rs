@@ -83,6 +83,12 @@ pub struct Refine3dParams {
     /// `rotations`: stop once a step lowers the energy by less than this fraction
     /// ([`ROTATION_PLATEAU`]).
     pub plateau: f64,
+    /// `rotations`: the least damping of the Levenberg-Marquardt steps
+    /// ([`crate::solvers::gauss_newton::LAMBDA_MIN`]).
+    pub lambda_min: f64,
+    /// `rotations`: shortened trials along a step that raised the energy before it is
+    /// rejected ([`crate::solvers::gauss_newton::BACKTRACKING_STEPS`]; 0: none).
+    pub backtracking: u64,
 }
 
 impl Default for Refine3dParams {
@@ -95,6 +101,8 @@ impl Default for Refine3dParams {
             linear_tol: 1e-8,
             iterations: ROTATION_ITERATIONS,
             plateau: ROTATION_PLATEAU,
+            lambda_min: crate::solvers::gauss_newton::LAMBDA_MIN,
+            backtracking: crate::solvers::gauss_newton::BACKTRACKING_STEPS as u64,
         }
     }
 }
@@ -122,6 +130,14 @@ impl Refine3dParams {
         (
             "plateau",
             "rotations: stop once a step lowers the energy by less than this fraction",
+        ),
+        (
+            "lambda_min",
+            "rotations: the least Levenberg-Marquardt damping (relative to the diagonal); the damping falls 10x after each full step down to it, so a rejected step needs few rises (0: no floor)",
+        ),
+        (
+            "backtracking",
+            "rotations: shortened trials along a step that raised the energy (each at the minimum of the quadratic through the energy, its slope and the last trial, within 0.1-0.5 of the last length) before the step is rejected and the system filled and solved again; 0: none",
         ),
     ];
 
@@ -328,7 +344,9 @@ fn refine_by_rotations(
     problem.linear.cholesky.set_coordinates(coords, class);
     let (problem, report) = minimize(
         problem,
-        GaussNewton::default().with_rel_tol(params.plateau),
+        GaussNewton::default()
+            .with_rel_tol(params.plateau)
+            .with_safeguards(params.lambda_min, params.backtracking as usize),
         params.iterations,
         Some(log.clone()),
     )?;
@@ -372,6 +390,8 @@ fn refine_by_rotations(
             ("linear_setup", problem.timings.linear_setup),
             ("linear_solve", problem.timings.linear_solve),
             ("energy", problem.timings.energy),
+            ("shortened_steps", problem.timings.shortened_steps as f64),
+            ("rejected_steps", problem.timings.rejected_steps as f64),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))

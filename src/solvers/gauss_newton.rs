@@ -62,6 +62,10 @@ pub struct StepTimings {
     pub cg_iterations_max: u64,
     /// Building the multigrid's pixel-graph hierarchy, once per stage.
     pub hierarchy: f64,
+    /// Accepted Levenberg-Marquardt steps that were shortened ([`GaussNewton::backtracking`]),
+    /// and steps rejected (each costs a fill and a solve).
+    pub shortened_steps: u64,
+    pub rejected_steps: u64,
 }
 
 impl StepTimings {
@@ -157,6 +161,12 @@ pub struct GaussNewton {
     pub lambda: f64,
     /// Damping is divided by this after an accepted step and multiplied after a rejected one.
     pub lambda_factor: f64,
+    /// The damping never falls below this ([`LAMBDA_MIN`]): a rejected step then needs a few
+    /// rises, not one per accepted step before it.
+    pub lambda_min: f64,
+    /// Shortened trials along a step that raised the energy before the step is rejected
+    /// ([`BACKTRACKING_STEPS`]; 0: none).
+    pub backtracking: usize,
     /// Converged when the energy decreases by less than `rel_tol * energy`.
     pub rel_tol: f64,
     /// Inexact steps for the iterative linear solvers ([`Forcing`]); None solves every
@@ -183,12 +193,28 @@ pub struct Forcing {
     pub eta_max: f64,
 }
 
+/// Default of [`GaussNewton::lambda_min`]. Without a floor the damping fell by 10x after
+/// each of refine3d's 25 accepted steps on vacuum l1 (to 1e-29, where it has no effect on
+/// the diagonal), so the first step that raised the energy was rejected 24 times, each a
+/// fill and a factorization (2.6 s), before the damping mattered again (docs/refine3d.md).
+/// The bend2d stage takes at most 4 accepted steps per level from its 1e-4, so it never
+/// reaches the floor.
+pub const LAMBDA_MIN: f64 = 1e-9;
+
+/// Default of [`GaussNewton::backtracking`]: a step that raises the energy is shortened
+/// along its direction (a descent direction of the damped, positive definite model) up to
+/// this many times, each one energy evaluation, before it is rejected and the system is
+/// filled and solved again.
+pub const BACKTRACKING_STEPS: usize = 4;
+
 impl Default for GaussNewton {
     fn default() -> Self {
         GaussNewton {
             levenberg_marquardt: true,
             lambda: 1e-4,
             lambda_factor: 10.0,
+            lambda_min: LAMBDA_MIN,
+            backtracking: BACKTRACKING_STEPS,
             rel_tol: 1e-10,
             forcing: None,
             converged: false,
@@ -202,6 +228,16 @@ impl GaussNewton {
     /// relative.
     pub fn with_rel_tol(self, rel_tol: f64) -> Self {
         GaussNewton { rel_tol, ..self }
+    }
+
+    /// The same loop with another damping floor and number of shortened trials
+    /// ([`GaussNewton::lambda_min`], [`GaussNewton::backtracking`]).
+    pub fn with_safeguards(self, lambda_min: f64, backtracking: usize) -> Self {
+        GaussNewton {
+            lambda_min,
+            backtracking,
+            ..self
+        }
     }
 
     /// The same loop with inexact linear solves ([`Forcing`]).
@@ -317,13 +353,42 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         let mut x_new = x.clone();
         p.assembler.add_step(&mut x_new, &dx);
         let t = Instant::now();
-        let e_new = p.model.energy_at(&x_new);
+        let mut e_new = p.model.energy_at(&x_new);
+        // A step that raised the energy, shortened along its direction: each trial length
+        // minimizes the quadratic through E, its slope 2 J^T W r . dx = -2 rhs . dx and the
+        // last trial, kept within [0.1, 0.5] of the last length (Nocedal & Wright,
+        // Sec. 3.5).
+        let mut step = 1.0;
+        if self.levenberg_marquardt && e_new > e_old && self.backtracking > 0 {
+            let predicted: f64 = rhs.iter().zip(&dx).map(|(a, b)| a * b).sum();
+            let mut e_trial = e_new;
+            let mut scaled = vec![0.0; dx.len()];
+            for _ in 0..self.backtracking {
+                let k = (e_trial - e_old + 2.0 * predicted * step) / (step * step);
+                let a = if k > 0.0 { predicted / k } else { 0.5 * step };
+                step = a.clamp(0.1 * step, 0.5 * step);
+                scaled.iter_mut().zip(&dx).for_each(|(s, d)| *s = step * d);
+                let mut x_try = x.clone();
+                p.assembler.add_step(&mut x_try, &scaled);
+                e_trial = p.model.energy_at(&x_try);
+                if e_trial < e_old {
+                    (x_new, e_new) = (x_try, e_trial);
+                    break;
+                }
+            }
+        }
         p.timings.energy += t.elapsed().as_secs_f64();
         let accept = !self.levenberg_marquardt || e_new <= e_old;
+        let shortened = accept && step < 1.0;
+        p.timings.shortened_steps += u64::from(shortened);
+        p.timings.rejected_steps += u64::from(!accept);
         let (x_next, e_next) = if accept { (x_new, e_new) } else { (x, e_old) };
         if self.levenberg_marquardt {
-            self.lambda = if accept {
-                self.lambda / self.lambda_factor
+            // A shortened step keeps the damping where it was.
+            self.lambda = if shortened {
+                self.lambda
+            } else if accept {
+                (self.lambda / self.lambda_factor).max(self.lambda_min)
             } else {
                 self.lambda * self.lambda_factor
             };
@@ -331,7 +396,8 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         if accept {
             self.last_decrease = Some((e_old - e_new).abs() / e_old.abs().max(f64::MIN_POSITIVE));
         }
-        if accept && converged(e_old, e_new, self.rel_tol) {
+        // A shortened step's small gain says nothing of convergence.
+        if accept && !shortened && converged(e_old, e_new, self.rel_tol) {
             self.converged = true;
         }
         if !accept && self.lambda > 1e12 {
