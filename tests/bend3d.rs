@@ -20,7 +20,7 @@ use bendfield::terms::{Bend3d, Orthogonality};
 use bendfield::variables::Variables;
 
 mod common;
-use common::Lcg;
+use common::{Lcg, Saturating};
 
 fn field(n: usize, rng: &mut Lcg) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let r = |rng: &mut Lcg| rng.range(-1.0, 1.0);
@@ -230,16 +230,27 @@ fn augmented_lagrangian_matches_a_closed_form_constrained_optimum() {
     assert!(report.max_violation < 1e-10);
 }
 
-/// Branch Newton on the closed-form problem from (1, 1), on the branch of u_z v_z = 1
+/// Branch Newton on a one-node problem from `start`, on the branch of u_z v_z = 1
 /// (u.v = -1) through it.
+fn one_node_on_its_branch(
+    problem: &mut ModelProblem,
+    zb: bendfield::variables::Block,
+    start: [f64; 2],
+    params: BranchNewtonParams,
+) -> bendfield::solvers::branch_newton::BranchNewtonReport {
+    problem.model.vars.values.copy_from_slice(&start);
+    let (branch, t0) = HyperbolaBranch::through(-1.0, start[0], start[1]);
+    let mut t = vec![t0];
+    minimize_on_branches(problem, zb, &[branch], &mut t, vec![[0.0, 0.0]], params).unwrap()
+}
+
+/// Branch Newton on the closed-form problem from (1, 1).
 fn closed_form_on_its_branch(
     problem: &mut ModelProblem,
     zb: bendfield::variables::Block,
     params: BranchNewtonParams,
 ) -> bendfield::solvers::branch_newton::BranchNewtonReport {
-    let (branch, t0) = HyperbolaBranch::through(-1.0, 1.0, 1.0);
-    let mut t = vec![t0];
-    minimize_on_branches(problem, zb, &[branch], &mut t, vec![[0.0, 0.0]], params).unwrap()
+    one_node_on_its_branch(problem, zb, [1.0, 1.0], params)
 }
 
 #[test]
@@ -296,36 +307,6 @@ fn branch_newton_and_its_multipliers_match_the_closed_form_optimum() {
     assert!((problem.model.vars.values[0] - x_star).abs() < 1e-6);
 }
 
-/// One saturating residual tanh(u_z - a): far from its root, Gauss-Newton's step is many
-/// times too long (s = 2: the step -sinh(s) cosh(s) = -13.6 lands where tanh^2 is ~1).
-struct Saturating(f64);
-
-impl Term for Saturating {
-    fn name(&self) -> &str {
-        "saturating"
-    }
-    fn n_elements(&self) -> usize {
-        1
-    }
-    fn arity(&self) -> usize {
-        1
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, _e: usize, out: &mut [u32]) {
-        out[0] = 0;
-    }
-    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
-        r[0] = (x[0] - self.0).tanh();
-    }
-    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
-        let t = (x[0] - self.0).tanh();
-        r[0] = t;
-        jac[0] = 1.0 - t * t;
-    }
-}
-
 /// Branch Newton on tanh(u_z - 1)^2 along u_z v_z = 1 from u_z = 3: the first steps raise
 /// the energy; shortening them along their direction reaches the same optimum (u_z = 1)
 /// with fewer factorizations than raising the damping alone.
@@ -339,8 +320,6 @@ fn branch_newton_shortens_a_step_that_raises_the_energy() {
         model.add_term(1.0, Saturating(1.0));
         model.add_constraint(Orthogonality::new(zb, &[1.0, 0.0], &[-1.0, 0.0]));
         let mut problem = ModelProblem::new(model, LinearMethod::Cholesky);
-        let (branch, t0) = HyperbolaBranch::through(-1.0, 3.0, 1.0 / 3.0);
-        let mut t = vec![t0];
         let params = BranchNewtonParams {
             max_iters: 100,
             rel_tol: 1e-12,
@@ -348,15 +327,7 @@ fn branch_newton_shortens_a_step_that_raises_the_energy() {
             backtracking_steps,
             ..Default::default()
         };
-        let report = minimize_on_branches(
-            &mut problem,
-            zb,
-            &[branch],
-            &mut t,
-            vec![[0.0, 0.0]],
-            params,
-        )
-        .unwrap();
+        let report = one_node_on_its_branch(&mut problem, zb, [3.0, 1.0 / 3.0], params);
         let x = problem.model.vars.values.clone();
         eprintln!("backtracking {backtracking_steps}: {report:?}, z {x:?}");
         assert!((x[0] - 1.0).abs() < 1e-5, "{x:?} ({report:?})");
@@ -497,28 +468,13 @@ fn shortened_steps_cost_no_more_factorizations_far_out_on_the_branch() {
         let mut counts = Vec::new();
         for backtracking_steps in [0, BACKTRACKING_STEPS] {
             let (mut problem, zb, x_star, f_star) = closed_form_problem();
-            problem
-                .model
-                .vars
-                .values
-                .copy_from_slice(&[start, 1.0 / start]);
-            let (branch, t0) = HyperbolaBranch::through(-1.0, start, 1.0 / start);
-            let mut t = vec![t0];
             let params = BranchNewtonParams {
                 max_iters: 1000,
                 rel_tol: 1e-13,
                 backtracking_steps,
                 ..Default::default()
             };
-            let report = minimize_on_branches(
-                &mut problem,
-                zb,
-                &[branch],
-                &mut t,
-                vec![[0.0, 0.0]],
-                params,
-            )
-            .unwrap();
+            let report = one_node_on_its_branch(&mut problem, zb, [start, 1.0 / start], params);
             let x = problem.model.vars.values[0];
             eprintln!("from {start}, backtracking {backtracking_steps}: {report:?}");
             assert!(

@@ -13,7 +13,7 @@ use bendfield::terms::{Harmonic, SquaredNorm, VectorStrokes};
 use bendfield::variables::{Block, Variables};
 
 mod common;
-use common::{Lcg, Xorshift};
+use common::{Lcg, Saturating, Xorshift};
 
 /// A nonlinear test term over forward cells: r = (u_right . u_up) - sin(u_i[0]) * u_i[1].
 struct CellCoupling {
@@ -591,43 +591,12 @@ fn conflicting_element_chunks_assemble_every_contribution_once() {
     }
 }
 
-/// One saturating residual tanh(x - 1) from x = 3: Gauss-Newton's step -sinh(2) cosh(2) =
-/// -13.6 lands where tanh^2 is ~1, so Levenberg-Marquardt rejects it until the damping
-/// has grown; a shortened step gains at once.
-struct Saturating;
-
-impl bendfield::term::Term for Saturating {
-    fn name(&self) -> &str {
-        "saturating"
-    }
-    fn n_elements(&self) -> usize {
-        1
-    }
-    fn arity(&self) -> usize {
-        1
-    }
-    fn n_residuals(&self) -> usize {
-        1
-    }
-    fn variables(&self, _e: usize, out: &mut [u32]) {
-        out[0] = 0;
-    }
-    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
-        r[0] = (x[0] - 1.0).tanh();
-    }
-    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
-        let t = (x[0] - 1.0).tanh();
-        r[0] = t;
-        jac[0] = 1.0 - t * t;
-    }
-}
-
 fn saturating_run(lambda_min: f64, backtracking: usize) -> (f64, usize, Vec<f64>) {
     let mut vars = Variables::new(1);
     let b = vars.add_block("x", 1);
     vars.block_values_mut(b)[0] = 3.0;
     let mut model = Model::new(vars);
-    model.add_term(1.0, Saturating);
+    model.add_term(1.0, Saturating(1.0));
     let problem = ModelProblem::new(model, LinearMethod::Cholesky);
     let log = EnergyLog::new(vec!["saturating".into()]);
     let solver = GaussNewton::default()

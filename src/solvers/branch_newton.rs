@@ -32,6 +32,7 @@
 //! confirm the KKT point; [`multipliers`] gives it the matching Lagrange multipliers.
 
 use super::amg::{Amg, AmgParams};
+use super::backtracking::next_trial_length;
 use super::cholesky::SparseCholesky;
 use super::gauss_newton::ModelProblem;
 use super::pcg::Pcg;
@@ -412,17 +413,12 @@ pub fn minimize_on_branches(
             let mut e_new = problem.model.energy_at(&x_new);
             // A safeguarded step that raises the energy is shortened along its direction
             // (a descent direction: the safeguarded Hessian is positive definite) before
-            // the damping is raised, since an energy costs a fraction of a factorization.
-            // Each trial length minimizes the quadratic through E, its slope -2 predicted
-            // (E = r^T W r) and the last trial, kept within [0.1, 0.5] of the last length
-            // (Nocedal & Wright, Sec. 3.5).
+            // the damping is raised ([`super::backtracking`]).
             let mut step = 1.0;
             if !use_full && e_new > energy {
                 let mut e_trial = e_new;
                 for _ in 0..params.backtracking_steps {
-                    let k = (e_trial - energy + 2.0 * predicted * step) / (step * step);
-                    let a = if k > 0.0 { predicted / k } else { 0.5 * step };
-                    step = a.clamp(0.1 * step, 0.5 * step);
+                    step = next_trial_length(energy, predicted, step, e_trial);
                     let t_try: Vec<f64> = t.iter().zip(&dt).map(|(a, b)| a + step * b).collect();
                     let mut x_try = x.clone();
                     let points_try = place(&mut x_try, &t_try);

@@ -5,6 +5,7 @@
 //! Each iteration solves (J^T W J + lambda diag(J^T W J)) dx = -J^T W r with the model's
 //! [`LinearSolver`], whose symbolic factorization is reused across iterations.
 
+use super::backtracking::next_trial_length;
 use super::{EnergyLog, LinearMethod, LinearSolver};
 use crate::assembler::Assembler;
 use crate::error::{Error, Result};
@@ -354,19 +355,15 @@ impl Solver<ModelProblem, ModelState> for GaussNewton {
         p.assembler.add_step(&mut x_new, &dx);
         let t = Instant::now();
         let mut e_new = p.model.energy_at(&x_new);
-        // A step that raised the energy, shortened along its direction: each trial length
-        // minimizes the quadratic through E, its slope 2 J^T W r . dx = -2 rhs . dx and the
-        // last trial, kept within [0.1, 0.5] of the last length (Nocedal & Wright,
-        // Sec. 3.5).
+        // A step that raised the energy, shortened along its direction
+        // ([`super::backtracking`]).
         let mut step = 1.0;
         if self.levenberg_marquardt && e_new > e_old && self.backtracking > 0 {
             let predicted: f64 = rhs.iter().zip(&dx).map(|(a, b)| a * b).sum();
             let mut e_trial = e_new;
             let mut scaled = vec![0.0; dx.len()];
             for _ in 0..self.backtracking {
-                let k = (e_trial - e_old + 2.0 * predicted * step) / (step * step);
-                let a = if k > 0.0 { predicted / k } else { 0.5 * step };
-                step = a.clamp(0.1 * step, 0.5 * step);
+                step = next_trial_length(e_old, predicted, step, e_trial);
                 scaled.iter_mut().zip(&dx).for_each(|(s, d)| *s = step * d);
                 let mut x_try = x.clone();
                 p.assembler.add_step(&mut x_try, &scaled);

@@ -1,6 +1,7 @@
 //! Solvers. They know models and linear algebra, never images, files or the CLI.
 
 pub mod amg;
+pub mod backtracking;
 pub mod cholesky;
 pub mod gauss_newton;
 pub mod linear;

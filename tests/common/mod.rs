@@ -205,3 +205,35 @@ pub fn total_energy(energies: &serde_json::Value) -> f64 {
         .map(|e| e["energy"].as_f64().unwrap())
         .sum()
 }
+
+/// One saturating residual tanh(x_0 - root) on variable 0: far from the root,
+/// Gauss-Newton's step is many times too long (at x_0 - root = 2 the step is
+/// -sinh(2) cosh(2) = -13.6 and lands where tanh^2 is ~1).
+#[allow(dead_code)]
+pub struct Saturating(pub f64);
+
+impl bendfield::term::Term for Saturating {
+    fn name(&self) -> &str {
+        "saturating"
+    }
+    fn n_elements(&self) -> usize {
+        1
+    }
+    fn arity(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn variables(&self, _e: usize, out: &mut [u32]) {
+        out[0] = 0;
+    }
+    fn residuals(&self, _e: usize, x: &[f64], r: &mut [f64]) {
+        r[0] = (x[0] - self.0).tanh();
+    }
+    fn jacobian(&self, _e: usize, x: &[f64], r: &mut [f64], jac: &mut [f64]) {
+        let t = (x[0] - self.0).tanh();
+        r[0] = t;
+        jac[0] = 1.0 - t * t;
+    }
+}
