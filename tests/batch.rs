@@ -3,6 +3,8 @@
 //! without its mask, an unreadable PNG, two drawings of one name, the output folder inside
 //! the input folder, a drawing whose run fails). Scenes come from `bendfield synth`.
 
+mod common;
+
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -11,11 +13,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_bendfield");
 /// Small scenes: the whole pipeline runs in a fraction of a second.
 const SIZE: &str = "64x48";
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-batch-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&d);
-    fs::create_dir_all(&d).unwrap();
-    d
+fn temp(name: &str) -> common::TestDir {
+    common::TestDir::empty("batch", name)
 }
 
 fn bendfield(args: &[&str]) -> Output {

@@ -517,8 +517,7 @@ fn a_hint_the_3d_stages_turn_over_is_reported_and_kept_hints_are_not() {
     use bendfield::pipeline::run::{run, Preset, RunInputs};
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, 96, 96)).unwrap();
     let params = bendfield::spec::default_params(Preset::Clean);
-    let dir = std::env::temp_dir().join(format!("bendfield-hints-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp("hints", "kept");
     let inputs = RunInputs::from_scene(&scene).unwrap();
     let kept = run(
         &inputs,

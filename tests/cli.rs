@@ -1,18 +1,17 @@
 //! The command line on bad input: one-line error naming the file and the problem, non-zero
 //! exit, no panic, no partial output. And the happy paths of `synth`, `harmonic`, `demo`.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bendfield"))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::empty("cli", name)
 }
 
 /// Runs and expects failure: returns stderr, checks one line, no panic, exit code 1.
@@ -54,7 +53,7 @@ fn no_outputs(dir: &Path) {
 }
 
 /// A small scene written by `synth`: (dir with mask.png, sketch.png, gt/theta.npy).
-fn scene(name: &str) -> PathBuf {
+fn scene(name: &str) -> common::TestDir {
     let d = tmp(name);
     let out = bin()
         .args(["synth", "--kind", "wave", "--size", "64x48", "--out"])

@@ -3,6 +3,8 @@
 //! stage, 2 usage), unknown keys named with the nearest known ones, replay's refusal of a
 //! non-empty folder.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -13,11 +15,8 @@ fn bin() -> Command {
     c
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-conv-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::empty("conv", name)
 }
 
 fn text(b: &[u8]) -> String {

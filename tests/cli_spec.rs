@@ -2,18 +2,17 @@
 //! `replay` (same bytes; refused when an input changed), and rejections before any
 //! computation with the line and column.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bendfield"))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-clispec-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::empty("clispec", name)
 }
 
 fn ok(cmd: &mut Command) -> String {
@@ -34,7 +33,7 @@ fn fails(cmd: &mut Command) -> String {
     err
 }
 
-fn scene(name: &str) -> PathBuf {
+fn scene(name: &str) -> common::TestDir {
     let d = tmp(name);
     ok(bin()
         .args(["synth", "--kind", "cylinder", "--size", "64x64", "--out"])

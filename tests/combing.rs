@@ -11,7 +11,7 @@ use bendfield::domain::{Mask, PixelGraph};
 use bendfield::param::comb::{comb, comb_in_place, rotate_frames};
 use common::bin;
 
-fn tmp(name: &str) -> std::path::PathBuf {
+fn tmp(name: &str) -> common::TestDir {
     common::tmp("comb", name)
 }
 

@@ -2,6 +2,8 @@
 //! `cli::run_from` / `main_with` (what examples/custom_term.rs does): the spec names it,
 //! the bend2d stage builds it, run.json reports its energy.
 
+mod common;
+
 use bendfield::prelude::*;
 use bendfield::term::ClosureTerm;
 
@@ -23,11 +25,8 @@ const UNIT_LENGTH: SimpleKind = SimpleKind {
     },
 };
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-kind-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::empty("kind", name)
 }
 
 #[test]

@@ -3,6 +3,8 @@
 //! by zero at a pixel is refused naming the term and the pixel, with no output written;
 //! malformed expressions are refused before computing, located.
 
+mod common;
+
 use bendfield::pipeline::run::{self, Preset, RunInputs};
 use bendfield::pipeline::RunRecord;
 use bendfield::spec::{self, Registry};
@@ -32,11 +34,8 @@ fn inputs(size: usize) -> RunInputs {
         .unwrap()
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-expr-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::empty("expr", name)
 }
 
 fn run_spec(text: &str, out: &std::path::Path) -> bendfield::Result<RunRecord> {

@@ -1,6 +1,8 @@
 //! Height fields from normals (Fig. 22): accuracy on the synthetic wave, the slope clamp,
 //! patches, bad input, and the OBJ surface read back by a small parser.
 
+mod common;
+
 use bendfield::domain::{Mask, PixelGraph};
 use bendfield::height::{
     edge_slopes, integrate_normals, normal_slope, surface_mesh, write_surface_obj, HeightParams,
@@ -11,13 +13,9 @@ use bendfield::synth::{generate, SceneKind, SceneParams};
 use bendfield::term::check_jacobian;
 use bendfield::terms::HeightSlope;
 use bendfield::variables::Variables;
-use std::path::PathBuf;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-height-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn temp_dir(name: &str) -> common::TestDir {
+    common::TestDir::empty("height", name)
 }
 
 /// Fits est ~ a * truth + b_patch (one scale, one offset per patch) by least squares and

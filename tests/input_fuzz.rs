@@ -9,7 +9,7 @@
 use bendfield::domain::Mask;
 use bendfield::pipeline::inputs::{load_hints, load_mask, load_theta};
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 const FUZZ_CASES: usize = 2_000;
@@ -64,11 +64,8 @@ fn mutate(rng: &mut Rng, seed: &[u8], tokens: &[&[u8]]) -> Vec<u8> {
     b
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-fuzz-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn scratch(name: &str) -> common::TestDir {
+    common::TestDir::empty("fuzz", name)
 }
 
 /// Runs `read` on `cases()` mutations of `seed` written to a file; checks no panic, bounded

@@ -187,9 +187,7 @@ fn the_integrable_spec_runs_the_stage_in_the_pipeline() {
     let params = bendfield::spec::run_params(&doc, Preset::Clean, &registry).unwrap();
     assert!(params.integrate.is_some());
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, 64, 64)).unwrap();
-    let out = std::env::temp_dir().join(format!("bendfield-integrate-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    std::fs::create_dir_all(&out).unwrap();
+    let out = common::tmp("integrate", "stage");
     let inputs = RunInputs::from_scene(&scene).unwrap();
     let record = run::run(&inputs, &params, &out, RunRecord::new("test")).unwrap();
     let names: Vec<&str> = record.stages.iter().map(|s| s.name.as_str()).collect();

@@ -1,14 +1,12 @@
 //! File formats: PNG in every common layout, .npy round trips, atomic writes.
 
+mod common;
+
 use bendfield::io::{npy, png, write_atomic};
 use image::{ImageBuffer, Luma, LumaA, Rgb, Rgba};
-use std::path::PathBuf;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-io-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::empty("io", name)
 }
 
 #[test]
@@ -120,8 +118,7 @@ fn failed_atomic_write_leaves_nothing_behind() {
 /// (254 -> 0.9960785 against 0.99607843), and one such bit changed a whole sketch's field.
 #[test]
 fn samples_in_memory_read_as_the_same_png() {
-    let dir = std::env::temp_dir().join(format!("bendfield-io-samples-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = tmp("samples");
     let (w, h) = (16usize, 16usize);
     let gray: Vec<u8> = (0..w * h).map(|i| (i % 256) as u8).collect();
     let rgb: Vec<u8> = (0..3 * w * h).map(|i| ((i * 7) % 256) as u8).collect();

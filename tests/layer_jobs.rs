@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 /// Three layers of one 96x96 drawing: a cylinder, a wave and the cylinder again (so two
 /// layers are busy at once and a third waits for a free worker).
-fn layers(name: &str) -> PathBuf {
+fn layers(name: &str) -> common::TestDir {
     let dir = common::tmp("layer_jobs", &format!("{name}_layers"));
     std::fs::create_dir_all(&dir).unwrap();
     for (k, kind) in [(1, "cylinder"), (2, "wave"), (3, "cylinder")] {
@@ -110,7 +110,8 @@ fn a_failing_layer_fails_the_run_as_it_does_in_turn() {
     .unwrap();
     let mut errors = Vec::new();
     for jobs in ["1", "2"] {
-        let out = common::tmp("layer_jobs", &format!("fail_{jobs}")).join("out");
+        let root = common::tmp("layer_jobs", &format!("fail_{jobs}"));
+        let out = root.join("out");
         let r = run(&layers, jobs, &out);
         assert!(!r.status.success());
         assert!(!out.exists(), "no output folder after a failed run");

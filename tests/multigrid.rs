@@ -281,7 +281,7 @@ fn run_variants(
     size: &str,
     stop_after: &str,
     variants: &[Vec<String>],
-) -> Vec<std::path::PathBuf> {
+) -> Vec<common::TestDir> {
     let scene = common::tmp("multigrid", &format!("{tag}-scene"));
     common::synth(kind, size, &scene);
     variants

@@ -2,6 +2,8 @@
 //! only diagonally (the Rust-generated cylinder at 96 px has two, at [80, 55] and [81, 56])
 //! are filled like the other discontinuity pixels, not left NaN.
 
+mod common;
+
 use bendfield::pipeline::run::{self, Preset, RunInputs};
 use bendfield::pipeline::RunRecord;
 use bendfield::synth::{generate, SceneKind, SceneParams};
@@ -9,9 +11,7 @@ use bendfield::synth::{generate, SceneKind, SceneParams};
 #[test]
 fn no_mask_pixel_is_left_nan() {
     let scene = generate(&SceneParams::new(SceneKind::Cylinder, 96, 96)).unwrap();
-    let out = std::env::temp_dir().join(format!("bendfield-nan-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    std::fs::create_dir_all(&out).unwrap();
+    let out = common::tmp("nan", "run");
     let inputs = RunInputs::from_scene(&scene).unwrap();
     let params = bendfield::spec::default_params(Preset::Default);
     let record = run::run(&inputs, &params, &out, RunRecord::new("test")).unwrap();

@@ -2,17 +2,16 @@
 //! was, a completed one replaces it entirely, a second concurrent run is refused, stale
 //! staging folders are cleaned, foreign folders and inputs inside OUT are refused.
 
+mod common;
+
 use bendfield::cli::run_from;
 use bendfield::io::OutputDir;
 use bendfield::spec::Registry;
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-outdir-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&d);
-    fs::create_dir_all(&d).unwrap();
-    d
+fn scratch(name: &str) -> common::TestDir {
+    common::TestDir::empty("outdir", name)
 }
 
 fn cli(args: &[&str]) -> bendfield::Result<()> {

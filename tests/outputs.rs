@@ -9,12 +9,13 @@ use common::bin;
 use common::ok;
 use std::path::{Path, PathBuf};
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::TestDir {
     common::tmp("out", name)
 }
 
-/// A full default run on the synthetic wave (120x90): the outputs folder.
-fn full_run(name: &str) -> PathBuf {
+/// A full default run on the synthetic wave (120x90): the scene's folder (kept while the
+/// test uses the run) and the outputs folder inside it.
+fn full_run(name: &str) -> (common::TestDir, PathBuf) {
     let scene = tmp(name);
     common::synth("wave", "120x90", &scene);
     let out = scene.join("run");
@@ -27,7 +28,7 @@ fn full_run(name: &str) -> PathBuf {
         .arg(&out)
         .output()
         .unwrap());
-    out
+    (scene, out)
 }
 
 fn mask_of(dir: &Path) -> Vec<bool> {
@@ -37,7 +38,7 @@ fn mask_of(dir: &Path) -> Vec<bool> {
 
 #[test]
 fn surface_obj_has_texture_coordinates_and_a_material() {
-    let out = full_run("obj");
+    let (_scene, out) = full_run("obj");
     let obj = std::fs::read_to_string(out.join("surface.obj")).unwrap();
     let count = |prefix: &str| obj.lines().filter(|l| l.starts_with(prefix)).count();
     let (v, vt, vn) = (count("v "), count("vt "), count("vn "));
@@ -77,7 +78,7 @@ fn surface_obj_has_texture_coordinates_and_a_material() {
 
 #[test]
 fn normal_map_is_transparent_outside_the_mask_and_the_folder_reads_back() {
-    let out = full_run("alpha");
+    let (_scene, out) = full_run("alpha");
     let nm = image::open(out.join("normal_map.png")).unwrap();
     assert_eq!(nm.color(), image::ColorType::Rgba8);
     let nm = nm.to_rgba8();

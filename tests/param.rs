@@ -253,8 +253,7 @@ fn st_npy_and_texture_picture() {
     let graph = PixelGraph::new(&s.mask);
     let (u, v) = gt_uv(&s, &graph);
     let p = parametrize(&graph, &u, &v, &ParamParams::default()).unwrap();
-    let dir = std::env::temp_dir().join(format!("bendfield-param-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp("param", "st");
     let path = dir.join("st.npy");
     write_st_npy(&path, &graph, &p.st).unwrap();
     let back = bendfield::io::npy::read_f32(&path).unwrap();
@@ -360,8 +359,7 @@ fn quads_of_a_constant_skewed_cross_are_its_parallelograms() {
             "edge length"
         );
     }
-    let dir = std::env::temp_dir().join(format!("bendfield-quads-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp("param", "quads");
     bendfield::io::obj::write_obj(&dir.join("quads.obj"), &q.mesh, &[]).unwrap();
     let text = std::fs::read_to_string(dir.join("quads.obj")).unwrap();
     assert_eq!(

@@ -3,9 +3,11 @@
 //! counterpart; the non-orthogonal quads match the cube's true image-space skew, the
 //! orthogonal ones do not. Bad inputs give one `error:` line and write nothing.
 
+mod common;
+
 use bendfield::cli::run_from;
 use bendfield::spec::Registry;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 fn bendfield(args: &[&str]) -> bendfield::Result<()> {
@@ -13,19 +15,18 @@ fn bendfield(args: &[&str]) -> bendfield::Result<()> {
     run_from(all, &Registry::builtin())
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-quads-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> common::TestDir {
+    common::TestDir::absent("quads", name)
 }
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 temp path")
 }
 
-/// A 224x224 skewed cube scene and its run (clean preset, the scene's hints), built once.
-fn fixture() -> &'static (PathBuf, PathBuf) {
-    static F: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+/// A 224x224 skewed cube scene and its run (clean preset, the scene's hints), built once
+/// (a static is never dropped: these two folders stay in `target/tmp`).
+fn fixture() -> &'static (common::TestDir, common::TestDir) {
+    static F: OnceLock<(common::TestDir, common::TestDir)> = OnceLock::new();
     F.get_or_init(|| {
         let (scene, run) = (tmp("scene"), tmp("run"));
         bendfield(&[

@@ -4,9 +4,8 @@
 mod common;
 
 use common::bin;
-use std::path::PathBuf;
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::TestDir {
     common::tmp("score", name)
 }
 

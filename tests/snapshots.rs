@@ -6,13 +6,15 @@
 //! accept them with `INSTA_UPDATE=always cargo test --release --test snapshots`
 //! (README, "Snapshots"). Also: byte-identical .npy outputs with 1 and 2 threads.
 
+mod common;
+
 use bendfield::pipeline::gt_error::gt_errors;
 use bendfield::pipeline::run::{self, Preset, RunInputs};
 use bendfield::pipeline::RunRecord;
 use bendfield::spec::{self, Registry};
 use bendfield::synth::{generate, SceneKind, SceneParams, SyntheticScene};
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fn sig(x: f64, digits: usize) -> f64 {
     if !x.is_finite() || x == 0.0 {
@@ -61,12 +63,8 @@ fn inputs(scene: &SyntheticScene) -> RunInputs {
     }
 }
 
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir()
-        .join(format!("bendfield-snapshots-{}", std::process::id()))
-        .join(name);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn out_dir(name: &str) -> common::TestDir {
+    common::TestDir::empty("snapshots", name)
 }
 
 fn run_spec(scene: &SyntheticScene, spec_name: &str, out: &Path) -> RunRecord {

@@ -1,6 +1,8 @@
 //! Synthetic ground-truth scenes: exactness of the ground truth, consistency of the stroke
 //! angles, determinism, parameter checks and the written files.
 
+mod common;
+
 use bendfield::io::npy::read_f32;
 use bendfield::synth::{generate, SceneKind, SceneParams, SyntheticScene};
 use std::path::PathBuf;
@@ -21,10 +23,8 @@ fn line_angle_deg(a: f64, b: f64) -> f64 {
     d.min(std::f64::consts::PI - d).to_degrees()
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bendfield-synth-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+fn temp_dir(name: &str) -> common::TestDir {
+    common::TestDir::absent("synth", name)
 }
 
 #[test]

@@ -115,7 +115,7 @@ fn stroke_near_centre(bytes: &[u8], w: usize, h: usize) -> (usize, usize) {
     (c, r)
 }
 
-fn scene(name: &str) -> (PathBuf, PathBuf) {
+fn scene(name: &str) -> (common::TestDir, PathBuf) {
     let dir = tmp("warm_start", name);
     let scene = dir.join("scene");
     synth("cylinder", SIZE, &scene);

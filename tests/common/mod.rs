@@ -86,13 +86,63 @@ pub fn bin() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_bendfield"))
 }
 
-/// A fresh, empty temporary folder for one test (`prefix` names the test file).
+/// A test's scratch folder under Cargo's scratch space for integration tests
+/// (`CARGO_TARGET_TMPDIR`, inside `target/`), named by the test file (`prefix`), the
+/// process and the test. It is removed when the test ends, so repeated runs of the suite
+/// leave nothing behind; a test that fails (panics) keeps it, to look at.
 #[allow(dead_code)]
-pub fn tmp(prefix: &str, name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("bendfield-{prefix}-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+pub struct TestDir(std::path::PathBuf);
+
+#[allow(dead_code)]
+impl TestDir {
+    /// The path, not yet created (for commands that must create their folder themselves).
+    pub fn absent(prefix: &str, name: &str) -> TestDir {
+        let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("bendfield-{prefix}-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        TestDir(d)
+    }
+
+    /// A fresh, empty folder.
+    pub fn empty(prefix: &str, name: &str) -> TestDir {
+        let d = TestDir::absent(prefix, name);
+        std::fs::create_dir_all(&d.0).unwrap();
+        d
+    }
+}
+
+impl std::ops::Deref for TestDir {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for TestDir {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TestDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A fresh, empty scratch folder for one test (`prefix` names the test file), removed when
+/// the test passes ([`TestDir`]).
+#[allow(dead_code)]
+pub fn tmp(prefix: &str, name: &str) -> TestDir {
+    TestDir::empty(prefix, name)
 }
 
 /// Asserts that a command succeeded, showing its stderr otherwise.
