@@ -22,6 +22,57 @@ pub struct StageRecord {
     /// (`bend2d.solver.coarse_levels`); absent for a single-level solve.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub coarse_levels: Vec<LevelRecord>,
+    /// `run --check-single-level`: the same stage solved again on the full resolution alone,
+    /// from the same start, against which its coarse-to-fine result is measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub single_level: Option<SingleLevelCheck>,
+}
+
+/// How far above a single-level solve a coarse-to-fine solve ended (issue 12: at most
+/// [`COARSE_TO_FINE_TOLERANCE`]). The outputs are the coarse-to-fine solve's.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SingleLevelCheck {
+    /// Total weighted energy after the coarse-to-fine solve (the stage's `energy_after`).
+    pub coarse_to_fine_energy: f64,
+    /// Total weighted energy after the single-level solve.
+    pub single_level_energy: f64,
+    /// (coarse_to_fine_energy - single_level_energy) / |single_level_energy|: negative when
+    /// the coarse-to-fine solve ended lower.
+    pub excess: f64,
+    pub single_level_iterations: u64,
+    pub single_level_seconds: f64,
+}
+
+/// Relative energy by which a coarse-to-fine solve may end above the single-level one
+/// (issue 12: 0.1%); above it the run warns.
+pub const COARSE_TO_FINE_TOLERANCE: f64 = 1e-3;
+
+impl SingleLevelCheck {
+    /// `coarse_to_fine` measured against `single` (the records of the same stage).
+    pub fn of(coarse_to_fine: &StageRecord, single: &StageRecord) -> SingleLevelCheck {
+        let total = |r: &StageRecord| r.energy_after.iter().map(|t| t.energy).sum::<f64>();
+        let (c, s) = (total(coarse_to_fine), total(single));
+        SingleLevelCheck {
+            coarse_to_fine_energy: c,
+            single_level_energy: s,
+            excess: (c - s) / s.abs().max(f64::MIN_POSITIVE),
+            single_level_iterations: single.iterations,
+            single_level_seconds: single.seconds.get("total").copied().unwrap_or(0.0),
+        }
+    }
+
+    /// The run's warning when the excess is above [`COARSE_TO_FINE_TOLERANCE`].
+    pub fn warning(&self, stage: &str) -> Option<String> {
+        (self.excess > COARSE_TO_FINE_TOLERANCE).then(|| {
+            format!(
+                "stage {stage}: the coarse-to-fine solve ended {:.3}% above the single-level solve (energy {:.9} against {:.9}; tolerance {}%)",
+                100.0 * self.excess,
+                self.coarse_to_fine_energy,
+                self.single_level_energy,
+                100.0 * COARSE_TO_FINE_TOLERANCE
+            )
+        })
+    }
 }
 
 /// One coarse level of a coarse-to-fine solve (issue 12).

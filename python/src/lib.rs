@@ -128,6 +128,7 @@ fn run_args(
         force: false,
         json: false,
         layer_jobs: None,
+        check_single_level: false,
     })
 }
 

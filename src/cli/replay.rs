@@ -212,6 +212,7 @@ pub fn args_of(path: &Path, record: &Value, out: PathBuf) -> Result<RunArgs> {
         force: false,
         json: false,
         layer_jobs: None,
+        check_single_level: false,
     })
 }
 

@@ -112,6 +112,13 @@ pub struct RunArgs {
     /// the peak memory of the largest layer alone. The outputs are the same for any count.
     #[arg(long, value_name = "N", value_parser = parse_layer_jobs)]
     pub layer_jobs: Option<usize>,
+    /// Solve every stage that runs coarse-to-fine (the spec's `coarse_levels > 0`) a second
+    /// time on the full resolution alone, from the same start, and record in run.json how
+    /// far above that its energy ended (each stage's `single_level`; a warning above
+    /// 0.1%). The outputs stay the coarse-to-fine solves'; the run takes about as long again
+    /// as its single-level stages (minutes on large layers). Not part of `replay`.
+    #[arg(long)]
+    pub check_single_level: bool,
 }
 
 /// Parses `--layer-jobs`: 1 to [`super::MAX_THREADS`].
@@ -304,6 +311,7 @@ pub fn execute(a: &RunArgs, registry: &Registry) -> Result<(RunRecord, String)> 
     let (mut params, resolved, origin, text) = params_of(a, registry)?;
     params.hatching_spacing = hatching_spacing(a.hatching_spacing)?;
     params.layer_jobs = a.layer_jobs.unwrap_or(0);
+    params.check_single_level = a.check_single_level;
     if let Some(t) = &a.texture {
         png::read_rgb(t)?; // refused now rather than after the computation
         params.texture = Some(t.clone());

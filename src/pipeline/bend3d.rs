@@ -619,6 +619,7 @@ fn solve(
             .into_iter()
             .chain([("total".to_string(), t0.elapsed().as_secs_f64())])
             .collect(),
+        single_level: None,
     };
     Ok(Bend3dResult {
         uu,

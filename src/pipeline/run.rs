@@ -14,13 +14,15 @@ pub use super::params::{Preset, RunParams, Stage, StagePlan};
 use crate::domain::{Lattice, Mask, PixelGraph};
 use crate::error::{Error, Result};
 use crate::io::png::{GrayImage, RgbImage};
-use crate::pipeline::bend2d;
-use crate::pipeline::bend3d;
+use crate::pipeline::bend2d::{self, Bend2dParams};
+use crate::pipeline::bend3d::{self, Bend3dParams};
 use crate::pipeline::cross_field;
 use crate::pipeline::refine3d;
+use crate::pipeline::StageRecord;
 use crate::pipeline::{inputs, RunRecord};
 use crate::progress::StageProgress;
 use crate::sketch;
+use crate::solvers::greedy_miq::GreedyParams;
 use crate::terms::vector_strokes::StrokeConstraint;
 use crate::{io, memory};
 use std::path::Path;
@@ -297,10 +299,14 @@ pub(super) fn run_layer(
             // (2i) Harmonic cross field.
             let progress =
                 StageProgress::stage("cross_field", "cross field (Eq. 5, greedy mixed-integer)");
+            let settings = &params.cross_field.settings;
+            // The single-level check solves on its own copy: the solve sets the transitions.
+            let unsolved =
+                (params.check_single_level && settings.coarse_levels > 0).then(|| graph.clone());
             let field = cross_field::cross_field(
                 &mut graph,
                 &constraints,
-                &params.cross_field.settings,
+                settings,
                 &params.cross_field.model,
             )
             .map_err(|e| in_patch(e, &graph))?;
@@ -310,6 +316,22 @@ pub(super) fn run_layer(
                 field.report.seconds.get("total").copied().unwrap_or(0.0)
             ));
             let mut stage = field.record.clone();
+            if let Some(mut single_graph) = unsolved {
+                let progress = StageProgress::stage("cross_field", "single-level check");
+                let single = GreedyParams {
+                    coarse_levels: 0,
+                    ..settings.clone()
+                };
+                let reference = cross_field::cross_field(
+                    &mut single_graph,
+                    &constraints,
+                    &single,
+                    &params.cross_field.model,
+                )
+                .map_err(|e| in_patch(e, &single_graph))?;
+                progress.done("cross_field: single-level check");
+                check_single_level(&mut stage, &reference.record, &mut record.warnings);
+            }
             stage.seconds.insert("stroke_analysis".into(), strokes_s);
             record.stages.push(stage);
             record.parameters.insert(
@@ -328,12 +350,23 @@ pub(super) fn run_layer(
         if prepared.is_some() {
             settings.coarse_levels = 0;
         }
-        let refined = bend2d::bend2d(&graph, &constraints, &u, &v, &settings, &stage.model)
+        let mut refined = bend2d::bend2d(&graph, &constraints, &u, &v, &settings, &stage.model)
             .map_err(|e| in_patch(e, &graph))?;
         progress.done(&format!(
             "bend2d: {} iterations, {:.2} s",
             refined.record.iterations, refined.record.seconds["total"]
         ));
+        if params.check_single_level && settings.coarse_levels > 0 {
+            let progress = StageProgress::stage("bend2d", "single-level check");
+            let single = Bend2dParams {
+                coarse_levels: 0,
+                ..settings.clone()
+            };
+            let reference = bend2d::bend2d(&graph, &constraints, &u, &v, &single, &stage.model)
+                .map_err(|e| in_patch(e, &graph))?;
+            progress.done("bend2d: single-level check");
+            check_single_level(&mut refined.record, &reference.record, &mut record.warnings);
+        }
         record.stages.push(refined.record);
         record.convergence.insert("bend2d".into(), refined.history);
         (u, v) = (refined.u, refined.v);
@@ -429,7 +462,7 @@ pub(super) fn run_layer(
             if warm_lifted && settings.branch_newton == bend3d::BranchNewtonMode::AfterRelaxation {
                 settings.branch_newton = bend3d::BranchNewtonMode::FromLift;
             }
-            let refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &settings, &stage.model)
+            let mut refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &settings, &stage.model)
                 .map_err(|e| in_patch(e, &graph))?;
             progress.done(&format!(
                 "bend3d: {} outer iterations, max |U.V| = {:.1e}, {:.2} s",
@@ -437,6 +470,17 @@ pub(super) fn run_layer(
                 refined.report.max_violation,
                 refined.record.seconds["total"]
             ));
+            if params.check_single_level && settings.coarse_levels > 0 {
+                let progress = StageProgress::stage("bend3d", "single-level check");
+                let single = Bend3dParams {
+                    coarse_levels: 0,
+                    ..settings.clone()
+                };
+                let reference = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &single, &stage.model)
+                    .map_err(|e| in_patch(e, &graph))?;
+                progress.done("bend3d: single-level check");
+                check_single_level(&mut refined.record, &reference.record, &mut record.warnings);
+            }
             record.stages.push(refined.record);
             record.convergence.insert("bend3d".into(), refined.history);
             let chosen = match &params.refine3d {
@@ -619,4 +663,13 @@ fn in_patch(e: Error, graph: &PixelGraph) -> Error {
             graph.n_components()
         ),
     )
+}
+
+/// Records `single` (the stage solved on the full resolution alone, `run
+/// --check-single-level`) in the coarse-to-fine stage's record, and warns when the
+/// coarse-to-fine energy ended more than [`crate::record::COARSE_TO_FINE_TOLERANCE`] above it.
+fn check_single_level(stage: &mut StageRecord, single: &StageRecord, warnings: &mut Vec<String>) {
+    let check = crate::record::SingleLevelCheck::of(stage, single);
+    warnings.extend(check.warning(&stage.name));
+    stage.single_level = Some(check);
 }

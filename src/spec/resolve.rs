@@ -132,5 +132,6 @@ pub fn run_params(spec: &SpecDoc, preset: Preset, registry: &Registry) -> Result
         texture: None,
         hatching_spacing: crate::render::hatching::SPACING,
         layer_jobs: 0,
+        check_single_level: false,
     })
 }

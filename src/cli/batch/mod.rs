@@ -50,6 +50,10 @@ pub struct BatchArgs {
     /// Last stage to run (as for `run`).
     #[arg(long, value_enum)]
     pub stop_after: Option<StageArg>,
+    /// As `run --check-single-level`: each drawing's coarse-to-fine stages are solved again
+    /// on the full resolution alone and their run.json records the energy gap.
+    #[arg(long)]
+    pub check_single_level: bool,
 }
 
 impl BatchArgs {
@@ -80,6 +84,7 @@ impl BatchArgs {
             json: false,
             // Drawings already run side by side with --jobs above 1.
             layer_jobs: (self.jobs > 1).then_some(1),
+            check_single_level: self.check_single_level,
         }
     }
 }
