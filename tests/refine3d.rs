@@ -179,6 +179,47 @@ fn a_term_over_rotations_matches_finite_differences() {
     }
 }
 
+/// E of `bend3d_full` for the 3D cross (uu, vv) (3 values per node each) on `graph`.
+fn full_energy(graph: &PixelGraph, uu: &[f64], vv: &[f64]) -> f64 {
+    let (mut vars, ub, vb) = blocks(graph.n_nodes());
+    vars.block_values_mut(ub).copy_from_slice(uu);
+    vars.block_values_mut(vb).copy_from_slice(vv);
+    let mut model = bendfield::model::Model::new(vars);
+    model.add_residual(1.0, Bend3dFull::new(graph, ub, vb));
+    model.energies()[0].energy
+}
+
+#[test]
+fn bend3d_full_energy_is_invariant_under_a_quarter_turn_of_the_image() {
+    let mask = Mask::from_ascii(NOTCHED);
+    let graph = PixelGraph::new(&mask);
+    // The image turned by 90 degrees counter-clockwise: pixel (c, r) goes to (r, W-1-c),
+    // 3D vectors (x, y, z) to (-y, x, z) (a rotation about the view axis).
+    let turned = PixelGraph::new(&common::turned_a_quarter(&mask));
+    let mut rng = Lcg(11);
+    let n = graph.n_nodes();
+    let uu: Vec<f64> = (0..3 * n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let vv: Vec<f64> = (0..3 * n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let (mut uu2, mut vv2) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    for k in 0..n {
+        let [c, r] = graph.pixel(k as u32);
+        let k2 = turned
+            .node_at(r as usize, mask.width - 1 - c as usize)
+            .unwrap() as usize;
+        for (from, to) in [(&uu, &mut uu2), (&vv, &mut vv2)] {
+            to[3 * k2] = -from[3 * k + 1];
+            to[3 * k2 + 1] = from[3 * k];
+            to[3 * k2 + 2] = from[3 * k + 2];
+        }
+    }
+    let (a, b) = (
+        full_energy(&graph, &uu, &vv),
+        full_energy(&turned, &uu2, &vv2),
+    );
+    assert!(a > 1e-3, "a random field has energy: {a}");
+    assert!((a - b).abs() <= 1e-12 * a, "{a} vs {b}");
+}
+
 #[test]
 fn bend3d_full_equals_eq4_where_the_image_plane_parts_agree() {
     // Eq. 4's residuals with (u, v) the projections of (U, V) are the full term's: the two
