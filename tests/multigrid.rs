@@ -463,40 +463,50 @@ fn the_bend3d_stage_with_multigrid_ends_at_the_cholesky_result() {
 
 /// Inexact Newton (`bend2d.solver.linear_forcing`): the early steps' CG stops at a looser
 /// residual, the last ones as tight as before, so the stage ends at the exact-step result
-/// with fewer CG iterations.
+/// with fewer CG iterations: 1e-4 (the default until 2026-12-24) and 1e-2 (the default).
 #[test]
 fn forcing_terms_end_at_the_exact_step_result_with_fewer_cg_iterations() {
-    let variants = one_setting("bend2d.solver.linear_forcing", &["0", "1e-4"]);
+    let variants = one_setting("bend2d.solver.linear_forcing", &["0", "1e-4", "1e-2"]);
     let runs = run_variants("forcing", "wave", "120x120", "bend2d", &variants);
-    let (exact, inexact) = (
-        bend2d_stage(&run_json(&runs[0])),
-        bend2d_stage(&run_json(&runs[1])),
-    );
-    let (e0, e1) = (
-        total(&exact["energy_after"]),
-        total(&inexact["energy_after"]),
-    );
+    let stages: Vec<serde_json::Value> = runs.iter().map(|r| bend2d_stage(&run_json(r))).collect();
     let cg = |s: &serde_json::Value| s["seconds"]["cg_iterations"].as_f64().unwrap();
+    let e0 = total(&stages[0]["energy_after"]);
     eprintln!(
-        "exact steps: {} iterations, {} CG, E {e0}; forcing: {} iterations, {} CG, E {e1}",
-        exact["iterations"],
-        cg(&exact),
-        inexact["iterations"],
-        cg(&inexact)
+        "exact steps: {} iterations, {} CG, E {e0}",
+        stages[0]["iterations"],
+        cg(&stages[0])
     );
-    assert!(
-        ((e1 - e0) / e0).abs() < 1e-7,
-        "E_bend2d {e1} with forcing, {e0} without"
-    );
-    assert_eq!(exact["iterations"], inexact["iterations"]);
-    assert!(
-        cg(&inexact) < cg(&exact),
-        "{} vs {}",
-        cg(&inexact),
-        cg(&exact)
-    );
-    let worst = max_u_difference(&runs[0], &runs[1]);
-    assert!(worst < 1e-5, "u differs by {worst}");
+    for (k, (eta, energy_tol, field_tol)) in [(1e-4, 1e-7, 1e-5), (1e-2, 1e-7, 1e-4)]
+        .into_iter()
+        .enumerate()
+    {
+        let inexact = &stages[k + 1];
+        let e1 = total(&inexact["energy_after"]);
+        let worst = max_u_difference(&runs[0], &runs[k + 1]);
+        eprintln!(
+            "forcing {eta}: {} iterations, {} CG, E {e1}, u differs by {worst}",
+            inexact["iterations"],
+            cg(inexact)
+        );
+        assert!(
+            ((e1 - e0) / e0).abs() < energy_tol,
+            "forcing {eta}: E_bend2d {e1}, {e0} without"
+        );
+        assert_eq!(
+            stages[0]["iterations"], inexact["iterations"],
+            "forcing {eta}"
+        );
+        assert!(
+            cg(inexact) < cg(&stages[k]),
+            "forcing {eta}: {} CG iterations against {}",
+            cg(inexact),
+            cg(&stages[k])
+        );
+        assert!(
+            worst < field_tol as f32,
+            "forcing {eta}: u differs by {worst}"
+        );
+    }
 }
 
 #[test]

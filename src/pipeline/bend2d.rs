@@ -35,12 +35,14 @@ pub const BEND2D_PLATEAU: f64 = 1e-3;
 /// Relative residual of the iterative linear solves of each step: 1e-8 keeps the 2D field
 /// within ~1e-9 of the Cholesky's (docs/bend2d_solvers.md).
 pub const BEND2D_LINEAR_TOL: f64 = 1e-8;
-/// eta_max of the inexact Newton steps ([`Bend2dParams::linear_forcing`]): the first steps
-/// solve to 1e-4, later ones to the square of the last relative energy decrease, never
-/// looser than 1e-4 nor tighter than [`BEND2D_LINEAR_TOL`]. On vacuum l1 the 2D field ends
-/// within 3.6e-7 of the exact-step one (f32 output rounding) with 51 CG iterations instead
-/// of 89 (docs/bend2d_solvers.md, "Inexact Newton").
-pub const BEND2D_LINEAR_FORCING: f64 = 1e-4;
+/// eta_max of the inexact Newton steps ([`Bend2dParams::linear_forcing`]): the first step of
+/// each level solves to 1e-2, later ones to the square of the last relative energy
+/// decrease, never looser than 1e-2 nor tighter than [`BEND2D_LINEAR_TOL`]. On the 11 sketch
+/// layers the stage ends at the energy of 1e-4's to 6 digits, in the same Levenberg-Marquardt
+/// steps, with 20-35% fewer CG iterations (vacuum l1: 15 against 22); 1e-1 saved a few more
+/// but ended one layer 0.08% above the single-level solve (docs/bend2d_solvers.md,
+/// "Inexact Newton").
+pub const BEND2D_LINEAR_FORCING: f64 = 1e-2;
 
 /// Levels of the coarse-to-fine start ([`Bend2dParams::coarse_levels`]): from two
 /// 2x2-coarsened levels the full resolution needs 2-3 Levenberg-Marquardt steps instead of
