@@ -152,3 +152,23 @@ fn an_excess_above_the_tolerance_is_a_warning_naming_the_stage() {
         "{warning}"
     );
 }
+
+/// A warm start (docs/warm_start.md) runs bend2d on one level and bend3d from the previous
+/// cross, without coarse levels: nothing to check.
+#[test]
+fn a_warm_start_has_nothing_to_check() {
+    let root = common::tmp("single_level", "warm");
+    let scene = root.join("scene");
+    common::synth("cylinder", "64x64", &scene);
+    run(&scene, &root.join("cold"), &[]);
+    let warm = root.join("cold").display().to_string();
+    let record = run(
+        &scene,
+        &root.join("warm"),
+        &["--check-single-level", "--warm-start", &warm],
+    );
+    assert!(record.get("warm_start").is_some());
+    for name in ["cross_field", "bend2d", "bend3d"] {
+        assert!(stage(&record, name).get("single_level").is_none(), "{name}");
+    }
+}

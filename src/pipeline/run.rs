@@ -316,7 +316,9 @@ pub(super) fn run_layer(
                 field.report.seconds.get("total").copied().unwrap_or(0.0)
             ));
             let mut stage = field.record.clone();
-            if let Some(mut single_graph) = unsolved {
+            // Only a solve that went through coarse levels (a coarse level whose patch lost
+            // its strokes sends the greedy to the pixel graph alone) has something to check.
+            if let Some(mut single_graph) = unsolved.filter(|_| !stage.coarse_levels.is_empty()) {
                 let progress = StageProgress::stage("cross_field", "single-level check");
                 let single = GreedyParams {
                     coarse_levels: 0,
@@ -356,7 +358,7 @@ pub(super) fn run_layer(
             "bend2d: {} iterations, {:.2} s",
             refined.record.iterations, refined.record.seconds["total"]
         ));
-        if params.check_single_level && settings.coarse_levels > 0 {
+        if params.check_single_level && !refined.record.coarse_levels.is_empty() {
             let progress = StageProgress::stage("bend2d", "single-level check");
             let single = Bend2dParams {
                 coarse_levels: 0,
@@ -470,7 +472,8 @@ pub(super) fn run_layer(
                 refined.report.max_violation,
                 refined.record.seconds["total"]
             ));
-            if params.check_single_level && settings.coarse_levels > 0 {
+            // A warm lift goes to branch Newton at once, without the coarse levels.
+            if params.check_single_level && !refined.record.coarse_levels.is_empty() {
                 let progress = StageProgress::stage("bend3d", "single-level check");
                 let single = Bend3dParams {
                     coarse_levels: 0,
