@@ -30,6 +30,11 @@ pub struct TermEnergy {
     pub energy: f64,
 }
 
+/// The total weighted energy of a list of term energies.
+pub fn total_energy(energies: &[TermEnergy]) -> f64 {
+    energies.iter().map(|t| t.energy).sum()
+}
+
 /// E(x) = sum_k w_k sum_e |r_{k,e}(x_e)|^2, subject to c_e(x) = 0 for the constraints.
 pub struct Model {
     pub vars: Variables,

@@ -50,7 +50,7 @@ pub const COARSE_TO_FINE_TOLERANCE: f64 = 1e-3;
 impl SingleLevelCheck {
     /// `coarse_to_fine` measured against `single` (the records of the same stage).
     pub fn of(coarse_to_fine: &StageRecord, single: &StageRecord) -> SingleLevelCheck {
-        let total = |r: &StageRecord| r.energy_after.iter().map(|t| t.energy).sum::<f64>();
+        let total = |r: &StageRecord| crate::model::total_energy(&r.energy_after);
         let (c, s) = (total(coarse_to_fine), total(single));
         SingleLevelCheck {
             coarse_to_fine_energy: c,

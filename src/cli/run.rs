@@ -112,10 +112,10 @@ pub struct RunArgs {
     /// the peak memory of the largest layer alone. The outputs are the same for any count.
     #[arg(long, value_name = "N", value_parser = parse_layer_jobs)]
     pub layer_jobs: Option<usize>,
-    /// Solve every stage that runs coarse-to-fine (the spec's `coarse_levels > 0`) a second
-    /// time on the full resolution alone, from the same start, and record in run.json how
-    /// far above that its energy ended (each stage's `single_level`; a warning above
-    /// 0.1%). The outputs stay the coarse-to-fine solves'; the run takes about as long again
+    /// Solve every stage that ran coarse-to-fine (through the coarse levels of the spec's
+    /// `coarse_levels`; not after a warm start) a second time on the full resolution alone,
+    /// from the same start, and record in run.json how far above that its energy ended (each
+    /// stage's `single_level`; a warning above 0.1%). The outputs stay the coarse-to-fine solves'; the run takes about as long again
     /// as its single-level stages (minutes on large layers). Not part of `replay`.
     #[arg(long)]
     pub check_single_level: bool,

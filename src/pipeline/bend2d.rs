@@ -652,7 +652,7 @@ fn coarse_start(
         )
         .map_err(|e| e.at_coarse_level(l, top))?;
         next_iteration += solved.record.iterations;
-        let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
+        let total = crate::model::total_energy;
         records.push(LevelRecord {
             level: l,
             nodes: level.graph.n_nodes(),

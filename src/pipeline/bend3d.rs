@@ -675,7 +675,7 @@ fn coarse_start(
         cuu.push([cu[2 * k], cu[2 * k + 1], uz]);
         cvv.push([cv[2 * k], cv[2 * k + 1], vz]);
     }
-    let total = |e: &[crate::model::TermEnergy]| e.iter().map(|t| t.energy).sum::<f64>();
+    let total = crate::model::total_energy;
     // Where the depths are compared: one solve of the next coarser level per depth tried
     // (K, K - 1, ...; `coarse_starts` of them, at least one coarse level each), the lowest
     // energy there wins, ties (to 1e-9 relative) to the deeper. Elsewhere one solve of the

@@ -214,7 +214,7 @@ fn coarse_start(
             start.take(),
         )
         .map_err(|e| e.at_coarse_level(l, top))?;
-        let total: f64 = report.energy.iter().map(|t| t.energy).sum();
+        let total = crate::model::total_energy(&report.energy);
         records.push(LevelRecord {
             level: l,
             nodes: level_graph.n_nodes(),

@@ -101,9 +101,9 @@ pub struct RunParams {
     /// per layer). Not a parameter of the result: every count gives the same bytes.
     #[serde(skip)]
     pub layer_jobs: usize,
-    /// `run --check-single-level`: every stage that runs coarse-to-fine (a spec's
-    /// `coarse_levels > 0`) is solved a second time on the full resolution alone, and its
-    /// record says how far above that its energy ended ([`crate::record::SingleLevelCheck`]).
+    /// `run --check-single-level`: every stage that ran through coarse levels is solved a
+    /// second time on the full resolution alone, and its record says how far above that its
+    /// energy ended ([`crate::record::SingleLevelCheck`]).
     /// Not a parameter of the result: the outputs are the coarse-to-fine solves'.
     #[serde(skip)]
     pub check_single_level: bool,

@@ -319,20 +319,20 @@ pub(super) fn run_layer(
             // Only a solve that went through coarse levels (a coarse level whose patch lost
             // its strokes sends the greedy to the pixel graph alone) has something to check.
             if let Some(mut single_graph) = unsolved.filter(|_| !stage.coarse_levels.is_empty()) {
-                let progress = StageProgress::stage("cross_field", "single-level check");
                 let single = GreedyParams {
                     coarse_levels: 0,
-                    ..settings.clone()
+                    ..*settings
                 };
-                let reference = cross_field::cross_field(
-                    &mut single_graph,
-                    &constraints,
-                    &single,
-                    &params.cross_field.model,
-                )
-                .map_err(|e| in_patch(e, &single_graph))?;
-                progress.done("cross_field: single-level check");
-                check_single_level(&mut stage, &reference.record, &mut record.warnings);
+                check_single_level(&mut stage, &mut record.warnings, || {
+                    cross_field::cross_field(
+                        &mut single_graph,
+                        &constraints,
+                        &single,
+                        &params.cross_field.model,
+                    )
+                    .map(|f| f.record)
+                    .map_err(|e| in_patch(e, &single_graph))
+                })?;
             }
             stage.seconds.insert("stroke_analysis".into(), strokes_s);
             record.stages.push(stage);
@@ -359,15 +359,15 @@ pub(super) fn run_layer(
             refined.record.iterations, refined.record.seconds["total"]
         ));
         if params.check_single_level && !refined.record.coarse_levels.is_empty() {
-            let progress = StageProgress::stage("bend2d", "single-level check");
             let single = Bend2dParams {
                 coarse_levels: 0,
                 ..settings.clone()
             };
-            let reference = bend2d::bend2d(&graph, &constraints, &u, &v, &single, &stage.model)
-                .map_err(|e| in_patch(e, &graph))?;
-            progress.done("bend2d: single-level check");
-            check_single_level(&mut refined.record, &reference.record, &mut record.warnings);
+            check_single_level(&mut refined.record, &mut record.warnings, || {
+                bend2d::bend2d(&graph, &constraints, &u, &v, &single, &stage.model)
+                    .map(|r| r.record)
+                    .map_err(|e| in_patch(e, &graph))
+            })?;
         }
         record.stages.push(refined.record);
         record.convergence.insert("bend2d".into(), refined.history);
@@ -474,15 +474,15 @@ pub(super) fn run_layer(
             ));
             // A warm lift goes to branch Newton at once, without the coarse levels.
             if params.check_single_level && !refined.record.coarse_levels.is_empty() {
-                let progress = StageProgress::stage("bend3d", "single-level check");
                 let single = Bend3dParams {
                     coarse_levels: 0,
                     ..settings.clone()
                 };
-                let reference = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &single, &stage.model)
-                    .map_err(|e| in_patch(e, &graph))?;
-                progress.done("bend3d: single-level check");
-                check_single_level(&mut refined.record, &reference.record, &mut record.warnings);
+                check_single_level(&mut refined.record, &mut record.warnings, || {
+                    bend3d::bend3d(&graph, &u, &v, &uu, &vv, &single, &stage.model)
+                        .map(|r| r.record)
+                        .map_err(|e| in_patch(e, &graph))
+                })?;
             }
             record.stages.push(refined.record);
             record.convergence.insert("bend3d".into(), refined.history);
@@ -668,11 +668,20 @@ fn in_patch(e: Error, graph: &PixelGraph) -> Error {
     )
 }
 
-/// Records `single` (the stage solved on the full resolution alone, `run
-/// --check-single-level`) in the coarse-to-fine stage's record, and warns when the
-/// coarse-to-fine energy ended more than [`crate::record::COARSE_TO_FINE_TOLERANCE`] above it.
-fn check_single_level(stage: &mut StageRecord, single: &StageRecord, warnings: &mut Vec<String>) {
-    let check = crate::record::SingleLevelCheck::of(stage, single);
+/// `run --check-single-level`: solves the stage again on the full resolution alone
+/// (`single_level`, with its own progress line), records it in the coarse-to-fine stage's
+/// record and warns when the coarse-to-fine energy ended more than
+/// [`crate::record::COARSE_TO_FINE_TOLERANCE`] above it.
+fn check_single_level(
+    stage: &mut StageRecord,
+    warnings: &mut Vec<String>,
+    single_level: impl FnOnce() -> Result<StageRecord>,
+) -> Result<()> {
+    let progress = StageProgress::stage(&stage.name, "single-level check");
+    let single = single_level()?;
+    progress.done(&format!("{}: single-level check", stage.name));
+    let check = crate::record::SingleLevelCheck::of(stage, &single);
     warnings.extend(check.warning(&stage.name));
     stage.single_level = Some(check);
+    Ok(())
 }
