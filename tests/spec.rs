@@ -95,6 +95,24 @@ fn builtin_specs_parse_and_differ_as_documented() {
     );
     assert_eq!(w("bend3d", b3), Some(0.0));
     assert_eq!(w("z_harmonic", b3), Some(1.0));
+    // The paper as published: the default with the stroke analysis of Sec. 4 alone, and
+    // Eq. 4 as the last field stage.
+    let pa = spec::run_params(
+        &spec::load_builtin("paper", &r).unwrap(),
+        Preset::Default,
+        &r,
+    )
+    .unwrap();
+    let d = spec::default_params(Preset::Default);
+    assert_eq!(pa.strokes.orientation_kappa, 0.0);
+    assert!(d.strokes.orientation_kappa > 0.0);
+    assert!(pa.refine3d.is_none() && pa.integrate.is_none());
+    let (mut a, b) = (erased::Ser::json(&pa), erased::Ser::json(&d));
+    a["strokes"]["orientation_kappa"] = b["strokes"]["orientation_kappa"].clone();
+    assert_eq!(
+        a, b,
+        "paper.toml differs from bendfield.toml beyond orientation_kappa"
+    );
     let q = spec::load_builtin("quadmesh", &r).unwrap();
     let p = spec::run_params(&q, Preset::Default, &r).unwrap();
     assert_eq!(w("beta", &p.cross_field.model), Some(0.1));

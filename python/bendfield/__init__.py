@@ -64,7 +64,7 @@ class Spec:
 
     @classmethod
     def builtin(cls, name: str = "bendfield") -> "Spec":
-        """A built-in spec by name (bendfield, harmonic, quadmesh, refine3d, integrable)."""
+        """A built-in spec by name (bendfield, paper, harmonic, quadmesh, refine3d, integrable)."""
         text, origin = _native.builtin_spec(name)
         return cls(text, origin)
 

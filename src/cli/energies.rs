@@ -7,7 +7,8 @@ use clap::Args;
 
 #[derive(Args, Debug)]
 pub struct EnergiesArgs {
-    /// Print the TOML text of this built-in spec (bendfield, harmonic, quadmesh) instead.
+    /// Print the TOML text of this built-in spec (bendfield, paper, harmonic, quadmesh,
+    /// refine3d, integrable) instead.
     #[arg(long)]
     show: Option<String>,
     /// Print the reference as Markdown (the generated part of docs/spec_reference.md).

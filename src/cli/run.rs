@@ -62,8 +62,9 @@ pub struct RunArgs {
     /// Parameter preset of the paper's Sec. 9.
     #[arg(long, value_enum, default_value = "default")]
     pub preset: PresetArg,
-    /// The energy spec: a TOML file, or a built-in name (bendfield, harmonic, quadmesh;
-    /// `bendfield energies` lists them). Default: the embedded energies/bendfield.toml.
+    /// The energy spec: a TOML file, or a built-in name (bendfield, paper, harmonic,
+    /// quadmesh, refine3d, integrable; `bendfield energies` lists them). Default: the
+    /// embedded energies/bendfield.toml.
     #[arg(long, value_name = "FILE")]
     pub energy: Option<PathBuf>,
     /// The spec's TOML text and origin, when it comes from a run record (replay).

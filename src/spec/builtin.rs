@@ -8,6 +8,11 @@ pub const BUILTIN: &[(&str, &str, &str)] = &[
         include_str!("../../energies/bendfield.toml"),
     ),
     (
+        "paper",
+        "energies/paper.toml",
+        include_str!("../../energies/paper.toml"),
+    ),
+    (
         "harmonic",
         "energies/harmonic.toml",
         include_str!("../../energies/harmonic.toml"),
@@ -29,7 +34,7 @@ pub const BUILTIN: &[(&str, &str, &str)] = &[
     ),
 ];
 
-/// The text of a built-in spec by name (`bendfield`, `harmonic`, `refine3d`, `integrable`, `quadmesh`) or file name.
+/// The text of a built-in spec by name (`bendfield`, `paper`, `harmonic`, `refine3d`, `integrable`, `quadmesh`) or file name.
 pub fn builtin(name: &str) -> Option<(&'static str, &'static str)> {
     BUILTIN
         .iter()

@@ -40,7 +40,7 @@ pub fn load_file(path: &Path, registry: &Registry) -> Result<SpecDoc> {
     parse(&text, &path.display().to_string(), registry)
 }
 
-/// The built-in spec `name` (bendfield, harmonic, quadmesh).
+/// The built-in spec `name` (bendfield, paper, harmonic, quadmesh, refine3d, integrable).
 pub fn load_builtin(name: &str, registry: &Registry) -> Result<SpecDoc> {
     let (file, text) = builtin::builtin(name).ok_or_else(|| {
         let names: Vec<&str> = builtin::BUILTIN.iter().map(|b| b.0).collect();
