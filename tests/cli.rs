@@ -722,6 +722,60 @@ fn contradictory_hints_in_one_patch_are_reported() {
     assert!(!out.join("normals.npy").exists());
 }
 
+/// A 3D stage stopped before its constraint tolerance (one outer iteration of the augmented
+/// Lagrangian) fails the run with one line naming the stage, the iteration, the residual and
+/// the worst pixel, and leaves no output (issue 13, "Bad input"; bend3d likewise).
+#[test]
+fn a_3d_stage_short_of_its_constraint_tolerance_names_it_and_writes_nothing() {
+    let s = tmp("constraint-tolerance");
+    synth_into(&s, "cylinder", "96x96");
+    let input = |f: &str| s.join(f).to_str().unwrap().to_string();
+    let (sketch, mask, hints) = (input("sketch.png"), input("mask.png"), input("hints.json"));
+    let common = [
+        "run", "--preset", "clean", "--sketch", &sketch, "--mask", &mask, "--hints", &hints,
+    ];
+    for (stage, settings) in [
+        (
+            "refine3d",
+            &[
+                "--energy",
+                "refine3d",
+                "--set",
+                "refine3d.solver.kind=augmented_lagrangian",
+                "--set",
+                "refine3d.solver.max_outer=1",
+            ][..],
+        ),
+        (
+            "bend3d",
+            &[
+                "--set",
+                "bend3d.solver.max_outer=1",
+                "--set",
+                "bend3d.solver.branch_newton=off",
+                "--set",
+                "bend3d.solver.coarse_levels=0",
+            ][..],
+        ),
+    ] {
+        let out = s.join(format!("out_{stage}"));
+        let mut args: Vec<&str> = common.to_vec();
+        args.extend_from_slice(settings);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        let err = fails(&args);
+        for word in [
+            format!("stage {stage}:"),
+            "outer iteration 1".to_string(),
+            "above the tolerance 1e-6".to_string(),
+            "at pixel [".to_string(),
+            "no normals were written".to_string(),
+        ] {
+            assert!(err.contains(&word), "{stage}: {word:?} missing from {err}");
+        }
+        no_outputs(&out);
+    }
+}
+
 #[test]
 fn texture_image_is_mapped_and_a_bad_one_is_refused_up_front() {
     let s = scene("texture");
