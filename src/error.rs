@@ -61,6 +61,20 @@ impl Error {
             e => e,
         }
     }
+
+    /// A solver error raised inside stage `name` (a linear solver's, say): the message is
+    /// prefixed with the inner stage ("stage bend2d: levenberg-marquardt: multigrid: ...")
+    /// so the line names both the pipeline stage and the solver that failed; an error of
+    /// `name` itself, and other errors, pass unchanged.
+    pub fn in_stage(self, name: &str) -> Self {
+        match self {
+            Error::Solver { stage, msg } if stage != name => Error::Solver {
+                stage: name.to_string(),
+                msg: format!("{stage}: {msg}"),
+            },
+            e => e,
+        }
+    }
 }
 
 /// A message on one line: line breaks of wrapped library messages (a .npy parser's, say)

@@ -722,6 +722,39 @@ fn contradictory_hints_in_one_patch_are_reported() {
     assert!(!out.join("normals.npy").exists());
 }
 
+/// A spec whose terms leave unknowns free (bend2d without its smoothness terms) fails in
+/// bend2d's multigrid with one line naming the pipeline stage, the solver chain down to the
+/// coarsest level's factorization, a pixel of the undetermined coarse node and its patch,
+/// instead of a bare unknown index; nothing is written.
+#[test]
+fn an_undetermined_coarse_level_names_the_stage_and_a_pixel_and_writes_nothing() {
+    let s = tmp("undetermined-coarse");
+    synth_into(&s, "cylinder", "96x96");
+    let out = s.join("out");
+    let err = fails(&[
+        "run",
+        "--sketch",
+        s.join("sketch.png").to_str().unwrap(),
+        "--mask",
+        s.join("mask.png").to_str().unwrap(),
+        "--set",
+        "bend2d.bend2d.weight=0",
+        "--set",
+        "bend2d.cross_harmonic.weight=0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    for word in [
+        "stage bend2d: levenberg-marquardt: multigrid: coarsest level",
+        "not determined by any term",
+        "at pixel [",
+        "of 1 patches",
+    ] {
+        assert!(err.contains(word), "{word:?} missing from {err}");
+    }
+    no_outputs(&out);
+}
+
 /// A 3D stage stopped before its constraint tolerance (one outer iteration of the augmented
 /// Lagrangian) fails the run with one line naming the stage, the iteration, the residual and
 /// the worst pixel, and leaves no output (issue 13, "Bad input"; bend3d likewise).

@@ -309,7 +309,7 @@ pub(super) fn run_layer(
                 settings,
                 &params.cross_field.model,
             )
-            .map_err(|e| in_patch(e, &graph))?;
+            .map_err(|e| in_patch(e, &graph).in_stage("cross_field"))?;
             progress.done(&format!(
                 "cross_field: {} singularities, {:.2} s",
                 field.singularities.len(),
@@ -331,7 +331,7 @@ pub(super) fn run_layer(
                         &params.cross_field.model,
                     )
                     .map(|f| f.record)
-                    .map_err(|e| in_patch(e, &single_graph))
+                    .map_err(|e| in_patch(e, &single_graph).in_stage("cross_field"))
                 })?;
             }
             stage.seconds.insert("stroke_analysis".into(), strokes_s);
@@ -353,7 +353,7 @@ pub(super) fn run_layer(
             settings.coarse_levels = 0;
         }
         let mut refined = bend2d::bend2d(&graph, &constraints, &u, &v, &settings, &stage.model)
-            .map_err(|e| in_patch(e, &graph))?;
+            .map_err(|e| in_patch(e, &graph).in_stage("bend2d"))?;
         progress.done(&format!(
             "bend2d: {} iterations, {:.2} s",
             refined.record.iterations, refined.record.seconds["total"]
@@ -366,7 +366,7 @@ pub(super) fn run_layer(
             check_single_level(&mut refined.record, &mut record.warnings, || {
                 bend2d::bend2d(&graph, &constraints, &u, &v, &single, &stage.model)
                     .map(|r| r.record)
-                    .map_err(|e| in_patch(e, &graph))
+                    .map_err(|e| in_patch(e, &graph).in_stage("bend2d"))
             })?;
         }
         record.stages.push(refined.record);
@@ -465,7 +465,7 @@ pub(super) fn run_layer(
                 settings.branch_newton = bend3d::BranchNewtonMode::FromLift;
             }
             let mut refined = bend3d::bend3d(&graph, &u, &v, &uu, &vv, &settings, &stage.model)
-                .map_err(|e| in_patch(e, &graph))?;
+                .map_err(|e| in_patch(e, &graph).in_stage("bend3d"))?;
             progress.done(&format!(
                 "bend3d: {} outer iterations, max |U.V| = {:.1e}, {:.2} s",
                 refined.record.iterations,
@@ -481,7 +481,7 @@ pub(super) fn run_layer(
                 check_single_level(&mut refined.record, &mut record.warnings, || {
                     bend3d::bend3d(&graph, &u, &v, &uu, &vv, &single, &stage.model)
                         .map(|r| r.record)
-                        .map_err(|e| in_patch(e, &graph))
+                        .map_err(|e| in_patch(e, &graph).in_stage("bend3d"))
                 })?;
             }
             record.stages.push(refined.record);
@@ -498,7 +498,8 @@ pub(super) fn run_layer(
                         &refined.vv,
                         &stage.settings,
                         &stage.model,
-                    )?;
+                    )
+                    .map_err(|e| in_patch(e, &graph).in_stage("refine3d"))?;
                     progress.done(&format!(
                         "refine3d: {} iterations, max |c| = {:.1e}, {:.2} s",
                         full.record.iterations,

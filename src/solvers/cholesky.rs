@@ -29,6 +29,9 @@ pub struct SparseCholesky {
     coordinates: Option<(Vec<[f32; 2]>, Vec<u32>)>,
     pub symbolic_factorizations: usize,
     pub numeric_factorizations: usize,
+    /// The unknown (caller's numbering) whose pivot ended the last failed factorization,
+    /// for callers that know where their unknowns are (multigrid's coarsest level).
+    pub failed_unknown: Option<usize>,
 }
 
 impl SparseCholesky {
@@ -100,6 +103,7 @@ impl SparseCholesky {
         .map_err(|_| Error::solver("cholesky", "out of memory for the numeric factorization"))?;
         let mat = SparseColMatRef::new(a, values);
         self.factored = false;
+        self.failed_unknown = None;
         symbolic
             .factorize_numeric_llt(
                 &mut self.numeric,
@@ -118,6 +122,7 @@ impl SparseCholesky {
                     .perm()
                     .map(|p| p.arrays().0[index.min(pattern.n.saturating_sub(1))])
                     .unwrap_or(index);
+                self.failed_unknown = Some(unknown);
                 let place = match &self.coordinates {
                     Some((coords, _)) if unknown < coords.len() => {
                         let [c, r] = coords[unknown];

@@ -437,9 +437,13 @@ pub fn minimize<S: Solver<ModelProblem, ModelState>>(
     if let Some(log) = log {
         exec = exec.add_observer(log, ObserverMode::Always);
     }
-    let result = exec
-        .run()
-        .map_err(|e| Error::solver(name.as_str(), e.to_string()))?;
+    // A solver error of ours raised inside an iteration keeps its stage chain; any other
+    // error becomes this solver's.
+    let result = exec.run().map_err(|e| match e.downcast::<Error>() {
+        Ok(ours @ Error::Solver { .. }) => ours.in_stage(&name),
+        Ok(other) => Error::solver(name.as_str(), other.to_string()),
+        Err(e) => Error::solver(name.as_str(), e.to_string()),
+    })?;
     let state = result.state();
     let iterations = state.get_iter();
     let energy = state.get_cost();

@@ -1149,15 +1149,45 @@ impl<const B: usize> Levels<B> {
             })?);
         }
         let p = self.coarsest_pattern.as_ref().expect("set above");
-        self.cholesky
-            .factorize(p, &coarsest.scalar_values())
-            .map_err(|e| Error::solver("multigrid", format!("coarsest level: {e}")))?;
+        if let Err(e) = self.cholesky.factorize(p, &coarsest.scalar_values()) {
+            // The pivot's coarse node, traced down the aggregations to a pixel of the
+            // image: the user can look there, and `in_patch` names its patch.
+            let place = self
+                .cholesky
+                .failed_unknown
+                .and_then(|unknown| self.pixel_of_coarsest_node(unknown / B))
+                .map(|[c, r]| format!("the unknowns of a coarse node at pixel [{c}, {r}]"));
+            return Err(match place {
+                Some(place) => Error::solver(
+                    "multigrid",
+                    format!(
+                        "coarsest level ({} unknowns): {place} are not determined by any term: its patch needs a stroke constraint, or a term that fixes it (the system is not positive definite)",
+                        p.n
+                    ),
+                ),
+                None => Error::solver("multigrid", format!("coarsest level: {e}")),
+            });
+        }
         self.stats.coarsest_unknowns = p.n;
         self.stats.coarsest_seconds = t.elapsed().as_secs_f64();
         if std::env::var_os("BENDFIELD_MULTIGRID_TRACE").is_some() {
             eprintln!("multigrid setup: {:?}", self.stats);
         }
         Ok(())
+    }
+
+    /// A fine pixel of the coarsest level's node `node`: its first member on each finer
+    /// level down to level 0.
+    fn pixel_of_coarsest_node(&self, node: usize) -> Option<[u32; 2]> {
+        let mut node = node;
+        for t in self.transfers.iter().rev() {
+            let first = *t.c_ptr.get(node)? as usize;
+            if first >= *t.c_ptr.get(node + 1)? as usize {
+                return None;
+            }
+            node = *t.c_fine.get(first)? as usize;
+        }
+        self.pixels.first()?.get(node).copied()
     }
 
     fn solve(
