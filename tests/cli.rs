@@ -1278,6 +1278,30 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
     }
 }
 
+/// `bench` without --stop-after times the whole pipeline, as `run` runs it: the 3D stage,
+/// the height field and the parametrization have rows.
+#[test]
+fn bench_times_the_whole_pipeline_by_default() {
+    let d = tmp("bench-default");
+    let scene = d.join("scene");
+    synth_into(&scene, "cylinder", "40x40");
+    let out = bin()
+        .args(["bench", "--repeat", "1", "--json", "--sketch"])
+        .arg(scene.join("sketch.png"))
+        .arg("--mask")
+        .arg(scene.join("mask.png"))
+        .arg("--out")
+        .arg(d.join("scratch"))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = bench_rows(&v);
+    for row in ["bend3d.total", "height.total", "param.total"] {
+        assert!(rows.contains(&row), "{row} not in {rows:?}");
+    }
+}
+
 /// `bench --layers`: the whole drawing timed, one row per layer and stage.
 #[test]
 fn bench_layers_reports_rows_per_layer() {

@@ -24,8 +24,9 @@ pub struct BenchArgs {
     /// Number of runs (medians are reported).
     #[arg(long, default_value_t = 5)]
     repeat: usize,
-    /// Last stage: cross_field, bend2d, bend3d, height or param.
-    #[arg(long, default_value = "cross_field")]
+    /// Last stage: cross_field, bend2d, bend3d, height or param (the default: the whole
+    /// pipeline, as `run` without --stop-after).
+    #[arg(long, default_value = "param")]
     stop_after: String,
     /// The energy spec, a TOML file or a built-in name (as for `run`).
     #[arg(long, value_name = "FILE")]
