@@ -1241,23 +1241,16 @@ fn bench_rows(report: &serde_json::Value) -> Vec<&str> {
         .collect()
 }
 
-/// `bench --json`: one JSON object with the rows in stage order, the peak memory and the
-/// memory guard's estimate (issue 12).
-#[test]
-fn bench_json_reports_rows_in_stage_order_and_memory() {
-    let d = tmp("bench-json");
+/// `bench --json ARGS` on a 40 px synthetic cylinder, its report.
+fn bench_json_on_a_cylinder(name: &str, args: &[&str]) -> serde_json::Value {
+    let d = tmp(name);
     let scene = d.join("scene");
     synth_into(&scene, "cylinder", "40x40");
     let out = bin()
-        .args([
-            "bench",
-            "--repeat",
-            "2",
-            "--stop-after",
-            "param",
-            "--json",
-            "--sketch",
-        ])
+        .arg("bench")
+        .args(args)
+        .arg("--json")
+        .arg("--sketch")
         .arg(scene.join("sketch.png"))
         .arg("--mask")
         .arg(scene.join("mask.png"))
@@ -1266,7 +1259,14 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
         .output()
         .unwrap();
     assert_ok(&out);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `bench --json`: one JSON object with the rows in stage order, the peak memory and the
+/// memory guard's estimate (issue 12).
+#[test]
+fn bench_json_reports_rows_in_stage_order_and_memory() {
+    let v = bench_json_on_a_cylinder("bench-json", &["--repeat", "2", "--stop-after", "param"]);
     assert_eq!(v["runs"], 2);
     let rows = bench_rows(&v);
     let pos = |prefix: &str| rows.iter().position(|r| r.starts_with(prefix)).unwrap();
@@ -1282,20 +1282,7 @@ fn bench_json_reports_rows_in_stage_order_and_memory() {
 /// the height field and the parametrization have rows.
 #[test]
 fn bench_times_the_whole_pipeline_by_default() {
-    let d = tmp("bench-default");
-    let scene = d.join("scene");
-    synth_into(&scene, "cylinder", "40x40");
-    let out = bin()
-        .args(["bench", "--repeat", "1", "--json", "--sketch"])
-        .arg(scene.join("sketch.png"))
-        .arg("--mask")
-        .arg(scene.join("mask.png"))
-        .arg("--out")
-        .arg(d.join("scratch"))
-        .output()
-        .unwrap();
-    assert_ok(&out);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = bench_json_on_a_cylinder("bench-default", &["--repeat", "1"]);
     let rows = bench_rows(&v);
     for row in ["bend3d.total", "height.total", "param.total"] {
         assert!(rows.contains(&row), "{row} not in {rows:?}");
