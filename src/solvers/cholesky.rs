@@ -34,6 +34,13 @@ pub struct SparseCholesky {
     pub failed_unknown: Option<usize>,
 }
 
+/// The message of a zero pivot whose unknown (or node) `place` names: no term fixes it.
+pub(crate) fn not_determined(place: &str) -> String {
+    format!(
+        "{place} is not determined by any term: its patch needs a stroke constraint, or a term that fixes it (the system is not positive definite)"
+    )
+}
+
 impl SparseCholesky {
     pub fn new() -> Self {
         Self::default()
@@ -132,10 +139,7 @@ impl SparseCholesky {
                 };
                 Error::solver(
                     "cholesky",
-                    format!(
-                        "{place} (of {}) is not determined by any term: its patch needs a stroke constraint, or a term that fixes it (the system is not positive definite)",
-                        pattern.n
-                    ),
+                    not_determined(&format!("{place} (of {})", pattern.n)),
                 )
             })?;
         self.factored = true;

@@ -1156,13 +1156,14 @@ impl<const B: usize> Levels<B> {
                 .cholesky
                 .failed_unknown
                 .and_then(|unknown| self.pixel_of_coarsest_node(unknown / B))
-                .map(|[c, r]| format!("the unknowns of a coarse node at pixel [{c}, {r}]"));
+                .map(|[c, r]| format!("the coarse node at pixel [{c}, {r}]"));
             return Err(match place {
                 Some(place) => Error::solver(
                     "multigrid",
                     format!(
-                        "coarsest level ({} unknowns): {place} are not determined by any term: its patch needs a stroke constraint, or a term that fixes it (the system is not positive definite)",
-                        p.n
+                        "coarsest level ({} unknowns): {}",
+                        p.n,
+                        super::cholesky::not_determined(&place)
                     ),
                 ),
                 None => Error::solver("multigrid", format!("coarsest level: {e}")),
